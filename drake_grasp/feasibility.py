@@ -1,0 +1,193 @@
+"""Stage 4, feasibility: the cheap accessibility tests of METHOD A4, in order, each counted.
+
+1. **Aperture**: every thumb-to-finger distance |p_c - p_oi| <= ``max_aperture``.
+2. **Spacing**: every pair of adjacent opposed fingers (index-middle, middle-ring, ring-little)
+   has |p_oi - p_oj| within [``min_spacing``, ``max_spacing``].
+3. **Palm**: a hand pose must exist whose palm does not touch the object. From the thumb to
+   each opposed contact runs a semi-elliptical curve in a plane through the chord, with the
+   chord as major axis and the palm clearance as the other semi-axis; the planes share one
+   "palm direction" v, perpendicular to the grasp axis (thumb to the centroid of the opposed
+   contacts), which is rotated about that axis in steps of ``palm_rotation_step_deg``. The
+   candidate passes at the first rotation for which every curve stays outside the object
+   **[ours: sampling and steps]**. The rotations are tried starting from the palm direction
+   that points from the CoG towards the contacts' centroid, then alternately on either side of
+   it, so most candidates pass at the first try. Curves are sampled every 2 voxels of the
+   object's occupancy
+   grid and a sample blocks only when it lies more than two voxels deep inside the object (the
+   grid's ``core``), so a curve may graze the surface; samples within 2 r_f of either end are
+   skipped, since the fingertip itself touches the surface there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .candidates import CandidateSet
+from .objects import GraspObject
+from .parameters import HandParameters, PipelineParameters
+
+FEASIBILITY_TESTS: tuple[str, ...] = ("aperture", "spacing", "palm")
+
+_MAX_CURVE_SAMPLES = 48
+
+
+@dataclass(frozen=True)
+class FeasibilityResult:
+    """Outcome of METHOD A4 on a candidate set.
+
+    Attributes:
+        feasible: (N,) True for candidates that passed every test.
+        rejected: candidates rejected by each test, in test order (a candidate counts once,
+            at the first test it fails).
+        palm_direction: (N, 3) the palm direction v that passed the palm test (NaN otherwise).
+    """
+
+    feasible: np.ndarray
+    rejected: dict[str, int]
+    palm_direction: np.ndarray
+
+    @property
+    def num_feasible(self) -> int:
+        return int(self.feasible.sum())
+
+
+def concatenate_feasibility(
+    first: FeasibilityResult, second: FeasibilityResult
+) -> FeasibilityResult:
+    """Results of two candidate sets joined in the order of
+    :func:`drake_grasp.candidates.concatenate_candidates`; rejections add up."""
+    return FeasibilityResult(
+        feasible=np.concatenate([first.feasible, second.feasible]),
+        rejected={k: first.rejected.get(k, 0) + second.rejected.get(k, 0)
+                  for k in FEASIBILITY_TESTS},
+        palm_direction=np.concatenate([first.palm_direction, second.palm_direction]),
+    )
+
+
+def check_feasibility(
+    obj: GraspObject,
+    candidates: CandidateSet,
+    hand: HandParameters,
+    params: PipelineParameters,
+) -> FeasibilityResult:
+    """Apply the aperture, spacing and palm tests in that order (METHOD A4)."""
+    points = candidates.points
+    n_candidates = candidates.size
+    alive = np.ones(n_candidates, dtype=bool)
+    rejected: dict[str, int] = {}
+
+    aperture_ok = aperture_test(points, hand.max_aperture)
+    rejected["aperture"] = int((alive & ~aperture_ok).sum())
+    alive &= aperture_ok
+
+    spacing_ok = spacing_test(points, hand.min_spacing, hand.max_spacing)
+    rejected["spacing"] = int((alive & ~spacing_ok).sum())
+    alive &= spacing_ok
+
+    palm_direction = np.full((n_candidates, 3), np.nan)
+    idx = np.flatnonzero(alive)
+    palm_ok_sub, direction_sub = palm_test(
+        obj, points[idx], hand.palm_clearance, hand.fingertip_radius,
+        params.palm_rotation_step_deg,
+    )
+    palm_ok = np.zeros(n_candidates, dtype=bool)
+    palm_ok[idx] = palm_ok_sub
+    palm_direction[idx] = direction_sub
+    rejected["palm"] = int((alive & ~palm_ok).sum())
+    alive &= palm_ok
+    return FeasibilityResult(feasible=alive, rejected=rejected, palm_direction=palm_direction)
+
+
+def aperture_test(points: np.ndarray, max_aperture: float) -> np.ndarray:
+    """(N,) True where every thumb-to-finger distance is at most ``max_aperture`` (A4.1)."""
+    distance = np.linalg.norm(points[:, 1:] - points[:, :1], axis=2)
+    return np.all(distance <= max_aperture, axis=1)
+
+
+def spacing_test(points: np.ndarray, min_spacing: float, max_spacing: float) -> np.ndarray:
+    """(N,) True where adjacent opposed fingers are between the spacing limits (A4.2)."""
+    if points.shape[1] < 3:
+        return np.ones(len(points), dtype=bool)
+    gap = np.linalg.norm(points[:, 2:] - points[:, 1:-1], axis=2)
+    return np.all((gap >= min_spacing) & (gap <= max_spacing), axis=1)
+
+
+def palm_test(
+    obj: GraspObject,
+    points: np.ndarray,
+    palm_clearance: float,
+    fingertip_radius: float,
+    rotation_step_deg: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Semi-elliptical palm curves (A4.3): (N,) pass flags and the (N, 3) palm direction used.
+
+    The candidates are tested rotation by rotation; a candidate leaves the loop at its first
+    passing rotation, so objects that are easy to reach cost one rotation.
+    """
+    n_candidates = len(points)
+    passed = np.zeros(n_candidates, dtype=bool)
+    direction_used = np.full((n_candidates, 3), np.nan)
+    if n_candidates == 0:
+        return passed, direction_used
+    thumb = points[:, 0]
+    fingers = points[:, 1:]
+    axis = fingers.mean(axis=1) - thumb
+    axis /= np.maximum(np.linalg.norm(axis, axis=1), 1e-12)[:, None]
+    helper = np.where(np.abs(axis[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    e1 = np.cross(axis, helper)
+    e1 /= np.linalg.norm(e1, axis=1)[:, None]
+    e2 = np.cross(axis, e1)
+
+    chord = fingers - thumb[:, None, :]
+    half_length = 0.5 * np.linalg.norm(chord, axis=2)
+    u = chord / np.maximum(2.0 * half_length, 1e-12)[..., None]
+    middle = thumb[:, None, :] + 0.5 * chord
+    pitch = obj.occupancy.pitch
+    longest = float(max(half_length.max(), palm_clearance))
+    n_samples = int(min(_MAX_CURVE_SAMPLES,
+                        max(8, math.ceil(math.pi * longest / (2.0 * pitch)))))
+    theta = np.linspace(0.0, math.pi, n_samples + 2)[1:-1]
+    cos_t, sin_t = np.cos(theta), np.sin(theta)
+    # The distance of a curve sample from the nearer chord end does not depend on the rotation.
+    a = half_length[..., None]
+    from_finger = np.hypot(a * (1.0 - cos_t), palm_clearance * sin_t)
+    from_thumb = np.hypot(a * (1.0 + cos_t), palm_clearance * sin_t)
+    checked = np.minimum(from_finger, from_thumb) >= 2.0 * fingertip_radius
+
+    # Start with the palm on the side of the contacts away from the CoG.
+    outward = points.mean(axis=1) - obj.com
+    start = np.arctan2(np.einsum("ij,ij->i", outward, e2), np.einsum("ij,ij->i", outward, e1))
+    step = math.radians(rotation_step_deg)
+    count = max(1, round(2.0 * math.pi / step))
+    offsets = [0.0]
+    for k in range(1, count):
+        offsets.append(((k + 1) // 2) * step * (1 if k % 2 else -1))
+    coarse = np.arange(len(theta)) % 4 == 2  # a cheap first look at every 4th sample
+
+    def clear(todo: np.ndarray, w: np.ndarray, samples: np.ndarray) -> np.ndarray:
+        curve = (middle[todo][:, :, None, :]
+                 + (half_length[todo][:, :, None, None] * cos_t[samples][None, None, :, None])
+                 * u[todo][:, :, None, :]
+                 + palm_clearance * sin_t[samples][None, None, :, None] * w[:, :, None, :])
+        blocked = obj.occupancy.contains(curve, deep=True) & checked[todo][:, :, samples]
+        return ~blocked.any(axis=(1, 2))
+
+    for offset in offsets[:count]:
+        todo = np.flatnonzero(~passed)
+        if not len(todo):
+            break
+        psi = start[todo] + offset
+        v = np.cos(psi)[:, None] * e1[todo] + np.sin(psi)[:, None] * e2[todo]
+        # w: the palm direction made perpendicular to each chord, in the chord's plane.
+        w = v[:, None, :] - np.einsum("tfk,tk->tf", u[todo], v)[..., None] * u[todo]
+        w_norm = np.linalg.norm(w, axis=2)
+        ok = np.all(w_norm > 1e-6, axis=1)
+        w /= np.maximum(w_norm, 1e-12)[..., None]
+        ok[ok] = clear(todo[ok], w[ok], coarse)
+        ok[ok] = clear(todo[ok], w[ok], ~coarse)
+        passed[todo[ok]] = True
+        direction_used[todo[ok]] = v[ok]
+    return passed, direction_used

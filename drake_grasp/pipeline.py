@@ -1,0 +1,323 @@
+"""The contact pipeline, METHOD part A end to end: object -> regions -> candidates ->
+feasibility -> quality -> hierarchical ranking with force closure, and the report of it.
+
+:class:`ContactPlanner` holds what does not depend on the finger count (the object, its regions,
+the ray caster), so planning for n = 2..5 computes the regions once; :func:`plan_contacts` is
+the one-call form.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from .candidates import CandidateSet, concatenate_candidates, generate_candidates
+from .errors import InvalidParameterError
+from .feasibility import (
+    FEASIBILITY_TESTS,
+    FeasibilityResult,
+    check_feasibility,
+    concatenate_feasibility,
+)
+from .objects import GraspObject, load_object
+from .parameters import HandParameters, PipelineParameters
+from .ranking import ContactGrasp, ForceClosureStats, quality_table, select_force_closure
+from .raycast import RayCaster
+from .regions import RegionSet, compute_regions
+
+
+@dataclass
+class PlanReport:
+    """How the contact pipeline got to its result, stage by stage (for people and logs).
+
+    ``rejected`` counts the candidates rejected by each feasibility test (in test order);
+    ``seconds`` the wall time of each stage; ``message`` is one sentence, and says why when
+    no grasp was found.
+    """
+
+    object_name: str
+    n_fingers: int
+    num_elements: int
+    num_patches: int
+    num_grasping_regions: int
+    class_counts: dict[str, int]
+    regions_too_small: int
+    regions_not_minimal_inertia: int
+    mass_method: str
+    object_notes: list[str]
+    ray_backend: str
+    rays_cast: int = 0
+    rays_missed: int = 0
+    rays_own_region: int = 0
+    rays_leaving_at_thumb: int = 0
+    snapped_contacts: int = 0
+    candidates: int = 0
+    candidates_through_cog: int = 0
+    fallback_used: bool = False
+    rejected: dict[str, int] = field(default_factory=dict)
+    feasible: int = 0
+    force_closure_evaluated: int = 0
+    force_closure_passed: int = 0
+    force_closure_failed: int = 0
+    duplicates_skipped: int = 0
+    grasps: int = 0
+    seconds: dict[str, float] = field(default_factory=dict)
+    message: str = ""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def summary(self) -> str:
+        """A few human-readable lines."""
+        rejected = ", ".join(f"{k} {v}" for k, v in self.rejected.items())
+        timing = ", ".join(f"{k} {1000 * v:.0f} ms" for k, v in self.seconds.items())
+        return (
+            f"{self.object_name}, n = {self.n_fingers}: |R| = {self.num_elements}, "
+            f"|R_C| = {self.num_patches}, |R_G| = {self.num_grasping_regions}; "
+            f"{self.candidates} candidates, rejected: {rejected}; {self.feasible} feasible; "
+            f"force closure {self.force_closure_passed}/{self.force_closure_evaluated}; "
+            f"{self.grasps} grasps.\n{self.message}\nTime: {timing}."
+        )
+
+
+@dataclass(frozen=True)
+class ContactPlan:
+    """The result of the contact pipeline for one finger count: ranked grasps (best first)
+    and the report; the object, regions, candidates and feasibility are kept for inspection."""
+
+    grasps: list[ContactGrasp]
+    report: PlanReport
+    object: GraspObject
+    regions: RegionSet
+    candidates: CandidateSet
+    feasibility: FeasibilityResult
+
+    @property
+    def best(self) -> ContactGrasp | None:
+        return self.grasps[0] if self.grasps else None
+
+
+class ContactPlanner:
+    """Plans contact sets on one object for any finger count (METHOD part A).
+
+    Args:
+        obj: a :class:`GraspObject`, a mesh path or a ``trimesh.Trimesh`` (loaded with
+            :func:`load_object` defaults; pass a GraspObject for scale, mass or CoG options).
+        hand: hand parameters (defaults: a human hand).
+        params: pipeline parameters.
+        ray_backend: "auto", "embree" or "python".
+    """
+
+    def __init__(
+        self,
+        obj: GraspObject | str | Path | trimesh.Trimesh,
+        hand: HandParameters | None = None,
+        params: PipelineParameters | None = None,
+        ray_backend: str = "auto",
+    ) -> None:
+        start = time.perf_counter()
+        self.object = obj if isinstance(obj, GraspObject) else load_object(obj)
+        self.load_seconds = time.perf_counter() - start
+        self.hand = hand or HandParameters()
+        self.params = params or PipelineParameters()
+        if not isinstance(self.hand, HandParameters):
+            raise InvalidParameterError(
+                f"hand must be a HandParameters, got {type(self.hand).__name__}"
+            )
+        if not isinstance(self.params, PipelineParameters):
+            raise InvalidParameterError(
+                f"params must be a PipelineParameters, got {type(self.params).__name__}"
+            )
+        start = time.perf_counter()
+        self.caster = RayCaster(self.object.mesh, ray_backend)
+        self.regions = compute_regions(self.object, self.hand, self.params, self.caster)
+        self.region_seconds = time.perf_counter() - start
+
+    def plan(self, n_fingers: int = 3, seed: int = 0, num_grasps: int | None = None) -> ContactPlan:
+        """Ranked force-closure contact sets for ``n_fingers`` fingers (METHOD A3-A6)."""
+        if not isinstance(n_fingers, (int, np.integer)) or not 2 <= n_fingers <= 5:
+            raise InvalidParameterError(
+                f"n_fingers must be an integer from 2 to 5 (a thumb and 1 to 4 opposed fingers), "
+                f"got {n_fingers!r}"
+            )
+        n_fingers = int(n_fingers)
+        if n_fingers > self.hand.num_fingers:
+            raise InvalidParameterError(
+                f"the hand has {self.hand.num_fingers} fingers, so it cannot make a "
+                f"{n_fingers}-finger grasp: ask for n_fingers <= {self.hand.num_fingers} or use a "
+                "hand with more fingers"
+            )
+        if not isinstance(seed, (int, np.integer)):
+            raise InvalidParameterError(f"seed must be an integer, got {seed!r}")
+        params = self.params if num_grasps is None else self.params.replace(num_grasps=num_grasps)
+        obj, regions = self.object, self.regions
+        report = PlanReport(
+            object_name=obj.name,
+            n_fingers=n_fingers,
+            num_elements=regions.num_elements,
+            num_patches=regions.num_patches,
+            num_grasping_regions=regions.num_grasping,
+            class_counts=regions.class_counts(),
+            regions_too_small=regions.too_small,
+            regions_not_minimal_inertia=regions.not_minimal_inertia,
+            mass_method=obj.mass_method,
+            object_notes=list(obj.notes),
+            ray_backend=self.caster.backend,
+        )
+        report.seconds["load"] = self.load_seconds
+        report.seconds["regions"] = self.region_seconds
+
+        seconds = report.seconds
+        candidates, feasibility, grasps, stats = self._run(
+            params.opposite_mode, n_fingers, int(seed), params,
+            seconds, None, [],
+        )
+        if params.opposite_mode == "cog" and params.normal_fallback and (
+            len(grasps) < params.num_grasps
+        ):
+            candidates, feasibility, grasps, fallback_stats = self._run(
+                "normal", n_fingers, int(seed), params, seconds,
+                (candidates, feasibility), grasps,
+            )
+            report.fallback_used = True
+            stats = stats.merged(fallback_stats)
+        report.candidates = candidates.size
+        report.candidates_through_cog = int(candidates.through_cog.sum())
+        report.rays_cast = candidates.rays_cast
+        report.rays_missed = candidates.rays_missed
+        report.rays_own_region = candidates.rays_own_region
+        report.rays_leaving_at_thumb = candidates.rays_leaving_at_thumb
+        report.snapped_contacts = candidates.snapped
+        report.rejected = dict(feasibility.rejected)
+        report.feasible = feasibility.num_feasible
+        report.force_closure_evaluated = stats.evaluated
+        report.force_closure_passed = stats.passed
+        report.force_closure_failed = stats.failed
+        report.duplicates_skipped = stats.duplicates_skipped
+        report.grasps = len(grasps)
+        report.message = _explain(report, stats, self.hand, params)
+        return ContactPlan(grasps, report, obj, regions, candidates, feasibility)
+
+    def _run(
+        self,
+        mode: str,
+        n_fingers: int,
+        seed: int,
+        params: PipelineParameters,
+        seconds: dict[str, float],
+        earlier: tuple[CandidateSet, FeasibilityResult] | None,
+        accepted: list[ContactGrasp],
+    ) -> tuple[CandidateSet, FeasibilityResult, list[ContactGrasp], ForceClosureStats]:
+        """Candidates, feasibility, quality and ranking for one opposite-point mode, appended
+        to the ``earlier`` mode's candidates; stage times add up in ``seconds``."""
+
+        def timed(stage: str, start: float) -> None:
+            seconds[stage] = seconds.get(stage, 0.0) + time.perf_counter() - start
+
+        start = time.perf_counter()
+        candidates = generate_candidates(
+            self.object, self.regions, n_fingers, self.hand, params, self.caster, seed=seed,
+            mode=mode,
+        )
+        timed("candidates", start)
+        start = time.perf_counter()
+        feasibility = check_feasibility(self.object, candidates, self.hand, params)
+        timed("feasibility", start)
+        offset = 0
+        if earlier is not None:
+            offset = earlier[0].size
+            candidates = concatenate_candidates(earlier[0], candidates)
+            feasibility = concatenate_feasibility(earlier[1], feasibility)
+        start = time.perf_counter()
+        feasible = np.flatnonzero(feasibility.feasible[offset:]) + offset
+        table = quality_table(self.object, candidates, feasible)
+        timed("quality", start)
+        start = time.perf_counter()
+        grasps, stats = select_force_closure(
+            self.object, candidates, feasibility.palm_direction, feasible, table, self.hand,
+            params, accepted,
+        )
+        timed("ranking", start)
+        return candidates, feasibility, grasps, stats
+
+
+def plan_contacts(
+    obj: GraspObject | str | Path | trimesh.Trimesh,
+    n_fingers: int = 3,
+    hand: HandParameters | None = None,
+    params: PipelineParameters | None = None,
+    seed: int = 0,
+    num_grasps: int | None = None,
+) -> ContactPlan:
+    """Ranked force-closure contact sets for one object and finger count (METHOD part A).
+
+    >>> plan = plan_contacts("mug.obj", n_fingers=3)   # doctest: +SKIP
+    >>> plan.best.points, plan.report.summary()        # doctest: +SKIP
+    """
+    return ContactPlanner(obj, hand, params).plan(n_fingers, seed=seed, num_grasps=num_grasps)
+
+
+def _explain(
+    report: PlanReport, stats: ForceClosureStats, hand: HandParameters, params: PipelineParameters
+) -> str:
+    n = report.n_fingers
+    if report.grasps:
+        text = (f"Found {report.grasps} force-closure {n}-finger grasp(s) after evaluating "
+                f"{stats.evaluated} ranked candidate(s).")
+        if report.grasps < params.num_grasps:
+            text += f" Fewer than the {params.num_grasps} asked for: " + _shortfall(report, stats)
+        return text
+    if report.num_grasping_regions == 0:
+        return (
+            f"No {n}-finger grasp: none of the {report.num_patches} surface patches is a "
+            f"grasping region ({report.regions_too_small} are smaller than a fingertip, "
+            f"{report.regions_not_minimal_inertia} have no line through the CoG that leaves the "
+            f"object within the friction cone at mu = {params.friction}). Try a larger friction "
+            "coefficient, a smaller fingertip radius, or check the CoG and the mesh normals."
+        )
+    if report.candidates == 0:
+        return (
+            f"No {n}-finger grasp: no ray from the {report.num_grasping_regions} thumb positions "
+            f"found a far-side contact ({report.rays_missed} rays missed the object, "
+            f"{report.rays_own_region} hit the thumb's own region, {report.rays_leaving_at_thumb} "
+            "left the object at the thumb). The object may be too thin or too small for the "
+            f"finger angle phi_F = {hand.finger_angle_deg} degrees."
+        )
+    if report.feasible == 0:
+        worst = max(report.rejected, key=report.rejected.get)
+        return (
+            f"No {n}-finger grasp: all {report.candidates} candidates failed the feasibility "
+            f"tests ({_rejections(report)}); the {worst} test rejected most. "
+            + _advice(worst, hand)
+        )
+    return f"No {n}-finger grasp: " + _shortfall(report, stats)
+
+
+def _shortfall(report: PlanReport, stats: ForceClosureStats) -> str:
+    if stats.budget_exhausted:
+        return (f"the force-closure budget of {stats.evaluated} evaluations ran out "
+                f"({stats.failed} failed); raise max_force_closure_evaluations.")
+    best = "" if stats.best_failed_epsilon == float("-inf") else (
+        f", best epsilon {stats.best_failed_epsilon:.2g}")
+    return (f"of {report.feasible} feasible candidates, {stats.failed} failed force closure"
+            f"{best} and {stats.duplicates_skipped} were near-duplicates of accepted grasps.")
+
+
+def _rejections(report: PlanReport) -> str:
+    return ", ".join(f"{name} {report.rejected.get(name, 0)}" for name in FEASIBILITY_TESTS)
+
+
+def _advice(test: str, hand: HandParameters) -> str:
+    return {
+        "aperture": f"The object is wider than the hand's maximum aperture "
+                    f"({hand.max_aperture * 100:.1f} cm) along every candidate line.",
+        "spacing": f"Adjacent fingers land closer than {hand.min_spacing * 100:.1f} cm or farther "
+                   f"than {hand.max_spacing * 100:.1f} cm apart: the object is too small or too "
+                   "large for this many fingers.",
+        "palm": f"The palm cannot clear the object: it bulges more than the palm clearance "
+                f"({hand.palm_clearance * 100:.1f} cm) beyond every contact chord.",
+    }[test]
