@@ -1,0 +1,239 @@
+"""The hand-plus-object Drake plant (MultibodyPlant + SceneGraph).
+
+:func:`build_plant` parses the hand's model again (the file its description came from, patched
+if needed), gives its root the same floating joint as :func:`drake_grasp.hand.load_hand`
+(:data:`~drake_grasp.hand.FLOATING_BASE_JOINT`), adds the description's self-collision filters,
+and adds the object as one rigid body with the object's mass properties (a user's CoG override
+included):
+
+* collision geometry: the object's approximately convex pieces (:mod:`drake_grasp.decomposition`,
+  cached by mesh hash), so that pairwise signed distances and inverse-kinematics
+  ``MinimumDistance`` constraints see the real non-convex shape (Drake uses the convex hull of a
+  ``Mesh`` for those);
+* the true mesh, registered too with the proximity role but filtered against every other
+  geometry, for ``ComputeSignedDistanceToPoint`` (which uses the true non-convex mesh), and with
+  the illustration role for visuals.
+
+The object is welded to the world at ``X_WO`` for planning (``object_free=False``, a continuous
+plant by default, which is what inverse kinematics needs) or a free body starting at ``X_WO`` for
+simulation (``object_free=True`` with ``time_step > 0``: a discrete plant with the lagged SAP
+contact approximation, which Drake's PD-controlled actuators require). Every contact geometry gets
+Coulomb friction ``friction`` (static = dynamic).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from .decomposition import ConvexDecomposition, DecompositionParameters, convex_pieces
+from .errors import InvalidParameterError
+from .hand import FLOATING_BASE_JOINT, HandDescription, add_hand_to_plant, apply_collision_filters
+from .objects import GraspObject
+
+#: A PD gain for actuators the model gives none: full effort at this position error (rad).
+DEFAULT_GAIN_ANGLE = 0.35
+
+
+@dataclass
+class HandObjectPlant:
+    """A built hand-plus-object diagram and the handles into it.
+
+    Attributes:
+        diagram: the Diagram holding ``plant`` and ``scene_graph``.
+        plant, scene_graph: the MultibodyPlant (finalized) and its SceneGraph.
+        hand: the description the hand came from.
+        hand_instance, object_instance: model instances.
+        object_body: the object's RigidBody.
+        piece_geometries: GeometryIds of the object's convex pieces (proximity role).
+        mesh_geometry: GeometryId of the true object mesh (proximity role, filtered against
+            everything; use it for point queries), or None.
+        fingertip_geometries: per finger name, the collision GeometryIds of its tip body.
+        decomposition: the convex pieces and how long they took.
+        hand_position_indices: for each of ``hand.joint_names``, its index in the plant's
+            position vector.
+        floating_base_position_start: index of the hand's floating-base quaternion (w first).
+        time_step: 0 for a continuous plant.
+        object_free: whether the object is a free body.
+    """
+
+    diagram: Any
+    plant: Any
+    scene_graph: Any
+    hand: HandDescription
+    hand_instance: Any
+    object_instance: Any
+    object_body: Any
+    piece_geometries: tuple[Any, ...]
+    mesh_geometry: Any
+    fingertip_geometries: dict[str, tuple[Any, ...]]
+    decomposition: ConvexDecomposition
+    hand_position_indices: np.ndarray
+    floating_base_position_start: int
+    time_step: float
+    object_free: bool
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def create_context(self) -> tuple[Any, Any]:
+        """A new diagram context and the plant's context inside it."""
+        context = self.diagram.CreateDefaultContext()
+        return context, self.plant.GetMyMutableContextFromRoot(context)
+
+    def set_hand_posture(self, plant_context: Any, joints: np.ndarray,
+                         X_WPalm: np.ndarray | None = None) -> None:
+        """Set the hand's joints (in ``hand.joint_names`` order) and, if given, the pose of its
+        root body in the world (4x4)."""
+        from pydrake.math import RigidTransform
+
+        q = self.plant.GetPositions(plant_context).copy()
+        q[self.hand_position_indices] = np.asarray(joints, float)
+        self.plant.SetPositions(plant_context, q)
+        if X_WPalm is not None:
+            root = self.plant.GetBodyByName(self.hand.root_body, self.hand_instance)
+            self.plant.SetFreeBodyPose(plant_context, root, RigidTransform(np.asarray(X_WPalm)))
+
+
+def _sanitize(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_]", "_", name) or "object"
+
+
+def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0.0,
+                friction: float = 0.5, object_free: bool = False,
+                X_WO: np.ndarray | None = None,
+                decomposition: DecompositionParameters | None = None,
+                include_true_mesh: bool = True, gravity: bool = True,
+                use_cache: bool = True) -> HandObjectPlant:
+    """Build the MultibodyPlant + SceneGraph diagram of ``hand`` and ``obj``.
+
+    Args:
+        hand: from :func:`drake_grasp.hand.load_hand`.
+        obj: from :func:`drake_grasp.objects.load_object`.
+        time_step: 0 for a continuous plant (inverse kinematics), > 0 for a discrete plant
+            (simulation with PD-controlled actuators).
+        friction: Coulomb friction coefficient of every hand and object contact geometry.
+        object_free: a free object body (simulation) instead of a weld to the world.
+        X_WO: 4x4 pose of the object's mesh frame in the world (identity by default).
+        decomposition: CoACD settings for the object's convex pieces.
+        include_true_mesh: also register the true mesh for point queries (filtered).
+        gravity: False turns gravity off.
+        use_cache: use the convex-decomposition cache.
+    """
+    from pydrake.common import MemoryFile
+    from pydrake.geometry import (
+        CollisionFilterDeclaration,
+        Convex,
+        GeometrySet,
+        InMemoryMesh,
+        Mesh,
+        ProximityProperties,
+        Role,
+        RoleAssign,
+    )
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import (
+        AddMultibodyPlantSceneGraph,
+        CoulombFriction,
+        DiscreteContactApproximation,
+    )
+    from pydrake.multibody.tree import PdControllerGains, RotationalInertia, SpatialInertia
+    from pydrake.systems.framework import DiagramBuilder
+
+    if not (isinstance(friction, (int, float)) and np.isfinite(friction) and friction >= 0):
+        raise InvalidParameterError(f"friction must be a finite number >= 0, got {friction!r}")
+    if not (isinstance(time_step, (int, float)) and np.isfinite(time_step) and time_step >= 0):
+        raise InvalidParameterError(f"time_step must be >= 0, got {time_step!r}")
+    X = RigidTransform() if X_WO is None else RigidTransform(np.asarray(X_WO, float))
+    notes: list[str] = []
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, float(time_step))
+    if time_step > 0:
+        plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)
+    hand_instance = add_hand_to_plant(plant, hand.parse_path)
+    coulomb = CoulombFriction(float(friction), float(friction))
+
+    # Friction on every hand contact geometry.
+    inspector = scene_graph.model_inspector()
+    source = plant.get_source_id()
+    for body_index in plant.GetBodyIndices(hand_instance):
+        for gid in plant.GetCollisionGeometriesForBody(plant.get_body(body_index)):
+            props = ProximityProperties(inspector.GetProximityProperties(gid))
+            if props.HasProperty("material", "coulomb_friction"):
+                props.UpdateProperty("material", "coulomb_friction", coulomb)
+            else:
+                props.AddProperty("material", "coulomb_friction", coulomb)
+            scene_graph.AssignRole(source, gid, props, RoleAssign.kReplace)
+
+    # PD gains for actuators that have none (discrete plants only use them).
+    if time_step > 0:
+        for index in plant.GetJointActuatorIndices(hand_instance):
+            actuator = plant.get_joint_actuator(index)
+            if not actuator.has_controller():
+                effort = actuator.effort_limit()
+                kp = effort / DEFAULT_GAIN_ANGLE if np.isfinite(effort) else 1.0
+                actuator.set_controller_gains(PdControllerGains(p=kp, d=0.01 * kp))
+                notes.append(f"actuator {actuator.name()}: default PD gains p={kp:.3g}")
+
+    # The object.
+    name = _sanitize(obj.name)
+    object_instance = plant.AddModelInstance(f"object_{name}")
+    inertia = np.asarray(obj.inertia, float)
+    spatial = SpatialInertia.MakeFromCentralInertia(
+        float(obj.mass), np.asarray(obj.com, float),
+        RotationalInertia(inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1],
+                          inertia[0, 2], inertia[1, 2]))
+    body = plant.AddRigidBody(name, object_instance, spatial)
+    pieces = convex_pieces(obj.mesh, obj.mesh_hash or None, decomposition, use_cache=use_cache)
+    piece_ids = []
+    for k, vertices in enumerate(pieces.pieces):
+        shape = Convex(np.ascontiguousarray(vertices.T), f"{name}_piece_{k}")
+        piece_ids.append(plant.RegisterCollisionGeometry(body, RigidTransform(), shape,
+                                                         f"{name}_piece_{k}", coulomb))
+    obj_text = trimesh.exchange.obj.export_obj(obj.mesh, include_normals=False,
+                                               include_color=False, include_texture=False)
+    in_memory = InMemoryMesh(mesh_file=MemoryFile(obj_text, ".obj", f"{name}.obj"))
+    plant.RegisterVisualGeometry(body, RigidTransform(), Mesh(in_memory), f"{name}_visual",
+                                 np.array([0.55, 0.62, 0.75, 1.0]))
+    mesh_id = None
+    if include_true_mesh:
+        mesh_id = plant.RegisterCollisionGeometry(body, RigidTransform(), Mesh(in_memory),
+                                                  f"{name}_mesh", coulomb)
+    if object_free:
+        plant.SetDefaultFreeBodyPose(body, X)
+    else:
+        plant.WeldFrames(plant.world_frame(), body.body_frame(), X)
+    if not gravity:
+        plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
+    plant.Finalize()
+
+    apply_collision_filters(plant, scene_graph, hand_instance, hand.collision_filter_pairs)
+    if mesh_id is not None:
+        everything = GeometrySet(list(inspector.GetGeometryIds(GeometrySet(
+            inspector.GetAllGeometryIds()), Role.kProximity)))
+        scene_graph.collision_filter_manager().Apply(
+            CollisionFilterDeclaration().ExcludeBetween(GeometrySet(mesh_id), everything))
+    diagram = builder.Build()
+
+    joint_index = {}
+    for name_j in hand.joint_names:
+        joint = plant.GetJointByName(name_j, hand_instance)
+        joint_index[name_j] = joint.position_start()
+    floating = plant.GetJointByName(FLOATING_BASE_JOINT, hand_instance) \
+        if plant.HasJointNamed(FLOATING_BASE_JOINT, hand_instance) else None
+    tips = {}
+    for finger in hand.fingers:
+        tip = plant.GetBodyByName(finger.tip_body, hand_instance)
+        tips[finger.name] = tuple(plant.GetCollisionGeometriesForBody(tip))
+    return HandObjectPlant(
+        diagram=diagram, plant=plant, scene_graph=scene_graph, hand=hand,
+        hand_instance=hand_instance, object_instance=object_instance, object_body=body,
+        piece_geometries=tuple(piece_ids), mesh_geometry=mesh_id, fingertip_geometries=tips,
+        decomposition=pieces,
+        hand_position_indices=np.array([joint_index[n] for n in hand.joint_names], dtype=int),
+        floating_base_position_start=floating.position_start() if floating else -1,
+        time_step=float(time_step), object_free=object_free, notes=tuple(notes),
+    )
