@@ -719,16 +719,10 @@ def _sphere_dirs() -> np.ndarray:
 
 def _mesh_vertices(shape: Any) -> np.ndarray:
     try:
-        vertices = np.asarray(shape.GetConvexHull().vertices(), dtype=float)
-        return vertices
-    except Exception:
-        pass
-    try:
-        import trimesh
-
-        mesh = trimesh.load(shape.filename(), force="mesh", process=False)
-        return np.asarray(mesh.vertices, dtype=float) * shape.scale()
-    except Exception:
+        hull = shape.GetConvexHull()  # in the shape's frame, scale applied
+        return np.array([hull.vertex(i) for i in range(hull.num_vertices())], dtype=float)
+    except Exception as exc:
+        logger.warning("could not read the vertices of a mesh shape: %s", exc)
         return np.zeros((0, 3))
 
 

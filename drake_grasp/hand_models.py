@@ -182,8 +182,8 @@ HUMAN_HAND = HandSpec(
     ),
 )
 
-_ALLEGRO_LIMITS = ((-0.47, 0.47), (-0.196, 1.61), (-0.174, 1.709), (-0.227, 1.618))
-_ALLEGRO_THUMB_LIMITS = ((0.0, 1.40), (-0.35, 0.90), (-0.19, 1.64), (-0.16, 1.72))
+_ALLEGRO_LIMITS = ((-0.47, 0.47), (0.0, 1.61), (0.0, 1.709), (0.0, 1.618))
+_ALLEGRO_THUMB_LIMITS = ((0.0, 1.40), (-0.35, 0.90), (0.0, 1.64), (0.0, 1.72))
 
 
 def _allegro_finger(name: str, y: float) -> FingerSpec:
