@@ -1,0 +1,170 @@
+"""The hand-plus-object plant (drake_grasp.plant) and the convex decomposition."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from drake_grasp import plant as plant_module
+from drake_grasp.decomposition import ConvexDecomposition, convex_pieces
+from drake_grasp.hand import load_hand
+from drake_grasp.hand_models import MODEL_DIR
+from drake_grasp.objects import load_object
+from drake_grasp.plant import build_plant
+
+YCB = Path(__file__).resolve().parents[1].parent / "shared" / "objects" / "ycb"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _cache(tmp_path_factory):
+    old = os.environ.get("DRAKE_GRASP_CACHE")
+    os.environ["DRAKE_GRASP_CACHE"] = str(tmp_path_factory.mktemp("cache"))
+    yield
+    if old is None:
+        os.environ.pop("DRAKE_GRASP_CACHE", None)
+    else:
+        os.environ["DRAKE_GRASP_CACHE"] = old
+
+
+@pytest.fixture(scope="module")
+def hand():
+    return load_hand(MODEL_DIR / "human_hand.sdf")
+
+
+@pytest.fixture(scope="module")
+def torus():
+    mesh = trimesh.creation.torus(major_radius=0.05, minor_radius=0.015, major_sections=48,
+                                  minor_sections=24)
+    return load_object(mesh, name="torus")
+
+
+def _tip_in_hole_distance(hp, hand):
+    """Put the index fingertip sphere's centre at the torus centre (its hole); return the
+    smallest signed distance between the tip's geometry and the object's pieces."""
+    from pydrake.math import RigidTransform
+
+    context, pc = hp.create_context()
+    plant = hp.plant
+    hp.set_hand_posture(pc, hand.rest_posture)
+    finger = hand.finger("index")
+    tip = plant.GetBodyByName(finger.tip_body, hp.hand_instance)
+    root = plant.GetBodyByName(hand.root_body, hp.hand_instance)
+    X_RT = plant.EvalBodyPoseInWorld(pc, root).inverse().multiply(
+        plant.EvalBodyPoseInWorld(pc, tip))
+    plant.SetFreeBodyPose(pc, root, RigidTransform(-finger.sphere_center).multiply(
+        X_RT.inverse()))
+    centre = plant.EvalBodyPoseInWorld(pc, tip).multiply(finger.sphere_center)
+    np.testing.assert_allclose(centre, 0.0, atol=1e-12)
+    query = hp.scene_graph.get_query_output_port().Eval(
+        hp.scene_graph.GetMyContextFromRoot(context))
+    tip_ids = hp.fingertip_geometries["index"]
+    return min(query.ComputeSignedDistancePairClosestPoints(a, b).distance
+               for a in tip_ids for b in hp.piece_geometries), query
+
+
+def test_torus_hole_is_free_with_decomposition_not_with_hull(hand, torus, monkeypatch):
+    hp = build_plant(hand, torus)
+    assert hp.decomposition.method in ("coacd", "cache") and len(hp.piece_geometries) > 4
+    distance, query = _tip_in_hole_distance(hp, hand)
+    assert distance > 0.01  # hole radius 35 mm, fingertip radius 9 mm
+    # The true mesh is there for point queries: the hole centre is 35 mm from the surface.
+    point = [r.distance for r in query.ComputeSignedDistanceToPoint([0.0, 0.0, 0.0])
+             if r.id_G == hp.mesh_geometry]
+    assert point == [pytest.approx(0.035, abs=1e-3)]
+
+    hull = ConvexDecomposition((np.asarray(torus.mesh.convex_hull.vertices),), False, 0.0,
+                               "hull")
+    monkeypatch.setattr(plant_module, "convex_pieces", lambda *a, **k: hull)
+    hp_hull = build_plant(hand, torus)
+    assert len(hp_hull.piece_geometries) == 1
+    distance_hull, _ = _tip_in_hole_distance(hp_hull, hand)
+    assert distance_hull < 0
+
+
+def test_decomposition_is_cached(torus):
+    first = convex_pieces(torus.mesh, torus.mesh_hash)
+    second = convex_pieces(torus.mesh, torus.mesh_hash)
+    assert second.from_cache and second.seconds == 0.0
+    assert len(first.pieces) == len(second.pieces)
+    from drake_grasp import decomposition
+
+    decomposition._memory.clear()
+    third = convex_pieces(torus.mesh, torus.mesh_hash)
+    assert third.from_cache  # from the disk cache
+    for a, b in zip(first.pieces, third.pieces, strict=True):
+        np.testing.assert_allclose(a, b)
+
+
+def test_convex_object_is_one_piece():
+    box = load_object(trimesh.creation.box([0.05, 0.06, 0.07]), name="box")
+    result = convex_pieces(box.mesh, box.mesh_hash, use_cache=False)
+    assert result.method == "convex" and len(result.pieces) == 1
+
+
+def test_welded_continuous_plant(hand, torus):
+    hp = build_plant(hand, torus, friction=0.8)
+    plant = hp.plant
+    assert plant.time_step() == 0.0
+    assert plant.num_positions() == 7 + len(hand.joint_names)  # the object is welded
+    assert hp.floating_base_position_start == 0
+    inspector = hp.scene_graph.model_inspector()
+    props = inspector.GetProximityProperties(hp.piece_geometries[0])
+    assert props.GetProperty("material", "coulomb_friction").static_friction() == 0.8
+    tip = hp.fingertip_geometries["thumb"][0]
+    tip_props = inspector.GetProximityProperties(tip)
+    assert tip_props.GetProperty("material", "coulomb_friction").dynamic_friction() == 0.8
+
+
+def test_free_discrete_plant_with_mass_properties(hand, torus):
+    obj = torus.with_cog(torus.com + np.array([0.01, 0.0, 0.0]))
+    X_WO = np.eye(4)
+    X_WO[:3, 3] = [0.3, 0.0, 0.1]
+    hp = build_plant(hand, obj, time_step=0.001, object_free=True, X_WO=X_WO)
+    plant = hp.plant
+    assert plant.time_step() == 0.001
+    assert plant.num_positions() == 7 + len(hand.joint_names) + 7
+    assert hp.object_body.default_mass() == pytest.approx(obj.mass)
+    np.testing.assert_allclose(hp.object_body.default_com(), obj.com)
+    for index in plant.GetJointActuatorIndices(hp.hand_instance):
+        actuator = plant.get_joint_actuator(index)
+        assert actuator.has_controller() and actuator.get_controller_gains().p > 0
+    context, pc = hp.create_context()
+    np.testing.assert_allclose(plant.EvalBodyPoseInWorld(pc, hp.object_body).translation(),
+                               [0.3, 0.0, 0.1])
+    # A short simulation step runs (PD actuators need the SAP family of solvers).
+    from pydrake.systems.analysis import Simulator
+
+    plant.get_desired_state_input_port(hp.hand_instance).FixValue(
+        pc, np.zeros(2 * len(hand.joint_names)))
+    simulator = Simulator(hp.diagram, context)
+    simulator.AdvanceTo(0.005)
+
+
+@pytest.mark.parametrize("model", ["human_hand.sdf", "allegro"])
+def test_hand_is_collision_free_at_rest(model, torus):
+    path = (Path(__file__).resolve().parents[1].parent / "shared" / "hands" / "allegro_right"
+            / "allegro_rh.sdf") if model == "allegro" else MODEL_DIR / model
+    hand = load_hand(path)
+    X_WO = np.eye(4)
+    X_WO[:3, 3] = [1.0, 0.0, 0.0]  # the object out of the way
+    hp = build_plant(hand, torus, X_WO=X_WO)
+    context, pc = hp.create_context()
+    hp.set_hand_posture(pc, hand.rest_posture)
+    query = hp.scene_graph.get_query_output_port().Eval(
+        hp.scene_graph.GetMyContextFromRoot(context))
+    pairs = query.ComputeSignedDistancePairwiseClosestPoints(0.002)
+    assert pairs == [] or min(p.distance for p in pairs) > 0.001
+
+
+@pytest.mark.slow
+def test_ycb_plant_build_time():
+    obj = load_object(YCB / "006_mustard_bottle.obj")
+    hand = load_hand(MODEL_DIR / "human_hand.sdf")
+    start = time.perf_counter()
+    build_plant(hand, obj, use_cache=False)
+    assert time.perf_counter() - start < 15.0
