@@ -60,6 +60,7 @@ class Occupancy:
     solid: np.ndarray
     filled: bool
     core: np.ndarray
+    shell: np.ndarray
 
     def contains(self, points: np.ndarray, deep: bool = False) -> np.ndarray:
         """True for points (..., 3) in an occupied voxel (``deep``: in a ``core`` voxel);
@@ -83,6 +84,7 @@ class RepairLog:
     removed_unreferenced_vertices: int = 0
     fixed_winding: bool = False
     filled_holes: bool = False
+    removed_fragments: int = 0
 
 
 @dataclass(frozen=True)
@@ -224,6 +226,8 @@ def load_object(
             f"removed {repair.removed_degenerate_faces} degenerate and "
             f"{repair.removed_duplicate_faces} duplicate faces"
         )
+    if repair.removed_fragments:
+        notes.append(f"removed {repair.removed_fragments} stray fragments (< 0.5 % of the area)")
     if repair.fixed_winding:
         notes.append("made the face winding consistent")
     if repair.filled_holes:
@@ -242,6 +246,7 @@ def load_object(
             "the mesh is not watertight and its holes are too large to fill: mass properties "
             "from its convex hull (overestimates the volume); pass cog= and mass= if known"
         )
+    volume = mass_value / density
     if mass is not None:
         inertia = inertia * (float(mass) / mass_value)
         mass_value = float(mass)
@@ -251,7 +256,7 @@ def load_object(
         mass=float(mass_value),
         com=com,
         inertia=inertia,
-        density=float(mass_value) / _volume_for(method, mesh, occupancy),
+        density=float(mass_value) / volume,
         mass_method=method,
         watertight=watertight,
         com_is_override=False,
@@ -352,6 +357,14 @@ def _repair(
     unique = mesh.unique_faces()
     n_duplicate = int(len(mesh.faces) - unique.sum())
     mesh.update_faces(unique)
+    # Scans carry stray fragments (a lone triangle, a sliver) that make the whole mesh open:
+    # drop connected pieces with less than 0.5 % of the surface area [ours].
+    pieces = trimesh.graph.connected_component_labels(mesh.face_adjacency, len(mesh.faces))
+    piece_area = np.bincount(pieces, weights=mesh.area_faces)
+    stray = piece_area < 0.005 * piece_area.sum()
+    n_fragments = int(stray.sum())
+    if n_fragments:
+        mesh.update_faces(~stray[pieces])
     n_vertices = len(mesh.vertices)
     mesh.remove_unreferenced_vertices()
     unreferenced = n_vertices - len(mesh.vertices)
@@ -375,49 +388,86 @@ def _repair(
         removed_unreferenced_vertices=unreferenced,
         fixed_winding=fixed_winding,
         filled_holes=filled,
+        removed_fragments=n_fragments,
     )
 
 
 def _occupancy(mesh: trimesh.Trimesh, resolution: int) -> Occupancy:
     """Rasterize the surface into voxels (dense deterministic surface samples) and fill the
-    enclosed cells [ours]."""
+    enclosed cells [ours].
+
+    A watertight surface encloses its interior exactly. An open scan's interior leaks through
+    holes wider than a voxel, so its shell is thickened by 0, 1, 2, 4, then 8 voxels, filled and
+    thinned back; the first fill whose volume is within 15 % of the surface's
+    divergence-theorem volume (a fair estimate when the holes are small) is kept. When none is,
+    ``filled`` is False and only the shell is marked.
+    """
     lower, upper = mesh.bounds
     pitch = float((upper - lower).max()) / resolution
-    origin = lower - pitch  # one empty voxel of margin around the object
-    shape = np.ceil((upper - lower) / pitch).astype(int) + 3
+    margin = 10  # empty voxels around the object, room for thickening the shell
+    origin = lower - margin * pitch
+    shape = np.ceil((upper - lower) / pitch).astype(int) + 2 * margin + 1
     points = _surface_samples(mesh, spacing=pitch / 2.0)
     index = np.rint((points - origin) / pitch).astype(np.int64)
     index = np.clip(index, 0, shape - 1)
     shell = np.zeros(shape, dtype=bool)
     shell[index[:, 0], index[:, 1], index[:, 2]] = True
-    solid = ndimage.binary_fill_holes(shell)
-    # A hole wider than a voxel lets the fill leak: close the shell by one voxel and retry.
-    filled = int(solid.sum()) > 1.02 * int(shell.sum())
-    if not filled:
-        closed = ndimage.binary_closing(shell, iterations=2)
-        solid = ndimage.binary_fill_holes(closed) | shell
-        filled = int(solid.sum()) > 1.02 * int(closed.sum())
+    if mesh.is_watertight:
+        solid = ndimage.binary_fill_holes(shell)
+        filled = True
+    else:
+        expected = abs(float(mesh.volume)) / pitch**3
+        filled = False
+        solid = shell
+        for thickening in (0, 1, 2, 4, 8):
+            # A shell thickened by k voxels covers holes up to about 2k voxels wide; the
+            # filled solid is then thinned back by k.
+            thick = ndimage.binary_dilation(shell, iterations=thickening) if thickening else shell
+            candidate = ndimage.binary_fill_holes(thick)
+            if thickening:
+                candidate = ndimage.binary_erosion(candidate, iterations=thickening)
+            candidate |= shell
+            if 0.85 * expected <= candidate.sum() <= 1.15 * expected:
+                solid, filled = candidate, True
+                break
     core = ndimage.binary_erosion(solid, iterations=2) if filled else shell
-    return Occupancy(origin=origin, pitch=pitch, solid=solid, filled=filled, core=core)
+    return Occupancy(origin=origin, pitch=pitch, solid=solid, filled=filled, core=core,
+                     shell=shell)
 
 
 def _surface_samples(mesh: trimesh.Trimesh, spacing: float) -> np.ndarray:
-    """Points on every face, at most ``spacing`` apart along each edge (barycentric grid)."""
+    """Points covering every face with gaps of at most about ``spacing``: a grid of
+    k1 x k2 steps along two edges of each triangle (long thin faces get few points across),
+    plus samples along the third edge."""
     triangles = mesh.triangles
-    edge = np.linalg.norm(triangles - np.roll(triangles, 1, axis=1), axis=2).max(axis=1)
-    steps = np.maximum(1, np.ceil(edge / spacing).astype(int))
-    points = [triangles.mean(axis=1), triangles.reshape(-1, 3)]
-    for k in np.unique(steps):
-        if k <= 1:
-            continue
-        tri = triangles[steps == k]
-        a, b = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
-        keep = a + b <= k
-        u = (a[keep] / k)[:, None]
-        v = (b[keep] / k)[:, None]
-        w = 1.0 - u - v
-        grid = (tri[:, None, 0] * w + tri[:, None, 1] * u + tri[:, None, 2] * v)
+    # Grid along the longest and shortest edges: start at the vertex opposite the middle one,
+    # so a thin wedge gets few points across it.
+    opposite = np.linalg.norm(np.roll(triangles, -1, axis=1) - np.roll(triangles, -2, axis=1),
+                              axis=2)
+    start = np.argsort(opposite, axis=1)[:, 1]
+    order = (start[:, None] + np.arange(3)[None, :]) % 3
+    triangles = np.take_along_axis(triangles, order[:, :, None], axis=1)
+    a, b, c = triangles[:, 0], triangles[:, 1], triangles[:, 2]
+    k1 = np.clip(np.ceil(np.linalg.norm(b - a, axis=1) / spacing), 1, 2000).astype(np.int64)
+    k2 = np.clip(np.ceil(np.linalg.norm(c - a, axis=1) / spacing), 1, 2000).astype(np.int64)
+    k3 = np.clip(np.ceil(np.linalg.norm(c - b, axis=1) / spacing), 1, 2000).astype(np.int64)
+    points = [triangles.reshape(-1, 3)]
+    pairs, group = np.unique(np.column_stack([k1, k2]), axis=0, return_inverse=True)
+    group = group.reshape(-1)
+    for g, (n1, n2) in enumerate(pairs):
+        members = group == g
+        i, j = np.meshgrid(np.arange(n1 + 1) / n1, np.arange(n2 + 1) / n2, indexing="ij")
+        keep = i + j <= 1.0 + 1e-12
+        u, v = i[keep], j[keep]
+        base = a[members]
+        grid = (base[:, None, :] + u[None, :, None] * (b[members] - base)[:, None, :]
+                + v[None, :, None] * (c[members] - base)[:, None, :])
         points.append(grid.reshape(-1, 3))
+    for n3 in np.unique(k3):
+        members = k3 == n3
+        t = np.arange(n3 + 1) / n3
+        edge = b[members][:, None, :] + t[None, :, None] * (c[members] - b[members])[:, None, :]
+        points.append(edge.reshape(-1, 3))
     return np.concatenate(points)
 
 
@@ -433,11 +483,13 @@ def _mass_properties(
     if occupancy.filled:
         index = np.argwhere(occupancy.solid)
         centres = occupancy.origin + occupancy.pitch * index
+        # The surface runs through the shell voxels: count each as half inside.
+        weight = np.where(occupancy.shell[tuple(index.T)], 0.5, 1.0)
         voxel_mass = density * occupancy.pitch**3
-        total = voxel_mass * len(centres)
-        com = centres.mean(axis=0)
+        total = voxel_mass * float(weight.sum())
+        com = (weight[:, None] * centres).sum(axis=0) / weight.sum()
         rel = centres - com
-        second = rel.T @ rel * voxel_mass
+        second = (weight[:, None] * rel).T @ rel * voxel_mass
         inertia = np.trace(second) * np.eye(3) - second
         inertia += np.eye(3) * total * occupancy.pitch**2 / 6.0  # each voxel's own inertia
         return total, com, inertia, "voxel_fill"
@@ -449,14 +501,6 @@ def _mass_properties(
         np.asarray(props["inertia"], dtype=float) * density,
         "convex_hull",
     )
-
-
-def _volume_for(method: str, mesh: trimesh.Trimesh, occupancy: Occupancy) -> float:
-    if method == "exact":
-        return float(mesh.volume)
-    if method == "voxel_fill":
-        return float(occupancy.solid.sum()) * occupancy.pitch**3
-    return float(mesh.convex_hull.volume)
 
 
 def _validate_cog(cog: object, mesh: trimesh.Trimesh) -> np.ndarray:

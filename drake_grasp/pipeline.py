@@ -100,6 +100,32 @@ class ContactPlan:
     def best(self) -> ContactGrasp | None:
         return self.grasps[0] if self.grasps else None
 
+    def to_dict(self, hand: HandParameters | None = None,
+                params: PipelineParameters | None = None) -> dict:
+        """JSON-ready summary: the object's mass properties, the grasps and the report."""
+        obj = self.object
+        data = {
+            "object": {
+                "name": obj.name,
+                "source": obj.source,
+                "mass": obj.mass,
+                "com": obj.com.tolist(),
+                "com_is_override": obj.com_is_override,
+                "inertia": obj.inertia.tolist(),
+                "mass_method": obj.mass_method,
+                "watertight": obj.watertight,
+                "extents": obj.extents.tolist(),
+                "mesh_hash": obj.mesh_hash,
+            },
+            "grasps": [g.to_dict() for g in self.grasps],
+            "report": self.report.to_dict(),
+        }
+        if hand is not None:
+            data["hand"] = hand.to_dict()
+        if params is not None:
+            data["parameters"] = params.to_dict()
+        return data
+
 
 class ContactPlanner:
     """Plans contact sets on one object for any finger count (METHOD part A).
@@ -121,7 +147,8 @@ class ContactPlanner:
     ) -> None:
         start = time.perf_counter()
         self.object = obj if isinstance(obj, GraspObject) else load_object(obj)
-        self.load_seconds = time.perf_counter() - start
+        # Only a load done here is timed; a GraspObject passed in was loaded by the caller.
+        self.load_seconds = None if isinstance(obj, GraspObject) else time.perf_counter() - start
         self.hand = hand or HandParameters()
         self.params = params or PipelineParameters()
         if not isinstance(self.hand, HandParameters):
@@ -168,7 +195,8 @@ class ContactPlanner:
             object_notes=list(obj.notes),
             ray_backend=self.caster.backend,
         )
-        report.seconds["load"] = self.load_seconds
+        if self.load_seconds is not None:
+            report.seconds["load"] = self.load_seconds
         report.seconds["regions"] = self.region_seconds
 
         seconds = report.seconds

@@ -85,6 +85,47 @@ class ContactGrasp:
         """(point, unit direction) of the grasp's force line."""
         return force_line(self.points)
 
+    def to_dict(self) -> dict:
+        """JSON-ready dictionary (arrays as nested lists)."""
+        return {
+            "rank": self.rank,
+            "fingers": list(self.fingers),
+            "points": self.points.tolist(),
+            "normals": self.normals.tolist(),
+            "region_ids": [int(r) for r in self.region_ids],
+            "curvature_classes": list(self.curvature_classes),
+            "distribution": self.distribution,
+            "extension": self.extension,
+            "curvature": self.curvature,
+            "isotropy": self.isotropy,
+            "epsilon": self.epsilon,
+            "palm_direction": self.palm_direction.tolist(),
+            "cog_distance": self.cog_distance,
+            "candidate_index": self.candidate_index,
+            "through_cog": self.through_cog,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> ContactGrasp:
+        """Inverse of :meth:`to_dict`."""
+        return cls(
+            rank=int(data["rank"]),
+            fingers=tuple(data["fingers"]),
+            points=np.asarray(data["points"], dtype=float),
+            normals=np.asarray(data["normals"], dtype=float),
+            region_ids=np.asarray(data["region_ids"], dtype=np.int64),
+            curvature_classes=tuple(data["curvature_classes"]),
+            distribution=float(data["distribution"]),
+            extension=float(data["extension"]),
+            curvature=float(data["curvature"]),
+            isotropy=float(data["isotropy"]),
+            epsilon=float(data["epsilon"]),
+            palm_direction=np.asarray(data["palm_direction"], dtype=float),
+            cog_distance=float(data["cog_distance"]),
+            candidate_index=int(data["candidate_index"]),
+            through_cog=bool(data["through_cog"]),
+        )
+
 
 @dataclass
 class ForceClosureStats:

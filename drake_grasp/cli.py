@@ -1,0 +1,104 @@
+"""The ``drake-grasp`` command line.
+
+    drake-grasp contacts OBJECT --fingers N [--cog X Y Z] [--json OUT]
+
+Errors in the input (a missing file, a mesh in millimetres, an impossible finger count) are
+reported in one line on stderr with exit status 2; nothing else is caught.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from . import __version__
+from .errors import DrakeGraspError
+from .objects import DEFAULT_DENSITY, load_object
+from .parameters import HandParameters, PipelineParameters
+from .pipeline import ContactPlanner
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="drake-grasp",
+        description="Grasp planning for multi-fingered hands (grasping regions, cone-sampled "
+        "candidates, hierarchical ranking, force closure).",
+    )
+    parser.add_argument("--version", action="version", version=f"drake-grasp {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    contacts = sub.add_parser(
+        "contacts",
+        help="rank n-finger contact sets on an object (METHOD part A)",
+        description="Load an object mesh, split it into grasping regions, sample candidates "
+        "with cones from every thumb region, test feasibility, rank them and keep the best "
+        "force-closure grasps. Prints the report and the grasps; --json writes them.",
+    )
+    contacts.add_argument("object", type=Path, help="object mesh (STL, OBJ, PLY) in metres")
+    contacts.add_argument("--fingers", "-n", type=int, default=3,
+                          help="number of fingers, thumb included, 2..5 (default 3)")
+    contacts.add_argument("--grasps", "-k", type=int, default=5,
+                          help="force-closure grasps wanted (default 5)")
+    contacts.add_argument("--cog", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                          help="override the centre of gravity (metres, mesh frame)")
+    contacts.add_argument("--scale", type=float,
+                          help="multiply the mesh coordinates by this (0.001 for millimetres)")
+    contacts.add_argument("--density", type=float, default=DEFAULT_DENSITY,
+                          help=f"density in kg/m^3 (default {DEFAULT_DENSITY:g})")
+    contacts.add_argument("--mass", type=float, help="total mass in kg (overrides --density)")
+    contacts.add_argument("--friction", type=float, default=PipelineParameters.friction,
+                          help=f"friction coefficient mu (default {PipelineParameters.friction})")
+    contacts.add_argument("--fingertip-radius", type=float,
+                          default=HandParameters.fingertip_radius,
+                          help="fingertip radius in metres "
+                          f"(default {HandParameters.fingertip_radius})")
+    contacts.add_argument("--max-aperture", type=float, default=HandParameters.max_aperture,
+                          help="largest thumb-to-finger distance in metres "
+                          f"(default {HandParameters.max_aperture})")
+    contacts.add_argument("--seed", type=int, default=0,
+                          help="seed of the directrix phase (default 0)")
+    contacts.add_argument("--ray-backend", choices=("auto", "embree", "python"), default="auto",
+                          help="ray casting engine (default: embree when installed)")
+    contacts.add_argument("--json", type=Path, metavar="OUT",
+                          help="write the grasps and the report as JSON")
+    contacts.set_defaults(handler=_contacts)
+    return parser
+
+
+def _contacts(args: argparse.Namespace) -> int:
+    obj = load_object(args.object, scale=args.scale, density=args.density, mass=args.mass,
+                      cog=args.cog)
+    hand = HandParameters(fingertip_radius=args.fingertip_radius,
+                          max_aperture=args.max_aperture)
+    params = PipelineParameters(friction=args.friction, num_grasps=args.grasps)
+    planner = ContactPlanner(obj, hand, params, ray_backend=args.ray_backend)
+    plan = planner.plan(args.fingers, seed=args.seed)
+    print(plan.report.summary())
+    if plan.grasps:
+        print(f"{'rank':>4} {'I_D':>6} {'I_E':>10} {'I_C':>4} {'I_G':>6} {'epsilon':>8}  classes")
+        for g in plan.grasps:
+            print(f"{g.rank:>4} {g.distribution:6.3f} {g.extension:10.3g} {g.curvature:4.0f} "
+                  f"{g.isotropy:6.3f} {g.epsilon:8.4f}  {', '.join(g.curvature_classes)}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(plan.to_dict(hand, params), indent=1))
+        print(f"wrote {args.json}")
+    return 0 if plan.grasps else 1
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``drake-grasp`` console script; returns the exit status."""
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.handler(args)
+    except DrakeGraspError as error:
+        print(f"drake-grasp: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
