@@ -203,7 +203,7 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
         mesh_id = plant.RegisterCollisionGeometry(body, RigidTransform(), Mesh(in_memory),
                                                   f"{name}_mesh", coulomb)
     if object_free:
-        plant.SetDefaultFreeBodyPose(body, X)
+        plant.SetDefaultFloatingBaseBodyPose(body, X)
     else:
         plant.WeldFrames(plant.world_frame(), body.body_frame(), X)
     if not gravity:

@@ -11,6 +11,7 @@ Which parts are the article's and which are ours is said in each docstring.
 from __future__ import annotations
 
 import math
+from itertools import combinations
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
@@ -109,25 +110,36 @@ def extension_index(points: np.ndarray) -> np.ndarray:
 
 def hull_volume(points: np.ndarray) -> np.ndarray:
     """Volume of the convex hull of a few points (..., n, 3), n >= 4, batched: a triangle is a
-    hull facet when all other points lie on one side of it; the volume is the sum of the cones
-    from the centroid over the facets."""
+    hull facet when all other points lie strictly on one side of it, and the volume is the sum
+    of the cones from the centroid over the facets. Sets with four or more coplanar hull
+    points (a square face) are passed to qhull instead, since their facets are not unique."""
+    points = np.asarray(points, dtype=float)
     n = points.shape[-2]
-    centroid = points.mean(axis=-2)
-    total = np.zeros(points.shape[:-2])
-    scale = np.linalg.norm(points - centroid[..., None, :], axis=-1).max(axis=-1) + 1e-300
-    for i in range(n):
-        for j in range(i + 1, n):
-            for k in range(j + 1, n):
-                a, b, c = points[..., i, :], points[..., j, :], points[..., k, :]
-                normal = np.cross(b - a, c - a)
-                others = [m for m in range(n) if m not in (i, j, k)]
-                side = np.einsum("...mk,...k->...m", points[..., others, :] - a[..., None, :],
-                                 normal)
-                tolerance = (1e-12 * scale**3)[..., None]
-                facet = np.all(side <= tolerance, axis=-1) | np.all(side >= -tolerance, axis=-1)
-                cone = np.abs(np.einsum("...k,...k->...", a - centroid, normal)) / 6.0
-                total += np.where(facet, cone, 0.0)
-    return total
+    batch_shape = points.shape[:-2]
+    flat = points.reshape(-1, n, 3)
+    centroid = flat.mean(axis=1)
+    scale = np.linalg.norm(flat - centroid[:, None, :], axis=-1).max(axis=-1) + 1e-300
+    tolerance = (1e-9 * scale**3)[:, None]
+    total = np.zeros(len(flat))
+    ambiguous = np.zeros(len(flat), dtype=bool)
+    for i, j, k in combinations(range(n), 3):
+        a, b, c = flat[:, i], flat[:, j], flat[:, k]
+        normal = np.cross(b - a, c - a)
+        others = [m for m in range(n) if m not in (i, j, k)]
+        side = np.einsum("bmk,bk->bm", flat[:, others] - a[:, None, :], normal)
+        above = np.all(side >= -tolerance, axis=-1)
+        below = np.all(side <= tolerance, axis=-1)
+        facet = above | below
+        ambiguous |= facet & np.any(np.abs(side) <= tolerance, axis=-1) & (
+            np.linalg.norm(normal, axis=-1) > 1e-6 * scale**2)
+        cone = np.abs(np.einsum("bk,bk->b", a - centroid, normal)) / 6.0
+        total += np.where(facet, cone, 0.0)
+    for row in np.flatnonzero(ambiguous):
+        try:
+            total[row] = ConvexHull(flat[row]).volume
+        except QhullError:  # all points coplanar
+            total[row] = 0.0
+    return total.reshape(batch_shape)
 
 
 def polygon_area(points: np.ndarray) -> np.ndarray:

@@ -85,8 +85,11 @@ class RayCaster:
                 origins, directions, multiple_hits=True, return_locations=True
             )
             if len(tri):
-                # The engine returns every hit; keep the nearest per ray.
+                # The engine returns every hit, including some just behind the origin (within
+                # its tolerance); keep the nearest one ahead of the origin per ray.
                 hit_t = _plane_distance(self._mesh, tri, origins[ray], directions[ray])
+                ahead = hit_t > 1e-9
+                tri, ray, hit_t = tri[ahead], ray[ahead], hit_t[ahead]
                 order = np.lexsort((hit_t, ray))
                 ray_sorted = ray[order]
                 first_of_ray = np.r_[True, ray_sorted[1:] != ray_sorted[:-1]]
@@ -136,7 +139,9 @@ class RayCaster:
             travelled[todo[again]] += step
             start[todo[again]] += step[:, None] * directions[todo[again]]
             todo = todo[again]
-        point = np.where((face >= 0)[:, None], origins + distance[:, None] * directions, np.nan)
+        found = face >= 0
+        point = np.full((count, 3), np.nan)
+        point[found] = origins[found] + distance[found, None] * directions[found]
         return RayHits(face, distance, point)
 
 
