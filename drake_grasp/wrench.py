@@ -544,6 +544,8 @@ def _solve_scs(prog: MathematicalProgram, seconds: float) -> _Outcome:
     scs_status = result.get_solver_details().scs_status
     if code == SolutionResult.kSolutionFound:
         kind = "optimal"
+        if scs_status != 1:  # 2 = SCS_SOLVED_INACCURATE
+            scs_status = f"{scs_status} (solved inaccurate)"
     elif code == SolutionResult.kInfeasibleConstraints:
         kind = "infeasible"
     elif code in (SolutionResult.kUnbounded, SolutionResult.kDualInfeasible):
@@ -617,8 +619,16 @@ def _axis_name(d: np.ndarray) -> str:
     return _direction_name(d if d[axis] > 0 else -d)
 
 
-def _why(c: _Contacts, wrench: np.ndarray, label: str, solver: str, deadline: float) -> str:
-    """Plain-language reason why load case ``wrench`` (6,) cannot be held."""
+def _why(
+    c: _Contacts,
+    wrench: np.ndarray,
+    label: str,
+    solver: str,
+    deadline: float,
+    spent: list[float],
+) -> str:
+    """Plain-language reason why load case ``wrench`` (6,, scaled) cannot be held; seconds
+    spent in the solver are appended to ``spent``."""
     force = -wrench[:3]  # the net force the contacts must produce
     fnorm = float(np.linalg.norm(force))
     no_friction = bool(np.all(c.mu == 0))
@@ -641,6 +651,7 @@ def _why(c: _Contacts, wrench: np.ndarray, label: str, solver: str, deadline: fl
             )
         prog, _, _ = _build(c, wrench[None, :], mode="min_force", torque=False)
         outcome = _solve(prog, solver, deadline)
+        spent.append(outcome.seconds)
         if outcome.kind == "infeasible":
             what = "with mu = 0 the normal pushes" if no_friction else "the friction cones"
             return f"cannot hold {label}: {what} cannot add up to {need}"
@@ -650,8 +661,11 @@ def _why(c: _Contacts, wrench: np.ndarray, label: str, solver: str, deadline: fl
     if c.gamma == 0 and c.n >= 2:
         spread = arms - arms[0]
         _, sv, vt = np.linalg.svd(spread)
-        if sv[1] <= 1e-9 * max(sv[0], 1e-12) and sv[0] > 0:
-            axis = vt[0]
+        axis = vt[0]
+        # The load's moment about the line through the contacts, which they cannot oppose.
+        moment = axis @ (wrench[3:] + np.cross(c.com - c.points[0], wrench[:3]))
+        line = sv[1] <= 1e-9 * max(sv[0], 1e-12) and sv[0] > 0
+        if line and abs(moment) > 1e-9 * max(np.abs(wrench).max(), 1e-12):
             return (
                 f"cannot hold {label}: point contacts on one line (no torsional friction) "
                 f"cannot resist the torque about the line through the contacts "
@@ -815,7 +829,9 @@ def optimize_contact_forces(
             ok.append(True)
         elif single.kind == "infeasible":
             ok.append(False)
-            reasons.append(_why(c, cases.wrenches[k], cases.labels[k], solver, deadline))
+            spent: list[float] = []
+            reasons.append(_why(c, wrenches[k], cases.labels[k], solver, deadline, spent))
+            solve_time += sum(spent)
         else:
             ok.append(False)
             unknown.append(f"{cases.labels[k]} ({single.kind})")
