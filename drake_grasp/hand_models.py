@@ -18,8 +18,11 @@ Conventions of every generated hand (a right hand):
   joints ``f_abduction`` (about the palm normal), ``f_mcp``, ``f_pip``, ``f_dip`` (flexion,
   positive curls the finger towards the palm). The thumb is ``palm -> thumb_base ->
   thumb_metacarpal -> thumb_proximal -> thumb_distal`` with ``thumb_cmc_abduction`` (palmar
-  abduction, lifts the thumb in front of the palm), ``thumb_cmc_flexion`` (swings it across the
-  palm), ``thumb_mcp`` and ``thumb_ip``.
+  abduction, lifts the thumb in front of the palm), ``thumb_cmc_rotation`` (axial rotation of
+  the metacarpal, turns the thumb pad towards the fingers' pads: opposition) or, for a
+  specification without ``thumb_twist``, ``thumb_cmc_flexion`` (swings it across the palm),
+  ``thumb_mcp`` and ``thumb_ip``. A finger's MCP joint may sit ``knuckle_length`` beyond its
+  abduction axis.
 * Collision geometry: a box palm, capsule phalanges, and a sphere ``<f>_fingertip`` on each
   distal link; a frame ``<f>_tip`` marks the fingertip sphere's centre. Visual geometry repeats
   the primitives with colours.
@@ -92,7 +95,11 @@ class FingerSpec:
     the palm normal between +z and the finger's straight direction (towards +y is positive),
     ``lengths`` the three phalanx lengths (joint to joint, the last to the fingertip's far end),
     ``radii`` the capsule radii, ``tip_radius`` the fingertip sphere radius. ``limits`` are
-    (lower, upper) for the four joints, ``efforts`` their effort limits."""
+    (lower, upper) for the four joints, ``efforts`` their effort limits. ``knuckle_length`` (a
+    finger) is the distance from the abduction axis to the MCP joint along the finger (the
+    knuckle link, without collision geometry). ``thumb_twist`` (the thumb) makes its second joint
+    an axial rotation of the metacarpal (about the straight thumb's axis, which turns the pad
+    towards the fingers: opposition) instead of a flexion across the palm."""
 
     name: str
     base: tuple[float, float, float]
@@ -104,8 +111,8 @@ class FingerSpec:
     efforts: tuple[float, float, float, float]
     damping: float = 0.02
     is_thumb: bool = False
-    metacarpal_length: float = 0.0
-    metacarpal_radius: float = 0.0
+    knuckle_length: float = 0.0
+    thumb_twist: bool = False
 
 
 @dataclass(frozen=True)
@@ -183,20 +190,28 @@ HUMAN_HAND = HandSpec(
 )
 
 _ALLEGRO_LIMITS = ((-0.47, 0.47), (0.0, 1.61), (0.0, 1.709), (0.0, 1.618))
-_ALLEGRO_THUMB_LIMITS = ((0.0, 1.40), (-0.35, 0.90), (0.0, 1.64), (0.0, 1.72))
+# Thumb: palmar abduction (swings the thumb from the palm's side out in front of it), axial
+# rotation of the metacarpal (turns the pad towards the fingers), MCP and IP flexion.
+_ALLEGRO_THUMB_LIMITS = ((0.263, 1.396), (-0.105, 1.163), (0.0, 1.644), (0.0, 1.719))
+#: Fingers of the four-finger hand: 38 mm apart, the outer two splayed 10 degrees outwards (a
+#: spherical grasp spreads the fingertips; their pads can then face a ball's surface).
+_FOUR_FINGER_SPACING = 0.038
+_FOUR_FINGER_SPLAY = 10 * DEG
 
 
-def _allegro_finger(name: str, y: float) -> FingerSpec:
+def _allegro_finger(name: str, y: float, tilt: float = 0.0, z: float = 0.089) -> FingerSpec:
+    # The abduction axis sits 11 mm under the palm face, 16.4 mm before the MCP joint.
     return FingerSpec(
         name=name,
-        base=(0.0, y, 0.095),
-        tilt=0.0,
+        base=(0.009, y, z),
+        tilt=tilt,
         lengths=(0.054, 0.0384, 0.0387),
         radii=(0.0100, 0.0100, 0.0100),
         tip_radius=0.012,
         limits=_ALLEGRO_LIMITS,
         efforts=(0.7, 0.7, 0.7, 0.7),
         damping=0.015,
+        knuckle_length=0.0164,
     )
 
 
@@ -204,25 +219,28 @@ FOUR_FINGER_HAND = HandSpec(
     name="four_finger_hand",
     description="Four-finger right hand of Allegro size (thumb and three fingers, 16 revolute "
                 "joints, 12 mm fingertip spheres); an original design, not the Allegro model.",
-    palm_size=(0.0408, 0.113, 0.095),
+    palm_size=(0.0408, 0.113, 0.105),
     palm_mass=0.40,
     gain_angle=0.25,
     fingers=(
+        # The thumb leaves the palm at its side near the wrist, pointing sideways (5 degrees
+        # towards the wrist) when not abducted, as on the Allegro hand.
         FingerSpec(
             name="thumb",
-            base=(0.004, 0.036, 0.020),
-            tilt=_THUMB_TILT,
-            lengths=(0.050, 0.0514, 0.0543),
+            base=(-0.006, 0.017, 0.022),
+            tilt=95 * DEG,
+            lengths=(0.0577, 0.0514, 0.0543),
             radii=(0.0120, 0.0100, 0.0100),
             tip_radius=0.012,
             limits=_ALLEGRO_THUMB_LIMITS,
             efforts=(0.7, 0.7, 0.7, 0.7),
             damping=0.015,
             is_thumb=True,
+            thumb_twist=True,
         ),
-        _allegro_finger("index", 0.0435),
-        _allegro_finger("middle", 0.0),
-        _allegro_finger("ring", -0.0435),
+        _allegro_finger("index", _FOUR_FINGER_SPACING, _FOUR_FINGER_SPLAY),
+        _allegro_finger("middle", 0.0, 0.0, 0.0912),
+        _allegro_finger("ring", -_FOUR_FINGER_SPACING, -_FOUR_FINGER_SPLAY),
     ),
 )
 
@@ -283,8 +301,12 @@ def _finger_links(finger: FingerSpec, gain_angle: float) -> list[LinkSpec]:
         # The thumb frame: z along the straight thumb (tilted by `tilt` from +z towards +y in the
         # palm plane), x the palm normal, y = z cross x, the palmar abduction axis.
         names = ("base", "metacarpal", "proximal", "distal")
-        suffixes = ("cmc_abduction", "cmc_flexion", "mcp", "ip")
-        axes = (y_axis, x_axis, x_axis, x_axis)
+        if finger.thumb_twist:
+            suffixes = ("cmc_abduction", "cmc_rotation", "mcp", "ip")
+            axes = (y_axis, (0.0, 0.0, 1.0), x_axis, x_axis)
+        else:
+            suffixes = ("cmc_abduction", "cmc_flexion", "mcp", "ip")
+            axes = (y_axis, x_axis, x_axis, x_axis)
         rpy = (-finger.tilt, 0.0, 0.0)
     else:
         names = ("knuckle", "proximal", "middle", "distal")
@@ -293,8 +315,8 @@ def _finger_links(finger: FingerSpec, gain_angle: float) -> list[LinkSpec]:
         rpy = (-finger.tilt, 0.0, 0.0)
     links = [
         LinkSpec(f"{f}_{names[0]}", "palm", finger.base, rpy, joint(0, suffixes[0], axes[0])),
-        LinkSpec(f"{f}_{names[1]}", f"{f}_{names[0]}", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
-                 joint(1, suffixes[1], axes[1]), lengths[0], radii[0]),
+        LinkSpec(f"{f}_{names[1]}", f"{f}_{names[0]}", (0.0, 0.0, finger.knuckle_length),
+                 (0.0, 0.0, 0.0), joint(1, suffixes[1], axes[1]), lengths[0], radii[0]),
         LinkSpec(f"{f}_{names[2]}", f"{f}_{names[1]}", (0.0, 0.0, lengths[0]), (0.0, 0.0, 0.0),
                  joint(2, suffixes[2], axes[2]), lengths[1], radii[1]),
         LinkSpec(f"{f}_{names[3]}", f"{f}_{names[2]}", (0.0, 0.0, lengths[1]), (0.0, 0.0, 0.0),

@@ -21,16 +21,23 @@ def _rot_y(a: float) -> np.ndarray:
     return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
 
 
+def _rot_z(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
 def straight_pads(finger: FingerSpec, n: int = 41) -> tuple[np.ndarray, np.ndarray]:
     """Pad points and normals (palm frame) of the straight finger (all flexion joints at zero)
     over its base joints: a finger's abduction about the palm normal; the thumb's palmar
-    abduction and its flexion across the palm."""
-    reach = finger.lengths[0] + finger.lengths[1] + finger.lengths[2] - finger.tip_radius
+    abduction and its flexion across the palm (or the axial rotation of its metacarpal)."""
+    reach = (finger.knuckle_length + finger.lengths[0] + finger.lengths[1] + finger.lengths[2]
+             - finger.tip_radius)
     rotations = []
     if finger.is_thumb:
+        second = _rot_z if finger.thumb_twist else _rot_x
         for a in np.linspace(*finger.limits[0], n):
             for b in np.linspace(*finger.limits[1], n):
-                rotations.append(_rot_x(-finger.tilt) @ _rot_y(a) @ _rot_x(b))
+                rotations.append(_rot_x(-finger.tilt) @ _rot_y(a) @ second(b))
         local_normal = np.array([0.0, -1.0, 0.0])
     else:
         rotations = [_rot_x(-finger.tilt) @ _rot_x(a) for a in np.linspace(*finger.limits[0], n)]
