@@ -7,6 +7,12 @@ Part A of the method (METHOD.md), the contact pipeline::
     print(plan.report.summary())
     best = plan.best            # a ContactGrasp: points, normals, fingers, every index
 
+Part B, refinement on a Drake hand-plus-object plant::
+
+    planner = dg.GraspPlanner("models/sdf/human_hand.sdf")
+    result = planner.plan(dg.bundled_object("mug"), n_fingers=3, num_grasps=5)
+    grasp = result.best         # a RefinedGrasp: joint_positions, X_W_palm, forces, indices
+
 Stages, one module each: :mod:`~drake_grasp.objects`, :mod:`~drake_grasp.regions`,
 :mod:`~drake_grasp.candidates`, :mod:`~drake_grasp.feasibility`, :mod:`~drake_grasp.quality`,
 :mod:`~drake_grasp.ranking`, tied together by :mod:`~drake_grasp.pipeline`.
@@ -16,6 +22,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ._version import __version__
 from .errors import (
     DegenerateMeshError,
     DrakeGraspError,
@@ -27,13 +34,24 @@ from .errors import (
     ObjectFileNotFoundError,
     ObjectLoadError,
 )
+from .hand import Finger, HandDescription, load_hand
 from .objects import GraspObject, load_object
 from .parameters import FINGER_NAMES, HandParameters, PipelineParameters
 from .pipeline import ContactPlan, ContactPlanner, PlanReport, plan_contacts
+from .planner import GraspPlanner, PlannerConfig, PlanResult, RefinedGrasp
+from .plant import HandObjectPlant, build_plant
 from .ranking import ContactGrasp
+from .refine import HandIK, IKParameters, IKResult
 from .regions import CurvatureClass, RegionSet
-
-__version__ = "0.1.0"
+from .wrench import (
+    DisturbanceSet,
+    WrenchResult,
+    disturbance_set,
+    gravity_load_cases,
+    joint_torques,
+    optimize_contact_forces,
+    wrench_margin,
+)
 
 _DATA = Path(__file__).resolve().parent / "data"
 
@@ -54,11 +72,19 @@ __all__ = [
     "ContactPlanner",
     "CurvatureClass",
     "DegenerateMeshError",
+    "DisturbanceSet",
     "DrakeGraspError",
     "EmptyMeshError",
+    "Finger",
     "GraspObject",
+    "GraspPlanner",
+    "HandDescription",
+    "HandIK",
     "HandModelError",
+    "HandObjectPlant",
     "HandParameters",
+    "IKParameters",
+    "IKResult",
     "InvalidParameterError",
     "MeshUnitsError",
     "NonFiniteMeshError",
@@ -66,8 +92,20 @@ __all__ = [
     "ObjectLoadError",
     "PipelineParameters",
     "PlanReport",
+    "PlanResult",
+    "PlannerConfig",
+    "RefinedGrasp",
     "RegionSet",
+    "WrenchResult",
+    "__version__",
+    "build_plant",
     "bundled_object",
+    "disturbance_set",
+    "gravity_load_cases",
+    "joint_torques",
+    "load_hand",
     "load_object",
+    "optimize_contact_forces",
     "plan_contacts",
+    "wrench_margin",
 ]

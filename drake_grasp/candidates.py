@@ -13,6 +13,10 @@ For each grasping region (contact point p_c, normal n_c) the thumb is placed at 
   ring finger; each directrix sample gives two configurations (index and ring swapped, so the
   little finger is on either side).
 
+With ``adaptive_finger_angle`` (default) phi is widened, per thumb, where the axis is so short
+that phi_F would put adjacent fingers closer than the hand's minimum spacing (a thin object:
+a banana, a screwdriver handle) **[ours]**; phi_F stays the smallest angle used.
+
 Directrix samples cover [0, pi) at ``directrix_step_deg`` (a sample and its opposite form one
 pair), starting at a phase that the seed chooses (seed 0: phase 0). A ray's contact is its first
 exit from the object beyond the plane perpendicular to the axis halfway between p_c and the CoG
@@ -141,18 +145,21 @@ def generate_candidates(
     n_samples = max(1, math.floor(math.pi / step + 1e-9))
     phase = 0.0 if seed == 0 else float(np.random.default_rng(seed).uniform(0.0, step))
     theta = phase + step * np.arange(n_samples)
-    phi = math.radians(hand.finger_angle_deg)
+    phi = np.full(len(thumb_ids), math.radians(hand.finger_angle_deg))
+    if params.adaptive_finger_angle and n_fingers >= 3:
+        phi = np.maximum(phi, _spacing_angle(axis_contacts.point - p_c, n_fingers, hand))
     e1, e2 = _perpendicular_basis(axis)
 
-    def cone(half_angle: float, angles: np.ndarray) -> _Contacts:
+    def cone(half_angle: np.ndarray, angles: np.ndarray) -> _Contacts:
         # (T, S, 3) ray directions on the cone of each thumb.
-        direction = (math.cos(half_angle) * axis[:, None, :]
-                     + math.sin(half_angle) * (np.cos(angles)[None, :, None] * e1[:, None, :]
-                                               + np.sin(angles)[None, :, None] * e2[:, None, :]))
+        cos_h, sin_h = np.cos(half_angle)[:, None, None], np.sin(half_angle)[:, None, None]
+        direction = (cos_h * axis[:, None, :]
+                     + sin_h * (np.cos(angles)[None, :, None] * e1[:, None, :]
+                                + np.sin(angles)[None, :, None] * e2[:, None, :]))
         origin = np.broadcast_to(p_c[:, None, :], direction.shape)
         owner = np.broadcast_to(thumb_ids[:, None], direction.shape[:2])
         leaves_at_thumb = np.einsum("tsk,tk->ts", direction, n_c) >= 0.0
-        depth = np.broadcast_to(cog_depth[:, None] / max(math.cos(half_angle), 1e-6),
+        depth = np.broadcast_to(cog_depth[:, None] / np.maximum(cos_h[:, :, 0], 1e-6),
                                 direction.shape[:2])
         flat = _cast(obj, regions, caster, snapper, origin.reshape(-1, 3),
                      direction.reshape(-1, 3), owner.reshape(-1), depth.reshape(-1),
@@ -307,6 +314,17 @@ def _contacts_from_hits(
     stats["snapped"] += snapper.snap(p, nrm, reg)
     point[idx], normal[idx], region[idx] = p, nrm, reg
     return _Contacts(point, normal, region, valid)
+
+
+def _spacing_angle(axis_vector: np.ndarray, n_fingers: int, hand: HandParameters) -> np.ndarray:
+    """Per thumb, the finger angle phi that puts adjacent fingers 1.2 x ``min_spacing`` apart
+    on a flat far side at the axis length d: 2 atan(1.2 s / 2d) for n = 3 (the pair straddles
+    the axis), atan(1.2 s / d) for n >= 4 (neighbours beside the middle finger), at most 40
+    degrees [ours]."""
+    d = np.maximum(np.linalg.norm(axis_vector, axis=1), 1e-6)
+    s = 1.2 * hand.min_spacing
+    angle = 2.0 * np.arctan(s / (2.0 * d)) if n_fingers == 3 else np.arctan(s / d)
+    return np.minimum(angle, math.radians(40.0))
 
 
 def _perpendicular_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

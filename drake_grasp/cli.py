@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from . import __version__
+from ._version import __version__
 from .errors import DrakeGraspError
 from .objects import DEFAULT_DENSITY, load_object
 from .parameters import HandParameters, PipelineParameters
@@ -65,7 +65,73 @@ def _build_parser() -> argparse.ArgumentParser:
     contacts.add_argument("--json", type=Path, metavar="OUT",
                           help="write the grasps and the report as JSON")
     contacts.set_defaults(handler=_contacts)
+
+    plan = sub.add_parser(
+        "plan",
+        help="plan refined grasps with a hand model (contacts + IK + contact forces)",
+        description="Run the contact pipeline with the hand's own parameters, then refine the "
+        "best candidates on a Drake hand-plus-object plant: inverse kinematics for a "
+        "collision-free hand posture, a friction-cone program for the contact forces, joint "
+        "torques, kinematic indices. Writes the PlanResult as JSON (see the README).",
+    )
+    plan.add_argument("object", type=Path, help="object mesh (STL, OBJ, PLY) in metres")
+    plan.add_argument("--hand", type=Path, default=_default_hand(),
+                      help="hand model (SDFormat, URDF or MJCF); default: the shipped human "
+                      "hand, models/sdf/human_hand.sdf")
+    plan.add_argument("--fingers", "-n", type=int, default=3,
+                      help="number of fingers, thumb included (default 3)")
+    plan.add_argument("--grasps", "-k", type=int, default=5,
+                      help="refined grasps wanted (default 5)")
+    plan.add_argument("--out", "-o", type=Path, help="write the PlanResult JSON here")
+    plan.add_argument("--cog", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                      help="override the centre of gravity (metres, mesh frame)")
+    plan.add_argument("--scale", type=float, help="multiply the mesh coordinates by this")
+    plan.add_argument("--mass", type=float, help="object mass in kg (default: from density)")
+    plan.add_argument("--friction", type=float, default=PipelineParameters.friction,
+                      help=f"friction coefficient (default {PipelineParameters.friction})")
+    plan.add_argument("--max-finger-force", type=float, default=10.0,
+                      help="per-finger normal-force limit for the wrench margin, N (default 10)")
+    plan.add_argument("--time-budget", type=float,
+                      help="seconds allowed for refinement (default: no limit)")
+    plan.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    plan.add_argument("--no-progress", action="store_true", help="no progress bar")
+    plan.set_defaults(handler=_plan)
     return parser
+
+
+def _default_hand() -> Path:
+    return Path(__file__).resolve().parents[1] / "models" / "sdf" / "human_hand.sdf"
+
+
+def _plan(args: argparse.Namespace) -> int:
+    from .planner import GraspPlanner, PlannerConfig
+
+    obj = load_object(args.object, scale=args.scale, mass=args.mass, cog=args.cog)
+    config = PlannerConfig(pipeline=PipelineParameters(friction=args.friction),
+                           max_finger_force=args.max_finger_force, time_budget=args.time_budget)
+    planner = GraspPlanner(args.hand, config)
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=0, desc="refining", unit="candidate", leave=False, file=sys.stderr)
+
+    def progress(done: int, total: int) -> None:
+        if bar is not None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+    try:
+        result = planner.plan(obj, n_fingers=args.fingers, num_grasps=args.grasps,
+                              seed=args.seed, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    print(result.summary())
+    if args.out:
+        result.to_json(args.out)
+        print(f"wrote {args.out}")
+    return 0 if result.grasps else 1
 
 
 def _contacts(args: argparse.Namespace) -> int:

@@ -99,6 +99,8 @@ class PipelineParameters:
         directrix_step_deg: angular step of the cone directrix samples.
         snap_distance_factor: a contact within this times r_f of a grasping region's contact
             point is snapped onto it.
+        adaptive_finger_angle: widen phi per thumb where the axis is too short for phi_F to
+            keep adjacent fingers ``min_spacing`` apart (thin objects) [ours].
         opposite_mode: "cog" (the line from p_c through the CoG, the default) or "normal"
             (along the inward normal) for the opposite point p_o [ours].
         normal_fallback: when the CoG lines give fewer than ``num_grasps`` grasps, add
@@ -122,6 +124,8 @@ class PipelineParameters:
         min_epsilon: smallest Ferrari-Canny epsilon accepted as force closure.
         min_grasp_separation_factor: two returned grasps differ by at least this times r_f in
             some contact (0 returns near-duplicates) [ours].
+        max_grasps_per_thumb_region: at most this many returned grasps share a thumb region
+            (0: no limit), for variety when the grasps feed a slower stage [ours].
     """
 
     patch_diameter_factor: float = 1.0
@@ -131,6 +135,7 @@ class PipelineParameters:
     min_region_area_factor: float = 0.25
     directrix_step_deg: float = 15.0
     snap_distance_factor: float = 0.5
+    adaptive_finger_angle: bool = True
     opposite_mode: str = "cog"
     normal_fallback: bool = True
     palm_rotation_step_deg: float = 30.0
@@ -144,6 +149,7 @@ class PipelineParameters:
     max_force_closure_evaluations: int = 400
     min_epsilon: float = 1e-4
     min_grasp_separation_factor: float = 1.0
+    max_grasps_per_thumb_region: int = 0
 
     def __post_init__(self) -> None:
         _require_finite_positive(
@@ -169,6 +175,9 @@ class PipelineParameters:
         _require(isinstance(self.max_force_closure_evaluations, int)
                  and self.max_force_closure_evaluations >= 1,
                  "PipelineParameters.max_force_closure_evaluations must be an integer >= 1")
+        _require(isinstance(self.max_grasps_per_thumb_region, int)
+                 and self.max_grasps_per_thumb_region >= 0,
+                 "PipelineParameters.max_grasps_per_thumb_region must be an integer >= 0")
         _require(self.directrix_step_deg <= 90.0,
                  "PipelineParameters.directrix_step_deg must be at most 90 degrees")
 

@@ -8,7 +8,8 @@ the selection starts again on the rest **[ours: band widths]**. From the top of 
 the expensive Ferrari-Canny test discards candidates until ``num_grasps`` pass it (or
 ``max_force_closure_evaluations`` were spent). Candidates whose every contact lies within
 ``min_grasp_separation_factor * r_f`` of the same finger's contact in an already accepted grasp
-are skipped as near-duplicates **[ours]**.
+are skipped as near-duplicates, and so are candidates whose thumb region already has
+``max_grasps_per_thumb_region`` accepted grasps (when that is set) **[ours]**.
 """
 
 from __future__ import annotations
@@ -207,6 +208,11 @@ def select_force_closure(
         if separation > 0 and any(
             np.all(np.linalg.norm(points - g.points, axis=1) < separation) for g in grasps
         ):
+            stats.duplicates_skipped += 1
+            continue
+        thumb = candidates.region_ids[index, 0]
+        if params.max_grasps_per_thumb_region and sum(
+                g.region_ids[0] == thumb for g in grasps) >= params.max_grasps_per_thumb_region:
             stats.duplicates_skipped += 1
             continue
         if stats.evaluated >= params.max_force_closure_evaluations:

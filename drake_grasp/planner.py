@@ -1,0 +1,568 @@
+"""The grasp planner: the contact pipeline's ranked candidates refined by Drake programs
+(METHOD part B): inverse kinematics for a hand posture, then the contact-wrench optimization
+for the contact forces, then the final choice.
+
+    planner = GraspPlanner("models/sdf/human_hand.sdf")
+    result = planner.plan("mug.obj", n_fingers=3, num_grasps=5, seed=0)
+    result.grasps[0].joint_positions, result.grasps[0].X_W_palm, result.grasps[0].forces
+
+For each candidate, best first: IK (:mod:`drake_grasp.refine`); at the achieved contacts the
+friction-cone SOCP over gravity in 6 directions and 6 disturbance torques
+(:mod:`drake_grasp.wrench`), its margin against the per-finger force limit, the joint torques
+tau = J^T f against the hand's effort limits; the Ferrari-Canny epsilon at the achieved
+contacts; the kinematic indices. Candidates are refined until ``num_grasps`` pass, and the
+passed grasps are ordered by a score that combines epsilon, the wrench margin, the
+manipulability and the distance from joint limits **[ours]**: the geometric mean of each
+index divided by its best value among the refined grasps (the joint-limit index as is), with
+torque-limited grasps last.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from ._version import __version__ as _version
+from .errors import InvalidParameterError
+from .hand import HandDescription, load_hand
+from .objects import GraspObject, load_object
+from .parameters import HandParameters, PipelineParameters
+from .pipeline import ContactPlanner, PlanReport
+from .plant import HandObjectPlant, build_plant
+from .quality import force_closure_epsilon
+from .ranking import ContactGrasp
+from .refine import HandIK, IKParameters, IKResult, kinematic_indices
+from .wrench import disturbance_set, joint_torques, optimize_contact_forces
+
+RESULT_FORMAT = "drake_grasp.PlanResult/1"
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Configuration of :class:`GraspPlanner` **[ours]**.
+
+    Attributes:
+        pipeline: the contact pipeline's parameters (friction, bands, ...); its ``num_grasps``
+            is replaced by ``num_grasps * candidates_per_grasp`` when planning, and at most 2
+            candidates per thumb region are taken unless it sets another limit.
+        ik: inverse-kinematics parameters.
+        candidates_per_grasp: contact candidates taken from the pipeline per wanted grasp.
+        max_finger_force: per-finger normal-force limit (N) for the wrench margin.
+        torque_arm: lever arm (m) of the disturbance torques m g * arm.
+        spacing_clearance: added to 2 r_f as the smallest spacing of adjacent fingertips, so
+            neighbouring fingertip spheres keep the IK's minimum distance.
+        aperture_fraction: the contact pipeline uses this fraction of the hand's derived
+            maximum aperture: the derived value is the span with the fingers spread flat,
+            where no fingertip grasp is comfortable.
+        time_budget: seconds for the refinement of one plan (None: no limit).
+    """
+
+    pipeline: PipelineParameters = field(default_factory=PipelineParameters)
+    ik: IKParameters = field(default_factory=IKParameters)
+    candidates_per_grasp: int = 6
+    max_finger_force: float = 10.0
+    torque_arm: float = 0.02
+    spacing_clearance: float = 0.004
+    aperture_fraction: float = 0.6
+    time_budget: float | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.candidates_per_grasp, int) or self.candidates_per_grasp < 1:
+            raise InvalidParameterError("PlannerConfig.candidates_per_grasp must be an int >= 1")
+        for name in ("max_finger_force", "torque_arm"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise InvalidParameterError(f"PlannerConfig.{name} must be > 0, got {value!r}")
+        if not 0 < self.aperture_fraction <= 1:
+            raise InvalidParameterError("PlannerConfig.aperture_fraction must be in (0, 1]")
+        if not (math.isfinite(self.spacing_clearance) and self.spacing_clearance >= 0):
+            raise InvalidParameterError("PlannerConfig.spacing_clearance must be >= 0")
+        if self.time_budget is not None and not self.time_budget > 0:
+            raise InvalidParameterError("PlannerConfig.time_budget must be > 0 or None")
+
+    def to_dict(self) -> dict:
+        data = asdict(self)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict) -> PlannerConfig:
+        data = dict(data)
+        data["pipeline"] = PipelineParameters(**data["pipeline"])
+        data["ik"] = IKParameters(**data["ik"])
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class RefinedGrasp:
+    """One refined grasp: a hand posture, its contacts and forces, and every index.
+
+    Poses are 4x4 homogeneous matrices in the object's mesh frame (the plant's world frame
+    during planning, the object welded at the origin).
+
+    Attributes:
+        rank: 0 for the best.
+        fingers: the hand finger at each contact (thumb first).
+        joint_names, joint_positions: the hand's joints and their values (rad or m).
+        X_W_root: pose of the hand's root body (what a robot arm holds).
+        X_W_palm: pose of the hand's palm frame (z = approach axis, x = forward axis).
+        q: the plant's full position vector (floating-base quaternion w, x, y, z, position, then
+            the joints), for :func:`drake_grasp.plant.build_plant` plants of this hand.
+        contact_points, contact_normals: (n, 3) achieved contacts on the true surface.
+        sphere_centers: (n, 3) fingertip sphere centres.
+        contact_residuals: (n,) |distance to the surface - r| per finger (m).
+        pad_angles_deg: (n,) pad normal vs inward surface normal.
+        max_penetration: m; min_clearance: of the links that should not touch, m.
+        forces: (n, 3) contact forces holding the object against gravity along -z (N).
+        load_labels: the load cases of ``load_forces``.
+        load_forces: (K, n, 3) contact forces for every load case.
+        max_normal_force: the SOCP's optimum, the largest normal force over the load cases (N).
+        finger_max_normal_force: (n,) per finger.
+        wrench_margin: largest scale of the whole load set held with forces <= the limit.
+        joint_torques: (nj,) largest |tau| per joint over the load cases (N m).
+        torque_ratio: max over joints of |tau| / effort limit (<= 1: within limits).
+        epsilon: Ferrari-Canny epsilon (L1) at the achieved contacts.
+        manipulability, joint_limit_index: kinematic indices (see :mod:`drake_grasp.refine`).
+        score: the final-choice score (module docstring).
+        contact: the contact-pipeline candidate that seeded it.
+        ik_solver, ik_attempts: solver and seeds used.
+        seconds: time per refinement stage ("ik", "wrench", "indices").
+    """
+
+    rank: int
+    fingers: tuple[str, ...]
+    joint_names: tuple[str, ...]
+    joint_positions: np.ndarray
+    X_W_root: np.ndarray
+    X_W_palm: np.ndarray
+    q: np.ndarray
+    contact_points: np.ndarray
+    contact_normals: np.ndarray
+    sphere_centers: np.ndarray
+    contact_residuals: np.ndarray
+    pad_angles_deg: np.ndarray
+    max_penetration: float
+    min_clearance: float
+    forces: np.ndarray
+    load_labels: tuple[str, ...]
+    load_forces: np.ndarray
+    max_normal_force: float
+    finger_max_normal_force: np.ndarray
+    wrench_margin: float
+    joint_torques: np.ndarray
+    torque_ratio: float
+    epsilon: float
+    manipulability: float
+    joint_limit_index: float
+    score: float
+    contact: ContactGrasp
+    ik_solver: str
+    ik_attempts: int
+    seconds: dict[str, float]
+
+    @property
+    def n_fingers(self) -> int:
+        return len(self.fingers)
+
+    @property
+    def torques_within_limits(self) -> bool:
+        return self.torque_ratio <= 1.0
+
+    def to_dict(self) -> dict:
+        data = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "contact":
+                value = value.to_dict()
+            data[f.name] = _jsonable(value)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict) -> RefinedGrasp:
+        kwargs: dict[str, Any] = {}
+        for f in fields(cls):
+            value = data[f.name]
+            if f.name == "contact":
+                value = ContactGrasp.from_dict(value)
+            elif f.name in _ARRAY_FIELDS:
+                value = np.asarray(value, dtype=float)
+            elif f.name in ("fingers", "joint_names", "load_labels"):
+                value = tuple(value)
+            elif f.name == "seconds":
+                value = dict(value)
+            kwargs[f.name] = value
+        return cls(**kwargs)
+
+
+_ARRAY_FIELDS = {"joint_positions", "X_W_root", "X_W_palm", "q", "contact_points",
+                 "contact_normals", "sphere_centers", "contact_residuals", "pad_angles_deg",
+                 "forces", "load_forces", "finger_max_normal_force", "joint_torques"}
+
+
+@dataclass
+class RefinementReport:
+    """What refinement did with the candidates, and why it dropped them."""
+
+    candidates: int = 0
+    refined: int = 0
+    ik_failed: int = 0
+    wrench_failed: int = 0
+    accepted: int = 0
+    torque_limited: int = 0
+    ik_failures: list[str] = field(default_factory=list)
+    wrench_failures: list[str] = field(default_factory=list)
+    budget_exhausted: bool = False
+    seconds: dict[str, float] = field(default_factory=dict)
+    message: str = ""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> RefinementReport:
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """The planner's answer for one object, hand and finger count.
+
+    Attributes:
+        grasps: refined grasps, best first.
+        contact_report: the contact pipeline's :class:`~drake_grasp.pipeline.PlanReport`.
+        refinement: the :class:`RefinementReport`.
+        object_info: the object's name, source, mass properties, mesh hash.
+        hand_info: the hand's model path, name, fingers, joints and derived parameters.
+        n_fingers, seed: as asked.
+        config: the :class:`PlannerConfig` used.
+        version: drake_grasp's version.
+    """
+
+    grasps: list[RefinedGrasp]
+    contact_report: PlanReport
+    refinement: RefinementReport
+    object_info: dict
+    hand_info: dict
+    n_fingers: int
+    seed: int
+    config: PlannerConfig
+    version: str = _version
+
+    @property
+    def best(self) -> RefinedGrasp | None:
+        return self.grasps[0] if self.grasps else None
+
+    def summary(self) -> str:
+        lines = [self.contact_report.summary(), self.refinement.message]
+        for g in self.grasps:
+            lines.append(
+                f"  #{g.rank}: score {g.score:.3f}, epsilon {g.epsilon:.4f}, margin "
+                f"{g.wrench_margin:.2f}, max force {g.max_normal_force:.2f} N, torque ratio "
+                f"{g.torque_ratio:.2f}, residual {1000 * g.contact_residuals.max():.2f} mm, "
+                f"penetration {1000 * g.max_penetration:.2f} mm")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        return {
+            "format": RESULT_FORMAT,
+            "version": self.version,
+            "n_fingers": self.n_fingers,
+            "seed": self.seed,
+            "object": _jsonable(self.object_info),
+            "hand": _jsonable(self.hand_info),
+            "config": _jsonable(self.config.to_dict()),
+            "grasps": [g.to_dict() for g in self.grasps],
+            "contact_report": _jsonable(self.contact_report.to_dict()),
+            "refinement": _jsonable(self.refinement.to_dict()),
+        }
+
+    def to_json(self, path: str | Path | None = None, indent: int | None = 1) -> str:
+        """The result as JSON (written to ``path`` when given). :meth:`load` reads it back
+        exactly: floats are written with Python's shortest round-trip repr."""
+        text = json.dumps(self.to_dict(), indent=indent, allow_nan=True)
+        if path is not None:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            Path(path).write_text(text)
+        return text
+
+    @classmethod
+    def from_dict(cls, data: dict) -> PlanResult:
+        if data.get("format") != RESULT_FORMAT:
+            raise InvalidParameterError(
+                f"not a drake_grasp plan result (format {data.get('format')!r}, expected "
+                f"{RESULT_FORMAT!r})")
+        return cls(
+            grasps=[RefinedGrasp.from_dict(g) for g in data["grasps"]],
+            contact_report=PlanReport(**data["contact_report"]),
+            refinement=RefinementReport.from_dict(data["refinement"]),
+            object_info=data["object"],
+            hand_info=data["hand"],
+            n_fingers=int(data["n_fingers"]),
+            seed=int(data["seed"]),
+            config=PlannerConfig.from_dict(data["config"]),
+            version=data["version"],
+        )
+
+    @classmethod
+    def load(cls, source: str | Path) -> PlanResult:
+        """Read a result written by :meth:`to_json` (a path or the JSON text)."""
+        text = str(source)
+        if not text.lstrip().startswith("{"):
+            path = Path(source)
+            if not path.exists():
+                raise InvalidParameterError(f"plan result file not found: {path}")
+            text = path.read_text()
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise InvalidParameterError(f"plan result is not valid JSON: {error}") from error
+        return cls.from_dict(data)
+
+
+class GraspPlanner:
+    """Plans refined grasps for one hand (METHOD parts A and B).
+
+    Args:
+        hand: a :class:`~drake_grasp.hand.HandDescription` or a hand model path (SDFormat,
+            URDF, MJCF).
+        config: planner configuration.
+
+    Plants are built once per object (by mesh hash) and reused across calls.
+    """
+
+    def __init__(self, hand: HandDescription | str | Path,
+                 config: PlannerConfig | None = None) -> None:
+        self.hand = hand if isinstance(hand, HandDescription) else load_hand(hand)
+        self.config = config or PlannerConfig()
+        if not isinstance(self.config, PlannerConfig):
+            raise InvalidParameterError(
+                f"config must be a PlannerConfig, got {type(self.config).__name__}")
+        self._systems: dict[str, tuple[HandObjectPlant, HandIK]] = {}
+
+    def hand_parameters(self, n_fingers: int) -> HandParameters:
+        """The contact pipeline's hand parameters for ``n_fingers`` fingers of this hand, with
+        the fingertip spacing widened so neighbouring spheres keep the IK clearance and the
+        aperture cut to ``aperture_fraction`` of the span."""
+        params = self.hand.parameters_for(n_fingers)
+        params = replace(params, max_aperture=params.max_aperture * self.config.aperture_fraction)
+        min_spacing = max(params.min_spacing,
+                          2.0 * params.fingertip_radius + self.config.spacing_clearance)
+        return replace(params, min_spacing=min_spacing,
+                       max_spacing=max(params.max_spacing, min_spacing))
+
+    def _system(self, obj: GraspObject) -> tuple[HandObjectPlant, HandIK, float]:
+        key = f"{obj.mesh_hash}:{obj.com.tobytes().hex()}:{obj.mass}"
+        if key in self._systems:
+            system, ik = self._systems[key]
+            return system, ik, 0.0
+        start = time.perf_counter()
+        system = build_plant(self.hand, obj, friction=self.config.pipeline.friction)
+        ik = HandIK(system, obj, self.config.ik)
+        self._systems[key] = (system, ik)
+        return system, ik, time.perf_counter() - start
+
+    def plan(
+        self,
+        obj: GraspObject | str | Path | trimesh.Trimesh,
+        n_fingers: int = 3,
+        num_grasps: int = 5,
+        seed: int = 0,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> PlanResult:
+        """Refined grasps for ``obj`` with ``n_fingers`` fingers of the hand (module docstring).
+
+        ``progress(done, total)`` is called after each candidate is refined.
+        """
+        if not isinstance(num_grasps, int) or num_grasps < 1:
+            raise InvalidParameterError(f"num_grasps must be an integer >= 1, got {num_grasps!r}")
+        self.hand.select_fingers(n_fingers)  # clear error for too few fingers
+        start = time.perf_counter()
+        obj = obj if isinstance(obj, GraspObject) else load_object(obj)
+        seconds = {"load": time.perf_counter() - start}
+        config = self.config
+        hand_params = self.hand_parameters(n_fingers)
+        pipeline = config.pipeline.replace(
+            num_grasps=num_grasps * config.candidates_per_grasp,
+            max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2)
+        start = time.perf_counter()
+        contact_plan = ContactPlanner(obj, hand_params, pipeline).plan(n_fingers, seed=seed)
+        seconds["contacts"] = time.perf_counter() - start
+        _, ik, plant_seconds = self._system(obj)
+        seconds["plant"] = plant_seconds
+
+        loads = disturbance_set(obj.mass, torque_arm=config.torque_arm)
+        report = RefinementReport(candidates=len(contact_plan.grasps))
+        accepted: list[dict[str, Any]] = []
+        refine_start = time.perf_counter()
+        for done, candidate in enumerate(contact_plan.grasps, start=1):
+            if len(accepted) >= num_grasps:
+                break
+            if config.time_budget is not None and (
+                    time.perf_counter() - refine_start > config.time_budget):
+                report.budget_exhausted = True
+                break
+            report.refined += 1
+            entry = self._refine(obj, ik, candidate, loads, report)
+            if entry is not None:
+                accepted.append(entry)
+            if progress is not None:
+                progress(done, len(contact_plan.grasps))
+        for stage in ("ik", "wrench", "indices"):
+            seconds[stage] = sum(e["seconds"].get(stage, 0.0) for e in accepted) + \
+                report.seconds.get(f"{stage}_failed", 0.0)
+        seconds["refinement"] = time.perf_counter() - refine_start
+        report.seconds.update(seconds)
+        grasps = _rank(accepted, self.hand)
+        report.accepted = len(grasps)
+        report.torque_limited = sum(not g.torques_within_limits for g in grasps)
+        report.message = _explain(report, contact_plan.report, num_grasps, n_fingers)
+        return PlanResult(
+            grasps=grasps,
+            contact_report=contact_plan.report,
+            refinement=report,
+            object_info=_object_info(obj),
+            hand_info=_hand_info(self.hand, hand_params),
+            n_fingers=n_fingers,
+            seed=seed,
+            config=config,
+        )
+
+    def _refine(self, obj: GraspObject, ik: HandIK, candidate: ContactGrasp, loads: Any,
+                report: RefinementReport) -> dict[str, Any] | None:
+        config = self.config
+        start = time.perf_counter()
+        solution: IKResult = ik.solve(candidate)
+        ik_seconds = time.perf_counter() - start
+        if not solution.success:
+            report.ik_failed += 1
+            report.ik_failures.append(f"candidate {candidate.rank}: {solution.reason}")
+            report.seconds["ik_failed"] = report.seconds.get("ik_failed", 0.0) + ik_seconds
+            return None
+        start = time.perf_counter()
+        wrench = optimize_contact_forces(
+            solution.contact_points, solution.contact_normals, obj.mass, obj.com,
+            config.pipeline.friction, loads=loads,
+            torsional_friction=config.pipeline.torsional_friction,
+            max_normal_force=config.max_finger_force,
+        )
+        wrench_seconds = time.perf_counter() - start
+        if not wrench.feasible:
+            report.wrench_failed += 1
+            report.wrench_failures.append(f"candidate {candidate.rank}: {wrench.reason}")
+            report.seconds["wrench_failed"] = report.seconds.get("wrench_failed", 0.0) + \
+                wrench_seconds
+            report.seconds["ik_failed"] = report.seconds.get("ik_failed", 0.0) + ik_seconds
+            return None
+        start = time.perf_counter()
+        indices = kinematic_indices(ik, solution)
+        torques = np.array([joint_torques(indices.jacobians, f) for f in wrench.forces])
+        worst = np.max(np.abs(torques), axis=0)
+        effort = np.where(np.isfinite(self.hand.effort_limits) & (self.hand.effort_limits > 0),
+                          self.hand.effort_limits, np.inf)
+        epsilon = force_closure_epsilon(
+            solution.contact_points, solution.contact_normals, obj.com,
+            obj.characteristic_length, config.pipeline.friction, config.pipeline.cone_edges,
+            config.pipeline.torsional_friction)
+        down = wrench.labels.index("gravity -z") if "gravity -z" in wrench.labels else 0
+        return {
+            "solution": solution, "wrench": wrench, "indices": indices, "candidate": candidate,
+            "torques": worst, "torque_ratio": float(np.max(worst / effort)),
+            "epsilon": epsilon, "down": down,
+            "seconds": {"ik": ik_seconds, "wrench": wrench_seconds,
+                        "indices": time.perf_counter() - start},
+        }
+
+
+def _rank(entries: list[dict[str, Any]], hand: HandDescription) -> list[RefinedGrasp]:
+    """Order refined grasps by the final-choice score (module docstring)."""
+    if not entries:
+        return []
+
+    def normalized(key: Callable[[dict[str, Any]], float]) -> np.ndarray:
+        values = np.array([max(key(e), 0.0) for e in entries])
+        best = values.max()
+        return values / best if best > 0 else np.ones_like(values)
+
+    epsilon = normalized(lambda e: e["epsilon"])
+    margin = normalized(lambda e: e["wrench"].margin or 0.0)
+    manipulability = normalized(lambda e: e["indices"].manipulability)
+    limits = np.array([e["indices"].joint_limit_index for e in entries])
+    stacked = np.maximum(np.stack([epsilon, margin, manipulability, limits]), 1e-3)
+    score = np.exp(np.mean(np.log(stacked), axis=0))
+    within = np.array([e["torque_ratio"] <= 1.0 for e in entries])
+    order = sorted(range(len(entries)), key=lambda i: (not within[i], -score[i], i))
+    grasps = []
+    for rank, i in enumerate(order):
+        e = entries[i]
+        s, w, k = e["solution"], e["wrench"], e["indices"]
+        grasps.append(RefinedGrasp(
+            rank=rank, fingers=s.fingers, joint_names=hand.joint_names,
+            joint_positions=s.joint_positions, X_W_root=s.X_W_root, X_W_palm=s.X_W_palm, q=s.q,
+            contact_points=s.contact_points, contact_normals=s.contact_normals,
+            sphere_centers=s.sphere_centers, contact_residuals=s.contact_residuals,
+            pad_angles_deg=s.pad_angles_deg, max_penetration=s.max_penetration,
+            min_clearance=s.min_clearance, forces=w.forces[e["down"]],
+            load_labels=w.labels, load_forces=w.forces, max_normal_force=w.max_normal_force,
+            finger_max_normal_force=w.finger_max_normal_force,
+            wrench_margin=float(w.margin or 0.0), joint_torques=e["torques"],
+            torque_ratio=e["torque_ratio"], epsilon=e["epsilon"],
+            manipulability=k.manipulability, joint_limit_index=k.joint_limit_index,
+            score=float(score[i]), contact=e["candidate"], ik_solver=s.solver,
+            ik_attempts=s.attempts, seconds=e["seconds"],
+        ))
+    return grasps
+
+
+def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int) -> str:
+    if report.candidates == 0:
+        return f"No refined {n}-finger grasp: the contact pipeline found none. {contacts.message}"
+    text = (f"Refined {report.refined} of {report.candidates} candidates: {report.accepted} "
+            f"accepted, {report.ik_failed} failed inverse kinematics, {report.wrench_failed} "
+            "failed the contact-wrench optimization")
+    if report.torque_limited:
+        text += f"; {report.torque_limited} need more joint torque than the hand's limits"
+    text += "."
+    if report.accepted < wanted:
+        if report.budget_exhausted:
+            text += " The time budget ran out."
+        if report.ik_failures:
+            text += f" First IK failure: {report.ik_failures[0]}"
+        if report.wrench_failures:
+            text += f" First wrench failure: {report.wrench_failures[0]}"
+    return text
+
+
+def _object_info(obj: GraspObject) -> dict:
+    return {"name": obj.name, "source": obj.source, "mass": obj.mass, "com": obj.com.tolist(),
+            "com_is_override": obj.com_is_override, "inertia": obj.inertia.tolist(),
+            "mass_method": obj.mass_method, "watertight": obj.watertight,
+            "extents": obj.extents.tolist(), "mesh_hash": obj.mesh_hash}
+
+
+def _hand_info(hand: HandDescription, params: HandParameters) -> dict:
+    return {"model_path": str(hand.model_path), "model_name": hand.model_name,
+            "fingers": list(hand.finger_names), "joint_names": list(hand.joint_names),
+            "root_body": hand.root_body, "palm_body": hand.palm_body,
+            "floating_base_joint": hand.floating_base_joint,
+            "parameters": params.to_dict()}
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    return value

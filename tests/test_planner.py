@@ -1,0 +1,125 @@
+"""The GraspPlanner end to end: refined grasps on YCB objects with shipped and third-party
+hands, the PlanResult JSON round trip, determinism, budgets and errors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import REPO, SHARED, sphere_mesh, ycb
+
+import drake_grasp as dg
+from drake_grasp.cli import main
+
+MODELS = REPO / "models" / "sdf"
+ALLEGRO = SHARED / "hands" / "allegro_right" / "allegro_rh.sdf"
+END_TO_END = ("003", "006", "011", "013", "061")
+
+
+@pytest.fixture(scope="module")
+def human():
+    return dg.GraspPlanner(MODELS / "human_hand.sdf")
+
+
+@pytest.fixture(scope="module")
+def allegro():
+    return dg.GraspPlanner(ALLEGRO)
+
+
+def _check(result: dg.PlanResult, n: int) -> None:
+    assert result.grasps, result.refinement.message
+    for grasp in result.grasps:
+        assert grasp.n_fingers == n
+        assert grasp.contact_residuals.max() < 1e-3
+        assert grasp.max_penetration < 1e-3
+        assert grasp.max_normal_force > 0 and grasp.wrench_margin > 0
+        assert grasp.epsilon > 0
+        # The forces hold the object against gravity along -z: they sum to m g up.
+        mass = result.object_info["mass"]
+        np.testing.assert_allclose(grasp.forces.sum(axis=0), [0, 0, 9.81 * mass], atol=1e-4)
+    scores = [g.score for g in result.grasps if g.torques_within_limits]
+    assert scores == sorted(scores, reverse=True)
+
+
+@pytest.mark.parametrize("prefix", END_TO_END)
+@pytest.mark.parametrize("n", [3, 4])
+def test_human_hand_on_ycb(human, prefix, n):
+    _check(human.plan(ycb(prefix), n_fingers=n, num_grasps=1), n)
+
+
+@pytest.mark.parametrize("prefix", END_TO_END)
+def test_allegro_from_a_file_on_ycb(allegro, prefix):
+    _check(allegro.plan(ycb(prefix), n_fingers=4, num_grasps=1), 4)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("hand", ["four_finger_hand", "three_finger_hand"])
+@pytest.mark.parametrize("prefix", END_TO_END)
+def test_other_shipped_hands_on_ycb(hand, prefix):
+    planner = dg.GraspPlanner(MODELS / f"{hand}.sdf")
+    n = min(4, planner.hand.num_fingers)
+    _check(planner.plan(ycb(prefix), n_fingers=n, num_grasps=1), n)
+
+
+def test_result_json_round_trip_is_exact(human, tmp_path):
+    result = human.plan(dg.bundled_object("mug"), n_fingers=3, num_grasps=2)
+    path = tmp_path / "result.json"
+    text = result.to_json(path)
+    again = dg.PlanResult.load(path)
+    assert again.to_json() == text
+    assert len(again.grasps) == len(result.grasps)
+    for a, b in zip(result.grasps, again.grasps, strict=True):
+        np.testing.assert_array_equal(a.joint_positions, b.joint_positions)
+        np.testing.assert_array_equal(a.X_W_palm, b.X_W_palm)
+        np.testing.assert_array_equal(a.load_forces, b.load_forces)
+        assert a.contact.epsilon == b.contact.epsilon
+    assert again.config == result.config
+    assert again.contact_report == result.contact_report
+    assert json.loads(text)["format"] == "drake_grasp.PlanResult/1"
+
+
+def test_same_seed_same_result(human):
+    obj = dg.load_object(sphere_mesh(radius=0.04), name="ball")
+    a = human.plan(obj, n_fingers=3, num_grasps=2, seed=5)
+    b = human.plan(obj, n_fingers=3, num_grasps=2, seed=5)
+    strip = [{k: v for k, v in g.to_dict().items() if k != "seconds"} for g in a.grasps]
+    assert strip == [{k: v for k, v in g.to_dict().items() if k != "seconds"} for g in b.grasps]
+
+
+def test_time_budget_stops_refinement():
+    config = dg.PlannerConfig(time_budget=1e-6)
+    planner = dg.GraspPlanner(MODELS / "human_hand.sdf", config)
+    result = planner.plan(dg.bundled_object("mug"), n_fingers=3, num_grasps=5)
+    assert result.refinement.budget_exhausted
+    assert result.refinement.refined <= 1
+    assert "time budget" in result.refinement.message
+
+
+def test_too_many_fingers_for_the_hand(allegro):
+    with pytest.raises(dg.HandModelError, match="fewer than the 5 asked for"):
+        allegro.plan(dg.bundled_object("mug"), n_fingers=5)
+
+
+def test_bad_result_file(tmp_path):
+    with pytest.raises(dg.InvalidParameterError, match="not found"):
+        dg.PlanResult.load(tmp_path / "none.json")
+    (tmp_path / "other.json").write_text('{"format": "something else"}')
+    with pytest.raises(dg.InvalidParameterError, match="not a drake_grasp plan result"):
+        dg.PlanResult.load(tmp_path / "other.json")
+
+
+def test_cli_plan_writes_a_loadable_result(tmp_path, capsys):
+    out = tmp_path / "plan.json"
+    status = main(["plan", str(dg.bundled_object("mug")), "--hand", str(ALLEGRO),
+                   "--fingers", "3", "--grasps", "1", "--out", str(out), "--no-progress"])
+    assert status == 0, capsys.readouterr()
+    result = dg.PlanResult.load(out)
+    assert result.hand_info["model_name"] and result.n_fingers == 3
+    assert len(result.best.joint_positions) == len(result.hand_info["joint_names"])
+
+
+def test_cli_plan_reports_a_bad_hand_file(tmp_path, capsys):
+    status = main(["plan", str(dg.bundled_object("mug")), "--hand", str(tmp_path / "no.sdf")])
+    assert status == 2
+    assert "error" in capsys.readouterr().err

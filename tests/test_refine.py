@@ -1,0 +1,105 @@
+"""Stage 7, inverse kinematics on the hand-plus-object plant (METHOD part B)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from conftest import REPO, SHARED, box_mesh, sphere_mesh
+
+import drake_grasp as dg
+from drake_grasp.refine import HandIK, IKParameters, kinematic_indices
+
+MODELS = REPO / "models" / "sdf"
+ALLEGRO = SHARED / "hands" / "allegro_right" / "allegro_rh.sdf"
+
+
+@pytest.fixture(scope="module")
+def human_hand():
+    return dg.load_hand(MODELS / "human_hand.sdf")
+
+
+def _refine(hand, obj, n, count=4, params=None):
+    planner = dg.GraspPlanner(hand)
+    contacts = dg.ContactPlanner(obj, planner.hand_parameters(n),
+                                 planner.config.pipeline.replace(num_grasps=count)).plan(n)
+    system = dg.build_plant(hand, obj)
+    ik = HandIK(system, obj, params or IKParameters())
+    return contacts, ik, [ik.solve(g) for g in contacts.grasps]
+
+
+@pytest.mark.parametrize(("shape", "n"), [("sphere", 2), ("sphere", 3), ("box", 3), ("box", 4)])
+def test_human_hand_touches_sphere_and_box_contacts(human_hand, shape, n):
+    mesh = sphere_mesh(radius=0.04) if shape == "sphere" else box_mesh(extents=(0.05, 0.07, 0.09))
+    obj = dg.load_object(mesh, name=shape)
+    contacts, ik, results = _refine(human_hand, obj, n)
+    solved = [r for r in results if r.success]
+    assert len(solved) >= 2, [r.reason for r in results]
+    for result in solved:
+        assert result.contact_residuals.max() < 1e-3
+        assert result.max_penetration < 1e-3
+        assert result.min_clearance > 0.0
+        assert np.all(result.pad_angles_deg <= ik.params.pad_angle_deg + 1.0)
+        assert result.fingers[0] == "thumb"
+        assert set(result.fingers) == set(human_hand.finger_names[:n])
+        # Each sphere centre sits one radius out along the achieved normal.
+        radii = np.array([human_hand.finger(f).radius for f in result.fingers])
+        expected = result.contact_points + radii[:, None] * result.contact_normals
+        np.testing.assert_allclose(result.sphere_centers, expected, atol=1e-3)
+        # The pose is a proper rigid transform.
+        R = result.X_W_palm[:3, :3]
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-9)
+
+
+def test_allegro_from_a_file_touches_a_sphere():
+    hand = dg.load_hand(ALLEGRO)
+    obj = dg.load_object(sphere_mesh(radius=0.045), name="ball")
+    _, _, results = _refine(hand, obj, 4)
+    solved = [r for r in results if r.success]
+    assert solved, [r.reason for r in results]
+    assert all(r.max_penetration < 1e-3 and r.contact_residuals.max() < 1e-3 for r in solved)
+
+
+def test_kinematic_indices(human_hand):
+    obj = dg.load_object(sphere_mesh(radius=0.04), name="sphere")
+    _, ik, results = _refine(human_hand, obj, 3, count=2)
+    result = next(r for r in results if r.success)
+    indices = kinematic_indices(ik, result)
+    assert indices.jacobians.shape == (3, 3, len(human_hand.joint_names))
+    assert indices.manipulability > 0
+    assert 0.0 <= indices.joint_limit_index <= 1.0
+    # A Jacobian column of a joint outside a finger's chain is zero.
+    thumb_joints = set(human_hand.finger("thumb").joint_names)
+    other = [k for k, j in enumerate(human_hand.joint_names) if j not in thumb_joints]
+    np.testing.assert_allclose(indices.jacobians[0][:, other], 0.0, atol=1e-12)
+
+
+def test_an_unreachable_contact_set_fails_with_a_reason(human_hand):
+    obj = dg.load_object(sphere_mesh(radius=0.04), name="sphere")
+    contacts, ik, _ = _refine(human_hand, obj, 2, count=1)
+    grasp = contacts.grasps[0]
+    # Contacts 40 cm apart: no human hand spans that.
+    far = dg.ContactGrasp.from_dict({**grasp.to_dict(),
+                                     "points": (grasp.points * [[1, 1, 1], [5, 5, 5]]).tolist()})
+    result = ik.solve(far)
+    assert not result.success
+    assert result.reason
+
+
+def test_ipopt_time_cap_is_honoured(human_hand):
+    obj = dg.load_object(box_mesh(extents=(0.05, 0.07, 0.09)), name="box")
+    params = IKParameters(solver="ipopt", time_limit=0.02, max_iterations=100000, attempts=1)
+    contacts, ik, _ = _refine(human_hand, obj, 4, count=2, params=params)
+    for grasp in contacts.grasps:
+        start = time.perf_counter()
+        ik.solve(grasp)
+        # Two stages of at most 20 ms each, plus building and measuring.
+        assert time.perf_counter() - start < 0.5
+
+
+def test_ik_parameter_errors():
+    with pytest.raises(dg.InvalidParameterError, match="solver"):
+        IKParameters(solver="gurobi")
+    with pytest.raises(dg.InvalidParameterError, match="influence_distance"):
+        IKParameters(min_distance=0.02, influence_distance=0.01)
