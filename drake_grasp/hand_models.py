@@ -141,9 +141,31 @@ DEG = math.pi / 180.0
 
 # Human-sized fingers (lengths: proximal, middle, distal phalanx to the fingertip).
 _HUMAN_FINGER_LIMITS = ((-0.35, 0.35), (0.0, 90 * DEG), (0.0, 100 * DEG), (0.0, 80 * DEG))
-_HUMAN_THUMB_LIMITS = ((0.0, 70 * DEG), (-20 * DEG, 45 * DEG), (0.0, 60 * DEG),
-                       (-10 * DEG, 80 * DEG))
-_THUMB_TILT = 50 * DEG
+# Thumb: CMC palmar abduction 11-80 deg, axial rotation (pronation in opposition) -6..69 deg,
+# MCP flexion 0-60 deg, IP flexion 0-80 deg.
+_HUMAN_THUMB_LIMITS = ((0.2, 1.4), (-0.1, 1.2), (0.0, 60 * DEG), (0.0, 80 * DEG))
+#: The unabducted thumb lies in the palm plane, 60 degrees from the fingers' direction.
+_THUMB_TILT = 60 * DEG
+#: Fingers splay outwards as a hand's fingers spread around a ball.
+_HUMAN_SPLAY = 6 * DEG
+
+
+def _reach(finger: FingerSpec) -> float:
+    """Distance from a straight finger's first joint to its fingertip sphere's centre."""
+    return finger.knuckle_length + sum(finger.lengths) - finger.tip_radius
+
+
+def _balanced(fingers: tuple[FingerSpec, ...], name: str) -> tuple[FingerSpec, ...]:
+    """``fingers`` with finger ``name``'s tilt set so that the straight non-thumb fingers'
+    tips, seen from their bases, have no net sideways offset: their mean direction (which
+    :mod:`drake_grasp.hand` takes as the forward axis) stays +z however the others splay."""
+    from dataclasses import replace
+
+    others = [f for f in fingers if not f.is_thumb and f.name != name]
+    target = next(f for f in fingers if f.name == name)
+    offset = sum(_reach(f) * math.sin(f.tilt) for f in others)
+    tilt = -math.asin(offset / _reach(target))
+    return tuple(replace(f, tilt=tilt) if f.name == name else f for f in fingers)
 
 
 def _human_finger(name: str, y: float, lengths: tuple[float, float, float], tilt: float = 0.0,
@@ -171,6 +193,7 @@ def _human_thumb(y: float = 0.026, scale: float = 1.0) -> FingerSpec:
         limits=_HUMAN_THUMB_LIMITS,
         efforts=(2.0, 2.0, 1.2, 0.6),
         is_thumb=True,
+        thumb_twist=True,
     )
 
 
@@ -180,13 +203,13 @@ HUMAN_HAND = HandSpec(
                 "revolute joints.",
     palm_size=(0.030, 0.088, 0.090),
     palm_mass=0.25,
-    fingers=(
+    fingers=_balanced((
         _human_thumb(),
-        _human_finger("index", 0.033, (0.045, 0.025, 0.020)),
+        _human_finger("index", 0.033, (0.045, 0.025, 0.020), _HUMAN_SPLAY),
         _human_finger("middle", 0.011, (0.050, 0.030, 0.022)),
-        _human_finger("ring", -0.011, (0.047, 0.028, 0.021)),
-        _human_finger("little", -0.033, (0.037, 0.020, 0.019)),
-    ),
+        _human_finger("ring", -0.011, (0.047, 0.028, 0.021), -_HUMAN_SPLAY / 2),
+        _human_finger("little", -0.033, (0.037, 0.020, 0.019), -_HUMAN_SPLAY),
+    ), "middle"),
 )
 
 _ALLEGRO_LIMITS = ((-0.47, 0.47), (0.0, 1.61), (0.0, 1.709), (0.0, 1.618))
@@ -251,11 +274,11 @@ THREE_FINGER_HAND = HandSpec(
     palm_size=(0.030, 0.066, 0.090),
     palm_center_y=0.010,
     palm_mass=0.20,
-    fingers=(
+    fingers=_balanced((
         _human_thumb(y=0.026),
-        _human_finger("index", 0.028, (0.045, 0.025, 0.020)),
+        _human_finger("index", 0.028, (0.045, 0.025, 0.020), _HUMAN_SPLAY),
         _human_finger("middle", 0.002, (0.050, 0.030, 0.022)),
-    ),
+    ), "middle"),
 )
 
 TWO_FINGER_PINCH = HandSpec(

@@ -27,9 +27,9 @@
   <joint name="thumb_cmc_abduction" type="revolute">
     <parent link="palm"/>
     <child link="thumb_base"/>
-    <origin xyz="0.004 0.026 0.022" rpy="-0.872665 0 0"/>
+    <origin xyz="0.004 0.026 0.022" rpy="-1.0472 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="0" upper="1.22173" effort="2" velocity="6"/>
+    <limit lower="0.2" upper="1.4" effort="2" velocity="6"/>
     <dynamics damping="0.02"/>
   </joint>
   <transmission name="thumb_cmc_abduction_transmission">
@@ -53,18 +53,18 @@
       <material name="thumb_metacarpal_visual_color"><color rgba="0.87 0.72 0.62 1"/></material>
     </visual>
   </link>
-  <joint name="thumb_cmc_flexion" type="revolute">
+  <joint name="thumb_cmc_rotation" type="revolute">
     <parent link="thumb_base"/>
     <child link="thumb_metacarpal"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
-    <axis xyz="1 0 0"/>
-    <limit lower="-0.349066" upper="0.785398" effort="2" velocity="6"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-0.1" upper="1.2" effort="2" velocity="6"/>
     <dynamics damping="0.02"/>
   </joint>
-  <transmission name="thumb_cmc_flexion_transmission">
+  <transmission name="thumb_cmc_rotation_transmission">
     <type>transmission_interface/SimpleTransmission</type>
-    <joint name="thumb_cmc_flexion"/>
-    <actuator name="thumb_cmc_flexion"><mechanicalReduction>1</mechanicalReduction><drake:controller_gains p="5.714" d="0.0571"/></actuator>
+    <joint name="thumb_cmc_rotation"/>
+    <actuator name="thumb_cmc_rotation"><mechanicalReduction>1</mechanicalReduction><drake:controller_gains p="5.714" d="0.0571"/></actuator>
   </transmission>
   <link name="thumb_proximal">
     <inertial>
@@ -125,7 +125,7 @@
     <child link="thumb_distal"/>
     <origin xyz="0 0 0.032" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.174533" upper="1.39626" effort="0.6" velocity="6"/>
+    <limit lower="0" upper="1.39626" effort="0.6" velocity="6"/>
     <dynamics damping="0.02"/>
   </joint>
   <transmission name="thumb_ip_transmission">
@@ -143,7 +143,7 @@
   <joint name="index_abduction" type="revolute">
     <parent link="palm"/>
     <child link="index_knuckle"/>
-    <origin xyz="0 0.028 0.09" rpy="0 0 0"/>
+    <origin xyz="0 0.028 0.09" rpy="-0.10472 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-0.35" upper="0.35" effort="0.6" velocity="6"/>
     <dynamics damping="0.02"/>
@@ -259,7 +259,7 @@
   <joint name="middle_abduction" type="revolute">
     <parent link="palm"/>
     <child link="middle_knuckle"/>
-    <origin xyz="0 0.002 0.09" rpy="0 0 0"/>
+    <origin xyz="0 0.002 0.09" rpy="0.0911672 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-0.35" upper="0.35" effort="0.6" velocity="6"/>
     <dynamics damping="0.02"/>

@@ -5,12 +5,12 @@
     <body name="palm" pos="0 0 0">
       <inertial pos="0 0.01 0.045" mass="0.2" diaginertia="0.0002076 0.00015 8.76e-05"/>
       <geom name="palm_collision" type="box" pos="0 0.01 0.045" size="0.015 0.033 0.045" rgba="0.75 0.62 0.55 1"/>
-      <body name="thumb_base" pos="0.004 0.026 0.022" quat="0.906308 -0.422618 0 0">
+      <body name="thumb_base" pos="0.004 0.026 0.022" quat="0.866025 -0.5 0 0">
         <inertial pos="0 0 0" mass="0.005" diaginertia="7.2e-08 7.2e-08 7.2e-08"/>
-        <joint name="thumb_cmc_abduction" type="hinge" axis="0 1 0" range="0 1.22173" limited="true" damping="0.02"/>
+        <joint name="thumb_cmc_abduction" type="hinge" axis="0 1 0" range="0.2 1.4" limited="true" damping="0.02"/>
         <body name="thumb_metacarpal" pos="0 0 0" quat="1 0 0 0">
           <inertial pos="0 0 0.023" mass="0.0238343" diaginertia="7.17413e-06 7.17413e-06 1.44198e-06"/>
-          <joint name="thumb_cmc_flexion" type="hinge" axis="1 0 0" range="-0.349066 0.785398" limited="true" damping="0.02"/>
+          <joint name="thumb_cmc_rotation" type="hinge" axis="0 0 1" range="-0.1 1.2" limited="true" damping="0.02"/>
           <geom name="thumb_metacarpal_collision" type="capsule" fromto="0 0 0 0 0 0.046" size="0.011" rgba="0.87 0.72 0.62 1"/>
           <body name="thumb_proximal" pos="0 0 0.046" quat="1 0 0 0">
             <inertial pos="0 0 0.016" mass="0.0129431" diaginertia="2.14963e-06 2.14963e-06 5.84057e-07"/>
@@ -18,14 +18,14 @@
             <geom name="thumb_proximal_collision" type="capsule" fromto="0 0 0 0 0 0.032" size="0.0095" rgba="0.87 0.72 0.62 1"/>
             <body name="thumb_distal" pos="0 0 0.032" quat="1 0 0 0">
               <inertial pos="0 0 0.0126678" mass="0.0106918" diaginertia="8.87035e-07 8.87035e-07 3.86143e-07"/>
-              <joint name="thumb_ip" type="hinge" axis="1 0 0" range="-0.174533 1.39626" limited="true" damping="0.02"/>
+              <joint name="thumb_ip" type="hinge" axis="1 0 0" range="0 1.39626" limited="true" damping="0.02"/>
               <geom name="thumb_distal_collision" type="capsule" fromto="0 0 0 0 0 0.0185" size="0.0085" rgba="0.87 0.72 0.62 1"/>
               <geom name="thumb_fingertip" type="sphere" pos="0 0 0.0185" size="0.0095" rgba="0.80 0.45 0.40 1"/>
             </body>
           </body>
         </body>
       </body>
-      <body name="index_knuckle" pos="0 0.028 0.09" quat="1 0 0 0">
+      <body name="index_knuckle" pos="0 0.028 0.09" quat="0.99863 -0.052336 0 0">
         <inertial pos="0 0 0" mass="0.005" diaginertia="7.2e-08 7.2e-08 7.2e-08"/>
         <joint name="index_abduction" type="hinge" axis="1 0 0" range="-0.35 0.35" limited="true" damping="0.02"/>
         <body name="index_proximal" pos="0 0 0" quat="1 0 0 0">
@@ -45,7 +45,7 @@
           </body>
         </body>
       </body>
-      <body name="middle_knuckle" pos="0 0.002 0.09" quat="1 0 0 0">
+      <body name="middle_knuckle" pos="0 0.002 0.09" quat="0.998961 0.0455678 0 0">
         <inertial pos="0 0 0" mass="0.005" diaginertia="7.2e-08 7.2e-08 7.2e-08"/>
         <joint name="middle_abduction" type="hinge" axis="1 0 0" range="-0.35 0.35" limited="true" damping="0.02"/>
         <body name="middle_proximal" pos="0 0 0" quat="1 0 0 0">
@@ -69,7 +69,7 @@
   </worldbody>
   <actuator>
     <motor name="thumb_cmc_abduction" joint="thumb_cmc_abduction" ctrllimited="true" ctrlrange="-2 2"/>
-    <motor name="thumb_cmc_flexion" joint="thumb_cmc_flexion" ctrllimited="true" ctrlrange="-2 2"/>
+    <motor name="thumb_cmc_rotation" joint="thumb_cmc_rotation" ctrllimited="true" ctrlrange="-2 2"/>
     <motor name="thumb_mcp" joint="thumb_mcp" ctrllimited="true" ctrlrange="-1.2 1.2"/>
     <motor name="thumb_ip" joint="thumb_ip" ctrllimited="true" ctrlrange="-0.6 0.6"/>
     <motor name="index_abduction" joint="index_abduction" ctrllimited="true" ctrlrange="-0.6 0.6"/>
