@@ -56,6 +56,17 @@ from .wrench import (
 _DATA = Path(__file__).resolve().parent / "data"
 
 
+def bundled_hand(name: str = "human_hand") -> Path:
+    """Path of a hand model shipped with the package (``human_hand``, ``four_finger_hand``,
+    ``three_finger_hand``, ``two_finger_pinch``)."""
+    folder = Path(__file__).resolve().parent / "models" / "sdf"
+    path = folder / f"{name}.sdf"
+    if not path.exists():
+        available = sorted(p.stem for p in folder.glob("*.sdf"))
+        raise InvalidParameterError(f"no bundled hand {name!r}; available: {available}")
+    return path
+
+
 def bundled_object(name: str = "mug") -> Path:
     """Path of an object mesh shipped with the package (``"mug"``)."""
     path = _DATA / f"{name}.obj"
@@ -99,6 +110,7 @@ __all__ = [
     "WrenchResult",
     "__version__",
     "build_plant",
+    "bundled_hand",
     "bundled_object",
     "disturbance_set",
     "gravity_load_cases",

@@ -100,7 +100,7 @@ def _build_parser() -> argparse.ArgumentParser:
 
 
 def _default_hand() -> Path:
-    return Path(__file__).resolve().parents[1] / "models" / "sdf" / "human_hand.sdf"
+    return Path(__file__).resolve().parent / "models" / "sdf" / "human_hand.sdf"
 
 
 def _plan(args: argparse.Namespace) -> int:

@@ -7,8 +7,8 @@ frame):
 * **Finger assignment**: the thumb takes the thumb contact p_c; the opposed contacts, ordered by
   their angle about the grasp axis as seen from the palm, go to the hand's other fingers in
   their order across the palm (index, middle, ...).
-* **Constraints**: each fingertip's contact-sphere centre at p_i + r_i n_i (within
-  ``position_tolerance``), the finger pad facing the surface (angle between the pad normal and
+* **Constraints**: each fingertip's contact-sphere centre at p_i + r_i n_i, pushed out until
+  it is r_i from the true surface everywhere (within ``position_tolerance``), the finger pad facing the surface (angle between the pad normal and
   -n_i at most ``pad_angle_deg``), a minimum distance ``min_distance`` between every unfiltered
   pair of hand and object geometries (the object's convex pieces; the contacting fingertips are
   excluded from it, they touch by design), the hand's own collision filters, joint limits.
@@ -237,7 +237,8 @@ class HandIK:
         R_WH = B_W @ B_H.T
         assignment = self._assign(grasp, fingers, R_WH)
         radii = np.array([f.radius for f in fingers])
-        targets = grasp.points[assignment] + radii[:, None] * grasp.normals[assignment]
+        targets = self._touching_centres(grasp.points[assignment], grasp.normals[assignment],
+                                         radii)
         relaxed = np.array([self._relaxed_tips_H[f.name] for f in fingers])
         X_W_H = RigidTransform(RotationMatrix(_orthonormalize(R_WH)),
                                targets.mean(axis=0) - R_WH @ relaxed.mean(axis=0))
@@ -246,6 +247,21 @@ class HandIK:
         self.system.plant.SetFreeBodyPose(self._plant_context, self._root,
                                           X_W_H.multiply(self._X_H_root))
         return self.system.plant.GetPositions(self._plant_context).copy(), assignment, targets
+
+    def _touching_centres(self, points: np.ndarray, normals: np.ndarray, radii: np.ndarray
+                          ) -> np.ndarray:
+        """Sphere centres that touch the true surface near each contact: start one radius out
+        along the normal, then push out of every nearer surface (a contact near a convex edge
+        would otherwise put the sphere through the neighbouring face)."""
+        centres = points + radii[:, None] * normals
+        for _ in range(4):
+            closest, distance, _ = self._object_mesh.nearest.on_surface(centres)
+            short = distance < radii - 1e-6
+            if not short.any():
+                break
+            away = (centres - closest) / np.maximum(distance, 1e-12)[:, None]
+            centres[short] = closest[short] + radii[short, None] * away[short]
+        return centres
 
     # Solving -----------------------------------------------------------------------------
 

@@ -108,3 +108,27 @@ def test_rays_that_miss_or_hit_the_own_region_give_no_candidate(sphere_setup):
 def test_impossible_finger_count_is_refused(sphere_setup):
     with pytest.raises(dg.InvalidParameterError, match="n_fingers"):
         _candidates(sphere_setup, 6)
+
+
+def test_adaptive_finger_angle_spreads_fingers_on_thin_objects():
+    """Across a 3 cm thick slab, phi_F = 16 degrees would put two fingers 0.85 cm apart; the
+    adaptive angle keeps them at least the hand's minimum spacing apart."""
+    from conftest import box_mesh
+
+    obj = dg.load_object(box_mesh(extents=(0.03, 0.12, 0.12)), name="slab")
+    hand = dg.HandParameters(finger_angle_deg=16.0, min_spacing=0.02)
+    params = PARAMS.replace(opposite_mode="normal")  # thumbs all over the big faces
+    caster = RayCaster(obj.mesh)
+    regions = compute_regions(obj, hand, params, caster)
+    across = regions.antipodal_ids[np.abs(regions.normal[regions.antipodal_ids, 0]) > 0.99]
+    assert len(across) > 0
+    fixed = generate_candidates(obj, regions, 3, hand,
+                                params.replace(adaptive_finger_angle=False), caster)
+    adaptive = generate_candidates(obj, regions, 3, hand, params, caster)
+    for candidates, expect_wide in ((fixed, False), (adaptive, True)):
+        pinch = np.isin(candidates.thumb_region, across)
+        gap = np.linalg.norm(candidates.points[pinch, 1] - candidates.points[pinch, 2], axis=1)
+        if expect_wide:
+            assert np.median(gap) >= hand.min_spacing
+        else:
+            assert np.median(gap) < hand.min_spacing
