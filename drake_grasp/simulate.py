@@ -1,0 +1,1002 @@
+"""Physics verification of refined grasps in a Drake simulation (METHOD part B: "squeeze, then
+disturb; did the object stay?").
+
+What is simulated (every choice below is **[ours]**; METHOD B only names the test):
+
+* **Plant**: :func:`drake_grasp.plant.build_plant` with ``object_free=True``: a discrete
+  MultibodyPlant (time step ``VerificationParameters.time_step``, Drake's default SAP solver with
+  the lagged contact approximation that PD-controlled actuators need), the object a free body
+  with the object's mass, CoG (a user's override included) and rotational inertia, its collision
+  geometry the object's convex pieces, Coulomb friction ``friction`` on every hand and object
+  geometry.
+* **Contact model**: point contact. The plant keeps Drake's default contact model
+  (hydroelastic with fallback), but no geometry of the hand or the object carries hydroelastic
+  properties, so every hand-object pair falls back to point contact (penalty stiffness from
+  Drake's default penetration allowance, SAP's dissipation). :func:`contact_model_in_use`
+  reports what Drake actually produced and the tests check it. Hydroelastic contact is not used:
+  it would need compliant proxies on every convex piece and on the fingertip geometry, which
+  the plant module does not build.
+* **The hand**: its root body at the planned pose, **welded** by locking its floating-base
+  joint (``Joint.Lock``; SAP removes locked degrees of freedom, so the palm does not move at
+  all, as if bolted to a rigid arm). The hand joints are driven by the model's actuators under
+  Drake's implicit PD control (the model's gains, or the plant module's defaults), torques
+  clamped to the effort limits.
+* **Squeeze**: each contacting finger is commanded past its contact: its desired joint offset
+  is dq = Kp^-1 J^T f with f = -n F_sq (the joint-space spring then presses the fingertip on
+  the surface with about F_sq newtons when it is blocked there), capped so that the fingertip's
+  commanded travel J dq is at most ``max_squeeze_travel`` ("a little past contact"). F_sq is
+  ``squeeze_force`` or, by default, ``squeeze_safety * (k + 1) m g / (design_friction * n)``:
+  enough normal force for friction ``design_friction`` to carry gravity plus the disturbance
+  (it does not depend on the simulated friction, so a slippery simulation is a real test).
+  Optionally (``feedforward``) the grasp's optimized contact forces for gravity are added as
+  feed-forward joint torques J^T f. Fingers the grasp does not use hold their posture.
+* **Protocol**: settle for ``settle_time`` from the planned posture (gravity on, no
+  disturbance); then, from that same settled state (a cloned context), for each direction
+  d in +x, -x, +y, -y, +z, -z, apply an external force ``F d`` at the object's CoG, ramped
+  linearly over ``ramp_time`` and held until ``disturb_time``, with F = k m g
+  (``force_factor`` = k, 1 by default). A direction passes when the object's CoG moved less
+  than ``max_translation`` and the object turned less than ``max_rotation_deg`` from the
+  settled pose, both measured as maxima over the recorded samples. The grasp passes when the
+  settling itself stayed within the thresholds (from the planned pose) and every direction
+  passes.
+* **DexGraspBench-like mode** (:meth:`VerificationParameters.dexgraspbench`): the issue's
+  description of that benchmark's protocol: a force of 10 x mass (N per kg, about 1 g), a
+  10 cm translation threshold; we also turn gravity off and do not bound the rotation, which is
+  our reading of it, not a verified reproduction.
+* **Reports**: per direction pass/fail, translation, rotation, the fingers that lost contact
+  with the object (in contact when the disturbance started, not at the end; with the time the
+  contact was lost for good), the penetration at the start of the disturbance and the largest
+  during it, a one-line reason ("slipped along -z: moved 31 mm; index and ring lost contact
+  after 0.21 s"). Deterministic (no randomness; Drake's simulator is deterministic); a wall-clock
+  cap per grasp (``wall_time_limit``: remaining directions fail with the reason "time cap");
+  :class:`SimulationDivergedError` when the state becomes non-finite, the object exceeds
+  ``max_speed``, or Drake's solver fails.
+
+Recorded trajectories (:class:`Trajectory`, for an animated Meshcat view): sampled at
+``record_rate`` Hz (50 by default) from the start of each phase; ``times`` (T,) seconds from the
+phase's start; ``object_pose`` (T, 7) the object's mesh frame in the world as quaternion
+w, x, y, z then position x, y, z (the world is the planned object frame: the object starts at
+the identity); ``hand_joints`` (T, nj) the hand's joints in ``joint_names`` order (the root is
+fixed at ``VerificationResult.X_W_root``); ``contacts`` (T, n) whether each grasp finger
+touches the object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import DrakeGraspError, InvalidParameterError
+from .hand import HandDescription, load_hand
+from .objects import GraspObject, load_object
+from .plant import HandObjectPlant, build_plant
+
+VERIFICATION_FORMAT = "drake_grasp.Verification/1"
+DIRECTIONS: dict[str, tuple[float, float, float]] = {
+    "+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0),
+    "-y": (0.0, -1.0, 0.0), "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0),
+}
+GRAVITY = 9.81
+
+
+class SimulationDivergedError(DrakeGraspError, RuntimeError):
+    """The verification simulation blew up (non-finite state, runaway speed, solver failure)."""
+
+
+@dataclass(frozen=True)
+class VerificationParameters:
+    """Knobs of the physics verification (module docstring) **[ours]**.
+
+    Attributes:
+        time_step: discrete plant step (s).
+        friction: Coulomb friction of every contact in the simulation; None: the planner's
+            friction stored in the plan (0.5 when unknown).
+        force_factor: k, the disturbance is k m g (``force_mode="weight"``) or k m newtons
+            (``force_mode="mass"``, the DexGraspBench-like mode with k = 10).
+        force_mode: "weight" or "mass".
+        directions: the disturbance directions (keys of :data:`DIRECTIONS`).
+        max_translation: pass threshold on the CoG displacement (m).
+        max_rotation_deg: pass threshold on the rotation (degrees; inf: not tested).
+        settle_time: seconds of settling before the disturbances.
+        ramp_time: the disturbance ramps from 0 to full over this time (s).
+        disturb_time: seconds of each disturbance run (ramp included).
+        squeeze_force: per-finger squeeze normal force F_sq (N); None: automatic.
+        squeeze_safety, design_friction: the automatic F_sq = safety (k + 1) m g /
+            (design_friction n).
+        max_squeeze_travel: largest commanded fingertip travel past the contact (m).
+        feedforward: add the grasp's optimized gravity forces as feed-forward torques.
+        gravity: gravity on (the DexGraspBench-like mode turns it off).
+        record_rate: trajectory samples per second.
+        wall_time_limit: seconds of wall time per grasp (None: no cap).
+        max_speed: object speed (m/s) above which the simulation counts as diverged.
+    """
+
+    time_step: float = 0.002
+    friction: float | None = None
+    force_factor: float = 1.0
+    force_mode: str = "weight"
+    directions: tuple[str, ...] = ("+x", "-x", "+y", "-y", "+z", "-z")
+    max_translation: float = 0.02
+    max_rotation_deg: float = 15.0
+    settle_time: float = 0.3
+    ramp_time: float = 0.05
+    disturb_time: float = 0.5
+    squeeze_force: float | None = None
+    squeeze_safety: float = 1.5
+    design_friction: float = 0.5
+    max_squeeze_travel: float = 0.005
+    feedforward: bool = False
+    gravity: bool = True
+    record_rate: float = 50.0
+    wall_time_limit: float | None = 120.0
+    max_speed: float = 50.0
+
+    def __post_init__(self) -> None:
+        positive = ("time_step", "force_factor", "max_translation", "max_rotation_deg",
+                    "settle_time", "disturb_time", "squeeze_safety", "design_friction",
+                    "max_squeeze_travel", "record_rate", "max_speed")
+        for name in positive:
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and value > 0 and not math.isnan(value)):
+                raise InvalidParameterError(
+                    f"VerificationParameters.{name} must be > 0, got {value!r}")
+        if not 0 <= self.ramp_time <= self.disturb_time:
+            raise InvalidParameterError("VerificationParameters.ramp_time must be in "
+                                        "[0, disturb_time]")
+        if self.force_mode not in ("weight", "mass"):
+            raise InvalidParameterError("VerificationParameters.force_mode must be 'weight' or "
+                                        f"'mass', got {self.force_mode!r}")
+        bad = [d for d in self.directions if d not in DIRECTIONS]
+        if bad or not self.directions:
+            raise InvalidParameterError(f"unknown disturbance directions {bad}; use "
+                                        f"{list(DIRECTIONS)}")
+        if self.friction is not None and not (math.isfinite(self.friction)
+                                              and self.friction >= 0):
+            raise InvalidParameterError("VerificationParameters.friction must be >= 0")
+        if self.squeeze_force is not None and not self.squeeze_force >= 0:
+            raise InvalidParameterError("VerificationParameters.squeeze_force must be >= 0")
+        if self.wall_time_limit is not None and not self.wall_time_limit > 0:
+            raise InvalidParameterError("VerificationParameters.wall_time_limit must be > 0")
+
+    @classmethod
+    def dexgraspbench(cls, **changes: Any) -> VerificationParameters:
+        """The DexGraspBench-like mode: 10 x mass newtons, 10 cm, no gravity, rotation not
+        bounded (module docstring)."""
+        base = dict(force_factor=10.0, force_mode="mass", max_translation=0.10,
+                    max_rotation_deg=math.inf, gravity=False)
+        base.update(changes)
+        return cls(**base)
+
+    def force_magnitude(self, mass: float) -> float:
+        """The disturbance force (N) for an object of ``mass`` kg."""
+        return self.force_factor * mass * (GRAVITY if self.force_mode == "weight" else 1.0)
+
+    def to_dict(self) -> dict:
+        data = asdict(self)
+        data["directions"] = list(self.directions)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict) -> VerificationParameters:
+        data = dict(data)
+        data["directions"] = tuple(data.get("directions", cls.directions))
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A recorded phase (module docstring): ``times`` (T,), ``object_pose`` (T, 7: w, x, y, z,
+    px, py, pz), ``hand_joints`` (T, nj), ``contacts`` (T, n) booleans per grasp finger."""
+
+    times: np.ndarray
+    object_pose: np.ndarray
+    hand_joints: np.ndarray
+    contacts: np.ndarray
+
+    def to_dict(self) -> dict:
+        return {"times": self.times.tolist(), "object_pose": self.object_pose.tolist(),
+                "hand_joints": self.hand_joints.tolist(),
+                "contacts": self.contacts.astype(bool).tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Trajectory:
+        times = np.asarray(data["times"], float)
+        return cls(times=times,
+                   object_pose=np.asarray(data["object_pose"], float).reshape(len(times), 7),
+                   hand_joints=np.asarray(data["hand_joints"], float).reshape(len(times), -1),
+                   contacts=np.asarray(data["contacts"], bool).reshape(len(times), -1))
+
+
+@dataclass(frozen=True)
+class DirectionResult:
+    """The outcome of one disturbance direction.
+
+    Attributes:
+        direction: "+x", ..., "-z" (or "settle" for the settling phase).
+        force: (3,) the applied force at full strength (N, world frame).
+        passed: translation and rotation within the thresholds.
+        translation: largest CoG displacement from the phase's start (m).
+        rotation_deg: largest rotation from the phase's start (degrees).
+        final_translation: CoG displacement at the end (m).
+        lost_contact: grasp fingers in contact at the start and not at the end.
+        lost_contact_times: for each, seconds after the phase's start when it lost contact for
+            good.
+        no_contact: grasp fingers not touching the object at the start of the phase.
+        initial_penetration: deepest hand-object penetration at the phase's start (m).
+        max_penetration: deepest penetration during the phase (m).
+        reason: one line, "" when passed.
+        trajectory: the recorded :class:`Trajectory`.
+    """
+
+    direction: str
+    force: np.ndarray
+    passed: bool
+    translation: float
+    rotation_deg: float
+    final_translation: float
+    lost_contact: tuple[str, ...]
+    lost_contact_times: tuple[float, ...]
+    no_contact: tuple[str, ...]
+    initial_penetration: float
+    max_penetration: float
+    reason: str
+    trajectory: Trajectory
+
+    def to_dict(self) -> dict:
+        data = {f.name: getattr(self, f.name) for f in fields(self)}
+        data["force"] = self.force.tolist()
+        data["lost_contact"] = list(self.lost_contact)
+        data["lost_contact_times"] = list(self.lost_contact_times)
+        data["no_contact"] = list(self.no_contact)
+        data["trajectory"] = self.trajectory.to_dict()
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict) -> DirectionResult:
+        data = dict(data)
+        data["force"] = np.asarray(data["force"], float)
+        for name in ("lost_contact", "lost_contact_times", "no_contact"):
+            data[name] = tuple(data[name])
+        data["trajectory"] = Trajectory.from_dict(data["trajectory"])
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class VerificationResult:
+    """The physics verification of one grasp.
+
+    Attributes:
+        passed: the settling and every direction passed.
+        reason: one line: "" when passed, else the settling's or the first failing direction's
+            reason with the count of failed directions.
+        settle: the settling phase (its translation and rotation from the planned pose).
+        directions: one :class:`DirectionResult` per disturbance direction.
+        fingers, joint_names: the grasp's fingers, the hand joints of ``hand_joints``.
+        X_W_root: 4x4 fixed pose of the hand's root (the world is the planned object frame).
+        initial_penetration: deepest hand-object penetration of the planned posture (m).
+        max_penetration: deepest penetration in any phase (m).
+        squeeze_force: F_sq used (N); force_magnitude: the disturbance (N).
+        friction: simulated friction; contact_model: "point" or "hydroelastic" as Drake
+            reported it ("none" when nothing touched).
+        grasp_rank: the grasp's rank in its plan (-1 when unknown).
+        timed_out: the wall-time cap stopped it.
+        seconds, cpu_seconds: wall and CPU time of the verification.
+        params: the :class:`VerificationParameters` as a dictionary.
+    """
+
+    passed: bool
+    reason: str
+    settle: DirectionResult
+    directions: tuple[DirectionResult, ...]
+    fingers: tuple[str, ...]
+    joint_names: tuple[str, ...]
+    X_W_root: np.ndarray
+    initial_penetration: float
+    max_penetration: float
+    squeeze_force: float
+    force_magnitude: float
+    friction: float
+    contact_model: str
+    grasp_rank: int
+    timed_out: bool
+    seconds: float
+    cpu_seconds: float
+    params: dict = field(default_factory=dict)
+
+    @property
+    def passed_directions(self) -> int:
+        return sum(d.passed for d in self.directions)
+
+    def summary(self) -> str:
+        """A few lines: verdict and one per direction."""
+        head = (f"grasp #{self.grasp_rank}: {'PASS' if self.passed else 'FAIL'} "
+                f"({self.passed_directions}/{len(self.directions)} directions; settle "
+                f"{1000 * self.settle.translation:.1f} mm, {self.settle.rotation_deg:.1f} deg; "
+                f"penetration {1000 * self.initial_penetration:.2f} mm; squeeze "
+                f"{self.squeeze_force:.2f} N; force {self.force_magnitude:.2f} N)")
+        lines = [head + (f": {self.reason}" if self.reason else "")]
+        for d in self.directions:
+            lost = f", lost {','.join(d.lost_contact)}" if d.lost_contact else ""
+            lines.append(f"  {d.direction}: {'pass' if d.passed else 'FAIL'} "
+                         f"{1000 * d.translation:6.1f} mm {d.rotation_deg:5.1f} deg{lost}")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        data = {f.name: getattr(self, f.name) for f in fields(self)}
+        data["format"] = VERIFICATION_FORMAT
+        data["settle"] = self.settle.to_dict()
+        data["directions"] = [d.to_dict() for d in self.directions]
+        data["fingers"] = list(self.fingers)
+        data["joint_names"] = list(self.joint_names)
+        data["X_W_root"] = self.X_W_root.tolist()
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict) -> VerificationResult:
+        data = dict(data)
+        data.pop("format", None)
+        data["settle"] = DirectionResult.from_dict(data["settle"])
+        data["directions"] = tuple(DirectionResult.from_dict(d) for d in data["directions"])
+        data["fingers"] = tuple(data["fingers"])
+        data["joint_names"] = tuple(data["joint_names"])
+        data["X_W_root"] = np.asarray(data["X_W_root"], float)
+        return cls(**data)
+
+
+# ------------------------------------------------------------------------------------------
+# The simulation.
+
+_SYSTEMS: dict[tuple, HandObjectPlant] = {}
+
+
+def _system(hand: HandDescription, obj: GraspObject, params: VerificationParameters,
+            friction: float) -> HandObjectPlant:
+    key = (str(hand.model_path), hand.cache_key, obj.mesh_hash, obj.com.tobytes(),
+           float(obj.mass), obj.inertia.tobytes(), friction, params.time_step, params.gravity)
+    if key not in _SYSTEMS:
+        if len(_SYSTEMS) > 8:
+            _SYSTEMS.pop(next(iter(_SYSTEMS)))
+        with _actuator_indices_fix():
+            system = build_plant(hand, obj, time_step=params.time_step, friction=friction,
+                                 object_free=True, gravity=params.gravity)
+        missing = [system.plant.get_joint_actuator(i).name()
+                   for i in system.plant.GetJointActuatorIndices(system.hand_instance)
+                   if not system.plant.get_joint_actuator(i).has_controller()]
+        if missing:
+            raise InvalidParameterError(f"hand actuators without PD control: {missing}")
+        _SYSTEMS[key] = system
+    return _SYSTEMS[key]
+
+
+@contextlib.contextmanager
+def _actuator_indices_fix() -> Iterator[None]:
+    """Work around a plant-module bug: before ``Finalize``, pydrake's
+    ``MultibodyPlant.GetJointActuatorIndices(model_instance)`` returns nothing, so
+    :func:`~drake_grasp.plant.build_plant` gives no actuator its default PD gains and the
+    fingers go limp. While the plant is built, the per-instance query filters the global list
+    instead. Remove once plant.py iterates ``GetJointActuatorIndices()`` itself."""
+    from pydrake.multibody.plant import MultibodyPlant
+
+    cls = MultibodyPlant
+    original = cls.GetJointActuatorIndices
+
+    def indices(self: Any, model_instance: Any = None) -> list:
+        if model_instance is None:
+            return original(self)
+        return [i for i in original(self)
+                if self.get_joint_actuator(i).model_instance() == model_instance]
+
+    cls.GetJointActuatorIndices = indices
+    try:
+        yield
+    finally:
+        cls.GetJointActuatorIndices = original
+
+
+class _Run:
+    """One grasp's simulation state: the diagram context, ports and measurement helpers."""
+
+    def __init__(self, system: HandObjectPlant, obj: GraspObject, grasp: Any,
+                 params: VerificationParameters) -> None:
+        from pydrake.multibody.tree import JacobianWrtVariable
+
+        self.system, self.obj, self.params = system, obj, params
+        plant = system.plant
+        self.plant = plant
+        hand = system.hand
+        self.fingers = tuple(grasp.fingers)
+        self.context, self.plant_context = system.create_context()
+        self.system.set_hand_posture(self.plant_context, np.asarray(grasp.joint_positions, float),
+                                     np.asarray(grasp.X_W_root, float))
+        plant.SetFreeBodyPose(self.plant_context, system.object_body,
+                              _rigid(np.eye(4)))
+        joint = plant.GetJointByName(hand.floating_base_joint or "", system.hand_instance) \
+            if hand.floating_base_joint else None
+        if joint is None:
+            raise InvalidParameterError("the hand has no floating base joint to hold it")
+        joint.Lock(self.plant_context)
+
+        # Finger bodies, for contact bookkeeping.
+        by_name = {f.name: f for f in hand.fingers}
+        self.finger_bodies = []
+        for name in self.fingers:
+            finger = by_name[name]
+            self.finger_bodies.append({int(plant.GetBodyByName(b, system.hand_instance).index())
+                                       for b in finger.chain_bodies})
+        self.object_index = int(system.object_body.index())
+        hand_bodies = {int(i) for i in plant.GetBodyIndices(system.hand_instance)}
+        self.hand_bodies = hand_bodies
+
+        # Actuators: desired-state order and gains.
+        actuators = [plant.get_joint_actuator(i)
+                     for i in plant.GetJointActuatorIndices(system.hand_instance)]
+        self.actuator_q = np.array([a.joint().position_start() for a in actuators], int)
+        self.actuator_v = np.array([a.joint().velocity_start() for a in actuators], int)
+        self.kp = np.array([a.get_controller_gains().p if a.has_controller() else 0.0
+                            for a in actuators])
+        self.effort = np.array([a.effort_limit() for a in actuators])
+        q0 = plant.GetPositions(self.plant_context).copy()
+        self.q0 = q0
+        q_desired = q0[self.actuator_q].copy()
+
+        # Squeeze: dq = Kp^-1 J^T (-n F) per contacting finger, travel-capped.
+        m_g = obj.mass * GRAVITY
+        k = params.force_magnitude(obj.mass) / m_g
+        n = len(self.fingers)
+        if params.squeeze_force is not None:
+            squeeze = float(params.squeeze_force)
+        else:
+            squeeze = params.squeeze_safety * (k + (1.0 if params.gravity else 0.0)) * m_g / (
+                params.design_friction * max(n, 1))
+        self.squeeze = squeeze
+        world = plant.world_frame()
+        points = np.asarray(grasp.contact_points, float)
+        normals = np.asarray(grasp.contact_normals, float)
+        forces = np.asarray(getattr(grasp, "forces", np.zeros((n, 3))), float)
+        tau_ff = np.zeros(len(actuators))
+        for i, name in enumerate(self.fingers):
+            finger = by_name[name]
+            tip = plant.GetBodyByName(finger.tip_body, system.hand_instance)
+            X_WT = plant.EvalBodyPoseInWorld(self.plant_context, tip)
+            p_T = X_WT.inverse().multiply(points[i])
+            J = plant.CalcJacobianTranslationalVelocity(
+                self.plant_context, JacobianWrtVariable.kV, tip.body_frame(), p_T, world, world)
+            finger_joints = {plant.GetJointByName(j, system.hand_instance).velocity_start()
+                             for j in finger.joint_names}
+            mask = np.array([v in finger_joints for v in self.actuator_v])
+            Ja = J[:, self.actuator_v] * mask[None, :]
+            tau = Ja.T @ (-normals[i] * squeeze)
+            dq = np.divide(tau, self.kp, out=np.zeros_like(tau), where=self.kp > 0)
+            travel = float(np.linalg.norm(Ja @ dq))
+            if travel > params.max_squeeze_travel:
+                dq *= params.max_squeeze_travel / travel
+            q_desired += dq
+            if params.feedforward and i < len(forces):
+                tau_ff += Ja.T @ forces[i]
+        lower = np.array([a.joint().position_lower_limits()[0] for a in actuators])
+        upper = np.array([a.joint().position_upper_limits()[0] for a in actuators])
+        q_desired = np.clip(q_desired, lower, upper)
+        self.q_desired = q_desired
+        plant.get_desired_state_input_port(system.hand_instance).FixValue(
+            self.plant_context, np.concatenate([q_desired, np.zeros(len(actuators))]))
+        plant.get_actuation_input_port(system.hand_instance).FixValue(self.plant_context, tau_ff)
+        self._set_force(self.plant_context, np.zeros(3))
+        self.hand_q_index = system.hand_position_indices
+        self.initial_penetration = self.penetration(self.context)
+
+    # Inputs and measurements ------------------------------------------------------------
+
+    def _set_force(self, plant_context: Any, force: np.ndarray) -> None:
+        from pydrake.multibody.math import SpatialForce
+        from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+
+        applied = ExternallyAppliedSpatialForce()
+        applied.body_index = self.system.object_body.index()
+        applied.p_BoBq_B = np.asarray(self.obj.com, float)
+        applied.F_Bq_W = SpatialForce(np.zeros(3), np.asarray(force, float))
+        self.plant.get_applied_spatial_force_input_port().FixValue(plant_context, [applied])
+
+    def object_pose(self, plant_context: Any) -> np.ndarray:
+        X = self.plant.EvalBodyPoseInWorld(plant_context, self.system.object_body)
+        quat = X.rotation().ToQuaternion()
+        return np.array([quat.w(), quat.x(), quat.y(), quat.z(), *X.translation()])
+
+    def contacts(self, plant_context: Any) -> tuple[np.ndarray, str]:
+        """Per grasp finger, whether it touches the object; and the contact model seen."""
+        results = self.plant.get_contact_results_output_port().Eval(plant_context)
+        touching = np.zeros(len(self.fingers), bool)
+        kinds = set()
+        pairs = []
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            pairs.append((int(info.bodyA_index()), int(info.bodyB_index())))
+            kinds.add("point")
+        if results.num_hydroelastic_contacts():
+            inspector = self.system.scene_graph.model_inspector()
+            for i in range(results.num_hydroelastic_contacts()):
+                surface = results.hydroelastic_contact_info(i).contact_surface()
+                a = self.plant.GetBodyFromFrameId(inspector.GetFrameId(surface.id_M()))
+                b = self.plant.GetBodyFromFrameId(inspector.GetFrameId(surface.id_N()))
+                pairs.append((int(a.index()), int(b.index())))
+                kinds.add("hydroelastic")
+        for a, b in pairs:
+            other = b if a == self.object_index else a if b == self.object_index else None
+            if other is None:
+                continue
+            for k, bodies in enumerate(self.finger_bodies):
+                if other in bodies:
+                    touching[k] = True
+        return touching, "+".join(sorted(kinds)) if kinds else "none"
+
+    def penetration(self, root_context: Any) -> float:
+        """Deepest penetration between a hand geometry and an object piece (m), in the diagram
+        context ``root_context``."""
+        sg_context = self.system.scene_graph.GetMyContextFromRoot(root_context)
+        query = self.system.scene_graph.get_query_output_port().Eval(sg_context)
+        pieces = set(self.system.piece_geometries)
+        depth = 0.0
+        for pair in query.ComputePointPairPenetration():
+            if (pair.id_A in pieces) != (pair.id_B in pieces):
+                depth = max(depth, float(pair.depth))
+        return depth
+
+    # Phases -----------------------------------------------------------------------------
+
+    def simulate(self, context: Any, duration: float, force: np.ndarray, label: str,
+                 deadline: float | None) -> tuple[Trajectory, float, bool, set[str]]:
+        """Advance ``context`` by ``duration`` s with the disturbance ``force`` ramped in over
+        ``ramp_time`` (no ramp when zero); record samples. Returns the trajectory, the deepest
+        penetration, whether the deadline stopped it, and the contact models seen."""
+        from pydrake.systems.analysis import Simulator
+
+        plant_context = self.plant.GetMyMutableContextFromRoot(context)
+        simulator = Simulator(self.system.diagram, context)
+        simulator.Initialize()
+        t0 = context.get_time()
+        dt_record = 1.0 / self.params.record_rate
+        ramp = self.params.ramp_time if np.any(force) else 0.0
+        times, poses, joints, touch = [], [], [], []
+        max_depth = 0.0
+        kinds: set[str] = set()
+        stopped = False
+
+        def record() -> None:
+            nonlocal max_depth
+            times.append(context.get_time() - t0)
+            poses.append(self.object_pose(plant_context))
+            joints.append(self.plant.GetPositions(plant_context)[self.hand_q_index].copy())
+            c, kind = self.contacts(plant_context)
+            touch.append(c)
+            if kind != "none":
+                kinds.update(kind.split("+"))
+            max_depth = max(max_depth, self.penetration(context))
+
+        record()
+        steps = max(1, round(duration / dt_record))
+        for s in range(1, steps + 1):
+            t_target = t0 + min(s * dt_record, duration)
+            if ramp > 0 and (t_target - t0) <= ramp + dt_record:
+                # Sub-steps through the ramp so the force rises smoothly.
+                sub = max(1, math.ceil(dt_record / self.params.time_step))
+                t_start = context.get_time()
+                for j in range(1, sub + 1):
+                    t_j = t_start + (t_target - t_start) * j / sub
+                    self._set_force(plant_context, force * min(1.0, (t_j - t0) / ramp))
+                    self._advance(simulator, t_j, label)
+            else:
+                self._set_force(plant_context, force)
+                self._advance(simulator, t_target, label)
+            record()
+            if deadline is not None and time.perf_counter() > deadline:
+                stopped = True
+                break
+        trajectory = Trajectory(np.array(times), np.array(poses), np.array(joints),
+                                np.array(touch, bool).reshape(len(times), len(self.fingers)))
+        return trajectory, max_depth, stopped, kinds
+
+    def _advance(self, simulator: Any, t: float, label: str) -> None:
+        try:
+            simulator.AdvanceTo(t)
+        except RuntimeError as error:
+            raise SimulationDivergedError(
+                f"the verification simulation failed during {label} at t = "
+                f"{simulator.get_context().get_time():.3f} s: {str(error).splitlines()[0]}"
+            ) from error
+        plant_context = self.plant.GetMyContextFromRoot(simulator.get_context())
+        x = self.plant.GetPositionsAndVelocities(plant_context)
+        if not np.all(np.isfinite(x)):
+            raise SimulationDivergedError(
+                f"the verification simulation diverged during {label} at t = {t:.3f} s "
+                "(non-finite state); try a smaller time_step")
+        v = self.plant.EvalBodySpatialVelocityInWorld(plant_context, self.system.object_body)
+        speed = float(np.linalg.norm(v.translational()))
+        if speed > self.params.max_speed:
+            raise SimulationDivergedError(
+                f"the verification simulation diverged during {label} at t = {t:.3f} s: the "
+                f"object moves at {speed:.1f} m/s (> max_speed {self.params.max_speed} m/s); "
+                "try a smaller time_step")
+
+
+def _rigid(X: np.ndarray) -> Any:
+    from pydrake.math import RigidTransform
+
+    return RigidTransform(np.asarray(X, float))
+
+
+def _quat_angle_deg(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """Angles (degrees) between unit quaternion q0 (4,) and each of q1 (T, 4)."""
+    dots = np.clip(np.abs(q1 @ q0), 0.0, 1.0)
+    return np.degrees(2.0 * np.arccos(dots))
+
+
+def _phase_result(run: _Run, label: str, force: np.ndarray, trajectory: Trajectory,
+                  start_pose: np.ndarray, start_contacts: np.ndarray, start_depth: float,
+                  max_depth: float, stopped: bool, params: VerificationParameters
+                  ) -> DirectionResult:
+    com = np.asarray(run.obj.com, float)
+
+    def com_world(pose: np.ndarray) -> np.ndarray:
+        from pydrake.common.eigen_geometry import Quaternion
+        from pydrake.math import RotationMatrix
+
+        R = RotationMatrix(Quaternion(pose[:4] / np.linalg.norm(pose[:4]))).matrix()
+        return pose[4:] + R @ com
+
+    c0 = com_world(start_pose)
+    displacement = np.array([np.linalg.norm(com_world(p) - c0) for p in trajectory.object_pose])
+    rotation = _quat_angle_deg(start_pose[:4], trajectory.object_pose[:, :4])
+    translation, rotation_deg = float(displacement.max()), float(rotation.max())
+    end_contacts = trajectory.contacts[-1]
+    lost, lost_times = [], []
+    for k, name in enumerate(run.fingers):
+        if start_contacts[k] and not end_contacts[k]:
+            touching = np.nonzero(trajectory.contacts[:, k])[0]
+            last = int(touching[-1]) if len(touching) else 0
+            lost.append(name)
+            lost_times.append(float(trajectory.times[min(last + 1, len(trajectory.times) - 1)]))
+    no_contact = tuple(n for k, n in enumerate(run.fingers) if not start_contacts[k])
+    moved = translation >= params.max_translation
+    turned = rotation_deg >= params.max_rotation_deg
+    passed = not (moved or turned or stopped)
+    reason = ""
+    if not passed:
+        where = "while settling" if label == "settle" else f"along {label}"
+        parts = []
+        if stopped:
+            parts.append(f"time cap reached {where}")
+        if moved:
+            parts.append(f"slipped {where}: moved {1000 * translation:.0f} mm")
+        if turned:
+            parts.append(("turned" if not moved else "and turned") +
+                         (f" {where}" if not moved else "") + f" {rotation_deg:.0f} deg")
+        reason = (", ".join(parts[:1]) + (" " + " ".join(parts[1:]) if parts[1:] else ""))
+        if lost:
+            reason += (f"; {_names(lost)} lost contact after {min(lost_times):.2f} s")
+        if no_contact:
+            reason += f"; {_names(list(no_contact))} never touched the object"
+        if moved and not lost and not no_contact:
+            reason += "; every finger kept contact"
+    return DirectionResult(
+        direction=label, force=np.asarray(force, float), passed=passed, translation=translation,
+        rotation_deg=rotation_deg, final_translation=float(displacement[-1]),
+        lost_contact=tuple(lost), lost_contact_times=tuple(lost_times), no_contact=no_contact,
+        initial_penetration=float(start_depth), max_penetration=float(max_depth), reason=reason,
+        trajectory=trajectory)
+
+
+def _names(names: list[str]) -> str:
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def verify_grasp(hand: HandDescription | str | Path, obj: GraspObject | str | Path, grasp: Any,
+                 params: VerificationParameters | None = None, *,
+                 friction: float | None = None) -> VerificationResult:
+    """Simulate ``grasp`` (a :class:`~drake_grasp.planner.RefinedGrasp`, or anything with
+    ``fingers``, ``joint_positions``, ``X_W_root``, ``contact_points``, ``contact_normals``)
+    held by ``hand`` on ``obj``: settle, then disturb along each direction from the settled
+    state (module docstring, METHOD part B). ``friction`` is used when ``params.friction`` is
+    None (0.5 when both are). Raises :class:`SimulationDivergedError` when the simulation
+    blows up."""
+    params = params or VerificationParameters()
+    hand = hand if isinstance(hand, HandDescription) else load_hand(hand)
+    obj = obj if isinstance(obj, GraspObject) else load_object(obj)
+    mu = params.friction if params.friction is not None else (
+        friction if friction is not None else 0.5)
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    deadline = wall0 + params.wall_time_limit if params.wall_time_limit else None
+    system = _system(hand, obj, params, float(mu))
+    run = _Run(system, obj, grasp, params)
+    force_mag = params.force_magnitude(obj.mass)
+
+    planned_pose = run.object_pose(run.plant_context)
+    start_contacts, _ = run.contacts(run.plant_context)
+    traj, depth, stopped, kinds = run.simulate(run.context, params.settle_time, np.zeros(3),
+                                               "settle", deadline)
+    settle = _phase_result(run, "settle", np.zeros(3), traj, planned_pose, start_contacts,
+                           run.initial_penetration, depth, stopped, params)
+    settled = run.context.Clone()
+    settled_plant = run.plant.GetMyContextFromRoot(settled)
+    settled_pose = run.object_pose(settled_plant)
+    settled_contacts, _ = run.contacts(settled_plant)
+    settled_depth = run.penetration(settled)
+    directions = []
+    timed_out = stopped
+    for label in params.directions:
+        force = force_mag * np.asarray(DIRECTIONS[label])
+        if timed_out:
+            directions.append(DirectionResult(
+                direction=label, force=force, passed=False, translation=math.nan,
+                rotation_deg=math.nan, final_translation=math.nan, lost_contact=(),
+                lost_contact_times=(), no_contact=(), initial_penetration=settled_depth,
+                max_penetration=math.nan, reason=f"time cap: {label} not simulated",
+                trajectory=Trajectory(np.zeros(0), np.zeros((0, 7)),
+                                      np.zeros((0, len(hand.joint_names))),
+                                      np.zeros((0, len(run.fingers)), bool))))
+            continue
+        context = settled.Clone()
+        traj, depth, stopped, seen = run.simulate(context, params.disturb_time, force, label,
+                                                  deadline)
+        kinds |= seen
+        directions.append(_phase_result(run, label, force, traj, settled_pose,
+                                        settled_contacts, settled_depth, depth, stopped,
+                                        params))
+        timed_out = timed_out or stopped
+    failed = [d for d in directions if not d.passed]
+    passed = settle.passed and not failed
+    if not settle.passed:
+        reason = settle.reason
+        if failed:
+            reason += f" ({len(failed)}/{len(directions)} directions failed)"
+    elif failed:
+        reason = failed[0].reason
+        if len(failed) > 1:
+            reason += f" (+{len(failed) - 1} more: {', '.join(d.direction for d in failed[1:])})"
+    else:
+        reason = ""
+    depths = [settle.max_penetration, *(d.max_penetration for d in directions
+                                        if math.isfinite(d.max_penetration))]
+    return VerificationResult(
+        passed=passed, reason=reason, settle=settle, directions=tuple(directions),
+        fingers=run.fingers, joint_names=tuple(hand.joint_names),
+        X_W_root=np.asarray(grasp.X_W_root, float), initial_penetration=run.initial_penetration,
+        max_penetration=float(max(depths)), squeeze_force=run.squeeze,
+        force_magnitude=force_mag, friction=float(mu),
+        contact_model="+".join(sorted(kinds)) if kinds else "none",
+        grasp_rank=int(getattr(grasp, "rank", -1)), timed_out=timed_out,
+        seconds=time.perf_counter() - wall0, cpu_seconds=time.process_time() - cpu0,
+        params=params.to_dict())
+
+
+def contact_model_in_use(results: Sequence[VerificationResult]) -> str:
+    """The contact models Drake produced over ``results`` ("point", "hydroelastic", ...)."""
+    kinds = set()
+    for r in results:
+        if r.contact_model != "none":
+            kinds.update(r.contact_model.split("+"))
+    return "+".join(sorted(kinds)) if kinds else "none"
+
+
+# ------------------------------------------------------------------------------------------
+# Plans.
+
+def hand_and_object_for(result: Any, hand: HandDescription | str | Path | None = None,
+                        obj: GraspObject | str | Path | None = None
+                        ) -> tuple[HandDescription, GraspObject]:
+    """The hand and object of a :class:`~drake_grasp.planner.PlanResult`: the given ones, or
+    reloaded from ``hand_info["model_path"]`` and ``object_info["source"]`` with the stored
+    mass and (overridden) CoG. Raises InvalidParameterError when they cannot be found or the
+    object's mesh hash differs from the plan's."""
+    info = result.object_info
+    if hand is None:
+        path = result.hand_info.get("model_path")
+        if not path or not Path(path).exists():
+            raise InvalidParameterError(f"the plan's hand model {path!r} is not available; give "
+                                        "--hand")
+        hand = path
+    hand = hand if isinstance(hand, HandDescription) else load_hand(hand)
+    if not isinstance(obj, GraspObject):
+        source = obj if obj is not None else info.get("source")
+        if not source or not Path(source).exists():
+            raise InvalidParameterError(f"the plan's object {source!r} is not available; give "
+                                        "--object")
+        cog = info.get("com") if info.get("com_is_override") else None
+        obj = load_object(source, mass=info.get("mass"), cog=cog)
+        expected = info.get("mesh_hash")
+        if expected and obj.mesh_hash and expected != obj.mesh_hash:
+            raise InvalidParameterError(
+                f"the object {source} is not the planned one (mesh hash {obj.mesh_hash[:10]} "
+                f"differs from {expected[:10]}); pass the same mesh and --scale")
+    return hand, obj
+
+
+def verify_result(result: Any, hand: HandDescription | str | Path | None = None,
+                  obj: GraspObject | str | Path | None = None,
+                  params: VerificationParameters | None = None, *,
+                  grasps: Sequence[Any] | None = None,
+                  progress: Callable[[int, int], None] | None = None
+                  ) -> list[VerificationResult]:
+    """Verify every grasp of a :class:`~drake_grasp.planner.PlanResult` (or ``grasps``, e.g.
+    a baseline's), in order. The simulated friction defaults to the plan's."""
+    hand, obj = hand_and_object_for(result, hand, obj)
+    friction = None
+    with contextlib.suppress(AttributeError):
+        friction = float(result.config.pipeline.friction)
+    todo = list(result.grasps if grasps is None else grasps)
+    out = []
+    for k, grasp in enumerate(todo, start=1):
+        out.append(verify_grasp(hand, obj, grasp, params, friction=friction))
+        if progress is not None:
+            progress(k, len(todo))
+    return out
+
+
+def verifications_to_json(results: Sequence[VerificationResult], path: str | Path | None = None,
+                          **extra: Any) -> str:
+    """JSON of a list of verifications (``{"format", "verifications": [...], **extra}``)."""
+    text = json.dumps({"format": VERIFICATION_FORMAT, **extra,
+                       "verifications": [_jsonable(r.to_dict()) for r in results]},
+                      allow_nan=True)
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(text)
+    return text
+
+
+def load_verifications(source: str | Path) -> list[VerificationResult]:
+    """Read :func:`verifications_to_json` output (a path or the text)."""
+    text = str(source)
+    if not text.lstrip().startswith("{"):
+        text = Path(source).read_text()
+    data = json.loads(text)
+    if data.get("format") != VERIFICATION_FORMAT:
+        raise InvalidParameterError(f"not a drake_grasp verification file ({data.get('format')})")
+    return [VerificationResult.from_dict(d) for d in data["verifications"]]
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    return value
+
+
+# ------------------------------------------------------------------------------------------
+# Command line.
+
+def add_verify_arguments(parser: argparse.ArgumentParser, *, standalone: bool = True) -> None:
+    """The verification options (shared by ``verify`` and ``plan --verify``)."""
+    defaults = VerificationParameters()
+    if standalone:
+        parser.add_argument("result", type=Path, help="PlanResult JSON from 'drake-grasp plan'")
+        parser.add_argument("--hand", type=Path,
+                            help="hand model (default: the plan's hand_info model_path)")
+        parser.add_argument("--object", type=Path,
+                            help="object mesh (default: the plan's object source)")
+        parser.add_argument("--grasp", type=int, action="append",
+                            help="verify only this grasp index (repeatable)")
+    parser.add_argument("--sim-friction", type=float,
+                        help="friction in the simulation (default: the plan's)")
+    parser.add_argument("--force-factor", "-k", type=float, default=defaults.force_factor,
+                        help="disturbance k x m g (default 1)")
+    parser.add_argument("--time-step", type=float, default=defaults.time_step,
+                        help=f"simulation time step, s (default {defaults.time_step})")
+    parser.add_argument("--max-translation", type=float, default=defaults.max_translation,
+                        help="pass threshold, m (default 0.02)")
+    parser.add_argument("--max-rotation", type=float, default=defaults.max_rotation_deg,
+                        help="pass threshold, degrees (default 15)")
+    parser.add_argument("--dexgraspbench", action="store_true",
+                        help="DexGraspBench-like mode: 10 x mass N, 10 cm, no gravity")
+    parser.add_argument("--feedforward", action="store_true",
+                        help="add the optimized contact forces as feed-forward torques")
+    parser.add_argument("--verify-out", type=Path, metavar="OUT",
+                        help="write the verifications (with trajectories) as JSON")
+
+
+def parameters_from_args(args: argparse.Namespace) -> VerificationParameters:
+    """:class:`VerificationParameters` from :func:`add_verify_arguments`'s options."""
+    common = dict(time_step=args.time_step, friction=args.sim_friction,
+                  feedforward=args.feedforward)
+    if args.dexgraspbench:
+        return VerificationParameters.dexgraspbench(**common)
+    return VerificationParameters(force_factor=args.force_factor,
+                                  max_translation=args.max_translation,
+                                  max_rotation_deg=args.max_rotation, **common)
+
+
+def add_verify_command(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``drake-grasp verify RESULT.json [--hand H] [--object O] ...`` to ``subparsers``
+    (from ``ArgumentParser.add_subparsers``); its handler is :func:`run_verify_command`."""
+    parser = subparsers.add_parser(
+        "verify",
+        help="verify planned grasps in a Drake physics simulation (squeeze, then disturb)",
+        description="Load a PlanResult, hold each grasp's hand at its planned palm pose, "
+        "squeeze, then push the object with k x m g along +-x, +-y, +-z from the settled "
+        "state; a grasp passes when the object stays within the thresholds in every "
+        "direction. Exit status 0 when every grasp passes, 1 otherwise.")
+    add_verify_arguments(parser, standalone=True)
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(handler=run_verify_command)
+    return parser
+
+
+def run_verify_command(args: argparse.Namespace) -> int:
+    """Handler of ``drake-grasp verify``."""
+    from .planner import PlanResult
+
+    result = PlanResult.load(args.result)
+    hand, obj = hand_and_object_for(result, args.hand, args.object)
+    grasps = result.grasps
+    if args.grasp:
+        bad = [i for i in args.grasp if not 0 <= i < len(grasps)]
+        if bad:
+            raise InvalidParameterError(f"grasp index {bad} out of range (the plan has "
+                                        f"{len(grasps)} grasps)")
+        grasps = [grasps[i] for i in args.grasp]
+    return verify_and_report(result, hand, obj, parameters_from_args(args), grasps=grasps,
+                             out=args.verify_out, progress=not args.no_progress)
+
+
+def verify_and_report(result: Any, hand: HandDescription, obj: GraspObject,
+                      params: VerificationParameters, *, grasps: Sequence[Any] | None = None,
+                      out: Path | None = None, progress: bool = True) -> int:
+    """Verify, print one summary per grasp, optionally write JSON; 0 if every grasp passed
+    (and there was one), else 1. What ``plan --verify`` calls."""
+    todo = list(result.grasps if grasps is None else grasps)
+    bar = None
+    if progress and todo:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), desc="verifying", unit="grasp", leave=False,
+                   file=sys.stderr)
+    try:
+        verifications = verify_result(result, hand, obj, params, grasps=todo,
+                                      progress=(lambda d, t: bar.update(1)) if bar else None)
+    finally:
+        if bar is not None:
+            bar.close()
+    for v in verifications:
+        print(v.summary())
+    passed = sum(v.passed for v in verifications)
+    print(f"verified: {passed}/{len(verifications)} grasps passed "
+          f"({contact_model_in_use(verifications)} contact, friction "
+          f"{verifications[0].friction if verifications else float('nan'):.2f})")
+    if out is not None:
+        verifications_to_json(verifications, out, params=params.to_dict())
+        print(f"wrote {out}")
+    return 0 if verifications and passed == len(verifications) else 1
+
+
+__all__ = [
+    "DIRECTIONS",
+    "DirectionResult",
+    "SimulationDivergedError",
+    "Trajectory",
+    "VerificationParameters",
+    "VerificationResult",
+    "add_verify_arguments",
+    "add_verify_command",
+    "contact_model_in_use",
+    "hand_and_object_for",
+    "load_verifications",
+    "parameters_from_args",
+    "run_verify_command",
+    "verifications_to_json",
+    "verify_and_report",
+    "verify_grasp",
+    "verify_result",
+]
