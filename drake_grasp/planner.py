@@ -55,6 +55,7 @@ class PlannerConfig:
             candidates per thumb region are taken unless it sets another limit.
         ik: inverse-kinematics parameters.
         candidates_per_grasp: contact candidates taken from the pipeline per wanted grasp.
+        max_candidates: when too few of those refine, more are taken, up to this many.
         max_finger_force: per-finger normal-force limit (N) for the wrench margin.
         torque_arm: lever arm (m) of the disturbance torques m g * arm.
         spacing_clearance: added to 2 r_f as the smallest spacing of adjacent fingertips, so
@@ -72,9 +73,12 @@ class PlannerConfig:
     torque_arm: float = 0.02
     spacing_clearance: float = 0.004
     aperture_fraction: float = 0.6
+    max_candidates: int = 60
     time_budget: float | None = None
 
     def __post_init__(self) -> None:
+        if not isinstance(self.max_candidates, int) or self.max_candidates < 1:
+            raise InvalidParameterError("PlannerConfig.max_candidates must be an int >= 1")
         if not isinstance(self.candidates_per_grasp, int) or self.candidates_per_grasp < 1:
             raise InvalidParameterError("PlannerConfig.candidates_per_grasp must be an int >= 1")
         for name in ("max_finger_force", "torque_arm"):
@@ -388,32 +392,45 @@ class GraspPlanner:
         seconds = {"load": time.perf_counter() - start}
         config = self.config
         hand_params = self.hand_parameters(n_fingers)
-        pipeline = config.pipeline.replace(
-            num_grasps=num_grasps * config.candidates_per_grasp,
-            max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2)
         start = time.perf_counter()
-        contact_plan = ContactPlanner(obj, hand_params, pipeline).plan(n_fingers, seed=seed)
+        contacts = ContactPlanner(obj, hand_params, config.pipeline.replace(
+            max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2))
         seconds["contacts"] = time.perf_counter() - start
         _, ik, plant_seconds = self._system(obj)
         seconds["plant"] = plant_seconds
 
         loads = disturbance_set(obj.mass, torque_arm=config.torque_arm)
-        report = RefinementReport(candidates=len(contact_plan.grasps))
+        report = RefinementReport()
         accepted: list[dict[str, Any]] = []
         refine_start = time.perf_counter()
-        for done, candidate in enumerate(contact_plan.grasps, start=1):
-            if len(accepted) >= num_grasps:
+        # Candidates come in growing batches: the first num_grasps * candidates_per_grasp, then,
+        # while too few refine, up to max_candidates (the pipeline's order is deterministic, so
+        # a larger batch starts with the smaller one).
+        batch = num_grasps * config.candidates_per_grasp
+        tried = 0
+        while True:
+            start = time.perf_counter()
+            contact_plan = contacts.plan(n_fingers, seed=seed, num_grasps=batch)
+            seconds["contacts"] += time.perf_counter() - start
+            report.candidates = len(contact_plan.grasps)
+            for candidate in contact_plan.grasps[tried:]:
+                if len(accepted) >= num_grasps:
+                    break
+                if config.time_budget is not None and (
+                        time.perf_counter() - refine_start > config.time_budget):
+                    report.budget_exhausted = True
+                    break
+                report.refined += 1
+                entry = self._refine(obj, ik, candidate, loads, report)
+                if entry is not None:
+                    accepted.append(entry)
+                if progress is not None:
+                    progress(report.refined, len(contact_plan.grasps))
+            tried = report.refined
+            if (len(accepted) >= num_grasps or report.budget_exhausted
+                    or len(contact_plan.grasps) < batch or batch >= config.max_candidates):
                 break
-            if config.time_budget is not None and (
-                    time.perf_counter() - refine_start > config.time_budget):
-                report.budget_exhausted = True
-                break
-            report.refined += 1
-            entry = self._refine(obj, ik, candidate, loads, report)
-            if entry is not None:
-                accepted.append(entry)
-            if progress is not None:
-                progress(done, len(contact_plan.grasps))
+            batch = min(config.max_candidates, 4 * batch)
         for stage in ("ik", "wrench", "indices"):
             seconds[stage] = sum(e["seconds"].get(stage, 0.0) for e in accepted) + \
                 report.seconds.get(f"{stage}_failed", 0.0)
