@@ -19,8 +19,9 @@ What is simulated (every choice below is **[ours]**; METHOD B only names the tes
 * **The hand**: its root body at the planned pose, **welded** by locking its floating-base
   joint (``Joint.Lock``; SAP removes locked degrees of freedom, so the palm does not move at
   all, as if bolted to a rigid arm). The hand joints are driven by the model's actuators under
-  Drake's implicit PD control (the model's gains, or the plant module's defaults), torques
-  clamped to the effort limits.
+  Drake's implicit PD control (the model's gains, or the plant module's default rule
+  Kp = effort / angle with ``gain_angle`` = 0.1 rad instead of its 0.35), torques clamped to
+  the effort limits.
 * **Squeeze**: each contacting finger is commanded past its contact: its desired joint offset
   is dq = Kp^-1 J^T f with f = -n F_sq (the joint-space spring then presses the fingertip on
   the surface with about F_sq newtons when it is blocked there), capped so that the fingertip's
@@ -119,6 +120,9 @@ class VerificationParameters:
         record_rate: trajectory samples per second.
         wall_time_limit: seconds of wall time per grasp (None: no cap).
         max_speed: object speed (m/s) above which the simulation counts as diverged.
+        gain_angle: PD gain of actuators the model gives none: full effort at this joint
+            error (rad), i.e. Kp = effort limit / gain_angle, Kd = 0.01 Kp (the plant
+            module's rule with a stiffer angle than its planning default).
     """
 
     time_step: float = 0.002
@@ -140,11 +144,12 @@ class VerificationParameters:
     record_rate: float = 50.0
     wall_time_limit: float | None = 120.0
     max_speed: float = 50.0
+    gain_angle: float = 0.1
 
     def __post_init__(self) -> None:
         positive = ("time_step", "force_factor", "max_translation", "max_rotation_deg",
                     "settle_time", "disturb_time", "squeeze_safety", "design_friction",
-                    "max_squeeze_travel", "record_rate", "max_speed")
+                    "max_squeeze_travel", "record_rate", "max_speed", "gain_angle")
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0 and not math.isnan(value)):
@@ -362,11 +367,12 @@ _SYSTEMS: dict[tuple, HandObjectPlant] = {}
 def _system(hand: HandDescription, obj: GraspObject, params: VerificationParameters,
             friction: float) -> HandObjectPlant:
     key = (str(hand.model_path), hand.cache_key, obj.mesh_hash, obj.com.tobytes(),
-           float(obj.mass), obj.inertia.tobytes(), friction, params.time_step, params.gravity)
+           float(obj.mass), obj.inertia.tobytes(), friction, params.time_step, params.gravity,
+           params.gain_angle)
     if key not in _SYSTEMS:
         if len(_SYSTEMS) > 8:
             _SYSTEMS.pop(next(iter(_SYSTEMS)))
-        with _actuator_indices_fix():
+        with _actuator_indices_fix(), _default_gains(params.gain_angle):
             system = build_plant(hand, obj, time_step=params.time_step, friction=friction,
                                  object_free=True, gravity=params.gravity)
         missing = [system.plant.get_joint_actuator(i).name()
@@ -376,6 +382,20 @@ def _system(hand: HandDescription, obj: GraspObject, params: VerificationParamet
             raise InvalidParameterError(f"hand actuators without PD control: {missing}")
         _SYSTEMS[key] = system
     return _SYSTEMS[key]
+
+
+@contextlib.contextmanager
+def _default_gains(angle: float) -> Iterator[None]:
+    """Build with :data:`drake_grasp.plant.DEFAULT_GAIN_ANGLE` set to ``angle`` (the default
+    PD gain of actuators without gains: full effort at ``angle`` rad of error)."""
+    from . import plant as plant_module
+
+    original = plant_module.DEFAULT_GAIN_ANGLE
+    plant_module.DEFAULT_GAIN_ANGLE = float(angle)
+    try:
+        yield
+    finally:
+        plant_module.DEFAULT_GAIN_ANGLE = original
 
 
 @contextlib.contextmanager
@@ -656,6 +676,8 @@ def _phase_result(run: _Run, label: str, force: np.ndarray, trajectory: Trajecto
     displacement = np.array([np.linalg.norm(com_world(p) - c0) for p in trajectory.object_pose])
     rotation = _quat_angle_deg(start_pose[:4], trajectory.object_pose[:, :4])
     translation, rotation_deg = float(displacement.max()), float(rotation.max())
+    if label == "settle":  # nothing touches before the squeeze: use every sample
+        start_contacts = trajectory.contacts.any(axis=0)
     end_contacts = trajectory.contacts[-1]
     lost, lost_times = [], []
     for k, name in enumerate(run.fingers):

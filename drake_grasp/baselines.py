@@ -1,0 +1,206 @@
+"""Baseline contact-set generators for the benchmark, refined exactly like the planner's own
+candidates (METHOD part B: the same inverse kinematics, contact-wrench optimization, indices,
+final ranking and, in ``benchmarks/verify.py``, the same physics verification).
+
+Both baselines replace only METHOD part A (grasping regions, cone-sampled candidates,
+feasibility tests, hierarchical ranking) **[ours]**:
+
+* :func:`random_pose_candidates` (any n): a palm direction d uniform on the sphere, a roll
+  about it uniform in [0, 2 pi), and a position that puts the centroid of the hand's relaxed
+  fingertip-sphere centres (for the n fingers the planner would use) at the object's CoG plus a
+  Gaussian offset (``offset_sigma``, m). Each fingertip's contact is the surface point nearest
+  to its sphere centre in that pose, with the face normal there; the palm direction given to
+  inverse kinematics is d. No feasibility or force-closure filter: the refinement is the only
+  test, as for a "random poses as seeds" baseline.
+* :func:`antipodal_candidates` (n = 2): the usual parallel-jaw heuristic. A surface point p1
+  (area-uniform sample, outward face normal n1), a ray from just inside p1 along -n1 to where it
+  leaves the object (p2, n2); kept when the jaw width |p2 - p1| is within the hand's aperture
+  and the line p1-p2 lies inside both friction cones (angle to -n1 and to n2 at most
+  atan(mu)). The palm direction is a random direction perpendicular to the jaw axis.
+
+:func:`refine_candidates` runs any list of candidates through a
+:class:`~drake_grasp.planner.GraspPlanner`'s refinement. It calls the planner's internals
+(``GraspPlanner._system``, ``GraspPlanner._refine``, ``planner._rank``) and reads
+``HandIK._relaxed_tips_H``; a public ``GraspPlanner.refine(obj, candidates, num_grasps)`` hook
+would make this cleaner.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from .errors import InvalidParameterError
+from .objects import GraspObject
+from .ranking import ContactGrasp
+from .raycast import RayCaster
+
+
+def _contact_grasp(rank: int, fingers: Sequence[str], points: np.ndarray, normals: np.ndarray,
+                   palm_direction: np.ndarray) -> ContactGrasp:
+    n = len(fingers)
+    return ContactGrasp(
+        rank=rank, fingers=tuple(fingers), points=np.asarray(points, float),
+        normals=np.asarray(normals, float), region_ids=np.full(n, -1, dtype=int),
+        curvature_classes=("unknown",) * n, distribution=math.nan, extension=math.nan,
+        curvature=math.nan, isotropy=math.nan, epsilon=math.nan,
+        palm_direction=np.asarray(palm_direction, float), cog_distance=math.nan,
+        candidate_index=rank, through_cog=False)
+
+
+def _random_rotation_about(d: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A rotation whose z axis is -d (the palm faces along -d), rolled uniformly."""
+    z = -d / np.linalg.norm(d)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    roll = rng.uniform(0.0, 2.0 * math.pi)
+    xr = math.cos(roll) * x + math.sin(roll) * y
+    return np.column_stack([xr, np.cross(z, xr), z])
+
+
+def random_pose_candidates(planner: Any, obj: GraspObject, n_fingers: int, count: int,
+                           seed: int = 0, offset_sigma: float = 0.01) -> list[ContactGrasp]:
+    """``count`` contact sets from random palm poses around ``obj`` (module docstring).
+
+    Args:
+        planner: the :class:`~drake_grasp.planner.GraspPlanner` whose hand and IK are used.
+        obj: the object.
+        n_fingers: fingers per grasp (the planner's finger selection, thumb first).
+        count: candidates to generate.
+        seed: random seed (deterministic).
+        offset_sigma: standard deviation of the fingertip centroid's offset from the CoG (m).
+    """
+    if count < 1:
+        raise InvalidParameterError(f"count must be >= 1, got {count}")
+    fingers = planner.hand.select_fingers(n_fingers)
+    _, ik, _ = planner._system(obj)
+    tips_H = np.array([ik._relaxed_tips_H[f.name] for f in fingers])
+    centroid_H = tips_H.mean(axis=0)
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(count):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        R = _random_rotation_about(d, rng)
+        target = np.asarray(obj.com, float) + rng.normal(scale=offset_sigma, size=3)
+        centres = (tips_H - centroid_H) @ R.T + target
+        closest, _, faces = obj.mesh.nearest.on_surface(centres)
+        normals = obj.mesh.face_normals[faces]
+        out.append(_contact_grasp(k, [f.name for f in fingers], closest, normals, d))
+    return out
+
+
+def antipodal_candidates(planner: Any, obj: GraspObject, count: int, seed: int = 0,
+                         friction: float | None = None, max_samples: int = 4000
+                         ) -> list[ContactGrasp]:
+    """Up to ``count`` antipodal two-finger contact pairs on ``obj`` (module docstring), from at
+    most ``max_samples`` surface samples; the jaw width limit is the planner's aperture for
+    n = 2 and ``friction`` defaults to the planner's."""
+    if count < 1:
+        raise InvalidParameterError(f"count must be >= 1, got {count}")
+    fingers = [f.name for f in planner.hand.select_fingers(2)]
+    mu = planner.config.pipeline.friction if friction is None else friction
+    params = planner.hand_parameters(2)
+    max_width = params.max_aperture
+    min_width = 2.0 * params.fingertip_radius
+    cone = math.atan(mu)
+    rng = np.random.default_rng(seed)
+    points, faces = _sample_surface(obj, max_samples, rng)
+    normals = obj.mesh.face_normals[faces]
+    caster = RayCaster(obj.mesh)
+    hits = caster.first_exits(points - 1e-4 * normals, -normals, min_distance=1e-3)
+    out: list[ContactGrasp] = []
+    for i in np.nonzero(hits.hit)[0]:
+        p1, n1 = points[i], normals[i]
+        p2, n2 = hits.point[i], obj.mesh.face_normals[hits.face[i]]
+        axis = p2 - p1
+        width = float(np.linalg.norm(axis))
+        if not min_width <= width <= max_width:
+            continue
+        axis /= width
+        if np.dot(-n1, axis) < math.cos(cone) or np.dot(n2, axis) < math.cos(cone):
+            continue
+        helper = rng.normal(size=3)
+        perp = helper - (helper @ axis) * axis
+        perp /= np.linalg.norm(perp)
+        out.append(_contact_grasp(len(out), fingers, np.array([p1, p2]), np.array([n1, n2]),
+                                  perp))
+        if len(out) >= count:
+            break
+    return out
+
+
+def _sample_surface(obj: GraspObject, count: int, rng: np.random.Generator
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Area-uniform surface samples (points and face indices), deterministic in ``rng``."""
+    mesh = obj.mesh
+    areas = mesh.area_faces
+    faces = rng.choice(len(areas), size=count, p=areas / areas.sum())
+    u, v = rng.random(count), rng.random(count)
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    tri = mesh.triangles[faces]
+    points = tri[:, 0] + u[:, None] * (tri[:, 1] - tri[:, 0]) + v[:, None] * (tri[:, 2] - tri[:, 0])
+    return points, faces
+
+
+def refine_candidates(planner: Any, obj: GraspObject, candidates: Sequence[ContactGrasp],
+                      n_fingers: int, num_grasps: int, seed: int = 0,
+                      progress: Callable[[int, int], None] | None = None,
+                      method: str = "baseline") -> Any:
+    """Refine ``candidates`` in order with ``planner`` until ``num_grasps`` are accepted (the
+    same IK, wrench program, indices and final ranking as
+    :meth:`~drake_grasp.planner.GraspPlanner.plan`) and return a
+    :class:`~drake_grasp.planner.PlanResult`; its contact report names ``method``."""
+    from . import planner as planner_module
+    from .pipeline import PlanReport
+    from .wrench import disturbance_set
+
+    config = planner.config
+    _, ik, plant_seconds = planner._system(obj)
+    loads = disturbance_set(obj.mass, torque_arm=config.torque_arm)
+    report = planner_module.RefinementReport(candidates=len(candidates))
+    accepted: list[dict[str, Any]] = []
+    start = time.perf_counter()
+    for done, candidate in enumerate(candidates, start=1):
+        if len(accepted) >= num_grasps:
+            break
+        if config.time_budget is not None and time.perf_counter() - start > config.time_budget:
+            report.budget_exhausted = True
+            break
+        report.refined += 1
+        entry = planner._refine(obj, ik, candidate, loads, report)
+        if entry is not None:
+            accepted.append(entry)
+        if progress is not None:
+            progress(done, len(candidates))
+    seconds = {"plant": plant_seconds}
+    for stage in ("ik", "wrench", "indices"):
+        seconds[stage] = sum(e["seconds"].get(stage, 0.0) for e in accepted) + \
+            report.seconds.get(f"{stage}_failed", 0.0)
+    seconds["refinement"] = time.perf_counter() - start
+    report.seconds.update(seconds)
+    grasps = planner_module._rank(accepted, planner.hand)
+    report.accepted = len(grasps)
+    report.torque_limited = sum(not g.torques_within_limits for g in grasps)
+    contact_report = PlanReport(
+        object_name=obj.name, n_fingers=n_fingers, num_elements=0, num_patches=0,
+        num_grasping_regions=0, class_counts={}, regions_too_small=0,
+        regions_not_minimal_inertia=0, mass_method=obj.mass_method,
+        object_notes=list(obj.notes), ray_backend="", candidates=len(candidates),
+        grasps=len(candidates), message=f"{len(candidates)} {method} candidates")
+    report.message = planner_module._explain(report, contact_report, num_grasps, n_fingers)
+    return planner_module.PlanResult(
+        grasps=grasps, contact_report=contact_report, refinement=report,
+        object_info=planner_module._object_info(obj),
+        hand_info=planner_module._hand_info(planner.hand, planner.hand_parameters(n_fingers)),
+        n_fingers=n_fingers, seed=seed, config=config)
+
+
+__all__ = ["antipodal_candidates", "random_pose_candidates", "refine_candidates"]
