@@ -53,7 +53,6 @@ def test_allegro_from_a_file_on_ycb(allegro, prefix):
     _check(allegro.plan(ycb(prefix), n_fingers=4, num_grasps=1), 4)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("hand", ["four_finger_hand", "three_finger_hand"])
 @pytest.mark.parametrize("prefix", END_TO_END)
 def test_other_shipped_hands_on_ycb(hand, prefix):
