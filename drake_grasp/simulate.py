@@ -705,7 +705,7 @@ def _phase_result(run: _Run, label: str, force: np.ndarray, trajectory: Trajecto
         if lost:
             reason += (f"; {_names(lost)} lost contact after {min(lost_times):.2f} s")
         if no_contact:
-            reason += f"; {_names(list(no_contact))} never touched the object"
+            reason += f"; no contact: {_names(list(no_contact))} never touched the object"
         if moved and not lost and not no_contact:
             reason += "; every finger kept contact"
     return DirectionResult(

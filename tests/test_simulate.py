@@ -1,0 +1,234 @@
+"""Physics verification (drake_grasp.simulate) and the benchmark baselines
+(drake_grasp.baselines): a held sphere passes, a slippery one slips, fingers off the object and
+an empty hand fail, the report's fields, determinism, errors, the CLI pieces."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+from conftest import REPO, SHARED, sphere_mesh, ycb
+
+import drake_grasp as dg
+from drake_grasp import baselines, simulate
+from drake_grasp.simulate import (
+    SimulationDivergedError,
+    VerificationParameters,
+    VerificationResult,
+    verify_grasp,
+)
+
+ALLEGRO = SHARED / "hands" / "allegro_right" / "allegro_rh.sdf"
+MODELS = REPO / "models" / "sdf"
+
+
+@pytest.fixture(scope="module")
+def allegro() -> dg.GraspPlanner:
+    if not ALLEGRO.exists():
+        pytest.skip("Allegro hand not found")
+    return dg.GraspPlanner(ALLEGRO)
+
+
+@pytest.fixture(scope="module")
+def sphere() -> dg.GraspObject:
+    return dg.load_object(sphere_mesh(0.04), name="sphere")
+
+
+@pytest.fixture(scope="module")
+def sphere_plan(allegro, sphere) -> dg.PlanResult:
+    result = allegro.plan(sphere, n_fingers=3, num_grasps=1)
+    assert result.grasps, result.refinement.message
+    return result
+
+
+@pytest.fixture(scope="module")
+def held(allegro, sphere, sphere_plan) -> VerificationResult:
+    return verify_grasp(allegro.hand, sphere, sphere_plan.best)
+
+
+def test_sphere_held_by_three_fingers_passes(held, sphere_plan):
+    assert held.passed, held.summary()
+    assert held.reason == ""
+    assert [d.direction for d in held.directions] == ["+x", "-x", "+y", "-y", "+z", "-z"]
+    for d in held.directions:
+        assert d.passed and d.translation < 0.02 and d.rotation_deg < 15
+        assert not d.lost_contact and not d.no_contact
+        np.testing.assert_allclose(np.linalg.norm(d.force), held.force_magnitude)
+    # k = 1: the disturbance is the object's weight.
+    assert held.force_magnitude == pytest.approx(9.81 * sphere_plan.object_info["mass"])
+    assert held.initial_penetration < 1e-3
+    assert held.contact_model == "point"  # no hydroelastic properties: point contact
+    assert held.fingers == sphere_plan.best.fingers
+
+
+def test_trajectories_and_json_round_trip(held):
+    rate = held.params["record_rate"]
+    for d in (held.settle, *held.directions):
+        t = d.trajectory
+        assert t.object_pose.shape == (len(t.times), 7)
+        assert t.hand_joints.shape == (len(t.times), len(held.joint_names))
+        assert t.contacts.shape == (len(t.times), len(held.fingers))
+        assert np.allclose(np.diff(t.times), 1.0 / rate, atol=1e-9)
+        np.testing.assert_allclose(np.linalg.norm(t.object_pose[:, :4], axis=1), 1, atol=1e-9)
+    np.testing.assert_allclose(held.settle.trajectory.object_pose[0], [1, 0, 0, 0, 0, 0, 0],
+                               atol=1e-12)
+    back = simulate.load_verifications(simulate.verifications_to_json([held]))[0]
+    assert back.passed == held.passed and back.reason == held.reason
+    for a, b in zip(back.directions, held.directions, strict=True):
+        assert a.translation == b.translation and a.lost_contact == b.lost_contact
+        np.testing.assert_array_equal(a.trajectory.object_pose, b.trajectory.object_pose)
+        np.testing.assert_array_equal(a.trajectory.contacts, b.trajectory.contacts)
+    np.testing.assert_array_equal(back.X_W_root, held.X_W_root)
+
+
+def test_deterministic(allegro, sphere, sphere_plan, held):
+    again = verify_grasp(allegro.hand, sphere, sphere_plan.best)
+    for a, b in zip(again.directions, held.directions, strict=True):
+        np.testing.assert_array_equal(a.trajectory.object_pose, b.trajectory.object_pose)
+
+
+def test_low_friction_slips(allegro, sphere, sphere_plan):
+    slippery = verify_grasp(allegro.hand, sphere, sphere_plan.best,
+                            VerificationParameters(friction=0.05))
+    assert not slippery.passed
+    assert slippery.friction == 0.05
+    assert "slipped" in slippery.reason, slippery.summary()
+    assert any(not d.passed and "slipped" in d.reason for d in (slippery.settle,
+                                                                *slippery.directions))
+
+
+def test_fingers_off_the_object_lose_contact(allegro, sphere_plan):
+    # The same grasp on a sphere 1 cm smaller: every fingertip is 1 cm off the surface.
+    smaller = dg.load_object(sphere_mesh(0.03), name="smaller_sphere")
+    off = verify_grasp(allegro.hand, smaller, sphere_plan.best)
+    assert not off.passed
+    assert "contact" in off.reason, off.summary()
+    assert set(off.settle.no_contact) | set(off.settle.lost_contact) == set(off.fingers)
+    assert not any(d.passed for d in off.directions)
+
+
+def test_empty_hand_drops_the_object_in_every_direction(allegro, sphere, sphere_plan):
+    grasp = sphere_plan.best
+    X = grasp.X_W_root.copy()
+    X[:3, 3] += 0.3 * X[:3, 3] / np.linalg.norm(X[:3, 3])  # the hand 30 cm further out
+    empty = verify_grasp(allegro.hand, sphere, dataclasses.replace(grasp, X_W_root=X))
+    assert not empty.passed
+    assert not empty.settle.passed and "slipped while settling" in empty.settle.reason
+    assert all(not d.passed for d in empty.directions)
+    assert empty.contact_model == "none"
+    assert set(empty.settle.no_contact) == set(grasp.fingers)
+
+
+def test_divergence_and_time_cap_are_reported(allegro, sphere, sphere_plan):
+    with pytest.raises(SimulationDivergedError, match="diverged during settle"):
+        verify_grasp(allegro.hand, sphere, sphere_plan.best,
+                     VerificationParameters(max_speed=1e-9, settle_time=0.02))
+    capped = verify_grasp(allegro.hand, sphere, sphere_plan.best,
+                          VerificationParameters(wall_time_limit=1e-6))
+    assert capped.timed_out and not capped.passed
+    assert all("time cap" in d.reason for d in capped.directions)
+
+
+def test_parameters():
+    with pytest.raises(dg.InvalidParameterError):
+        VerificationParameters(time_step=0)
+    with pytest.raises(dg.InvalidParameterError):
+        VerificationParameters(directions=("up",))
+    with pytest.raises(dg.InvalidParameterError):
+        VerificationParameters(ramp_time=1.0, disturb_time=0.5)
+    bench = VerificationParameters.dexgraspbench()
+    assert bench.force_magnitude(0.2) == pytest.approx(2.0)  # 10 x mass
+    assert bench.max_translation == 0.10 and not bench.gravity
+    assert math.isinf(bench.max_rotation_deg)
+    assert VerificationParameters().force_magnitude(0.2) == pytest.approx(0.2 * 9.81)
+    p = VerificationParameters(force_factor=2.0, directions=("-z",))
+    assert VerificationParameters.from_dict(json.loads(json.dumps(p.to_dict()))) == p
+
+
+def test_verify_command(allegro, sphere_plan, tmp_path, capsys):
+    mesh_path = tmp_path / "sphere.obj"
+    sphere_mesh(0.04).export(mesh_path)
+    result = allegro.plan(dg.load_object(mesh_path), n_fingers=3, num_grasps=1)
+    plan_path = tmp_path / "plan.json"
+    result.to_json(plan_path)
+    parser = argparse.ArgumentParser(prog="drake-grasp")
+    sub = parser.add_subparsers(dest="command")
+    simulate.add_verify_command(sub)
+    out = tmp_path / "verify.json"
+    args = parser.parse_args(["verify", str(plan_path), "--grasp", "0", "--no-progress",
+                              "--verify-out", str(out)])
+    status = args.handler(args)
+    text = capsys.readouterr().out
+    assert "verified: 1/1 grasps passed" in text, text
+    assert status == 0
+    assert simulate.load_verifications(out)[0].passed
+    # A moved object file is reported clearly.
+    mesh_path.unlink()
+    args = parser.parse_args(["verify", str(plan_path), "--no-progress"])
+    with pytest.raises(dg.InvalidParameterError, match="--object"):
+        args.handler(args)
+
+
+def test_baseline_candidates(allegro, sphere):
+    random = baselines.random_pose_candidates(allegro, sphere, 3, 5, seed=1)
+    again = baselines.random_pose_candidates(allegro, sphere, 3, 5, seed=1)
+    assert len(random) == 5
+    for a, b in zip(random, again, strict=True):
+        np.testing.assert_array_equal(a.points, b.points)
+        assert a.points.shape == (3, 3)
+        np.testing.assert_allclose(np.linalg.norm(a.points, axis=1), 0.04, atol=1e-3)
+    pairs = baselines.antipodal_candidates(allegro, sphere, 5, seed=0)
+    assert pairs
+    cone = math.cos(math.atan(allegro.config.pipeline.friction))
+    for c in pairs:
+        axis = (c.points[1] - c.points[0]) / np.linalg.norm(c.points[1] - c.points[0])
+        assert -c.normals[0] @ axis >= cone - 1e-9 and c.normals[1] @ axis >= cone - 1e-9
+        assert abs(c.palm_direction @ axis) < 1e-9
+    refined = baselines.refine_candidates(allegro, sphere, pairs, 2, 1, method="antipodal")
+    assert refined.grasps and refined.grasps[0].n_fingers == 2
+    assert "antipodal" in refined.contact_report.message
+
+
+@pytest.mark.slow
+def test_sphere_held_by_four_fingers_and_slips_when_slippery(allegro, sphere):
+    result = allegro.plan(sphere, n_fingers=4, num_grasps=2)
+    assert result.grasps, result.refinement.message
+    verified = simulate.verify_result(result, allegro.hand, sphere)
+    assert all(v.passed for v in verified), [v.summary() for v in verified]
+    slippery = simulate.verify_result(result, allegro.hand, sphere,
+                                      VerificationParameters(friction=0.05))
+    assert not any(v.passed for v in slippery)
+    assert all("slipped" in v.reason for v in slippery)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("prefix", ["013", "054", "061", "005"])
+def test_ycb_grasps_mostly_pass(allegro, prefix):
+    obj = dg.load_object(ycb(prefix))
+    result = allegro.plan(obj, n_fingers=4, num_grasps=3)
+    verified = simulate.verify_result(result, allegro.hand, obj)
+    assert sum(v.passed for v in verified) >= 2, [v.summary() for v in verified]
+    assert all(v.initial_penetration <= 1e-3 for v in verified)
+
+
+@pytest.mark.slow
+def test_dexgraspbench_mode(allegro, sphere, sphere_plan):
+    v = verify_grasp(allegro.hand, sphere, sphere_plan.best,
+                     VerificationParameters.dexgraspbench())
+    assert v.passed, v.summary()
+    assert v.force_magnitude == pytest.approx(10 * sphere.mass)
+
+
+@pytest.mark.slow
+def test_human_hand_five_fingers():
+    planner = dg.GraspPlanner(MODELS / "human_hand.sdf")
+    obj = dg.load_object(ycb("054"))
+    result = planner.plan(obj, n_fingers=5, num_grasps=2)
+    if not result.grasps:
+        pytest.skip(result.refinement.message)
+    verified = simulate.verify_result(result, planner.hand, obj)
+    assert verified and all(v.contact_model in ("point", "none") for v in verified)
