@@ -913,7 +913,7 @@ def add_verify_arguments(parser: argparse.ArgumentParser, *, standalone: bool = 
                             help="verify only this grasp index (repeatable)")
     parser.add_argument("--sim-friction", type=float,
                         help="friction in the simulation (default: the plan's)")
-    parser.add_argument("--force-factor", "-k", type=float, default=defaults.force_factor,
+    parser.add_argument("--force-factor", type=float, default=defaults.force_factor,
                         help="disturbance k x m g (default 1)")
     parser.add_argument("--time-step", type=float, default=defaults.time_step,
                         help=f"simulation time step, s (default {defaults.time_step})")

@@ -173,6 +173,25 @@ def test_verify_command(allegro, sphere_plan, tmp_path, capsys):
         args.handler(args)
 
 
+def test_verify_options_fit_the_plan_command():
+    """``plan --verify`` takes the verification options without clashing with plan's."""
+    from drake_grasp import cli
+
+    parser = cli._build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    if "verify" not in sub.choices:
+        simulate.add_verify_command(sub)
+    plan = sub.choices["plan"]
+    if not any("--verify-out" in a.option_strings for a in plan._actions):
+        plan.add_argument("--verify", action="store_true")
+        simulate.add_verify_arguments(plan, standalone=False)
+    args = parser.parse_args(["plan", "x.obj", "-k", "2", "--verify", "--time-step", "0.001",
+                              "--dexgraspbench"])
+    assert args.grasps == 2
+    params = simulate.parameters_from_args(args)
+    assert params.time_step == 0.001 and params.force_mode == "mass"
+
+
 def test_baseline_candidates(allegro, sphere):
     random = baselines.random_pose_candidates(allegro, sphere, 3, 5, seed=1)
     again = baselines.random_pose_candidates(allegro, sphere, 3, 5, seed=1)
