@@ -1041,7 +1041,7 @@ def _direction_outcome(direction: Any) -> str:
     return f"failed ({reason})" if reason else "failed"
 
 
-def _trajectory(direction: Any) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+def _trajectory(direction: Any) -> tuple[np.ndarray, list[Any], np.ndarray]:
     times = np.asarray(direction.times, float).ravel()
     poses = _pose_matrices(direction.object_poses)
     hand_q = np.asarray(direction.hand_q, float)
@@ -1054,30 +1054,30 @@ def _trajectory(direction: Any) -> tuple[np.ndarray, list[np.ndarray], np.ndarra
     return times, poses, hand_q
 
 
-def _pose_matrices(poses: Any) -> list[np.ndarray]:
-    """4x4 matrices from (T, 4, 4) arrays, RigidTransforms, or (T, 7) position + quaternion
+def _pose_matrices(poses: Any) -> list[Any]:
+    """RigidTransforms from (T, 4, 4) arrays, RigidTransforms, or (T, 7) position + quaternion
     rows (quaternion first, as in Drake's free-body positions, when its 4 numbers are the unit
-    ones)."""
+    ones). Rotations are projected onto SO(3), so simulation round-off is accepted."""
     from pydrake.common.eigen_geometry import Quaternion
     from pydrake.math import RigidTransform, RotationMatrix
 
-    out = []
     seq = list(poses)
     if not seq:
-        return out
+        return []
     if hasattr(seq[0], "GetAsMatrix4"):
-        return [np.asarray(p.GetAsMatrix4(), float) for p in seq]
+        seq = [np.asarray(p.GetAsMatrix4(), float) for p in seq]
     arr = np.asarray(seq, float)
     if arr.ndim == 3 and arr.shape[1:] == (4, 4):
-        return [a for a in arr]
+        return [RigidTransform(RotationMatrix.ProjectToRotationMatrix(a[:3, :3]), a[:3, 3])
+                for a in arr]
     if arr.ndim == 2 and arr.shape[1] == 7:
         quat_first = bool(np.all(np.abs(np.linalg.norm(arr[:, :4], axis=1) - 1) < 1e-6)) and \
             not bool(np.all(np.abs(np.linalg.norm(arr[:, 3:], axis=1) - 1) < 1e-6))
+        out = []
         for row in arr:
             quat, pos = (row[:4], row[4:]) if quat_first else (row[3:], row[:3])
             quat = quat / np.linalg.norm(quat)
-            X = RigidTransform(RotationMatrix(Quaternion(quat)), pos)
-            out.append(np.asarray(X.GetAsMatrix4(), float))
+            out.append(RigidTransform(RotationMatrix(Quaternion(quat)), pos))
         return out
     raise InvalidParameterError(
         f"verification object_poses of shape {arr.shape}: expected (T, 4, 4) or (T, 7)")
