@@ -43,6 +43,7 @@ from .plant import HandObjectPlant, build_plant
 from .ranking import ContactGrasp
 from .refine import HandIK, IKParameters, IKResult
 from .regions import CurvatureClass, RegionSet
+from .viewer import show
 from .wrench import (
     DisturbanceSet,
     WrenchResult,
@@ -119,5 +120,6 @@ __all__ = [
     "load_object",
     "optimize_contact_forces",
     "plan_contacts",
+    "show",
     "wrench_margin",
 ]

@@ -95,6 +95,9 @@ def _build_parser() -> argparse.ArgumentParser:
                       help="seconds allowed for refinement (default: no limit)")
     plan.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     plan.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from .meshcat_cli import add_arguments as add_meshcat_arguments
+
+    add_meshcat_arguments(plan)  # --meshcat, --html PATH, --meshcat-host/-port, --browse-fingers
     plan.set_defaults(handler=_plan)
     return parser
 
@@ -131,6 +134,9 @@ def _plan(args: argparse.Namespace) -> int:
     if args.out:
         result.to_json(args.out)
         print(f"wrote {args.out}")
+    from .meshcat_cli import run_viewers
+
+    run_viewers(args, planner, obj, result)  # writes --html, then serves --meshcat until Ctrl-C
     return 0 if result.grasps else 1
 
 

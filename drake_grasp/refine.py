@@ -8,10 +8,11 @@ frame):
   their angle about the grasp axis as seen from the palm, go to the hand's other fingers in
   their order across the palm (index, middle, ...).
 * **Constraints**: each fingertip's contact-sphere centre at p_i + r_i n_i, pushed out until
-  it is r_i from the true surface everywhere (within ``position_tolerance``), the finger pad facing the surface (angle between the pad normal and
-  -n_i at most ``pad_angle_deg``), a minimum distance ``min_distance`` between every unfiltered
-  pair of hand and object geometries (the object's convex pieces; the contacting fingertips are
-  excluded from it, they touch by design), the hand's own collision filters, joint limits.
+  it is r_i from the true surface everywhere (within ``position_tolerance``); the finger pad
+  facing the surface (angle between the pad normal and -n_i at most ``pad_angle_deg``); a
+  minimum distance ``min_distance`` between every unfiltered pair of hand and object
+  geometries (the object's convex pieces; the contacting fingertips are excluded from it,
+  they touch by design); the hand's own collision filters; joint limits.
 * **Cost**: squared distance of the hand joints from the relaxed posture (mid-range).
 * **Solving**: the palm is seeded on the side the palm test found free, facing the grasp, with
   the relaxed fingertips' centroid on the targets' centroid; a first solve without the distance

@@ -33,7 +33,7 @@ def _refine(hand, obj, n, count=4, params=None):
 def test_human_hand_touches_sphere_and_box_contacts(human_hand, shape, n):
     mesh = sphere_mesh(radius=0.04) if shape == "sphere" else box_mesh(extents=(0.05, 0.07, 0.09))
     obj = dg.load_object(mesh, name=shape)
-    contacts, ik, results = _refine(human_hand, obj, n)
+    _, ik, results = _refine(human_hand, obj, n)
     solved = [r for r in results if r.success]
     assert len(solved) >= 2, [r.reason for r in results]
     for result in solved:
