@@ -111,35 +111,31 @@ def extension_index(points: np.ndarray) -> np.ndarray:
 def hull_volume(points: np.ndarray) -> np.ndarray:
     """Volume of the convex hull of a few points (..., n, 3), n >= 4, batched: a triangle is a
     hull facet when all other points lie strictly on one side of it, and the volume is the sum
-    of the cones from the centroid over the facets. Sets with four or more coplanar hull
-    points (a square face) are passed to qhull instead, since their facets are not unique."""
+    of the cones from the centroid over the facets. Coplanar or coincident points (a square
+    face, two contacts snapped onto one region) would make facets ambiguous: every point is
+    first moved by a fixed, tiny offset (1e-9 of the set's size) that breaks such ties without
+    changing the volume measurably."""
     points = np.asarray(points, dtype=float)
     n = points.shape[-2]
     batch_shape = points.shape[:-2]
     flat = points.reshape(-1, n, 3)
     centroid = flat.mean(axis=1)
     scale = np.linalg.norm(flat - centroid[:, None, :], axis=-1).max(axis=-1) + 1e-300
-    tolerance = (1e-9 * scale**3)[:, None]
+    flat = flat + 1e-9 * scale[:, None, None] * _TIE_BREAK[:n]
     total = np.zeros(len(flat))
-    ambiguous = np.zeros(len(flat), dtype=bool)
     for i, j, k in combinations(range(n), 3):
         a, b, c = flat[:, i], flat[:, j], flat[:, k]
         normal = np.cross(b - a, c - a)
         others = [m for m in range(n) if m not in (i, j, k)]
         side = np.einsum("bmk,bk->bm", flat[:, others] - a[:, None, :], normal)
-        above = np.all(side >= -tolerance, axis=-1)
-        below = np.all(side <= tolerance, axis=-1)
-        facet = above | below
-        ambiguous |= facet & np.any(np.abs(side) <= tolerance, axis=-1) & (
-            np.linalg.norm(normal, axis=-1) > 1e-6 * scale**2)
+        facet = np.all(side > 0, axis=-1) | np.all(side < 0, axis=-1)
         cone = np.abs(np.einsum("bk,bk->b", a - centroid, normal)) / 6.0
         total += np.where(facet, cone, 0.0)
-    for row in np.flatnonzero(ambiguous):
-        try:
-            total[row] = ConvexHull(flat[row]).volume
-        except QhullError:  # all points coplanar
-            total[row] = 0.0
     return total.reshape(batch_shape)
+
+
+# Fixed, generic offsets (no three collinear, no four coplanar) for hull_volume's tie-breaking.
+_TIE_BREAK = np.random.default_rng(20151201).normal(size=(16, 3))
 
 
 def polygon_area(points: np.ndarray) -> np.ndarray:
