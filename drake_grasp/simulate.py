@@ -136,7 +136,7 @@ class VerificationParameters:
     ramp_time: float = 0.05
     disturb_time: float = 0.5
     squeeze_force: float | None = None
-    squeeze_safety: float = 1.5
+    squeeze_safety: float = 3.0
     design_friction: float = 0.5
     max_squeeze_travel: float = 0.005
     feedforward: bool = False
