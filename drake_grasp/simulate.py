@@ -848,11 +848,22 @@ def verify_result(result: Any, hand: HandDescription | str | Path | None = None,
                   progress: Callable[[int, int], None] | None = None
                   ) -> list[VerificationResult]:
     """Verify every grasp of a :class:`~drake_grasp.planner.PlanResult` (or ``grasps``, e.g.
-    a baseline's), in order. The simulated friction defaults to the plan's."""
-    hand, obj = hand_and_object_for(result, hand, obj)
+    a baseline's), in order. The simulated friction defaults to the plan's. ``result`` may
+    also be a :class:`~drake_grasp.planner.GraspPlanner` (its hand and friction are used;
+    give ``obj`` and ``grasps``) or None (give ``hand``, ``obj`` and ``grasps``)."""
     friction = None
-    with contextlib.suppress(AttributeError):
-        friction = float(result.config.pipeline.friction)
+    if result is None or hasattr(result, "plan"):
+        if result is not None:
+            hand = hand or result.hand
+            friction = float(result.config.pipeline.friction)
+        if hand is None or obj is None or grasps is None:
+            raise InvalidParameterError("without a PlanResult, give hand, obj and grasps")
+        hand = hand if isinstance(hand, HandDescription) else load_hand(hand)
+        obj = obj if isinstance(obj, GraspObject) else load_object(obj)
+    else:
+        hand, obj = hand_and_object_for(result, hand, obj)
+        with contextlib.suppress(AttributeError):
+            friction = float(result.config.pipeline.friction)
     todo = list(result.grasps if grasps is None else grasps)
     out = []
     for k, grasp in enumerate(todo, start=1):

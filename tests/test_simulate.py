@@ -86,7 +86,8 @@ def test_trajectories_and_json_round_trip(held):
 
 
 def test_deterministic(allegro, sphere, sphere_plan, held):
-    again = verify_grasp(allegro.hand, sphere, sphere_plan.best)
+    # Through verify_result with a planner and a grasp list: the same simulation.
+    again, = simulate.verify_result(allegro, obj=sphere, grasps=[sphere_plan.best])
     for a, b in zip(again.directions, held.directions, strict=True):
         np.testing.assert_array_equal(a.trajectory.object_pose, b.trajectory.object_pose)
 
