@@ -257,6 +257,22 @@ class DirectionResult:
     reason: str
     trajectory: Trajectory
 
+    # The viewer's duck-typed trajectory interface (drake_grasp.viewer).
+    @property
+    def times(self) -> np.ndarray:
+        """``trajectory.times``."""
+        return self.trajectory.times
+
+    @property
+    def object_poses(self) -> np.ndarray:
+        """``trajectory.object_pose``: (T, 7) quaternion w, x, y, z then position."""
+        return self.trajectory.object_pose
+
+    @property
+    def hand_q(self) -> np.ndarray:
+        """``trajectory.hand_joints`` (the root stays at the planned pose)."""
+        return self.trajectory.hand_joints
+
     def to_dict(self) -> dict:
         data = {f.name: getattr(self, f.name) for f in fields(self)}
         data["force"] = self.force.tolist()

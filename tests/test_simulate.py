@@ -76,6 +76,10 @@ def test_trajectories_and_json_round_trip(held):
         np.testing.assert_allclose(np.linalg.norm(t.object_pose[:, :4], axis=1), 1, atol=1e-9)
     np.testing.assert_allclose(held.settle.trajectory.object_pose[0], [1, 0, 0, 0, 0, 0, 0],
                                atol=1e-12)
+    # The viewer's duck-typed names.
+    d = held.directions[0]
+    assert d.times is d.trajectory.times and d.object_poses.shape[1] == 7
+    assert d.hand_q.shape == d.trajectory.hand_joints.shape
     back = simulate.load_verifications(simulate.verifications_to_json([held]))[0]
     assert back.passed == held.passed and back.reason == held.reason
     for a, b in zip(back.directions, held.directions, strict=True):
