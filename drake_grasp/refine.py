@@ -11,8 +11,9 @@ frame):
   it is r_i from the true surface everywhere (within ``position_tolerance``); the finger pad
   facing the surface (angle between the pad normal and -n_i at most ``pad_angle_deg``); a
   minimum distance ``min_distance`` between every unfiltered pair of hand and object
-  geometries (the object's convex pieces; the contacting fingertips are excluded from it,
-  they touch by design); the hand's own collision filters; joint limits.
+  geometries (the object's convex pieces), except the contacting tip bodies: their spheres
+  touch by design, and their other geometry (distal phalanx) must only stay out of the object,
+  pair by pair; the hand's own collision filters; joint limits.
 * **Cost**: squared distance of the hand joints from the relaxed posture (mid-range).
 * **Solving**: the palm is seeded on the side the palm test found free, facing the grasp, with
   the relaxed fingertips' centroid on the targets' centroid; a first solve without the distance
@@ -151,6 +152,7 @@ class HandIK:
 
     def __init__(self, system: HandObjectPlant, obj: GraspObject,
                  params: IKParameters | None = None) -> None:
+        from pydrake.geometry import Sphere
         from pydrake.math import RigidTransform
         from pydrake.solvers import IpoptSolver, SnoptSolver
 
@@ -189,6 +191,13 @@ class HandIK:
             X_W_tip = plant.EvalBodyPoseInWorld(self._plant_context, self._tip_body[finger.name])
             self._relaxed_tips_H[finger.name] = X_W_H.inverse().multiply(
                 X_W_tip.multiply(finger.sphere_center))
+        # The fingertip spheres touch the object by design; the tip bodies' other geometry
+        # (distal phalanx capsules, boxes) must keep clear like every other link.
+        inspector = system.scene_graph.model_inspector()
+        self._contact_geometries = {
+            name: tuple(g for g in geometries if isinstance(inspector.GetShape(g), Sphere))
+            or geometries
+            for name, geometries in system.fingertip_geometries.items()}
         self._posture_weights = np.zeros(plant.num_positions())
         self._posture_weights[system.hand_position_indices] = self.params.posture_weight
 
@@ -312,11 +321,17 @@ class HandIK:
         from pydrake.multibody.inverse_kinematics import InverseKinematics
 
         plant, p = self.system.plant, self.params
+        pieces = list(self.system.piece_geometries)
+        # The whole contacting tip bodies leave the shared distance constraint: their spheres
+        # touch by design, and their other geometry (the distal phalanx) only has to stay out
+        # of the object (distance >= -tolerance, pair by pair), not 2 mm away from it.
+        tips = [g for f in fingers for g in self.system.fingertip_geometries[f.name]]
+        distal = [g for f in fingers for g in self.system.fingertip_geometries[f.name]
+                  if g not in self._contact_geometries[f.name]]
         if collisions:
-            tips = [g for f in fingers for g in self.system.fingertip_geometries[f.name]]
             self.system.scene_graph.collision_filter_manager(self._sg_context).Apply(
-                CollisionFilterDeclaration().ExcludeBetween(
-                    GeometrySet(tips), GeometrySet(list(self.system.piece_geometries))))
+                CollisionFilterDeclaration().ExcludeBetween(GeometrySet(tips),
+                                                            GeometrySet(pieces)))
         try:
             ik = InverseKinematics(plant, self._plant_context, with_joint_limits=True)
             tolerance = np.full(3, p.position_tolerance)
@@ -329,6 +344,10 @@ class HandIK:
                                                     math.radians(p.pad_angle_deg))
             if collisions:
                 ik.AddMinimumDistanceLowerBoundConstraint(p.min_distance, p.influence_distance)
+                for geometry in distal:
+                    for piece in pieces:
+                        ik.AddDistanceConstraint((geometry, piece), -0.5 * p.penetration_tolerance,
+                                                 math.inf)
             program = ik.get_mutable_prog()
             program.AddQuadraticErrorCost(np.diag(self._posture_weights),
                                           self._posture_target(fingers), ik.q())
@@ -337,8 +356,8 @@ class HandIK:
         finally:
             if collisions:
                 self.system.scene_graph.collision_filter_manager(self._sg_context).Apply(
-                    CollisionFilterDeclaration().AllowBetween(
-                        GeometrySet(tips), GeometrySet(list(self.system.piece_geometries))))
+                    CollisionFilterDeclaration().AllowBetween(GeometrySet(tips),
+                                                              GeometrySet(pieces)))
 
     def _run(self, program: Any, variables: Any) -> tuple[np.ndarray | None, str, str]:
         from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
@@ -382,16 +401,17 @@ class HandIK:
         query = system.scene_graph.get_query_output_port().Eval(self._sg_context)
         inspector = query.inspector()
         pieces = set(system.piece_geometries)
-        tip_geometries = {g for f in fingers for g in system.fingertip_geometries[f.name]}
+        tip_geometries = {g for f in fingers for g in self._contact_geometries[f.name]}
 
+        tip_bodies = {g for f in fingers for g in system.fingertip_geometries[f.name]}
         penetration, clearance = 0.0, math.inf
         for pair in query.ComputeSignedDistancePairwiseClosestPoints(p.influence_distance + 0.04):
             ids = {pair.id_A, pair.id_B}
             if not ids & pieces:
                 continue
-            penetration = max(penetration, -pair.distance) if not ids & tip_geometries else \
-                penetration
             if not ids & tip_geometries:
+                penetration = max(penetration, -pair.distance)
+            if not ids & tip_bodies:
                 clearance = min(clearance, pair.distance)
         del inspector
 
