@@ -98,7 +98,13 @@ def _build_parser() -> argparse.ArgumentParser:
     from .meshcat_cli import add_arguments as add_meshcat_arguments
 
     add_meshcat_arguments(plan)  # --meshcat, --html PATH, --meshcat-host/-port, --browse-fingers
+    from .simulate import add_verify_arguments, add_verify_command
+
+    plan.add_argument("--verify", action="store_true",
+                      help="verify every returned grasp in a Drake simulation (see 'verify')")
+    add_verify_arguments(plan, standalone=False)  # --time-step, --sim-friction, --verify-out...
     plan.set_defaults(handler=_plan)
+    add_verify_command(sub)  # drake-grasp verify RESULT.json [--hand H] [--object O] ...
     return parser
 
 
@@ -134,10 +140,17 @@ def _plan(args: argparse.Namespace) -> int:
     if args.out:
         result.to_json(args.out)
         print(f"wrote {args.out}")
+    status = 0 if result.grasps else 1
+    if args.verify and result.grasps:
+        from .simulate import parameters_from_args, verify_and_report
+
+        status = max(status, verify_and_report(
+            result, planner.hand, obj, parameters_from_args(args), out=args.verify_out,
+            progress=not args.no_progress))
     from .meshcat_cli import run_viewers
 
     run_viewers(args, planner, obj, result)  # writes --html, then serves --meshcat until Ctrl-C
-    return 0 if result.grasps else 1
+    return status
 
 
 def _contacts(args: argparse.Namespace) -> int:

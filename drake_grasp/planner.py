@@ -557,14 +557,15 @@ def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int
 
 
 def _object_info(obj: GraspObject) -> dict:
-    return {"name": obj.name, "source": obj.source, "mass": obj.mass, "com": obj.com.tolist(),
+    source = str(Path(obj.source).resolve()) if obj.source else None
+    return {"name": obj.name, "source": source, "mass": obj.mass, "com": obj.com.tolist(),
             "com_is_override": obj.com_is_override, "inertia": obj.inertia.tolist(),
             "mass_method": obj.mass_method, "watertight": obj.watertight,
             "extents": obj.extents.tolist(), "mesh_hash": obj.mesh_hash}
 
 
 def _hand_info(hand: HandDescription, params: HandParameters) -> dict:
-    return {"model_path": str(hand.model_path), "model_name": hand.model_name,
+    return {"model_path": str(Path(hand.model_path).resolve()), "model_name": hand.model_name,
             "fingers": list(hand.finger_names), "joint_names": list(hand.joint_names),
             "root_body": hand.root_body, "palm_body": hand.palm_body,
             "floating_base_joint": hand.floating_base_joint,

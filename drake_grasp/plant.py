@@ -106,7 +106,8 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
                 X_WO: np.ndarray | None = None,
                 decomposition: DecompositionParameters | None = None,
                 include_true_mesh: bool = True, gravity: bool = True,
-                use_cache: bool = True) -> HandObjectPlant:
+                use_cache: bool = True,
+                gain_angle: float = DEFAULT_GAIN_ANGLE) -> HandObjectPlant:
     """Build the MultibodyPlant + SceneGraph diagram of ``hand`` and ``obj``.
 
     Args:
@@ -121,6 +122,8 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
         include_true_mesh: also register the true mesh for point queries (filtered).
         gravity: False turns gravity off.
         use_cache: use the convex-decomposition cache.
+        gain_angle: actuators without PD gains get p = effort limit / gain_angle (full effort
+            at this joint error, rad) and d = 0.01 p.
     """
     from pydrake.common import MemoryFile
     from pydrake.geometry import (
@@ -168,15 +171,17 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
                 props.AddProperty("material", "coulomb_friction", coulomb)
             scene_graph.AssignRole(source, gid, props, RoleAssign.kReplace)
 
-    # PD gains for actuators that have none (discrete plants only use them).
+    # PD gains for actuators that have none (discrete plants only use them). Before Finalize,
+    # the per-instance GetJointActuatorIndices(instance) answers nothing: filter the full list.
     if time_step > 0:
-        for index in plant.GetJointActuatorIndices(hand_instance):
+        for index in plant.GetJointActuatorIndices():
             actuator = plant.get_joint_actuator(index)
-            if not actuator.has_controller():
-                effort = actuator.effort_limit()
-                kp = effort / DEFAULT_GAIN_ANGLE if np.isfinite(effort) else 1.0
-                actuator.set_controller_gains(PdControllerGains(p=kp, d=0.01 * kp))
-                notes.append(f"actuator {actuator.name()}: default PD gains p={kp:.3g}")
+            if actuator.model_instance() != hand_instance or actuator.has_controller():
+                continue
+            effort = actuator.effort_limit()
+            kp = effort / gain_angle if np.isfinite(effort) else 1.0
+            actuator.set_controller_gains(PdControllerGains(p=kp, d=0.01 * kp))
+            notes.append(f"actuator {actuator.name()}: default PD gains p={kp:.3g}")
 
     # The object.
     name = _sanitize(obj.name)

@@ -70,7 +70,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -388,9 +388,9 @@ def _system(hand: HandDescription, obj: GraspObject, params: VerificationParamet
     if key not in _SYSTEMS:
         if len(_SYSTEMS) > 8:
             _SYSTEMS.pop(next(iter(_SYSTEMS)))
-        with _actuator_indices_fix(), _default_gains(params.gain_angle):
-            system = build_plant(hand, obj, time_step=params.time_step, friction=friction,
-                                 object_free=True, gravity=params.gravity)
+        system = build_plant(hand, obj, time_step=params.time_step, friction=friction,
+                             object_free=True, gravity=params.gravity,
+                             gain_angle=params.gain_angle)
         missing = [system.plant.get_joint_actuator(i).name()
                    for i in system.plant.GetJointActuatorIndices(system.hand_instance)
                    if not system.plant.get_joint_actuator(i).has_controller()]
@@ -398,45 +398,6 @@ def _system(hand: HandDescription, obj: GraspObject, params: VerificationParamet
             raise InvalidParameterError(f"hand actuators without PD control: {missing}")
         _SYSTEMS[key] = system
     return _SYSTEMS[key]
-
-
-@contextlib.contextmanager
-def _default_gains(angle: float) -> Iterator[None]:
-    """Build with :data:`drake_grasp.plant.DEFAULT_GAIN_ANGLE` set to ``angle`` (the default
-    PD gain of actuators without gains: full effort at ``angle`` rad of error)."""
-    from . import plant as plant_module
-
-    original = plant_module.DEFAULT_GAIN_ANGLE
-    plant_module.DEFAULT_GAIN_ANGLE = float(angle)
-    try:
-        yield
-    finally:
-        plant_module.DEFAULT_GAIN_ANGLE = original
-
-
-@contextlib.contextmanager
-def _actuator_indices_fix() -> Iterator[None]:
-    """Work around a plant-module bug: before ``Finalize``, pydrake's
-    ``MultibodyPlant.GetJointActuatorIndices(model_instance)`` returns nothing, so
-    :func:`~drake_grasp.plant.build_plant` gives no actuator its default PD gains and the
-    fingers go limp. While the plant is built, the per-instance query filters the global list
-    instead. Remove once plant.py iterates ``GetJointActuatorIndices()`` itself."""
-    from pydrake.multibody.plant import MultibodyPlant
-
-    cls = MultibodyPlant
-    original = cls.GetJointActuatorIndices
-
-    def indices(self: Any, model_instance: Any = None) -> list:
-        if model_instance is None:
-            return original(self)
-        return [i for i in original(self)
-                if self.get_joint_actuator(i).model_instance() == model_instance]
-
-    cls.GetJointActuatorIndices = indices
-    try:
-        yield
-    finally:
-        cls.GetJointActuatorIndices = original
 
 
 class _Run:
