@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from ._json import jsonable
 from ._version import __version__ as _version
 from .errors import InvalidParameterError
 from .hand import HandDescription, load_hand
@@ -185,7 +186,7 @@ class RefinedGrasp:
             value = getattr(self, f.name)
             if f.name == "contact":
                 value = value.to_dict()
-            data[f.name] = _jsonable(value)
+            data[f.name] = jsonable(value)
         return data
 
     @classmethod
@@ -279,12 +280,12 @@ class PlanResult:
             "version": self.version,
             "n_fingers": self.n_fingers,
             "seed": self.seed,
-            "object": _jsonable(self.object_info),
-            "hand": _jsonable(self.hand_info),
-            "config": _jsonable(self.config.to_dict()),
+            "object": jsonable(self.object_info),
+            "hand": jsonable(self.hand_info),
+            "config": jsonable(self.config.to_dict()),
             "grasps": [g.to_dict() for g in self.grasps],
-            "contact_report": _jsonable(self.contact_report.to_dict()),
-            "refinement": _jsonable(self.refinement.to_dict()),
+            "contact_report": jsonable(self.contact_report.to_dict()),
+            "refinement": jsonable(self.refinement.to_dict()),
         }
 
     def to_json(self, path: str | Path | None = None, indent: int | None = 1) -> str:
@@ -572,15 +573,3 @@ def _hand_info(hand: HandDescription, params: HandParameters) -> dict:
             "parameters": params.to_dict()}
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, Path):
-        return str(value)
-    return value

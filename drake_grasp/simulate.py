@@ -77,6 +77,7 @@ from typing import Any
 
 import numpy as np
 
+from ._json import jsonable
 from .errors import DrakeGraspError, InvalidParameterError
 from .hand import HandDescription, load_hand
 from .objects import GraspObject, load_object
@@ -854,7 +855,7 @@ def verifications_to_json(results: Sequence[VerificationResult], path: str | Pat
                           **extra: Any) -> str:
     """JSON of a list of verifications (``{"format", "verifications": [...], **extra}``)."""
     text = json.dumps({"format": VERIFICATION_FORMAT, **extra,
-                       "verifications": [_jsonable(r.to_dict()) for r in results]},
+                       "verifications": [jsonable(r.to_dict()) for r in results]},
                       allow_nan=True)
     if path is not None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -873,16 +874,6 @@ def load_verifications(source: str | Path) -> list[VerificationResult]:
     return [VerificationResult.from_dict(d) for d in data["verifications"]]
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    return value
 
 
 # ------------------------------------------------------------------------------------------
