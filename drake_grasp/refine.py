@@ -399,10 +399,10 @@ class HandIK:
         plant, system, p = self.system.plant, self.system, self.params
         plant.SetPositions(self._plant_context, q)
         query = system.scene_graph.get_query_output_port().Eval(self._sg_context)
-        inspector = query.inspector()
         pieces = set(system.piece_geometries)
+        # Contact spheres are measured against the true surface below; the rest of the tip
+        # bodies counts for penetration but not for the clearance of non-contact links.
         tip_geometries = {g for f in fingers for g in self._contact_geometries[f.name]}
-
         tip_bodies = {g for f in fingers for g in system.fingertip_geometries[f.name]}
         penetration, clearance = 0.0, math.inf
         for pair in query.ComputeSignedDistancePairwiseClosestPoints(p.influence_distance + 0.04):
@@ -413,7 +413,6 @@ class HandIK:
                 penetration = max(penetration, -pair.distance)
             if not ids & tip_bodies:
                 clearance = min(clearance, pair.distance)
-        del inspector
 
         centers, points, normals, residuals, angles = [], [], [], [], []
         contacts = np.asarray(assignment)
