@@ -28,7 +28,6 @@ would make this cleaner.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -158,49 +157,16 @@ def refine_candidates(planner: Any, obj: GraspObject, candidates: Sequence[Conta
     same IK, wrench program, indices and final ranking as
     :meth:`~drake_grasp.planner.GraspPlanner.plan`) and return a
     :class:`~drake_grasp.planner.PlanResult`; its contact report names ``method``."""
-    from . import planner as planner_module
     from .pipeline import PlanReport
-    from .wrench import disturbance_set
 
-    config = planner.config
-    _, ik, plant_seconds = planner._system(obj)
-    loads = disturbance_set(obj.mass, torque_arm=config.torque_arm)
-    report = planner_module.RefinementReport(candidates=len(candidates))
-    accepted: list[dict[str, Any]] = []
-    start = time.perf_counter()
-    for done, candidate in enumerate(candidates, start=1):
-        if len(accepted) >= num_grasps:
-            break
-        if config.time_budget is not None and time.perf_counter() - start > config.time_budget:
-            report.budget_exhausted = True
-            break
-        report.refined += 1
-        entry = planner._refine(obj, ik, candidate, loads, report)
-        if entry is not None:
-            accepted.append(entry)
-        if progress is not None:
-            progress(done, len(candidates))
-    seconds = {"plant": plant_seconds}
-    for stage in ("ik", "wrench", "indices"):
-        seconds[stage] = sum(e["seconds"].get(stage, 0.0) for e in accepted) + \
-            report.seconds.get(f"{stage}_failed", 0.0)
-    seconds["refinement"] = time.perf_counter() - start
-    report.seconds.update(seconds)
-    grasps = planner_module._rank(accepted, planner.hand)
-    report.accepted = len(grasps)
-    report.torque_limited = sum(not g.torques_within_limits for g in grasps)
     contact_report = PlanReport(
         object_name=obj.name, n_fingers=n_fingers, num_elements=0, num_patches=0,
         num_grasping_regions=0, class_counts={}, regions_too_small=0,
         regions_not_minimal_inertia=0, mass_method=obj.mass_method,
         object_notes=list(obj.notes), ray_backend="", candidates=len(candidates),
         grasps=len(candidates), message=f"{len(candidates)} {method} candidates")
-    report.message = planner_module._explain(report, contact_report, num_grasps, n_fingers)
-    return planner_module.PlanResult(
-        grasps=grasps, contact_report=contact_report, refinement=report,
-        object_info=planner_module._object_info(obj),
-        hand_info=planner_module._hand_info(planner.hand, planner.hand_parameters(n_fingers)),
-        n_fingers=n_fingers, seed=seed, config=config)
+    return planner.refine(obj, list(candidates), n_fingers, num_grasps, seed=seed,
+                          progress=progress, contact_report=contact_report)
 
 
 __all__ = ["antipodal_candidates", "random_pose_candidates", "refine_candidates"]

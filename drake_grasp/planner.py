@@ -414,24 +414,43 @@ class GraspPlanner:
             contact_plan = contacts.plan(n_fingers, seed=seed, num_grasps=batch)
             seconds["contacts"] += time.perf_counter() - start
             report.candidates = len(contact_plan.grasps)
-            for candidate in contact_plan.grasps[tried:]:
-                if len(accepted) >= num_grasps:
-                    break
-                if config.time_budget is not None and (
-                        time.perf_counter() - refine_start > config.time_budget):
-                    report.budget_exhausted = True
-                    break
-                report.refined += 1
-                entry = self._refine(obj, ik, candidate, loads, report)
-                if entry is not None:
-                    accepted.append(entry)
-                if progress is not None:
-                    progress(report.refined, len(contact_plan.grasps))
+            self._refine_in_order(obj, ik, loads, contact_plan.grasps[tried:], num_grasps,
+                                  report, accepted, refine_start, progress,
+                                  len(contact_plan.grasps))
             tried = report.refined
             if (len(accepted) >= num_grasps or report.budget_exhausted
                     or len(contact_plan.grasps) < batch or batch >= config.max_candidates):
                 break
             batch = min(config.max_candidates, 4 * batch)
+        return self._result(obj, n_fingers, num_grasps, seed, report, accepted, seconds,
+                            refine_start, contact_plan.report)
+
+    def _refine_in_order(self, obj: GraspObject, ik: HandIK, loads: Any,
+                         candidates: list[ContactGrasp], num_grasps: int,
+                         report: RefinementReport, accepted: list[dict[str, Any]],
+                         refine_start: float, progress: Callable[[int, int], None] | None,
+                         total: int) -> None:
+        """Refine ``candidates`` in order into ``accepted`` until ``num_grasps`` are there or
+        the time budget is spent (counted in ``report``)."""
+        budget = self.config.time_budget
+        for candidate in candidates:
+            if len(accepted) >= num_grasps:
+                break
+            if budget is not None and time.perf_counter() - refine_start > budget:
+                report.budget_exhausted = True
+                break
+            report.refined += 1
+            entry = self._refine(obj, ik, candidate, loads, report)
+            if entry is not None:
+                accepted.append(entry)
+            if progress is not None:
+                progress(report.refined, total)
+
+    def _result(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
+                report: RefinementReport, accepted: list[dict[str, Any]],
+                seconds: dict[str, float], refine_start: float,
+                contact_report: PlanReport) -> PlanResult:
+        """Rank the accepted grasps, finish the report and assemble the PlanResult."""
         for stage in ("ik", "wrench", "indices"):
             seconds[stage] = sum(e["seconds"].get(stage, 0.0) for e in accepted) + \
                 report.seconds.get(f"{stage}_failed", 0.0)
@@ -440,17 +459,40 @@ class GraspPlanner:
         grasps = _rank(accepted, self.hand)
         report.accepted = len(grasps)
         report.torque_limited = sum(not g.torques_within_limits for g in grasps)
-        report.message = _explain(report, contact_plan.report, num_grasps, n_fingers)
+        report.message = _explain(report, contact_report, num_grasps, n_fingers)
         return PlanResult(
             grasps=grasps,
-            contact_report=contact_plan.report,
+            contact_report=contact_report,
             refinement=report,
             object_info=_object_info(obj),
-            hand_info=_hand_info(self.hand, hand_params),
+            hand_info=_hand_info(self.hand, self.hand_parameters(n_fingers)),
             n_fingers=n_fingers,
             seed=seed,
-            config=config,
+            config=self.config,
         )
+
+    def refine(self, obj: GraspObject, candidates: list[ContactGrasp], n_fingers: int,
+               num_grasps: int, seed: int = 0,
+               progress: Callable[[int, int], None] | None = None,
+               contact_report: PlanReport | None = None) -> PlanResult:
+        """Refine given contact candidates (e.g. a baseline's) in order, with the same IK,
+        wrench program, indices and final ranking as :meth:`plan`."""
+        _, ik, plant_seconds = self._system(obj)
+        loads = disturbance_set(obj.mass, torque_arm=self.config.torque_arm)
+        report = RefinementReport(candidates=len(candidates))
+        accepted: list[dict[str, Any]] = []
+        start = time.perf_counter()
+        self._refine_in_order(obj, ik, loads, list(candidates), num_grasps, report, accepted,
+                              start, progress, len(candidates))
+        if contact_report is None:
+            contact_report = PlanReport(
+                object_name=obj.name, n_fingers=n_fingers, num_elements=0, num_patches=0,
+                num_grasping_regions=0, class_counts={}, regions_too_small=0,
+                regions_not_minimal_inertia=0, mass_method=obj.mass_method,
+                object_notes=list(obj.notes), ray_backend="", candidates=len(candidates),
+                grasps=len(candidates), message=f"{len(candidates)} given candidates")
+        return self._result(obj, n_fingers, num_grasps, seed, report, accepted,
+                            {"plant": plant_seconds}, start, contact_report)
 
     def _refine(self, obj: GraspObject, ik: HandIK, candidate: ContactGrasp, loads: Any,
                 report: RefinementReport) -> dict[str, Any] | None:
