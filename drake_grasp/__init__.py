@@ -34,7 +34,7 @@ from .errors import (
     ObjectFileNotFoundError,
     ObjectLoadError,
 )
-from .hand import Finger, HandDescription, load_hand
+from .hands import Finger, HandDescription, load_hand
 from .objects import GraspObject, load_object
 from .parameters import FINGER_NAMES, HandParameters, PipelineParameters
 from .pipeline import ContactPlan, ContactPlanner, PlanReport, plan_contacts

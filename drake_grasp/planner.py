@@ -35,7 +35,7 @@ import trimesh
 from ._json import jsonable
 from ._version import __version__ as _version
 from .errors import InvalidParameterError
-from .hand import HandDescription, load_hand
+from .hands import HandDescription, load_hand
 from .objects import GraspObject, load_object
 from .parameters import HandParameters, PipelineParameters
 from .pipeline import ContactPlanner, PlanReport

@@ -32,7 +32,7 @@ import trimesh
 
 from .decomposition import ConvexDecomposition, DecompositionParameters, convex_pieces
 from .errors import InvalidParameterError
-from .hand import FLOATING_BASE_JOINT, HandDescription, add_hand_to_plant, apply_collision_filters
+from .hands import FLOATING_BASE_JOINT, HandDescription, add_hand_to_plant, apply_collision_filters
 from .objects import GraspObject
 
 #: A PD gain for actuators the model gives none: full effort at this position error (rad).
@@ -183,7 +183,8 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, float(time_step))
     if time_step > 0:
         plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)
-    hand_instance = add_hand_to_plant(plant, hand.parse_path)
+    hand_instance = add_hand_to_plant(plant, hand.parse_path, hand.model_facts,
+                                      model_path=hand.model_path)
     coulomb = CoulombFriction(float(friction), float(friction))
 
     # Friction on every hand contact geometry; compliant fingertip spheres if asked for.

@@ -40,7 +40,7 @@ import numpy as np
 import trimesh
 
 from .errors import InvalidParameterError
-from .hand import Finger
+from .hands import Finger
 from .objects import GraspObject
 from .plant import HandObjectPlant
 from .ranking import ContactGrasp

@@ -97,7 +97,7 @@ import numpy as np
 
 from ._json import jsonable
 from .errors import DrakeGraspError, InvalidParameterError
-from .hand import HandDescription, load_hand
+from .hands import HandDescription, load_hand
 from .objects import GraspObject, load_object
 from .plant import HandObjectPlant, build_plant
 from .wrench import balanced_squeeze, squeeze_force_needed

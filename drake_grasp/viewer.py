@@ -73,7 +73,7 @@ import numpy as np
 
 from .errors import InvalidParameterError
 from .feasibility import aperture_test, spacing_test
-from .hand import HandDescription, add_hand_to_plant, load_hand
+from .hands import HandDescription, add_hand_to_plant, load_hand
 from .objects import GraspObject, load_object
 from .parameters import HandParameters
 from .pipeline import ContactPlan, ContactPlanner
@@ -223,7 +223,8 @@ class GraspViewer:
 
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-        add_hand_to_plant(plant, self.hand.parse_path)
+        add_hand_to_plant(plant, self.hand.parse_path, self.hand.model_facts,
+                          model_path=self.hand.model_path)
         if self.hand_color is not None:
             self._recolor_hand(plant, scene_graph)
         plant.Finalize()

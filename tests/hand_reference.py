@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from drake_grasp.hand_models import FingerSpec, HandSpec
+from drake_grasp.hands.shipped_models import FingerSpec, HandSpec
 
 FACING_LIMIT = math.cos(math.radians(95.0))
 

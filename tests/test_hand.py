@@ -11,10 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_grasp import hand as hand_module
+from drake_grasp import hands as hand_module
 from drake_grasp.errors import HandModelError
-from drake_grasp.hand import load_hand
-from drake_grasp.hand_models import MODEL_DIR, SHIPPED_HANDS, TEST_FORMAT_HAND
+from drake_grasp.hands import __main__ as hands_cli
+from drake_grasp.hands import cache as hand_cache
+from drake_grasp.hands import load_hand
+from drake_grasp.hands.shipped_models import MODEL_DIR, SHIPPED_HANDS, TEST_FORMAT_HAND
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hand_reference import aperture_from_link_lengths
@@ -138,12 +140,12 @@ def test_subset_parameters_and_too_many_fingers():
 def test_second_load_is_cached():
     path = MODEL_DIR / "four_finger_hand.sdf"
     load_hand(path)
-    hand_module._memory_cache.clear()
+    hand_cache._memory_cache.clear()
     start = time.perf_counter()
     hand = load_hand(path)
     assert time.perf_counter() - start < 0.5
     assert hand.num_fingers == 4
-    assert hand_module._cache_file(hand.cache_key).exists()
+    assert hand_cache.cache_file(hand.cache_key).exists()
 
 
 def test_override_and_its_template(tmp_path):
@@ -224,7 +226,7 @@ def test_unreadable_mesh_format(tmp_path):
 
 def test_zero_mass_mjcf_is_patched(tmp_path):
     # In a subprocess: without the patch Drake aborts the whole process.
-    code = ("from drake_grasp.hand import load_hand; "
+    code = ("from drake_grasp.hands import load_hand; "
             f"h = load_hand({str(DATA / 'zero_mass.xml')!r}); "
             "print(h.num_fingers, any('zero-mass' in n for n in h.notes))")
     env = {**os.environ, "DRAKE_GRASP_CACHE": str(tmp_path)}
@@ -235,7 +237,7 @@ def test_zero_mass_mjcf_is_patched(tmp_path):
 
 
 def test_cli_prints_description_and_template(capsys):
-    assert hand_module.main([str(MODEL_DIR / "three_finger_hand.sdf")]) == 0
+    assert hands_cli.main([str(MODEL_DIR / "three_finger_hand.sdf")]) == 0
     out = capsys.readouterr().out
     assert "3 fingers" in out and "[tips.thumb_distal]" in out
-    assert hand_module.main([str(DATA / "no_fingers.sdf")]) == 2
+    assert hands_cli.main([str(DATA / "no_fingers.sdf")]) == 2

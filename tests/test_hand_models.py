@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import pytest
 
-from drake_grasp import hand_models
+from drake_grasp.hands import shipped_models as hand_models
 
 
 @pytest.mark.parametrize("path", sorted(hand_models.generated_files()), ids=lambda p: p.name)
 def test_committed_file_matches_generator(path):
     expected = hand_models.generated_files()[path]
-    assert path.exists(), f"{path} missing: run python -m drake_grasp.hand_models"
-    assert path.read_text() == expected, f"{path} is stale: run python -m drake_grasp.hand_models"
+    assert path.exists(), f"{path} missing: run python -m drake_grasp.hands.shipped_models"
+    assert path.read_text() == expected, \
+        f"{path} is stale: run python -m drake_grasp.hands.shipped_models"
 
 
 def test_every_finger_count_has_a_shipped_hand():

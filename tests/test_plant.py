@@ -12,8 +12,8 @@ import trimesh
 
 from drake_grasp import plant as plant_module
 from drake_grasp.decomposition import ConvexDecomposition, convex_pieces
-from drake_grasp.hand import load_hand
-from drake_grasp.hand_models import MODEL_DIR
+from drake_grasp.hands import load_hand
+from drake_grasp.hands.shipped_models import MODEL_DIR
 from drake_grasp.objects import load_object
 from drake_grasp.plant import build_plant
 

@@ -1,0 +1,354 @@
+"""Finger, thumb and palm analysis of a parsed hand: finger chains, fingertip spheres and pad
+normals, the thumb by opposition, the palm face, self-collision filters **[ours]**."""
+
+from __future__ import annotations
+
+import logging
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import HandModelError
+from .description import FingerWorkspace
+from .hand_parameters import FACING_ANGLE_DEG, facing_pairs, pairwise_distance, subsample
+from .parsing import (
+    KinematicTree,
+    ParsedHand,
+    apply_collision_filters,
+    is_movable,
+    path_to_root,
+)
+
+logger = logging.getLogger(__name__)
+
+
+def find_chains(tree: KinematicTree, ignore: set[str], model: Path
+                 ) -> tuple[str, dict[str, list[str]]]:
+    """The palm and the chains (tip body -> bodies palm-excluded to tip)."""
+
+    def descendants_with_collision(body: str) -> bool:
+        return any(tree.has_collision[c] or descendants_with_collision(c)
+                   for c in tree.children[body] if c not in ignore)
+
+    leaves = [b for b, has in tree.has_collision.items()
+              if has and b not in ignore and not descendants_with_collision(b)]
+    leaves = [b for b in leaves if any(is_movable(tree, x) for x in path_to_root(tree, b))]
+    palm = tree.root
+    for _ in range(10):
+        if len(leaves) < 2:
+            break
+        paths = [path_to_root(tree, b) for b in leaves]
+        common = 0
+        while all(len(p) > common and p[common] == paths[0][common] for p in paths):
+            common += 1
+        palm = paths[0][common - 1]
+        kept = [b for b, p in zip(leaves, paths, strict=True)
+                if any(is_movable(tree, x) for x in p[common:])]
+        if kept == leaves:
+            break
+        leaves = kept
+    if len(leaves) < 2:
+        found = f"found {len(leaves)} ({', '.join(leaves)})" if leaves else "found none"
+        raise HandModelError(
+            f"{model}: no recognisable finger chains: a hand needs at least two chains of "
+            "movable joints from a palm to a link with collision geometry, "
+            f"{found}. Check that the fingertip links have <collision> elements and revolute or "
+            "prismatic joints (or name the fingertip links in an override: fingers = [...])"
+        )
+    chains = {}
+    for leaf in leaves:
+        path = path_to_root(tree, leaf)
+        chains[leaf] = path[path.index(palm) + 1:]
+    return palm, chains
+
+
+def shape_points(shape: Any, X_BG: Any) -> tuple[str, np.ndarray]:
+    """A shape's kind and points on it (body frame) for extremity and size computations."""
+    from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere
+
+    kind = type(shape).__name__.lower()
+    if isinstance(shape, Sphere):
+        r = shape.radius()
+        local = _sphere_dirs() * r
+    elif isinstance(shape, Capsule):
+        r, h = shape.radius(), shape.length()
+        d = _sphere_dirs() * r
+        offset = np.array([0.0, 0.0, h / 2])
+        local = np.vstack([d + offset, d - offset])
+    elif isinstance(shape, Ellipsoid):
+        local = _sphere_dirs() * [shape.a(), shape.b(), shape.c()]
+    elif isinstance(shape, Box):
+        half = np.array([shape.width(), shape.depth(), shape.height()]) / 2
+        grid = np.linspace(-1, 1, 5)
+        g = np.array(np.meshgrid(grid, grid, grid)).reshape(3, -1).T
+        local = g[np.any(np.abs(g) == 1, axis=1)] * half
+    elif isinstance(shape, Cylinder):
+        r, h = shape.radius(), shape.length()
+        t = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+        ring = np.stack([r * np.cos(t), r * np.sin(t), np.zeros_like(t)], axis=1)
+        offset = np.array([0.0, 0.0, h / 2])
+        local = np.vstack([ring + offset, ring - offset])
+    elif isinstance(shape, (Mesh, Convex)):
+        local = _mesh_vertices(shape)
+    else:
+        return kind, np.zeros((0, 3))
+    R, p = X_BG.rotation().matrix(), X_BG.translation()
+    return kind, local @ R.T + p
+
+
+def _sphere_dirs() -> np.ndarray:
+    n = 200
+    i = np.arange(n) + 0.5
+    phi = np.arccos(1 - 2 * i / n)
+    theta = np.pi * (1 + 5**0.5) * i
+    return np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], 1)
+
+
+def _mesh_vertices(shape: Any) -> np.ndarray:
+    try:
+        hull = shape.GetConvexHull()  # in the shape's frame, scale applied
+        return np.array([hull.vertex(i) for i in range(hull.num_vertices())], dtype=float)
+    except Exception as exc:
+        logger.warning("could not read the vertices of a mesh shape: %s", exc)
+        return np.zeros((0, 3))
+
+
+def fingertip_sphere(parsed: ParsedHand, tip: str, joint_body: str, tree: KinematicTree
+                      ) -> tuple[np.ndarray, float, np.ndarray, np.ndarray, str]:
+    """Sphere centre, radius, last-joint axis point and axis, and shape kind, in the tip frame."""
+    from pydrake.geometry import Capsule, Sphere
+
+    plant, ctx = parsed.plant, parsed.plant_context
+    inspector = parsed.scene_graph.model_inspector()
+    instance = parsed.instance
+    tip_body = plant.GetBodyByName(tip, instance)
+    joint = tree.joint[joint_body]
+    X_TJ = plant.CalcRelativeTransform(ctx, tip_body.body_frame(), joint.frame_on_child())
+    o = X_TJ.translation()
+    axis = joint_axis(joint)
+    axis_T = X_TJ.rotation().matrix() @ axis if axis is not None else None
+    geoms = []
+    for gid in plant.GetCollisionGeometriesForBody(tip_body):
+        shape = inspector.GetShape(gid)
+        X_BG = inspector.GetPoseInFrame(gid)
+        kind, pts = shape_points(shape, X_BG)
+        if len(pts):
+            geoms.append((gid, shape, X_BG, kind, pts))
+    if not geoms:
+        raise HandModelError(f"fingertip link {tip!r} has no usable collision geometry")
+    all_pts = np.vstack([g[4] for g in geoms])
+    u = all_pts.mean(axis=0) - o
+    if axis_T is not None:
+        u = u - np.dot(u, axis_T) * axis_T
+    if np.linalg.norm(u) < 1e-6:
+        X_TP = plant.CalcRelativeTransform(ctx, tip_body.body_frame(),
+                                           tree.joint[joint_body].frame_on_parent())
+        u = o - X_TP.translation() if np.linalg.norm(o - X_TP.translation()) > 1e-6 else \
+            np.array([0.0, 0.0, 1.0])
+    u = u / np.linalg.norm(u)
+    reach = [float(((g[4] - o) @ u).max()) for g in geoms]
+    best = int(np.argmax(reach))
+    # Prefer a sphere or capsule whose extremity is within 1 mm of the most distal one.
+    for i in np.argsort(reach)[::-1]:
+        if reach[best] - reach[i] <= 1e-3 and isinstance(geoms[i][1], (Sphere, Capsule)):
+            best = int(i)
+            break
+    _, shape, X_BG, kind, pts = geoms[best]
+    if isinstance(shape, Sphere):
+        center, radius = X_BG.translation(), shape.radius()
+    elif isinstance(shape, Capsule):
+        ends = [X_BG.multiply(np.array([0.0, 0.0, s * shape.length() / 2])) for s in (1, -1)]
+        center = max(ends, key=lambda e: float(np.dot(e - o, u)))
+        radius = shape.radius()
+    else:
+        # The largest sphere in the distal end: half the smallest lateral width.
+        e1 = np.cross(u, [1.0, 0, 0] if abs(u[0]) < 0.9 else [0, 1.0, 0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(u, e1)
+        rel = pts - o
+        widths = [np.ptp(rel @ e1), np.ptp(rel @ e2)]
+        radius = 0.5 * float(min(widths))
+        lateral = (0.5 * ((rel @ e1).max() + (rel @ e1).min()) * e1
+                   + 0.5 * ((rel @ e2).max() + (rel @ e2).min()) * e2)
+        center = o + lateral + (reach[best] - radius) * u
+    return np.asarray(center, float), float(radius), o, axis_T, kind
+
+
+def joint_axis(joint: Any) -> np.ndarray | None:
+    for getter in ("revolute_axis", "translation_axis"):
+        if hasattr(joint, getter):
+            return np.asarray(getattr(joint, getter)(), float)
+    return None
+
+
+def pad_normal(joint: Any, center: np.ndarray, o: np.ndarray, axis: np.ndarray | None
+                ) -> tuple[np.ndarray, str]:
+    lower = float(joint.position_lower_limits()[0]) if joint.num_positions() == 1 else -1.0
+    upper = float(joint.position_upper_limits()[0]) if joint.num_positions() == 1 else 1.0
+    lower = max(lower, -math.pi)
+    upper = min(upper, math.pi)
+    sign = 1.0 if (lower + upper) >= 0 else -1.0
+    note = ""
+    if abs(lower + upper) < 1e-9:
+        note = f"joint {joint.name()}'s range is symmetric: assumed positive flexion"
+    if axis is None:
+        return np.array([1.0, 0.0, 0.0]), f"joint {joint.name()} has no axis: pad normal guessed"
+    revolute = hasattr(joint, "revolute_axis")
+    n = sign * np.cross(axis, center - o) if revolute else sign * axis
+    norm = np.linalg.norm(n)
+    if norm < 1e-9:
+        return np.array([1.0, 0.0, 0.0]), f"fingertip on joint {joint.name()}'s axis"
+    return n / norm, note
+
+
+def sample_postures(lower: np.ndarray, upper: np.ndarray, n: int, rng: np.random.Generator
+                     ) -> np.ndarray:
+    """n postures: the grid of {lower, middle, upper} per joint (up to 5 joints), then uniform."""
+    k = len(lower)
+    levels = np.stack([lower, (lower + upper) / 2, upper], axis=1)
+    grid = np.zeros((0, k))
+    if k <= 5:
+        index = np.array(np.meshgrid(*[range(3)] * k, indexing="ij")).reshape(k, -1).T
+        grid = levels[np.arange(k), index]
+    rest = max(0, n - len(grid))
+    uniform = lower + (upper - lower) * rng.random((rest, k))
+    return np.vstack([grid, uniform])[:n]
+
+
+
+
+
+
+
+
+def opposition_scores(workspaces: dict[str, FingerWorkspace], radii: dict[str, float]
+                ) -> dict[str, float]:
+    """For each chain, the summed fraction of sample pairs in which its pad and another chain's
+    pad face each other (within 45 degrees) without the fingertip spheres overlapping."""
+    names = list(workspaces)
+    cos_facing = math.cos(math.radians(FACING_ANGLE_DEG))
+    score = dict.fromkeys(names, 0.0)
+    for a_i, a in enumerate(names):
+        for b in names[a_i + 1:]:
+            wa, wb = workspaces[a], workspaces[b]
+            ia, ib = subsample(len(wa.points), 500), subsample(len(wb.points), 500)
+            _, ok = facing_pairs(wa.centers[ia], wa.normals[ia], wb.centers[ib], wb.normals[ib],
+                            cos_facing)
+            dc = pairwise_distance(wa.centers[ia], wb.centers[ib])
+            ok &= dc >= radii[a] + radii[b]
+            frac = float(ok.mean())
+            score[a] += frac
+            score[b] += frac
+    return score
+
+
+_THUMB_NAME = re.compile(r"(thumb|(^|[_\-.])th([_\-.]|\d|$))", re.IGNORECASE)
+
+
+def floating_joint_name(plant: Any, tree: KinematicTree) -> str:
+    joint = tree.joint.get(tree.root)
+    return joint.name() if joint is not None else ""
+
+
+def common_ancestor(tree: KinematicTree, bodies: list[str]) -> str:
+    paths = [path_to_root(tree, b) for b in bodies]
+    common = 0
+    while all(len(p) > common and p[common] == paths[0][common] for p in paths):
+        common += 1
+    return paths[0][max(common - 1, 0)]
+
+
+def base_position(plant: Any, ctx: Any, palm_frame: Any, tree: KinematicTree, info: dict,
+                   instance: Any) -> np.ndarray:
+    first = next(b for b in info["bodies"] if is_movable(tree, b))
+    frame = tree.joint[first].frame_on_child()
+    return plant.CalcRelativeTransform(ctx, palm_frame, frame).translation().copy()
+
+
+def identify_thumb(raw: dict, workspaces: dict[str, FingerWorkspace], radii: dict[str, float],
+                    tree: KinematicTree, parsed: ParsedHand, palm: str, notes: list[str]
+                    ) -> tuple[str, str]:
+    score = opposition_scores(workspaces, radii)
+    ranked = sorted(score, key=score.get, reverse=True)
+    best, second = ranked[0], ranked[1]
+    if score[best] > 0 and score[best] >= 1.25 * score[second] and len(raw) > 2:
+        return best, "opposition"
+    tied = [t for t in ranked if score[t] >= score[best] / 1.25]
+    by_name = [t for t in tied if any(_THUMB_NAME.search(b) for b in (t, *raw[t]["bodies"]))]
+    if len(by_name) == 1:
+        notes.append(f"thumb: pads of {tied} oppose the others equally; chose {by_name[0]!r} by "
+                     "its name")
+        return by_name[0], "name"
+    plant, ctx, instance = parsed.plant, parsed.plant_context, parsed.instance
+    palm_frame = plant.GetBodyByName(palm, instance).body_frame()
+    dist = {t: float(np.linalg.norm(base_position(plant, ctx, palm_frame, tree, raw[t],
+                                                   instance))) for t in tied}
+    thumb = min(dist, key=dist.get)
+    notes.append(f"thumb: pads of {tied} oppose the others equally and no name says thumb; chose "
+                 f"{thumb!r}, whose base is nearest the palm origin (override thumb = ... if "
+                 "wrong)")
+    logger.warning("thumb of the hand is ambiguous; chose %s. Automatic answer:\n%s", thumb,
+                   "\n".join(f"thumb candidate {t}: opposition {score[t]:.3f}" for t in tied))
+    return thumb, "base_nearest_wrist"
+
+
+def palm_face_center(parsed: ParsedHand, palm: str, normal: np.ndarray, notes: list[str]
+                      ) -> np.ndarray:
+    plant, instance = parsed.plant, parsed.instance
+    inspector = parsed.scene_graph.model_inspector()
+    body = plant.GetBodyByName(palm, instance)
+    points = []
+    for gid in plant.GetCollisionGeometriesForBody(body):
+        _, pts = shape_points(inspector.GetShape(gid), inspector.GetPoseInFrame(gid))
+        points.append(pts)
+    if not points or not sum(len(p) for p in points):
+        notes.append(f"palm body {palm!r} has no collision geometry: palm centre at its origin")
+        return np.zeros(3)
+    pts = np.vstack(points)
+    center = 0.5 * (pts.max(axis=0) + pts.min(axis=0))
+    height = float(((pts - center) @ normal).max())
+    return center + height * normal
+
+
+def collision_filters(parsed: ParsedHand, tree: KinematicTree, palm: str,
+                      chains: dict[str, list[str]], joints: list, rest: np.ndarray, margin: float
+                       ) -> tuple[tuple[tuple[str, str], ...], tuple[tuple[str, str], ...]]:
+    """Pairs to filter (palm-finger, same chain) and pairs of different chains that are closer
+    than ``margin`` at rest."""
+    plant, scene_graph, ctx = parsed.plant, parsed.scene_graph, parsed.plant_context
+    q = plant.GetPositions(ctx).copy()
+    for j, value in zip(joints, rest, strict=True):
+        q[j.position_start()] = value
+    plant.SetPositions(ctx, q)
+    chain_of = {b: tip for tip, bodies in chains.items() for b in bodies}
+    sg_context = scene_graph.GetMyContextFromRoot(parsed.context)
+    query = scene_graph.get_query_output_port().Eval(sg_context)
+    inspector = query.inspector()
+    close = set()
+    try:
+        results = query.ComputeSignedDistancePairwiseClosestPoints(margin)
+        for r in results:
+            close.add((r.id_A, r.id_B))
+    except RuntimeError:
+        for r in query.ComputePointPairPenetration():
+            close.add((r.id_A, r.id_B))
+    filters, touching = set(), set()
+    for id_a, id_b in close:
+        a = plant.GetBodyFromFrameId(inspector.GetFrameId(id_a)).name()
+        b = plant.GetBodyFromFrameId(inspector.GetFrameId(id_b)).name()
+        if a == b:
+            continue
+        pair = tuple(sorted((a, b)))
+        same_chain = a in chain_of and b in chain_of and chain_of[a] == chain_of[b]
+        palm_side = palm in (a, b) or a not in chain_of or b not in chain_of
+        if same_chain or palm_side:
+            filters.add(pair)
+        else:
+            touching.add(pair)
+    apply_collision_filters(plant, scene_graph, parsed.instance, tuple(sorted(filters)))
+    return tuple(sorted(filters)), tuple(sorted(touching))
+
+
