@@ -205,6 +205,22 @@ class HandIK:
         self._posture_weights[system.hand_position_indices] = self.params.posture_weight
         self._piece_hulls = [trimesh.convex.convex_hull(np.asarray(v, float))
                              for v in system.decomposition.pieces]
+        # Couplings (mimic joints, coupled finger joints) and loop closures are constraints of
+        # the plant that inverse kinematics does not see: they become constraints of the
+        # program (q_follower = m q_leader + b; the closure points coincide).
+        index = dict(zip(self.hand.joint_names, system.hand_position_indices, strict=True))
+        self._couplings = [(int(index[c.follower]), int(index[c.leader]), c.multiplier,
+                            c.offset) for c in self.hand.couplings]
+        self._closures = []
+        default_context = plant.CreateDefaultContext()
+        for closure in self.hand.model_facts.closures:
+            body_a = plant.GetBodyByName(closure.body_a, instance)
+            body_b = plant.GetBodyByName(closure.body_b, instance)
+            p_AP = np.asarray(closure.p_AP, float)
+            X_WA = plant.EvalBodyPoseInWorld(default_context, body_a)
+            X_WB = plant.EvalBodyPoseInWorld(default_context, body_b)
+            p_BQ = X_WB.inverse().multiply(X_WA.multiply(p_AP))
+            self._closures.append((body_a.body_frame(), p_AP, body_b.body_frame(), p_BQ))
 
     @property
     def relaxed_fingertips(self) -> dict[str, np.ndarray]:
@@ -379,6 +395,13 @@ class HandIK:
                 ik.AddAngleBetweenVectorsConstraint(plant.world_frame(), -normal, frame,
                                                     finger.pad_normal, 0.0,
                                                     math.radians(p.pad_angle_deg))
+            q = ik.q()
+            for follower, leader, multiplier, offset in self._couplings:
+                ik.get_mutable_prog().AddLinearEqualityConstraint(
+                    np.array([[1.0, -multiplier]]), np.array([offset]),
+                    [q[follower], q[leader]])
+            for frame_a, p_AP, frame_b, p_BQ in self._closures:
+                ik.AddPositionConstraint(frame_b, p_BQ, frame_a, p_AP - 1e-4, p_AP + 1e-4)
             if collisions:
                 ik.AddMinimumDistanceLowerBoundConstraint(p.min_distance, p.influence_distance)
                 for geometry in distal:

@@ -3,6 +3,7 @@ normals, the thumb by opposition, the palm face, self-collision filters **[ours]
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import re
@@ -193,7 +194,8 @@ def pad_normal(joint: Any, center: np.ndarray, o: np.ndarray, axis: np.ndarray |
     sign = 1.0 if (lower + upper) >= 0 else -1.0
     note = ""
     if abs(lower + upper) < 1e-9:
-        note = f"joint {joint.name()}'s range is symmetric: assumed positive flexion"
+        note = (f"joint {joint.name()}'s range is symmetric: the pad side is the one facing "
+                "the other fingers")
     if axis is None:
         return np.array([1.0, 0.0, 0.0]), f"joint {joint.name()} has no axis: pad normal guessed"
     revolute = hasattr(joint, "revolute_axis")
@@ -224,25 +226,66 @@ def sample_postures(lower: np.ndarray, upper: np.ndarray, n: int, rng: np.random
 
 
 
-def opposition_scores(workspaces: dict[str, FingerWorkspace], radii: dict[str, float]
-                ) -> dict[str, float]:
-    """For each chain, the summed fraction of sample pairs in which its pad and another chain's
-    pad face each other (within 45 degrees) without the fingertip spheres overlapping."""
+def opposition_matrix(workspaces: dict[str, FingerWorkspace], radii: dict[str, float]
+                      ) -> np.ndarray:
+    """M[a, b]: the fraction of sample pairs in which the pads of chains a and b (in the order
+    of ``workspaces``) face each other (within 45 degrees) without the fingertip spheres
+    overlapping. Symmetric, zero diagonal."""
     names = list(workspaces)
     cos_facing = math.cos(math.radians(FACING_ANGLE_DEG))
-    score = dict.fromkeys(names, 0.0)
+    M = np.zeros((len(names), len(names)))
     for a_i, a in enumerate(names):
-        for b in names[a_i + 1:]:
+        for b_i in range(a_i + 1, len(names)):
+            b = names[b_i]
             wa, wb = workspaces[a], workspaces[b]
             ia, ib = subsample(len(wa.points), 500), subsample(len(wb.points), 500)
             _, ok = facing_pairs(wa.centers[ia], wa.normals[ia], wb.centers[ib], wb.normals[ib],
-                            cos_facing)
-            dc = pairwise_distance(wa.centers[ia], wb.centers[ib])
-            ok &= dc >= radii[a] + radii[b]
-            frac = float(ok.mean())
-            score[a] += frac
-            score[b] += frac
-    return score
+                                 cos_facing)
+            ok &= pairwise_distance(wa.centers[ia], wb.centers[ib]) >= radii[a] + radii[b]
+            M[a_i, b_i] = M[b_i, a_i] = float(ok.mean())
+    return M
+
+
+def opposition_scores(workspaces: dict[str, FingerWorkspace], radii: dict[str, float]
+                      ) -> dict[str, float]:
+    """For each chain, the summed opposition fraction with every other chain
+    (:func:`opposition_matrix`)."""
+    M = opposition_matrix(workspaces, radii)
+    return {name: float(M[k].sum()) for k, name in enumerate(workspaces)}
+
+
+def flipped(workspace: FingerWorkspace, radius: float) -> FingerWorkspace:
+    """The workspace with the pad on the other side of the fingertip sphere."""
+    return FingerWorkspace(workspace.centers, -workspace.normals,
+                           workspace.centers - radius * workspace.normals)
+
+
+def orient_pads(workspaces: dict[str, FingerWorkspace], radii: dict[str, float],
+                ambiguous: set[str]) -> list[str]:
+    """Choose the pad side of the chains whose joint range does not say which way the finger
+    flexes (a prismatic jaw, a symmetric range), and of every chain when no two pads face each
+    other at all: the side from which the pad faces the other chains' pads more often (a
+    gripper's jaws close towards each other). ``workspaces`` is updated; returns the chains
+    whose pad was flipped **[ours]**."""
+    names = list(workspaces)
+    if not opposition_matrix(workspaces, radii).any():
+        ambiguous = set(names)
+    candidates = [n for n in names if n in ambiguous][:6]
+    best_total, best_subset = opposition_matrix(workspaces, radii).sum(), ()
+    current = best_total
+    # Every combination of sides (a pair of jaws only faces when both flip together).
+    for size in range(1, len(candidates) + 1):
+        for subset in itertools.combinations(candidates, size):
+            trial = {n: flipped(w, radii[n]) if n in subset else w
+                     for n, w in workspaces.items()}
+            total = opposition_matrix(trial, radii).sum()
+            if total > best_total:
+                best_total, best_subset = total, subset
+    if best_total > 1.5 * current and best_total > 0:
+        for name in best_subset:
+            workspaces[name] = flipped(workspaces[name], radii[name])
+        return list(best_subset)
+    return []
 
 
 _THUMB_NAME = re.compile(r"(thumb|(^|[_\-.])th([_\-.]|\d|$))", re.IGNORECASE)
@@ -271,11 +314,30 @@ def base_position(plant: Any, ctx: Any, palm_frame: Any, tree: KinematicTree, in
 def identify_thumb(raw: dict, workspaces: dict[str, FingerWorkspace], radii: dict[str, float],
                     tree: KinematicTree, parsed: ParsedHand, palm: str, notes: list[str]
                     ) -> tuple[str, str]:
-    score = opposition_scores(workspaces, radii)
+    # The thumb opposes every other finger: rank by the weakest opposition to another finger
+    # (a Barrett's fixed finger opposes both others; each of those faces the other one less),
+    # then by the summed opposition.
+    M = opposition_matrix(workspaces, radii)
+    names = list(workspaces)
+    weakest = {t: float(np.delete(M[k], k).min()) for k, t in enumerate(names)}
+    by_weakest = sorted(weakest, key=weakest.get, reverse=True)
+    if len(raw) > 2 and weakest[by_weakest[0]] > 0 and \
+            weakest[by_weakest[0]] >= 1.25 * weakest[by_weakest[1]]:
+        return by_weakest[0], "opposition"
+    score = {t: float(M[k].sum()) for k, t in enumerate(names)}
     ranked = sorted(score, key=score.get, reverse=True)
     best, second = ranked[0], ranked[1]
     if score[best] > 0 and score[best] >= 1.25 * score[second] and len(raw) > 2:
         return best, "opposition"
+    if len(raw) == 2 and score[best] > 0:
+        # Two chains that face each other: either can be the thumb (a gripper's jaws).
+        by_name = [t for t in ranked if any(_THUMB_NAME.search(b)
+                                            for b in (t, *raw[t]["bodies"]))]
+        if len(by_name) == 1:
+            return by_name[0], "name"
+        notes.append(f"thumb: the two fingers oppose each other symmetrically; {ranked[0]!r} "
+                     "is called the thumb")
+        return ranked[0], "symmetric"
     tied = [t for t in ranked if score[t] >= score[best] / 1.25]
     by_name = [t for t in tied if any(_THUMB_NAME.search(b) for b in (t, *raw[t]["bodies"]))]
     if len(by_name) == 1:

@@ -23,6 +23,7 @@ from .analysis import (
     fingertip_sphere,
     floating_joint_name,
     identify_thumb,
+    orient_pads,
     pad_normal,
     palm_face_center,
     sample_postures,
@@ -41,7 +42,7 @@ from .parsing import (
 )
 
 #: Bump when the derivation changes: invalidates cached descriptions.
-ALGORITHM_VERSION = 4
+ALGORITHM_VERSION = 5
 #: Forward-kinematics samples per finger.
 DEFAULT_SAMPLES = 1200
 #: Bodies closer than this at rest (palm-finger or same-chain pairs) get a collision filter (m).
@@ -97,6 +98,18 @@ def load_hand(path: str | os.PathLike, overrides: dict | str | os.PathLike | Non
     return hand
 
 
+def _with_couplings(q: np.ndarray, couplings: list, index_of: dict[str, int],
+                    lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """``q`` (over the hand's joints) with every coupling's follower set from its leader
+    (repeated so chains of couplings resolve), clipped into the joint limits."""
+    q = np.array(q, float)
+    for _ in range(max(1, len(couplings))):
+        for c in couplings:
+            k = index_of[c.follower]
+            q[k] = np.clip(c.multiplier * q[index_of[c.leader]] + c.offset, lower[k], upper[k])
+    return q
+
+
 def _describe(model: Path, prepared: PreparedModel, data: dict, override_source: str,
               samples: int, filter_margin: float, key: str) -> HandDescription:
     notes = list(prepared.notes)
@@ -127,8 +140,10 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
         if actuator.joint().name() in index_of:
             effort[index_of[actuator.joint().name()]] = actuator.effort_limit()
     damping = np.array([float(j.default_damping_vector()[0]) for j in joints])
-    rest = np.clip(0.0, lower, upper)
-    relaxed = 0.5 * (lower + upper)
+    couplings = [c for c in prepared.facts.couplings
+                 if c.follower in index_of and c.leader in index_of]
+    rest = _with_couplings(np.clip(0.0, lower, upper), couplings, index_of, lower, upper)
+    relaxed = _with_couplings(0.5 * (lower + upper), couplings, index_of, lower, upper)
 
     ignore = set(data.get("ignore_bodies", []))
     body_names = set(tree.parent) | {tree.root}
@@ -170,6 +185,7 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
         q_full[j.position_start()] = q
     plant.SetPositions(ctx, q_full)
     tip_override = data.get("tips", {})
+    ambiguous: set[str] = set()
     raw: dict[str, dict[str, Any]] = {}
     for tip, bodies in chains.items():
         movable = [b for b in bodies if is_movable(tree, b)]
@@ -180,12 +196,16 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
         normal, note = pad_normal(last_joint, center, o, axis_T)
         if note:
             notes.append(note)
+        lo, hi = last_joint.position_lower_limits()[0], last_joint.position_upper_limits()[0]
+        if not hasattr(last_joint, "revolute_axis") or abs(lo + hi) < 1e-9:
+            ambiguous.add(tip)
         if tip in tip_override:
             t = tip_override[tip]
             center = np.asarray(t.get("center", center), float)
             radius = float(t.get("radius", radius))
             if "normal" in t:
                 normal = unit_vector(t["normal"], f"tips.{tip}.normal")
+                ambiguous.discard(tip)
             kind = "override"
         raw[tip] = {"bodies": tuple(bodies), "joints": tuple(tree.joint[b].name()
                                                              for b in movable),
@@ -202,10 +222,12 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
     normals = {t: np.zeros((samples, 3)) for t in raw}
     tip_frames = {t: plant.GetBodyByName(t, instance).body_frame() for t in raw}
     starts = np.array([j.position_start() for j in joints], dtype=int)
+    hand_q = q_full[starts].copy()
     for s in range(samples):
-        q = q_full.copy()
         for idx, qs in chain_q.values():
-            q[starts[idx]] = qs[s]
+            hand_q[idx] = qs[s]
+        q = q_full.copy()
+        q[starts] = _with_couplings(hand_q, couplings, index_of, lower, upper)
         plant.SetPositions(ctx, q)
         for t, frame in tip_frames.items():
             X = plant.CalcRelativeTransform(ctx, palm_frame, frame)
@@ -215,6 +237,10 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
     plant.SetPositions(ctx, q_full)
     workspaces = {t: FingerWorkspace(centers[t], normals[t],
                                      centers[t] + raw[t]["radius"] * normals[t]) for t in raw}
+    for tip in orient_pads(workspaces, {t: raw[t]["radius"] for t in raw}, ambiguous):
+        raw[tip]["normal"] = -raw[tip]["normal"]
+        notes.append(f"pad of {tip!r} is on the side that faces the other fingers (its joint "
+                     "range does not say which way it flexes)")
 
     # The thumb.
     radii = {t: raw[t]["radius"] for t in raw}
