@@ -1,9 +1,28 @@
 """The ``drake-grasp`` command line.
 
     drake-grasp contacts OBJECT --fingers N [--cog X Y Z] [--json OUT]
+    drake-grasp plan OBJECT [--hand HAND] [--fingers N] [--grasps K] [--verify] [--out OUT]
+    drake-grasp verify RESULT.json [--hand HAND] [--object OBJECT] [--grasp I]
 
-Errors in the input (a missing file, a mesh in millimetres, an impossible finger count) are
-reported in one line on stderr with exit status 2; nothing else is caught.
+Exit status (:class:`ExitStatus`; the same for every command, listed in ``--help``):
+
+====  ==============  ====================================================================
+code  name            meaning
+====  ==============  ====================================================================
+0     OK              grasps found; with ``--verify`` / ``verify``: at least one passed
+1     NO_GRASP        no grasp found (the report on stdout says why); ``verify``: the plan
+                      has no grasp to verify
+2     BAD_INPUT       bad input or environment (a missing or unreadable file, a mesh in
+                      millimetres, an invalid option, a file that cannot be written, a
+                      missing dependency): one line on stderr, no traceback
+3     NOT_VERIFIED    grasps found, but none passed the physics verification (``--verify``,
+                      ``verify``; a grasp whose simulation crashed counts as failed)
+4     INTERNAL_ERROR  an unexpected exception (a bug): one line on stderr with "internal
+                      error"; ``--debug`` prints the traceback
+130   INTERRUPTED     stopped with Ctrl-C
+====  ==============  ====================================================================
+
+``--debug`` (before or after the command) prints the traceback of codes 2 and 4.
 """
 
 from __future__ import annotations
@@ -11,7 +30,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import textwrap
+import traceback
 from collections.abc import Sequence
+from enum import IntEnum
 from pathlib import Path
 
 from ._version import __version__
@@ -21,13 +43,68 @@ from .parameters import HandParameters, PipelineParameters
 from .pipeline import ContactPlanner
 
 
+class ExitStatus(IntEnum):
+    """The exit status of every ``drake-grasp`` command (module docstring)."""
+
+    OK = 0
+    NO_GRASP = 1
+    BAD_INPUT = 2
+    NOT_VERIFIED = 3
+    INTERNAL_ERROR = 4
+    INTERRUPTED = 130
+
+
+#: One line per exit status, for ``--help`` (the module docstring has the same table).
+EXIT_STATUS_MEANING: dict[ExitStatus, str] = {
+    ExitStatus.OK: "grasps found; with --verify or 'verify': at least one passed",
+    ExitStatus.NO_GRASP: "no grasp found (the report says why); 'verify': the plan has none",
+    ExitStatus.BAD_INPUT: "bad input or environment (missing file, mm mesh, invalid option, "
+                          "unwritable output, missing dependency): one line on stderr",
+    ExitStatus.NOT_VERIFIED: "grasps found, but none passed the physics verification",
+    ExitStatus.INTERNAL_ERROR: "internal error (an unexpected exception): one line; rerun "
+                               "with --debug for the traceback",
+    ExitStatus.INTERRUPTED: "interrupted (Ctrl-C)",
+}
+
+EPILOG_TITLE = "exit status:"
+
+
+def exit_status_epilog() -> str:
+    """The ``--help`` epilog: the exit-status table, one entry per code, wrapped at 79."""
+    lines = [EPILOG_TITLE]
+    for code, text in EXIT_STATUS_MEANING.items():
+        lines += textwrap.wrap(text, 79, initial_indent=f"  {int(code):>3}  ",
+                               subsequent_indent=" " * 7)
+    return "\n".join(lines)
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """argparse's formatter (descriptions re-wrapped) that keeps the exit-status epilog's
+    lines as they are."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        if text.startswith(EPILOG_TITLE):
+            return "".join(indent + line for line in text.splitlines(keepends=True))
+        return super()._fill_text(text, width, indent)
+
+
+def _add_debug_argument(parser: argparse.ArgumentParser, *, top_level: bool) -> None:
+    """``--debug`` on the top-level parser (default False) and on each command (no default,
+    so the command's parser does not reset a ``--debug`` given before the command)."""
+    parser.add_argument("--debug", action="store_true",
+                        default=False if top_level else argparse.SUPPRESS,
+                        help="print the traceback of an error (exit status 2 and 4)")
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="drake-grasp",
         description="Grasp planning for multi-fingered hands (grasping regions, cone-sampled "
         "candidates, hierarchical ranking, force closure).",
+        epilog=exit_status_epilog(), formatter_class=_HelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"drake-grasp {__version__}")
+    _add_debug_argument(parser, top_level=True)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     contacts = sub.add_parser(
@@ -36,6 +113,7 @@ def _build_parser() -> argparse.ArgumentParser:
         description="Load an object mesh, split it into grasping regions, sample candidates "
         "with cones from every thumb region, test feasibility, rank them and keep the best "
         "force-closure grasps. Prints the report and the grasps; --json writes them.",
+        epilog=exit_status_epilog(), formatter_class=_HelpFormatter,
     )
     contacts.add_argument("object", type=Path, help="object mesh (STL, OBJ, PLY) in metres")
     contacts.add_argument("--fingers", "-n", type=int, default=3,
@@ -64,6 +142,7 @@ def _build_parser() -> argparse.ArgumentParser:
                           help="ray casting engine (default: embree when installed)")
     contacts.add_argument("--json", type=Path, metavar="OUT",
                           help="write the grasps and the report as JSON")
+    _add_debug_argument(contacts, top_level=False)
     contacts.set_defaults(handler=_contacts)
 
     plan = sub.add_parser(
@@ -73,6 +152,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "best candidates on a Drake hand-plus-object plant: inverse kinematics for a "
         "collision-free hand posture, a friction-cone program for the contact forces, joint "
         "torques, kinematic indices. Writes the PlanResult as JSON (see the README).",
+        epilog=exit_status_epilog(), formatter_class=_HelpFormatter,
     )
     plan.add_argument("object", type=Path, help="object mesh (STL, OBJ, PLY) in metres")
     plan.add_argument("--hand", type=Path, default=_default_hand(),
@@ -103,8 +183,11 @@ def _build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--verify", action="store_true",
                       help="verify every returned grasp in a Drake simulation (see 'verify')")
     add_verify_arguments(plan, standalone=False)  # --time-step, --sim-friction, --verify-out...
+    _add_debug_argument(plan, top_level=False)
     plan.set_defaults(handler=_plan)
-    add_verify_command(sub)  # drake-grasp verify RESULT.json [--hand H] [--object O] ...
+    verify = add_verify_command(sub)  # drake-grasp verify RESULT.json [--hand H] ...
+    verify.epilog, verify.formatter_class = exit_status_epilog(), _HelpFormatter
+    _add_debug_argument(verify, top_level=False)
     return parser
 
 
@@ -113,6 +196,8 @@ def _default_hand() -> Path:
 
 
 def _plan(args: argparse.Namespace) -> int:
+    """``drake-grasp plan``: OK when grasps were found (and, with ``--verify``, at least one
+    passed), NO_GRASP when none, NOT_VERIFIED when every returned grasp failed."""
     from .planner import GraspPlanner, PlannerConfig
 
     obj = load_object(args.object, scale=args.scale, mass=args.mass, cog=args.cog)
@@ -140,15 +225,19 @@ def _plan(args: argparse.Namespace) -> int:
     if args.out:
         result.to_json(args.out)
         print(f"wrote {args.out}")
-    status = 0 if result.grasps else 1
+    status = ExitStatus.OK if result.grasps else ExitStatus.NO_GRASP
+    if not result.grasps:
+        print(f"drake-grasp: no {args.fingers}-finger grasp found (the report above says why)",
+              file=sys.stderr)
     verifications: list | None = None
     if args.verify and result.grasps:
         from .simulate import parameters_from_args, verify_and_report
 
         verifications = []
-        status = max(status, verify_and_report(
+        # OK when at least one grasp passed, else NOT_VERIFIED.
+        status = verify_and_report(
             result, planner.hand, obj, parameters_from_args(args), out=args.verify_out,
-            progress=not args.no_progress, collect=verifications))
+            progress=not args.no_progress, collect=verifications)
     from .meshcat_cli import run_viewers
 
     # Writes --html (with the verification's recorded motion when --verify ran), then serves
@@ -158,6 +247,7 @@ def _plan(args: argparse.Namespace) -> int:
 
 
 def _contacts(args: argparse.Namespace) -> int:
+    """``drake-grasp contacts``: OK when force-closure contact sets were found, else NO_GRASP."""
     obj = load_object(args.object, scale=args.scale, density=args.density, mass=args.mass,
                       cog=args.cog)
     hand = HandParameters(fingertip_radius=args.fingertip_radius,
@@ -175,18 +265,55 @@ def _contacts(args: argparse.Namespace) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(plan.to_dict(hand, params), indent=1))
         print(f"wrote {args.json}")
-    return 0 if plan.grasps else 1
+    if not plan.grasps:
+        print(f"drake-grasp: no {args.fingers}-finger grasp found (the report above says why)",
+              file=sys.stderr)
+    return ExitStatus.OK if plan.grasps else ExitStatus.NO_GRASP
+
+
+def _simulation_failure(error: BaseException) -> bool:
+    """Whether ``error`` is the verification's SimulationDivergedError (a DrakeGraspError that
+    is not bad input). The simulation module is only consulted when it was imported."""
+    simulate = sys.modules.get(f"{__package__}.simulate")
+    return simulate is not None and isinstance(error, simulate.SimulationDivergedError)
+
+
+def _first_line(error: BaseException) -> str:
+    text = str(error).strip()
+    return text.splitlines()[0] if text else type(error).__name__
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``drake-grasp`` console script; returns the exit status."""
+    """Entry point of the ``drake-grasp`` console script; returns the exit status
+    (:class:`ExitStatus`). No exception escapes: bad input is BAD_INPUT with one line on
+    stderr, anything unexpected INTERNAL_ERROR with one line (tracebacks with ``--debug``)."""
     parser = _build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(argv)  # argparse's own usage errors exit with 2 (BAD_INPUT)
+    debug = bool(getattr(args, "debug", False))
     try:
-        return args.handler(args)
-    except DrakeGraspError as error:
-        print(f"drake-grasp: error: {error}", file=sys.stderr)
-        return 2
+        return int(args.handler(args))
+    except KeyboardInterrupt:
+        print("drake-grasp: interrupted", file=sys.stderr)
+        return ExitStatus.INTERRUPTED
+    except Exception as error:  # the exit-status table: nothing escapes as a traceback
+        missing_dependency = (isinstance(error, ModuleNotFoundError)
+                              and not (error.name or "").startswith(__package__ or "drake_grasp"))
+        if debug:
+            traceback.print_exc()
+        if isinstance(error, DrakeGraspError) and not _simulation_failure(error):
+            print(f"drake-grasp: error: {error}", file=sys.stderr)
+            return ExitStatus.BAD_INPUT
+        if isinstance(error, OSError):
+            print(f"drake-grasp: error: {error}", file=sys.stderr)
+            return ExitStatus.BAD_INPUT
+        if missing_dependency:
+            print(f"drake-grasp: error: {error} (install the package with its dependencies: "
+                  "pip install drake_grasp)", file=sys.stderr)
+            return ExitStatus.BAD_INPUT
+        hint = "" if debug else "; rerun with --debug for the traceback"
+        print(f"drake-grasp: internal error: {type(error).__name__}: {_first_line(error)}"
+              f"{hint}", file=sys.stderr)
+        return ExitStatus.INTERNAL_ERROR
 
 
 if __name__ == "__main__":

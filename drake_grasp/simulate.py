@@ -919,9 +919,13 @@ def verify_result(result: Any, hand: HandDescription | str | Path | None = None,
                   progress: Callable[[int, int], None] | None = None
                   ) -> list[VerificationResult]:
     """Verify every grasp of a :class:`~drake_grasp.planner.PlanResult` (or ``grasps``, e.g.
-    a baseline's), in order. The simulated friction defaults to the plan's. ``result`` may
-    also be a :class:`~drake_grasp.planner.GraspPlanner` (its hand and friction are used;
-    give ``obj`` and ``grasps``) or None (give ``hand``, ``obj`` and ``grasps``)."""
+    a baseline's), in order: one :class:`VerificationResult` per grasp. A grasp whose
+    simulation raises (:data:`SIMULATION_FAILURES`: :class:`SimulationDivergedError`, Drake's
+    errors) gets a failed result, reason "simulation failed: <error's first line>"
+    (:func:`failed_verification`), and the others are still verified. The simulated friction
+    defaults to the plan's. ``result`` may also be a :class:`~drake_grasp.planner.GraspPlanner`
+    (its hand and friction are used; give ``obj`` and ``grasps``) or None (give ``hand``,
+    ``obj`` and ``grasps``)."""
     friction = None
     if result is None or hasattr(result, "plan"):
         if result is not None:
@@ -938,10 +942,74 @@ def verify_result(result: Any, hand: HandDescription | str | Path | None = None,
     todo = list(result.grasps if grasps is None else grasps)
     out = []
     for k, grasp in enumerate(todo, start=1):
-        out.append(verify_grasp(hand, obj, grasp, params, friction=friction))
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        try:
+            verification = verify_grasp(hand, obj, grasp, params, friction=friction)
+        except SIMULATION_FAILURES as error:
+            if isinstance(error, DrakeGraspError) and \
+                    not isinstance(error, SimulationDivergedError):
+                raise  # bad input (the hand, the parameters), the same for every grasp
+            verification = failed_verification(
+                hand, obj, grasp, params, f"simulation failed: {_first_line(error)}",
+                friction=friction, seconds=time.perf_counter() - wall0,
+                cpu_seconds=time.process_time() - cpu0)
+        out.append(verification)
         if progress is not None:
             progress(k, len(todo))
     return out
+
+
+#: The exceptions of one grasp's simulation that :func:`verify_result` records as that grasp's
+#: failure (``SimulationDivergedError``; Drake's errors, which pydrake raises as RuntimeError,
+#: or ValueError for ``std::invalid_argument``, e.g. "mass matrix not positive-definite",
+#: "Cannot instantiate plane from normal"; numerical failures). Other DrakeGraspErrors (bad
+#: input) and programming errors (TypeError, AttributeError, ...) propagate.
+SIMULATION_FAILURES: tuple[type[Exception], ...] = (RuntimeError, ValueError, ArithmeticError)
+
+
+def _first_line(error: BaseException) -> str:
+    text = str(error).strip()
+    line = text.splitlines()[0] if text else ""
+    return f"{type(error).__name__}: {line}" if line else type(error).__name__
+
+
+def failed_verification(hand: HandDescription, obj: GraspObject, grasp: Any,
+                        params: VerificationParameters | None, reason: str, *,
+                        friction: float | None = None, seconds: float = 0.0,
+                        cpu_seconds: float = 0.0) -> VerificationResult:
+    """A failed :class:`VerificationResult` for ``grasp`` of ``hand`` on ``obj`` whose
+    simulation could not run (``reason``, e.g. "simulation failed: RuntimeError: ..."): the
+    settling and every direction of ``params`` failed with that reason, not simulated (NaN
+    motion and penetration, empty trajectories, zero squeeze), the disturbance ``params``
+    gives for the object's mass, ``contact_model`` "none", the friction :func:`verify_grasp`
+    would have used."""
+    params = params or VerificationParameters()
+    mu = params.friction if params.friction is not None else (
+        friction if friction is not None else 0.5)
+    fingers = tuple(getattr(grasp, "fingers", ()))
+    nj = len(hand.joint_names)
+
+    def not_simulated(label: str, force: np.ndarray) -> DirectionResult:
+        empty = Trajectory(np.zeros(0), np.zeros((0, 7)), np.zeros((0, nj)),
+                           np.zeros((0, len(fingers)), bool))
+        return DirectionResult(
+            direction=label, force=force, passed=False, translation=math.nan,
+            rotation_deg=math.nan, final_translation=math.nan, lost_contact=(),
+            lost_contact_times=(), no_contact=(), initial_penetration=math.nan,
+            max_penetration=math.nan, reason=reason, trajectory=empty)
+
+    magnitude = params.force_magnitude(obj.mass)
+    return VerificationResult(
+        passed=False, reason=reason, settle=not_simulated("settle", np.zeros(3)),
+        directions=tuple(not_simulated(label, magnitude * np.asarray(DIRECTIONS[label]))
+                         for label in params.directions),
+        fingers=fingers, joint_names=tuple(hand.joint_names),
+        X_W_root=np.asarray(getattr(grasp, "X_W_root", np.eye(4)), float),
+        initial_penetration=math.nan, max_penetration=math.nan, squeeze_force=0.0,
+        force_magnitude=magnitude, squeeze_forces=np.zeros((len(fingers), 3)),
+        squeeze_limit="", friction=float(mu), contact_model="none",
+        grasp_rank=int(getattr(grasp, "rank", -1)), timed_out=False, seconds=float(seconds),
+        cpu_seconds=float(cpu_seconds), params=params.to_dict())
 
 
 def verifications_to_json(results: Sequence[VerificationResult], path: str | Path | None = None,
@@ -1033,10 +1101,20 @@ def add_verify_command(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def run_verify_command(args: argparse.Namespace) -> int:
-    """Handler of ``drake-grasp verify``."""
+    """Handler of ``drake-grasp verify``: the exit status of :func:`verify_and_report`
+    (:class:`drake_grasp.cli.ExitStatus`). A file that is not a PlanResult, a hand or object
+    that cannot be found and a grasp index out of range raise InvalidParameterError (the
+    command line's BAD_INPUT)."""
     from .planner import PlanResult
 
-    result = PlanResult.load(args.result)
+    try:
+        result = PlanResult.load(args.result)
+    except (KeyError, TypeError, ValueError) as error:
+        if isinstance(error, DrakeGraspError):
+            raise
+        raise InvalidParameterError(f"{args.result} is not a drake_grasp PlanResult (from "
+                                    f"'drake-grasp plan --out'): {_first_line(error)}"
+                                    ) from error
     hand, obj = hand_and_object_for(result, args.hand, args.object)
     grasps = result.grasps
     if args.grasp:
@@ -1053,10 +1131,18 @@ def verify_and_report(result: Any, hand: HandDescription, obj: GraspObject,
                       params: VerificationParameters, *, grasps: Sequence[Any] | None = None,
                       out: Path | None = None, progress: bool = True,
                       collect: list | None = None) -> int:
-    """Verify, print one summary per grasp, optionally write JSON; 0 if every grasp passed
-    (and there was one), else 1. What ``plan --verify`` calls; the verifications are appended
-    to ``collect`` when given (for the viewer's animation)."""
+    """Verify (:func:`verify_result`: a grasp whose simulation crashes is a failed grasp),
+    print one summary per grasp and the count passed, optionally write JSON. Returns the exit
+    status (:class:`drake_grasp.cli.ExitStatus`): OK when at least one grasp passed,
+    NOT_VERIFIED when every grasp failed, NO_GRASP when there was no grasp to verify. What
+    ``plan --verify`` calls; the verifications are appended to ``collect`` when given (for the
+    viewer's animation)."""
+    from .cli import ExitStatus
+
     todo = list(result.grasps if grasps is None else grasps)
+    if not todo:
+        print("verified: the plan has no grasp to verify")
+        return ExitStatus.NO_GRASP
     bar = None
     if progress and todo:
         from tqdm import tqdm
@@ -1080,7 +1166,10 @@ def verify_and_report(result: Any, hand: HandDescription, obj: GraspObject,
     if out is not None:
         verifications_to_json(verifications, out, params=params.to_dict())
         print(f"wrote {out}")
-    return 0 if verifications and passed == len(verifications) else 1
+    crashed = sum(v.reason.startswith("simulation failed") for v in verifications)
+    if crashed:
+        print(f"verified: the simulation of {crashed} grasp(s) failed (counted as failed)")
+    return ExitStatus.OK if passed else ExitStatus.NOT_VERIFIED
 
 
 __all__ = [

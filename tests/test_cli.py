@@ -1,16 +1,19 @@
-"""The drake-grasp command line."""
+"""The drake-grasp command line: the commands, their output and the exit-status table."""
 
 from __future__ import annotations
 
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import trimesh
+from conftest import REPO
 
 import drake_grasp as dg
-from drake_grasp.cli import main
+from drake_grasp import cli, simulate
+from drake_grasp.cli import EXIT_STATUS_MEANING, ExitStatus, main
 
 
 def test_contacts_writes_json(tmp_path, capsys):
@@ -65,3 +68,155 @@ def test_help_and_version_exit_cleanly(argv):
     with pytest.raises(SystemExit) as exit_info:
         main(argv)
     assert exit_info.value.code == 0
+
+
+# ------------------------------------------------------------------------------------------
+# Exit status (drake_grasp.cli.ExitStatus): each code from a real case, and the same table for
+# 'plan', 'plan --verify' and 'verify'.
+
+MUG = dg.bundled_object("mug")
+THREE_FINGER = REPO / "models" / "sdf" / "three_finger_hand.sdf"
+
+
+@pytest.fixture(scope="module")
+def mug_plan(tmp_path_factory) -> Path:
+    """A one-grasp plan of the bundled mug with the shipped three-finger hand, as JSON."""
+    result = dg.GraspPlanner(THREE_FINGER).plan(dg.load_object(MUG), n_fingers=3,
+                                                num_grasps=1)
+    assert result.grasps, result.refinement.message
+    path = tmp_path_factory.mktemp("plan") / "mug.json"
+    result.to_json(path)
+    return path
+
+
+def test_exit_status_table_is_in_every_help():
+    codes = {0, 1, 2, 3, 4, 130}
+    assert {int(c) for c in ExitStatus} == codes
+    assert set(EXIT_STATUS_MEANING) == set(ExitStatus)
+    for command in ([], ["plan"], ["verify"], ["contacts"]):
+        text = subprocess.run([sys.executable, "-m", "drake_grasp.cli", *command, "--help"],
+                              capture_output=True, text=True, check=True).stdout
+        assert "exit status:" in text
+        for code in codes:
+            assert f"  {code:>3}  " in text, (command, code)
+    assert "internal error" in text and "--debug" in text
+
+
+def test_plan_found_is_0(tmp_path, capsys):
+    out = tmp_path / "plan.json"
+    assert main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "3", "-k", "1",
+                 "--no-progress", "--out", str(out)]) == ExitStatus.OK == 0
+    assert dg.PlanResult.load(out).grasps
+
+
+def test_plan_with_a_hand_too_small_is_1(tmp_path, capsys):
+    """A 30 cm ball and a hand that opens 11 cm: no grasp, and the report says why."""
+    ball = tmp_path / "ball.stl"
+    trimesh.creation.icosphere(3, radius=0.15).export(ball)
+    status = main(["plan", str(ball), "--hand", str(THREE_FINGER), "-n", "3", "-k", "1",
+                   "--no-progress"])
+    captured = capsys.readouterr()
+    assert status == ExitStatus.NO_GRASP == 1
+    assert "maximum aperture" in captured.out
+    assert "no 3-finger grasp found" in captured.err
+    assert "Traceback" not in captured.err
+
+
+def test_plan_out_of_time_is_1(tmp_path, capsys):
+    """No time to refine: no grasp (1), also for 'verify' of that plan and for --verify."""
+    out = tmp_path / "empty.json"
+    status = main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "3", "-k", "1",
+                   "--time-budget", "1e-6", "--no-progress", "--out", str(out)])
+    assert status == ExitStatus.NO_GRASP
+    assert "time budget ran out" in capsys.readouterr().out
+    assert main(["verify", str(out), "--no-progress"]) == ExitStatus.NO_GRASP
+    assert "no grasp to verify" in capsys.readouterr().out
+    assert main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "3", "-k", "1",
+                 "--time-budget", "1e-6", "--no-progress", "--verify"]) == ExitStatus.NO_GRASP
+
+
+def _one_error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert "Traceback" not in err
+    assert len(err.splitlines()) == 1, err
+    return err
+
+
+def test_bad_input_and_environment_is_2(tmp_path, capsys, mug_plan):
+    assert main(["plan", str(tmp_path / "missing.obj"), "--no-progress"]) == 2
+    assert "object file not found" in _one_error_line(capsys)
+    assert main(["plan", str(MUG), "--hand", str(tmp_path / "nohand.sdf"),
+                 "--no-progress"]) == ExitStatus.BAD_INPUT
+    _one_error_line(capsys)
+    assert main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "9",
+                 "--no-progress"]) == 2
+    _one_error_line(capsys)
+    # An output that cannot be written (its directory is a file): the environment, 2.
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "3", "-k", "1",
+                 "--no-progress", "--out", str(blocker / "plan.json")]) == 2
+    _one_error_line(capsys)
+    # 'verify' on what is not a plan, on a missing plan, and on a grasp index out of range.
+    bogus = tmp_path / "bogus.json"
+    bogus.write_text('{"hello": 1}')
+    assert main(["verify", str(bogus), "--no-progress"]) == 2
+    assert "not a drake_grasp plan result" in _one_error_line(capsys)
+    bogus.write_text('{"format": "drake_grasp.PlanResult/1", "grasps": []}')  # truncated
+    assert main(["verify", str(bogus), "--no-progress"]) == 2
+    assert "not a drake_grasp PlanResult" in _one_error_line(capsys)
+    assert main(["verify", str(tmp_path / "none.json"), "--no-progress"]) == 2
+    _one_error_line(capsys)
+    assert main(["verify", str(mug_plan), "--grasp", "7", "--no-progress"]) == 2
+    assert "out of range" in _one_error_line(capsys)
+    # argparse's own usage errors exit with the same code.
+    with pytest.raises(SystemExit) as exit_info:
+        main(["plan", str(MUG), "--no-such-option"])
+    assert exit_info.value.code == ExitStatus.BAD_INPUT
+
+
+def test_verify_passed_is_0_and_all_failed_is_3(mug_plan, tmp_path, capsys):
+    assert main(["verify", str(mug_plan), "--no-progress"]) == ExitStatus.OK
+    assert "verified: 1/1 grasps passed" in capsys.readouterr().out
+    # Without friction nothing can hold the mug: every grasp fails the verification.
+    out = tmp_path / "verify.json"
+    assert main(["verify", str(mug_plan), "--sim-friction", "0", "--no-progress",
+                 "--verify-out", str(out)]) == ExitStatus.NOT_VERIFIED == 3
+    assert "verified: 0/1 grasps passed" in capsys.readouterr().out
+    assert not simulate.load_verifications(out)[0].passed
+
+
+def test_plan_verify_all_failed_is_3(capsys):
+    status = main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "3", "-k", "1",
+                   "--verify", "--sim-friction", "0", "--no-progress"])
+    assert status == ExitStatus.NOT_VERIFIED
+    assert "verified: 0/1 grasps passed" in capsys.readouterr().out
+
+
+def test_an_unexpected_exception_is_4_in_one_line(monkeypatch, capsys):
+    """A bug (here: the object loader raising ZeroDivisionError) is neither a traceback nor
+    status 1; --debug, before or after the command, prints the traceback."""
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("float division by zero")
+
+    monkeypatch.setattr(cli, "load_object", broken)
+    argv = ["plan", str(MUG), "--hand", str(THREE_FINGER), "--no-progress"]
+    assert main(argv) == ExitStatus.INTERNAL_ERROR == 4
+    err = _one_error_line(capsys)
+    assert "internal error" in err and "ZeroDivisionError" in err and "--debug" in err
+    for debug_argv in ([*argv, "--debug"], ["--debug", *argv]):
+        assert main(debug_argv) == 4
+        err = capsys.readouterr().err
+        assert "Traceback" in err and "internal error" in err
+    # The same for 'contacts'.
+    assert main(["contacts", str(MUG)]) == 4
+    assert "internal error" in _one_error_line(capsys)
+
+
+def test_keyboard_interrupt_is_130(monkeypatch, capsys):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "load_object", interrupted)
+    assert main(["contacts", str(MUG)]) == ExitStatus.INTERRUPTED == 130
+    assert "interrupted" in _one_error_line(capsys)
