@@ -123,6 +123,7 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
                 include_true_mesh: bool = True, gravity: bool = True,
                 use_cache: bool = True,
                 gain_angle: float = DEFAULT_GAIN_ANGLE,
+                override_gains: bool = False,
                 hydroelastic_tips: bool = False,
                 tip_hydroelastic_modulus: float = 1.0e6,
                 tip_dissipation: float = 5.0) -> HandObjectPlant:
@@ -140,6 +141,8 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
         include_true_mesh: also register the true mesh for point queries (filtered).
         gravity: False turns gravity off.
         use_cache: use the convex-decomposition cache.
+        override_gains: give every hand actuator the ``gain_angle`` rule, also those whose
+            model gives gains (see ``VerificationParameters.controller_gains`` for why).
         gain_angle: actuators without PD gains get p = effort limit / gain_angle (full effort
             at this joint error, rad) and d = 0.01 p.
         hydroelastic_tips: give the fingertip bodies' collision geometry compliant
@@ -221,10 +224,15 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
     if time_step > 0:
         for index in plant.GetJointActuatorIndices():
             actuator = plant.get_joint_actuator(index)
-            if actuator.model_instance() != hand_instance or actuator.has_controller():
+            if actuator.model_instance() != hand_instance or (actuator.has_controller()
+                                                               and not override_gains):
                 continue
             effort = actuator.effort_limit()
-            kp = effort / gain_angle if np.isfinite(effort) else 1.0
+            # A prismatic joint (a gripper's jaw) reaches full effort at a tenth of the angle
+            # read as metres (0.1 rad -> 1 cm).
+            prismatic = hasattr(actuator.joint(), "translation_axis")
+            error = gain_angle / 10.0 if prismatic else gain_angle
+            kp = effort / error if np.isfinite(effort) else 1.0
             actuator.set_controller_gains(PdControllerGains(p=kp, d=0.01 * kp))
             notes.append(f"actuator {actuator.name()}: default PD gains p={kp:.3g}")
 

@@ -147,9 +147,28 @@ class VerificationParameters:
         record_rate: trajectory samples per second.
         wall_time_limit: seconds of wall time per grasp (None: no cap).
         max_speed: object speed (m/s) above which the simulation counts as diverged.
-        gain_angle: PD gain of actuators the model gives none: full effort at this joint
-            error (rad), i.e. Kp = effort limit / gain_angle, Kd = 0.01 Kp (the plant
-            module's rule with a stiffer angle than its planning default).
+        gain_angle: PD gain of the joints' servos: full effort at this joint error (rad),
+            i.e. Kp = effort limit / gain_angle, Kd = 0.01 Kp (prismatic joints: full effort at
+            ``gain_angle / 10`` m); see ``controller_gains``.
+        controller_gains: "effort" (the default): every hand actuator gets the gain rule
+            above, whatever the model says; "model": the model's own servo gains where it gives
+            them (the rule only for the others). Why "effort": the position gains in a
+            simulation model are a tuning of that simulator (MuJoCo Menagerie's Allegro has
+            kp = 1, its LEAP kp = 3, the Shadow hand 0.5-2), chosen for stability at its time
+            step, not a property of the hand; on hardware the user's controller sets them.
+            What the hand physically can do is press up to its joints' effort limits, and that
+            is what the planner checks (``PlannerConfig.max_torque_ratio``, the squeeze
+            included) and what this test lets the fingers do. With "model" gains a soft servo
+            cannot reach the squeeze within ``max_squeeze_travel``; the result then says that
+            the travel capped the squeeze, and the planner's ``controller_gains="model"``
+            rejects such grasps beforehand.
+        squeeze_covers_design_loads: the squeeze's mean normal force is at least the mean of
+            the planner's per-finger largest normal forces over its design loads
+            (``RefinedGrasp.finger_max_normal_force``), when the grasp has them. A fingertip
+            grasp held by a position-controlled hand carries a load through its preload: a
+            squeeze smaller than the normal forces the contact-force program found necessary
+            cannot hold those loads (a two-finger pinch that must resist a torque about its
+            axis needs several times the friction formula's force).
         contact: "point" (every pair), "hydroelastic" (compliant hydroelastic fingertip
             bodies, modulus ``tip_hydroelastic_modulus`` Pa, against rigid hydroelastic convex
             pieces: pressure patches that resist torsion; every other pair stays point
@@ -180,6 +199,8 @@ class VerificationParameters:
     wall_time_limit: float | None = 120.0
     max_speed: float = 50.0
     gain_angle: float = 0.1
+    controller_gains: str = "effort"
+    squeeze_covers_design_loads: bool = True
     contact: str = "auto"
     tip_hydroelastic_modulus: float = 1.0e6
 
@@ -197,6 +218,9 @@ class VerificationParameters:
         if not 0 <= self.ramp_time <= self.disturb_time:
             raise InvalidParameterError("VerificationParameters.ramp_time must be in "
                                         "[0, disturb_time]")
+        if self.controller_gains not in ("effort", "model"):
+            raise InvalidParameterError("VerificationParameters.controller_gains must be "
+                                        f"'effort' or 'model', got {self.controller_gains!r}")
         if self.contact not in ("auto", "point", "hydroelastic"):
             raise InvalidParameterError("VerificationParameters.contact must be 'auto', "
                                         f"'point' or 'hydroelastic', got {self.contact!r}")
@@ -447,13 +471,15 @@ def _system(hand: HandDescription, obj: GraspObject, params: VerificationParamet
             friction: float, contact: str) -> HandObjectPlant:
     key = (str(hand.model_path), hand.cache_key, obj.mesh_hash, obj.com.tobytes(),
            float(obj.mass), obj.inertia.tobytes(), friction, params.time_step, params.gravity,
-           params.gain_angle, contact, params.tip_hydroelastic_modulus)
+           params.gain_angle, params.controller_gains, contact,
+           params.tip_hydroelastic_modulus)
     if key not in _SYSTEMS:
         if len(_SYSTEMS) > 8:
             _SYSTEMS.pop(next(iter(_SYSTEMS)))
         system = build_plant(hand, obj, time_step=params.time_step, friction=friction,
                              object_free=True, gravity=params.gravity,
                              gain_angle=params.gain_angle,
+                             override_gains=params.controller_gains == "effort",
                              hydroelastic_tips=contact == "hydroelastic",
                              tip_hydroelastic_modulus=params.tip_hydroelastic_modulus)
         missing = [system.plant.get_joint_actuator(i).name()
@@ -521,10 +547,23 @@ class _Run:
                 obj.mass, max(n, 1), params.design_friction,
                 push_factor=params.force_magnitude(obj.mass) / (obj.mass * GRAVITY),
                 safety=params.squeeze_safety, g=GRAVITY, weight=params.gravity)
+            planned = np.asarray(getattr(grasp, "finger_max_normal_force", ()), float)
+            if params.squeeze_covers_design_loads and planned.size and np.isfinite(planned).all():
+                squeeze = max(squeeze, float(planned.mean()))
         world = plant.world_frame()
         points = np.asarray(grasp.contact_points, float)
         normals = np.asarray(grasp.contact_normals, float)
         forces = np.asarray(getattr(grasp, "forces", np.zeros((n, 3))), float)
+        # Fingertip Jacobians per actuator: a coupled joint (mimic, tendon) moves with its
+        # leader, so the leader's column is J B (B: hand.coupling_matrix), and each finger only
+        # through its own chain's joints.
+        B, _ = hand.coupling_matrix()
+        independent = [n for n, free in zip(hand.joint_names, hand.independent_joints,
+                                            strict=True) if free]
+        hand_v = np.array([plant.GetJointByName(j, system.hand_instance).velocity_start()
+                           for j in hand.joint_names], int)
+        column = {n: k for k, n in enumerate(independent)}
+        actuator_columns = [column.get(a.joint().name()) for a in actuators]
         jacobians = []
         for name in self.fingers:
             finger = by_name[name]
@@ -533,11 +572,15 @@ class _Run:
             p_T = X_WT.inverse().multiply(points[len(jacobians)])
             J = plant.CalcJacobianTranslationalVelocity(
                 self.plant_context, JacobianWrtVariable.kV, tip.body_frame(), p_T, world, world)
-            finger_joints = {plant.GetJointByName(j, system.hand_instance).velocity_start()
-                             for j in finger.joint_names}
-            mask = np.array([v in finger_joints for v in self.actuator_v])
-            jacobians.append(J[:, self.actuator_v] * mask[None, :])
+            chain = set(finger.joint_names)
+            J_hand = J[:, hand_v] * np.array([n in chain for n in hand.joint_names])[None, :]
+            J_independent = J_hand @ B
+            jacobians.append(np.column_stack(
+                [J_independent[:, c] if c is not None else np.zeros(3)
+                 for c in actuator_columns]) if actuators else np.zeros((3, 0)))
         jacobians = np.array(jacobians).reshape(n, 3, len(actuators))
+        if hand.model_facts.closures:
+            jacobians = self._linkage_jacobians(hand, by_name, actuators, points, q0)
         f_squeeze = balanced_squeeze(points, normals, obj.com, squeeze, params.design_friction)
         if f_squeeze is None:  # the contacts cannot squeeze in balance: press along normals
             f_squeeze = -squeeze * normals / np.linalg.norm(normals, axis=1, keepdims=True)
@@ -562,6 +605,14 @@ class _Run:
         self.squeeze_forces = f_squeeze * scale
         self.squeeze = float(np.mean(-np.sum(self.squeeze_forces * normals, axis=1)))
         q_desired += dq * scale
+        # The fingers close until they touch, then squeeze: where a finger's real collision
+        # geometry starts short of the object (the planner's contact sphere is an
+        # approximation of a mesh fingertip, within the IK's tolerance), its command also
+        # covers that gap along the contact normal, so the squeeze is not spent on closing it.
+        self.gaps = self._finger_gaps(by_name)
+        for i, gap in enumerate(self.gaps):
+            if gap > 0 and np.any(jacobians[i]):
+                q_desired += np.linalg.lstsq(jacobians[i], -normals[i] * gap, rcond=None)[0]
         tau_ff = np.zeros(len(actuators))
         if params.feedforward:
             tau_ff += np.einsum("ijq,ij->q", jacobians, forces[:n])
@@ -578,6 +629,77 @@ class _Run:
         self._set_force(self.plant_context, np.zeros(3))
         self.hand_q_index = system.hand_position_indices
         self.initial_penetration = self.penetration(self.context)
+
+    def _linkage_jacobians(self, hand: HandDescription, by_name: dict, actuators: list,
+                           points: np.ndarray, q0: np.ndarray, eps: float = 1e-5
+                           ) -> np.ndarray:
+        """(n, 3, na): how each grasp finger's contact point moves per actuated joint when the
+        hand has closed linkages (a four-bar gripper): each actuated joint is moved by
+        ``eps``, its followers with it, the linkages' passive joints solved to keep the loop
+        closures (:class:`~drake_grasp.hands.linkages.LinkageSolver`), by finite
+        differences."""
+        from drake_grasp.hands.linkages import LinkageSolver
+
+        plant, instance = self.plant, self.system.hand_instance
+        actuated = {a.joint().name() for a in actuators}
+        followers = {c.follower for c in hand.couplings}
+        passive = [j for j in hand.joint_names if j not in actuated and j not in followers]
+        scratch = plant.CreateDefaultContext()
+        solver = LinkageSolver(plant, scratch, instance, hand.model_facts.closures, passive)
+        index = {j: plant.GetJointByName(j, instance).position_start() for j in hand.joint_names}
+        tips = [plant.GetBodyByName(by_name[f].tip_body, instance) for f in self.fingers]
+        plant.SetPositions(scratch, q0)
+        p_T = [plant.EvalBodyPoseInWorld(scratch, tip).inverse().multiply(points[i])
+               for i, tip in enumerate(tips)]
+
+        def contact_points(q: np.ndarray) -> np.ndarray:
+            plant.SetPositions(scratch, q)
+            return np.array([plant.EvalBodyPoseInWorld(scratch, tip).multiply(p_T[i])
+                             for i, tip in enumerate(tips)])
+
+        base = contact_points(solver.solve(q0))
+        J = np.zeros((len(self.fingers), 3, len(actuators)))
+        for k, actuator in enumerate(actuators):
+            q = q0.copy()
+            q[index[actuator.joint().name()]] += eps
+            for _ in hand.couplings:
+                for c in hand.couplings:
+                    q[index[c.follower]] = c.multiplier * q[index[c.leader]] + c.offset
+            J[:, :, k] = (contact_points(solver.solve(q, guess=q0)) - base) / eps
+        return J
+
+    def _finger_gaps(self, by_name: dict) -> np.ndarray:
+        """Per grasp finger, how far (m, >= 0) its tip body's real collision geometry starts
+        short of the object beyond where the planner's contact sphere is: the part of the gap
+        that the sphere model of a mesh or box fingertip hides. A finger that is really off
+        the object (its sphere too) gets no help."""
+        from scipy.spatial import ConvexHull
+
+        sg_context = self.system.scene_graph.GetMyContextFromRoot(self.context)
+        query = self.system.scene_graph.get_query_output_port().Eval(sg_context)
+        # The object starts at the identity: its pieces' facet planes (outward unit normals)
+        # give a point's distance outside each piece (exact off the faces, less at edges).
+        self._piece_planes = [ConvexHull(np.asarray(v, float)).equations
+                              for v in self.system.decomposition.pieces]
+        gaps = []
+        for name in self.fingers:
+            finger = by_name[name]
+            tip = self.plant.GetBodyByName(finger.tip_body, self.system.hand_instance)
+            distances = []
+            for g in self.plant.GetCollisionGeometriesForBody(tip):
+                for piece in self.system.piece_geometries:
+                    with contextlib.suppress(RuntimeError):  # a shape pair Drake cannot do
+                        distances.append(
+                            query.ComputeSignedDistancePairClosestPoints(g, piece).distance)
+            center = self.plant.EvalBodyPoseInWorld(self.plant_context, tip).multiply(
+                finger.sphere_center)
+            sphere = [float(np.max(eq[:, :3] @ center + eq[:, 3])) for eq in self._piece_planes]
+            if not distances or not sphere:
+                gaps.append(0.0)
+                continue
+            sphere_gap = max(0.0, min(sphere) - finger.radius)
+            gaps.append(max(0.0, min(distances) - sphere_gap))
+        return np.array(gaps)
 
     # Inputs and measurements ------------------------------------------------------------
 

@@ -94,8 +94,16 @@ def test_squeeze_is_balanced_and_capped_by_the_effort_limits(allegro, sphere, sp
     np.testing.assert_allclose(v.squeeze_forces.sum(axis=0), 0.0,
                                atol=1e-4 * np.abs(v.squeeze_forces).max())
     exact = verify_grasp(allegro.hand, light, grasp,
-                         VerificationParameters(directions=("-z",), min_squeeze_travel=1e-9))
+                         VerificationParameters(directions=("-z",), min_squeeze_travel=1e-9,
+                                                squeeze_covers_design_loads=False))
     assert exact.squeeze_force == pytest.approx(wanted, rel=1e-6)
+    # By default the squeeze also covers the normal forces the planner's contact-force
+    # program needs for its design loads (planned here for the heavier sphere).
+    covered = verify_grasp(allegro.hand, light, grasp,
+                           VerificationParameters(directions=("-z",), min_squeeze_travel=1e-9))
+    assert covered.squeeze_force == pytest.approx(
+        max(wanted, float(np.mean(grasp.finger_max_normal_force))), rel=1e-6)
+    assert covered.squeeze_force > wanted
 
 
 def test_two_finger_pinch_needs_the_hydroelastic_patch_to_resist_torsion(allegro):

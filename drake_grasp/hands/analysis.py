@@ -66,6 +66,29 @@ def find_chains(tree: KinematicTree, ignore: set[str], model: Path
     return palm, chains
 
 
+def merge_linkages(chains: dict[str, list[str]], closures: tuple
+                   ) -> tuple[dict[str, list[str]], dict[str, str]]:
+    """Chains closed onto another chain by a loop closure are links of that finger's linkage
+    (a four-bar gripper's coupler), not fingers: drop them. Returns the remaining chains and,
+    per dropped leaf, the finger it belongs to **[ours]**."""
+    owner_of: dict[str, str] = {}
+    for leaf, bodies in chains.items():
+        for closure in closures:
+            ends = {closure.body_a, closure.body_b}
+            mine = ends & set(bodies)
+            if not mine or len(mine) == 2:
+                continue
+            other = next(iter(ends - mine))
+            for tip, other_bodies in chains.items():
+                # The leaf holding the closure's far end only on its way to its own tip
+                # (the coupler is a leaf; the follower carries the pad further on).
+                if tip != leaf and other in other_bodies and other != tip and \
+                        leaf not in owner_of.values():
+                    owner_of[leaf] = tip
+    kept = {t: b for t, b in chains.items() if t not in owner_of}
+    return (kept, owner_of) if len(kept) >= 2 else (chains, {})
+
+
 def shape_points(shape: Any, X_BG: Any) -> tuple[str, np.ndarray]:
     """A shape's kind and points on it (body frame) for extremity and size computations."""
     from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere

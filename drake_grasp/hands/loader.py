@@ -23,6 +23,7 @@ from .analysis import (
     fingertip_sphere,
     floating_joint_name,
     identify_thumb,
+    merge_linkages,
     orient_pads,
     pad_normal,
     palm_face_center,
@@ -31,6 +32,7 @@ from .analysis import (
 from .cache import _memory_cache, drake_version, read_cache, write_cache
 from .description import Finger, FingerWorkspace, HandDescription
 from .hand_parameters import derive_parameters
+from .linkages import LinkageSolver
 from .model_files import PreparedModel, prepare_model
 from .overrides import read_overrides, unit_vector
 from .parsing import (
@@ -42,7 +44,7 @@ from .parsing import (
 )
 
 #: Bump when the derivation changes: invalidates cached descriptions.
-ALGORITHM_VERSION = 5
+ALGORITHM_VERSION = 6
 #: Forward-kinematics samples per finger.
 DEFAULT_SAMPLES = 1200
 #: Bodies closer than this at rest (palm-finger or same-chain pairs) get a collision filter (m).
@@ -110,6 +112,23 @@ def _with_couplings(q: np.ndarray, couplings: list, index_of: dict[str, int],
     return q
 
 
+def _jaw_line(rest_centers: dict[str, np.ndarray], rest_normals: dict[str, np.ndarray],
+              thumb: str) -> np.ndarray | None:
+    """The unit thumb-to-finger line of a two-finger hand whose pads face each other along it
+    at rest (within 45 degrees: a gripper's jaws), else None."""
+    if len(rest_centers) != 2:
+        return None
+    other = next(t for t in rest_centers if t != thumb)
+    line = rest_centers[other] - rest_centers[thumb]
+    if np.linalg.norm(line) < 1e-9:
+        return None
+    line = line / np.linalg.norm(line)
+    cos45 = math.cos(math.radians(45.0))
+    if rest_normals[thumb] @ line >= cos45 and rest_normals[other] @ -line >= cos45:
+        return line
+    return None
+
+
 def _describe(model: Path, prepared: PreparedModel, data: dict, override_source: str,
               samples: int, filter_margin: float, key: str) -> HandDescription:
     notes = list(prepared.notes)
@@ -159,6 +178,8 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
             if t not in body_names:
                 raise HandModelError(f"override names fingertip body {t!r}, which the model "
                                      f"does not have; its bodies: {sorted(body_names)}")
+    linkage: dict[str, str] = {}
+    all_chains: dict[str, list[str]] = {}
     if "fingers" in data:
         palm = data.get("palm") or common_ancestor(tree, tips)
         chains = {}
@@ -169,7 +190,13 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
             chains[t] = path[path.index(palm) + 1:]
         detection["chains"] = "override"
     else:
-        palm, chains = find_chains(tree, ignore, model)
+        palm, found = find_chains(tree, ignore, model)
+        all_chains.update(found)
+        chains, linkage = merge_linkages(all_chains, prepared.facts.closures)
+        if linkage:
+            notes.append("closed linkages: " + ", ".join(
+                f"{leaf!r} is a link of {owner!r}'s linkage, not a finger"
+                for leaf, owner in linkage.items()))
         detection["chains"] = "auto"
         if "palm" in data:
             palm = data["palm"]
@@ -207,8 +234,12 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
                 normal = unit_vector(t["normal"], f"tips.{tip}.normal")
                 ambiguous.discard(tip)
             kind = "override"
-        raw[tip] = {"bodies": tuple(bodies), "joints": tuple(tree.joint[b].name()
-                                                             for b in movable),
+        # A closed linkage's other links (a gripper's driver and coupler) drive this finger.
+        links = [b for leaf, owner in linkage.items() if owner == tip
+                 for b in all_chains[leaf] if is_movable(tree, b)]
+        raw[tip] = {"bodies": tuple(bodies) + tuple(b for leaf, owner in linkage.items()
+                                                    if owner == tip for b in all_chains[leaf]),
+                    "joints": tuple(tree.joint[b].name() for b in [*links, *movable]),
                     "center": center, "radius": radius, "normal": normal, "kind": kind}
 
     # Forward-kinematics sampling of every chain at once (chains are independent).
@@ -223,11 +254,17 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
     tip_frames = {t: plant.GetBodyByName(t, instance).body_frame() for t in raw}
     starts = np.array([j.position_start() for j in joints], dtype=int)
     hand_q = q_full[starts].copy()
+    passive = [j.name() for j, e in zip(joints, effort, strict=True)
+               if not np.isfinite(e) and j.name() not in {c.follower for c in couplings}]
+    linkages = LinkageSolver(plant, plant.CreateDefaultContext(), instance,
+                             prepared.facts.closures, passive)
     for s in range(samples):
         for idx, qs in chain_q.values():
             hand_q[idx] = qs[s]
         q = q_full.copy()
         q[starts] = _with_couplings(hand_q, couplings, index_of, lower, upper)
+        if linkages.active:
+            q = linkages.solve(q, guess=q_full)
         plant.SetPositions(ctx, q)
         for t, frame in tip_frames.items():
             X = plant.CalcRelativeTransform(ctx, palm_frame, frame)
@@ -266,9 +303,21 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
         forward = np.mean([rest_center[t] - base[t] for t in others], axis=0)
         forward /= np.linalg.norm(forward)
         detection["forward_axis"] = "auto"
+    jaw = _jaw_line(rest_center, {t: plant.CalcRelativeTransform(
+        ctx, palm_frame, tip_frames[t]).rotation().matrix() @ raw[t]["normal"] for t in raw},
+        thumb)
     if "palm_normal" in data:
         palm_normal = unit_vector(data["palm_normal"], "palm_normal")
         detection["palm_normal"] = "override"
+    elif jaw is not None and "forward_axis" not in data:
+        # A gripper: the jaws' pads face each other across the line between them, so the
+        # hand approaches along its fingers. The palm frame's normal (the approach axis) is
+        # the fingers' direction, its forward axis normal to the jaw line.
+        palm_normal = forward - np.dot(forward, jaw) * jaw
+        forward = np.cross(jaw, palm_normal / np.linalg.norm(palm_normal))
+        detection["palm_normal"] = "gripper"
+        notes.append("the fingers' pads face each other along the line between them (a "
+                     "gripper): the approach axis is along the fingers")
     else:
         rest_normals = [plant.CalcRelativeTransform(ctx, palm_frame, tip_frames[t]).rotation()
                         .matrix() @ raw[t]["normal"] for t in others]

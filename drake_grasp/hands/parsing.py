@@ -151,8 +151,16 @@ def apply_model_facts(plant: Any, instance: Any, facts: ModelFacts) -> list[str]
         actuator = plant.get_joint_actuator(index)
         if actuator.model_instance() == instance:
             existing[actuator.joint().name()] = actuator
+    # A model that actuates some of its joints itself (MJCF actuators, also through tendons;
+    # URDF transmissions) means the others to be passive (a linkage's joints, a spring link);
+    # a model that actuates none (most hand URDFs) is read as fully actuated.
+    file_actuated = set(facts.actuated_joints or ()) | set(facts.tendon_actuated)
+    passive = [n for n in joints if file_actuated and n not in file_actuated
+               and n not in existing and n not in followers]
     added, defaulted, fixed = [], [], []
     for name, joint in joints.items():
+        if name in passive:
+            continue
         effort = facts.effort_limits.get(name)
         if name in existing:
             actuator = existing[name]
@@ -175,6 +183,8 @@ def apply_model_facts(plant: Any, instance: Any, facts: ModelFacts) -> list[str]
                      f"actuators to {len(added)} independent joint(s) with the model's effort "
                      "limits" + (f" ({len(followers)} coupled joint(s) follow)" if followers
                                  else ""))
+    if passive:
+        notes.append(f"joints the model does not actuate stay passive: {passive}")
     if defaulted:
         notes.append(f"no effort limit in the model for {defaulted}: used the default "
                      f"{DEFAULT_EFFORT_LIMIT} (N m or N)")

@@ -22,6 +22,11 @@ from pathlib import Path
 from .model_facts import JointCoupling, ModelFacts
 
 _MOVABLE = ("revolute", "continuous", "prismatic")
+#: Mass (kg) and principal moment of inertia (kg m^2) given to links without an <inertial>:
+#: about a 1 g, 1 cm body, negligible against any hand link and enough for a positive-definite
+#: mass matrix.
+TINY_MASS = 1e-3
+TINY_INERTIA = 1e-7
 
 
 def patch_urdf(root: ET.Element, path: Path) -> tuple[bool, ModelFacts]:
@@ -54,6 +59,12 @@ def patch_urdf(root: ET.Element, path: Path) -> tuple[bool, ModelFacts]:
                 offset=float(mimic.get("offset", "0")), source="urdf mimic"))
             joint.remove(mimic)
             changed = True
+    massless = _give_massless_links_inertia(root)
+    if massless:
+        changed = True
+        notes.append(f"links without <inertial> (Drake makes them massless, and a massless "
+                     f"moving link makes the simulation's mass matrix singular) got "
+                     f"{TINY_MASS * 1000:g} g: {massless}")
     transmitted = []
     for transmission in root.findall("transmission"):
         for joint in transmission.findall("joint"):
@@ -71,3 +82,21 @@ def patch_urdf(root: ET.Element, path: Path) -> tuple[bool, ModelFacts]:
                                  for c in couplings))
     return changed, ModelFacts(effort_limits=efforts, actuated_joints=tuple(transmitted),
                                couplings=tuple(couplings), notes=tuple(notes))
+
+
+def _give_massless_links_inertia(root: ET.Element) -> list[str]:
+    """Give every link without an ``<inertial>`` (other than a ``world`` link) a tiny one;
+    returns their names."""
+    named = []
+    for link in root.findall("link"):
+        name = link.get("name", "")
+        if name == "world" or link.find("inertial") is not None:
+            continue
+        inertial = ET.SubElement(link, "inertial")
+        ET.SubElement(inertial, "origin", {"xyz": "0 0 0", "rpy": "0 0 0"})
+        ET.SubElement(inertial, "mass", {"value": f"{TINY_MASS:g}"})
+        ET.SubElement(inertial, "inertia", {
+            "ixx": f"{TINY_INERTIA:g}", "iyy": f"{TINY_INERTIA:g}", "izz": f"{TINY_INERTIA:g}",
+            "ixy": "0", "ixz": "0", "iyz": "0"})
+        named.append(name)
+    return named
