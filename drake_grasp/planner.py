@@ -264,6 +264,7 @@ class RefinementReport:
     budget_exhausted: bool = False
     seconds: dict[str, float] = field(default_factory=dict)
     message: str = ""
+    coupled: bool = False
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -445,7 +446,7 @@ class GraspPlanner:
         seconds["plant"] = plant_seconds
 
         loads = held_load_set(obj.mass, config.push_factor, torque_arm=config.torque_arm)
-        report = RefinementReport()
+        report = RefinementReport(coupled=bool(self.hand.couplings))
         accepted: list[dict[str, Any]] = []
         refine_start = time.perf_counter()
         # Candidates come in growing batches: the first num_grasps * candidates_per_grasp, then,
@@ -524,7 +525,8 @@ class GraspPlanner:
         _, ik, plant_seconds = self._system(obj)
         loads = held_load_set(obj.mass, self.config.push_factor,
                               torque_arm=self.config.torque_arm)
-        report = RefinementReport(candidates=len(candidates))
+        report = RefinementReport(candidates=len(candidates),
+                                  coupled=bool(self.hand.couplings))
         accepted: list[dict[str, Any]] = []
         start = time.perf_counter()
         self._refine_in_order(obj, ik, loads, list(candidates), num_grasps, report, accepted,
@@ -562,10 +564,17 @@ class GraspPlanner:
             return None
         start = time.perf_counter()
         indices = kinematic_indices(ik, solution)
-        torques = np.array([joint_torques(indices.jacobians, f) for f in wrench.forces])
+        # Joint torques as the actuators carry them: a coupled joint's torque is carried by its
+        # leader's actuator (B^T tau, B from the couplings); the rest are the joints' own.
+        B, _ = self.hand.coupling_matrix()
+        independent = self.hand.independent_joints
+        per_joint = np.array([joint_torques(indices.jacobians, f) for f in wrench.forces])
+        torques = per_joint @ B
         worst = np.max(np.abs(torques), axis=0)
-        effort = np.where(np.isfinite(self.hand.effort_limits) & (self.hand.effort_limits > 0),
-                          self.hand.effort_limits, np.inf)
+        limits = self.hand.effort_limits[independent]
+        effort = np.where(np.isfinite(limits) & (limits > 0), limits, np.inf)
+        actuated_names = [n for n, free in zip(self.hand.joint_names, independent, strict=True)
+                          if free]
         epsilon = force_closure_epsilon(
             solution.contact_points, solution.contact_normals, obj.com,
             obj.characteristic_length, config.pipeline.friction, config.pipeline.cone_edges,
@@ -575,7 +584,7 @@ class GraspPlanner:
             squeeze_force_needed(obj.mass, len(solution.fingers), config.pipeline.friction,
                                  config.push_factor, config.squeeze_safety),
             config.pipeline.friction)
-        squeeze_torques = (np.abs(joint_torques(indices.jacobians, squeeze))
+        squeeze_torques = (np.abs(B.T @ joint_torques(indices.jacobians, squeeze))
                            if squeeze is not None else np.zeros_like(worst))
         ratio = float(max(np.max(worst / effort), np.max(squeeze_torques / effort)))
         if config.max_torque_ratio is not None and ratio > config.max_torque_ratio:
@@ -588,7 +597,7 @@ class GraspPlanner:
                 case = f"for {wrench.labels[int(np.argmax(np.abs(torques[:, joint])))]}"
             report.torque_rejected += 1
             report.torque_failures.append(
-                f"candidate {candidate.rank}: {self.hand.joint_names[joint]} needs "
+                f"candidate {candidate.rank}: {actuated_names[joint]} needs "
                 f"{need:.2f} N m {case}, more than {config.max_torque_ratio:.0%} of its "
                 f"{effort[joint]:.2f} N m limit")
             for stage, value in (("ik", ik_seconds), ("wrench", wrench_seconds)):
@@ -598,7 +607,7 @@ class GraspPlanner:
         down = wrench.labels.index("gravity -z") if "gravity -z" in wrench.labels else 0
         return {
             "solution": solution, "wrench": wrench, "indices": indices, "candidate": candidate,
-            "torques": worst, "torque_ratio": ratio,
+            "torques": np.max(np.abs(per_joint), axis=0), "torque_ratio": ratio,
             "squeeze": squeeze if squeeze is not None else np.zeros((len(solution.fingers), 3)),
             "epsilon": epsilon, "down": down,
             "seconds": {"ik": ik_seconds, "wrench": wrench_seconds,
@@ -659,6 +668,12 @@ def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int
     if report.torque_limited:
         text += f"; {report.torque_limited} need more joint torque than the hand's limits"
     text += "."
+    unreachable = [f for f in report.ik_failures if "with collision constraints" not in f
+                   and "without collision constraints" in f]
+    if unreachable:
+        text += (f" {len(unreachable)} of the IK failures are unreachable even with collisions "
+                 "ignored: the fingertips cannot be put on those contacts with the hand's "
+                 "joint limits" + (" and joint couplings" if report.coupled else "") + ".")
     if report.accepted < wanted:
         if report.budget_exhausted:
             text += " The time budget ran out."

@@ -4,20 +4,27 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import trimesh
 
 import drake_grasp as dg
 
 
 def test_bundled_mug_matches_its_generator():
+    # The same solid, compared as geometry: the boolean library's triangulation (its face
+    # count) changes between releases.
     pytest.importorskip("manifold3d")
     from drake_grasp.data.make_objects import make_mug
 
     committed = dg.load_object(dg.bundled_object("mug"))
     generated = make_mug()
-    assert len(committed.faces) == len(generated.faces)
-    np.testing.assert_allclose(np.sort(committed.vertices, axis=0),
-                               np.sort(generated.vertices, axis=0), atol=1e-6)
     assert committed.watertight and committed.mass_method == "exact"
+    np.testing.assert_allclose(committed.mesh.bounds, generated.bounds, atol=1e-5)
+    assert committed.mesh.volume == pytest.approx(generated.volume, rel=1e-3)
+    # Every committed vertex lies on the generated surface, and the other way round.
+    _, distance, _ = trimesh.proximity.closest_point(generated, committed.mesh.vertices)
+    assert distance.max() < 5e-4
+    _, distance, _ = trimesh.proximity.closest_point(committed.mesh, generated.vertices)
+    assert distance.max() < 5e-4
 
 
 def test_unknown_bundled_object():
