@@ -68,23 +68,19 @@ def find_chains(tree: KinematicTree, ignore: set[str], model: Path
 
 def merge_linkages(chains: dict[str, list[str]], closures: tuple
                    ) -> tuple[dict[str, list[str]], dict[str, str]]:
-    """Chains closed onto another chain by a loop closure are links of that finger's linkage
-    (a four-bar gripper's coupler), not fingers: drop them. Returns the remaining chains and,
-    per dropped leaf, the finger it belongs to **[ours]**."""
+    """Two chains joined by a loop closure are one finger's linkage (a four-bar gripper's
+    coupler and the link that carries the pad): the shorter chain is a link of the longer
+    one's finger, not a finger of its own; drop it. Returns the remaining chains and, per
+    dropped leaf, the finger it belongs to **[ours]**."""
+    chain_of = {b: tip for tip, bodies in chains.items() for b in bodies}
     owner_of: dict[str, str] = {}
-    for leaf, bodies in chains.items():
-        for closure in closures:
-            ends = {closure.body_a, closure.body_b}
-            mine = ends & set(bodies)
-            if not mine or len(mine) == 2:
-                continue
-            other = next(iter(ends - mine))
-            for tip, other_bodies in chains.items():
-                # The leaf holding the closure's far end only on its way to its own tip
-                # (the coupler is a leaf; the follower carries the pad further on).
-                if tip != leaf and other in other_bodies and other != tip and \
-                        leaf not in owner_of.values():
-                    owner_of[leaf] = tip
+    for closure in closures:
+        a, b = chain_of.get(closure.body_a), chain_of.get(closure.body_b)
+        if a is None or b is None or a == b or len(chains[a]) == len(chains[b]):
+            continue
+        link, finger = (a, b) if len(chains[a]) < len(chains[b]) else (b, a)
+        if finger not in owner_of:
+            owner_of[link] = finger
     kept = {t: b for t, b in chains.items() if t not in owner_of}
     return (kept, owner_of) if len(kept) >= 2 else (chains, {})
 

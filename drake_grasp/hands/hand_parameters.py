@@ -15,6 +15,8 @@ from .description import Finger, FingerWorkspace
 FACING_ANGLE_DEG = 45.0
 #: For the aperture, each pad may be at most this far from facing the other contact.
 APERTURE_FACING_LIMIT_DEG = 95.0
+#: The palm clearance is this percentile of the facing chords' heights above the palm.
+PALM_CLEARANCE_PERCENTILE = 90.0
 
 
 def pairwise_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -51,8 +53,9 @@ def derive_parameters(fingers: tuple[Finger, ...], workspaces: dict[str, FingerW
       the two pads within 60 degrees of each other (both pushing the same way, as opposed
       fingers do) and the contacts side by side across the palm (their line within 30 degrees
       of the lateral axis, palm_normal x forward_axis);
-    * palm_clearance: the median height above the palm face of the midpoint of thumb-finger
-      chords whose pads face each other within 45 degrees;
+    * palm_clearance: the 90th percentile (``PALM_CLEARANCE_PERCENTILE``) of the height above
+      the palm face of the midpoint of thumb-finger chords whose pads face each other within
+      45 degrees: how far from its palm the hand can hold a pinch;
     * finger_angle_deg (phi_F): the median, over thumb and adjacent-finger sample triples with
       both fingers facing the thumb, of the angle at the thumb's contact between the two
       fingers' contacts.
@@ -84,7 +87,13 @@ def derive_parameters(fingers: tuple[Finger, ...], workspaces: dict[str, FingerW
     max_aperture = max(apertures.values())
     h_all = np.concatenate(heights) if heights else np.zeros(0)
     h_all = h_all[h_all > 0]
-    palm_clearance = float(np.median(h_all)) if len(h_all) else 0.5 * max_aperture
+    # The palm test asks whether *some* hand pose keeps the palm clear (METHOD A4), and a
+    # pinch across an object of radius R passes only with a clearance >= R: the clearance is
+    # how far the hand can hold a facing thumb-finger chord from its palm, an upper statistic
+    # of that (a median made long-fingered hands, which also grasp with their fingers
+    # curled, reject grasps from above they make easily).
+    palm_clearance = float(np.percentile(h_all, PALM_CLEARANCE_PERCENTILE)) if len(h_all) \
+        else 0.5 * max_aperture
     if len(others) < 2:
         min_spacing, max_spacing = 2 * radius, max(2 * radius, max_aperture)
         phi = HandParameters.finger_angle_deg

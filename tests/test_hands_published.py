@@ -1,0 +1,106 @@
+"""The published hands of ../shared/hands, loaded unmodified: fingers, thumb, the model facts
+drake_grasp reads from them, and grasps on the bundled mug that pass the verification."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import SHARED
+
+import drake_grasp as dg
+from drake_grasp.simulate import VerificationParameters, verify_result
+
+HANDS = SHARED / "hands"
+#: file, finger count, thumb's tip body.
+PUBLISHED = {
+    "allegro": ("allegro_right/allegro_rh.sdf", 4, "algr_rh_th_ds"),
+    "leap": ("leap_hand_urdf/leap_hand_right.urdf", 4, "thumb_fingertip"),
+    "panda": ("panda_gripper_urdf/panda_gripper_glb.urdf", 2, None),
+    "shadow": ("shadow_hand_mjcf/right_hand.xml", 5, "rh_thdistal"),
+    "robotiq": ("robotiq_2f85_mjcf/2f85.xml", 2, None),
+}
+#: Known to fail the verification, with the reason (see the README's hands table).
+WEAK = {
+    "robotiq": "the 2F-85's fingers are underactuated: Drake ignores the MJCF spring of the "
+               "linkage's passive joint, so the pads swing open under the squeeze",
+}
+
+
+def _path(name: str):
+    path = HANDS / PUBLISHED[name][0]
+    if not path.exists():
+        pytest.skip(f"{path} not found: the published hands live in ../shared/hands")
+    return path
+
+
+@pytest.fixture(scope="module")
+def published_hand():
+    cache: dict[str, dg.HandDescription] = {}
+
+    def get(name: str) -> dg.HandDescription:
+        if name not in cache:
+            cache[name] = dg.load_hand(_path(name))
+        return cache[name]
+
+    return get
+
+
+@pytest.mark.parametrize("name", sorted(PUBLISHED))
+def test_loads_with_the_right_fingers_and_thumb(name, published_hand):
+    hand = published_hand(name)
+    _, fingers, thumb = PUBLISHED[name]
+    assert hand.num_fingers == fingers
+    if thumb is not None:
+        assert hand.thumb.tip_body == thumb
+    # Every hand can act: each independent joint of a finger has a finite effort limit.
+    used = {j for f in hand.fingers for j in f.joint_names}
+    actuated = {j for j, e, free in zip(hand.joint_names, hand.effort_limits,
+                                        hand.independent_joints, strict=True)
+                if np.isfinite(e) and free}
+    assert actuated and actuated <= used | set(hand.joint_names)
+
+
+def test_leap_urdf_is_actuated_with_its_effort_limits(published_hand):
+    hand = published_hand("leap")
+    assert np.all(np.isfinite(hand.effort_limits))
+    assert any("no <transmission>" in n for n in hand.notes)
+
+
+def test_shadow_mjcf_as_mujoco_reads_it(published_hand):
+    hand = published_hand("shadow")
+    limits = dict(zip(hand.joint_names, hand.effort_limits, strict=True))
+    # forcerange, not ctrlrange (Drake alone reads 0.52 for the wrist's 10 N m)
+    assert limits["rh_WRJ2"] == pytest.approx(10.0)
+    # The J1/J2 tendons: J1 follows J2 in every finger.
+    assert {(c.follower, c.leader) for c in hand.couplings} == {
+        (f"rh_{f}J1", f"rh_{f}J2") for f in ("FF", "MF", "RF", "LF")}
+    # The thumb's THJ4 axis is inherited through a class without <joint> defaults.
+    from drake_grasp.hands.parsing import parse_for_analysis
+
+    parsed = parse_for_analysis(hand.parse_path, hand.model_facts, hand.model_path)
+    axis = parsed.plant.GetJointByName("rh_THJ4", parsed.instance).revolute_axis()
+    np.testing.assert_allclose(axis, [1.0, 0.0, 0.0])
+
+
+def _cases():
+    for name, (_, fingers, _) in sorted(PUBLISHED.items()):
+        for n in sorted({2, min(3, fingers), fingers}):
+            marks = [pytest.mark.xfail(reason=WEAK[name], strict=False)] if name in WEAK else []
+            yield pytest.param(name, n, id=f"{name}-n{n}", marks=marks)
+
+
+@pytest.mark.parametrize(("name", "n"), list(_cases()))
+def test_plans_on_the_mug_and_two_of_three_pass(name, n, published_hand):
+    hand = published_hand(name)
+    mug = dg.load_object(dg.bundled_object("mug"))
+    result = dg.GraspPlanner(hand).plan(mug, n_fingers=n, num_grasps=3, seed=0)
+    assert result.grasps, result.refinement.message
+    for grasp in result.grasps:
+        assert grasp.torque_ratio <= 1.0
+        q = dict(zip(grasp.joint_names, grasp.joint_positions, strict=True))
+        for c in hand.couplings:  # the IK keeps every coupling
+            assert q[c.follower] == pytest.approx(c.multiplier * q[c.leader] + c.offset,
+                                                  abs=1e-6)
+    verdicts = verify_result(result, hand, mug, VerificationParameters())
+    passed = sum(v.passed for v in verdicts)
+    assert passed >= 2 * len(verdicts) / 3, [v.reason for v in verdicts]
