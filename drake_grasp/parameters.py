@@ -1,7 +1,7 @@
 """Parameters of the contact pipeline (METHOD A1-A6).
 
 Two small dataclasses: :class:`HandParameters`, the numbers of the hand the contact pipeline
-needs (METHOD A1; derived from a kinematic model by :mod:`drake_grasp.hand`), and
+needs (METHOD A1; derived from a kinematic model by :mod:`drake_grasp.hands`), and
 :class:`PipelineParameters`, the method's own knobs, most of them the project's choices where
 the article is silent (marked **[ours]** in METHOD.md). Lengths are in metres, angles in degrees.
 """
@@ -35,7 +35,7 @@ class HandParameters:
     """What the contact pipeline needs to know about a hand (METHOD A1, A4).
 
     The defaults describe an adult human hand used for precision grasps; a kinematic hand model
-    gives its own values through :func:`drake_grasp.hand.load_hand` **[ours]**.
+    gives its own values through :func:`drake_grasp.hands.load_hand` **[ours]**.
 
     Attributes:
         num_fingers: fingers of the hand, thumb included (2..5).

@@ -375,7 +375,7 @@ class GraspPlanner:
     """Plans refined grasps for one hand (METHOD parts A and B).
 
     Args:
-        hand: a :class:`~drake_grasp.hand.HandDescription` or a hand model path (SDFormat,
+        hand: a :class:`~drake_grasp.hands.HandDescription` or a hand model path (SDFormat,
             URDF, MJCF).
         config: planner configuration.
 

@@ -1,8 +1,8 @@
 """The hand-plus-object Drake plant (MultibodyPlant + SceneGraph).
 
 :func:`build_plant` parses the hand's model again (the file its description came from, patched
-if needed), gives its root the same floating joint as :func:`drake_grasp.hand.load_hand`
-(:data:`~drake_grasp.hand.FLOATING_BASE_JOINT`), adds the description's self-collision filters,
+if needed), gives its root the same floating joint as :func:`drake_grasp.hands.load_hand`
+(:data:`~drake_grasp.hands.FLOATING_BASE_JOINT`), adds the description's self-collision filters,
 and adds the object as one rigid body with the object's mass properties (a user's CoG override
 included):
 
@@ -130,7 +130,7 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
     """Build the MultibodyPlant + SceneGraph diagram of ``hand`` and ``obj``.
 
     Args:
-        hand: from :func:`drake_grasp.hand.load_hand`.
+        hand: from :func:`drake_grasp.hands.load_hand`.
         obj: from :func:`drake_grasp.objects.load_object`.
         time_step: 0 for a continuous plant (inverse kinematics), > 0 for a discrete plant
             (simulation with PD-controlled actuators).

@@ -158,10 +158,11 @@ class VerificationParameters:
             step, not a property of the hand; on hardware the user's controller sets them.
             What the hand physically can do is press up to its joints' effort limits, and that
             is what the planner checks (``PlannerConfig.max_torque_ratio``, the squeeze
-            included) and what this test lets the fingers do. With "model" gains a soft servo
-            cannot reach the squeeze within ``max_squeeze_travel``; the result then says that
-            the travel capped the squeeze, and the planner's ``controller_gains="model"``
-            rejects such grasps beforehand.
+            included: a grasp whose squeeze needs more than the effort limits is rejected
+            there, with the joint named) and what this test lets the fingers do. With "model"
+            gains a soft servo may not reach the squeeze within ``max_squeeze_travel``; the
+            result then says that the travel capped the squeeze (the planner does not model
+            the servo gains).
         squeeze_covers_design_loads: the squeeze's mean normal force is at least the mean of
             the planner's per-finger largest normal forces over its design loads
             (``RefinedGrasp.finger_max_normal_force``), when the grasp has them. A fingertip

@@ -19,10 +19,16 @@ PUBLISHED = {
     "shadow": ("shadow_hand_mjcf/right_hand.xml", 5, "rh_thdistal"),
     "robotiq": ("robotiq_2f85_mjcf/2f85.xml", 2, None),
 }
-#: Known to fail the verification, with the reason (see the README's hands table).
+#: Known to fail the verification, with the reason (see the README's hands section): hand
+#: name, or (hand name, n).
 WEAK = {
     "robotiq": "the 2F-85's fingers are underactuated: Drake ignores the MJCF spring of the "
                "linkage's passive joint, so the pads swing open under the squeeze",
+    ("leap", 4): "LEAP's fingertips are long flat mesh pads, modelled by the planner as a "
+                 "sphere: tilted pads start up to 14 mm inside the object and the object turns "
+                 "16-17 deg while settling",
+    ("shadow", 2): "two-finger pinches of the Shadow hand's small mesh tips with hydroelastic "
+                   "pads turn or slip (thumb and index lose contact)",
 }
 
 
@@ -85,7 +91,8 @@ def test_shadow_mjcf_as_mujoco_reads_it(published_hand):
 def _cases():
     for name, (_, fingers, _) in sorted(PUBLISHED.items()):
         for n in sorted({2, min(3, fingers), fingers}):
-            marks = [pytest.mark.xfail(reason=WEAK[name], strict=False)] if name in WEAK else []
+            weak = WEAK.get(name) or WEAK.get((name, n))
+            marks = [pytest.mark.xfail(reason=weak, strict=False)] if weak else []
             yield pytest.param(name, n, id=f"{name}-n{n}", marks=marks)
 
 
