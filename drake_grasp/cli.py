@@ -173,6 +173,11 @@ def _build_parser() -> argparse.ArgumentParser:
                       help="per-finger normal-force limit for the wrench margin, N (default 10)")
     plan.add_argument("--time-budget", type=float,
                       help="seconds allowed for refinement (default: no limit)")
+    plan.add_argument("--aperture-fraction", type=float, default=None,
+                      help="fraction of the hand's derived maximum aperture the contact "
+                      "pipeline uses (default: 1.0 for a gripper, whose derived aperture is its "
+                      "jaws' stroke; 0.6 for other hands, whose is the span with the fingers "
+                      "spread flat)")
     plan.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     plan.add_argument("--no-progress", action="store_true", help="no progress bar")
     from .meshcat_cli import add_arguments as add_meshcat_arguments
@@ -202,7 +207,8 @@ def _plan(args: argparse.Namespace) -> int:
 
     obj = load_object(args.object, scale=args.scale, mass=args.mass, cog=args.cog)
     config = PlannerConfig(pipeline=PipelineParameters(friction=args.friction),
-                           max_finger_force=args.max_finger_force, time_budget=args.time_budget)
+                           max_finger_force=args.max_finger_force, time_budget=args.time_budget,
+                           aperture_fraction=args.aperture_fraction)
     planner = GraspPlanner(args.hand, config)
     bar = None
     if not args.no_progress:

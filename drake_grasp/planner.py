@@ -83,7 +83,9 @@ class PlannerConfig:
             neighbouring fingertip spheres keep the IK's minimum distance.
         aperture_fraction: the contact pipeline uses this fraction of the hand's derived
             maximum aperture: the derived value is the span with the fingers spread flat,
-            where no fingertip grasp is comfortable.
+            where no fingertip grasp is comfortable. None (the default): 0.6, or 1.0 for a
+            gripper (``hand.detection["palm_normal"] == "gripper"``), whose derived aperture is
+            its jaws' real stroke, pad face to pad face.
         time_budget: seconds for the refinement of one plan (None: no limit).
     """
 
@@ -96,7 +98,7 @@ class PlannerConfig:
     max_torque_ratio: float | None = 1.0
     squeeze_safety: float = 1.25
     spacing_clearance: float = 0.004
-    aperture_fraction: float = 0.6
+    aperture_fraction: float | None = None
     max_candidates: int = 60
     time_budget: float | None = None
 
@@ -114,7 +116,7 @@ class PlannerConfig:
             raise InvalidParameterError("PlannerConfig.push_factor must be >= 0")
         if self.max_torque_ratio is not None and not self.max_torque_ratio > 0:
             raise InvalidParameterError("PlannerConfig.max_torque_ratio must be > 0 or None")
-        if not 0 < self.aperture_fraction <= 1:
+        if self.aperture_fraction is not None and not 0 < self.aperture_fraction <= 1:
             raise InvalidParameterError("PlannerConfig.aperture_fraction must be in (0, 1]")
         if not (math.isfinite(self.spacing_clearance) and self.spacing_clearance >= 0):
             raise InvalidParameterError("PlannerConfig.spacing_clearance must be >= 0")
@@ -391,12 +393,20 @@ class GraspPlanner:
                 f"config must be a PlannerConfig, got {type(self.config).__name__}")
         self._systems: dict[str, tuple[HandObjectPlant, HandIK]] = {}
 
+    @property
+    def aperture_fraction(self) -> float:
+        """The fraction of the derived aperture the contact pipeline uses
+        (``PlannerConfig.aperture_fraction``; automatic when None)."""
+        if self.config.aperture_fraction is not None:
+            return float(self.config.aperture_fraction)
+        return 1.0 if self.hand.detection.get("palm_normal") == "gripper" else 0.6
+
     def hand_parameters(self, n_fingers: int) -> HandParameters:
         """The contact pipeline's hand parameters for ``n_fingers`` fingers of this hand, with
         the fingertip spacing widened so neighbouring spheres keep the IK clearance and the
         aperture cut to ``aperture_fraction`` of the span."""
         params = self.hand.parameters_for(n_fingers)
-        params = replace(params, max_aperture=params.max_aperture * self.config.aperture_fraction)
+        params = replace(params, max_aperture=params.max_aperture * self.aperture_fraction)
         min_spacing = max(params.min_spacing,
                           2.0 * params.fingertip_radius + self.config.spacing_clearance)
         return replace(params, min_spacing=min_spacing,

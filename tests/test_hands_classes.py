@@ -157,3 +157,18 @@ def test_closed_chain_gripper_loads(tmp_path, private_cache):
     assert hand.effort_limits[hand.joint_names.index("left_j1")] == pytest.approx(3.0)
     system = build_plant(hand, dg.load_object(dg.bundled_object("mug")), time_step=0.002)
     assert system.plant.num_constraints() == 3  # two ball constraints and one coupler
+
+
+def test_gripper_keeps_its_whole_stroke_in_the_contact_pipeline(tmp_path, private_cache):
+    hand = load_hand(write(tmp_path, "g.urdf", gripper_urdf()))
+    assert hand.detection["palm_normal"] == "gripper"
+    planner = dg.GraspPlanner(hand)
+    assert planner.aperture_fraction == 1.0
+    assert planner.hand_parameters(2).max_aperture == pytest.approx(hand.parameters.max_aperture)
+    # A dexterous hand's derived span (fingers spread flat) is cut; an explicit fraction wins.
+    shipped = dg.GraspPlanner(Path(__file__).resolve().parents[1] / "models" / "sdf" /
+                              "three_finger_hand.sdf")
+    assert shipped.aperture_fraction == 0.6
+    forced = dg.GraspPlanner(hand, dg.PlannerConfig(aperture_fraction=0.5))
+    assert forced.hand_parameters(2).max_aperture == pytest.approx(
+        0.5 * hand.parameters.max_aperture)
