@@ -256,8 +256,9 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
     hand_q = q_full[starts].copy()
     passive = [j.name() for j, e in zip(joints, effort, strict=True)
                if not np.isfinite(e) and j.name() not in {c.follower for c in couplings}]
-    linkages = LinkageSolver(plant, plant.CreateDefaultContext(), instance,
-                             prepared.facts.closures, passive)
+    closures = tuple(c for c in prepared.facts.closures if plant.HasBodyNamed(c.body_a, instance)
+                     and plant.HasBodyNamed(c.body_b, instance))
+    linkages = LinkageSolver(plant, plant.CreateDefaultContext(), instance, closures, passive)
     for s in range(samples):
         for idx, qs in chain_q.values():
             hand_q[idx] = qs[s]
@@ -379,7 +380,9 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
         rest_posture=rest, relaxed_posture=relaxed, collision_filter_pairs=filters,
         touching_at_rest=touching, parameters=params, workspaces=workspaces_by_name,
         apertures=apertures, detection=detection, notes=tuple(notes), cache_key=key,
-        model_facts=prepared.facts,
+        model_facts=replace(prepared.facts, closures=tuple(
+            c for c in prepared.facts.closures
+            if plant.HasBodyNamed(c.body_a, instance) and plant.HasBodyNamed(c.body_b, instance))),
     )
 
 

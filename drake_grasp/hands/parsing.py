@@ -140,6 +140,11 @@ def apply_model_facts(plant: Any, instance: Any, facts: ModelFacts) -> list[str]
                                    c.offset)
         followers.add(c.follower)
     for closure in facts.closures:
+        if not (plant.HasBodyNamed(closure.body_a, instance)
+                and plant.HasBodyNamed(closure.body_b, instance)):
+            notes.append(f"loop closure {closure.body_a} - {closure.body_b} ({closure.source}) "
+                         "is not between two bodies of the hand: ignored")
+            continue
         body_a = plant.GetBodyByName(closure.body_a, instance)
         body_b = plant.GetBodyByName(closure.body_b, instance)
         plant.AddBallConstraint(body_a, np.asarray(closure.p_AP, float), body_b)
