@@ -93,6 +93,8 @@ def _cases():
         for n in sorted({2, min(3, fingers), fingers}):
             weak = WEAK.get(name) or WEAK.get((name, n))
             marks = [pytest.mark.xfail(reason=weak, strict=False)] if weak else []
+            if n > 3:  # the full finger count of the 4-5-finger hands: 1-2 min each
+                marks.append(pytest.mark.slow)
             yield pytest.param(name, n, id=f"{name}-n{n}", marks=marks)
 
 
