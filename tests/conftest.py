@@ -17,6 +17,15 @@ YCB_DIR = SHARED / "objects" / "ycb"
 YCB_OBJECTS = sorted(YCB_DIR.glob("*.obj"))
 
 
+def require(path: Path) -> Path:
+    """``path``, or skip the test with a reason when it is not there (the YCB scans and the
+    published hands live in ../shared, which a user's clone does not have)."""
+    if not path.exists():
+        pytest.skip(f"{path} not found: ../shared (YCB scans, published hands) is not beside "
+                    "this clone")
+    return path
+
+
 def ycb(prefix: str) -> Path:
     """Path of the YCB object whose file name starts with ``prefix`` (e.g. "006")."""
     matches = [p for p in YCB_OBJECTS if p.name.startswith(prefix)]

@@ -19,6 +19,7 @@ from drake_grasp.hands import load_hand
 from drake_grasp.hands.shipped_models import MODEL_DIR, SHIPPED_HANDS, TEST_FORMAT_HAND
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from conftest import require
 from hand_reference import aperture_from_link_lengths
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,7 +68,7 @@ def test_shipped_hand_description(name):
 
 
 def test_allegro_without_override():
-    hand = load_hand(ALLEGRO)
+    hand = load_hand(require(ALLEGRO))
     assert hand.num_fingers == 4
     assert hand.thumb.tip_body.startswith("algr_rh_th")
     assert hand.detection["thumb"] == "opposition"

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 import trimesh
-from conftest import YCB_OBJECTS, box_mesh, sphere_mesh, ycb
+from conftest import YCB_DIR, YCB_OBJECTS, box_mesh, require, sphere_mesh, ycb
 
 import drake_grasp as dg
 
@@ -101,6 +101,7 @@ def test_ycb_scan_with_missing_mtl_loads(caplog):
 
 
 def test_every_ycb_object_gets_plausible_mass_properties():
+    require(YCB_DIR)
     assert len(YCB_OBJECTS) == 20, f"expected 20 YCB objects in ../shared, found {len(YCB_OBJECTS)}"
     for path in YCB_OBJECTS:
         obj = dg.load_object(path)

@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import REPO, SHARED, sphere_mesh, ycb_object
+from conftest import REPO, SHARED, require, sphere_mesh, ycb_object
 
 import drake_grasp as dg
 from drake_grasp.cli import main
@@ -26,7 +26,7 @@ def human():
 
 @pytest.fixture(scope="module")
 def allegro():
-    return dg.GraspPlanner(ALLEGRO)
+    return dg.GraspPlanner(require(ALLEGRO))
 
 
 def _check(result: dg.PlanResult, n: int) -> None:
@@ -125,7 +125,7 @@ def test_bad_result_file(tmp_path):
 
 def test_cli_plan_writes_a_loadable_result(tmp_path, capsys):
     out = tmp_path / "plan.json"
-    status = main(["plan", str(dg.bundled_object("mug")), "--hand", str(ALLEGRO),
+    status = main(["plan", str(dg.bundled_object("mug")), "--hand", str(require(ALLEGRO)),
                    "--fingers", "3", "--grasps", "1", "--out", str(out), "--no-progress"])
     assert status == 0, capsys.readouterr()
     result = dg.PlanResult.load(out)

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from conftest import require
 
 from drake_grasp import plant as plant_module
 from drake_grasp.decomposition import ConvexDecomposition, convex_pieces
@@ -186,6 +187,7 @@ def test_hydroelastic_tips_are_compliant_spheres_on_rigid_pieces(hand, torus):
 def test_hand_is_collision_free_at_rest(model, torus):
     path = (Path(__file__).resolve().parents[1].parent / "shared" / "hands" / "allegro_right"
             / "allegro_rh.sdf") if model == "allegro" else MODEL_DIR / model
+    require(path)
     hand = load_hand(path)
     X_WO = np.eye(4)
     X_WO[:3, 3] = [1.0, 0.0, 0.0]  # the object out of the way

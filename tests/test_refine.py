@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import REPO, SHARED, box_mesh, sphere_mesh, ycb_object
+from conftest import REPO, SHARED, box_mesh, require, sphere_mesh, ycb_object
 
 import drake_grasp as dg
 from drake_grasp.refine import HandIK, IKParameters, kinematic_indices
@@ -56,7 +56,7 @@ def test_human_hand_touches_sphere_and_box_contacts(human_hand, shape, n):
 
 
 def test_allegro_from_a_file_touches_a_sphere():
-    hand = dg.load_hand(ALLEGRO)
+    hand = dg.load_hand(require(ALLEGRO))
     obj = dg.load_object(sphere_mesh(radius=0.045), name="ball")
     _, _, results = _refine(hand, obj, 4)
     solved = [r for r in results if r.success]
