@@ -1216,7 +1216,8 @@ def add_verify_command(subparsers: Any) -> argparse.ArgumentParser:
         description="Load a PlanResult, hold each grasp's hand at its planned palm pose, "
         "squeeze, then push the object with k x m g along +-x, +-y, +-z from the settled "
         "state; a grasp passes when the object stays within the thresholds in every "
-        "direction. Exit status 0 when every grasp passes, 1 otherwise.")
+        "direction. The exit status is in the table below (0: at least one grasp passed, 3: "
+        "none did, 1: the plan has no grasp).")
     add_verify_arguments(parser, standalone=True)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(handler=run_verify_command)
