@@ -41,6 +41,7 @@ import trimesh
 
 from .errors import InvalidParameterError
 from .hands import Finger
+from .hands.linkages import closure_points
 from .objects import GraspObject
 from .plant import HandObjectPlant
 from .ranking import ContactGrasp
@@ -211,16 +212,7 @@ class HandIK:
         index = dict(zip(self.hand.joint_names, system.hand_position_indices, strict=True))
         self._couplings = [(int(index[c.follower]), int(index[c.leader]), c.multiplier,
                             c.offset) for c in self.hand.couplings]
-        self._closures = []
-        default_context = plant.CreateDefaultContext()
-        for closure in self.hand.model_facts.closures:
-            body_a = plant.GetBodyByName(closure.body_a, instance)
-            body_b = plant.GetBodyByName(closure.body_b, instance)
-            p_AP = np.asarray(closure.p_AP, float)
-            X_WA = plant.EvalBodyPoseInWorld(default_context, body_a)
-            X_WB = plant.EvalBodyPoseInWorld(default_context, body_b)
-            p_BQ = X_WB.inverse().multiply(X_WA.multiply(p_AP))
-            self._closures.append((body_a.body_frame(), p_AP, body_b.body_frame(), p_BQ))
+        self._closures = closure_points(plant, instance, self.hand.model_facts.closures)
 
     @property
     def relaxed_fingertips(self) -> dict[str, np.ndarray]:

@@ -648,6 +648,9 @@ class _Run:
         scratch = plant.CreateDefaultContext()
         solver = LinkageSolver(plant, scratch, instance, hand.model_facts.closures, passive)
         index = {j: plant.GetJointByName(j, instance).position_start() for j in hand.joint_names}
+        hand_q = np.array([index[j] for j in hand.joint_names], int)
+        B, b = hand.coupling_matrix()
+        independent = hand.independent_joints
         tips = [plant.GetBodyByName(by_name[f].tip_body, instance) for f in self.fingers]
         plant.SetPositions(scratch, q0)
         p_T = [plant.EvalBodyPoseInWorld(scratch, tip).inverse().multiply(points[i])
@@ -663,9 +666,7 @@ class _Run:
         for k, actuator in enumerate(actuators):
             q = q0.copy()
             q[index[actuator.joint().name()]] += eps
-            for _ in hand.couplings:
-                for c in hand.couplings:
-                    q[index[c.follower]] = c.multiplier * q[index[c.leader]] + c.offset
+            q[hand_q] = B @ q[hand_q][independent] + b  # the followers with their leaders
             J[:, :, k] = (contact_points(solver.solve(q, guess=q0)) - base) / eps
         return J
 

@@ -15,6 +15,22 @@ from typing import Any
 import numpy as np
 
 
+def closure_points(plant: Any, instance: Any, closures: tuple) -> list[tuple]:
+    """For each loop closure, (frame A, p_AP, frame B, p_BQ): the point Q of body B that
+    coincides with P in the model's default posture (where Drake's ball constraint puts it)."""
+    default = plant.CreateDefaultContext()
+    out = []
+    for closure in closures:
+        body_a = plant.GetBodyByName(closure.body_a, instance)
+        body_b = plant.GetBodyByName(closure.body_b, instance)
+        p_AP = np.asarray(closure.p_AP, float)
+        X_WA = plant.EvalBodyPoseInWorld(default, body_a)
+        X_WB = plant.EvalBodyPoseInWorld(default, body_b)
+        out.append((body_a.body_frame(), p_AP, body_b.body_frame(),
+                    X_WB.inverse().multiply(X_WA.multiply(p_AP))))
+    return out
+
+
 class LinkageSolver:
     """Passive-joint solver for one plant and context (positions are the plant's full
     vector).
@@ -31,16 +47,7 @@ class LinkageSolver:
     def __init__(self, plant: Any, context: Any, instance: Any, closures: tuple,
                  passive_joints: list[str]) -> None:
         self.plant, self.context = plant, context
-        default = plant.CreateDefaultContext()
-        self._closures = []
-        for closure in closures:
-            body_a = plant.GetBodyByName(closure.body_a, instance)
-            body_b = plant.GetBodyByName(closure.body_b, instance)
-            p_AP = np.asarray(closure.p_AP, float)
-            X_WA = plant.EvalBodyPoseInWorld(default, body_a)
-            X_WB = plant.EvalBodyPoseInWorld(default, body_b)
-            self._closures.append((body_a.body_frame(), p_AP, body_b.body_frame(),
-                                   X_WB.inverse().multiply(X_WA.multiply(p_AP))))
+        self._closures = closure_points(plant, instance, closures)
         joints = [plant.GetJointByName(n, instance) for n in passive_joints]
         self._index = np.array([j.position_start() for j in joints], int)
         self._lower = np.array([j.position_lower_limits()[0] for j in joints])
