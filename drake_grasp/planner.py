@@ -48,7 +48,7 @@ from .wrench import (
     held_load_set,
     joint_torques,
     optimize_contact_forces,
-    squeeze_force_needed,
+    squeeze_to_hold,
 )
 
 RESULT_FORMAT = "drake_grasp.PlanResult/1"
@@ -75,10 +75,13 @@ class PlannerConfig:
             effort limits, for the design loads or for its squeeze, is rejected (the hand
             could not hold the object); None keeps such grasps, ranked after the others.
         squeeze_safety: the squeeze checked against the effort limits: balanced forces
-            (:func:`~drake_grasp.wrench.balanced_squeeze`) with a mean normal force of
-            squeeze_safety (1 + k) m g / (mu n), what friction mu needs to carry the weight
-            and the push with this safety factor. A fingertip grasp holds a tangential push
-            only by friction, so the hand must be able to press this hard in balance.
+            (:func:`~drake_grasp.wrench.balanced_squeeze`) with the mean normal force of
+            :func:`~drake_grasp.wrench.squeeze_to_hold`: at least squeeze_safety (1 + k) m g /
+            (mu n), what friction mu needs to carry the weight and the push with this safety
+            factor, and at least the mean of the per-finger largest normal forces the
+            contact-force program needs for the design loads. A fingertip grasp held by a
+            position-controlled hand carries a load through its preload, so the hand must be
+            able to press this hard in balance.
         spacing_clearance: added to 2 r_f as the smallest spacing of adjacent fingertips, so
             neighbouring fingertip spheres keep the IK's minimum distance.
         aperture_fraction: the contact pipeline uses this fraction of the hand's derived
@@ -159,8 +162,9 @@ class RefinedGrasp:
         load_labels: the load cases of ``load_forces``.
         load_forces: (K, n, 3) contact forces for every load case.
         squeeze_forces: (n, 3) the balanced squeeze checked against the effort limits (zero
-            net wrench on the object, mean normal force squeeze_safety (1 + k) m g / (mu n),
-            N): what a hand controller should press with; zeros when the contacts cannot
+            net wrench on the object, mean normal force
+            :func:`~drake_grasp.wrench.squeeze_to_hold`, N): what a hand controller should
+            press with; zeros when the contacts cannot
             squeeze in balance.
         max_normal_force: the SOCP's optimum, the largest normal force over the load cases (N).
         finger_max_normal_force: (n,) per finger.
@@ -591,8 +595,9 @@ class GraspPlanner:
             config.pipeline.torsional_friction)
         squeeze = balanced_squeeze(
             solution.contact_points, solution.contact_normals, obj.com,
-            squeeze_force_needed(obj.mass, len(solution.fingers), config.pipeline.friction,
-                                 config.push_factor, config.squeeze_safety),
+            squeeze_to_hold(obj.mass, len(solution.fingers), config.pipeline.friction,
+                            config.push_factor, config.squeeze_safety,
+                            wrench.finger_max_normal_force),
             config.pipeline.friction)
         squeeze_torques = (np.abs(B.T @ joint_torques(indices.jacobians, squeeze))
                            if squeeze is not None else np.zeros_like(worst))

@@ -100,7 +100,7 @@ from .errors import DrakeGraspError, InvalidParameterError
 from .hands import HandDescription, load_hand
 from .objects import GraspObject, load_object
 from .plant import HandObjectPlant, build_plant
-from .wrench import balanced_squeeze, squeeze_force_needed
+from .wrench import balanced_squeeze, squeeze_to_hold
 
 VERIFICATION_FORMAT = "drake_grasp.Verification/1"
 DIRECTIONS: dict[str, tuple[float, float, float]] = {
@@ -544,13 +544,13 @@ class _Run:
         if params.squeeze_force is not None:
             squeeze = float(params.squeeze_force)
         else:
-            squeeze = squeeze_force_needed(
+            squeeze = squeeze_to_hold(
                 obj.mass, max(n, 1), params.design_friction,
                 push_factor=params.force_magnitude(obj.mass) / (obj.mass * GRAVITY),
-                safety=params.squeeze_safety, g=GRAVITY, weight=params.gravity)
-            planned = np.asarray(getattr(grasp, "finger_max_normal_force", ()), float)
-            if params.squeeze_covers_design_loads and planned.size and np.isfinite(planned).all():
-                squeeze = max(squeeze, float(planned.mean()))
+                safety=params.squeeze_safety,
+                design_normal_forces=getattr(grasp, "finger_max_normal_force", None)
+                if params.squeeze_covers_design_loads else None,
+                g=GRAVITY, weight=params.gravity)
         world = plant.world_frame()
         points = np.asarray(grasp.contact_points, float)
         normals = np.asarray(grasp.contact_normals, float)

@@ -1005,6 +1005,25 @@ def squeeze_force_needed(mass: float, n_fingers: int, friction: float,
     return safety * ((1.0 if weight else 0.0) + push_factor) * mass * g / (mu * n_fingers)
 
 
+def squeeze_to_hold(mass: float, n_fingers: int, friction: float, push_factor: float = 1.0,
+                    safety: float = 1.0, design_normal_forces: Sequence[float] | None = None,
+                    g: float = STANDARD_GRAVITY, weight: bool = True) -> float:
+    """Mean normal force per finger (N) a squeeze needs to hold the object **[ours]**: the
+    friction formula :func:`squeeze_force_needed`, and at least the mean of
+    ``design_normal_forces`` (the per-finger largest normal forces the contact-force program
+    needs for the design loads, when given and finite). A fingertip grasp held by a
+    position-controlled hand carries a load through its preload: a squeeze smaller than the
+    normal forces the loads need cannot hold them (a two-finger pinch resisting a torque
+    about its axis needs several times the friction formula's force). The planner checks this
+    squeeze against the effort limits; the verification applies it."""
+    needed = squeeze_force_needed(mass, n_fingers, friction, push_factor, safety, g, weight)
+    if design_normal_forces is not None:
+        design = np.asarray(design_normal_forces, float)
+        if design.size and np.isfinite(design).all():
+            needed = max(needed, float(design.mean()))
+    return needed
+
+
 def balanced_squeeze(points: np.ndarray, normals: np.ndarray, com: np.ndarray,
                      mean_normal_force: float, friction: float) -> np.ndarray | None:
     """Squeeze forces (n, 3) the fingertips apply to the object, in balance (zero net wrench),

@@ -24,6 +24,7 @@ from drake_grasp.wrench import (
     joint_torques,
     optimize_contact_forces,
     squeeze_force_needed,
+    squeeze_to_hold,
     wrench_margin,
 )
 
@@ -449,6 +450,20 @@ def test_squeeze_force_needed_is_safety_times_weight_plus_push_over_mu_n():
         1.5 * 2 * 0.5 * 9.81 / (0.5 * 4), rel=1e-9)
     with pytest.raises(InvalidParameterError):
         squeeze_force_needed(0.5, 0, 0.5)
+
+
+def test_squeeze_to_hold_covers_the_design_loads_normal_forces():
+    friction_formula = squeeze_force_needed(0.5, 2, 0.5, safety=1.25)  # 12.26 N
+    assert squeeze_to_hold(0.5, 2, 0.5, safety=1.25) == pytest.approx(friction_formula)
+    # a pinch whose design loads need 20 and 30 N at its two fingers must preload 25 N ...
+    assert squeeze_to_hold(0.5, 2, 0.5, safety=1.25, design_normal_forces=[20.0, 30.0]) == \
+        pytest.approx(25.0)
+    # ... but loads lighter than the friction formula do not lower it, and a missing or
+    # non-finite set is ignored
+    assert squeeze_to_hold(0.5, 2, 0.5, safety=1.25, design_normal_forces=[1.0, 2.0]) == \
+        pytest.approx(friction_formula)
+    assert squeeze_to_hold(0.5, 2, 0.5, safety=1.25, design_normal_forces=[np.nan, 40.0]) == \
+        pytest.approx(friction_formula)
 
 
 def test_held_load_set_is_the_weight_plus_pushes_and_torques():
