@@ -26,6 +26,7 @@ import numpy as np
 import trimesh
 
 import drake_grasp as dg
+from drake_grasp.pipeline import ContactPlanner, PlanReport
 
 YCB = Path(__file__).resolve().parents[1].parent / "shared" / "objects" / "ycb"
 PER_N = ("candidates", "feasibility", "quality", "ranking")
@@ -46,12 +47,12 @@ def object_table(paths: list[Path], runs: int) -> list[str]:
     for path in paths:
         timings: dict[int, dict[str, list[float]]] = {n: {} for n in (2, 3, 4, 5)}
         load, regions = [], []
-        last: dict[int, dg.PlanReport] = {}
+        last: dict[int, PlanReport] = {}
         for _ in range(runs):
             start = time.perf_counter()
             obj = dg.load_object(path)
             load.append(time.perf_counter() - start)
-            planner = dg.ContactPlanner(obj)
+            planner = ContactPlanner(obj)
             regions.append(planner.region_seconds)
             for n in (2, 3, 4, 5):
                 report = planner.plan(n).report
@@ -113,7 +114,7 @@ def scaling_table(path: Path, runs: int) -> list[str]:
             start = time.perf_counter()
             obj = dg.load_object(mesh, name=path.stem)
             load.append(time.perf_counter() - start)
-            planner = dg.ContactPlanner(obj)
+            planner = ContactPlanner(obj)
             regions.append(planner.region_seconds)
             for n in per_n:
                 seconds = planner.plan(n).report.seconds
@@ -142,7 +143,7 @@ def main() -> int:
     scaling_path = next(p for p in sorted(YCB.glob("*.obj"))
                         if p.name.startswith(args.scaling_object))
     lines = [f"Contact pipeline, drake_grasp {dg.__version__}, ray backend "
-             f"{dg.ContactPlanner(dg.bundled_object('mug')).caster.backend}, "
+             f"{ContactPlanner(dg.bundled_object('mug')).caster.backend}, "
              f"medians of {args.runs} runs", ""]
     lines += object_table(paths, args.runs)
     lines += ["", *scaling_table(scaling_path, args.runs)]

@@ -1,61 +1,102 @@
 """drake_grasp: grasp planning for multi-fingered hands.
 
-Part A of the method (METHOD.md), the contact pipeline::
+The task-level API::
 
     import drake_grasp as dg
-    plan = dg.plan_contacts(dg.bundled_object("mug"), n_fingers=3)
-    print(plan.report.summary())
-    best = plan.best            # a ContactGrasp: points, normals, fingers, every index
+    obj = dg.load_object(dg.bundled_object("mug"))          # or your mesh, with its mass
+    planner = dg.GraspPlanner(dg.bundled_hand("human_hand"))  # or your URDF / MJCF / SDFormat
+    result = planner.plan(obj, n_fingers=3, num_grasps=5)   # a PlanResult, best grasp first
+    verdicts = dg.verify(result)                            # the Drake physics test
+    result.to_json("mug.json")                              # grasps with their verdicts
+    dg.write_html(result, "mug.html", verification=verdicts)  # standalone Meshcat page
+    viewer = dg.show(result)                                # live Meshcat (viewer.meshcat)
 
-Part B, refinement on a Drake hand-plus-object plant::
-
-    planner = dg.GraspPlanner("models/sdf/human_hand.sdf")
-    result = planner.plan(dg.bundled_object("mug"), n_fingers=3, num_grasps=5)
-    grasp = result.best         # a RefinedGrasp: joint_positions, X_W_palm, forces, indices
-
-Stages, one module each: :mod:`~drake_grasp.objects`, :mod:`~drake_grasp.regions`,
+Part A of the method alone (contact sets, no hand kinematics): :func:`plan_contacts`.
+Everything else lives in the stage modules, one per method stage, whose names are the
+pipeline: :mod:`~drake_grasp.objects`, :mod:`~drake_grasp.regions`,
 :mod:`~drake_grasp.candidates`, :mod:`~drake_grasp.feasibility`, :mod:`~drake_grasp.quality`,
-:mod:`~drake_grasp.ranking`, tied together by :mod:`~drake_grasp.pipeline`.
+:mod:`~drake_grasp.ranking` (tied together by :mod:`~drake_grasp.pipeline`), then
+:mod:`~drake_grasp.plant`, :mod:`~drake_grasp.refine` (inverse kinematics),
+:mod:`~drake_grasp.wrench` (contact forces), :mod:`~drake_grasp.planner`,
+:mod:`~drake_grasp.simulate` (verification); :mod:`~drake_grasp.hands` reads hand models and
+:mod:`~drake_grasp.viz` draws results.
+
+Names are loaded on first use (``import drake_grasp`` does not import Drake).
 """
 
 from __future__ import annotations
 
+import importlib
+import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from ._version import __version__
 from .errors import (
-    DegenerateMeshError,
     DrakeGraspError,
-    EmptyMeshError,
     HandModelError,
     InvalidParameterError,
-    MeshUnitsError,
-    NonFiniteMeshError,
-    ObjectFileNotFoundError,
     ObjectLoadError,
 )
-from .hands import Finger, HandDescription, load_hand
-from .objects import GraspObject, load_object
-from .parameters import FINGER_NAMES, HandParameters, PipelineParameters
-from .pipeline import ContactPlan, ContactPlanner, PlanReport, plan_contacts
-from .planner import GraspPlanner, PlannerConfig, PlanResult, RefinedGrasp
-from .plant import HandObjectPlant, build_plant
-from .ranking import ContactGrasp
-from .refine import HandIK, IKParameters, IKResult
-from .regions import CurvatureClass, RegionSet
-from .viewer import show
-from .wrench import (
-    DisturbanceSet,
-    WrenchResult,
-    disturbance_set,
-    gravity_load_cases,
-    held_load_set,
-    joint_torques,
-    optimize_contact_forces,
-    wrench_margin,
-)
+
+if TYPE_CHECKING:
+    from .hands import HandDescription, load_hand
+    from .objects import GraspObject, load_object
+    from .parameters import PipelineParameters
+    from .pipeline import ContactPlan, plan_contacts
+    from .planner import GraspPlanner, PlannerConfig, PlanResult, RefinedGrasp
+    from .refine import IKParameters
+    from .simulate import VerificationParameters, VerificationResult, verify
+    from .viz.viewer import GraspViewer, show, write_html
+
+#: The public API: name -> the module that defines it (imported on first use).
+_API = {
+    "load_object": "objects", "GraspObject": "objects",
+    "load_hand": "hands", "HandDescription": "hands",
+    "GraspPlanner": "planner", "PlannerConfig": "planner", "PlanResult": "planner",
+    "RefinedGrasp": "planner",
+    "PipelineParameters": "parameters", "IKParameters": "refine",
+    "plan_contacts": "pipeline", "ContactPlan": "pipeline",
+    "verify": "simulate", "VerificationParameters": "simulate",
+    "VerificationResult": "simulate",
+    "show": "viz.viewer", "write_html": "viz.viewer", "GraspViewer": "viz.viewer",
+}
+
+#: Names the package exported before the API was narrowed: still resolved, with a
+#: DeprecationWarning that says where they live.
+_MOVED = {
+    "FINGER_NAMES": "parameters", "HandParameters": "parameters",
+    "ContactPlanner": "pipeline", "PlanReport": "pipeline",
+    "ContactGrasp": "ranking", "CurvatureClass": "regions", "RegionSet": "regions",
+    "Finger": "hands", "HandObjectPlant": "plant", "build_plant": "plant",
+    "HandIK": "refine", "IKResult": "refine",
+    "DisturbanceSet": "wrench", "WrenchResult": "wrench", "disturbance_set": "wrench",
+    "gravity_load_cases": "wrench", "held_load_set": "wrench", "joint_torques": "wrench",
+    "optimize_contact_forces": "wrench", "wrench_margin": "wrench",
+    "DegenerateMeshError": "errors", "EmptyMeshError": "errors", "MeshUnitsError": "errors",
+    "NonFiniteMeshError": "errors", "ObjectFileNotFoundError": "errors",
+}
 
 _DATA = Path(__file__).resolve().parent / "data"
+
+
+def __getattr__(name: str) -> Any:
+    if name in _API:
+        value = getattr(importlib.import_module(f".{_API[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    if name in _MOVED:
+        module = f"{__name__}.{_MOVED[name]}"
+        warnings.warn(f"drake_grasp.{name} is not part of the top-level API any more: import "
+                      f"it from {module}", DeprecationWarning, stacklevel=2)
+        return getattr(importlib.import_module(module), name)
+    if name in {"viewer", "meshcat_cli", "hand"}:  # modules moved into subpackages
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'drake_grasp' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
 
 
 def bundled_hand(name: str = "human_hand") -> Path:
@@ -79,49 +120,29 @@ def bundled_object(name: str = "mug") -> Path:
 
 
 __all__ = [
-    "FINGER_NAMES",
-    "ContactGrasp",
     "ContactPlan",
-    "ContactPlanner",
-    "CurvatureClass",
-    "DegenerateMeshError",
-    "DisturbanceSet",
     "DrakeGraspError",
-    "EmptyMeshError",
-    "Finger",
     "GraspObject",
     "GraspPlanner",
+    "GraspViewer",
     "HandDescription",
-    "HandIK",
     "HandModelError",
-    "HandObjectPlant",
-    "HandParameters",
     "IKParameters",
-    "IKResult",
     "InvalidParameterError",
-    "MeshUnitsError",
-    "NonFiniteMeshError",
-    "ObjectFileNotFoundError",
     "ObjectLoadError",
     "PipelineParameters",
-    "PlanReport",
     "PlanResult",
     "PlannerConfig",
     "RefinedGrasp",
-    "RegionSet",
-    "WrenchResult",
+    "VerificationParameters",
+    "VerificationResult",
     "__version__",
-    "build_plant",
     "bundled_hand",
     "bundled_object",
-    "disturbance_set",
-    "gravity_load_cases",
-    "held_load_set",
-    "joint_torques",
     "load_hand",
     "load_object",
-    "optimize_contact_forces",
     "plan_contacts",
     "show",
-    "wrench_margin",
+    "verify",
+    "write_html",
 ]

@@ -180,7 +180,7 @@ def _build_parser() -> argparse.ArgumentParser:
                       "spread flat)")
     plan.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     plan.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from .meshcat_cli import add_arguments as add_meshcat_arguments
+    from .viz.meshcat_cli import add_arguments as add_meshcat_arguments
 
     add_meshcat_arguments(plan)  # --meshcat, --html PATH, --meshcat-host/-port, --browse-fingers
     from .simulate import add_verify_arguments, add_verify_command
@@ -244,7 +244,11 @@ def _plan(args: argparse.Namespace) -> int:
         status = verify_and_report(
             result, planner.hand, obj, parameters_from_args(args), out=args.verify_out,
             progress=not args.no_progress, collect=verifications)
-    from .meshcat_cli import run_viewers
+        if args.out:  # the verdicts next to their grasps
+            result = result.with_verifications(verifications)
+            result.to_json(args.out)
+            print(f"wrote {args.out} (with the verdicts)")
+    from .viz.meshcat_cli import run_viewers
 
     # Writes --html (with the verification's recorded motion when --verify ran), then serves
     # --meshcat until Ctrl-C.

@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -294,6 +294,9 @@ class PlanResult:
         n_fingers, seed: as asked.
         config: the :class:`PlannerConfig` used.
         version: drake_grasp's version.
+        verifications: each grasp's verdict (aligned with ``grasps``; a JSON-ready summary:
+            passed, reason, per-direction motion, squeeze, protocol parameters; no
+            trajectories) when the result came from :meth:`with_verifications`, else None.
     """
 
     grasps: list[RefinedGrasp]
@@ -305,10 +308,19 @@ class PlanResult:
     seed: int
     config: PlannerConfig
     version: str = _version
+    verifications: list[dict] | None = None
 
     @property
     def best(self) -> RefinedGrasp | None:
         return self.grasps[0] if self.grasps else None
+
+    def with_verifications(self, verifications: Sequence[Any]) -> PlanResult:
+        """This result with each grasp's verdict stored next to it (``verifications``: the
+        :func:`drake_grasp.verify` results, one per grasp, in order)."""
+        if len(verifications) != len(self.grasps):
+            raise InvalidParameterError(
+                f"{len(verifications)} verifications for {len(self.grasps)} grasps")
+        return replace(self, verifications=[v.verdict() for v in verifications])
 
     def summary(self) -> str:
         lines = [self.contact_report.summary(), self.refinement.message]
@@ -332,6 +344,8 @@ class PlanResult:
             "grasps": [g.to_dict() for g in self.grasps],
             "contact_report": jsonable(self.contact_report.to_dict()),
             "refinement": jsonable(self.refinement.to_dict()),
+            **({"verifications": jsonable(self.verifications)}
+               if self.verifications is not None else {}),
         }
 
     def to_json(self, path: str | Path | None = None, indent: int | None = 1) -> str:
@@ -359,6 +373,7 @@ class PlanResult:
             seed=int(data["seed"]),
             config=PlannerConfig.from_dict(data["config"]),
             version=data["version"],
+            verifications=data.get("verifications"),
         )
 
     @classmethod

@@ -324,7 +324,7 @@ class DirectionResult:
     reason: str
     trajectory: Trajectory
 
-    # The viewer's duck-typed trajectory interface (drake_grasp.viewer).
+    # The viewer's duck-typed trajectory interface (drake_grasp.viz.viewer).
     @property
     def times(self) -> np.ndarray:
         """``trajectory.times``."""
@@ -427,6 +427,22 @@ class VerificationResult:
             lines.append(f"  {d.direction}: {'pass' if d.passed else 'FAIL'} "
                          f"{1000 * d.translation:6.1f} mm {d.rotation_deg:5.1f} deg{lost}")
         return "\n".join(lines)
+
+    def verdict(self) -> dict:
+        """The verdict without the trajectories (what a plan result stores next to its
+        grasp): passed, reason, the settle and per-direction motion, the squeeze, the
+        penetration, the contact model and the protocol's parameters."""
+        def motion(d: DirectionResult) -> dict:
+            return {"direction": d.direction, "passed": bool(d.passed),
+                    "translation": float(d.translation), "rotation_deg": float(d.rotation_deg),
+                    "lost_contact": list(d.lost_contact)}
+
+        return {"passed": bool(self.passed), "reason": self.reason,
+                "passed_directions": self.passed_directions,
+                "settle": motion(self.settle), "directions": [motion(d) for d in self.directions],
+                "squeeze_force": float(self.squeeze_force), "squeeze_limit": self.squeeze_limit,
+                "initial_penetration": float(self.initial_penetration),
+                "contact_model": self.contact_model, "params": dict(self.params)}
 
     def to_dict(self) -> dict:
         data = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -1091,6 +1107,21 @@ def verify_result(result: Any, hand: HandDescription | str | Path | None = None,
 SIMULATION_FAILURES: tuple[type[Exception], ...] = (RuntimeError, ValueError, ArithmeticError)
 
 
+def verify(result: Any, params: VerificationParameters | None = None, *,
+           hand: HandDescription | str | Path | None = None,
+           obj: GraspObject | str | Path | None = None,
+           progress: Callable[[int, int], None] | None = None) -> list[VerificationResult]:
+    """Verify every grasp of a plan result in the Drake simulation (module docstring: the
+    protocol): one :class:`VerificationResult` per grasp, in order (:func:`verify_result`).
+    The hand and the object default to the ones the result names (its model path and object
+    source); pass them when the result was planned on objects built in memory.
+    ``result.with_verifications(verdicts)`` is the result with each verdict next to its grasp
+    (what ``to_json`` then writes)."""
+    if not hasattr(result, "grasps") or hasattr(result, "plan"):
+        raise InvalidParameterError("verify: give a PlanResult (GraspPlanner.plan's answer)")
+    return verify_result(result, hand, obj, params, progress=progress)
+
+
 def _first_line(error: BaseException) -> str:
     text = str(error).strip()
     line = text.splitlines()[0] if text else ""
@@ -1312,6 +1343,7 @@ __all__ = [
     "parameters_from_args",
     "run_verify_command",
     "verifications_to_json",
+    "verify",
     "verify_and_report",
     "verify_grasp",
     "verify_result",

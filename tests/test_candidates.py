@@ -9,10 +9,11 @@ import pytest
 
 import drake_grasp as dg
 from drake_grasp.candidates import generate_candidates
+from drake_grasp.parameters import HandParameters
 from drake_grasp.raycast import RayCaster
 from drake_grasp.regions import compute_regions
 
-HAND = dg.HandParameters()
+HAND = HandParameters()
 PARAMS = dg.PipelineParameters()
 
 
@@ -98,7 +99,7 @@ def test_normal_mode_uses_inward_normals(box_object):
 
 
 def test_rays_that_miss_or_hit_the_own_region_give_no_candidate(sphere_setup):
-    tiny_sphere_hand = dg.HandParameters(finger_angle_deg=55.0)
+    tiny_sphere_hand = HandParameters(finger_angle_deg=55.0)
     candidates = _candidates(sphere_setup, 5, hand=tiny_sphere_hand)
     # 2 phi_F = 110 degrees: the little finger's rays leave the sphere at the thumb.
     assert candidates.size == 0
@@ -116,7 +117,7 @@ def test_adaptive_finger_angle_spreads_fingers_on_thin_objects():
     from conftest import box_mesh
 
     obj = dg.load_object(box_mesh(extents=(0.03, 0.12, 0.12)), name="slab")
-    hand = dg.HandParameters(finger_angle_deg=16.0, min_spacing=0.02)
+    hand = HandParameters(finger_angle_deg=16.0, min_spacing=0.02)
     params = PARAMS.replace(opposite_mode="normal")  # thumbs all over the big faces
     caster = RayCaster(obj.mesh)
     regions = compute_regions(obj, hand, params, caster)

@@ -14,6 +14,8 @@ from conftest import REPO
 import drake_grasp as dg
 from drake_grasp import cli, simulate
 from drake_grasp.cli import EXIT_STATUS_MEANING, ExitStatus, main
+from drake_grasp.parameters import HandParameters
+from drake_grasp.planner import PlanResult
 
 
 def test_contacts_writes_json(tmp_path, capsys):
@@ -26,7 +28,7 @@ def test_contacts_writes_json(tmp_path, capsys):
     assert len(data["grasps"]) == 5
     assert data["grasps"][0]["fingers"] == ["thumb", "index", "middle"]
     assert data["report"]["n_fingers"] == 3
-    assert data["hand"]["fingertip_radius"] == dg.HandParameters().fingertip_radius
+    assert data["hand"]["fingertip_radius"] == HandParameters().fingertip_radius
 
 
 def test_cog_override_reaches_the_object(tmp_path):
@@ -186,11 +188,15 @@ def test_verify_passed_is_0_and_all_failed_is_3(mug_plan, tmp_path, capsys):
     assert not simulate.load_verifications(out)[0].passed
 
 
-def test_plan_verify_all_failed_is_3(capsys):
+def test_plan_verify_all_failed_is_3_and_out_keeps_the_verdicts(tmp_path, capsys):
+    out = tmp_path / "plan.json"
     status = main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "3", "-k", "1",
-                   "--verify", "--sim-friction", "0", "--no-progress"])
+                   "--verify", "--sim-friction", "0", "--no-progress", "--out", str(out)])
     assert status == ExitStatus.NOT_VERIFIED
     assert "verified: 0/1 grasps passed" in capsys.readouterr().out
+    stored = PlanResult.load(out).verifications
+    assert stored is not None and len(stored) == 1 and not stored[0]["passed"]
+    assert stored[0]["params"]["friction"] == 0.0
 
 
 def test_an_unexpected_exception_is_4_in_one_line(monkeypatch, capsys):

@@ -8,6 +8,8 @@ from conftest import box_mesh, sphere_mesh
 
 import drake_grasp as dg
 from drake_grasp.feasibility import aperture_test, palm_test, spacing_test
+from drake_grasp.parameters import HandParameters
+from drake_grasp.pipeline import ContactPlanner
 
 
 def test_aperture_limits_every_thumb_to_finger_distance():
@@ -54,7 +56,7 @@ def test_palm_finds_the_free_side_of_a_box_edge_grasp():
 
 
 def test_check_feasibility_counts_each_rejection_once_in_order(sphere_object):
-    planner = dg.ContactPlanner(sphere_object, dg.HandParameters(max_aperture=0.05))
+    planner = ContactPlanner(sphere_object, HandParameters(max_aperture=0.05))
     plan = planner.plan(2)
     # The sphere is 8 cm across: every 2-finger candidate is wider than the aperture.
     assert plan.report.rejected == {"aperture": plan.report.candidates, "spacing": 0, "palm": 0}
@@ -64,7 +66,7 @@ def test_check_feasibility_counts_each_rejection_once_in_order(sphere_object):
 
 @pytest.mark.parametrize("clearance", [0.01, 0.08])
 def test_palm_clearance_decides_sphere_grasps(sphere_object, clearance):
-    plan = dg.ContactPlanner(sphere_object, dg.HandParameters(palm_clearance=clearance)).plan(2)
+    plan = ContactPlanner(sphere_object, HandParameters(palm_clearance=clearance)).plan(2)
     if clearance < 0.04:
         assert plan.report.rejected["palm"] == plan.report.candidates > 0
         assert "palm" in plan.report.message

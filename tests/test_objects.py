@@ -10,6 +10,13 @@ import trimesh
 from conftest import YCB_DIR, YCB_OBJECTS, box_mesh, require, sphere_mesh, ycb
 
 import drake_grasp as dg
+from drake_grasp.errors import (
+    DegenerateMeshError,
+    EmptyMeshError,
+    MeshUnitsError,
+    NonFiniteMeshError,
+    ObjectFileNotFoundError,
+)
 
 
 def test_box_mass_properties_are_exact():
@@ -116,14 +123,14 @@ def test_every_ycb_object_gets_plausible_mass_properties():
 
 
 def test_missing_file():
-    with pytest.raises(dg.ObjectFileNotFoundError, match="object file not found"):
+    with pytest.raises(ObjectFileNotFoundError, match="object file not found"):
         dg.load_object("/no/such/mesh.obj")
 
 
 def test_unreadable_file(tmp_path):
     path = tmp_path / "broken.stl"
     path.write_bytes(b"solid x\nfacet normal garbage\x00\x01\x02 not a mesh")
-    with pytest.raises((dg.ObjectLoadError, dg.EmptyMeshError), match=r"broken\.stl"):
+    with pytest.raises((dg.ObjectLoadError, EmptyMeshError), match=r"broken\.stl"):
         dg.load_object(path)
 
 
@@ -137,7 +144,7 @@ def test_unsupported_format(tmp_path):
 def test_empty_mesh(tmp_path):
     path = tmp_path / "empty.obj"
     path.write_text("# nothing here\n")
-    with pytest.raises(dg.EmptyMeshError, match="0 faces"):
+    with pytest.raises(EmptyMeshError, match="0 faces"):
         dg.load_object(path)
 
 
@@ -145,28 +152,28 @@ def test_nan_vertices():
     box = trimesh.creation.box(extents=(0.05, 0.05, 0.05))
     vertices = box.vertices.copy()
     vertices[3, 1] = math.nan
-    with pytest.raises(dg.NonFiniteMeshError, match="NaN or infinite"):
+    with pytest.raises(NonFiniteMeshError, match="NaN or infinite"):
         dg.load_object(trimesh.Trimesh(vertices, box.faces, process=False))
 
 
 def test_all_faces_degenerate():
     vertices = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.05, 0.0]])
     faces = np.array([[0, 1, 2], [0, 0, 3]])
-    with pytest.raises(dg.DegenerateMeshError, match="degenerate"):
+    with pytest.raises(DegenerateMeshError, match="degenerate"):
         dg.load_object(trimesh.Trimesh(vertices, faces, process=False))
 
 
 def test_millimetre_mesh_is_refused_with_a_scale_hint(tmp_path):
     path = tmp_path / "box_mm.stl"
     trimesh.creation.box(extents=(60.0, 80.0, 100.0)).export(path)
-    with pytest.raises(dg.MeshUnitsError, match=r"scale=0\.001"):
+    with pytest.raises(MeshUnitsError, match=r"scale=0\.001"):
         dg.load_object(path)
     obj = dg.load_object(path, scale=0.001)
     np.testing.assert_allclose(np.sort(obj.extents), [0.06, 0.08, 0.10], rtol=1e-9)
 
 
 def test_tiny_mesh_is_refused():
-    with pytest.raises(dg.MeshUnitsError, match="too small"):
+    with pytest.raises(MeshUnitsError, match="too small"):
         dg.load_object(trimesh.creation.box(extents=(0.001, 0.001, 0.001)))
 
 

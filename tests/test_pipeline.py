@@ -10,7 +10,10 @@ import pytest
 from conftest import YCB_OBJECTS, box_mesh, sphere_mesh, ycb
 
 import drake_grasp as dg
-from drake_grasp.ranking import line_distance, quality_table
+from drake_grasp.parameters import HandParameters
+from drake_grasp.pipeline import ContactPlanner
+from drake_grasp.ranking import ContactGrasp, line_distance, quality_table
+from drake_grasp.regions import CurvatureClass
 
 
 def test_sphere_two_finger_grasps_are_antipodal_with_best_distribution(sphere_object):
@@ -34,7 +37,7 @@ def test_box_face_grasps_have_curvature_index_n():
     obj = dg.load_object(box_mesh())
     for n in (2, 3, 4):
         plan = dg.plan_contacts(obj, n_fingers=n)
-        on_faces = np.all(plan.candidates.curvature_class == dg.CurvatureClass.PLANAR, axis=1)
+        on_faces = np.all(plan.candidates.curvature_class == CurvatureClass.PLANAR, axis=1)
         feasible_faces = np.flatnonzero(on_faces & plan.feasibility.feasible)
         assert len(feasible_faces) > 0, n
         table = quality_table(obj, plan.candidates, feasible_faces)
@@ -83,7 +86,7 @@ def test_report_counts_add_up(mug_object):
 
 def test_grasp_round_trips_through_a_dict(mug_object):
     grasp = dg.plan_contacts(mug_object, n_fingers=3).best
-    again = dg.ContactGrasp.from_dict(json.loads(json.dumps(grasp.to_dict())))
+    again = ContactGrasp.from_dict(json.loads(json.dumps(grasp.to_dict())))
     assert again.fingers == grasp.fingers
     np.testing.assert_array_equal(again.points, grasp.points)
     assert again.epsilon == grasp.epsilon
@@ -91,7 +94,7 @@ def test_grasp_round_trips_through_a_dict(mug_object):
 
 @pytest.mark.parametrize("path", YCB_OBJECTS, ids=lambda p: p.stem)
 def test_every_ycb_object_has_force_closure_grasps_for_every_n(path):
-    planner = dg.ContactPlanner(path)
+    planner = ContactPlanner(path)
     for n in (2, 3, 4, 5):
         plan = planner.plan(n)
         assert plan.grasps, f"{path.stem}, n = {n}: {plan.report.message}"
@@ -109,7 +112,7 @@ def test_a_hand_too_small_for_the_object_is_explained():
 
 def test_no_grasping_region_is_explained(sphere_object):
     plan = dg.plan_contacts(sphere_object, n_fingers=2,
-                            hand=dg.HandParameters(fingertip_radius=0.2, min_spacing=0.2,
+                            hand=HandParameters(fingertip_radius=0.2, min_spacing=0.2,
                                                    max_spacing=0.3))
     assert plan.grasps == []
     assert "smaller than a fingertip" in plan.report.message
@@ -120,16 +123,16 @@ def test_finger_count_errors(sphere_object):
         dg.plan_contacts(sphere_object, n_fingers=6)
     with pytest.raises(dg.InvalidParameterError, match="from 2 to 5"):
         dg.plan_contacts(sphere_object, n_fingers=1)
-    three = dg.HandParameters(num_fingers=3)
+    three = HandParameters(num_fingers=3)
     with pytest.raises(dg.InvalidParameterError, match="the hand has 3 fingers"):
         dg.plan_contacts(sphere_object, n_fingers=4, hand=three)
 
 
 def test_parameter_errors():
     with pytest.raises(dg.InvalidParameterError, match="fingertip_radius"):
-        dg.HandParameters(fingertip_radius=float("nan"))
+        HandParameters(fingertip_radius=float("nan"))
     with pytest.raises(dg.InvalidParameterError, match="min_spacing"):
-        dg.HandParameters(min_spacing=0.1, max_spacing=0.05)
+        HandParameters(min_spacing=0.1, max_spacing=0.05)
     with pytest.raises(dg.InvalidParameterError, match="opposite_mode"):
         dg.PipelineParameters(opposite_mode="random")
     with pytest.raises(dg.InvalidParameterError, match="unknown"):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 import drake_grasp as dg
+from drake_grasp.pipeline import ContactPlanner
 from drake_grasp.ranking import QualityTable, hierarchical_order
 
 
@@ -50,7 +51,7 @@ def test_every_candidate_is_ranked_once():
 
 
 def test_force_closure_stops_at_k_and_skips_near_duplicates(sphere_object):
-    planner = dg.ContactPlanner(sphere_object)
+    planner = ContactPlanner(sphere_object)
     plan = planner.plan(3, num_grasps=4)
     report = plan.report
     assert len(plan.grasps) == 4
@@ -69,7 +70,7 @@ def test_force_closure_stops_at_k_and_skips_near_duplicates(sphere_object):
 def test_force_closure_budget_is_honoured_and_reported(box_object):
     params = dg.PipelineParameters(max_force_closure_evaluations=1, num_grasps=5,
                                    min_epsilon=10.0)  # nothing can pass
-    plan = dg.ContactPlanner(box_object, params=params).plan(3)
+    plan = ContactPlanner(box_object, params=params).plan(3)
     assert plan.grasps == []
     assert plan.report.force_closure_evaluated <= 2  # once per opposite-point mode
     assert "budget" in plan.report.message

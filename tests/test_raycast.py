@@ -7,6 +7,8 @@ import pytest
 from conftest import sphere_mesh
 
 import drake_grasp as dg
+from drake_grasp.parameters import HandParameters
+from drake_grasp.pipeline import ContactPlanner
 from drake_grasp.raycast import EMBREE_AVAILABLE, RayCaster
 
 
@@ -47,9 +49,9 @@ def test_embree_and_python_engines_agree(mug_object):
 
 @pytest.mark.skipif(not EMBREE_AVAILABLE, reason="embreex is not installed")
 def test_the_pipeline_gives_the_same_grasps_with_either_engine(mug_object):
-    hand, params = dg.HandParameters(), dg.PipelineParameters()
-    a = dg.ContactPlanner(mug_object, hand, params, ray_backend="embree").plan(3)
-    b = dg.ContactPlanner(mug_object, hand, params, ray_backend="python").plan(3)
+    hand, params = HandParameters(), dg.PipelineParameters()
+    a = ContactPlanner(mug_object, hand, params, ray_backend="embree").plan(3)
+    b = ContactPlanner(mug_object, hand, params, ray_backend="python").plan(3)
     assert a.report.ray_backend == "embree" and b.report.ray_backend == "python"
     assert len(a.grasps) == len(b.grasps) > 0
     for x, y in zip(a.grasps, b.grasps, strict=True):

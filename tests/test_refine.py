@@ -9,6 +9,9 @@ import pytest
 from conftest import REPO, SHARED, box_mesh, require, sphere_mesh, ycb_object
 
 import drake_grasp as dg
+from drake_grasp.pipeline import ContactPlanner
+from drake_grasp.plant import build_plant
+from drake_grasp.ranking import ContactGrasp
 from drake_grasp.refine import HandIK, IKParameters, kinematic_indices
 
 MODELS = REPO / "models" / "sdf"
@@ -22,9 +25,9 @@ def human_hand():
 
 def _refine(hand, obj, n, count=4, params=None):
     planner = dg.GraspPlanner(hand)
-    contacts = dg.ContactPlanner(obj, planner.hand_parameters(n),
+    contacts = ContactPlanner(obj, planner.hand_parameters(n),
                                  planner.config.pipeline.replace(num_grasps=count)).plan(n)
-    system = dg.build_plant(hand, obj)
+    system = build_plant(hand, obj)
     ik = HandIK(system, obj, params or IKParameters())
     return contacts, ik, [ik.solve(g) for g in contacts.grasps]
 
@@ -104,7 +107,7 @@ def test_an_unreachable_contact_set_fails_with_a_reason(human_hand):
     contacts, ik, _ = _refine(human_hand, obj, 2, count=1)
     grasp = contacts.grasps[0]
     # Contacts 40 cm apart: no human hand spans that.
-    far = dg.ContactGrasp.from_dict({**grasp.to_dict(),
+    far = ContactGrasp.from_dict({**grasp.to_dict(),
                                      "points": (grasp.points * [[1, 1, 1], [5, 5, 5]]).tolist()})
     result = ik.solve(far)
     assert not result.success

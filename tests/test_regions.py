@@ -9,14 +9,15 @@ import pytest
 from conftest import box_mesh, cylinder_mesh, sphere_mesh
 
 import drake_grasp as dg
+from drake_grasp.parameters import HandParameters
 from drake_grasp.raycast import RayCaster
-from drake_grasp.regions import CurvatureClass, compute_regions
+from drake_grasp.regions import CurvatureClass, RegionSet, compute_regions
 
-HAND = dg.HandParameters()
+HAND = HandParameters()
 PARAMS = dg.PipelineParameters()
 
 
-def regions_of(obj: dg.GraspObject, hand=HAND, params=PARAMS) -> dg.RegionSet:
+def regions_of(obj: dg.GraspObject, hand=HAND, params=PARAMS) -> RegionSet:
     return compute_regions(obj, hand, params, RayCaster(obj.mesh))
 
 

@@ -17,6 +17,7 @@ import pytest
 import drake_grasp as dg
 from drake_grasp import meshcat_cli
 from drake_grasp import viewer as vw
+from drake_grasp.regions import CurvatureClass
 
 ALLEGRO = Path(__file__).resolve().parents[2] / "shared" / "hands" / "allegro_right" / \
     "allegro_rh.sdf"
@@ -39,7 +40,6 @@ def _release_meshcats():
     """Drop every Meshcat on this (the creating) thread after each test: Drake aborts when a
     Meshcat is destroyed on another thread, e.g. by a garbage collection there."""
     yield
-    vw._VIEWERS.clear()
     gc.collect()
 
 
@@ -84,8 +84,8 @@ def local_meshcat():
 
 def test_show_structure_and_controls(planned: dict) -> None:
     result = planned["results"][3]
-    meshcat = dg.viewer.show(result, local_meshcat())
-    viewer = vw.viewer_of(meshcat)
+    viewer = dg.show(result, local_meshcat())
+    meshcat = viewer.meshcat
     root = vw.OBJECT_PATH
     for path in (f"{root}/mesh", f"{root}/cog", f"{root}/regions", f"{root}/convex_pieces",
                  f"{root}/candidates/n3", f"{root}/grasps/n3/g0/contacts",
@@ -98,8 +98,8 @@ def test_show_structure_and_controls(planned: dict) -> None:
     assert plan is not None and not viewer.notes, viewer.notes
     classes = {int(plan.regions.curvature_class[i]) for i in plan.regions.grasping_ids}
     for cls in classes:
-        name, _ = vw.CLASS_COLORS[dg.CurvatureClass(cls)]
-        assert meshcat.HasPath(f"{root}/regions/{dg.CurvatureClass(cls).label} ({name})")
+        name, _ = vw.CLASS_COLORS[CurvatureClass(cls)]
+        assert meshcat.HasPath(f"{root}/regions/{CurvatureClass(cls).label} ({name})")
     # The hand's geometry, posed by the MeshcatVisualizer.
     assert viewer._hand_geometry_paths and all(meshcat.HasPath(p)
                                                for p in viewer._hand_geometry_paths)
@@ -127,8 +127,8 @@ def test_candidate_status_matches_feasibility_counts(planned: dict) -> None:
 
 def test_browse_with_sliders_and_buttons(planned: dict) -> None:
     results = planned["results"]
-    meshcat = dg.viewer.show(results, local_meshcat())
-    viewer = vw.viewer_of(meshcat)
+    viewer = dg.show(results, local_meshcat())
+    meshcat = viewer.meshcat
     assert [(s.n_fingers, s.rank) for s in viewer.states] == [(2, 0), (2, 1), (3, 0), (3, 1)][
         :len(viewer.states)]
     assert viewer.selected == 0
