@@ -508,6 +508,59 @@ def _system(hand: HandDescription, obj: GraspObject, params: VerificationParamet
     return _SYSTEMS[key]
 
 
+@dataclass(frozen=True)
+class SqueezeCommand:
+    """The squeeze as the position servos command it (:func:`squeeze_command`).
+
+    Attributes:
+        forces: (n, 3) the fingertip forces on the object after scaling (N).
+        joint_offsets: (na,) commanded actuator positions past the contact posture, tau / Kp.
+        scale: the one factor applied to the balanced squeeze (keeps its balance).
+        limit: "" (the squeeze as wanted, or raised to the minimum travel), "effort" (capped
+            at ``squeeze_effort_fraction`` of an effort limit) or "travel" (capped at
+            ``max_squeeze_travel`` of commanded fingertip travel).
+    """
+
+    forces: np.ndarray
+    joint_offsets: np.ndarray
+    scale: float
+    limit: str
+
+
+def squeeze_command(jacobians: np.ndarray, forces: np.ndarray, kp: np.ndarray,
+                    effort: np.ndarray, params: VerificationParameters) -> SqueezeCommand:
+    """Scale a balanced squeeze ``forces`` (n, 3) to what the hand's position servos can
+    command **[ours]** (module docstring, "Squeeze"): with fingertip Jacobians ``jacobians``
+    (n, 3, na) over the actuators, torques tau = sum J_i^T f_i, offsets dq = tau / Kp. One
+    factor for all fingers (the balance is kept): up until every fingertip is commanded at
+    least ``params.min_squeeze_travel`` past its contact, then down within
+    ``params.squeeze_effort_fraction`` of every effort limit, then within
+    ``params.max_squeeze_travel``. Actuators without a gain (Kp = 0) get no offset; zero
+    effort limits are not limits."""
+    jacobians = np.asarray(jacobians, float)
+    forces = np.asarray(forces, float)
+    kp, effort = np.asarray(kp, float), np.asarray(effort, float)
+    n = len(forces)
+    tau = np.einsum("ijq,ij->q", jacobians, forces)
+    limited = effort > 0
+    ratio = float(np.max(np.abs(tau[limited]) / effort[limited])) if limited.any() else 0.0
+    dq = np.divide(tau, kp, out=np.zeros_like(tau), where=kp > 0)
+    travels = np.array([float(np.linalg.norm(jacobians[i] @ dq)) for i in range(n)])
+    # A light object asks for so little force that a stiff finger would be commanded a
+    # fraction of a millimetre past its contact, less than the IK's contact tolerance: press
+    # harder (in balance) until every finger travels at least min_squeeze_travel.
+    scale, limit = 1.0, ""
+    if travels.size and 0 < travels.min() < params.min_squeeze_travel:
+        scale = params.min_squeeze_travel / travels.min()
+    if ratio * scale > params.squeeze_effort_fraction:
+        scale, limit = params.squeeze_effort_fraction / ratio, "effort"
+    travel = float(travels.max()) * scale if travels.size else 0.0
+    if travel > params.max_squeeze_travel:
+        scale *= params.max_squeeze_travel / travel
+        limit = "travel"
+    return SqueezeCommand(forces * scale, dq * scale, float(scale), limit)
+
+
 class _Run:
     """One grasp's simulation state: the diagram context, ports and measurement helpers."""
 
@@ -601,27 +654,12 @@ class _Run:
         f_squeeze = balanced_squeeze(points, normals, obj.com, squeeze, params.design_friction)
         if f_squeeze is None:  # the contacts cannot squeeze in balance: press along normals
             f_squeeze = -squeeze * normals / np.linalg.norm(normals, axis=1, keepdims=True)
-        tau = np.einsum("ijq,ij->q", jacobians, f_squeeze)
-        limited = self.effort > 0
-        ratio = np.max(np.abs(tau[limited]) / self.effort[limited]) if limited.any() else 0.0
-        dq = np.divide(tau, self.kp, out=np.zeros_like(tau), where=self.kp > 0)
-        travels = np.array([float(np.linalg.norm(jacobians[i] @ dq)) for i in range(n)])
-        # A light object asks for so little force that a stiff finger would be commanded a
-        # fraction of a millimetre past its contact, less than the IK's contact tolerance:
-        # press harder (in balance) until every finger travels at least min_squeeze_travel.
-        scale, self.squeeze_limit = 1.0, ""
-        if travels.min() > 0 and travels.min() < params.min_squeeze_travel:
-            scale = params.min_squeeze_travel / travels.min()
-        if ratio * scale > params.squeeze_effort_fraction:
-            scale, self.squeeze_limit = params.squeeze_effort_fraction / ratio, "effort"
-        travel = float(travels.max()) * scale
-        if travel > params.max_squeeze_travel:
-            scale *= params.max_squeeze_travel / travel
-            self.squeeze_limit = "travel"
+        command = squeeze_command(jacobians, f_squeeze, self.kp, self.effort, params)
+        self.squeeze_limit = command.limit
         self.squeeze_wanted = squeeze
-        self.squeeze_forces = f_squeeze * scale
+        self.squeeze_forces = command.forces
         self.squeeze = float(np.mean(-np.sum(self.squeeze_forces * normals, axis=1)))
-        q_desired += dq * scale
+        q_desired += command.joint_offsets
         # The fingers close until they touch, then squeeze: where a finger's real collision
         # geometry starts short of the object (the planner's contact sphere is an
         # approximation of a mesh fingertip, within the IK's tolerance), its command also

@@ -369,3 +369,51 @@ def test_human_hand_five_fingers():
         pytest.skip(result.refinement.message)
     verified = simulate.verify_result(result, planner.hand, obj)
     assert verified and all(v.contact_model in ("point", "none") for v in verified)
+
+
+# The squeeze the servos command: a pure function with known answers (one joint per finger,
+# fingertip moving along x with unit lever, two fingers pressing against each other).
+def _pinch_jacobians() -> np.ndarray:
+    jacobians = np.zeros((2, 3, 2))
+    jacobians[0, 0, 0] = 1.0  # finger 0's joint moves its tip along +x (1 m/rad)
+    jacobians[1, 0, 1] = -1.0  # finger 1's joint moves its tip along -x
+    return jacobians
+
+
+def test_squeeze_command_as_wanted_when_within_every_limit():
+    from drake_grasp.simulate import squeeze_command
+
+    forces = np.array([[2.0, 0, 0], [-2.0, 0, 0]])  # 2 N each, in balance
+    command = squeeze_command(_pinch_jacobians(), forces, kp=np.array([500.0, 500.0]),
+                              effort=np.array([10.0, 10.0]), params=VerificationParameters())
+    assert command.limit == "" and command.scale == pytest.approx(1.0)
+    np.testing.assert_allclose(command.joint_offsets, [2.0 / 500, 2.0 / 500])  # tau / Kp
+    np.testing.assert_allclose(command.forces, forces)
+
+
+def test_squeeze_command_raised_to_the_minimum_travel_then_capped_by_effort():
+    from drake_grasp.simulate import squeeze_command
+
+    params = VerificationParameters()  # min travel 1 mm, 90 % of effort, max travel 2 cm
+    forces = np.array([[0.1, 0, 0], [-0.1, 0, 0]])
+    stiff = squeeze_command(_pinch_jacobians(), forces, np.array([1000.0, 1000.0]),
+                            np.array([10.0, 10.0]), params)
+    # 0.1 N / 1000 N/m = 0.1 mm of travel: raised ten times, to 1 mm
+    assert stiff.limit == "" and stiff.scale == pytest.approx(10.0)
+    np.testing.assert_allclose(np.abs(stiff.joint_offsets), [1e-3, 1e-3])
+    weak = squeeze_command(_pinch_jacobians(), forces, np.array([1000.0, 1000.0]),
+                           np.array([0.5, 0.5]), params)
+    # the raise would need 1 N m of a 0.5 N m joint: capped at 90 % of it, 0.45 N
+    assert weak.limit == "effort"
+    np.testing.assert_allclose(np.abs(weak.forces[:, 0]), [0.45, 0.45])
+
+
+def test_squeeze_command_capped_by_travel_on_a_soft_servo():
+    from drake_grasp.simulate import squeeze_command
+
+    forces = np.array([[5.0, 0, 0], [-5.0, 0, 0]])
+    command = squeeze_command(_pinch_jacobians(), forces, np.array([50.0, 50.0]),
+                              np.array([100.0, 100.0]), VerificationParameters())
+    # 5 N / 50 N/m = 10 cm of travel > 2 cm: scaled to 2 cm, i.e. 1 N
+    assert command.limit == "travel" and command.scale == pytest.approx(0.2)
+    np.testing.assert_allclose(np.abs(command.joint_offsets), [0.02, 0.02])
