@@ -42,8 +42,9 @@ from .pipeline import ContactPlanner, PlanReport
 from .plant import HandObjectPlant, build_plant
 from .quality import force_closure_epsilon
 from .ranking import ContactGrasp
-from .refine import HandIK, IKParameters, IKResult, kinematic_indices
+from .refine import HandIK, IKParameters, IKResult, KinematicIndices, kinematic_indices
 from .wrench import (
+    WrenchResult,
     balanced_squeeze,
     held_load_set,
     joint_torques,
@@ -392,6 +393,26 @@ class PlanResult:
         return cls.from_dict(data)
 
 
+@dataclass
+class _Refined:
+    """One candidate that came through the refinement (:meth:`GraspPlanner._refine`), before
+    the final ranking turns it into a :class:`RefinedGrasp`: the IK posture, the contact
+    forces, the kinematic indices, the joint torques (largest over the loads), the torque
+    ratio (loads and squeeze), the balanced squeeze, epsilon at the achieved contacts, the
+    index of the gravity-alone load case, and the seconds per stage."""
+
+    solution: IKResult
+    wrench: WrenchResult
+    indices: KinematicIndices
+    candidate: ContactGrasp
+    torques: np.ndarray
+    torque_ratio: float
+    squeeze: np.ndarray
+    epsilon: float
+    gravity_case: int
+    seconds: dict[str, float]
+
+
 class GraspPlanner:
     """Plans refined grasps for one hand (METHOD parts A and B).
 
@@ -476,7 +497,7 @@ class GraspPlanner:
 
         loads = held_load_set(obj.mass, config.push_factor, torque_arm=config.torque_arm)
         report = RefinementReport(coupled=bool(self.hand.couplings))
-        accepted: list[dict[str, Any]] = []
+        accepted: list[_Refined] = []
         refine_start = time.perf_counter()
         # Candidates come in growing batches: the first num_grasps * candidates_per_grasp, then,
         # while too few refine, up to max_candidates (the pipeline's order is deterministic, so
@@ -501,7 +522,7 @@ class GraspPlanner:
 
     def _refine_in_order(self, obj: GraspObject, ik: HandIK, loads: Any,
                          candidates: list[ContactGrasp], num_grasps: int,
-                         report: RefinementReport, accepted: list[dict[str, Any]],
+                         report: RefinementReport, accepted: list[_Refined],
                          refine_start: float, progress: Callable[[int, int], None] | None,
                          total: int) -> None:
         """Refine ``candidates`` in order into ``accepted`` until ``num_grasps`` are there or
@@ -521,12 +542,12 @@ class GraspPlanner:
                 progress(report.refined, total)
 
     def _result(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
-                report: RefinementReport, accepted: list[dict[str, Any]],
+                report: RefinementReport, accepted: list[_Refined],
                 seconds: dict[str, float], refine_start: float,
                 contact_report: PlanReport) -> PlanResult:
         """Rank the accepted grasps, finish the report and assemble the PlanResult."""
         for stage in ("ik", "wrench", "indices"):
-            seconds[stage] = sum(e["seconds"].get(stage, 0.0) for e in accepted) + \
+            seconds[stage] = sum(e.seconds.get(stage, 0.0) for e in accepted) + \
                 report.seconds.get(f"{stage}_failed", 0.0)
         seconds["refinement"] = time.perf_counter() - refine_start
         report.seconds.update(seconds)
@@ -556,7 +577,7 @@ class GraspPlanner:
                               torque_arm=self.config.torque_arm)
         report = RefinementReport(candidates=len(candidates),
                                   coupled=bool(self.hand.couplings))
-        accepted: list[dict[str, Any]] = []
+        accepted: list[_Refined] = []
         start = time.perf_counter()
         self._refine_in_order(obj, ik, loads, list(candidates), num_grasps, report, accepted,
                               start, progress, len(candidates))
@@ -566,7 +587,7 @@ class GraspPlanner:
                             {"plant": plant_seconds}, start, contact_report)
 
     def _refine(self, obj: GraspObject, ik: HandIK, candidate: ContactGrasp, loads: Any,
-                report: RefinementReport) -> dict[str, Any] | None:
+                report: RefinementReport) -> _Refined | None:
         config = self.config
         start = time.perf_counter()
         solution: IKResult = ik.solve(candidate)
@@ -635,53 +656,52 @@ class GraspPlanner:
                                                                        0.0) + value
             return None
         down = wrench.labels.index("gravity -z") if "gravity -z" in wrench.labels else 0
-        return {
-            "solution": solution, "wrench": wrench, "indices": indices, "candidate": candidate,
-            "torques": np.max(np.abs(per_joint), axis=0), "torque_ratio": ratio,
-            "squeeze": squeeze if squeeze is not None else np.zeros((len(solution.fingers), 3)),
-            "epsilon": epsilon, "down": down,
-            "seconds": {"ik": ik_seconds, "wrench": wrench_seconds,
-                        "indices": time.perf_counter() - start},
-        }
+        return _Refined(
+            solution=solution, wrench=wrench, indices=indices, candidate=candidate,
+            torques=np.max(np.abs(per_joint), axis=0), torque_ratio=ratio,
+            squeeze=squeeze if squeeze is not None else np.zeros((len(solution.fingers), 3)),
+            epsilon=epsilon, gravity_case=down,
+            seconds={"ik": ik_seconds, "wrench": wrench_seconds,
+                     "indices": time.perf_counter() - start})
 
 
-def _rank(entries: list[dict[str, Any]], hand: HandDescription) -> list[RefinedGrasp]:
+def _rank(entries: list[_Refined], hand: HandDescription) -> list[RefinedGrasp]:
     """Order refined grasps by the final-choice score (module docstring)."""
     if not entries:
         return []
 
-    def normalized(key: Callable[[dict[str, Any]], float]) -> np.ndarray:
+    def normalized(key: Callable[[_Refined], float]) -> np.ndarray:
         values = np.array([max(key(e), 0.0) for e in entries])
         best = values.max()
         return values / best if best > 0 else np.ones_like(values)
 
-    epsilon = normalized(lambda e: e["epsilon"])
-    margin = normalized(lambda e: e["wrench"].margin or 0.0)
-    manipulability = normalized(lambda e: e["indices"].manipulability)
-    limits = np.array([e["indices"].joint_limit_index for e in entries])
+    epsilon = normalized(lambda e: e.epsilon)
+    margin = normalized(lambda e: e.wrench.margin or 0.0)
+    manipulability = normalized(lambda e: e.indices.manipulability)
+    limits = np.array([e.indices.joint_limit_index for e in entries])
     stacked = np.maximum(np.stack([epsilon, margin, manipulability, limits]), 1e-3)
     score = np.exp(np.mean(np.log(stacked), axis=0))
-    within = np.array([e["torque_ratio"] <= 1.0 for e in entries])
+    within = np.array([e.torque_ratio <= 1.0 for e in entries])
     order = sorted(range(len(entries)), key=lambda i: (not within[i], -score[i], i))
     grasps = []
     for rank, i in enumerate(order):
         e = entries[i]
-        s, w, k = e["solution"], e["wrench"], e["indices"]
+        s, w, k = e.solution, e.wrench, e.indices
         grasps.append(RefinedGrasp(
             rank=rank, fingers=s.fingers, joint_names=hand.joint_names,
             joint_positions=s.joint_positions, X_W_root=s.X_W_root, X_W_palm=s.X_W_palm, q=s.q,
             contact_points=s.contact_points, contact_normals=s.contact_normals,
             sphere_centers=s.sphere_centers, contact_residuals=s.contact_residuals,
             pad_angles_deg=s.pad_angles_deg, max_penetration=s.max_penetration,
-            min_clearance=s.min_clearance, forces=w.forces[e["down"]],
-            load_labels=w.labels, load_forces=w.forces, squeeze_forces=e["squeeze"],
+            min_clearance=s.min_clearance, forces=w.forces[e.gravity_case],
+            load_labels=w.labels, load_forces=w.forces, squeeze_forces=e.squeeze,
             max_normal_force=w.max_normal_force,
             finger_max_normal_force=w.finger_max_normal_force,
-            wrench_margin=float(w.margin or 0.0), joint_torques=e["torques"],
-            torque_ratio=e["torque_ratio"], epsilon=e["epsilon"],
+            wrench_margin=float(w.margin or 0.0), joint_torques=e.torques,
+            torque_ratio=e.torque_ratio, epsilon=e.epsilon,
             manipulability=k.manipulability, joint_limit_index=k.joint_limit_index,
-            score=float(score[i]), contact=e["candidate"], ik_solver=s.solver,
-            ik_attempts=s.attempts, seconds=e["seconds"],
+            score=float(score[i]), contact=e.candidate, ik_solver=s.solver,
+            ik_attempts=s.attempts, seconds=e.seconds,
         ))
     return grasps
 
