@@ -153,26 +153,8 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
             normal, like a soft fingertip); every other pair stays point contact (Drake's
             hydroelastic-with-fallback model). **[ours]**
     """
-    from pydrake.common import MemoryFile
-    from pydrake.geometry import (
-        AddCompliantHydroelasticProperties,
-        AddRigidHydroelasticProperties,
-        CollisionFilterDeclaration,
-        Convex,
-        GeometrySet,
-        InMemoryMesh,
-        Mesh,
-        ProximityProperties,
-        Role,
-        RoleAssign,
-    )
     from pydrake.math import RigidTransform
-    from pydrake.multibody.plant import (
-        AddMultibodyPlantSceneGraph,
-        CoulombFriction,
-        DiscreteContactApproximation,
-    )
-    from pydrake.multibody.tree import PdControllerGains, RotationalInertia, SpatialInertia
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, DiscreteContactApproximation
     from pydrake.systems.framework import DiagramBuilder
 
     if not (isinstance(friction, (int, float)) and np.isfinite(friction) and friction >= 0):
@@ -188,22 +170,59 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
         plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)
     hand_instance = add_hand_to_plant(plant, hand.parse_path, hand.model_facts,
                                       model_path=hand.model_path)
-    coulomb = CoulombFriction(float(friction), float(friction))
+    tip_bodies = {hand.finger(f).tip_body for f in hand.finger_names} \
+        if hydroelastic_tips else set()
+    _set_hand_contact_properties(plant, scene_graph, hand_instance, friction, tip_bodies,
+                                 tip_hydroelastic_modulus, tip_dissipation)
+    if time_step > 0:  # continuous plants ignore PD gains
+        notes += _set_default_gains(plant, hand_instance, gain_angle, override_gains)
+    added = _add_object(plant, obj, friction, decomposition, use_cache, include_true_mesh,
+                        hydroelastic_tips)
+    if object_free:
+        plant.SetDefaultFloatingBaseBodyPose(added.body, X)
+    else:
+        plant.WeldFrames(plant.world_frame(), added.body.body_frame(), X)
+    if not gravity:
+        plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
+    plant.Finalize()
+    apply_collision_filters(plant, scene_graph, hand_instance, hand.collision_filter_pairs)
+    if added.mesh_geometry is not None:
+        _filter_against_everything(scene_graph, added.mesh_geometry)
+    diagram = builder.Build()
+    return HandObjectPlant(
+        diagram=diagram, plant=plant, scene_graph=scene_graph, hand=hand,
+        hand_instance=hand_instance, object_instance=added.instance, object_body=added.body,
+        piece_geometries=added.piece_geometries, mesh_geometry=added.mesh_geometry,
+        fingertip_geometries=_fingertip_geometries(plant, hand, hand_instance),
+        decomposition=added.decomposition,
+        hand_position_indices=np.array(
+            [plant.GetJointByName(n, hand_instance).position_start() for n in hand.joint_names],
+            dtype=int),
+        floating_base_position_start=_floating_base_start(plant, hand_instance),
+        time_step=float(time_step), object_free=object_free, notes=tuple(notes),
+    )
 
-    # Friction on every hand contact geometry; compliant fingertip spheres if asked for.
+
+def _set_hand_contact_properties(plant: Any, scene_graph: Any, hand_instance: Any,
+                                 friction: float, tip_bodies: set[str], modulus: float,
+                                 dissipation: float) -> None:
+    """Coulomb friction ``friction`` on every hand collision geometry; the bodies named in
+    ``tip_bodies`` become compliant hydroelastic (modulus, Hunt-Crossley dissipation)."""
+    from pydrake.geometry import AddCompliantHydroelasticProperties, ProximityProperties, RoleAssign
+    from pydrake.multibody.plant import CoulombFriction
+
+    coulomb = CoulombFriction(float(friction), float(friction))
     inspector = scene_graph.model_inspector()
     source = plant.get_source_id()
-    tip_bodies = {hand.finger(f).tip_body for f in hand.finger_names} if hydroelastic_tips \
-        else set()
     for body_index in plant.GetBodyIndices(hand_instance):
-        body_i = plant.get_body(body_index)
-        for gid in plant.GetCollisionGeometriesForBody(body_i):
+        body = plant.get_body(body_index)
+        for gid in plant.GetCollisionGeometriesForBody(body):
             props = ProximityProperties(inspector.GetProximityProperties(gid))
             if props.HasProperty("material", "coulomb_friction"):
                 props.UpdateProperty("material", "coulomb_friction", coulomb)
             else:
                 props.AddProperty("material", "coulomb_friction", coulomb)
-            if body_i.name() in tip_bodies:
+            if body.name() in tip_bodies:
                 # The whole tip body is compliant: a rigid phalanx next to a soft sphere
                 # would take over the load as soon as the pad compresses.
                 for group, key in (("hydroelastic", "resolution_hint"),
@@ -214,47 +233,83 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
                     if props.HasProperty(group, key):
                         props.RemoveProperty(group, key)
                 AddCompliantHydroelasticProperties(_resolution_hint(inspector.GetShape(gid)),
-                                                   float(tip_hydroelastic_modulus), props)
-                props.AddProperty("material", "hunt_crossley_dissipation",
-                                  float(tip_dissipation))
+                                                   float(modulus), props)
+                props.AddProperty("material", "hunt_crossley_dissipation", float(dissipation))
             scene_graph.AssignRole(source, gid, props, RoleAssign.kReplace)
 
-    # PD gains for actuators that have none (discrete plants only use them). Before Finalize,
-    # the per-instance GetJointActuatorIndices(instance) answers nothing: filter the full list.
-    if time_step > 0:
-        for index in plant.GetJointActuatorIndices():
-            actuator = plant.get_joint_actuator(index)
-            if actuator.model_instance() != hand_instance or (actuator.has_controller()
-                                                               and not override_gains):
-                continue
-            effort = actuator.effort_limit()
-            # A prismatic joint (a gripper's jaw) reaches full effort at a tenth of the angle
-            # read as metres (0.1 rad -> 1 cm).
-            prismatic = hasattr(actuator.joint(), "translation_axis")
-            error = gain_angle / 10.0 if prismatic else gain_angle
-            kp = effort / error if np.isfinite(effort) else 1.0
-            actuator.set_controller_gains(PdControllerGains(p=kp, d=0.01 * kp))
-            notes.append(f"actuator {actuator.name()}: default PD gains p={kp:.3g}")
 
-    # The object.
+def _set_default_gains(plant: Any, hand_instance: Any, gain_angle: float,
+                       override_gains: bool) -> list[str]:
+    """PD gains p = effort / error, d = 0.01 p for the hand's actuators that have none (all of
+    them with ``override_gains``); the error is ``gain_angle`` (rad), or a tenth of it read as
+    metres for a prismatic joint. Returns one note per actuator set."""
+    from pydrake.multibody.tree import PdControllerGains
+
+    notes = []
+    # Before Finalize, the per-instance GetJointActuatorIndices(instance) answers nothing:
+    # filter the full list.
+    for index in plant.GetJointActuatorIndices():
+        actuator = plant.get_joint_actuator(index)
+        if actuator.model_instance() != hand_instance or (actuator.has_controller()
+                                                           and not override_gains):
+            continue
+        effort = actuator.effort_limit()
+        # A prismatic joint (a gripper's jaw) reaches full effort at a tenth of the angle
+        # read as metres (0.1 rad -> 1 cm).
+        prismatic = hasattr(actuator.joint(), "translation_axis")
+        error = gain_angle / 10.0 if prismatic else gain_angle
+        kp = effort / error if np.isfinite(effort) else 1.0
+        actuator.set_controller_gains(PdControllerGains(p=kp, d=0.01 * kp))
+        notes.append(f"actuator {actuator.name()}: default PD gains p={kp:.3g}")
+    return notes
+
+
+@dataclass
+class _AddedObject:
+    instance: Any
+    body: Any
+    piece_geometries: tuple[Any, ...]
+    mesh_geometry: Any
+    decomposition: ConvexDecomposition
+
+
+def _add_object(plant: Any, obj: GraspObject, friction: float,
+                decomposition: DecompositionParameters | None, use_cache: bool,
+                include_true_mesh: bool, hydroelastic: bool) -> _AddedObject:
+    """The object as one rigid body with its mass properties: its convex pieces as collision
+    geometry (rigid hydroelastic when ``hydroelastic``), the true mesh as visual geometry
+    and, with ``include_true_mesh``, as a proximity geometry for point queries."""
+    from pydrake.common import MemoryFile
+    from pydrake.geometry import (
+        AddRigidHydroelasticProperties,
+        Convex,
+        InMemoryMesh,
+        Mesh,
+        ProximityProperties,
+    )
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import CoulombFriction
+    from pydrake.multibody.tree import RotationalInertia, SpatialInertia
+
+    coulomb = CoulombFriction(float(friction), float(friction))
     name = _sanitize(obj.name)
-    object_instance = plant.AddModelInstance(f"object_{name}")
+    instance = plant.AddModelInstance(f"object_{name}")
     inertia = np.asarray(obj.inertia, float)
     spatial = SpatialInertia.MakeFromCentralInertia(
         float(obj.mass), np.asarray(obj.com, float),
         RotationalInertia(inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1],
                           inertia[0, 2], inertia[1, 2]))
-    body = plant.AddRigidBody(name, object_instance, spatial)
+    body = plant.AddRigidBody(name, instance, spatial)
     pieces = convex_pieces(obj.mesh, obj.mesh_hash or None, decomposition, use_cache=use_cache)
     piece_ids = []
     for k, vertices in enumerate(pieces.pieces):
         shape = Convex(np.ascontiguousarray(vertices.T), f"{name}_piece_{k}")
-        piece_props = ProximityProperties()
-        piece_props.AddProperty("material", "coulomb_friction", coulomb)
-        if hydroelastic_tips:
-            AddRigidHydroelasticProperties(piece_props)
+        props = ProximityProperties()
+        props.AddProperty("material", "coulomb_friction", coulomb)
+        if hydroelastic:
+            AddRigidHydroelasticProperties(props)
         piece_ids.append(plant.RegisterCollisionGeometry(body, RigidTransform(), shape,
-                                                         f"{name}_piece_{k}", piece_props))
+                                                         f"{name}_piece_{k}", props))
     obj_text = trimesh.exchange.obj.export_obj(obj.mesh, include_normals=False,
                                                include_color=False, include_texture=False)
     in_memory = InMemoryMesh(mesh_file=MemoryFile(obj_text, ".obj", f"{name}.obj"))
@@ -264,38 +319,30 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
     if include_true_mesh:
         mesh_id = plant.RegisterCollisionGeometry(body, RigidTransform(), Mesh(in_memory),
                                                   f"{name}_mesh", coulomb)
-    if object_free:
-        plant.SetDefaultFloatingBaseBodyPose(body, X)
-    else:
-        plant.WeldFrames(plant.world_frame(), body.body_frame(), X)
-    if not gravity:
-        plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
-    plant.Finalize()
+    return _AddedObject(instance, body, tuple(piece_ids), mesh_id, pieces)
 
-    apply_collision_filters(plant, scene_graph, hand_instance, hand.collision_filter_pairs)
-    if mesh_id is not None:
-        everything = GeometrySet(list(inspector.GetGeometryIds(GeometrySet(
-            inspector.GetAllGeometryIds()), Role.kProximity)))
-        scene_graph.collision_filter_manager().Apply(
-            CollisionFilterDeclaration().ExcludeBetween(GeometrySet(mesh_id), everything))
-    diagram = builder.Build()
 
-    joint_index = {}
-    for name_j in hand.joint_names:
-        joint = plant.GetJointByName(name_j, hand_instance)
-        joint_index[name_j] = joint.position_start()
-    floating = plant.GetJointByName(FLOATING_BASE_JOINT, hand_instance) \
-        if plant.HasJointNamed(FLOATING_BASE_JOINT, hand_instance) else None
-    tips = {}
-    for finger in hand.fingers:
-        tip = plant.GetBodyByName(finger.tip_body, hand_instance)
-        tips[finger.name] = tuple(plant.GetCollisionGeometriesForBody(tip))
-    return HandObjectPlant(
-        diagram=diagram, plant=plant, scene_graph=scene_graph, hand=hand,
-        hand_instance=hand_instance, object_instance=object_instance, object_body=body,
-        piece_geometries=tuple(piece_ids), mesh_geometry=mesh_id, fingertip_geometries=tips,
-        decomposition=pieces,
-        hand_position_indices=np.array([joint_index[n] for n in hand.joint_names], dtype=int),
-        floating_base_position_start=floating.position_start() if floating else -1,
-        time_step=float(time_step), object_free=object_free, notes=tuple(notes),
-    )
+def _filter_against_everything(scene_graph: Any, geometry: Any) -> None:
+    """Exclude ``geometry`` from collision with every proximity geometry (the true mesh is
+    there for point queries only)."""
+    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, Role
+
+    inspector = scene_graph.model_inspector()
+    everything = GeometrySet(list(inspector.GetGeometryIds(GeometrySet(
+        inspector.GetAllGeometryIds()), Role.kProximity)))
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration().ExcludeBetween(GeometrySet(geometry), everything))
+
+
+def _fingertip_geometries(plant: Any, hand: HandDescription, hand_instance: Any
+                          ) -> dict[str, tuple[Any, ...]]:
+    """Per finger name, the collision geometries of its tip body."""
+    return {f.name: tuple(plant.GetCollisionGeometriesForBody(
+        plant.GetBodyByName(f.tip_body, hand_instance))) for f in hand.fingers}
+
+
+def _floating_base_start(plant: Any, hand_instance: Any) -> int:
+    """Position index of the hand's floating-base quaternion, or -1 without one."""
+    if not plant.HasJointNamed(FLOATING_BASE_JOINT, hand_instance):
+        return -1
+    return plant.GetJointByName(FLOATING_BASE_JOINT, hand_instance).position_start()
