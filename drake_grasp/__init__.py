@@ -16,7 +16,7 @@ Everything else lives in the stage modules, one per method stage, whose names ar
 pipeline: :mod:`~drake_grasp.objects`, :mod:`~drake_grasp.regions`,
 :mod:`~drake_grasp.candidates`, :mod:`~drake_grasp.feasibility`, :mod:`~drake_grasp.quality`,
 :mod:`~drake_grasp.ranking` (tied together by :mod:`~drake_grasp.pipeline`), then
-:mod:`~drake_grasp.plant`, :mod:`~drake_grasp.refine` (inverse kinematics),
+:mod:`~drake_grasp.plant`, :mod:`~drake_grasp.ik` (inverse kinematics),
 :mod:`~drake_grasp.wrench` (contact forces), :mod:`~drake_grasp.planner`,
 :mod:`~drake_grasp.simulate` (verification); :mod:`~drake_grasp.hands` reads hand models and
 :mod:`~drake_grasp.viz` draws results.
@@ -41,11 +41,11 @@ from .errors import (
 
 if TYPE_CHECKING:
     from .hands import HandDescription, load_hand
+    from .ik import IKParameters
     from .objects import GraspObject, load_object
     from .parameters import PipelineParameters
     from .pipeline import ContactPlan, plan_contacts
     from .planner import GraspPlanner, PlannerConfig, PlanResult, RefinedGrasp
-    from .refine import IKParameters
     from .simulate import VerificationParameters, VerificationResult, verify
     from .viz.viewer import GraspViewer, show, write_html
 
@@ -55,7 +55,7 @@ _API = {
     "load_hand": "hands", "HandDescription": "hands",
     "GraspPlanner": "planner", "PlannerConfig": "planner", "PlanResult": "planner",
     "RefinedGrasp": "planner",
-    "PipelineParameters": "parameters", "IKParameters": "refine",
+    "PipelineParameters": "parameters", "IKParameters": "ik",
     "plan_contacts": "pipeline", "ContactPlan": "pipeline",
     "verify": "simulate", "VerificationParameters": "simulate",
     "VerificationResult": "simulate",
@@ -69,7 +69,7 @@ _MOVED = {
     "ContactPlanner": "pipeline", "PlanReport": "pipeline",
     "ContactGrasp": "ranking", "CurvatureClass": "regions", "RegionSet": "regions",
     "Finger": "hands", "HandObjectPlant": "plant", "build_plant": "plant",
-    "HandIK": "refine", "IKResult": "refine",
+    "HandIK": "ik", "IKResult": "ik",
     "DisturbanceSet": "wrench", "WrenchResult": "wrench", "disturbance_set": "wrench",
     "gravity_load_cases": "wrench", "held_load_set": "wrench", "joint_torques": "wrench",
     "optimize_contact_forces": "wrench", "wrench_margin": "wrench",

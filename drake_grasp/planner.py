@@ -6,7 +6,7 @@ for the contact forces, then the final choice.
     result = planner.plan("mug.obj", n_fingers=3, num_grasps=5, seed=0)
     result.grasps[0].joint_positions, result.grasps[0].X_W_palm, result.grasps[0].forces
 
-For each candidate, best first: IK (:mod:`drake_grasp.refine`); at the achieved contacts the
+For each candidate, best first: IK (:mod:`drake_grasp.ik`); at the achieved contacts the
 friction-cone SOCP over the design loads (the weight, and the weight plus a k m g push along
 each axis direction or a torque: :func:`~drake_grasp.wrench.held_load_set`, what the physics
 verification applies), its margin against the per-finger force limit, the joint torques
@@ -36,13 +36,13 @@ from ._json import jsonable
 from ._version import __version__ as _version
 from .errors import InvalidParameterError
 from .hands import HandDescription, load_hand
+from .ik import HandIK, IKParameters, IKResult, KinematicIndices, kinematic_indices
 from .objects import GraspObject, load_object
 from .parameters import HandParameters, PipelineParameters
 from .pipeline import ContactPlanner, PlanReport
 from .plant import HandObjectPlant, build_plant
 from .quality import force_closure_epsilon
 from .ranking import ContactGrasp
-from .refine import HandIK, IKParameters, IKResult, KinematicIndices, kinematic_indices
 from .wrench import (
     WrenchResult,
     balanced_squeeze,
@@ -173,7 +173,7 @@ class RefinedGrasp:
         joint_torques: (nj,) largest |tau| per joint over the load cases (N m).
         torque_ratio: max over joints of |tau| / effort limit (<= 1: within limits).
         epsilon: Ferrari-Canny epsilon (L1) at the achieved contacts.
-        manipulability, joint_limit_index: kinematic indices (see :mod:`drake_grasp.refine`).
+        manipulability, joint_limit_index: kinematic indices (see :mod:`drake_grasp.ik`).
         score: the final-choice score (module docstring).
         contact: the contact-pipeline candidate that seeded it.
         ik_solver, ik_attempts: solver and seeds used.
@@ -414,7 +414,10 @@ class _Refined:
 
 
 class GraspPlanner:
-    """Plans refined grasps for one hand (METHOD parts A and B).
+    """Plans grasps one real hand can make (METHOD parts A and B): the contact sets of
+    :class:`~drake_grasp.pipeline.ContactPlanner` (part A), each turned into a hand posture
+    by inverse kinematics on the hand's model, with contact forces in friction cones and
+    joint torques within the hand's effort limits (part B).
 
     Args:
         hand: a :class:`~drake_grasp.hands.HandDescription` or a hand model path (SDFormat,
@@ -464,7 +467,7 @@ class GraspPlanner:
         return system, ik, time.perf_counter() - start
 
     def inverse_kinematics(self, obj: GraspObject) -> HandIK:
-        """The planner's :class:`~drake_grasp.refine.HandIK` for ``obj`` (built once per
+        """The planner's :class:`~drake_grasp.ik.HandIK` for ``obj`` (built once per
         object and cached; what :meth:`plan` and :meth:`refine` use)."""
         return self._system(obj)[1]
 

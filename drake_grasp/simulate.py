@@ -18,14 +18,14 @@ What is simulated (every choice below is **[ours]**; METHOD B only names the tes
   rubber pad; Hunt-Crossley dissipation 5 s/m) and the object's convex pieces rigid ones, so
   each fingertip touches through a pressure patch that also resists torsion about the normal
   (the soft-finger model the planner's force closure and wrench program assume); every other
-  pair (phalanges, palm) stays point contact. Measured on the benchmark
-  (``benchmarks/results``): two-finger pinches need the patch's torsion, they spin about
-  their axis with point contacts (n = 2, five hands, three objects: 19/22 pass hydroelastic,
-  4/22 point); multi-finger grasps do better with point contacts (4-5-finger hands on the 20
-  YCB objects: 121/132 point, 50/86 hydroelastic over the first 56 plans: objects creep and
-  turn under the sustained push, which we do not understand yet). :func:`contact_model_in_use`
-  reports what Drake actually produced and the tests check it. A compliant tip's penetration
-  is its deformation (1-3 mm at a few newtons).
+  pair (phalanges, palm) stays point contact. Why "auto" chooses per finger count: a
+  two-finger pinch holds a torque about its axis only through the patch's torsion (with point
+  contacts the object spins about that axis), while with three or more fingers the
+  hydroelastic patches let objects creep and turn under a sustained push, which we do not
+  understand yet; the measurements behind both are in ``benchmarks/results``
+  (``verify_quick_2_fingers_hydroelastic``, ``verify_ycb_4-5_fingers``).
+  :func:`contact_model_in_use` reports what Drake actually produced and the tests check it.
+  A compliant tip's penetration is its deformation (1-3 mm at a few newtons).
 * **The hand**: its root body at the planned pose, **welded** by locking its floating-base
   joint (``Joint.Lock``; SAP removes locked degrees of freedom, so the palm does not move at
   all, as if bolted to a rigid arm). The hand joints are driven by the model's actuators under

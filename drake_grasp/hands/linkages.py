@@ -2,7 +2,7 @@
 closure (:class:`~.model_facts.LoopClosure`) satisfied when the driven joints move.
 
 Drake's simulation enforces a closure as a ball constraint, and the inverse kinematics adds it
-as a constraint (:mod:`drake_grasp.refine`); forward kinematics does not know it. This module
+as a constraint (:mod:`drake_grasp.ik`); forward kinematics does not know it. This module
 solves the passive joints by least squares on the closure residuals (scipy), from a given
 guess, so the hand analysis can sample a closed finger's workspace and the simulation can
 compute how a fingertip moves per driven joint **[ours]**.

@@ -1,0 +1,625 @@
+"""Stage 7, inverse kinematics: a contact set turned into a hand posture (METHOD part B).
+
+Each ranked :class:`~drake_grasp.ranking.ContactGrasp` seeds a Drake ``InverseKinematics``
+program on the hand-plus-object plant (object welded at the world origin, so world = object
+frame):
+
+* **Finger assignment**: the thumb takes the thumb contact p_c; the opposed contacts, ordered by
+  their angle about the grasp axis as seen from the palm, go to the hand's other fingers in
+  their order across the palm (index, middle, ...).
+* **Constraints**: each fingertip's contact-sphere centre at p_i + r_i n_i, pushed out until
+  it is r_i from the true surface and from the convex pieces the simulation collides with
+  (within ``position_tolerance``); the finger pad
+  facing the surface (angle between the pad normal and -n_i at most ``pad_angle_deg``); a
+  minimum distance ``min_distance`` between every unfiltered pair of hand and object
+  geometries (the object's convex pieces), except the contacting tip bodies: their spheres
+  touch by design, and their other geometry (distal phalanx) must only stay out of the object,
+  pair by pair; the hand's own collision filters; joint limits.
+* **Cost**: squared distance of the hand joints from the relaxed posture (mid-range).
+* **Solving**: the palm is seeded on the side the palm test found free, facing the grasp, with
+  the relaxed fingertips' centroid on the targets' centroid; a first solve without the distance
+  constraint, then a second with it seeded by the first; a few restarts (palm direction turned
+  about the grasp axis, then flipped); SNOPT with iteration and time caps, IPOPT as fallback
+  (also capped) unless SNOPT found the constraints locally infeasible **[ours: seeds and
+  restarts]**.
+* **Measured afterwards** with SceneGraph in a context without the fingertip exclusion: the
+  contact residual of each finger (|distance from the sphere centre to the nearer of the true
+  surface and the convex pieces - r|),
+  the largest penetration of any hand geometry into the object, the smallest clearance of the
+  links that should not touch, the achieved contact points and normals on the true mesh.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from .errors import InvalidParameterError
+from .hands import Finger
+from .hands.linkages import closure_points
+from .objects import GraspObject
+from .plant import HandObjectPlant
+from .ranking import ContactGrasp
+
+
+@dataclass(frozen=True)
+class IKParameters:
+    """Knobs of the inverse-kinematics stage (METHOD part B) **[ours]**.
+
+    Attributes:
+        position_tolerance: half-width of the box around each sphere-centre target (m).
+        pad_angle_deg: largest angle between a finger pad's normal and the inward surface normal.
+        min_distance: clearance kept between hand and object geometries that should not touch,
+            and between non-adjacent hand links (m).
+        influence_distance: pairs farther apart than this are ignored by the distance
+            constraint (m).
+        posture_weight: weight of the squared joint distance from the relaxed posture.
+        attempts: seeds tried per contact set (each a two-stage solve).
+        max_iterations: SNOPT major iterations / IPOPT iterations per solve.
+        time_limit: seconds per solve. IPOPT honours it (max_cpu_time); SNOPT's own "Time
+            limit" is passed too but not reliable (its clock misses sub-millisecond function
+            evaluations), so SNOPT is bounded by ``max_iterations``.
+        solver: "snopt" (IPOPT as fallback), "ipopt" or "auto" (= "snopt" when available).
+        contact_tolerance: largest contact residual (m) for a posture to count as achieved.
+        penetration_tolerance: largest penetration (m) for a posture to count as achieved.
+        idle_posture: posture of the fingers a grasp does not use: "rest" (the model's zero
+            posture, extended for most hands), "relaxed" (mid-range) or "curled" (upper
+            limits).
+    """
+
+    position_tolerance: float = 1e-4
+    pad_angle_deg: float = 60.0
+    min_distance: float = 0.002
+    influence_distance: float = 0.01
+    posture_weight: float = 0.01
+    attempts: int = 3
+    max_iterations: int = 60
+    time_limit: float = 0.25
+    solver: str = "auto"
+    contact_tolerance: float = 1e-3
+    penetration_tolerance: float = 1e-3
+    idle_posture: str = "rest"
+
+    def __post_init__(self) -> None:
+        for name in ("position_tolerance", "pad_angle_deg", "influence_distance", "time_limit",
+                     "contact_tolerance", "penetration_tolerance"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise InvalidParameterError(f"IKParameters.{name} must be > 0, got {value!r}")
+        if not (math.isfinite(self.min_distance) and self.min_distance >= 0):
+            raise InvalidParameterError("IKParameters.min_distance must be >= 0")
+        if self.min_distance >= self.influence_distance:
+            raise InvalidParameterError(
+                "IKParameters.influence_distance must exceed min_distance")
+        if not (isinstance(self.attempts, int) and self.attempts >= 1):
+            raise InvalidParameterError("IKParameters.attempts must be an integer >= 1")
+        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
+            raise InvalidParameterError("IKParameters.max_iterations must be an integer >= 1")
+        if self.idle_posture not in ("rest", "relaxed", "curled"):
+            raise InvalidParameterError(
+                "IKParameters.idle_posture must be 'rest', 'relaxed' or 'curled'")
+        if self.solver not in ("auto", "snopt", "ipopt"):
+            raise InvalidParameterError(
+                f"IKParameters.solver must be 'auto', 'snopt' or 'ipopt', got {self.solver!r}")
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """A hand posture for one contact set, and how well it realizes it.
+
+    Attributes:
+        success: a posture within the contact and penetration tolerances was found.
+        reason: why not, when not.
+        fingers: the hand's finger assigned to each contact (contact order: thumb first).
+        q: (nq,) the plant's positions (floating base then joints).
+        joint_positions: hand joints in ``hand.joint_names`` order.
+        X_W_root, X_W_palm: 4x4 poses of the hand's root body and palm frame in the object frame.
+        sphere_centers: (n, 3) achieved fingertip sphere centres.
+        contact_points, contact_normals: (n, 3) nearest points of the true surface to the
+            sphere centres, and the outward normals there.
+        contact_residuals: (n,) |distance(centre, surface) - r| per finger (m).
+        pad_angles_deg: (n,) angle between each pad normal and the inward normal.
+        max_penetration: largest penetration of any hand geometry into the object (m, >= 0).
+        min_clearance: smallest distance from a non-contact hand geometry to the object (m).
+        solver: the solver of the accepted solve; attempts: seeds tried; seconds: wall time.
+    """
+
+    success: bool
+    reason: str
+    fingers: tuple[str, ...]
+    q: np.ndarray
+    joint_positions: np.ndarray
+    X_W_root: np.ndarray
+    X_W_palm: np.ndarray
+    sphere_centers: np.ndarray
+    contact_points: np.ndarray
+    contact_normals: np.ndarray
+    contact_residuals: np.ndarray
+    pad_angles_deg: np.ndarray
+    max_penetration: float
+    min_clearance: float
+    solver: str
+    attempts: int
+    seconds: float
+    attempt_log: tuple[str, ...] = field(default_factory=tuple)
+
+
+class HandIK:
+    """Inverse kinematics for one hand-plus-object plant (object welded), reused across
+    contact sets: the plant, the relaxed-posture fingertip geometry and the solvers are set up
+    once."""
+
+    def __init__(self, system: HandObjectPlant, obj: GraspObject,
+                 params: IKParameters | None = None) -> None:
+        from pydrake.geometry import Sphere
+        from pydrake.math import RigidTransform
+        from pydrake.solvers import IpoptSolver, SnoptSolver
+
+        if system.object_free:
+            raise InvalidParameterError("inverse kinematics needs a plant with the object welded")
+        self.system = system
+        self._object_mesh = obj.mesh
+        self.params = params or IKParameters()
+        self.hand = system.hand
+        plant = system.plant
+        self._context, self._plant_context = system.create_context()
+        self._sg_context = system.scene_graph.GetMyMutableContextFromRoot(self._context)
+        snopt, ipopt = SnoptSolver(), IpoptSolver()
+        self._snopt = snopt if snopt.available() and snopt.enabled() else None
+        self._ipopt = ipopt if ipopt.available() and ipopt.enabled() else None
+        if self._snopt is None and self._ipopt is None:
+            raise InvalidParameterError("neither SNOPT nor IPOPT is available in this pydrake")
+
+        instance = system.hand_instance
+        self._root = plant.GetBodyByName(self.hand.root_body, instance)
+        self._palm = plant.GetBodyByName(self.hand.palm_body, instance)
+        self._tip_body = {f.name: plant.GetBodyByName(f.tip_body, instance)
+                          for f in self.hand.fingers}
+        # The relaxed posture with the root at the origin: where the fingertips sit in the palm
+        # frame H, used to place the palm for a seed.
+        self._q_relaxed = plant.GetPositions(self._plant_context).copy()
+        self._q_relaxed[system.hand_position_indices] = self.hand.relaxed_posture
+        plant.SetPositions(self._plant_context, self._q_relaxed)
+        X_W_root = plant.EvalBodyPoseInWorld(self._plant_context, self._root)
+        X_W_H = plant.EvalBodyPoseInWorld(self._plant_context, self._palm).multiply(
+            RigidTransform(self.hand.X_palm_frame))
+        self._X_H_root = X_W_H.inverse().multiply(X_W_root)
+        self._X_root_H = self._X_H_root.inverse()
+        self._relaxed_tips_H = {}
+        for finger in self.hand.fingers:
+            X_W_tip = plant.EvalBodyPoseInWorld(self._plant_context, self._tip_body[finger.name])
+            self._relaxed_tips_H[finger.name] = X_W_H.inverse().multiply(
+                X_W_tip.multiply(finger.sphere_center))
+        # The fingertip spheres touch the object by design; the tip bodies' other geometry
+        # (distal phalanx capsules, boxes) must keep clear like every other link.
+        inspector = system.scene_graph.model_inspector()
+        self._contact_geometries = {
+            name: tuple(g for g in geometries if isinstance(inspector.GetShape(g), Sphere))
+            or geometries
+            for name, geometries in system.fingertip_geometries.items()}
+        self._posture_weights = np.zeros(plant.num_positions())
+        self._posture_weights[system.hand_position_indices] = self.params.posture_weight
+        self._piece_hulls = [trimesh.convex.convex_hull(np.asarray(v, float))
+                             for v in system.decomposition.pieces]
+        # Couplings (mimic joints, coupled finger joints) and loop closures are constraints of
+        # the plant that inverse kinematics does not see: they become constraints of the
+        # program (q_follower = m q_leader + b; the closure points coincide).
+        index = dict(zip(self.hand.joint_names, system.hand_position_indices, strict=True))
+        self._couplings = [(int(index[c.follower]), int(index[c.leader]), c.multiplier,
+                            c.offset) for c in self.hand.couplings]
+        self._closures = closure_points(plant, instance, self.hand.model_facts.closures)
+
+    @property
+    def relaxed_fingertips(self) -> dict[str, np.ndarray]:
+        """Each finger's contact-sphere centre (3,) in the palm frame H with the hand relaxed
+        (what the seeds place on the contacts)."""
+        return {name: p.copy() for name, p in self._relaxed_tips_H.items()}
+
+    def _posture_target(self, fingers: tuple[Finger, ...]) -> np.ndarray:
+        """The posture cost's target (and the seed's joints): the relaxed posture for the
+        contacting fingers, ``idle_posture`` for the others."""
+        q = self._q_relaxed.copy()
+        used = {j for f in fingers for j in f.joint_names}
+        idle = {"rest": self.hand.rest_posture, "relaxed": self.hand.relaxed_posture,
+                "curled": self.hand.joint_upper}[self.params.idle_posture]
+        for k, name in enumerate(self.hand.joint_names):
+            if name not in used:
+                q[self.system.hand_position_indices[k]] = idle[k]
+        return q
+
+    # Seeds -------------------------------------------------------------------------------
+
+    def _assign(self, grasp: ContactGrasp, fingers: tuple[Finger, ...], R_WH: np.ndarray
+                ) -> list[int]:
+        """Contact index for each finger: thumb to contact 0; the others by their position
+        across the palm, matched to the opposed contacts' positions along the same direction."""
+        thumb = self._relaxed_tips_H[fingers[0].name]
+        across_H = np.array([self._relaxed_tips_H[f.name] - thumb for f in fingers[1:]])
+        across_axis = np.cross([0.0, 0.0, 1.0], _unit(across_H.mean(axis=0) * [1, 1, 0]))
+        finger_order = np.argsort(across_H @ across_axis)
+        contact_order = np.argsort((grasp.points[1:] - grasp.points[0]) @ (R_WH @ across_axis))
+        assignment = [0] * len(fingers)
+        for finger_rank, contact_rank in zip(finger_order, contact_order, strict=True):
+            assignment[1 + finger_rank] = 1 + int(contact_rank)
+        return assignment
+
+    def _seed(self, grasp: ContactGrasp, fingers: tuple[Finger, ...], palm_direction: np.ndarray
+              ) -> tuple[np.ndarray, list[int], np.ndarray]:
+        """Positions that put the palm on ``palm_direction``'s side facing the grasp, the relaxed
+        fingertips' centroid on the targets' centroid; and the finger-to-contact assignment."""
+        from pydrake.math import RigidTransform, RotationMatrix
+
+        thumb = self._relaxed_tips_H[fingers[0].name]
+        others = np.mean([self._relaxed_tips_H[f.name] for f in fingers[1:]], axis=0)
+        grasp_axis_H = _unit((others - thumb) * [1, 1, 0])
+        z_H = np.array([0.0, 0.0, 1.0])
+        z_W = -_unit(palm_direction)
+        grasp_axis_W = grasp.points[1:].mean(axis=0) - grasp.points[0]
+        grasp_axis_W = _unit(grasp_axis_W - (grasp_axis_W @ z_W) * z_W)
+        B_H = np.column_stack([grasp_axis_H, np.cross(z_H, grasp_axis_H), z_H])
+        B_W = np.column_stack([grasp_axis_W, np.cross(z_W, grasp_axis_W), z_W])
+        R_WH = B_W @ B_H.T
+        assignment = self._assign(grasp, fingers, R_WH)
+        radii = np.array([f.radius for f in fingers])
+        targets = self._touching_centres(grasp.points[assignment], grasp.normals[assignment],
+                                         radii)
+        relaxed = np.array([self._relaxed_tips_H[f.name] for f in fingers])
+        X_W_H = RigidTransform(RotationMatrix(_orthonormalize(R_WH)),
+                               targets.mean(axis=0) - R_WH @ relaxed.mean(axis=0))
+        q = self._posture_target(fingers)
+        self.system.plant.SetPositions(self._plant_context, q)
+        self.system.plant.SetFreeBodyPose(self._plant_context, self._root,
+                                          X_W_H.multiply(self._X_H_root))
+        return self.system.plant.GetPositions(self._plant_context).copy(), assignment, targets
+
+    def _touching_centres(self, points: np.ndarray, normals: np.ndarray, radii: np.ndarray
+                          ) -> np.ndarray:
+        """Sphere centres that touch the object near each contact: start one radius out along
+        the normal, then push out of every nearer surface, the true one (a contact near a
+        convex edge would otherwise put the sphere through the neighbouring face) and the
+        convex pieces the simulation collides with (they bulge a little beyond the true
+        surface; a sphere placed on the true surface would start inside them)."""
+        centres = points + radii[:, None] * normals
+        for _ in range(4):
+            closest, distance, _ = self._object_mesh.nearest.on_surface(centres)
+            short = distance < radii - 1e-6
+            away = (centres - closest) / np.maximum(distance, 1e-12)[:, None]
+            centres[short] = closest[short] + radii[short, None] * away[short]
+            pushed = False
+            for k, centre in enumerate(centres):
+                piece_distance, gradient = self._piece_distance(centre)
+                if piece_distance < radii[k] - 1e-6:
+                    centres[k] = centre + (radii[k] - piece_distance) * gradient
+                    pushed = True
+            if not short.any() and not pushed:
+                break
+        return centres
+
+    def _piece_distance(self, point: np.ndarray) -> tuple[float, np.ndarray]:
+        """Signed distance from ``point`` to the nearest convex piece (negative inside) and the
+        unit direction that increases it (inf and zero when there are no pieces). Computed on
+        the pieces' hulls with trimesh: SceneGraph's point query refuses the whole scene when
+        the true mesh is not closed."""
+        best, gradient = math.inf, np.zeros(3)
+        for hull in self._piece_hulls:
+            closest, distance, _ = hull.nearest.on_surface(point[None])
+            inside = bool(np.all(np.einsum("ij,ij->i", hull.face_normals,
+                                           point - hull.triangles[:, 0]) <= 0.0))
+            signed = -float(distance[0]) if inside else float(distance[0])
+            if signed < best:
+                away = point - closest[0]
+                norm = float(np.linalg.norm(away))
+                best = signed
+                gradient = (-away if inside else away) / norm if norm > 0 else np.zeros(3)
+        return best, gradient
+
+    # Solving -----------------------------------------------------------------------------
+
+    def solve(self, grasp: ContactGrasp) -> IKResult:
+        """A collision-free hand posture that puts the hand's fingertips on ``grasp``'s
+        contacts (module docstring), or a failed result that says why."""
+        start = time.perf_counter()
+        n = grasp.n_fingers
+        fingers = self.hand.select_fingers(n)
+        directions = _palm_directions(grasp, self.params.attempts)
+        log: list[str] = []
+        best: IKResult | None = None
+        for attempt, direction in enumerate(directions, start=1):
+            q_seed, assignment, targets = self._seed(grasp, fingers, direction)
+            normals = grasp.normals[assignment]
+            q, solver, message = self._two_stage(fingers, targets, normals, q_seed)
+            if q is None:
+                log.append(f"seed {attempt}: {message}")
+                continue
+            result = self._measure(grasp, fingers, assignment, q, solver, attempt, start, log)
+            if result.success:
+                return result
+            log.append(f"seed {attempt}: {result.reason}")
+            if best is None or result.max_penetration + result.contact_residuals.max() < (
+                    best.max_penetration + best.contact_residuals.max()):
+                best = result
+        reason = "no seed converged: " + "; ".join(log) if best is None else best.reason
+        if best is not None:
+            return _replace_result(best, reason=f"best of {len(directions)} seeds: {reason}",
+                                   seconds=time.perf_counter() - start, attempt_log=tuple(log))
+        return self._failed(fingers, reason, len(directions), start, log)
+
+    def _two_stage(self, fingers: tuple[Finger, ...], targets: np.ndarray, normals: np.ndarray,
+                   q_seed: np.ndarray) -> tuple[np.ndarray | None, str, str]:
+        q1, solver, message = self._solve_program(fingers, targets, normals, q_seed, False)
+        if q1 is None:
+            return None, solver, f"without collision constraints: {message}"
+        q2, solver, message = self._solve_program(fingers, targets, normals, q1, True)
+        if q2 is None:
+            return None, solver, f"with collision constraints: {message}"
+        return q2, solver, ""
+
+    def _solve_program(self, fingers: tuple[Finger, ...], targets: np.ndarray,
+                       normals: np.ndarray, q_seed: np.ndarray, collisions: bool
+                       ) -> tuple[np.ndarray | None, str, str]:
+        from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+        from pydrake.multibody.inverse_kinematics import InverseKinematics
+
+        plant, p = self.system.plant, self.params
+        pieces = list(self.system.piece_geometries)
+        # The whole contacting tip bodies leave the shared distance constraint: their spheres
+        # touch by design, and their other geometry (the distal phalanx) only has to stay out
+        # of the object (distance >= -tolerance, pair by pair), not 2 mm away from it.
+        tips = [g for f in fingers for g in self.system.fingertip_geometries[f.name]]
+        distal = [g for f in fingers for g in self.system.fingertip_geometries[f.name]
+                  if g not in self._contact_geometries[f.name]]
+        if collisions:
+            self.system.scene_graph.collision_filter_manager(self._sg_context).Apply(
+                CollisionFilterDeclaration().ExcludeBetween(GeometrySet(tips),
+                                                            GeometrySet(pieces)))
+        try:
+            ik = InverseKinematics(plant, self._plant_context, with_joint_limits=True)
+            tolerance = np.full(3, p.position_tolerance)
+            for finger, target, normal in zip(fingers, targets, normals, strict=True):
+                frame = self._tip_body[finger.name].body_frame()
+                ik.AddPositionConstraint(frame, finger.sphere_center, plant.world_frame(),
+                                         target - tolerance, target + tolerance)
+                ik.AddAngleBetweenVectorsConstraint(plant.world_frame(), -normal, frame,
+                                                    finger.pad_normal, 0.0,
+                                                    math.radians(p.pad_angle_deg))
+            q = ik.q()
+            for follower, leader, multiplier, offset in self._couplings:
+                ik.get_mutable_prog().AddLinearEqualityConstraint(
+                    np.array([[1.0, -multiplier]]), np.array([offset]),
+                    [q[follower], q[leader]])
+            for frame_a, p_AP, frame_b, p_BQ in self._closures:
+                ik.AddPositionConstraint(frame_b, p_BQ, frame_a, p_AP - 1e-4, p_AP + 1e-4)
+            if collisions:
+                ik.AddMinimumDistanceLowerBoundConstraint(p.min_distance, p.influence_distance)
+                for geometry in distal:
+                    for piece in pieces:
+                        ik.AddDistanceConstraint((geometry, piece), -0.5 * p.penetration_tolerance,
+                                                 math.inf)
+            program = ik.get_mutable_prog()
+            program.AddQuadraticErrorCost(np.diag(self._posture_weights),
+                                          self._posture_target(fingers), ik.q())
+            program.SetInitialGuess(ik.q(), q_seed)
+            return self._run(program, ik.q())
+        finally:
+            if collisions:
+                self.system.scene_graph.collision_filter_manager(self._sg_context).Apply(
+                    CollisionFilterDeclaration().AllowBetween(GeometrySet(tips),
+                                                              GeometrySet(pieces)))
+
+    def _run(self, program: Any, variables: Any) -> tuple[np.ndarray | None, str, str]:
+        from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
+
+        p = self.params
+        order = []
+        if p.solver in ("auto", "snopt") and self._snopt is not None:
+            order.append(self._snopt)
+        if self._ipopt is not None and (p.solver == "ipopt" or p.solver == "auto"
+                                        or self._snopt is None or p.solver == "snopt"):
+            order.append(self._ipopt)
+        messages = []
+        for solver in order:
+            if solver is self._ipopt and messages and "InfeasibleConstraints" in messages[-1]:
+                # SNOPT found the constraints locally infeasible; IPOPT from the same seed
+                # almost never disagrees and can spend its whole time cap finding that out.
+                break
+            options = SolverOptions()
+            if solver is self._snopt:
+                options.SetOption(SnoptSolver.id(), "Major iterations limit", p.max_iterations)
+                options.SetOption(SnoptSolver.id(), "Time limit", float(p.time_limit))
+                name = "SNOPT"
+            else:
+                options.SetOption(IpoptSolver.id(), "max_iter", p.max_iterations)
+                options.SetOption(IpoptSolver.id(), "max_cpu_time", float(p.time_limit))
+                options.SetOption(IpoptSolver.id(), "print_level", 0)
+                name = "IPOPT"
+            result = solver.Solve(program, None, options)
+            if result.is_success():
+                return result.GetSolution(variables), name, ""
+            messages.append(f"{name} {result.get_solution_result().name}")
+        return None, "", ", ".join(messages) or "no solver"
+
+    # Measuring ---------------------------------------------------------------------------
+
+    def _measure(self, grasp: ContactGrasp, fingers: tuple[Finger, ...], assignment: list[int],
+                 q: np.ndarray, solver: str, attempt: int, start: float, log: list[str]
+                 ) -> IKResult:
+        plant, system, p = self.system.plant, self.system, self.params
+        plant.SetPositions(self._plant_context, q)
+        query = system.scene_graph.get_query_output_port().Eval(self._sg_context)
+        pieces = set(system.piece_geometries)
+        # Contact spheres are measured against the true surface below; the rest of the tip
+        # bodies counts for penetration but not for the clearance of non-contact links.
+        tip_geometries = {g for f in fingers for g in self._contact_geometries[f.name]}
+        tip_bodies = {g for f in fingers for g in system.fingertip_geometries[f.name]}
+        penetration, clearance = 0.0, math.inf
+        for pair in query.ComputeSignedDistancePairwiseClosestPoints(p.influence_distance + 0.04):
+            ids = {pair.id_A, pair.id_B}
+            if not ids & pieces:
+                continue
+            if not ids & tip_geometries:
+                penetration = max(penetration, -pair.distance)
+            if not ids & tip_bodies:
+                clearance = min(clearance, pair.distance)
+
+        centers, points, normals, residuals, angles = [], [], [], [], []
+        contacts = np.asarray(assignment)
+        for finger, index in zip(fingers, contacts, strict=True):
+            X_W_tip = plant.EvalBodyPoseInWorld(self._plant_context, self._tip_body[finger.name])
+            center = X_W_tip.multiply(finger.sphere_center)
+            distance, point, normal = self._surface_distance(query, center)
+            centers.append(center)
+            points.append(point)
+            normals.append(normal)
+            # The simulation collides with the convex pieces: the sphere touches whichever of
+            # them and the true surface is nearer.
+            distance = min(distance, self._piece_distance(center)[0])
+            residuals.append(abs(distance - finger.radius))
+            penetration = max(penetration, finger.radius - distance)
+            pad_W = X_W_tip.rotation().multiply(finger.pad_normal)
+            angles.append(math.degrees(math.acos(np.clip(pad_W @ -grasp.normals[index], -1, 1))))
+        residuals_array = np.array(residuals)
+        penetration = max(0.0, penetration)
+        problems = []
+        if residuals_array.max() > p.contact_tolerance:
+            worst = int(np.argmax(residuals_array))
+            problems.append(f"{fingers[worst].name} is {residuals_array[worst] * 1000:.1f} mm off "
+                            "its contact")
+        if penetration > p.penetration_tolerance:
+            problems.append(f"the hand penetrates the object by {penetration * 1000:.1f} mm")
+        X_W_root = plant.EvalBodyPoseInWorld(self._plant_context, self._root)
+        # Report contacts in the candidate's order (thumb first, then its opposed contacts).
+        order = np.argsort(contacts)
+        return IKResult(
+            success=not problems,
+            reason="; ".join(problems),
+            fingers=tuple(fingers[k].name for k in order),
+            q=q.copy(),
+            joint_positions=q[system.hand_position_indices].copy(),
+            X_W_root=X_W_root.GetAsMatrix4(),
+            X_W_palm=X_W_root.multiply(self._X_root_H).GetAsMatrix4(),
+            sphere_centers=np.array(centers)[order],
+            contact_points=np.array(points)[order],
+            contact_normals=np.array(normals)[order],
+            contact_residuals=residuals_array[order],
+            pad_angles_deg=np.array(angles)[order],
+            max_penetration=float(penetration),
+            min_clearance=float(clearance),
+            solver=solver,
+            attempts=attempt,
+            seconds=time.perf_counter() - start,
+            attempt_log=tuple(log),
+        )
+
+    def _surface_distance(self, query: Any, center: np.ndarray
+                          ) -> tuple[float, np.ndarray, np.ndarray]:
+        """Signed distance from ``center`` to the true object surface, its nearest point and
+        the outward normal there (SceneGraph point query on the true mesh; trimesh where Drake
+        cannot answer, e.g. an open mesh)."""
+        mesh_id = self.system.mesh_geometry
+        if mesh_id is not None:
+            try:
+                for d in query.ComputeSignedDistanceToPoint(center, 1.0):
+                    if d.id_G == mesh_id:
+                        return float(d.distance), np.asarray(d.p_GN), np.asarray(d.grad_W)
+            except RuntimeError:
+                pass
+        mesh = self._object_mesh
+        closest, distance, face = mesh.nearest.on_surface(center[None])
+        normal = mesh.face_normals[face[0]]
+        sign = 1.0 if (center - closest[0]) @ normal >= 0 else -1.0
+        return sign * float(distance[0]), closest[0], normal
+
+    def _failed(self, fingers: tuple[Finger, ...], reason: str, attempts: int, start: float,
+                log: list[str]) -> IKResult:
+        n = len(fingers)
+        nan3 = np.full((n, 3), np.nan)
+        return IKResult(False, reason, tuple(f.name for f in fingers),
+                        np.full(self.system.plant.num_positions(), np.nan),
+                        np.full(len(self.hand.joint_names), np.nan), np.full((4, 4), np.nan),
+                        np.full((4, 4), np.nan), nan3, nan3, nan3, np.full(n, np.nan),
+                        np.full(n, np.nan), math.nan, math.nan, "", attempts,
+                        time.perf_counter() - start, tuple(log))
+
+
+def _replace_result(result: IKResult, **changes: Any) -> IKResult:
+    from dataclasses import replace
+
+    return replace(result, **changes)
+
+
+def _palm_directions(grasp: ContactGrasp, count: int) -> list[np.ndarray]:
+    """Palm directions to seed from: the palm test's direction, turned +-30 degrees about the
+    grasp axis, then the opposite side."""
+    axis = _unit(grasp.points[1:].mean(axis=0) - grasp.points[0])
+    v = grasp.palm_direction
+    if not np.all(np.isfinite(v)):
+        helper = np.array([0.0, 0.0, 1.0]) if abs(axis[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+        v = np.cross(axis, helper)
+    v = _unit(v - (v @ axis) * axis)
+    w = np.cross(axis, v)
+    turns = [0.0, 30.0, -30.0, 180.0, 60.0, -60.0, 150.0, -150.0]
+    return [math.cos(math.radians(t)) * v + math.sin(math.radians(t)) * w for t in turns[:count]]
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return np.asarray(v, float) / max(float(np.linalg.norm(v)), 1e-12)
+
+
+def _orthonormalize(R: np.ndarray) -> np.ndarray:
+    u, _, vt = np.linalg.svd(R)
+    return u @ vt
+
+
+@dataclass(frozen=True)
+class KinematicIndices:
+    """Hand and task kinematic indices of a posture (METHOD A5, last item).
+
+    Attributes:
+        jacobians: (n, 3, nj) translational Jacobians of the contact points (on the fingertips)
+            with respect to the hand joints (``hand.joint_names`` order).
+        manipulability: geometric mean over the contacting fingers of Yoshikawa's
+            sqrt(det(J_i J_i^T)), J_i the fingertip's Jacobian over its own chain (m^3).
+        joint_limit_index: over the joints of the contacting fingers, the smallest
+            1 - |q - mid| / (half range): 1 at mid-range, 0 at a limit.
+    """
+
+    jacobians: np.ndarray
+    manipulability: float
+    joint_limit_index: float
+
+
+def kinematic_indices(ik: HandIK, result: IKResult) -> KinematicIndices:
+    """Contact Jacobians, manipulability and distance from joint limits of a solved posture."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    system, hand = ik.system, ik.hand
+    plant, context = system.plant, ik._plant_context
+    plant.SetPositions(context, result.q)
+    instance = system.hand_instance
+    velocity_index = np.array([plant.GetJointByName(name, instance).velocity_start()
+                               for name in hand.joint_names])
+    column = {name: k for k, name in enumerate(hand.joint_names)}
+    jacobians, volumes, limit_index = [], [], []
+    for name, point in zip(result.fingers, result.contact_points, strict=True):
+        finger = hand.finger(name)
+        frame = plant.GetBodyByName(finger.tip_body, instance).body_frame()
+        p_B = plant.EvalBodyPoseInWorld(context, frame.body()).inverse().multiply(point)
+        J = plant.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, frame, p_B, plant.world_frame(),
+            plant.world_frame())[:, velocity_index]
+        jacobians.append(J)
+        chain = [column[j] for j in finger.joint_names if j in column]
+        J_chain = J[:, chain]
+        volumes.append(math.sqrt(max(0.0, float(np.linalg.det(J_chain @ J_chain.T)))))
+        lower, upper = hand.joint_lower[chain], hand.joint_upper[chain]
+        q = result.joint_positions[chain]
+        half = np.maximum((upper - lower) / 2.0, 1e-9)
+        limit_index.append(float(np.min(1.0 - np.abs(q - (lower + upper) / 2.0) / half)))
+    manipulability = float(np.exp(np.mean(np.log(np.maximum(volumes, 1e-300)))))
+    return KinematicIndices(np.array(jacobians), manipulability,
+                            float(np.clip(min(limit_index), 0.0, 1.0)))
