@@ -11,9 +11,16 @@ ranking) and every returned grasp is verified in the Drake simulation
 (:mod:`drake_grasp.simulate`, k = 1, 6 directions):
 
 * ``cone``: the planner (METHOD part A candidates, :meth:`GraspPlanner.plan`);
-* ``random``: random palm poses as seeds (:func:`drake_grasp.baselines.random_pose_candidates`),
-  the same candidate budget (K x ``candidates_per_grasp``);
+* ``random``: random palm poses as seeds (:func:`drake_grasp.baselines.random_pose_candidates`);
+* ``surface``: palm poses on the convex hull facing the object, the DexGraspNet-style
+  initialisation (:func:`drake_grasp.baselines.surface_approach_candidates`);
 * ``antipodal`` (n = 2 only): antipodal point pairs (:func:`antipodal_candidates`).
+
+The same budget for every method: each refines candidates in order until K grasps are
+accepted or ``PlannerConfig.max_candidates`` (60) candidates were refined (the planner grows
+its batch up to that ceiling; a baseline gets all 60 up front), and every method starts with
+the same warm cache (the object's plant and IK are built before any method is timed). Besides
+the per-CPU-second figure, the table gives verified grasps per refined candidate.
 
 Printed per object and overall, per method: verified success rate (passed / returned),
 verified grasps per CPU-second (passed / CPU seconds of planning plus verification; and of
@@ -43,7 +50,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
 YCB = SHARED / "objects" / "ycb"
 QUICK = ("013", "006", "061")
-METHODS = ("cone", "random", "antipodal")
+METHODS = ("cone", "random", "surface", "antipodal")
 #: Measured masses (kg) published with the YCB set (benchmarks/ycb_masses.json). The meshes'
 #: volume times the loader's default density is off by up to 2.6x for these (hollow boxes,
 #: liquid-filled bottles), and the physics test is only as honest as the mass.
@@ -63,8 +70,9 @@ def _default_hands() -> list[Path]:
 def run_method(method: str, planner: dg.GraspPlanner, obj: dg.GraspObject, n: int, k: int,
                seed: int, params: simulate.VerificationParameters) -> dict[str, Any]:
     """Plan with ``method``, verify every returned grasp; timings and verdicts."""
+    planner.inverse_kinematics(obj)  # the same warm cache for every method (built once)
     cpu0, wall0 = time.process_time(), time.perf_counter()
-    budget = k * planner.config.candidates_per_grasp
+    budget = planner.config.max_candidates
     if method == "cone":
         result = planner.plan(obj, n_fingers=n, num_grasps=k, seed=seed)
         candidate_cpu = None
@@ -72,6 +80,9 @@ def run_method(method: str, planner: dg.GraspPlanner, obj: dg.GraspObject, n: in
         c0 = time.process_time()
         if method == "random":
             candidates = baselines.random_pose_candidates(planner, obj, n, budget, seed=seed)
+        elif method == "surface":
+            candidates = baselines.surface_approach_candidates(planner, obj, n, budget,
+                                                               seed=seed)
         else:
             candidates = baselines.antipodal_candidates(planner, obj, budget, seed=seed)
         candidate_cpu = time.process_time() - c0
@@ -105,6 +116,7 @@ def run_method(method: str, planner: dg.GraspPlanner, obj: dg.GraspObject, n: in
                              "contact_model": "none"})
     return {
         "method": method, "returned": len(result.grasps),
+        "refined": int(result.refinement.refined),
         "passed": sum(v["passed"] for v in verdicts), "plan_cpu": plan_cpu,
         "plan_wall": plan_wall, "verify_cpu": v_cpu, "seconds": seconds,
         "epsilon": [g.epsilon for g in result.grasps],
@@ -131,6 +143,8 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "runs": len(runs), "returned": returned, "passed": passed,
         "success_rate": passed / returned if returned else float("nan"),
         "per_cpu_second": passed / cpu if cpu > 0 else float("nan"),
+        "refined": sum(r.get("refined", 0) for r in runs),
+        "per_refined_candidate": passed / max(sum(r.get("refined", 0) for r in runs), 1),
         "per_planning_cpu_second": passed / plan_cpu if plan_cpu > 0 else float("nan"),
         "cpu": cpu, "plan_cpu": plan_cpu,
         "stages": stages,
@@ -148,14 +162,16 @@ def _row(label: str, method: str, a: dict[str, Any]) -> str:
     rate = f"{100 * a['success_rate']:.0f}%" if a["returned"] else "-"
     return (f"| {label} | {method} | {a['passed']}/{a['returned']} | {rate} | "
             f"{a['per_cpu_second']:.3f} | {a['per_planning_cpu_second']:.3f} | "
+            f"{a['passed']}/{a['refined']} | "
             f"{ms(s['contacts'])} | {ms(s['ik'])} | {ms(s['wrench'])} | "
             f"{ms(s['verify_per_grasp'])} | {a['epsilon_median']:.4f} | "
             f"{1000 * a['max_penetration']:.2f} |")
 
 
 HEADER = ("| group | method | passed/returned | success | verified/CPU-s | verified/plan-CPU-s "
+          "| verified/refined candidates "
           "| contacts ms | IK ms | wrench ms | verify ms/grasp | eps median | max pen mm |\n"
-          "|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 
 
 def tables(runs: list[dict[str, Any]]) -> str:
@@ -179,15 +195,19 @@ def tables(runs: list[dict[str, Any]]) -> str:
                 lines.append(_row(label, method, a))
                 summary[(label, method)] = a
     overall = {m: summary.get(("**overall**", m)) for m in METHODS}
-    if overall["cone"] and overall["random"]:
-        c, r = overall["cone"], overall["random"]
-        ratio = c["per_cpu_second"] / r["per_cpu_second"] if r["per_cpu_second"] else \
-            float("inf")
-        ratio_plan = c["per_planning_cpu_second"] / r["per_planning_cpu_second"] \
-            if r["per_planning_cpu_second"] else float("inf")
+    for baseline in ("random", "surface"):
+        if not (overall["cone"] and overall.get(baseline)):
+            continue
+        c, r = overall["cone"], overall[baseline]
+
+        def ratio(key: str, c: dict = c, r: dict = r) -> float:
+            return c[key] / r[key] if r[key] else float("inf")
+
         lines.append("")
-        lines.append(f"cone / random verified grasps per CPU-second: {ratio:.2f}x (planning + "
-                     f"verification), {ratio_plan:.2f}x (planning only)")
+        lines.append(f"cone / {baseline}: verified grasps per CPU-second "
+                     f"{ratio('per_cpu_second'):.2f}x (planning + verification), "
+                     f"{ratio('per_planning_cpu_second'):.2f}x (planning only); per refined "
+                     f"candidate {ratio('per_refined_candidate'):.2f}x")
     return "\n".join(lines)
 
 

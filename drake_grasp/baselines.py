@@ -12,6 +12,13 @@ feasibility tests, hierarchical ranking) **[ours]**:
   to its sphere centre in that pose, with the face normal there; the palm direction given to
   inverse kinematics is d. No feasibility or force-closure filter: the refinement is the only
   test, as for a "random poses as seeds" baseline.
+* :func:`surface_approach_candidates` (any n): the DexGraspNet-style initialisation. The
+  palm is placed outside the object, facing it: a point q on the object's convex hull
+  (area-uniform sample) with the hull's outward normal n_q, the palm direction d = n_q
+  turned by a random angle of at most ``max_tilt_deg``, a random roll about d, and the hand
+  posed so that the relaxed fingertip-sphere centres' centroid sits ``standoff`` (m) beyond q
+  along d. Each fingertip's contact is the surface point nearest to its sphere centre, with
+  the face normal there. As for the random poses, no feasibility or force-closure filter.
 * :func:`antipodal_candidates` (n = 2): the usual parallel-jaw heuristic. A surface point p1
   (area-uniform sample, outward face normal n1), a ray from just inside p1 along -n1 to where it
   leaves the object (p2, n2); kept when the jaw width |p2 - p1| is within the hand's aperture
@@ -93,6 +100,45 @@ def random_pose_candidates(planner: Any, obj: GraspObject, n_fingers: int, count
     return out
 
 
+def surface_approach_candidates(planner: Any, obj: GraspObject, n_fingers: int, count: int,
+                                seed: int = 0, standoff: float = 0.0,
+                                max_tilt_deg: float = 30.0) -> list[ContactGrasp]:
+    """``count`` contact sets from palm poses on the object's convex hull, facing it (module
+    docstring; the DexGraspNet-style initialisation), deterministic in ``seed``."""
+    if count < 1:
+        raise InvalidParameterError(f"count must be >= 1, got {count}")
+    if not 0.0 <= max_tilt_deg < 90.0:
+        raise InvalidParameterError(f"max_tilt_deg must be in [0, 90), got {max_tilt_deg}")
+    fingers = planner.hand.select_fingers(n_fingers)
+    relaxed = planner.inverse_kinematics(obj).relaxed_fingertips
+    tips_H = np.array([relaxed[f.name] for f in fingers])
+    centroid_H = tips_H.mean(axis=0)
+    hull = obj.mesh.convex_hull
+    rng = np.random.default_rng(seed)
+    areas = hull.area_faces
+    out = []
+    for k in range(count):
+        face = int(rng.choice(len(areas), p=areas / areas.sum()))
+        a, b = rng.random(2)
+        if a + b > 1:
+            a, b = 1 - a, 1 - b
+        tri = hull.triangles[face]
+        q = tri[0] + a * (tri[1] - tri[0]) + b * (tri[2] - tri[0])
+        normal = hull.face_normals[face]
+        # d: the hull normal tilted by an angle uniform in [0, max_tilt] about a random axis
+        axis = np.cross(normal, rng.normal(size=3))
+        axis /= max(np.linalg.norm(axis), 1e-12)
+        tilt = math.radians(rng.uniform(0.0, max_tilt_deg))
+        d = math.cos(tilt) * normal + math.sin(tilt) * np.cross(axis, normal)
+        d /= np.linalg.norm(d)
+        R = _random_rotation_about(d, rng)
+        centres = (tips_H - centroid_H) @ R.T + q + standoff * d
+        closest, _, faces = obj.mesh.nearest.on_surface(centres)
+        normals = obj.mesh.face_normals[faces]
+        out.append(_contact_grasp(k, [f.name for f in fingers], closest, normals, d))
+    return out
+
+
 def antipodal_candidates(planner: Any, obj: GraspObject, count: int, seed: int = 0,
                          friction: float | None = None, max_samples: int = 4000
                          ) -> list[ContactGrasp]:
@@ -162,4 +208,5 @@ def refine_candidates(planner: Any, obj: GraspObject, candidates: Sequence[Conta
                           progress=progress, contact_report=contact_report)
 
 
-__all__ = ["antipodal_candidates", "random_pose_candidates", "refine_candidates"]
+__all__ = ["antipodal_candidates", "random_pose_candidates", "refine_candidates",
+           "surface_approach_candidates"]

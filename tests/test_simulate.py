@@ -319,6 +319,28 @@ def test_baseline_candidates(allegro, sphere):
     assert "antipodal" in refined.contact_report.message
 
 
+def test_surface_approach_candidates_face_the_object_from_outside(sphere):
+    planner = dg.GraspPlanner(dg.bundled_hand("three_finger_hand"))
+    sets = baselines.surface_approach_candidates(planner, sphere, 3, 6, seed=2,
+                                                 max_tilt_deg=0.0)
+    again = baselines.surface_approach_candidates(planner, sphere, 3, 6, seed=2,
+                                                  max_tilt_deg=0.0)
+    assert len(sets) == 6
+    for a, b in zip(sets, again, strict=True):
+        np.testing.assert_array_equal(a.points, b.points)  # deterministic in the seed
+        assert a.points.shape == (3, 3) and a.fingers[0] == "thumb"
+        # on the surface, with outward normals
+        np.testing.assert_allclose(np.linalg.norm(a.points, axis=1), 0.04, atol=1e-3)
+        assert np.all(np.einsum("ij,ij->i", a.normals, a.points) > 0)
+        # no tilt on a sphere: the palm direction is the radial hull normal at q, and the
+        # fingertips' centroid sits on that side of the centre
+        d = a.palm_direction
+        assert abs(np.linalg.norm(d) - 1.0) < 1e-9
+        assert a.points.mean(axis=0) @ d > 0
+    with pytest.raises(dg.InvalidParameterError):
+        baselines.surface_approach_candidates(planner, sphere, 3, 0)
+
+
 @pytest.mark.slow
 def test_sphere_held_by_four_fingers_and_slips_when_slippery(allegro, sphere):
     result = allegro.plan(sphere, n_fingers=4, num_grasps=2)
