@@ -43,6 +43,7 @@ from .pipeline import ContactPlanner, PlanReport
 from .plant import HandObjectPlant, build_plant
 from .quality import force_closure_epsilon
 from .ranking import ContactGrasp
+from .scene import Scene
 from .wrench import (
     WrenchResult,
     balanced_squeeze,
@@ -178,6 +179,10 @@ class RefinedGrasp:
         contact: the contact-pipeline candidate that seeded it.
         ik_solver, ik_attempts: solver and seeds used.
         seconds: time per refinement stage ("ik", "wrench", "indices").
+        pregrasp_joint_positions: (nj,) the open posture the fingers approach in and close
+            from (:mod:`drake_grasp.approach`); empty when not computed.
+        approach: (K, 4, 4) root poses X_W_root (object frame) from the stand-off to the
+            grasp pose, the fingers at the pre-grasp; empty when not computed.
     """
 
     rank: int
@@ -211,10 +216,17 @@ class RefinedGrasp:
     ik_solver: str
     ik_attempts: int
     seconds: dict[str, float]
+    pregrasp_joint_positions: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    approach: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
 
     @property
     def n_fingers(self) -> int:
         return len(self.fingers)
+
+    def approach_in_world(self, X_WO: np.ndarray) -> np.ndarray:
+        """The approach's root poses (K, 4, 4) in a world where the object sits at ``X_WO``
+        (the grasp's own poses are in the object frame)."""
+        return np.asarray(X_WO, float) @ self.approach
 
     @property
     def torques_within_limits(self) -> bool:
@@ -235,6 +247,12 @@ class RefinedGrasp:
         for f in fields(cls):
             if f.name == "squeeze_forces" and f.name not in data:  # older files
                 data = {**data, f.name: np.zeros((len(data["fingers"]), 3))}
+            if f.name == "pregrasp_joint_positions" and f.name not in data:  # older files
+                data = {**data, f.name: np.zeros(0)}
+            if f.name == "approach":
+                kwargs[f.name] = np.asarray(data.get(f.name, np.zeros((0, 4, 4))),
+                                            float).reshape(-1, 4, 4)
+                continue
             value = data[f.name]
             if f.name == "contact":
                 value = ContactGrasp.from_dict(value)
@@ -251,7 +269,7 @@ class RefinedGrasp:
 _ARRAY_FIELDS = {"joint_positions", "X_W_root", "X_W_palm", "q", "contact_points",
                  "contact_normals", "sphere_centers", "contact_residuals", "pad_angles_deg",
                  "forces", "load_forces", "squeeze_forces", "finger_max_normal_force",
-                 "joint_torques"}
+                 "joint_torques", "pregrasp_joint_positions"}
 
 
 @dataclass
@@ -298,6 +316,9 @@ class PlanResult:
         verifications: each grasp's verdict (aligned with ``grasps``; a JSON-ready summary:
             passed, reason, per-direction motion, squeeze, protocol parameters; no
             trajectories) when the result came from :meth:`with_verifications`, else None.
+        scene: the :class:`~drake_grasp.scene.Scene` planned in (the object on its table,
+            the obstacles), or None for the free-floating object. Grasp poses stay in the
+            object frame; ``scene.X_WO`` takes them to the world.
     """
 
     grasps: list[RefinedGrasp]
@@ -310,6 +331,7 @@ class PlanResult:
     config: PlannerConfig
     version: str = _version
     verifications: list[dict] | None = None
+    scene: Scene | None = None
 
     @property
     def best(self) -> RefinedGrasp | None:
@@ -347,6 +369,7 @@ class PlanResult:
             "refinement": jsonable(self.refinement.to_dict()),
             **({"verifications": jsonable(self.verifications)}
                if self.verifications is not None else {}),
+            **({"scene": jsonable(self.scene.to_dict())} if self.scene is not None else {}),
         }
 
     def to_json(self, path: str | Path | None = None, indent: int | None = 1) -> str:
@@ -375,6 +398,7 @@ class PlanResult:
             config=PlannerConfig.from_dict(data["config"]),
             version=data["version"],
             verifications=data.get("verifications"),
+            scene=Scene.from_dict(data["scene"]) if data.get("scene") else None,
         )
 
     @classmethod

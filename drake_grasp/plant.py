@@ -34,6 +34,7 @@ from .decomposition import ConvexDecomposition, DecompositionParameters, convex_
 from .errors import InvalidParameterError
 from .hands import FLOATING_BASE_JOINT, HandDescription, add_hand_to_plant, apply_collision_filters
 from .objects import GraspObject
+from .scene import TABLE_BOX_SIZE, SceneGeometry
 
 #: A PD gain for actuators the model gives none: full effort at this position error (rad).
 DEFAULT_GAIN_ANGLE = 0.35
@@ -59,6 +60,7 @@ class HandObjectPlant:
         floating_base_position_start: index of the hand's floating-base quaternion (w first).
         time_step: 0 for a continuous plant.
         object_free: whether the object is a free body.
+        scene_geometries: GeometryIds of the table and obstacle boxes (proximity role).
     """
 
     diagram: Any
@@ -77,6 +79,7 @@ class HandObjectPlant:
     time_step: float
     object_free: bool
     notes: tuple[str, ...] = field(default_factory=tuple)
+    scene_geometries: tuple[Any, ...] = ()
 
     def create_context(self) -> tuple[Any, Any]:
         """A new diagram context and the plant's context inside it."""
@@ -126,7 +129,8 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
                 override_gains: bool = False,
                 hydroelastic_tips: bool = False,
                 tip_hydroelastic_modulus: float = 1.0e6,
-                tip_dissipation: float = 5.0) -> HandObjectPlant:
+                tip_dissipation: float = 5.0,
+                scene: SceneGeometry | None = None) -> HandObjectPlant:
     """Build the MultibodyPlant + SceneGraph diagram of ``hand`` and ``obj``.
 
     Args:
@@ -152,6 +156,11 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
             touches the object through a pressure patch (which resists torsion about the
             normal, like a soft fingertip); every other pair stays point contact (Drake's
             hydroelastic-with-fallback model). **[ours]**
+        scene: the table and obstacles (:class:`~drake_grasp.scene.SceneGeometry`, in this
+            plant's world frame: :meth:`Scene.in_object_frame` for planning with the object
+            at the origin, :meth:`Scene.in_world_frame` with ``X_WO`` for a pick), welded to
+            the world as boxes (the table a large thin box whose top is its plane) with
+            friction ``friction``.
     """
     from pydrake.math import RigidTransform
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, DiscreteContactApproximation
@@ -178,6 +187,7 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
         notes += _set_default_gains(plant, hand_instance, gain_angle, override_gains)
     added = _add_object(plant, obj, friction, decomposition, use_cache, include_true_mesh,
                         hydroelastic_tips)
+    scene_ids = _add_scene(plant, scene, friction) if scene is not None else ()
     if object_free:
         plant.SetDefaultFloatingBaseBodyPose(added.body, X)
     else:
@@ -194,7 +204,7 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
         hand_instance=hand_instance, object_instance=added.instance, object_body=added.body,
         piece_geometries=added.piece_geometries, mesh_geometry=added.mesh_geometry,
         fingertip_geometries=_fingertip_geometries(plant, hand, hand_instance),
-        decomposition=added.decomposition,
+        decomposition=added.decomposition, scene_geometries=scene_ids,
         hand_position_indices=np.array(
             [plant.GetJointByName(n, hand_instance).position_start() for n in hand.joint_names],
             dtype=int),
@@ -320,6 +330,36 @@ def _add_object(plant: Any, obj: GraspObject, friction: float,
         mesh_id = plant.RegisterCollisionGeometry(body, RigidTransform(), Mesh(in_memory),
                                                   f"{name}_mesh", coulomb)
     return _AddedObject(instance, body, tuple(piece_ids), mesh_id, pieces)
+
+
+def _add_scene(plant: Any, scene: SceneGeometry, friction: float) -> tuple[Any, ...]:
+    """The table plane(s) and obstacle boxes of ``scene`` welded to the world, with collision
+    (friction ``friction``) and visual geometry; their GeometryIds."""
+    from pydrake.geometry import Box, ProximityProperties
+    from pydrake.math import RigidTransform, RotationMatrix
+    from pydrake.multibody.plant import CoulombFriction
+
+    world = plant.world_body()
+    coulomb = CoulombFriction(float(friction), float(friction))
+    shapes = []
+    for k, (normal, offset) in enumerate(zip(scene.planes[:, :3], scene.planes[:, 3],
+                                             strict=True)):
+        n = normal / np.linalg.norm(normal)
+        size = np.array(TABLE_BOX_SIZE, float)
+        centre = n * offset - n * size[2] / 2.0
+        shapes.append((f"scene_plane_{k}", size,
+                       RigidTransform(RotationMatrix.MakeFromOneVector(n, 2), centre)))
+    for k, (size, X_FB) in enumerate(scene.boxes):
+        shapes.append((f"scene_box_{k}", np.asarray(size, float), RigidTransform(X_FB)))
+    ids = []
+    for name, size, X in shapes:
+        box = Box(*size)
+        props = ProximityProperties()
+        props.AddProperty("material", "coulomb_friction", coulomb)
+        ids.append(plant.RegisterCollisionGeometry(world, X, box, name, props))
+        plant.RegisterVisualGeometry(world, X, box, f"{name}_visual",
+                                     np.array([0.6, 0.5, 0.4, 0.6]))
+    return tuple(ids)
 
 
 def _filter_against_everything(scene_graph: Any, geometry: Any) -> None:
