@@ -16,6 +16,12 @@
    grid and a sample blocks only when it lies more than two voxels deep inside the object (the
    grid's ``core``), so a curve may graze the surface; samples within 2 r_f of either end are
    skipped, since the fingertip itself touches the surface there.
+
+With a scene (a table, obstacles: :class:`~drake_grasp.scene.SceneGeometry` in the object
+frame) **[ours]**, a **scene** test runs between spacing and palm: every fingertip sphere
+(radius r_f, centred r_f out along its contact's normal) must keep ``scene_clearance`` from the
+table and the obstacles; and the palm test's curves are blocked by the scene as by the object,
+so the palm turns to a free side (a grasp from under the table has none).
 """
 
 from __future__ import annotations
@@ -28,8 +34,9 @@ import numpy as np
 from .candidates import CandidateSet
 from .objects import GraspObject
 from .parameters import HandParameters, PipelineParameters
+from .scene import SceneGeometry
 
-FEASIBILITY_TESTS: tuple[str, ...] = ("aperture", "spacing", "palm")
+FEASIBILITY_TESTS: tuple[str, ...] = ("aperture", "spacing", "scene", "palm")
 
 _MAX_CURVE_SAMPLES = 48
 
@@ -72,8 +79,10 @@ def check_feasibility(
     candidates: CandidateSet,
     hand: HandParameters,
     params: PipelineParameters,
+    scene: SceneGeometry | None = None,
 ) -> FeasibilityResult:
-    """Apply the aperture, spacing and palm tests in that order (METHOD A4)."""
+    """Apply the aperture, spacing, scene (with a ``scene``) and palm tests in that order
+    (METHOD A4)."""
     points = candidates.points
     n_candidates = candidates.size
     alive = np.ones(n_candidates, dtype=bool)
@@ -87,11 +96,18 @@ def check_feasibility(
     rejected["spacing"] = int((alive & ~spacing_ok).sum())
     alive &= spacing_ok
 
+    scene_ok = np.ones(n_candidates, dtype=bool)
+    if scene is not None and not scene.empty:
+        scene_ok = scene_test(points, candidates.normals, hand.fingertip_radius,
+                              params.scene_clearance, scene)
+    rejected["scene"] = int((alive & ~scene_ok).sum())
+    alive &= scene_ok
+
     palm_direction = np.full((n_candidates, 3), np.nan)
     idx = np.flatnonzero(alive)
     palm_ok_sub, direction_sub = palm_test(
         obj, points[idx], hand.palm_clearance, hand.fingertip_radius,
-        params.palm_rotation_step_deg,
+        params.palm_rotation_step_deg, scene=scene,
     )
     palm_ok = np.zeros(n_candidates, dtype=bool)
     palm_ok[idx] = palm_ok_sub
@@ -115,12 +131,24 @@ def spacing_test(points: np.ndarray, min_spacing: float, max_spacing: float) -> 
     return np.all((gap >= min_spacing) & (gap <= max_spacing), axis=1)
 
 
+def scene_test(points: np.ndarray, normals: np.ndarray, fingertip_radius: float,
+               clearance: float, scene: SceneGeometry) -> np.ndarray:
+    """(N,) True where every fingertip sphere (radius r_f on its contact, centre r_f out
+    along the outward normal) keeps ``clearance`` from the scene's table and obstacles."""
+    normals = np.asarray(normals, float)
+    normals = normals / np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-12)
+    centres = np.asarray(points, float) + fingertip_radius * normals
+    distance = scene.signed_distance(centres)
+    return np.all(distance >= fingertip_radius + clearance, axis=1)
+
+
 def palm_test(
     obj: GraspObject,
     points: np.ndarray,
     palm_clearance: float,
     fingertip_radius: float,
     rotation_step_deg: float,
+    scene: SceneGeometry | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Semi-elliptical palm curves (A4.3): (N,) pass flags and the (N, 3) palm direction used.
 
@@ -172,7 +200,10 @@ def palm_test(
                  + (half_length[todo][:, :, None, None] * cos_t[samples][None, None, :, None])
                  * u[todo][:, :, None, :]
                  + palm_clearance * sin_t[samples][None, None, :, None] * w[:, :, None, :])
-        blocked = obj.occupancy.contains(curve, deep=True) & checked[todo][:, :, samples]
+        blocked = obj.occupancy.contains(curve, deep=True)
+        if scene is not None and not scene.empty:
+            blocked |= scene.signed_distance(curve) < 0.0
+        blocked &= checked[todo][:, :, samples]
         return ~blocked.any(axis=(1, 2))
 
     for offset in offsets[:count]:

@@ -109,6 +109,9 @@ class PipelineParameters:
             need it: a pinch through the CoG of a big face leaves no room for the palm.
     Feasibility (A4):
         palm_rotation_step_deg: step of the palm curves' plane rotation about the grasp axis.
+        scene_clearance: with a scene (a table, obstacles), each fingertip sphere (radius r_f
+            on its contact) must stay this far from them, and the palm curves out of them
+            [ours].
     Quality (A5):
         friction: Coulomb friction coefficient mu.
         cone_edges: m, edges of each linearized friction cone.
@@ -139,6 +142,7 @@ class PipelineParameters:
     opposite_mode: str = "cog"
     normal_fallback: bool = True
     palm_rotation_step_deg: float = 30.0
+    scene_clearance: float = 0.003
     friction: float = 0.5
     cone_edges: int = 8
     torsional_friction: float = 0.002
@@ -159,7 +163,8 @@ class PipelineParameters:
         )
         for name in ("min_sharp_length_factor", "min_region_area_factor", "snap_distance_factor",
                      "torsional_friction", "band_distribution", "band_extension",
-                     "band_curvature", "min_epsilon", "min_grasp_separation_factor"):
+                     "band_curvature", "min_epsilon", "min_grasp_separation_factor",
+                     "scene_clearance"):
             value = getattr(self, name)
             _require(
                 isinstance(value, (int, float)) and math.isfinite(value) and value >= 0,

@@ -28,6 +28,7 @@ from .parameters import HandParameters, PipelineParameters
 from .ranking import ContactGrasp, ForceClosureStats, quality_table, select_force_closure
 from .raycast import RayCaster
 from .regions import RegionSet, compute_regions
+from .scene import SceneGeometry
 
 
 @dataclass
@@ -151,6 +152,8 @@ class ContactPlanner:
         hand: hand parameters (defaults: a human hand).
         params: pipeline parameters.
         ray_backend: "auto", "embree" or "python".
+        scene: the table and obstacles in the object frame
+            (:meth:`drake_grasp.scene.Scene.in_object_frame`), or None (free-floating).
     """
 
     def __init__(
@@ -159,6 +162,7 @@ class ContactPlanner:
         hand: HandParameters | None = None,
         params: PipelineParameters | None = None,
         ray_backend: str = "auto",
+        scene: SceneGeometry | None = None,
     ) -> None:
         start = time.perf_counter()
         self.object = obj if isinstance(obj, GraspObject) else load_object(obj)
@@ -166,6 +170,7 @@ class ContactPlanner:
         self.load_seconds = None if isinstance(obj, GraspObject) else time.perf_counter() - start
         self.hand = hand or HandParameters()
         self.params = params or PipelineParameters()
+        self.scene = scene
         if not isinstance(self.hand, HandParameters):
             raise InvalidParameterError(
                 f"hand must be a HandParameters, got {type(self.hand).__name__}"
@@ -268,7 +273,8 @@ class ContactPlanner:
         )
         timed("candidates", start)
         start = time.perf_counter()
-        feasibility = check_feasibility(self.object, candidates, self.hand, params)
+        feasibility = check_feasibility(self.object, candidates, self.hand, params,
+                                        self.scene)
         timed("feasibility", start)
         offset = 0
         if earlier is not None:
@@ -361,6 +367,10 @@ def _advice(test: str, hand: HandParameters) -> str:
         "spacing": f"Adjacent fingers land closer than {hand.min_spacing * 100:.1f} cm or farther "
                    f"than {hand.max_spacing * 100:.1f} cm apart: the object is too small or too "
                    "large for this many fingers.",
+        "scene": "The table or an obstacle blocks the fingertips: every candidate puts a "
+                 "fingertip into it (an object lying flat offers only its top and sides; "
+                 "move the object or the obstacle, or plan without the table).",
         "palm": f"The palm cannot clear the object: it bulges more than the palm clearance "
-                f"({hand.palm_clearance * 100:.1f} cm) beyond every contact chord.",
+                f"({hand.palm_clearance * 100:.1f} cm) beyond every contact chord, or the "
+                "table or an obstacle is in the palm's way on every side.",
     }[test]

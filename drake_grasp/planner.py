@@ -34,6 +34,7 @@ import trimesh
 
 from ._json import jsonable
 from ._version import __version__ as _version
+from .approach import Approach, ApproachParameters, plan_approach
 from .errors import InvalidParameterError
 from .hands import HandDescription, load_hand
 from .ik import HandIK, IKParameters, IKResult, KinematicIndices, kinematic_indices
@@ -92,6 +93,9 @@ class PlannerConfig:
             gripper (``hand.detection["palm_normal"] == "gripper"``), whose derived aperture is
             its jaws' real stroke, pad face to pad face.
         time_budget: seconds for the refinement of one plan (None: no limit).
+        approach: the pre-grasp and approach every returned grasp gets
+            (:mod:`drake_grasp.approach`); a grasp without a collision-free way in is rejected.
+            None skips them.
     """
 
     pipeline: PipelineParameters = field(default_factory=PipelineParameters)
@@ -106,6 +110,7 @@ class PlannerConfig:
     aperture_fraction: float | None = None
     max_candidates: int = 60
     time_budget: float | None = None
+    approach: ApproachParameters | None = field(default_factory=ApproachParameters)
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_candidates, int) or self.max_candidates < 1:
@@ -137,6 +142,8 @@ class PlannerConfig:
         data = dict(data)
         data["pipeline"] = PipelineParameters(**data["pipeline"])
         data["ik"] = IKParameters(**data["ik"])
+        if data.get("approach") is not None:
+            data["approach"] = ApproachParameters(**data["approach"])
         return cls(**data)
 
 
@@ -283,6 +290,8 @@ class RefinementReport:
     accepted: int = 0
     torque_limited: int = 0
     torque_rejected: int = 0
+    approach_rejected: int = 0
+    approach_failures: list[str] = field(default_factory=list)
     ik_failures: list[str] = field(default_factory=list)
     wrench_failures: list[str] = field(default_factory=list)
     torque_failures: list[str] = field(default_factory=list)
@@ -435,6 +444,7 @@ class _Refined:
     epsilon: float
     gravity_case: int
     seconds: dict[str, float]
+    approach: Approach | None = None
 
 
 class GraspPlanner:
@@ -479,21 +489,27 @@ class GraspPlanner:
         return replace(params, min_spacing=min_spacing,
                        max_spacing=max(params.max_spacing, min_spacing))
 
-    def _system(self, obj: GraspObject) -> tuple[HandObjectPlant, HandIK, float]:
+    def _system(self, obj: GraspObject, scene: Scene | None = None
+                ) -> tuple[HandObjectPlant, HandIK, float]:
+        geometry = scene.in_object_frame() if scene is not None else None
         key = f"{obj.mesh_hash}:{obj.com.tobytes().hex()}:{obj.mass}"
+        if geometry is not None:
+            key += ":" + geometry.planes.tobytes().hex() + "".join(
+                size.tobytes().hex() + X.tobytes().hex() for size, X in geometry.boxes)
         if key in self._systems:
             system, ik = self._systems[key]
             return system, ik, 0.0
         start = time.perf_counter()
-        system = build_plant(self.hand, obj, friction=self.config.pipeline.friction)
+        system = build_plant(self.hand, obj, friction=self.config.pipeline.friction,
+                             scene=geometry)
         ik = HandIK(system, obj, self.config.ik)
         self._systems[key] = (system, ik)
         return system, ik, time.perf_counter() - start
 
-    def inverse_kinematics(self, obj: GraspObject) -> HandIK:
-        """The planner's :class:`~drake_grasp.ik.HandIK` for ``obj`` (built once per
-        object and cached; what :meth:`plan` and :meth:`refine` use)."""
-        return self._system(obj)[1]
+    def inverse_kinematics(self, obj: GraspObject, scene: Scene | None = None) -> HandIK:
+        """The planner's :class:`~drake_grasp.ik.HandIK` for ``obj`` (in ``scene``; built
+        once per object and scene and cached; what :meth:`plan` and :meth:`refine` use)."""
+        return self._system(obj, scene)[1]
 
     def plan(
         self,
@@ -502,27 +518,40 @@ class GraspPlanner:
         num_grasps: int = 5,
         seed: int = 0,
         progress: Callable[[int, int], None] | None = None,
+        scene: Scene | None = None,
     ) -> PlanResult:
         """Refined grasps for ``obj`` with ``n_fingers`` fingers of the hand (module docstring).
 
-        ``progress(done, total)`` is called after each candidate is refined.
+        ``scene``: the object on a table, with obstacles (:class:`~drake_grasp.scene.Scene`;
+        :func:`~drake_grasp.scene.resting_scene` puts it in its most stable resting pose),
+        or None for the free-floating object. The contact pipeline, the inverse kinematics
+        and the approach keep clear of the table and the obstacles, and the design loads
+        use the scene's gravity. ``progress(done, total)`` is called after each candidate
+        is refined.
         """
+        if scene is not None and not isinstance(scene, Scene):
+            raise InvalidParameterError(
+                f"scene must be a drake_grasp.scene.Scene or None, got {type(scene).__name__}")
         if not isinstance(num_grasps, int) or num_grasps < 1:
             raise InvalidParameterError(f"num_grasps must be an integer >= 1, got {num_grasps!r}")
         self.hand.select_fingers(n_fingers)  # clear error for too few fingers
         start = time.perf_counter()
         obj = obj if isinstance(obj, GraspObject) else load_object(obj)
         seconds = {"load": time.perf_counter() - start}
+        if scene is not None:
+            scene.check_resting(obj)
+        geometry = scene.in_object_frame() if scene is not None else None
         config = self.config
         hand_params = self.hand_parameters(n_fingers)
         start = time.perf_counter()
         contacts = ContactPlanner(obj, hand_params, config.pipeline.replace(
-            max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2))
+            max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2),
+            scene=geometry)
         seconds["contacts"] = time.perf_counter() - start
-        _, ik, plant_seconds = self._system(obj)
+        _, ik, plant_seconds = self._system(obj, scene)
         seconds["plant"] = plant_seconds
 
-        loads = held_load_set(obj.mass, config.push_factor, torque_arm=config.torque_arm)
+        loads = self._loads(obj, scene)
         report = RefinementReport(coupled=bool(self.hand.couplings))
         accepted: list[_Refined] = []
         refine_start = time.perf_counter()
@@ -545,7 +574,17 @@ class GraspPlanner:
                 break
             batch = min(config.max_candidates, 4 * batch)
         return self._result(obj, n_fingers, num_grasps, seed, report, accepted, seconds,
-                            refine_start, contact_plan.report)
+                            refine_start, contact_plan.report, scene)
+
+    def _loads(self, obj: GraspObject, scene: Scene | None) -> Any:
+        """The design loads (:func:`~drake_grasp.wrench.held_load_set`), the weight along the
+        scene's gravity as seen from the object (-z of the object frame without a scene)."""
+        config = self.config
+        if scene is None:
+            return held_load_set(obj.mass, config.push_factor, torque_arm=config.torque_arm)
+        down = scene.X_WO[:3, :3].T @ scene.gravity
+        return held_load_set(obj.mass, config.push_factor, g=float(np.linalg.norm(down)),
+                             torque_arm=config.torque_arm, down=down)
 
     def _refine_in_order(self, obj: GraspObject, ik: HandIK, loads: Any,
                          candidates: list[ContactGrasp], num_grasps: int,
@@ -571,7 +610,7 @@ class GraspPlanner:
     def _result(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
                 report: RefinementReport, accepted: list[_Refined],
                 seconds: dict[str, float], refine_start: float,
-                contact_report: PlanReport) -> PlanResult:
+                contact_report: PlanReport, scene: Scene | None = None) -> PlanResult:
         """Rank the accepted grasps, finish the report and assemble the PlanResult."""
         for stage in ("ik", "wrench", "indices"):
             seconds[stage] = sum(e.seconds.get(stage, 0.0) for e in accepted) + \
@@ -591,6 +630,7 @@ class GraspPlanner:
             n_fingers=n_fingers,
             seed=seed,
             config=self.config,
+            scene=scene,
         )
 
     def refine(self, obj: GraspObject, candidates: list[ContactGrasp], n_fingers: int,
@@ -600,8 +640,7 @@ class GraspPlanner:
         """Refine given contact candidates (e.g. a baseline's) in order, with the same IK,
         wrench program, indices and final ranking as :meth:`plan`."""
         _, ik, plant_seconds = self._system(obj)
-        loads = held_load_set(obj.mass, self.config.push_factor,
-                              torque_arm=self.config.torque_arm)
+        loads = self._loads(obj, None)
         report = RefinementReport(candidates=len(candidates),
                                   coupled=bool(self.hand.couplings))
         accepted: list[_Refined] = []
@@ -682,12 +721,28 @@ class GraspPlanner:
                 report.seconds[f"{stage}_failed"] = report.seconds.get(f"{stage}_failed",
                                                                        0.0) + value
             return None
+        approach = None
+        if config.approach is not None:
+            approach_start = time.perf_counter()
+            approach = plan_approach(ik.system, solution.joint_positions, solution.X_W_root,
+                                     solution.X_W_palm, solution.fingers,
+                                     solution.contact_points, solution.contact_normals,
+                                     config.approach)
+            report.seconds["approach"] = report.seconds.get("approach", 0.0) + \
+                time.perf_counter() - approach_start
+            if not approach.ok:
+                report.approach_rejected += 1
+                report.approach_failures.append(f"candidate {candidate.rank}: {approach.reason}")
+                for stage, value in (("ik", ik_seconds), ("wrench", wrench_seconds)):
+                    report.seconds[f"{stage}_failed"] = report.seconds.get(
+                        f"{stage}_failed", 0.0) + value
+                return None
         down = wrench.labels.index("gravity -z") if "gravity -z" in wrench.labels else 0
         return _Refined(
             solution=solution, wrench=wrench, indices=indices, candidate=candidate,
             torques=np.max(np.abs(per_joint), axis=0), torque_ratio=ratio,
             squeeze=squeeze if squeeze is not None else np.zeros((len(solution.fingers), 3)),
-            epsilon=epsilon, gravity_case=down,
+            epsilon=epsilon, gravity_case=down, approach=approach,
             seconds={"ik": ik_seconds, "wrench": wrench_seconds,
                      "indices": time.perf_counter() - start})
 
@@ -729,6 +784,9 @@ def _rank(entries: list[_Refined], hand: HandDescription) -> list[RefinedGrasp]:
             manipulability=k.manipulability, joint_limit_index=k.joint_limit_index,
             score=float(score[i]), contact=e.candidate, ik_solver=s.solver,
             ik_attempts=s.attempts, seconds=e.seconds,
+            pregrasp_joint_positions=(e.approach.pregrasp_joint_positions if e.approach
+                                      else np.zeros(0)),
+            approach=e.approach.waypoints if e.approach else np.zeros((0, 4, 4)),
         ))
     return grasps
 
@@ -744,6 +802,9 @@ def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int
                  "limits to hold the design loads")
     if report.torque_limited:
         text += f"; {report.torque_limited} need more joint torque than the hand's limits"
+    if report.approach_rejected:
+        text += (f", {report.approach_rejected} have no collision-free approach (pre-grasp, "
+                 "approach along the palm axis, closing)")
     text += "."
     unreachable = [f for f in report.ik_failures if "with collision constraints" not in f
                    and "without collision constraints" in f]
@@ -760,6 +821,8 @@ def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int
             text += f" First wrench failure: {report.wrench_failures[0]}"
         if report.torque_failures:
             text += f" First torque rejection: {report.torque_failures[0]}"
+        if report.approach_failures:
+            text += f" First approach rejection: {report.approach_failures[0]}"
     return text
 
 

@@ -205,11 +205,13 @@ def held_load_set(
     push_factor: float = 1.0,
     g: float = STANDARD_GRAVITY,
     torque_arm: float = DEFAULT_TORQUE_ARM,
+    down: Sequence[float] = (0.0, 0.0, -1.0),
 ) -> DisturbanceSet:
-    """The loads of the physics verification **[ours]**: the weight m g along -z alone, the
-    weight plus a push of ``push_factor`` m g along each of +x, -x, +y, -y, +z, -z (a case
-    where the push cancels the weight is left out: nothing to hold), and the weight plus each
-    of the six torques +-m g ``torque_arm``.
+    """The loads of the physics verification **[ours]**: the weight m g along ``down`` (the
+    object frame's -z by default; the world's -z seen from the object when it rests in a
+    scene) alone, the weight plus a push of ``push_factor`` m g along each of +x, -x, +y, -y,
+    +z, -z (a case where the push cancels the weight is left out: nothing to hold), and the
+    weight plus each of the six torques +-m g ``torque_arm``.
 
     A grasp that holds every case holds the object against gravity and a k m g push from any
     axis direction, what :mod:`drake_grasp.simulate` tests (k = 1 by default).
@@ -219,7 +221,10 @@ def held_load_set(
     torque_arm = _check_positive("torque_arm", torque_arm)
     if not (math.isfinite(push_factor) and push_factor >= 0):
         raise InvalidParameterError(f"push_factor must be finite and >= 0, got {push_factor}")
-    weight = np.array([0.0, 0.0, -mass * g, 0.0, 0.0, 0.0])
+    down = np.asarray(down, float).reshape(3)
+    if not (np.all(np.isfinite(down)) and np.linalg.norm(down) > 0):
+        raise InvalidParameterError(f"down must be a non-zero direction, got {down}")
+    weight = np.concatenate([mass * g * down / np.linalg.norm(down), np.zeros(3)])
     wrenches, labels = [weight], ["gravity -z"]
     for name, d in _directions("all6"):
         wrench = weight + np.concatenate([push_factor * mass * g * d, np.zeros(3)])

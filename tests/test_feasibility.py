@@ -59,7 +59,8 @@ def test_check_feasibility_counts_each_rejection_once_in_order(sphere_object):
     planner = ContactPlanner(sphere_object, HandParameters(max_aperture=0.05))
     plan = planner.plan(2)
     # The sphere is 8 cm across: every 2-finger candidate is wider than the aperture.
-    assert plan.report.rejected == {"aperture": plan.report.candidates, "spacing": 0, "palm": 0}
+    assert plan.report.rejected == {"aperture": plan.report.candidates, "spacing": 0, "scene": 0,
+                                    "palm": 0}
     assert plan.grasps == []
     assert "aperture" in plan.report.message
 

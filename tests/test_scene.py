@@ -89,3 +89,88 @@ def _translation(p) -> np.ndarray:
     X = np.eye(4)
     X[:3, 3] = p
     return X
+
+
+# Planning in a scene: what the table and an obstacle exclude, checked independently of the
+# planner's own tests with SceneGraph queries on a plant holding the same scene.
+@pytest.fixture(scope="module")
+def three_finger() -> dg.GraspPlanner:
+    return dg.GraspPlanner(dg.bundled_hand("three_finger_hand"))
+
+
+def _deepest_overlap(planner, obj, scene, joints, X_W_root, exclude_tips_of=()):
+    """The deepest overlap (m, >= 0) of any hand geometry with the object's pieces, the table
+    and the obstacles (the named fingers' tips may touch the object)."""
+    from drake_grasp.plant import build_plant
+
+    system = build_plant(planner.hand, obj, scene=scene.in_object_frame())
+    context, plant_context = system.create_context()
+    system.set_hand_posture(plant_context, joints, X_W_root)
+    query = system.scene_graph.get_query_output_port().Eval(
+        system.scene_graph.GetMyContextFromRoot(context))
+    pieces, table = set(system.piece_geometries), set(system.scene_geometries)
+    tips = {g for f in exclude_tips_of for g in system.fingertip_geometries[f]}
+    deepest = 0.0
+    for pair in query.ComputeSignedDistancePairwiseClosestPoints(0.0):
+        ids = {pair.id_A, pair.id_B}
+        if ids & table or (ids & pieces and not ids & tips and len(ids & pieces) == 1):
+            deepest = max(deepest, -pair.distance)
+    return deepest
+
+
+def test_a_box_on_the_table_is_grasped_from_its_sides_and_top_only(box, three_finger):
+    scene = resting_scene(box)
+    result = three_finger.plan(box, n_fingers=3, num_grasps=2, scene=scene)
+    assert result.grasps, result.summary()
+    assert result.scene is scene
+    up = scene.in_object_frame().up
+    for g in result.grasps:
+        assert np.all(g.contact_normals @ up > -0.5), "a contact on the bottom face"
+        assert g.X_W_palm[:3, 2] @ up < 0.5, "the palm comes from below the table"
+        # the grasp and its whole approach stay out of the table and the object
+        assert _deepest_overlap(three_finger, box, scene, g.joint_positions, g.X_W_root,
+                                g.fingers) <= 1.5e-3
+        assert len(g.approach) >= 20 and g.pregrasp_joint_positions.shape == \
+            g.joint_positions.shape
+        np.testing.assert_allclose(g.approach[-1], g.X_W_root)
+        assert np.linalg.norm(g.approach[0][:3, 3] - g.X_W_root[:3, 3]) == pytest.approx(0.1)
+        for X in g.approach[::4]:
+            assert _deepest_overlap(three_finger, box, scene, g.pregrasp_joint_positions,
+                                    X) <= 1e-3
+
+
+def test_a_wall_beside_the_box_removes_the_grasps_from_that_side(box, three_finger):
+    free = resting_scene(box)
+    # the box lies on its 6 x 10 face, 4 cm high: a wall 5 mm from its +x world side
+    vertices = box.mesh.vertices @ free.X_WO[:3, :3].T + free.X_WO[:3, 3]
+    x_side = vertices[:, 0].max()
+    wall = BoxObstacle([0.01, 0.4, 0.3], _translation([x_side + 0.005 + 0.005, 0.0, 0.15]))
+    scene = resting_scene(box, obstacles=(wall,))
+    result = three_finger.plan(box, n_fingers=3, num_grasps=3, scene=scene)
+    toward_wall = scene.X_WO[:3, :3].T @ np.array([1.0, 0.0, 0.0])
+    assert result.grasps, result.summary()
+    for g in result.grasps:
+        assert np.all(g.contact_normals @ toward_wall < 0.5), "a fingertip between box and wall"
+        assert _deepest_overlap(three_finger, box, scene, g.joint_positions, g.X_W_root,
+                                g.fingers) <= 1.5e-3
+    assert result.contact_report.rejected["scene"] > 0
+
+
+def test_plan_result_keeps_the_scene_and_the_approach_through_json(box, three_finger, tmp_path):
+    scene = resting_scene(box)
+    result = three_finger.plan(box, n_fingers=3, num_grasps=1, scene=scene)
+    path = tmp_path / "plan.json"
+    result.to_json(path)
+    again = dg.PlanResult.load(path)
+    np.testing.assert_allclose(again.scene.X_WO, scene.X_WO)
+    np.testing.assert_allclose(again.grasps[0].approach, result.grasps[0].approach)
+    np.testing.assert_allclose(again.grasps[0].pregrasp_joint_positions,
+                               result.grasps[0].pregrasp_joint_positions)
+    world = again.grasps[0].approach_in_world(again.scene.X_WO)
+    np.testing.assert_allclose(world[-1], scene.X_WO @ result.grasps[0].X_W_root)
+
+
+def test_a_pose_that_does_not_rest_is_refused_by_the_planner(box, three_finger):
+    with pytest.raises(dg.InvalidParameterError, match="floats"):
+        three_finger.plan(box, n_fingers=3, num_grasps=1, scene=Scene(X_WO=_translation(
+            [0.0, 0.0, 0.2])))
