@@ -2,6 +2,7 @@
 
     drake-grasp contacts OBJECT --fingers N [--cog X Y Z] [--json OUT]
     drake-grasp plan OBJECT [--hand HAND] [--fingers N] [--grasps K] [--verify] [--out OUT]
+                     [--no-table | --object-pose X Y Z R P Y] [--obstacle box:S,S,S@X,Y,Z]
     drake-grasp verify RESULT.json [--hand HAND] [--object OBJECT] [--grasp I]
 
 Exit status (:class:`ExitStatus`; the same for every command, listed in ``--help``):
@@ -36,11 +37,14 @@ from collections.abc import Sequence
 from enum import IntEnum
 from pathlib import Path
 
+import numpy as np
+
 from ._version import __version__
-from .errors import DrakeGraspError
-from .objects import DEFAULT_DENSITY, load_object
+from .errors import DrakeGraspError, InvalidParameterError
+from .objects import DEFAULT_DENSITY, GraspObject, load_object
 from .parameters import HandParameters, PipelineParameters
 from .pipeline import ContactPlanner
+from .scene import BoxObstacle, Scene, resting_scene
 
 
 class ExitStatus(IntEnum):
@@ -179,6 +183,21 @@ def _build_parser() -> argparse.ArgumentParser:
                       "jaws' stroke; 0.6 for other hands, whose is the span with the fingers "
                       "spread flat)")
     plan.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    table = plan.add_mutually_exclusive_group()
+    table.add_argument("--table", dest="table", action="store_true", default=True,
+                       help="plan with the object resting on a table, the plane z = 0 "
+                       "(the default): no fingertip, link or approach through the table")
+    table.add_argument("--no-table", dest="table", action="store_false",
+                       help="plan with the object floating free (the earlier behaviour)")
+    plan.add_argument("--object-pose", type=float, nargs=6,
+                      metavar=("X", "Y", "Z", "ROLL", "PITCH", "YAW"),
+                      help="the object's pose on the table (metres; degrees, roll-pitch-yaw "
+                      "about fixed x, y, z); checked to rest on it. Default: its most stable "
+                      "resting pose")
+    plan.add_argument("--obstacle", action="append", default=[], type=_obstacle,
+                      metavar="box:SX,SY,SZ@X,Y,Z",
+                      help="a box obstacle (full sizes, then its centre, metres, world "
+                      "frame); repeat for more")
     plan.add_argument("--no-progress", action="store_true", help="no progress bar")
     from .viz.meshcat_cli import add_arguments as add_meshcat_arguments
 
@@ -196,6 +215,44 @@ def _build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _obstacle(text: str) -> BoxObstacle:
+    """``box:SX,SY,SZ@X,Y,Z`` as a :class:`~drake_grasp.scene.BoxObstacle` (argparse type)."""
+    kind, _, rest = text.partition(":")
+    sizes, _, centre = rest.partition("@")
+    try:
+        if kind != "box":
+            raise ValueError
+        size = [float(v) for v in sizes.split(",")]
+        position = [float(v) for v in centre.split(",")]
+        if len(size) != 3 or len(position) != 3:
+            raise ValueError
+        X = np.eye(4)
+        X[:3, 3] = position
+        return BoxObstacle(np.array(size), X)
+    except (ValueError, DrakeGraspError):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: an obstacle is box:SX,SY,SZ@X,Y,Z (three sizes > 0, a centre; metres)"
+        ) from None
+
+
+def _scene(args: argparse.Namespace, obj: GraspObject) -> Scene | None:
+    """The plan's scene from ``--table/--no-table``, ``--object-pose``, ``--obstacle``."""
+    if not args.table:
+        if args.object_pose is not None or args.obstacle:
+            raise InvalidParameterError("--object-pose and --obstacle need the table (drop "
+                                        "--no-table)")
+        return None
+    if args.object_pose is None:
+        return resting_scene(obj, obstacles=tuple(args.obstacle))
+    x, y, z, roll, pitch, yaw = args.object_pose
+    from scipy.spatial.transform import Rotation
+
+    X = np.eye(4)
+    X[:3, :3] = Rotation.from_euler("xyz", [roll, pitch, yaw], degrees=True).as_matrix()
+    X[:3, 3] = [x, y, z]
+    return Scene(X_WO=X, table_height=0.0, obstacles=tuple(args.obstacle))
+
+
 def _default_hand() -> Path:
     return Path(__file__).resolve().parent / "models" / "sdf" / "human_hand.sdf"
 
@@ -206,6 +263,9 @@ def _plan(args: argparse.Namespace) -> int:
     from .planner import GraspPlanner, PlannerConfig
 
     obj = load_object(args.object, scale=args.scale, mass=args.mass, cog=args.cog)
+    scene = _scene(args, obj)
+    if scene is not None:
+        scene.check_resting(obj)  # a clear error before any planning
     config = PlannerConfig(pipeline=PipelineParameters(friction=args.friction),
                            max_finger_force=args.max_finger_force, time_budget=args.time_budget,
                            aperture_fraction=args.aperture_fraction)
@@ -223,7 +283,7 @@ def _plan(args: argparse.Namespace) -> int:
 
     try:
         result = planner.plan(obj, n_fingers=args.fingers, num_grasps=args.grasps,
-                              seed=args.seed, progress=progress)
+                              seed=args.seed, progress=progress, scene=scene)
     finally:
         if bar is not None:
             bar.close()

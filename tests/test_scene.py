@@ -174,3 +174,28 @@ def test_a_pose_that_does_not_rest_is_refused_by_the_planner(box, three_finger):
     with pytest.raises(dg.InvalidParameterError, match="floats"):
         three_finger.plan(box, n_fingers=3, num_grasps=1, scene=Scene(X_WO=_translation(
             [0.0, 0.0, 0.2])))
+
+
+def test_cli_plans_on_the_table_by_default_and_says_what_is_wrong(tmp_path, capsys):
+    from drake_grasp.cli import ExitStatus, main
+
+    mug = str(dg.bundled_object("mug"))
+    hand = str(dg.bundled_hand("three_finger_hand"))
+    out = tmp_path / "plan.json"
+    assert main(["plan", mug, "--hand", hand, "-n", "3", "-k", "1", "--no-progress",
+                 "--out", str(out)]) == ExitStatus.OK
+    result = dg.PlanResult.load(out)
+    assert result.scene is not None and result.scene.table_height == 0.0
+    assert len(result.grasps[0].approach) > 0
+    capsys.readouterr()
+    # floating above the table, a malformed obstacle, obstacles without the table: exit 2
+    assert main(["plan", mug, "--hand", hand, "--object-pose", "0", "0", "0.3", "0", "0", "0",
+                 "--no-progress"]) == ExitStatus.BAD_INPUT
+    assert "floats" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        main(["plan", mug, "--obstacle", "box:1,2@0,0,0"])
+    assert exit_info.value.code == ExitStatus.BAD_INPUT
+    assert "box:SX,SY,SZ@X,Y,Z" in capsys.readouterr().err
+    assert main(["plan", mug, "--hand", hand, "--no-table", "--obstacle",
+                 "box:0.1,0.1,0.1@0.3,0,0.05", "--no-progress"]) == ExitStatus.BAD_INPUT
+    assert "--no-table" in capsys.readouterr().err
