@@ -199,3 +199,20 @@ def test_cli_plans_on_the_table_by_default_and_says_what_is_wrong(tmp_path, caps
     assert main(["plan", mug, "--hand", hand, "--no-table", "--obstacle",
                  "box:0.1,0.1,0.1@0.3,0,0.05", "--no-progress"]) == ExitStatus.BAD_INPUT
     assert "--no-table" in capsys.readouterr().err
+
+
+def test_the_viewer_draws_the_table_and_the_approach(box, three_finger):
+    from drake_grasp.viz import viewer as vw
+
+    scene = resting_scene(box)
+    result = three_finger.plan(box, n_fingers=3, num_grasps=1, scene=scene)
+    viewer = vw.build_viewer(result, vw.start_meshcat("localhost"), obj=box,
+                             rerun_contacts=False)
+    meshcat = viewer.meshcat
+    assert meshcat.HasPath(f"{vw.SCENE_PATH}/table")
+    assert meshcat.HasPath(f"{vw.OBJECT_PATH}/grasps/n3/g0/approach")
+    viewer.close()
+    free = three_finger.plan(box, n_fingers=3, num_grasps=1, scene=None)
+    viewer = vw.build_viewer(free, vw.start_meshcat("localhost"), obj=box, rerun_contacts=False)
+    assert not viewer.meshcat.HasPath(f"{vw.SCENE_PATH}/table")
+    viewer.close()

@@ -72,7 +72,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InvalidParameterError
-from ..feasibility import aperture_test, spacing_test
+from ..feasibility import aperture_test, scene_test, spacing_test
 from ..hands import HandDescription, add_hand_to_plant, load_hand
 from ..objects import GraspObject, load_object
 from ..parameters import HandParameters
@@ -105,6 +105,7 @@ CANDIDATE_COLORS: dict[str, tuple[str, tuple[float, ...], tuple[float, ...]]] = 
     "feasible": ("green", (0.2, 0.85, 0.25, 1.0), (0.0, 0.4, 0.05, 1.0)),
     "aperture": ("red", (0.95, 0.25, 0.25, 1.0), (0.55, 0.0, 0.0, 1.0)),
     "spacing": ("yellow", (1.0, 0.85, 0.2, 1.0), (0.6, 0.45, 0.0, 1.0)),
+    "scene": ("brown", (0.6, 0.4, 0.2, 1.0), (0.35, 0.2, 0.05, 1.0)),
     "palm": ("blue", (0.3, 0.6, 1.0, 1.0), (0.0, 0.2, 0.6, 1.0)),
 }
 THUMB_CONTACT_COLOR = (1.0, 0.1, 0.6, 1.0)
@@ -114,6 +115,10 @@ NORMAL_COLOR = (0.1, 0.1, 0.1, 1.0)
 CONE_COLOR = (0.2, 0.9, 0.9, 0.25)
 AXIS_COLOR = (0.1, 0.1, 0.6, 1.0)
 COG_COLOR = (0.05, 0.05, 0.05, 1.0)
+#: The table and obstacles (translucent wood) and the palm's approach path.
+SCENE_PATH = f"{ROOT}/scene"
+SCENE_COLOR = (0.55, 0.4, 0.25, 0.5)
+APPROACH_COLOR = (0.0, 0.6, 0.2, 1.0)
 
 #: Seconds each browse state holds in the recorded animation of a static page.
 STATE_SECONDS = 1.0
@@ -204,6 +209,7 @@ class GraspViewer:
         """Draw everything and select the first state (called by :func:`show`)."""
         self._build_hand_system()
         self._draw_object()
+        self._draw_scene()
         self._draw_regions()
         for n, plan in self.contact_plans.items():
             if plan is not None:
@@ -306,6 +312,30 @@ class GraspViewer:
         mc.SetTransform(f"{OBJECT_PATH}/cog", _translation(obj.com))
         _arrow(mc, f"{OBJECT_PATH}/cog/gravity", np.zeros(3), np.array([0.0, 0.0, -0.25 * size]),
                0.006 * size, COG_COLOR)
+
+    def _draw_scene(self) -> None:
+        """The table and the obstacles of the first result's scene, in the object frame
+        (the viewer's world)."""
+        from pydrake.geometry import Box, Rgba
+
+        from ..scene import TABLE_BOX_SIZE
+
+        scene = next((s.result.scene for s in self.states if s.result.scene is not None), None)
+        if scene is None:
+            return
+        geometry = scene.in_object_frame()
+        boxes = []
+        for normal, offset in zip(geometry.planes[:, :3], geometry.planes[:, 3], strict=True):
+            size = np.array([0.6, 0.6, TABLE_BOX_SIZE[2]])  # a table top, not the 2 m plane
+            X = np.eye(4)
+            X[:3, :3] = _rotation_with_z(normal)
+            X[:3, 3] = normal * offset - normal * size[2] / 2.0
+            X[:3, 3] += np.asarray(self.obj.com) - (np.asarray(self.obj.com) @ normal) * normal
+            boxes.append(("table", size, X))
+        boxes += [(f"obstacle_{k}", size, X) for k, (size, X) in enumerate(geometry.boxes)]
+        for name, size, X in boxes:
+            self.meshcat.SetObject(f"{SCENE_PATH}/{name}", Box(*size), Rgba(*SCENE_COLOR))
+            self.meshcat.SetTransform(f"{SCENE_PATH}/{name}", _rigid(X))
 
     def _convex_pieces(self) -> list[tuple[np.ndarray, np.ndarray]]:
         try:
@@ -421,6 +451,10 @@ class GraspViewer:
         opposed = points[1:].mean(axis=0) if len(points) > 1 else points[0]
         mc.SetLine(f"{base}/force_line", _f64(np.stack([points[0], opposed]).T), 3.0,
                    Rgba(*AXIS_COLOR))
+        approach = np.asarray(getattr(g, "approach", np.zeros((0, 4, 4))), float)
+        if len(approach) > 1:  # the palm's way in, from the stand-off to the grasp
+            palm = approach @ (np.linalg.inv(g.X_W_root) @ g.X_W_palm)
+            mc.SetLine(f"{base}/approach", _f64(palm[:, :3, 3].T), 3.0, Rgba(*APPROACH_COLOR))
 
     def _set_camera(self) -> None:
         """Shift the scene so the view centre is the origin (a static page keeps no camera
@@ -879,7 +913,7 @@ def serve(result: PlanResult | Mapping[int, Any] | Sequence[PlanResult] | None, 
 # --------------------------------------------------------------------------------- helpers
 def candidate_status(plan: ContactPlan, result: PlanResult | None = None) -> np.ndarray:
     """(N,) status of each candidate: "feasible", or the first feasibility test that rejected
-    it ("aperture", "spacing", "palm"), derived again from the hand parameters (those of
+    it ("aperture", "spacing", "scene", "palm"), derived again from the hand parameters (those of
     ``result`` when given, as the planner used them)."""
     points = np.asarray(plan.candidates.points, float)
     status = np.full(len(points), "palm", dtype=object)
@@ -892,6 +926,11 @@ def candidate_status(plan: ContactPlan, result: PlanResult | None = None) -> np.
     aperture_ok = aperture_test(points, hand.max_aperture) if len(points) else feasible
     spacing_ok = spacing_test(points, hand.min_spacing, hand.max_spacing) if len(points) \
         else feasible
+    scene = getattr(result, "scene", None)
+    if scene is not None and len(points):
+        scene_ok = scene_test(points, plan.candidates.normals, hand.fingertip_radius,
+                              result.config.pipeline.scene_clearance, scene.in_object_frame())
+        status[~scene_ok] = "scene"
     status[~spacing_ok] = "spacing"
     status[~aperture_ok] = "aperture"
     status[feasible] = "feasible"
@@ -1094,6 +1133,21 @@ def _inject_overlay(page: str, overlay: str) -> str:
     if at < 0:
         return page + overlay
     return page[:at] + overlay + page[at:]
+
+
+def _rotation_with_z(z: np.ndarray) -> np.ndarray:
+    """A rotation matrix whose third column is the unit vector along ``z``."""
+    z = np.asarray(z, float) / np.linalg.norm(z)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def _rigid(X: np.ndarray) -> Any:
+    from pydrake.math import RigidTransform
+
+    return RigidTransform(np.asarray(X, float))
 
 
 def _f64(a: np.ndarray) -> np.ndarray:
