@@ -18,8 +18,9 @@ pipeline: :mod:`~drake_grasp.objects`, :mod:`~drake_grasp.regions`,
 :mod:`~drake_grasp.ranking` (tied together by :mod:`~drake_grasp.pipeline`), then
 :mod:`~drake_grasp.plant`, :mod:`~drake_grasp.ik` (inverse kinematics),
 :mod:`~drake_grasp.wrench` (contact forces), :mod:`~drake_grasp.planner`,
-:mod:`~drake_grasp.simulate` (verification); :mod:`~drake_grasp.hands` reads hand models and
-:mod:`~drake_grasp.viz` draws results.
+:mod:`~drake_grasp.simulate` (verification); :mod:`~drake_grasp.hands` reads hand models,
+:mod:`~drake_grasp.viz` draws results and :mod:`~drake_grasp.batch` plans datasets on Dask
+(``dg.batch.plan_many``, read back with :func:`load_dataset`).
 
 Names are loaded on first use (``import drake_grasp`` does not import Drake).
 """
@@ -40,6 +41,7 @@ from .errors import (
 )
 
 if TYPE_CHECKING:
+    from .batch import load_dataset
     from .hands import HandDescription, load_hand
     from .ik import IKParameters
     from .objects import GraspObject, load_object
@@ -60,6 +62,7 @@ _API = {
     "verify": "simulate", "VerificationParameters": "simulate",
     "VerificationResult": "simulate",
     "show": "viz.viewer", "write_html": "viz.viewer", "GraspViewer": "viz.viewer",
+    "load_dataset": "batch",
 }
 
 #: Names the package exported before the API was narrowed: still resolved, with a
@@ -90,7 +93,7 @@ def __getattr__(name: str) -> Any:
         warnings.warn(f"drake_grasp.{name} is not part of the top-level API any more: import "
                       f"it from {module}", DeprecationWarning, stacklevel=2)
         return getattr(importlib.import_module(module), name)
-    if name in {"viewer", "meshcat_cli", "hand"}:  # modules moved into subpackages
+    if name in {"viewer", "meshcat_cli", "hand", "batch"}:  # batch: dg.batch.plan_many
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'drake_grasp' has no attribute {name!r}")
 
@@ -139,6 +142,7 @@ __all__ = [
     "__version__",
     "bundled_hand",
     "bundled_object",
+    "load_dataset",
     "load_hand",
     "load_object",
     "plan_contacts",

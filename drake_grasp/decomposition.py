@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from ._atomic import temp_path
 from .errors import InvalidParameterError
 
 logger = logging.getLogger(__name__)
@@ -131,9 +132,11 @@ def convex_pieces(mesh: trimesh.Trimesh, key: str | None = None,
         try:
             file.parent.mkdir(parents=True, exist_ok=True)
             offsets = np.cumsum([0] + [len(p) for p in pieces])
-            tmp = file.with_name(f"{name}.{os.getpid()}.tmp.npz")
+            # Unique per process and thread, then renamed: concurrent workers never share
+            # a temporary file and readers never see a partial one.
+            tmp = temp_path(file, ".npz")
             np.savez(tmp, vertices=np.vstack(pieces), offsets=offsets)
-            tmp.replace(file)
+            os.replace(tmp, file)
         except OSError as exc:
             logger.warning("could not write the decomposition cache %s: %s", file, exc)
     return ConvexDecomposition(pieces, False, seconds, method)

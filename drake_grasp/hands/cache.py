@@ -10,6 +10,7 @@ import pickle
 from pathlib import Path
 from typing import Any
 
+from .._atomic import atomic_write_bytes
 from .description import HandDescription
 
 logger = logging.getLogger(__name__)
@@ -51,10 +52,9 @@ def write_cache(key: str, hand: HandDescription) -> None:
     file = cache_file(key)
     try:
         file.parent.mkdir(parents=True, exist_ok=True)
-        tmp = file.with_suffix(f".{os.getpid()}.tmp")
-        with tmp.open("wb") as stream:
-            pickle.dump(hand, stream, protocol=pickle.HIGHEST_PROTOCOL)
-        tmp.replace(file)
+        # Atomic (temporary file + rename, unique per process and thread): Dask workers
+        # deriving the same hand at once each write a whole file, and readers never see half.
+        atomic_write_bytes(file, pickle.dumps(hand, protocol=pickle.HIGHEST_PROTOCOL))
     except OSError as exc:
         logger.warning("could not write the hand cache %s: %s", file, exc)
 

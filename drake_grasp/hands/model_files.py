@@ -10,6 +10,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .._atomic import temp_path
 from ..errors import HandModelError
 from .cache import cache_dir
 from .model_facts import ModelFacts
@@ -89,7 +90,7 @@ def prepare_model(path: str | os.PathLike) -> PreparedModel:
     out_dir.mkdir(parents=True, exist_ok=True)
     out = out_dir / path.name
     ET.register_namespace("drake", DRAKE_NAMESPACE)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    tmp = temp_path(out)
     ET.ElementTree(root).write(tmp, encoding="utf-8", xml_declaration=True)
     tmp.replace(out)
     return PreparedModel(out, fmt, tuple(notes), facts)
@@ -217,7 +218,7 @@ def _convert_mesh(mesh_path: Path, model: Path) -> Path:
             "(e.g. in Blender or MeshLab) and refer to the .obj"
         ) from exc
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(f".{os.getpid()}.tmp.obj")
+    tmp = temp_path(out, ".obj")
     mesh.export(str(tmp))
     tmp.replace(out)
     return out
