@@ -4,6 +4,8 @@
     drake-grasp plan OBJECT [--hand HAND] [--fingers N] [--grasps K] [--verify] [--out OUT]
                      [--no-table | --object-pose X Y Z R P Y] [--obstacle box:S,S,S@X,Y,Z]
     drake-grasp verify RESULT.json [--hand HAND] [--object OBJECT] [--grasp I]
+    drake-grasp batch OBJECTS... --hand H [--hand H2] --fingers 3 4 --grasps K [--verify]
+                      --out DATASET/ [--workers N | --scheduler ADDRESS]
 
 Exit status (:class:`ExitStatus`; the same for every command, listed in ``--help``):
 
@@ -23,7 +25,13 @@ code  name            meaning
 130   INTERRUPTED     stopped with Ctrl-C
 ====  ==============  ====================================================================
 
-``--debug`` (before or after the command) prints the traceback of codes 2 and 4.
+``--debug`` (before or after the command) prints the traceback of codes 2 and 4. ``batch``
+exits 0 when every task ran without an error, 1 when none found a grasp, 2 when some task
+recorded an error (the dataset's index says which) or on bad arguments.
+
+Start-up: the parser is built for the command given (:func:`main`): the heavy modules (trimesh,
+the planner, the simulation) are imported only by a command that needs them, so ``--help``,
+``--version`` and the help of ``contacts`` and ``batch`` stay light.
 """
 
 from __future__ import annotations
@@ -36,15 +44,23 @@ import traceback
 from collections.abc import Sequence
 from enum import IntEnum
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._version import __version__
 from .errors import DrakeGraspError, InvalidParameterError
-from .objects import DEFAULT_DENSITY, GraspObject, load_object
-from .parameters import HandParameters, PipelineParameters
-from .pipeline import ContactPlanner
-from .scene import BoxObstacle, Scene, resting_scene
+from .parameters import DEFAULT_DENSITY, HandParameters, PipelineParameters
+
+if TYPE_CHECKING:
+    from .objects import GraspObject
+    from .scene import BoxObstacle, Scene
+
+#: The commands, in the order of ``--help``.
+COMMANDS = ("contacts", "plan", "verify", "batch")
+#: ``verify``'s line in the top-level help (what :func:`~drake_grasp.simulate.add_verify_command`
+#: says; a test keeps them equal), so ``--help`` need not import the simulation.
+VERIFY_HELP = "verify planned grasps in a Drake physics simulation (squeeze, then disturb)"
 
 
 class ExitStatus(IntEnum):
@@ -100,7 +116,12 @@ def _add_debug_argument(parser: argparse.ArgumentParser, *, top_level: bool) -> 
                         help="print the traceback of an error (exit status 2 and 4)")
 
 
-def _build_parser() -> argparse.ArgumentParser:
+def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``drake-grasp`` parser. ``command``: the command being run (its options complete,
+    the other commands' heavy options, those of :mod:`~drake_grasp.simulate` and the
+    viewer, left out so nothing heavy is imported); None builds every option of every
+    command."""
+    full = command is None
     parser = argparse.ArgumentParser(
         prog="drake-grasp",
         description="Grasp planning for multi-fingered hands (grasping regions, cone-sampled "
@@ -199,24 +220,125 @@ def _build_parser() -> argparse.ArgumentParser:
                       help="a box obstacle (full sizes, then its centre, metres, world "
                       "frame); repeat for more")
     plan.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from .viz.meshcat_cli import add_arguments as add_meshcat_arguments
+    if full or command == "plan":
+        from .viz.meshcat_cli import add_arguments as add_meshcat_arguments
 
-    add_meshcat_arguments(plan)  # --meshcat, --html PATH, --meshcat-host/-port, --browse-fingers
-    from .simulate import add_verify_arguments, add_verify_command
+        add_meshcat_arguments(plan)  # --meshcat, --html PATH, --meshcat-host/-port, ...
+        from .simulate import add_verify_arguments
 
-    plan.add_argument("--verify", action="store_true",
-                      help="verify every returned grasp in a Drake simulation (see 'verify')")
-    add_verify_arguments(plan, standalone=False)  # --time-step, --sim-friction, --verify-out...
+        plan.add_argument("--verify", action="store_true",
+                          help="verify every returned grasp in a Drake simulation (see 'verify')")
+        add_verify_arguments(plan, standalone=False)  # --time-step, --sim-friction, ...
     _add_debug_argument(plan, top_level=False)
     plan.set_defaults(handler=_plan)
-    verify = add_verify_command(sub)  # drake-grasp verify RESULT.json [--hand H] ...
-    verify.epilog, verify.formatter_class = exit_status_epilog(), _HelpFormatter
-    _add_debug_argument(verify, top_level=False)
+    if full or command == "verify":
+        from .simulate import add_verify_command
+
+        verify = add_verify_command(sub)  # drake-grasp verify RESULT.json [--hand H] ...
+        verify.epilog, verify.formatter_class = exit_status_epilog(), _HelpFormatter
+        _add_debug_argument(verify, top_level=False)
+    else:  # its line in the top-level help only
+        sub.add_parser("verify", help=VERIFY_HELP)
+    _add_batch_command(sub)
     return parser
+
+
+def _add_batch_command(sub: Any) -> None:
+    """``drake-grasp batch OBJECTS... --hand H ... --out DATASET/``."""
+    batch = sub.add_parser(
+        "batch",
+        help="plan every (object, hand, finger count) on Dask and write a dataset",
+        description="Plan grasps for many objects with one or more hands and finger counts on "
+        "Dask distributed (a LocalCluster of worker processes on this machine, or the "
+        "cluster at --scheduler), one PlanResult JSON per task in DATASET/results/ and one "
+        "JSON Lines row per task in DATASET/index.jsonl. A rerun skips the tasks already "
+        "done; a task that fails or times out is recorded and the batch goes on; Ctrl-C "
+        "stops with the index consistent. Needs the extra: pip install 'drake_grasp[batch]'.",
+        epilog=exit_status_epilog(), formatter_class=_HelpFormatter,
+    )
+    batch.add_argument("objects", type=Path, nargs="+", metavar="OBJECTS",
+                       help="mesh files, directories of meshes, or text lists (.txt: one mesh "
+                       "path per line, optionally followed by its mass in kg)")
+    batch.add_argument("--hand", action="append", required=True, metavar="HAND",
+                       help="hand model file or bundled hand name (repeat for more hands)")
+    batch.add_argument("--fingers", "-n", type=int, nargs="+", default=[3],
+                       help="finger counts, thumb included (default 3); a hand with fewer "
+                       "fingers gets no such task")
+    batch.add_argument("--grasps", "-k", type=int, default=5,
+                       help="refined grasps wanted per task (default 5)")
+    batch.add_argument("--verify", action="store_true",
+                       help="verify every grasp in the Drake simulation")
+    batch.add_argument("--out", "-o", type=Path, required=True, metavar="DATASET",
+                       help="the dataset folder (shared with the workers)")
+    where = batch.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int,
+                       help="worker processes of the local cluster (default: the core count)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="the scheduler of an existing Dask cluster (tcp://host:8786)")
+    batch.add_argument("--masses", type=Path, metavar="JSON",
+                       help="object masses in kg by file stem ({stem: kg} or "
+                       "{\"masses\": {stem: kg}}); default: from the density")
+    batch.add_argument("--seed", type=int, default=0, help="planner seed (default 0)")
+    batch.add_argument("--timeout", type=float,
+                       help="seconds a task may run before it is recorded as timed out")
+    batch.add_argument("--time-budget", type=float,
+                       help="seconds allowed for each task's refinement (default: no limit)")
+    batch.add_argument("--retry-errors", action="store_true",
+                       help="run again the tasks whose row has an error")
+    batch.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_debug_argument(batch, top_level=False)
+    batch.set_defaults(handler=_batch)
+
+
+def _batch(args: argparse.Namespace) -> int:
+    """``drake-grasp batch``: OK when every task ran without an error, NO_GRASP when none
+    found a grasp, BAD_INPUT when some task recorded an error."""
+    from . import batch
+
+    masses = None
+    if args.masses is not None:
+        try:
+            data = json.loads(args.masses.read_text())
+        except (OSError, json.JSONDecodeError) as error:
+            raise InvalidParameterError(f"--masses {args.masses}: {error}") from error
+        data = data.get("masses", data) if isinstance(data, dict) else None
+        if not isinstance(data, dict) or not all(
+                isinstance(v, (int, float)) and v > 0 for v in data.values()):
+            raise InvalidParameterError(f"--masses {args.masses}: expected {{stem: kg > 0}}")
+        masses = {str(k): float(v) for k, v in data.items()}
+    client = None
+    if args.scheduler:
+        client = batch._distributed().Client(args.scheduler)
+    summary = batch.BatchSummary()
+    try:
+        rows = batch.plan_many(args.objects, args.hand, fingers=args.fingers,
+                               grasps=args.grasps, verify=args.verify, out=args.out,
+                               client=client, workers=args.workers, seed=args.seed,
+                               masses=masses, timeout=args.timeout,
+                               time_budget=args.time_budget, retry_errors=args.retry_errors,
+                               progress=not args.no_progress, summary=summary)
+    except KeyboardInterrupt:
+        print(f"drake-grasp batch: interrupted after {summary.ran} new tasks; the index "
+              f"{args.out / batch.INDEX_NAME} is consistent: rerun to resume", file=sys.stderr)
+        raise
+    finally:
+        if client is not None:
+            client.close()
+    errors = [r for r in rows if r["error"] is not None]
+    grasps = sum(r["grasps"] for r in rows)
+    print(f"{len(rows)} tasks ({summary.skipped} done before, {summary.ran} now, "
+          f"{len(errors)} with an error), {grasps} grasps in {summary.seconds:.1f} s; index "
+          f"{args.out / batch.INDEX_NAME}")
+    for row in errors[:10]:
+        print(f"  {row['task']}: {row['error_kind']}: {row['error']}", file=sys.stderr)
+    if errors:
+        return ExitStatus.BAD_INPUT
+    return ExitStatus.OK if grasps or not rows else ExitStatus.NO_GRASP
 
 
 def _obstacle(text: str) -> BoxObstacle:
     """``box:SX,SY,SZ@X,Y,Z`` as a :class:`~drake_grasp.scene.BoxObstacle` (argparse type)."""
+    from .scene import BoxObstacle
     kind, _, rest = text.partition(":")
     sizes, _, centre = rest.partition("@")
     try:
@@ -237,6 +359,8 @@ def _obstacle(text: str) -> BoxObstacle:
 
 def _scene(args: argparse.Namespace, obj: GraspObject) -> Scene | None:
     """The plan's scene from ``--table/--no-table``, ``--object-pose``, ``--obstacle``."""
+    from .scene import Scene, resting_scene
+
     if not args.table:
         if args.object_pose is not None or args.obstacle:
             raise InvalidParameterError("--object-pose and --obstacle need the table (drop "
@@ -260,6 +384,7 @@ def _default_hand() -> Path:
 def _plan(args: argparse.Namespace) -> int:
     """``drake-grasp plan``: OK when grasps were found (and, with ``--verify``, at least one
     passed), NO_GRASP when none, NOT_VERIFIED when every returned grasp failed."""
+    from .objects import load_object
     from .planner import GraspPlanner, PlannerConfig
 
     obj = load_object(args.object, scale=args.scale, mass=args.mass, cog=args.cog)
@@ -318,6 +443,9 @@ def _plan(args: argparse.Namespace) -> int:
 
 def _contacts(args: argparse.Namespace) -> int:
     """``drake-grasp contacts``: OK when force-closure contact sets were found, else NO_GRASP."""
+    from .objects import load_object
+    from .pipeline import ContactPlanner
+
     obj = load_object(args.object, scale=args.scale, density=args.density, mass=args.mass,
                       cog=args.cog)
     hand = HandParameters(fingertip_radius=args.fingertip_radius,
@@ -357,7 +485,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``drake-grasp`` console script; returns the exit status
     (:class:`ExitStatus`). No exception escapes: bad input is BAD_INPUT with one line on
     stderr, anything unexpected INTERNAL_ERROR with one line (tracebacks with ``--debug``)."""
-    parser = _build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    # The parser of the command given (the first word that names one; none for --help).
+    parser = _build_parser(next((a for a in argv if a in COMMANDS), ""))
     args = parser.parse_args(argv)  # argparse's own usage errors exit with 2 (BAD_INPUT)
     debug = bool(getattr(args, "debug", False))
     try:

@@ -37,13 +37,12 @@ from .errors import (
     ObjectFileNotFoundError,
     ObjectLoadError,
 )
+from .parameters import DEFAULT_DENSITY
 
 #: Objects whose largest extent is above this are taken to be in millimetres (or centimetres).
 MAX_PLAUSIBLE_EXTENT_M = 2.0
 #: Objects whose largest extent is below this are too small for fingertips (or in other units).
 MIN_PLAUSIBLE_EXTENT_M = 0.005
-#: Default density (kg/m^3): household objects (packaging, fruit, plastic) are lighter than water.
-DEFAULT_DENSITY = 500.0
 
 _SUPPORTED_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb", ".gltf")
 

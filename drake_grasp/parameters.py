@@ -14,6 +14,9 @@ from dataclasses import asdict, dataclass, fields
 from .errors import InvalidParameterError
 
 FINGER_NAMES: tuple[str, ...] = ("thumb", "index", "middle", "ring", "little")
+#: Default object density (kg/m^3; :func:`drake_grasp.load_object`): household objects
+#: (packaging, fruit, plastic) are lighter than water. Here so the CLI needs no trimesh.
+DEFAULT_DENSITY = 500.0
 
 
 def _require(condition: bool, message: str) -> None:

@@ -65,6 +65,22 @@ def test_no_grasp_gives_status_1(tmp_path, capsys):
     assert "aperture" in capsys.readouterr().out
 
 
+def test_help_is_light_and_the_same_as_the_full_parsers():
+    """``--help`` and the light commands' help import neither trimesh nor Drake (start-up),
+    and the light top-level help says what the full parser says."""
+    from drake_grasp import cli
+
+    code = ("import sys, contextlib, io\nfrom drake_grasp.cli import main\n"
+            "for argv in (['--help'], ['contacts', '--help'], ['batch', '--help']):\n"
+            "    with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()):"
+            "\n        main(argv)\n"
+            "print(sorted(m for m in ('trimesh', 'pydrake', 'scipy', 'dask') if m in sys.modules))")
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            check=True).stdout.strip()
+    assert loaded == "[]"
+    assert cli._build_parser("").format_help() == cli._build_parser().format_help()
+
+
 @pytest.mark.parametrize("argv", [["--version"], ["contacts", "--help"]])
 def test_help_and_version_exit_cleanly(argv):
     with pytest.raises(SystemExit) as exit_info:
@@ -95,7 +111,7 @@ def test_exit_status_table_is_in_every_help():
     codes = {0, 1, 2, 3, 4, 130}
     assert {int(c) for c in ExitStatus} == codes
     assert set(EXIT_STATUS_MEANING) == set(ExitStatus)
-    for command in ([], ["plan"], ["verify"], ["contacts"]):
+    for command in ([], ["plan"], ["verify"], ["contacts"], ["batch"]):
         text = subprocess.run([sys.executable, "-m", "drake_grasp.cli", *command, "--help"],
                               capture_output=True, text=True, check=True).stdout
         assert "exit status:" in text
