@@ -44,6 +44,7 @@ from .pipeline import ContactPlanner, PlanReport
 from .plant import HandObjectPlant, build_plant
 from .quality import force_closure_epsilon
 from .ranking import ContactGrasp
+from .reach import Screen
 from .scene import Scene
 from .wrench import (
     WrenchResult,
@@ -96,6 +97,9 @@ class PlannerConfig:
         approach: the pre-grasp and approach every returned grasp gets
             (:mod:`drake_grasp.approach`); a grasp without a collision-free way in is rejected.
             None skips them.
+        fast_no: the fast "no" of :mod:`drake_grasp.reach`: an object too big for the hand
+            refused before planning, candidates out of the fingers' reach skipped before IK,
+            refinement stopped when the failures say the rest will fail the same way.
     """
 
     pipeline: PipelineParameters = field(default_factory=PipelineParameters)
@@ -111,6 +115,7 @@ class PlannerConfig:
     max_candidates: int = 60
     time_budget: float | None = None
     approach: ApproachParameters | None = field(default_factory=ApproachParameters)
+    fast_no: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_candidates, int) or self.max_candidates < 1:
@@ -299,6 +304,9 @@ class RefinementReport:
     seconds: dict[str, float] = field(default_factory=dict)
     message: str = ""
     coupled: bool = False
+    screened: int = 0  # the fast "no" (drake_grasp.reach): skipped before IK, out of reach
+    screen_failures: list[str] = field(default_factory=list)
+    stopped: str = ""  # why refinement stopped early (drake_grasp.reach), or ""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -543,6 +551,10 @@ class GraspPlanner:
         geometry = scene.in_object_frame() if scene is not None else None
         config = self.config
         hand_params = self.hand_parameters(n_fingers)
+        screen = Screen(self, obj, n_fingers) if config.fast_no else None  # drake_grasp.reach
+        refusal = screen.refusal() if screen is not None else None
+        if refusal is not None:
+            return self._refused(obj, n_fingers, num_grasps, seed, seconds, refusal, scene)
         start = time.perf_counter()
         contacts = ContactPlanner(obj, hand_params, config.pipeline.replace(
             max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2),
@@ -567,14 +579,26 @@ class GraspPlanner:
             report.candidates = len(contact_plan.grasps)
             self._refine_in_order(obj, ik, loads, contact_plan.grasps[tried:], num_grasps,
                                   report, accepted, refine_start, progress,
-                                  len(contact_plan.grasps))
+                                  len(contact_plan.grasps), screen)
             tried = report.refined
-            if (len(accepted) >= num_grasps or report.budget_exhausted
+            if (len(accepted) >= num_grasps or report.budget_exhausted or report.stopped
                     or len(contact_plan.grasps) < batch or batch >= config.max_candidates):
                 break
             batch = min(config.max_candidates, 4 * batch)
         return self._result(obj, n_fingers, num_grasps, seed, report, accepted, seconds,
                             refine_start, contact_plan.report, scene)
+
+    def _refused(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
+                 seconds: dict[str, float], reason: str, scene: Scene | None) -> PlanResult:
+        """The answer for an object the fast "no" refused: no grasp, ``reason`` as the
+        message."""
+        report = RefinementReport(coupled=bool(self.hand.couplings), stopped=reason)
+        result = self._result(obj, n_fingers, num_grasps, seed, report, [], seconds,
+                              time.perf_counter(),
+                              PlanReport.for_given_candidates(obj, n_fingers, 0, "planned"),
+                              scene)
+        result.refinement.message = f"No refined {n_fingers}-finger grasp: {reason}"
+        return result
 
     def _loads(self, obj: GraspObject, scene: Scene | None) -> Any:
         """The design loads (:func:`~drake_grasp.wrench.held_load_set`), the weight along the
@@ -590,9 +614,10 @@ class GraspPlanner:
                          candidates: list[ContactGrasp], num_grasps: int,
                          report: RefinementReport, accepted: list[_Refined],
                          refine_start: float, progress: Callable[[int, int], None] | None,
-                         total: int) -> None:
+                         total: int, screen: Screen | None = None) -> None:
         """Refine ``candidates`` in order into ``accepted`` until ``num_grasps`` are there or
-        the time budget is spent (counted in ``report``)."""
+        the time budget is spent (counted in ``report``); ``screen``: the fast "no" skips
+        the candidates out of reach and stops when the rest would fail the same way."""
         budget = self.config.time_budget
         for candidate in candidates:
             if len(accepted) >= num_grasps:
@@ -601,11 +626,19 @@ class GraspPlanner:
                 report.budget_exhausted = True
                 break
             report.refined += 1
-            entry = self._refine(obj, ik, candidate, loads, report)
-            if entry is not None:
-                accepted.append(entry)
+            reason = screen.unreachable(candidate) if screen is not None else None
+            if reason is not None:
+                report.screened += 1
+                report.screen_failures.append(f"candidate {candidate.rank}: {reason}")
+            else:
+                entry = self._refine(obj, ik, candidate, loads, report)
+                if entry is not None:
+                    accepted.append(entry)
             if progress is not None:
                 progress(report.refined, total)
+            if screen is not None and (stop := screen.should_stop(report, len(accepted))):
+                report.stopped = stop
+                break
 
     def _result(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
                 report: RefinementReport, accepted: list[_Refined],
@@ -805,7 +838,12 @@ def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int
     if report.approach_rejected:
         text += (f", {report.approach_rejected} have no collision-free approach (pre-grasp, "
                  "approach along the palm axis, closing)")
+    if report.screened:
+        text += (f", {report.screened} are out of the fingers' reach (skipped before IK; "
+                 f"first: {report.screen_failures[0]})")
     text += "."
+    if report.stopped:
+        text += f" {report.stopped}"
     unreachable = [f for f in report.ik_failures if "with collision constraints" not in f
                    and "without collision constraints" in f]
     if unreachable:

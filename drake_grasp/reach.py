@@ -1,0 +1,211 @@
+"""The fast "no": what a hand cannot reach or hold, found before (or instead of) inverse
+kinematics **[ours]**.
+
+Three checks, each with its reason sentence, called from :meth:`GraspPlanner.plan
+<drake_grasp.planner.GraspPlanner.plan>` through :class:`Screen`:
+
+1. **The object is too big** (before the contact pipeline): a fingertip grasp of a convex
+   object puts its contacts on both sides of it, so the object's narrowest width must fit
+   between thumb and fingers. The narrowest width of the convex hull is bounded from below
+   (widths along sampled directions, less the sampling error: w(u) is Lipschitz with the
+   diameter D, so min w >= min over samples - D * spacing); when that bound is larger than the
+   aperture the pipeline allows (:meth:`GraspPlanner.hand_parameters`), no candidate can pass
+   the aperture test. Objects that are far from convex (volume below ``convex_fraction`` of
+   the hull's: a pot with a handle) are left to the pipeline.
+2. **A candidate is out of reach** (before its inverse kinematics): the fingertip sphere
+   centres c_i = p_i + r n_i of a contact set must be as far apart as the two fingers' sphere
+   centres can be. The largest centre-to-centre distance of every finger pair is computed once
+   per hand from the forward-kinematics samples of the hand description
+   (:class:`~drake_grasp.hands.FingerWorkspace`, palm frame, so the palm-to-contact distances
+   and link lengths are in it). The finger a contact goes to is decided by the IK, so a pair of
+   contacts is compared with the largest distance over the finger pairs it could go to: the
+   thumb with any used finger, two fingers with any two used fingers. A margin (``margin``,
+   metres, plus ``margin_fraction``) covers the sampling.
+3. **The rest will fail the same way** (during refinement): when no candidate has passed
+   after ``min_evidence`` were refined and the load failures (joint torque beyond the effort
+   limits, contact forces that cannot hold the design loads) are at least
+   ``dominant_fraction`` of them, with every torque rejection needing at least
+   ``torque_factor`` times the limit, refinement stops: the object is too heavy for the hand's
+   fingertip grasps. The sentence gives the smallest torque factor seen and the first
+   rejection.
+
+Everything here is a necessary condition of what the planner checks later, so a check can
+only save time; the margins are chosen so that the 20 YCB objects that get grasps with the
+shipped hands still get them (benchmarks/batch.py measures it).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .hands import HandDescription
+from .objects import GraspObject
+
+
+@dataclass(frozen=True)
+class ReachConfig:
+    """Settings of the fast "no" (module docstring). ``enabled=False`` turns it off."""
+
+    enabled: bool = True
+    margin: float = 0.005
+    margin_fraction: float = 0.05
+    convex_fraction: float = 0.9
+    min_evidence: int = 6
+    dominant_fraction: float = 0.75
+    torque_factor: float = 1.5
+
+
+_PAIR_CACHE: dict[str, dict[tuple[str, str], float]] = {}
+
+
+def finger_pair_reach(hand: HandDescription) -> dict[tuple[str, str], float]:
+    """The largest distance (m) between the fingertip sphere centres of each pair of fingers
+    (both orders as keys) over the hand description's workspace samples; computed once per
+    hand (by its cache key)."""
+    key = hand.cache_key or str(id(hand))
+    if key in _PAIR_CACHE:
+        return _PAIR_CACHE[key]
+    names = list(hand.finger_names)
+    reach: dict[tuple[str, str], float] = {}
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            A = hand.workspaces[a].centers
+            B = hand.workspaces[b].centers
+            # max |a - b| over the two clouds: the farthest point of B from each point of A
+            # lies on B's hull; the clouds are 1-2 thousand points, so the direct way is fine.
+            d2 = (np.sum(A * A, 1)[:, None] + np.sum(B * B, 1)[None, :] - 2.0 * A @ B.T)
+            reach[(a, b)] = reach[(b, a)] = float(math.sqrt(max(d2.max(), 0.0)))
+    _PAIR_CACHE[key] = reach
+    return reach
+
+
+def narrowest_width(points: np.ndarray, directions: int = 4000) -> tuple[float, float]:
+    """A lower bound of the narrowest width of a point set's convex hull, and the width along
+    the best sampled direction (m): widths along ``directions`` near-uniform unit vectors
+    (a Fibonacci sphere, half of it: w(u) = w(-u)), less the diameter times the largest
+    angle from any direction to its nearest sample."""
+    points = np.asarray(points, float)
+    k = np.arange(directions) + 0.5
+    z = k / directions  # the upper hemisphere
+    phi = math.pi * (3.0 - math.sqrt(5.0)) * k
+    r = np.sqrt(1.0 - z * z)
+    U = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+    projections = points @ U.T
+    widths = projections.max(axis=0) - projections.min(axis=0)
+    best = float(widths.min())
+    diameter = float(np.max(widths))  # a lower bound of the diameter; use the bounding box's
+    diameter = max(diameter, float(np.linalg.norm(points.max(0) - points.min(0))))
+    # Covering radius of N Fibonacci points on the hemisphere (area 2 pi): about
+    # sqrt(2 pi / N) * 0.8; taken as sqrt(2 pi / N) to be safe.
+    spacing = math.sqrt(2.0 * math.pi / directions)
+    return max(best - diameter * spacing, 0.0), best
+
+
+class Screen:
+    """The fast "no" for one plan: the object checks (:meth:`refusal`), the candidate reach
+    check (:meth:`rejects`) and the stop rule (:meth:`should_stop`); module docstring."""
+
+    def __init__(self, planner: Any, obj: GraspObject, n_fingers: int,
+                 config: ReachConfig | None = None) -> None:
+        self.config = config or ReachConfig()
+        self.hand: HandDescription = planner.hand
+        self.obj = obj
+        self.n_fingers = n_fingers
+        self.params = planner.hand_parameters(n_fingers)
+        self.fingers = [f.name for f in self.hand.select_fingers(n_fingers)]
+        self.radius = {f.name: f.radius for f in self.hand.select_fingers(n_fingers)}
+        self._reach = finger_pair_reach(self.hand) if self.config.enabled else {}
+        thumb, others = self.fingers[0], self.fingers[1:]
+        self.thumb_reach = max((self._reach[(thumb, o)] for o in others), default=0.0)
+        pairs = [self._reach[(a, b)] for i, a in enumerate(others) for b in others[i + 1:]]
+        self.finger_reach = max(pairs, default=0.0)
+
+    # ---- 1. the object --------------------------------------------------------------------
+
+    def refusal(self) -> str | None:
+        """Why no fingertip grasp of this hand can hold the object, before any planning, or
+        None."""
+        if not self.config.enabled:
+            return None
+        mesh = self.obj.mesh
+        hull = mesh.convex_hull
+        convex = (mesh.is_watertight and hull.volume > 0
+                  and mesh.volume >= self.config.convex_fraction * hull.volume)
+        if not convex:
+            return None
+        lower, _ = narrowest_width(np.asarray(hull.vertices))
+        aperture = self.params.max_aperture
+        if lower > aperture:
+            return (f"The object is too big for a {self.n_fingers}-finger fingertip grasp of "
+                    f"this hand: its narrowest width is at least {100 * lower:.1f} cm, more than the "
+                    f"{100 * aperture:.1f} cm the thumb and fingers can span (the aperture "
+                    "the contact pipeline allows), so no contact set can go around it.")
+        return None
+
+    # ---- 2. one candidate -----------------------------------------------------------------
+
+    def unreachable(self, candidate: Any) -> str | None:
+        """Why the fingertips cannot be put on ``candidate``'s contacts at once (two sphere
+        centres farther apart than the fingers they could go to can be), or None."""
+        if not self.config.enabled or not self._reach:
+            return None
+        points = np.asarray(candidate.points, float)
+        normals = np.asarray(candidate.normals, float)
+        radius = np.array([self.radius.get(f, self.params.fingertip_radius)
+                           for f in candidate.fingers])
+        centers = points + radius[:, None] * normals
+        cfg = self.config
+        for i in range(len(centers)):
+            for j in range(i + 1, len(centers)):
+                limit = self.thumb_reach if i == 0 else self.finger_reach
+                distance = float(np.linalg.norm(centers[i] - centers[j]))
+                if distance > limit * (1.0 + cfg.margin_fraction) + cfg.margin:
+                    who = "thumb" if i == 0 else "finger"
+                    return (f"out of reach: fingertip centres {i} and {j} would be "
+                            f"{1000 * distance:.0f} mm apart, more than the {1000 * limit:.0f} "
+                            f"mm the hand's {who} and finger can span")
+        return None
+
+    # ---- 3. the stop rule -----------------------------------------------------------------
+
+    def should_stop(self, report: Any, accepted: int) -> str | None:
+        """The reason to stop refining (the candidates so far all failed the same way), or
+        None to go on."""
+        cfg = self.config
+        if not cfg.enabled or accepted > 0:
+            return None
+        refined = report.refined - getattr(report, "screened", 0)
+        if refined < cfg.min_evidence:
+            return None
+        load = report.torque_rejected + report.wrench_failed
+        if load < cfg.dominant_fraction * refined or not report.torque_rejected:
+            return None
+        factors = torque_factors(report.torque_failures)
+        if not factors or min(factors) < cfg.torque_factor:
+            return None
+        return (f"Stopped after {refined} refined candidates, none accepted: {load} of them "
+                f"failed on the loads ({report.torque_rejected} need at least "
+                f"{min(factors):.1f} times a joint's effort limit, {report.wrench_failed} "
+                f"cannot hold the design loads with the contact forces), so the rest would "
+                f"fail the same way: the object ({self.obj.mass:.3g} kg) is too heavy for "
+                f"{self.n_fingers}-finger fingertip grasps of this hand. First torque "
+                f"rejection: {report.torque_failures[0]}")
+
+
+_NEEDS = re.compile(r"needs ([0-9.]+) N m .*? of its ([0-9.]+) N m limit")
+
+
+def torque_factors(failures: list[str]) -> list[float]:
+    """Needed torque / effort limit of each torque rejection (the planner's sentences:
+    "<joint> needs X N m ..., more than P% of its Y N m limit")."""
+    factors = []
+    for text in failures:
+        match = _NEEDS.search(text)
+        if match and float(match.group(2)) > 0:
+            factors.append(float(match.group(1)) / float(match.group(2)))
+    return factors
