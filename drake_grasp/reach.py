@@ -142,9 +142,10 @@ class Screen:
         aperture = self.params.max_aperture
         if lower > aperture:
             return (f"The object is too big for a {self.n_fingers}-finger fingertip grasp of "
-                    f"this hand: its narrowest width is at least {100 * lower:.1f} cm, more than the "
-                    f"{100 * aperture:.1f} cm the thumb and fingers can span (the aperture "
-                    "the contact pipeline allows), so no contact set can go around it.")
+                    f"this hand: its narrowest width is at least {100 * lower:.1f} cm, more "
+                    f"than the {100 * aperture:.1f} cm the thumb and fingers can span (the "
+                    "aperture the contact pipeline allows), so no contact set can go around "
+                    "it.")
         return None
 
     # ---- 2. one candidate -----------------------------------------------------------------
