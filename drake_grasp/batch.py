@@ -92,7 +92,7 @@ class BatchTask:
     grasps_wanted: int
     seed: int
     verify: bool
-    time_budget: float | None = None
+    config: Any = None  # a PlannerConfig, or None for the default
 
     @property
     def result(self) -> str:
@@ -184,10 +184,18 @@ def _hand_path(hand: str | Path) -> Path:
 
 def make_tasks(objects: Sequence[tuple[Path, float | None]], hands: Sequence[str | Path],
                fingers: Sequence[int], grasps: int, *, seed: int = 0, verify: bool = False,
-               time_budget: float | None = None) -> tuple[list[BatchTask], list[str]]:
+               config: Any = None) -> tuple[list[BatchTask], list[str]]:
     """Every (object, hand, n) task, and a note per (hand, n) skipped because the hand has
-    fewer than n fingers."""
+    fewer than n fingers. A task's name carries a hash of everything it depends on: the
+    object and hand files' content, n, the grasps wanted, the seed, verify, the mass and the
+    planner configuration."""
+    from ._json import jsonable
     from .hands import load_hand
+    from .planner import PlannerConfig
+
+    if config is not None and not isinstance(config, PlannerConfig):
+        raise InvalidParameterError(f"config must be a PlannerConfig, got {type(config)}")
+    settings = jsonable(config.to_dict()) if config is not None else None
 
     if not isinstance(grasps, int) or grasps < 1:
         raise InvalidParameterError(f"grasps must be an integer >= 1, got {grasps!r}")
@@ -205,14 +213,14 @@ def make_tasks(objects: Sequence[tuple[Path, float | None]], hands: Sequence[str
                 continue
             for path, mass in objects:
                 identity = json.dumps([object_hashes[path], hand_sha1, n, grasps, seed,
-                                       bool(verify), mass])
+                                       bool(verify), mass] + ([settings] if settings else []))
                 digest = hashlib.sha1(identity.encode()).hexdigest()[:10]
                 name = f"{path.stem}__{hand_path.stem}__n{n}__{digest}"
                 tasks.append(BatchTask(
                     task=name, object_path=str(path.resolve()), object_name=path.stem,
                     file_sha1=object_hashes[path], mass=mass, hand_path=str(hand_path),
                     hand_name=hand_path.stem, n_fingers=n, grasps_wanted=grasps, seed=seed,
-                    verify=bool(verify), time_budget=time_budget))
+                    verify=bool(verify), config=config))
     names = [t.task for t in tasks]
     if len(set(names)) != len(names):  # the same file listed twice
         seen: set[str] = set()
@@ -269,17 +277,17 @@ class _IndexWriter:
 _local = threading.local()
 
 
-def _planner(hand_path: str, time_budget: float | None) -> Any:
-    """This worker thread's GraspPlanner for a hand (plants are built per object; the hand
-    description comes from the shared cache)."""
-    from .planner import GraspPlanner, PlannerConfig
+def _planner(hand_path: str, config: Any) -> Any:
+    """This worker thread's GraspPlanner for a hand and configuration (plants are built per
+    object; the hand description comes from the shared cache)."""
+    from .planner import GraspPlanner
 
     planners = getattr(_local, "planners", None)
     if planners is None:
         planners = _local.planners = {}
-    key = (hand_path, time_budget)
+    key = (hand_path, repr(config))
     if key not in planners:
-        planners[key] = GraspPlanner(hand_path, PlannerConfig(time_budget=time_budget))
+        planners[key] = GraspPlanner(hand_path, config)
     return planners[key]
 
 
@@ -313,7 +321,7 @@ def run_task(task: BatchTask, out: str) -> dict:
     try:
         obj = load_object(task.object_path, mass=task.mass)
         row["mesh_hash"], row["mass"] = obj.mesh_hash, obj.mass
-        planner = _planner(task.hand_path, task.time_budget)
+        planner = _planner(task.hand_path, task.config)
         try:
             result = planner.plan(obj, n_fingers=task.n_fingers, num_grasps=task.grasps_wanted,
                                   seed=task.seed)
@@ -385,7 +393,7 @@ def plan_many(objects: Iterable[str | Path | tuple[str | Path, float]],
               verify: bool = False, out: str | Path = "dataset", client: Any = None, *,
               workers: int | None = None, seed: int = 0, masses: dict[str, float] | None = None,
               timeout: float | None = None, time_budget: float | None = None,
-              retry_errors: bool = False, progress: bool = True,
+              config: Any = None, retry_errors: bool = False, progress: bool = True,
               on_row: Callable[[dict], None] | None = None,
               summary: BatchSummary | None = None) -> list[dict]:
     """Plan every (object, hand, n) on Dask and write the dataset ``out`` (module docstring).
@@ -404,7 +412,10 @@ def plan_many(objects: Iterable[str | Path | tuple[str | Path, float]],
         masses: object mass (kg) by file stem.
         timeout: seconds a task may run before it is cancelled and recorded as timed out
             (its worker is restarted); None: no limit.
-        time_budget: the planner's refinement budget per task (``PlannerConfig.time_budget``).
+        time_budget: the planner's refinement budget per task (``PlannerConfig.time_budget``,
+            replacing ``config``'s).
+        config: the :class:`~drake_grasp.planner.PlannerConfig` of every task (default: the
+            planner's defaults).
         retry_errors: run again the tasks whose row has an error.
         progress: a tqdm bar on stderr (tasks, throughput, grasps per hour).
         on_row: called with each new row, after it is in the index.
@@ -422,8 +433,14 @@ def plan_many(objects: Iterable[str | Path | tuple[str | Path, float]],
         raise InvalidParameterError("timeout must be > 0 or None")
     if isinstance(hands, (str, Path)):
         hands = [hands]
+    if time_budget is not None:
+        from dataclasses import replace
+
+        from .planner import PlannerConfig
+
+        config = replace(config or PlannerConfig(), time_budget=time_budget)
     tasks, notes = make_tasks(collect_objects(objects, masses), hands, list(fingers), grasps,
-                              seed=seed, verify=verify, time_budget=time_budget)
+                              seed=seed, verify=verify, config=config)
     out = Path(out)
     (out / RESULTS_DIR).mkdir(parents=True, exist_ok=True)
     (out / RUNNING_DIR).mkdir(exist_ok=True)

@@ -21,13 +21,15 @@ Three checks, each with its reason sentence, called from :meth:`GraspPlanner.pla
    contacts is compared with the largest distance over the finger pairs it could go to: the
    thumb with any used finger, two fingers with any two used fingers. A margin (``margin``,
    metres, plus ``margin_fraction``) covers the sampling.
-3. **The rest will fail the same way** (during refinement): when no candidate has passed
-   after ``min_evidence`` were refined and the load failures (joint torque beyond the effort
-   limits, contact forces that cannot hold the design loads) are at least
-   ``dominant_fraction`` of them, with every torque rejection needing at least
-   ``torque_factor`` times the limit, refinement stops: the object is too heavy for the hand's
-   fingertip grasps. The sentence gives the smallest torque factor seen and the first
-   rejection.
+3. **The rest will fail the same way** (during refinement), while no candidate has passed:
+   (a) after ``min_evidence`` refined candidates, when the load failures (joint torque beyond
+   the effort limits, contact forces that cannot hold the design loads) are at least
+   ``dominant_fraction`` of them and every torque rejection needed at least ``torque_factor``
+   times the limit; (b) after ``patience`` refined candidates, when the hand could not reach
+   some (IK failures) and the load failures are at least ``dominant_fraction`` of the ones it
+   reached, ``min_torque_rejections`` of them torque rejections. Refinement stops: the object
+   is too heavy for the hand's fingertip grasps. The sentence gives the counts, the smallest
+   torque factor seen and the first rejection.
 
 Everything here is a necessary condition of what the planner checks later, so a check can
 only save time; the margins are chosen so that the 20 YCB objects that get grasps with the
@@ -58,6 +60,8 @@ class ReachConfig:
     min_evidence: int = 6
     dominant_fraction: float = 0.75
     torque_factor: float = 1.5
+    patience: int = 12
+    min_torque_rejections: int = 3
 
 
 _PAIR_CACHE: dict[str, dict[tuple[str, str], float]] = {}
@@ -84,11 +88,13 @@ def finger_pair_reach(hand: HandDescription) -> dict[tuple[str, str], float]:
     return reach
 
 
-def narrowest_width(points: np.ndarray, directions: int = 4000) -> tuple[float, float]:
-    """A lower bound of the narrowest width of a point set's convex hull, and the width along
-    the best sampled direction (m): widths along ``directions`` near-uniform unit vectors
-    (a Fibonacci sphere, half of it: w(u) = w(-u)), less the diameter times the largest
-    angle from any direction to its nearest sample."""
+def narrowest_width(points: np.ndarray, directions: int = 4000,
+                    extra: np.ndarray | None = None) -> tuple[float, float]:
+    """A lower bound of the narrowest width of a point set's convex hull, and the smallest
+    width found (m): widths along ``directions`` near-uniform unit vectors (a Fibonacci
+    sphere, half of it: w(u) = w(-u)), less the diameter times the largest angle from any
+    direction to its nearest sample; the smallest width also over the ``extra`` unit
+    directions (the hull's face normals, where a box's narrowest width is)."""
     points = np.asarray(points, float)
     k = np.arange(directions) + 0.5
     z = k / directions  # the upper hemisphere
@@ -98,12 +104,16 @@ def narrowest_width(points: np.ndarray, directions: int = 4000) -> tuple[float, 
     projections = points @ U.T
     widths = projections.max(axis=0) - projections.min(axis=0)
     best = float(widths.min())
+    found = best
+    if extra is not None and len(extra):
+        along = points @ np.asarray(extra, float).T
+        found = min(best, float((along.max(axis=0) - along.min(axis=0)).min()))
     diameter = float(np.max(widths))  # a lower bound of the diameter; use the bounding box's
     diameter = max(diameter, float(np.linalg.norm(points.max(0) - points.min(0))))
     # Covering radius of N Fibonacci points on the hemisphere (area 2 pi): about
     # sqrt(2 pi / N) * 0.8; taken as sqrt(2 pi / N) to be safe.
     spacing = math.sqrt(2.0 * math.pi / directions)
-    return max(best - diameter * spacing, 0.0), best
+    return max(best - diameter * spacing, 0.0), found
 
 
 class Screen:
@@ -138,7 +148,7 @@ class Screen:
                   and mesh.volume >= self.config.convex_fraction * hull.volume)
         if not convex:
             return None
-        lower, _ = narrowest_width(np.asarray(hull.vertices))
+        lower, _ = narrowest_width(np.asarray(hull.vertices), extra=hull.face_normals)
         aperture = self.params.max_aperture
         if lower > aperture:
             return (f"The object is too big for a {self.n_fingers}-finger fingertip grasp of "
@@ -181,20 +191,28 @@ class Screen:
         if not cfg.enabled or accepted > 0:
             return None
         refined = report.refined - getattr(report, "screened", 0)
-        if refined < cfg.min_evidence:
-            return None
         load = report.torque_rejected + report.wrench_failed
-        if load < cfg.dominant_fraction * refined or not report.torque_rejected:
-            return None
         factors = torque_factors(report.torque_failures)
-        if not factors or min(factors) < cfg.torque_factor:
+        if not factors:
             return None
-        return (f"Stopped after {refined} refined candidates, none accepted: {load} of them "
-                f"failed on the loads ({report.torque_rejected} need at least "
-                f"{min(factors):.1f} times a joint's effort limit, {report.wrench_failed} "
-                f"cannot hold the design loads with the contact forces), so the rest would "
-                f"fail the same way: the object ({self.obj.mass:.3g} kg) is too heavy for "
-                f"{self.n_fingers}-finger fingertip grasps of this hand. First torque "
+        least = min(factors)
+        if (refined >= cfg.min_evidence and load >= cfg.dominant_fraction * refined
+                and least >= cfg.torque_factor):
+            why = (f"{load} of them failed on the loads ({report.torque_rejected} need at least "
+                   f"{least:.1f} times a joint's effort limit, {report.wrench_failed} cannot "
+                   "hold the design loads with the contact forces)")
+        elif (refined >= cfg.patience and report.torque_rejected >= cfg.min_torque_rejections
+              and load >= cfg.dominant_fraction * (refined - report.ik_failed)):
+            why = (f"the hand could not reach {report.ik_failed} of them (inverse kinematics) "
+                   f"and {load} of the {refined - report.ik_failed} it reached failed on the "
+                   f"loads ({report.torque_rejected} need {least:.2f} times a joint's effort "
+                   f"limit or more, {report.wrench_failed} cannot hold the design loads with "
+                   "the contact forces)")
+        else:
+            return None
+        return (f"Stopped after {refined} refined candidates, none accepted: {why}, so the rest "
+                f"would fail the same way: the object ({self.obj.mass:.3g} kg) is too heavy "
+                f"for {self.n_fingers}-finger fingertip grasps of this hand. First torque "
                 f"rejection: {report.torque_failures[0]}")
 
 
