@@ -111,17 +111,28 @@ def measure(prefix: str, options: list[str], hand: str, n: int, k: int, verify: 
     planner = dg.GraspPlanner(dg.bundled_hand(hand))
     name = f"{obj.mesh_hash}_{dec.DecompositionParameters().key()}"
     rows = []
+    coacd: tuple[tuple[np.ndarray, ...], float] | None = None
     for option in options:
         start = time.perf_counter()
         note = ""
         if option == "hull-if-right":
             error = hull_error_at_candidates(obj, planner, n)
             use_hull = error <= 0.001
-            pieces = (_hull if use_hull else _coacd)(obj.mesh, obj)
             note = f"hull error {1000 * error:.1f} mm -> {'hull' if use_hull else 'coacd'}"
+            if use_hull:
+                pieces = _hull(obj.mesh, obj)
+            elif coacd is not None:  # measured above: its pieces, its time added
+                pieces = coacd[0]
+                start -= coacd[1]
+            else:  # the disk cache (or computed and timed now)
+                got = dec.convex_pieces(obj.mesh, obj.mesh_hash)
+                pieces = got.pieces
+                note += "" if not got.from_cache else " (pieces from the cache: time excluded)"
         else:
             pieces = FUNCTIONS[option](obj.mesh, obj)
         seconds = time.perf_counter() - start
+        if option == "coacd":
+            coacd = (pieces, seconds)
         dec._memory[name] = pieces
         planner._systems.clear()
         plan_start = time.perf_counter()
