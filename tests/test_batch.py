@@ -253,3 +253,20 @@ def test_cli_batch_exit_status_and_rerun(tmp_path):
     assert "broken" in first.stderr and "1 with an error" in first.stdout
     second = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert "2 done before, 0 now" in second.stdout
+
+
+@pytest.mark.slow
+def test_a_task_over_the_timeout_is_recorded_and_the_batch_goes_on(tmp_path):
+    pytest.importorskip("distributed")
+    objects = _write_objects(tmp_path / "objs", ("sphere", "box"))
+    out = tmp_path / "ds"
+    summary = batch.BatchSummary()
+    rows = batch.plan_many(objects, ["three_finger_hand"], fingers=[3], grasps=3, out=out,
+                           workers=1, timeout=0.3, progress=False, summary=summary)
+    assert len(rows) == 2 and summary.timed_out == 2
+    assert all(r["error_kind"] == "Timeout" and "0.3 s" in r["error"] for r in rows)
+    assert len(_index_lines(out)) == 2
+    again = batch.plan_many(objects, ["three_finger_hand"], fingers=[3], grasps=3, out=out,
+                            workers=1, progress=False, retry_errors=True)
+    assert all(r["error"] is None and r["grasps"] == 3 for r in again)
+    assert len(_index_lines(out)) == 2  # the error rows were replaced, not repeated
