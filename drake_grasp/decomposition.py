@@ -10,6 +10,9 @@ is already convex (volume within 1 % of its hull's) is one piece without running
 The pieces (vertex arrays; Drake takes the convex hull of each) are cached on disk in
 ``$DRAKE_GRASP_CACHE/convex/<mesh hash>_<parameter hash>.npz`` (default cache directory
 ``~/.cache/drake_grasp``) and in memory, so a second plant for the same object costs nothing.
+The bundled objects' pieces ship with the package (``drake_grasp/data/convex/``, the same file
+names, written by ``python -m drake_grasp.data.make_objects``), so their first plan does not
+wait for CoACD either.
 The defaults keep a 16k-face YCB scan at a few seconds on two cores **[ours]**.
 """
 
@@ -73,6 +76,9 @@ class ConvexDecomposition:
 
 _memory: dict[str, tuple[np.ndarray, ...]] = {}
 
+#: The bundled objects' pieces, named like the disk cache's files.
+SHIPPED_DIR = Path(__file__).resolve().parent / "data" / "convex"
+
 
 def _cache_root() -> Path:
     return Path(os.environ.get("DRAKE_GRASP_CACHE", Path.home() / ".cache" / "drake_grasp"))
@@ -104,20 +110,20 @@ def convex_pieces(mesh: trimesh.Trimesh, key: str | None = None,
         raise InvalidParameterError(f"decomposition threshold must be in (0, 1), got "
                                     f"{params.threshold}")
     key = key or mesh_hash(mesh)
-    name = f"{key}_{params.key()}"
+    name = cache_name(key, params)
     file = _cache_root() / "convex" / f"{name}.npz"
     if use_cache:
         if name in _memory:
             return ConvexDecomposition(_memory[name], True, 0.0, "cache")
-        if file.exists():
+        for source, method in ((SHIPPED_DIR / f"{name}.npz", "shipped"), (file, "cache")):
+            if not source.exists():
+                continue
             try:
-                with np.load(file) as data:
-                    vertices, offsets = data["vertices"], data["offsets"]
-                pieces = tuple(np.split(vertices, offsets[1:-1]))
+                pieces = read_pieces(source)
                 _memory[name] = pieces
-                return ConvexDecomposition(pieces, True, 0.0, "cache")
+                return ConvexDecomposition(pieces, True, 0.0, method)
             except (OSError, KeyError, ValueError) as exc:
-                logger.warning("ignoring unreadable decomposition cache %s: %s", file, exc)
+                logger.warning("ignoring unreadable decomposition cache %s: %s", source, exc)
     start = time.perf_counter()
     hull = mesh.convex_hull
     if mesh.is_watertight and mesh.volume > 0 and mesh.volume >= 0.99 * hull.volume:
@@ -130,16 +136,37 @@ def convex_pieces(mesh: trimesh.Trimesh, key: str | None = None,
     if use_cache:
         _memory[name] = pieces
         try:
-            file.parent.mkdir(parents=True, exist_ok=True)
-            offsets = np.cumsum([0] + [len(p) for p in pieces])
-            # Unique per process and thread, then renamed: concurrent workers never share
-            # a temporary file and readers never see a partial one.
-            tmp = temp_path(file, ".npz")
-            np.savez(tmp, vertices=np.vstack(pieces), offsets=offsets)
-            os.replace(tmp, file)
+            write_pieces(file, pieces)
         except OSError as exc:
             logger.warning("could not write the decomposition cache %s: %s", file, exc)
     return ConvexDecomposition(pieces, False, seconds, method)
+
+
+def cache_name(key: str, params: DecompositionParameters | None = None) -> str:
+    """The file stem of a mesh's pieces in the caches: ``<mesh hash>_<parameter hash>``."""
+    return f"{key}_{(params or DecompositionParameters()).key()}"
+
+
+def read_pieces(file: Path) -> tuple[np.ndarray, ...]:
+    """The pieces stored in ``file`` by :func:`write_pieces`."""
+    with np.load(file) as data:
+        vertices, offsets = data["vertices"], data["offsets"]
+    return tuple(np.split(vertices, offsets[1:-1]))
+
+
+def write_pieces(file: Path, pieces: tuple[np.ndarray, ...]) -> None:
+    """Store ``pieces`` in ``file`` (.npz: the stacked vertices and the offsets), atomically:
+    a temporary name unique per process and thread, then a rename, so concurrent workers
+    never share a temporary file and readers never see a partial one."""
+    file.parent.mkdir(parents=True, exist_ok=True)
+    offsets = np.cumsum([0] + [len(p) for p in pieces])
+    tmp = temp_path(file, ".npz")
+    try:
+        np.savez(tmp, vertices=np.vstack(pieces), offsets=offsets)
+        os.replace(tmp, file)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def _run_coacd(mesh: trimesh.Trimesh, params: DecompositionParameters) -> tuple[np.ndarray, ...]:

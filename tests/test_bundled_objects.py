@@ -30,3 +30,19 @@ def test_bundled_mug_matches_its_generator():
 def test_unknown_bundled_object():
     with pytest.raises(dg.InvalidParameterError, match="available"):
         dg.bundled_object("teapot")
+
+
+def test_bundled_objects_ship_their_convex_pieces(tmp_path, monkeypatch):
+    """The mug's pieces come with the package for the current mesh and decomposition
+    defaults (regenerate with ``python -m drake_grasp.data.make_objects --convex``), so its
+    first plan runs no CoACD; they lie on the mug's surface."""
+    from drake_grasp import decomposition
+
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))  # an empty cache
+    monkeypatch.setattr(decomposition, "_memory", {})
+    obj = dg.load_object(dg.bundled_object("mug"))
+    got = decomposition.convex_pieces(obj.mesh, obj.mesh_hash)
+    assert got.method == "shipped" and got.from_cache and len(got.pieces) > 1
+    assert not (tmp_path / "convex").exists()
+    _, distance, _ = trimesh.proximity.closest_point(obj.mesh, np.vstack(got.pieces))
+    assert distance.max() < 0.003

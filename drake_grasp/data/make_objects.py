@@ -4,6 +4,10 @@
 
 * ``mug.obj``: a mug of 8 cm diameter and 10 cm height with a handle; watertight, metres,
   origin at the centre of its base. Concave inside (the cavity), convex outside, sharp rim.
+* ``convex/<mesh hash>_<parameter hash>.npz``: each bundled object's convex pieces with the
+  default CoACD settings (:mod:`drake_grasp.decomposition`), so a first plan on a bundled object
+  does not wait for CoACD. ``python -m drake_grasp.data.make_objects --convex`` writes only
+  these (after a change of the decomposition defaults).
 
 Needs ``manifold3d`` (``pip install manifold3d``) for the boolean union; only this script needs
 it, the committed file is what the package ships. ``tests/test_bundled_objects.py`` checks that
@@ -36,10 +40,32 @@ def make_mug() -> trimesh.Trimesh:
     return mug
 
 
+def write_convex_pieces() -> list[Path]:
+    """Decompose every bundled object with the default settings into ``convex/``."""
+    from drake_grasp import decomposition, load_object
+
+    written = []
+    for path in sorted(HERE.glob("*.obj")):
+        obj = load_object(path)
+        pieces = decomposition.convex_pieces(obj.mesh, obj.mesh_hash, use_cache=False).pieces
+        file = HERE / "convex" / f"{decomposition.cache_name(obj.mesh_hash)}.npz"
+        for stale in (HERE / "convex").glob(f"{obj.mesh_hash}_*.npz"):
+            stale.unlink()
+        decomposition.write_pieces(file, pieces)
+        written.append(file)
+        print(f"wrote {file}: {len(pieces)} pieces")
+    return written
+
+
 def main() -> None:
-    mesh = make_mug()
-    mesh.export(HERE / "mug.obj", include_normals=False, include_texture=False)
-    print(f"wrote {HERE / 'mug.obj'}: {len(mesh.faces)} faces, watertight {mesh.is_watertight}")
+    import sys
+
+    if "--convex" not in sys.argv[1:]:
+        mesh = make_mug()
+        mesh.export(HERE / "mug.obj", include_normals=False, include_texture=False)
+        print(f"wrote {HERE / 'mug.obj'}: {len(mesh.faces)} faces, watertight "
+              f"{mesh.is_watertight}")
+    write_convex_pieces()
 
 
 if __name__ == "__main__":
