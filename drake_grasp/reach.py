@@ -29,7 +29,10 @@ Three checks, each with its reason sentence, called from :meth:`GraspPlanner.pla
    some (IK failures) and the load failures are at least ``dominant_fraction`` of the ones it
    reached, ``min_torque_rejections`` of them torque rejections. Refinement stops: the object
    is too heavy for the hand's fingertip grasps. The sentence gives the counts, the smallest
-   torque factor seen and the first rejection.
+   torque factor seen and the first rejection. Rule (b) is off by default (``patience=None``):
+   on the YCB potted meat can (0.37 kg, four-finger hand, n = 3) the first 12 candidates are
+   all torque-limited at 1.07 to 1.5 times the limits and candidate 41 passes, so close calls
+   cannot be cut without losing grasps; rule (a) waits for a clear margin.
 
 Everything here is a necessary condition of what the planner checks later, so a check can
 only save time; the margins are chosen so that the 20 YCB objects that get grasps with the
@@ -60,7 +63,7 @@ class ReachConfig:
     min_evidence: int = 6
     dominant_fraction: float = 0.75
     torque_factor: float = 1.5
-    patience: int = 12
+    patience: int | None = None
     min_torque_rejections: int = 3
 
 
@@ -201,7 +204,8 @@ class Screen:
             why = (f"{load} of them failed on the loads ({report.torque_rejected} need at least "
                    f"{least:.1f} times a joint's effort limit, {report.wrench_failed} cannot "
                    "hold the design loads with the contact forces)")
-        elif (refined >= cfg.patience and report.torque_rejected >= cfg.min_torque_rejections
+        elif (cfg.patience is not None and refined >= cfg.patience
+              and report.torque_rejected >= cfg.min_torque_rejections
               and load >= cfg.dominant_fraction * (refined - report.ik_failed)):
             why = (f"the hand could not reach {report.ik_failed} of them (inverse kinematics) "
                    f"and {load} of the {refined - report.ik_failed} it reached failed on the "

@@ -87,8 +87,10 @@ def test_the_stop_rule_waits_for_evidence_and_a_clear_margin(four_finger):
     assert screen.should_stop(_report(5, needs=(2.63,) * 5), accepted=0) is None  # evidence
     assert screen.should_stop(_report(6, needs=(0.8,) * 6), accepted=0) is None  # 1.14x
     assert screen.should_stop(_report(6, needs=(2.63,) * 2, ik_failed=4), accepted=0) is None
-    # (b) after 12, the reached ones all torque-limited, however close to the limit
+    # (b), off by default: after 12, the reached ones all torque-limited, however close
     reached = _report(12, needs=(0.8, 1.2, 3.0, 1.0), ik_failed=8)
+    assert screen.should_stop(reached, accepted=0) is None
+    screen = reach.Screen(four_finger, screen.obj, 3, reach.ReachConfig(patience=12))
     assert "could not reach 8" in screen.should_stop(reached, accepted=0)
     assert screen.should_stop(_report(11, needs=(0.8,) * 4, ik_failed=7), accepted=0) is None
     assert screen.should_stop(_report(12, needs=(0.8,) * 2, ik_failed=10), accepted=0) is None
