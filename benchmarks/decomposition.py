@@ -19,7 +19,8 @@ the plant, the IK and the verification all use them) and each returned grasp is 
 
 Options: ``coacd`` (the package's defaults), ``coacd-fast`` (fewer tree-search iterations,
 coarser sampling, a larger threshold), ``coacd-decimated`` (CoACD on the scan decimated to
-3000 faces, fast-simplification), ``vhacd`` (V-HACD 4 through vhacdx), ``hull`` (one
+3000 faces, fast-simplification), ``vhacd`` (V-HACD 4 through vhacdx, 100k voxels),
+``vhacd-fine`` (400k voxels), ``hull`` (one
 piece), ``hull-if-right`` (the hull when the hull's signed distance at the contact
 pipeline's candidate contacts is within 1 mm of the true surface's, else CoACD: the
 decision costs a contact-pipeline run, which the plan makes anyway).
@@ -67,13 +68,18 @@ def _coacd_decimated(mesh: trimesh.Trimesh, obj: dg.GraspObject) -> tuple[np.nda
     return dec._run_coacd(trimesh.Trimesh(v, f, process=False), dec.DecompositionParameters())
 
 
-def _vhacd(mesh: trimesh.Trimesh, obj: dg.GraspObject) -> tuple[np.ndarray, ...]:
+def _vhacd(mesh: trimesh.Trimesh, obj: dg.GraspObject, resolution: int = 100_000
+           ) -> tuple[np.ndarray, ...]:
     import vhacdx
 
     parts = vhacdx.compute_vhacd(np.asarray(mesh.vertices, float),
                                  np.asarray(mesh.faces, np.uint32), maxConvexHulls=32,
-                                 resolution=100_000, maxNumVerticesPerCH=64, asyncACD=False)
+                                 resolution=resolution, maxNumVerticesPerCH=64, asyncACD=False)
     return tuple(np.asarray(v, float) for v, _ in parts if len(v) >= 4)
+
+
+def _vhacd_fine(mesh: trimesh.Trimesh, obj: dg.GraspObject) -> tuple[np.ndarray, ...]:
+    return _vhacd(mesh, obj, resolution=400_000)
 
 
 def _hull(mesh: trimesh.Trimesh, obj: dg.GraspObject) -> tuple[np.ndarray, ...]:
@@ -125,6 +131,7 @@ def measure(prefix: str, options: list[str], hand: str, n: int, k: int, verify: 
                 pieces = coacd[0]
                 start -= coacd[1]
             else:  # the disk cache (or computed and timed now)
+                dec._memory.pop(name, None)  # holds the previous option's pieces
                 got = dec.convex_pieces(obj.mesh, obj.mesh_hash)
                 pieces = got.pieces
                 note += "" if not got.from_cache else " (pieces from the cache: time excluded)"
@@ -156,7 +163,7 @@ def measure(prefix: str, options: list[str], hand: str, n: int, k: int, verify: 
 
 
 FUNCTIONS = {"coacd": _coacd, "coacd-fast": _coacd_fast, "coacd-decimated": _coacd_decimated,
-             "vhacd": _vhacd, "hull": _hull}
+             "vhacd": _vhacd, "vhacd-fine": _vhacd_fine, "hull": _hull}
 
 
 def table(rows: list[dict]) -> str:
