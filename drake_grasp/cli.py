@@ -46,8 +46,6 @@ from enum import IntEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from ._version import __version__
 from .errors import DrakeGraspError, InvalidParameterError
 from .parameters import DEFAULT_DENSITY, HandParameters, PipelineParameters
@@ -338,6 +336,8 @@ def _batch(args: argparse.Namespace) -> int:
 
 def _obstacle(text: str) -> BoxObstacle:
     """``box:SX,SY,SZ@X,Y,Z`` as a :class:`~drake_grasp.scene.BoxObstacle` (argparse type)."""
+    import numpy as np
+
     from .scene import BoxObstacle
     kind, _, rest = text.partition(":")
     sizes, _, centre = rest.partition("@")
@@ -359,6 +359,8 @@ def _obstacle(text: str) -> BoxObstacle:
 
 def _scene(args: argparse.Namespace, obj: GraspObject) -> Scene | None:
     """The plan's scene from ``--table/--no-table``, ``--object-pose``, ``--obstacle``."""
+    import numpy as np
+
     from .scene import Scene, resting_scene
 
     if not args.table:

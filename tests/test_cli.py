@@ -66,7 +66,7 @@ def test_no_grasp_gives_status_1(tmp_path, capsys):
 
 
 def test_help_is_light_and_the_same_as_the_full_parsers():
-    """``--help`` and the light commands' help import neither trimesh nor Drake (start-up),
+    """``--help`` and the light commands' help import neither numpy, trimesh nor Drake,
     and the light top-level help says what the full parser says."""
     from drake_grasp import cli
 
@@ -74,7 +74,8 @@ def test_help_is_light_and_the_same_as_the_full_parsers():
             "for argv in (['--help'], ['contacts', '--help'], ['batch', '--help']):\n"
             "    with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()):"
             "\n        main(argv)\n"
-            "print(sorted(m for m in ('trimesh', 'pydrake', 'scipy', 'dask') if m in sys.modules))")
+            "print(sorted(m for m in ('numpy', 'trimesh', 'pydrake', 'scipy', 'dask')"
+            " if m in sys.modules))")
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             check=True).stdout.strip()
     assert loaded == "[]"
