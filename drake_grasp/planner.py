@@ -593,10 +593,11 @@ class GraspPlanner:
         """The answer for an object the fast "no" refused: no grasp, ``reason`` as the
         message."""
         report = RefinementReport(coupled=bool(self.hand.couplings), stopped=reason)
+        contacts = replace(PlanReport.for_given_candidates(obj, n_fingers, 0),
+                           message="The contact pipeline did not run: the object was "
+                           "refused before it (below).")
         result = self._result(obj, n_fingers, num_grasps, seed, report, [], seconds,
-                              time.perf_counter(),
-                              PlanReport.for_given_candidates(obj, n_fingers, 0, "planned"),
-                              scene)
+                              time.perf_counter(), contacts, scene)
         result.refinement.message = f"No refined {n_fingers}-finger grasp: {reason}"
         return result
 

@@ -156,9 +156,9 @@ class Screen:
         if lower > aperture:
             return (f"The object is too big for a {self.n_fingers}-finger fingertip grasp of "
                     f"this hand: its narrowest width is at least {100 * lower:.1f} cm, more "
-                    f"than the {100 * aperture:.1f} cm the thumb and fingers can span (the "
-                    "aperture the contact pipeline allows), so no contact set can go around "
-                    "it.")
+                    f"than the hand's maximum aperture ({100 * aperture:.1f} cm, the span "
+                    "from thumb to fingers the contact pipeline allows), so no contact set "
+                    "can go around it.")
         return None
 
     # ---- 2. one candidate -----------------------------------------------------------------
