@@ -23,6 +23,7 @@ import logging
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -159,6 +160,7 @@ def load_object(
     cog: np.ndarray | list[float] | tuple[float, ...] | None = None,
     name: str | None = None,
     voxel_resolution: int = 96,
+    cloud: Any = None,
 ) -> GraspObject:
     """Load, validate and repair an object mesh and compute its mass properties (METHOD A1).
 
@@ -171,11 +173,18 @@ def load_object(
         cog: a centre of gravity that overrides the computed one (metres, mesh frame).
         name: defaults to the file stem.
         voxel_resolution: voxels along the largest extent of the occupancy grid.
+        cloud: for a point cloud (PLY/PCD without faces, .npy, .npz, an array, a Drake
+            PointCloud), its :class:`~drake_grasp.pointclouds.CloudParameters`.
 
     Raises:
         ObjectFileNotFoundError, ObjectLoadError, EmptyMeshError, NonFiniteMeshError,
         DegenerateMeshError, MeshUnitsError, InvalidParameterError.
     """
+    from .pointclouds import is_point_cloud, load_point_cloud  # point clouds: issue 16
+
+    if is_point_cloud(source):
+        return load_point_cloud(source, scale=scale, density=density, mass=mass, cog=cog,
+                                name=name, voxel_resolution=voxel_resolution, params=cloud)
     path: str | None = None
     if isinstance(source, trimesh.Trimesh):
         vertices = np.asarray(source.vertices, dtype=float)

@@ -1,0 +1,1044 @@
+"""Point clouds as object input (issue 16): what a robot's depth camera sees.
+
+A segmented cloud (PLY or PCD with or without normals, ``.npy`` / ``.npz``, a Drake
+``PointCloud``, an (N, 3) array) becomes a :class:`CloudObject`, a
+:class:`~drake_grasp.objects.GraspObject` whose mesh is reconstructed from the points, in these
+named steps (:func:`load_point_cloud`):
+
+1. **Read and check** (:func:`read_point_cloud`, :func:`_check_points`): NaN / infinite points,
+   too few points, a size that says millimetres: one-line errors, as for meshes.
+2. **Table removal** (:func:`detect_support_plane`): a RANSAC plane with the object on one side
+   whose inliers reach beyond the object's footprint (so a box's own face is not taken for the
+   table) is removed; it becomes the object's support, :meth:`CloudObject.support_scene` the
+   :class:`~drake_grasp.scene.Scene` to plan in **[ours]**. A cloud that is (almost) only the
+   plane is refused.
+3. **Normals** (:func:`estimate_normals`): PCA over the k nearest points, oriented towards the
+   viewpoint when it is known, else away from the cloud's centroid and then (full clouds) out of
+   the filled volume. A normal is *reliable* where the local fit is flat enough and, with a
+   viewpoint, the surface is not seen at a grazing angle (> ``grazing_angle_deg``) **[ours]**.
+4. **Full or partial** (``view="auto"``): a cloud whose points, with the footprint on the table
+   when there is one, enclose a volume (a voxel fill of the dilated points has an interior) is
+   *full* (a fused, multi-view cloud); otherwise it is *partial* (one view) **[ours]**.
+5. **Reconstruction** (:func:`reconstruct_surface`): a watertight surface. ``"surface_nets"``
+   (ours, numpy + scipy only, the default): an implicit function, the mean signed distance to
+   the tangent planes of the nearest points (Hoppe et al. 1992, Gaussian-weighted), signed by
+   a voxel fill of the points, contoured by naive surface nets on a voxel grid;
+   ``"convex_hull"``; ``"poisson"`` and ``"ball_pivoting"`` with Open3D (the optional extra
+   ``pip install drake_grasp[pointcloud]``). The part touching the table is never seen: on a
+   table, the footprint (the near-table points projected onto the plane, closed and filled in
+   2-D) is added as a flat bottom, which is assumed geometry.
+6. **Partial views** (:func:`complete_partial_view`) **[ours]**: the unseen back is completed by
+   mirroring the observed points about the vertical plane perpendicular to the horizontal view
+   direction through the farthest observed point (exact for shapes symmetric about that plane:
+   cans, balls, boxes seen face-on), plus the footprint; the mass and CoG come from that
+   completed shape and are marked uncertain (``mass_uncertain``). Contacts are allowed only on
+   observed surface with reliable normals (:meth:`CloudObject.observed_contacts`, the contact
+   pipeline's "observed" feasibility test and its R_G filter); the unseen volume, everything
+   behind the observed surface as seen from the camera, is marked occupied in the occupancy
+   grid that the palm test reads, so the palm never passes through space the camera could not
+   see (conservative). :func:`assumed_geometry` says which grasps still rely on the completion
+   (a fingertip within its radius of assumed surface).
+
+Frames: the object frame O is the cloud's own frame (a camera's or a world frame); a detected
+table is ``support_plane`` (n, d) with n . p_O = d on the plane and n pointing up, away from the
+table. Lengths in metres.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+from scipy import ndimage
+from scipy.spatial import ConvexHull, cKDTree
+
+from .errors import DrakeGraspError, InvalidParameterError, NonFiniteMeshError, ObjectLoadError
+from .objects import DEFAULT_DENSITY, GraspObject, Occupancy, _check_units, load_object
+
+#: Fewer object points than this cannot be reconstructed into a graspable surface.
+MIN_POINTS = 200
+#: File suffixes that are always point clouds (a .ply is one when it has no faces).
+CLOUD_SUFFIXES = (".pcd", ".npy", ".npz")
+
+_VIEWS = ("auto", "full", "partial")
+_TABLE_MODES = ("auto", "remove", "keep")
+_METHODS = ("surface_nets", "convex_hull", "poisson", "ball_pivoting")
+
+
+class PointCloudError(DrakeGraspError, ValueError):
+    """A point cloud cannot be used as an object (too few points, only a table, ...)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class CloudParameters:
+    """How a point cloud becomes an object (module docstring).
+
+    Attributes:
+        view: "auto" (full when the points enclose a volume), "full" or "partial".
+        table: "auto" (remove a support plane when one is found), "remove" (one must be found)
+            or "keep" (no plane detection).
+        viewpoint: the camera position in the cloud frame, when known (orients the normals,
+            finds grazing angles and the unseen volume; without it the view direction is
+            estimated from the normals).
+        reconstruction: "surface_nets", "convex_hull", "poisson" or "ball_pivoting" (the last
+            two need Open3D).
+        normal_neighbours: k of the PCA normal estimate.
+        grazing_angle_deg: normals seen more obliquely than this are not reliable.
+        plane_threshold: RANSAC inlier distance (m); default 3 mm.
+        pitch: reconstruction voxel size (m); default from the point spacing and the extent.
+        seed: seed of the RANSAC sampling.
+    """
+
+    view: str = "auto"
+    table: str = "auto"
+    viewpoint: tuple[float, float, float] | None = None
+    reconstruction: str = "surface_nets"
+    normal_neighbours: int = 20
+    grazing_angle_deg: float = 75.0
+    plane_threshold: float = 0.003
+    pitch: float | None = None
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.view not in _VIEWS:
+            raise InvalidParameterError(f"view must be one of {_VIEWS}, got {self.view!r}")
+        if self.table not in _TABLE_MODES:
+            raise InvalidParameterError(f"table must be one of {_TABLE_MODES}, got "
+                                        f"{self.table!r}")
+        if self.reconstruction not in _METHODS:
+            raise InvalidParameterError(
+                f"reconstruction must be one of {_METHODS}, got {self.reconstruction!r}")
+        if self.viewpoint is not None:
+            v = np.asarray(self.viewpoint, float).reshape(-1)
+            if v.shape != (3,) or not np.isfinite(v).all():
+                raise InvalidParameterError(f"viewpoint must be three finite numbers, got "
+                                            f"{self.viewpoint!r}")
+        if not isinstance(self.normal_neighbours, int) or self.normal_neighbours < 5:
+            raise InvalidParameterError("normal_neighbours must be an integer >= 5")
+        if not 0.0 < self.grazing_angle_deg <= 90.0:
+            raise InvalidParameterError("grazing_angle_deg must be in (0, 90]")
+        if not self.plane_threshold > 0.0:
+            raise InvalidParameterError("plane_threshold must be > 0")
+        if self.pitch is not None and not self.pitch > 0.0:
+            raise InvalidParameterError("pitch must be > 0")
+
+
+@dataclass(frozen=True)
+class CloudObject(GraspObject):
+    """A :class:`~drake_grasp.objects.GraspObject` reconstructed from a point cloud.
+
+    Attributes (besides the GraspObject's; ``mesh`` is the reconstruction, in the cloud frame):
+        points, normals: (N, 3) the object's points (the table removed) and outward normals.
+        reliable: (N,) points that are observed surface with a reliable normal.
+        view: "full" or "partial".
+        reconstruction: the method that made ``mesh``.
+        support_plane: (4,) (n, d), the detected table n . p = d with n up, or None.
+        viewpoint: (3,) the camera position used (given or estimated), or None.
+        assumed_faces: (F,) mesh faces not backed by observed points (the footprint on the
+            table, a partial view's completion, the unseen back).
+        mass_uncertain: the mass properties come from an assumed completion.
+    """
+
+    points: np.ndarray | None = None
+    normals: np.ndarray | None = None
+    reliable: np.ndarray | None = None
+    view: str = "full"
+    reconstruction: str = ""
+    support_plane: np.ndarray | None = None
+    viewpoint: np.ndarray | None = None
+    assumed_faces: np.ndarray | None = None
+    mass_uncertain: bool = False
+
+    def support_scene(self, obstacles: tuple = ()) -> Any:
+        """The :class:`~drake_grasp.scene.Scene` whose table is the detected plane: the world
+        has z up along the plane normal, the table at z = 0, and X_WO puts the reconstructed
+        surface's lowest point on it (the RANSAC plane is within the noise of it)."""
+        from .scene import Scene
+
+        if self.support_plane is None:
+            raise InvalidParameterError(f"{self.name}: no table plane was detected in the cloud "
+                                        "(plan without a table, or give a Scene)")
+        X_WO = table_frame(self.support_plane)
+        lowest = float((self.mesh.vertices @ X_WO[:3, :3].T + X_WO[:3, 3])[:, 2].min())
+        X_WO[2, 3] -= lowest
+        return Scene(X_WO=X_WO, table_height=0.0, obstacles=tuple(obstacles))
+
+    def observed_contacts(self, points: np.ndarray, normals: np.ndarray,
+                          tolerance: float | None = None) -> np.ndarray:
+        """(...) True where a contact (points, normals (..., 3)) lies on observed surface with
+        a reliable normal: within ``tolerance`` (default 1.5 voxel pitches of the
+        reconstruction) of a reliable point whose normal is within 30 degrees of the contact's
+        [ours]. Every contact passes on a full cloud's observed surface."""
+        tol = self._tolerance(tolerance)
+        good = np.flatnonzero(self.reliable)
+        if not len(good):
+            return np.zeros(np.shape(points)[:-1], bool)
+        tree = _tree(self, "reliable", self.points[good])
+        flat = np.asarray(points, float).reshape(-1, 3)
+        distance, index = tree.query(flat, k=1)
+        agree = np.einsum("ij,ij->i", self.normals[good][np.minimum(index, len(good) - 1)],
+                          np.asarray(normals, float).reshape(-1, 3)) >= math.cos(math.radians(30))
+        return ((distance <= tol) & agree).reshape(np.shape(points)[:-1])
+
+    def assumed_distance(self, points: np.ndarray) -> np.ndarray:
+        """(...) distance (m) from ``points`` (..., 3) to the nearest assumed (unobserved)
+        surface of the mesh (inf when there is none)."""
+        flat = np.asarray(points, float).reshape(-1, 3)
+        samples = _assumed_samples(self)
+        if not len(samples):
+            return np.full(np.shape(points)[:-1], np.inf)
+        distance, _ = _tree(self, "assumed", samples).query(flat, k=1)
+        return distance.reshape(np.shape(points)[:-1])
+
+    def _tolerance(self, tolerance: float | None) -> float:
+        # The reconstruction lies within the noise of the points, the points within their
+        # spacing of each other: 4 mm or two occupancy voxels.
+        if tolerance is not None:
+            return float(tolerance)
+        return max(0.004, 2.0 * self.occupancy.pitch)
+
+
+_TREES: dict[tuple[int, str], cKDTree] = {}
+
+
+def _tree(obj: CloudObject, kind: str, points: np.ndarray) -> cKDTree:
+    """A KD-tree cached per object and kind (the object is frozen, its arrays fixed)."""
+    key = (id(obj.points), kind)
+    tree = _TREES.get(key)
+    if tree is None or tree.n != len(points):
+        if len(_TREES) > 64:
+            _TREES.clear()
+        tree = _TREES[key] = cKDTree(points)
+    return tree
+
+
+def _assumed_samples(obj: CloudObject) -> np.ndarray:
+    if obj.assumed_faces is None or not obj.assumed_faces.any():
+        return np.zeros((0, 3))
+    faces = np.flatnonzero(obj.assumed_faces)
+    tri = obj.mesh.triangles[faces]
+    return np.concatenate([tri.mean(axis=1), tri.reshape(-1, 3)])
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+
+
+def is_point_cloud(source: object) -> bool:
+    """Whether ``source`` is a point cloud this module reads (file by suffix, a PLY without
+    faces, an (N, 3) array, a ``trimesh.PointCloud`` or a Drake ``PointCloud``)."""
+    if isinstance(source, trimesh.PointCloud | np.ndarray):
+        return True
+    if hasattr(source, "xyzs") and callable(source.xyzs):
+        return True
+    if isinstance(source, str | Path):
+        path = Path(source)
+        suffix = path.suffix.lower()
+        if suffix in CLOUD_SUFFIXES:
+            return True
+        if suffix == ".ply" and path.is_file():
+            header = _ply_header(path)
+            return header is not None and "element face" not in header.replace(
+                "element face 0", "")
+    return False
+
+
+def _ply_header(path: Path) -> str | None:
+    with path.open("rb") as handle:
+        head = handle.read(4096)
+    end = head.find(b"end_header")
+    return head[:end].decode("ascii", "replace") if head.startswith(b"ply") and end > 0 else None
+
+
+def read_point_cloud(source: object) -> tuple[np.ndarray, np.ndarray | None, str]:
+    """Points (N, 3), normals (N, 3) or None, and a label for messages, from a cloud file
+    (PLY, PCD ascii/binary, .npy (N x 3 or N x 6), .npz with ``points`` [and ``normals``]),
+    an array, a ``trimesh.PointCloud`` or a Drake ``PointCloud``. Raises
+    :class:`~drake_grasp.errors.ObjectLoadError` for what cannot be read."""
+    if hasattr(source, "xyzs") and callable(source.xyzs):
+        points = np.asarray(source.xyzs(), float).T
+        normals = (np.asarray(source.normals(), float).T
+                   if getattr(source, "has_normals", lambda: False)() else None)
+        return points, normals, "the Drake PointCloud"
+    if isinstance(source, trimesh.PointCloud):
+        return np.asarray(source.vertices, float), None, "the point cloud"
+    if isinstance(source, np.ndarray):
+        return _split_columns(source, "the point array")
+    path = Path(source)  # type: ignore[arg-type]
+    if not path.exists():
+        from .errors import ObjectFileNotFoundError
+
+        raise ObjectFileNotFoundError(f"point cloud file not found: {path}")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".npy":
+            return _split_columns(np.load(path, allow_pickle=False), str(path))
+        if suffix == ".npz":
+            with np.load(path, allow_pickle=False) as data:
+                if "points" not in data:
+                    raise ObjectLoadError(f"{path}: an .npz cloud needs an array 'points' (N x 3)"
+                                          f" and optionally 'normals'; found {list(data)}")
+                points = np.asarray(data["points"], float)
+                normals = np.asarray(data["normals"], float) if "normals" in data else None
+            _check_shape(points, str(path), "points")
+            if normals is not None:
+                _check_shape(normals, str(path), "normals", len(points))
+            return points, normals, str(path)
+        if suffix == ".pcd":
+            return (*_read_pcd(path), str(path))
+        if suffix == ".ply":
+            return (*_read_ply(path), str(path))
+    except DrakeGraspError:
+        raise
+    except Exception as exc:  # numpy and trimesh raise many types on corrupt files
+        raise ObjectLoadError(f"could not read {path} as a point cloud ({type(exc).__name__}: "
+                              f"{exc})") from exc
+    raise ObjectLoadError(f"{path}: unsupported point cloud format {suffix!r}; use .ply, .pcd, "
+                          ".npy or .npz")
+
+
+def _check_shape(array: np.ndarray, label: str, what: str, count: int | None = None) -> None:
+    if array.ndim != 2 or array.shape[1] != 3 or (count is not None and len(array) != count):
+        want = f"{count} x 3" if count is not None else "N x 3"
+        raise ObjectLoadError(f"{label}: {what} must be {want}, got shape {array.shape}")
+
+
+def _split_columns(array: np.ndarray, label: str) -> tuple[np.ndarray, np.ndarray | None, str]:
+    array = np.asarray(array, float)
+    if array.ndim != 2 or array.shape[1] not in (3, 6):
+        raise ObjectLoadError(f"{label}: a point array must be N x 3 (points) or N x 6 (points "
+                              f"and normals), got shape {array.shape}")
+    return array[:, :3], (array[:, 3:] if array.shape[1] == 6 else None), label
+
+
+def _read_ply(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    loaded = trimesh.load(str(path), process=False)
+    if not isinstance(loaded, trimesh.PointCloud | trimesh.Trimesh):
+        raise ObjectLoadError(f"{path} holds a {type(loaded).__name__}, not a point cloud")
+    points = np.asarray(loaded.vertices, float)
+    normals = None
+    raw = loaded.metadata.get("_ply_raw", {}).get("vertex", {}).get("data")
+    if raw is not None and raw.dtype.names and {"nx", "ny", "nz"} <= set(raw.dtype.names):
+        normals = np.column_stack([np.asarray(raw[k], float).reshape(-1)
+                                   for k in ("nx", "ny", "nz")])
+    return points, normals
+
+
+def _read_pcd(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """The PCD format (PCL): an ascii header, then ascii or binary data (binary_compressed is
+    refused with a hint)."""
+    raw = path.read_bytes()
+    header: dict[str, list[str]] = {}
+    offset = 0
+    while True:
+        end = raw.find(b"\n", offset)
+        if end < 0:
+            raise ObjectLoadError(f"{path}: PCD header has no DATA line")
+        line = raw[offset:end].decode("ascii", "replace").strip()
+        offset = end + 1
+        if not line or line.startswith("#"):
+            continue
+        key, *values = line.split()
+        header[key.upper()] = values
+        if key.upper() == "DATA":
+            break
+    names = header.get("FIELDS", [])
+    sizes = [int(s) for s in header.get("SIZE", [])]
+    types = header.get("TYPE", [])
+    counts = [int(c) for c in header.get("COUNT", ["1"] * len(names))]
+    n_points = int(header.get("POINTS", header.get("WIDTH", ["0"]))[0])
+    if not {"x", "y", "z"} <= set(names) or not (len(names) == len(sizes) == len(types)):
+        raise ObjectLoadError(f"{path}: a PCD cloud needs FIELDS x y z with SIZE and TYPE")
+    mode = header["DATA"][0].lower()
+    if mode == "ascii":
+        table = np.loadtxt(raw[offset:].decode("ascii").splitlines(), ndmin=2)
+        columns = np.cumsum([0, *counts])
+        get = {name: table[:, columns[i]] for i, name in enumerate(names)}
+    elif mode == "binary":
+        kinds = {"F": "f", "I": "i", "U": "u"}
+        dtype = np.dtype([(name, f"<{kinds[t]}{s}", (c,)) if c > 1 else
+                          (name, f"<{kinds[t]}{s}") for name, s, t, c in
+                          zip(names, sizes, types, counts, strict=True)])
+        data = np.frombuffer(raw, dtype=dtype, count=n_points, offset=offset)
+        get = {name: np.asarray(data[name], float).reshape(n_points, -1)[:, 0] for name in names}
+    else:
+        raise ObjectLoadError(f"{path}: PCD DATA {mode} is not supported; save it as ascii or "
+                              "binary (e.g. pcl_convert_pcd_ascii_binary IN OUT 1)")
+    points = np.column_stack([get["x"], get["y"], get["z"]])
+    normals = None
+    if {"normal_x", "normal_y", "normal_z"} <= set(names):
+        normals = np.column_stack([get["normal_x"], get["normal_y"], get["normal_z"]])
+    return points, normals
+
+
+def write_point_cloud(path: str | Path, points: np.ndarray,
+                      normals: np.ndarray | None = None) -> Path:
+    """Write a cloud as binary PLY (x y z [nx ny nz] as float32), PCD (ascii), .npy (N x 3 or
+    N x 6) or .npz (``points``, ``normals``), atomically (a temporary file renamed)."""
+    path = Path(path)
+    points = np.asarray(points, float)
+    data = points if normals is None else np.column_stack([points, normals])
+    suffix = path.suffix.lower()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    try:
+        with os.fdopen(handle, "wb") as out:
+            if suffix == ".ply":
+                names = ["x", "y", "z"] + ([] if normals is None else ["nx", "ny", "nz"])
+                head = ["ply", "format binary_little_endian 1.0",
+                        f"element vertex {len(points)}",
+                        *(f"property float {n}" for n in names), "end_header"]
+                out.write(("\n".join(head) + "\n").encode("ascii"))
+                out.write(np.ascontiguousarray(data, "<f4").tobytes())
+            elif suffix == ".pcd":
+                names = ["x", "y", "z"] + ([] if normals is None else
+                                           ["normal_x", "normal_y", "normal_z"])
+                k = len(names)
+                head = ["VERSION 0.7", f"FIELDS {' '.join(names)}", f"SIZE {' '.join(['4'] * k)}",
+                        f"TYPE {' '.join(['F'] * k)}", f"COUNT {' '.join(['1'] * k)}",
+                        f"WIDTH {len(points)}", "HEIGHT 1", "VIEWPOINT 0 0 0 1 0 0 0",
+                        f"POINTS {len(points)}", "DATA ascii"]
+                out.write(("\n".join(head) + "\n").encode("ascii"))
+                np.savetxt(out, data, fmt="%.7g")
+            elif suffix == ".npy":
+                np.save(out, data)
+            elif suffix == ".npz":
+                arrays = {"points": points} | ({} if normals is None else {"normals": normals})
+                np.savez(out, **arrays)
+            else:
+                raise InvalidParameterError(f"cannot write a cloud as {suffix!r}")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+# --------------------------------------------------------------------------------------------
+# Loading
+
+
+def load_point_cloud(
+    source: object,
+    *,
+    scale: float | None = None,
+    density: float = DEFAULT_DENSITY,
+    mass: float | None = None,
+    cog: Any = None,
+    name: str | None = None,
+    voxel_resolution: int = 96,
+    params: CloudParameters | None = None,
+) -> CloudObject:
+    """A :class:`CloudObject` from a point cloud (the module docstring's steps); the mass
+    options are :func:`~drake_grasp.objects.load_object`'s.
+
+    Raises:
+        ObjectFileNotFoundError, ObjectLoadError, NonFiniteMeshError, MeshUnitsError,
+        PointCloudError, InvalidParameterError.
+    """
+    params = params or CloudParameters()
+    if params.reconstruction in ("poisson", "ball_pivoting"):
+        _require_open3d(params.reconstruction)
+    points, normals, label = read_point_cloud(source)
+    if scale is not None:
+        if not (isinstance(scale, int | float) and math.isfinite(scale) and scale > 0):
+            raise InvalidParameterError(f"scale must be a finite positive number, got {scale!r}")
+        points = points * float(scale)
+    points, normals = _check_points(points, normals, label, scale)
+
+    plane = None
+    if params.table != "keep":
+        plane, on_plane = detect_support_plane(points, params.plane_threshold, params.seed)
+        if plane is None and params.table == "remove":
+            raise PointCloudError(f"{label}: no table plane under the object was found "
+                                  "(table='auto' or 'keep' plans without one)")
+        if plane is not None:
+            keep = ~on_plane & (points @ plane[:3] - plane[3] > params.plane_threshold)
+            if keep.sum() < max(MIN_POINTS, 0.02 * len(points)):
+                raise PointCloudError(
+                    f"{label} is mostly a table plane ({on_plane.sum()} of {len(points)} points "
+                    f"on it, {int(keep.sum())} above it): segment the object or crop the cloud")
+            points = points[keep]
+            normals = None if normals is None else normals[keep]
+    viewpoint = None if params.viewpoint is None else np.asarray(params.viewpoint, float)
+    spacing = _spacing(points)
+    extent = float(np.ptp(points, axis=0).max())
+    pitch = params.pitch or max(2.0 * spacing, extent / 90.0, 0.0015)
+    shell_solid = _points_solid(points, plane, pitch)
+    view = params.view
+    if view == "auto":
+        view = "partial" if viewpoint is not None or not shell_solid.encloses else "full"
+
+    given_normals = normals is not None
+    if normals is None:
+        normals, flatness = estimate_normals(points, params.normal_neighbours, viewpoint)
+    else:
+        normals, flatness = _unit(normals, label), np.ones(len(points))
+    if viewpoint is None and view == "partial":
+        viewpoint = _estimated_viewpoint(points, normals, extent)
+        if not given_normals:
+            normals = _orient_towards(points, normals, viewpoint)
+    if view == "full" and not given_normals:
+        normals = shell_solid.orient_outward(points, normals)
+    reliable = flatness >= 0.8
+    if view == "partial":
+        to_camera = viewpoint - points
+        to_camera /= np.linalg.norm(to_camera, axis=1, keepdims=True)
+        facing = np.einsum("ij,ij->i", normals, to_camera)
+        reliable &= facing >= math.cos(math.radians(params.grazing_angle_deg))
+
+    cap = np.zeros((0, 3))
+    if plane is not None:
+        cap = footprint_points(points, plane, pitch)
+    notes = [f"point cloud: {len(points)} object points, {view} view, reconstructed by "
+             f"{params.reconstruction}"]
+    if plane is not None:
+        notes.append("a table plane was detected and removed; the object's footprint on it is "
+                     "assumed flat")
+    if view == "partial":
+        shape_points, shape_normals = complete_partial_view(points, normals, viewpoint, plane)
+        notes.append("partial view: the unseen back is a mirror completion; mass and CoG are "
+                     "estimates (uncertain); contacts only on observed surface")
+    else:
+        shape_points, shape_normals = points, normals
+    if len(cap):
+        shape_points = np.concatenate([shape_points, cap])
+        shape_normals = np.concatenate([shape_normals, np.tile(-plane[:3], (len(cap), 1))])
+    mesh = reconstruct_surface(shape_points, shape_normals, params.reconstruction, pitch,
+                               floor=plane)
+    obj = load_object(mesh, density=density, mass=mass, cog=cog,
+                      name=name or _default_name(source), voxel_resolution=voxel_resolution)
+    fields_of = {f.name: getattr(obj, f.name) for f in fields(GraspObject)}
+    fields_of["notes"] = tuple(notes) + tuple(obj.notes)
+    fields_of["source"] = str(source) if isinstance(source, str | Path) else None
+    assumed = _assumed_faces(obj.mesh, points, normals, 2.0 * pitch)
+    if view == "partial":
+        fields_of["occupancy"] = _with_unseen_volume(obj.occupancy, points, viewpoint)
+        fields_of["mass_method"] = f"{obj.mass_method} of the mirror-completed view"
+    cloud = CloudObject(**fields_of, points=points, normals=normals, reliable=reliable,
+                        view=view, reconstruction=params.reconstruction, support_plane=plane,
+                        viewpoint=viewpoint, assumed_faces=assumed,
+                        mass_uncertain=view == "partial")
+    return cloud
+
+
+def _default_name(source: object) -> str:
+    return Path(source).stem if isinstance(source, str | Path) else "cloud"
+
+
+def _check_points(points: np.ndarray, normals: np.ndarray | None, label: str,
+                  scale: float | None) -> tuple[np.ndarray, np.ndarray | None]:
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ObjectLoadError(f"{label}: points must be N x 3, got shape {points.shape}")
+    bad = ~np.isfinite(points).all(axis=1)
+    if bad.any():
+        raise NonFiniteMeshError(
+            f"{label} has {int(bad.sum())} points with NaN or infinite coordinates (first at "
+            f"index {int(np.flatnonzero(bad)[0])}): drop them (e.g. a depth camera's missing "
+            "pixels) before planning")
+    unique = len(np.unique(np.round(points, 9), axis=0))
+    if unique < MIN_POINTS:
+        raise PointCloudError(f"{label} has only {unique} distinct points: a cloud needs at "
+                              f"least {MIN_POINTS} on the object to be planned on")
+    _check_units(points, label, scale)
+    if normals is not None:
+        if normals.shape != points.shape:
+            raise ObjectLoadError(f"{label}: normals must be {points.shape}, got "
+                                  f"{normals.shape}")
+        if not np.isfinite(normals).all():
+            raise NonFiniteMeshError(f"{label} has NaN or infinite normals: drop them or leave "
+                                     "the normals out (they are then estimated)")
+    return points, normals
+
+
+def _unit(normals: np.ndarray, label: str) -> np.ndarray:
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    if (length < 1e-9).any():
+        raise ObjectLoadError(f"{label} has {int((length < 1e-9).sum())} zero-length normals: "
+                              "leave the normals out (they are then estimated)")
+    return normals / length
+
+
+def _spacing(points: np.ndarray) -> float:
+    """The median distance of a point to its nearest neighbour."""
+    sample = points[np.linspace(0, len(points) - 1, min(len(points), 4000)).astype(int)]
+    distance, _ = cKDTree(points).query(sample, k=2)
+    return float(np.median(distance[:, 1]))
+
+
+def _require_open3d(method: str) -> Any:
+    try:
+        import open3d
+    except ImportError as exc:
+        raise InvalidParameterError(
+            f"reconstruction={method!r} needs Open3D: pip install 'drake_grasp[pointcloud]' "
+            "(or use the default 'surface_nets')") from exc
+    return open3d
+
+
+# --------------------------------------------------------------------------------------------
+# The table
+
+
+def detect_support_plane(points: np.ndarray, threshold: float = 0.003, seed: int = 0,
+                         iterations: int = 300) -> tuple[np.ndarray | None, np.ndarray]:
+    """RANSAC for a table under the object: the plane (n, d), n . p = d, with the most inliers
+    (within ``threshold``) among planes that have at least 5 % of the points, at most 1 % of
+    the others below them, and at least a fifth of their inliers outside the object's footprint
+    (the other points' projected convex hull, grown by 5 mm), so the object's own flat face is
+    not a table [ours]. Returns (plane or None, inlier mask); n points to the object."""
+    rng = np.random.default_rng(seed)
+    n = len(points)
+    best: tuple[int, np.ndarray, np.ndarray] | None = None
+    tried: list[np.ndarray] = []
+    for _ in range(iterations):
+        a, b, c = points[rng.choice(n, 3, replace=False)]
+        normal = np.cross(b - a, c - a)
+        length = np.linalg.norm(normal)
+        if length < 1e-12:
+            continue
+        normal /= length
+        distance = points @ normal - normal @ a
+        inliers = np.abs(distance) <= threshold
+        count = int(inliers.sum())
+        if count < 0.05 * n or (best is not None and count <= best[0]):
+            continue
+        if any(abs(abs(t[:3] @ normal) - 1) < 1e-3 and abs(abs(t[3]) - abs(normal @ a)) <
+               threshold for t in tried):
+            continue
+        plane = _refit(points[inliers], normal)
+        distance = points @ plane[:3] - plane[3]
+        inliers = np.abs(distance) <= threshold
+        rest = ~inliers
+        if rest.sum() and np.mean(distance[rest] > 0) < 0.5:
+            plane, distance = -plane, -distance
+        tried.append(plane)
+        if rest.sum() and np.mean(distance[rest] < 0) > 0.01:
+            continue
+        if rest.sum() >= 3 and not _reaches_beyond(points, plane, inliers):
+            continue
+        best = (int(inliers.sum()), plane, inliers)
+    if best is None:
+        return None, np.zeros(n, bool)
+    return best[1], best[2]
+
+
+def _refit(points: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    centre = points.mean(axis=0)
+    _, _, vt = np.linalg.svd(points - centre, full_matrices=False)
+    fitted = vt[2] if vt[2] @ normal >= 0 else -vt[2]
+    return np.r_[fitted, fitted @ centre]
+
+
+def _reaches_beyond(points: np.ndarray, plane: np.ndarray, inliers: np.ndarray) -> bool:
+    """Whether a fifth of the plane's inliers lie outside the footprint of the other points
+    (their projection's convex hull grown by 5 mm)."""
+    R = table_frame(plane)[:3, :3]
+    flat_in = (points[inliers] @ R.T)[:, :2]
+    flat_out = (points[~inliers] @ R.T)[:, :2]
+    try:
+        hull = ConvexHull(flat_out)
+    except Exception:  # collinear: the object is a line, anything reaches beyond it
+        return True
+    outside = np.any(flat_in @ hull.equations[:, :2].T + hull.equations[:, 2] > 0.005, axis=1)
+    return bool(outside.mean() >= 0.2)
+
+
+def table_frame(plane: np.ndarray) -> np.ndarray:
+    """X_WO (4x4) of a world whose z axis is the plane's normal and whose z = 0 is the plane
+    (n . p_O = d); the rotation turns n onto +z by the shortest rotation."""
+    n = np.asarray(plane[:3], float) / np.linalg.norm(plane[:3])
+    z = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(n, z)
+    s, c = np.linalg.norm(axis), float(n @ z)
+    if s < 1e-12:
+        R = np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    else:
+        k = axis / s
+        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        R = np.eye(3) + s * K + (1 - c) * K @ K
+    X = np.eye(4)
+    X[:3, :3] = R
+    X[2, 3] = -float(plane[3])
+    return X
+
+
+def footprint_points(points: np.ndarray, plane: np.ndarray, pitch: float,
+                     height: float = 0.01) -> np.ndarray:
+    """Points on the table filling the object's footprint: the points within ``height`` of the
+    plane, projected onto it, rasterized at ``pitch``, closed over 3 pixels and filled in 2-D
+    [ours]; the part an object stands on is never seen, so this flat bottom is assumed."""
+    X = table_frame(plane)
+    local = points @ X[:3, :3].T + X[:3, 3]
+    low = local[local[:, 2] <= height, :2]
+    if len(low) < 3:
+        return np.zeros((0, 3))
+    origin = low.min(axis=0) - 5 * pitch
+    index = np.floor((low - origin) / pitch).astype(int)
+    shape = index.max(axis=0) + 6
+    mask = np.zeros(shape, bool)
+    mask[index[:, 0], index[:, 1]] = True
+    mask = ndimage.binary_closing(mask, iterations=3)
+    mask = ndimage.binary_fill_holes(mask)
+    cells = np.argwhere(mask)
+    flat = origin + (cells + 0.5) * pitch
+    on_plane = np.column_stack([flat, np.zeros(len(flat))])
+    return (on_plane - X[:3, 3]) @ X[:3, :3]
+
+
+# --------------------------------------------------------------------------------------------
+# Normals and the views
+
+
+def estimate_normals(points: np.ndarray, k: int = 20, viewpoint: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """PCA normals over the ``k`` nearest points, oriented towards ``viewpoint`` (else away
+    from the centroid), and a flatness in [0, 1] per point (1 - 3 lambda_min / sum lambda:
+    1 on a plane, 0 for an isotropic blob)."""
+    k = min(k, len(points))
+    _, index = cKDTree(points).query(points, k=k)
+    neighbours = points[index]
+    centred = neighbours - neighbours.mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", centred, centred) / k
+    values, vectors = np.linalg.eigh(cov)
+    normals = vectors[:, :, 0]
+    flatness = 1.0 - 3.0 * values[:, 0] / np.maximum(values.sum(axis=1), 1e-300)
+    if viewpoint is not None:
+        normals = _orient_towards(points, normals, viewpoint)
+    else:
+        away = points - points.mean(axis=0)
+        normals = np.where((np.einsum("ij,ij->i", normals, away) < 0)[:, None], -normals,
+                           normals)
+    return normals, flatness
+
+
+def _orient_towards(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray
+                    ) -> np.ndarray:
+    flip = np.einsum("ij,ij->i", normals, viewpoint - points) < 0
+    return np.where(flip[:, None], -normals, normals)
+
+
+def _estimated_viewpoint(points: np.ndarray, normals: np.ndarray, extent: float) -> np.ndarray:
+    """A single view's camera, far along the mean normal (a view's normals face it)."""
+    direction = normals.mean(axis=0)
+    direction /= max(np.linalg.norm(direction), 1e-12)
+    return points.mean(axis=0) + 10.0 * extent * direction
+
+
+@dataclass(frozen=True)
+class _PointSolid:
+    """The points' voxel shell (with the footprint) and its fill: ``encloses`` when the fill
+    has an interior, i.e. the cloud is closed."""
+
+    origin: np.ndarray
+    pitch: float
+    solid: np.ndarray
+    encloses: bool
+
+    def orient_outward(self, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """Flip normals that point into the filled volume (checked 2 voxels either side)."""
+        if not self.encloses:
+            return normals
+        step = 2.0 * self.pitch
+        ahead = _lookup(self.solid, self.origin, self.pitch, points + step * normals)
+        behind = _lookup(self.solid, self.origin, self.pitch, points - step * normals)
+        flip = ahead & ~behind
+        return np.where(flip[:, None], -normals, normals)
+
+
+def _lookup(grid: np.ndarray, origin: np.ndarray, pitch: float, points: np.ndarray
+            ) -> np.ndarray:
+    index = np.floor((points - origin) / pitch).astype(int)
+    inside = np.all((index >= 0) & (index < grid.shape), axis=1)
+    out = np.zeros(len(points), bool)
+    i = index[inside]
+    out[inside] = grid[i[:, 0], i[:, 1], i[:, 2]]
+    return out
+
+
+def _points_solid(points: np.ndarray, plane: np.ndarray | None, pitch: float) -> _PointSolid:
+    cloud = points
+    if plane is not None:
+        cloud = np.concatenate([points, footprint_points(points, plane, pitch)])
+    margin = 4
+    origin = cloud.min(axis=0) - margin * pitch
+    index = np.floor((cloud - origin) / pitch).astype(int)
+    shape = index.max(axis=0) + margin + 1
+    shell = np.zeros(shape, bool)
+    shell[index[:, 0], index[:, 1], index[:, 2]] = True
+    # Gaps between the points up to about 6 voxels close when the shell is thickened by up to
+    # 3; a view's open back is much wider than that.
+    for thickening in (1, 2, 3):
+        thick = ndimage.binary_dilation(shell, iterations=thickening)
+        filled = ndimage.binary_fill_holes(thick)
+        if (filled & ~thick).sum() >= 0.05 * thick.sum():
+            solid = ndimage.binary_erosion(filled, iterations=thickening) | shell
+            return _PointSolid(origin, pitch, solid, True)
+    return _PointSolid(origin, pitch, shell, False)
+
+
+def complete_partial_view(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray,
+                          plane: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """The observed points plus their mirror image about the plane through the farthest
+    observed point, perpendicular to the view direction (made horizontal on a table, so the
+    mirror stands on it) [ours]: a symmetric completion of the unseen back."""
+    direction = points.mean(axis=0) - viewpoint
+    if plane is not None:
+        up = plane[:3] / np.linalg.norm(plane[:3])
+        direction = direction - (direction @ up) * up
+    direction /= max(np.linalg.norm(direction), 1e-12)
+    depth = points @ direction
+    far = float(np.percentile(depth, 99.5))
+    mirrored = points + (2.0 * (far - depth))[:, None] * direction
+    mirrored_normals = normals - 2.0 * (normals @ direction)[:, None] * direction
+    return np.concatenate([points, mirrored]), np.concatenate([normals, mirrored_normals])
+
+
+def _assumed_faces(mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray,
+                   tolerance: float) -> np.ndarray:
+    """Faces whose centroid is farther than ``tolerance`` from every observed point, or whose
+    normal disagrees (> 45 degrees) with the nearest point's."""
+    distance, index = cKDTree(points).query(mesh.triangles_center, k=1)
+    agree = np.einsum("ij,ij->i", mesh.face_normals, normals[index]) >= math.cos(math.pi / 4)
+    return (distance > tolerance) | ~agree
+
+
+def _with_unseen_volume(occupancy: Occupancy, points: np.ndarray, viewpoint: np.ndarray
+                        ) -> Occupancy:
+    """The occupancy grid with everything behind the observed points, as seen from the
+    viewpoint, marked solid (and core): the unseen volume may be occupied (conservative)."""
+    solid = occupancy.solid.copy()
+    shape = np.array(solid.shape)
+    ray = points - viewpoint
+    ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+    # March each observed point's ray beyond it, half a voxel at a time, to the grid's end.
+    length = float(np.linalg.norm(shape) * occupancy.pitch)
+    steps = np.arange(1, int(length / (0.5 * occupancy.pitch)) + 1) * 0.5 * occupancy.pitch
+    # Skip the first 1.5 voxels: the surface itself and the fingertip's contact there.
+    steps = steps[steps > 1.5 * occupancy.pitch]
+    for chunk in np.array_split(np.arange(len(points)), max(1, len(points) // 2000)):
+        samples = points[chunk, None, :] + steps[None, :, None] * ray[chunk, None, :]
+        index = np.rint((samples.reshape(-1, 3) - occupancy.origin) / occupancy.pitch)
+        index = index.astype(int)
+        inside = np.all((index >= 0) & (index < shape), axis=1)
+        i = index[inside]
+        solid[i[:, 0], i[:, 1], i[:, 2]] = True
+    # The grid's outer layer stays empty (Occupancy.contains reads clipped points there).
+    solid[[0, -1], :, :] = solid[:, [0, -1], :] = solid[:, :, [0, -1]] = False
+    unseen = solid & ~occupancy.solid
+    return replace(occupancy, solid=solid, core=occupancy.core | unseen)
+
+
+# --------------------------------------------------------------------------------------------
+# Reconstruction
+
+
+def reconstruct_surface(points: np.ndarray, normals: np.ndarray, method: str = "surface_nets",
+                        pitch: float | None = None, floor: np.ndarray | None = None
+                        ) -> trimesh.Trimesh:
+    """A closed surface through oriented points (module docstring, step 5); ``floor`` (a
+    plane (n, d)) clips the result to n . p >= d (an object cannot reach through its table)."""
+    if method not in _METHODS:
+        raise InvalidParameterError(f"reconstruction must be one of {_METHODS}, got {method!r}")
+    pitch = pitch or max(_spacing(points) * 1.2, float(np.ptp(points, axis=0).max()) / 90.0)
+    if method == "convex_hull":
+        mesh = trimesh.convex.convex_hull(points)
+    elif method == "surface_nets":
+        mesh = _surface_nets_reconstruction(points, normals, pitch)
+    else:
+        mesh = _open3d_reconstruction(points, normals, method, pitch)
+    if floor is not None and method != "convex_hull":
+        below = mesh.vertices @ floor[:3] - floor[3]
+        # Snap the flat bottom's vertices onto the table (interpolation leaves them within a
+        # voxel of it), so the object rests on the plane.
+        moved = mesh.vertices - np.minimum(below, 0.0)[:, None] * floor[:3]
+        mesh = trimesh.Trimesh(moved, mesh.faces, process=False)
+    if len(mesh.faces) == 0:
+        raise PointCloudError("the reconstruction produced no surface: the cloud is too sparse "
+                              "or too thin for the voxel size")
+    return mesh
+
+
+def _surface_nets_reconstruction(points: np.ndarray, normals: np.ndarray, pitch: float
+                                 ) -> trimesh.Trimesh:
+    """Hoppe's signed distance (Gaussian-weighted over 8 neighbours), signed far from the
+    points by a voxel fill, contoured by naive surface nets [ours]."""
+    margin = 4
+    origin = points.min(axis=0) - margin * pitch
+    shape = np.ceil((points.max(axis=0) - origin) / pitch).astype(int) + margin + 1
+    # Voxel fill of the points (a dilated shell, filled, thinned back) for the sign far away.
+    index = np.floor((points - origin) / pitch).astype(int)
+    shell = np.zeros(shape - 1, bool)
+    shell[index[:, 0], index[:, 1], index[:, 2]] = True
+    filled = shell
+    for thickening in (1, 2, 3):
+        thick = ndimage.binary_dilation(shell, iterations=thickening)
+        candidate = ndimage.binary_fill_holes(thick)
+        if (candidate & ~thick).any():
+            filled = ndimage.binary_erosion(candidate, iterations=thickening) | shell
+            break
+    grid = np.stack(np.meshgrid(*(np.arange(s) for s in shape), indexing="ij"), axis=-1)
+    nodes = origin + pitch * grid.reshape(-1, 3)
+    tree = cKDTree(points)
+    k = min(8, len(points))
+    distance, nearest = tree.query(nodes, k=k, distance_upper_bound=3.0 * pitch)
+    near = np.isfinite(distance[:, 0])
+    value = np.empty(len(nodes))
+    # Far nodes: the fill's sign (the node's cells, at the corner below it) times the distance.
+    cell = np.minimum(grid.reshape(-1, 3), np.array(shape) - 2)
+    inside_far = filled[cell[:, 0], cell[:, 1], cell[:, 2]]
+    value[~near] = np.where(inside_far[~near], -3.0 * pitch, 3.0 * pitch)
+    idx = np.flatnonzero(near)
+    d, nn = distance[idx], nearest[idx]
+    valid = np.isfinite(d)
+    nn = np.where(valid, nn, 0)
+    weight = np.where(valid, np.exp(-(d / pitch) ** 2), 0.0)
+    offset = np.einsum("nkj,nkj->nk", nodes[idx][:, None, :] - points[nn], normals[nn])
+    value[idx] = (weight * offset).sum(axis=1) / np.maximum(weight.sum(axis=1), 1e-300)
+    field = value.reshape(shape)
+    field[[0, -1], :, :] = field[:, [0, -1], :] = field[:, :, [0, -1]] = pitch
+    vertices, faces = surface_nets(field, origin, pitch)
+    mesh = trimesh.Trimesh(vertices, faces, process=True)
+    # Keep the largest piece: noise can leave tiny closed bubbles.
+    pieces = mesh.split(only_watertight=False)
+    if len(pieces) > 1:
+        mesh = max(pieces, key=lambda m: abs(m.volume) if m.is_watertight else m.area)
+    return mesh
+
+
+def surface_nets(field: np.ndarray, origin: np.ndarray, pitch: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Naive surface nets on a scalar grid (negative inside): one vertex per cell that the
+    zero level crosses, at the mean of its edge crossings; two triangles per grid edge with a
+    sign change, joining the four cells around it, wound so the normals point outwards. The
+    grid's outer layer must be positive; the surface is then closed."""
+    inside = field < 0
+    nx, ny, nz = field.shape
+    corners = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    cell_shape = (nx - 1, ny - 1, nz - 1)
+    count_inside = sum(inside[i:nx - 1 + i, j:ny - 1 + j, k:nz - 1 + k].astype(np.int8)
+                       for i, j, k in corners)
+    active = np.argwhere((count_inside > 0) & (count_inside < 8))
+    cell_vertex = -np.ones(cell_shape, np.int64)
+    cell_vertex[tuple(active.T)] = np.arange(len(active))
+    total = np.zeros((len(active), 3))
+    count = np.zeros(len(active))
+    for a in range(3):
+        for c in corners[corners[:, a] == 0]:
+            p0 = active + c
+            p1 = p0.copy()
+            p1[:, a] += 1
+            f0, f1 = field[tuple(p0.T)], field[tuple(p1.T)]
+            cross = (f0 < 0) != (f1 < 0)
+            t = np.where(cross, f0 / np.where(cross, f0 - f1, 1.0), 0.0)
+            point = p0 + t[:, None] * (p1 - p0)
+            total[cross] += point[cross]
+            count[cross] += 1
+    vertices = origin + pitch * total / np.maximum(count, 1)[:, None]
+    faces = []
+    for a in range(3):
+        u, v = (a + 1) % 3, (a + 2) % 3
+        lower = inside[tuple(slice(0, s - 1) if d == a else slice(None)
+                             for d, s in enumerate(field.shape))]
+        upper = inside[tuple(slice(1, None) if d == a else slice(None)
+                             for d, s in enumerate(field.shape))]
+        edges = np.argwhere(lower != upper)
+        eu, ev = np.eye(3, dtype=int)[u], np.eye(3, dtype=int)[v]
+        ok = (edges[:, u] >= 1) & (edges[:, v] >= 1) & (edges[:, u] < field.shape[u] - 1) & \
+            (edges[:, v] < field.shape[v] - 1)
+        edges = edges[ok]
+        quad = np.stack([cell_vertex[tuple((edges - eu - ev).T)],
+                         cell_vertex[tuple((edges - ev).T)],
+                         cell_vertex[tuple(edges.T)],
+                         cell_vertex[tuple((edges - eu).T)]], axis=1)
+        outward_positive = lower[tuple(edges.T)]  # inside below: the normal points along +a
+        quad = np.where(outward_positive[:, None], quad, quad[:, ::-1])
+        faces.append(np.concatenate([quad[:, [0, 1, 2]], quad[:, [0, 2, 3]]]))
+    faces = np.concatenate(faces) if faces else np.zeros((0, 3), np.int64)
+    faces = faces[np.all(faces >= 0, axis=1)]
+    return vertices, faces
+
+
+def _open3d_reconstruction(points: np.ndarray, normals: np.ndarray, method: str, pitch: float
+                           ) -> trimesh.Trimesh:
+    o3d = _require_open3d(method)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    cloud.normals = o3d.utility.Vector3dVector(normals)
+    if method == "poisson":
+        extent = float(np.ptp(points, axis=0).max())
+        depth = int(np.clip(math.ceil(math.log2(extent / pitch * 1.1)), 5, 9))
+        mesh, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
+            cloud, depth=depth, scale=1.1, linear_fit=False)
+    else:
+        radii = o3d.utility.DoubleVector([1.0 * pitch, 2.0 * pitch, 4.0 * pitch])
+        mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(cloud, radii)
+    result = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.triangles),
+                             process=True)
+    pieces = result.split(only_watertight=False)
+    if len(pieces) > 1:
+        result = max(pieces, key=lambda m: m.area)
+    return result
+
+
+# --------------------------------------------------------------------------------------------
+# Fidelity and the grasps' reliance on assumed geometry
+
+
+def surface_distances(mesh: trimesh.Trimesh, reference: trimesh.Trimesh, samples: int = 20000,
+                      seed: int = 0) -> dict[str, float]:
+    """Symmetric Chamfer (the mean of both directions' mean nearest-point distances) and
+    Hausdorff (the largest) distances between two surfaces, from ``samples`` area-uniform
+    points on each, in metres."""
+    a = trimesh.sample.sample_surface(mesh, samples, seed=seed)[0]
+    b = trimesh.sample.sample_surface(reference, samples, seed=seed + 1)[0]
+    ab, _ = cKDTree(b).query(a, k=1)
+    ba, _ = cKDTree(a).query(b, k=1)
+    return {"chamfer": float(0.5 * (ab.mean() + ba.mean())),
+            "hausdorff": float(max(ab.max(), ba.max())),
+            "p95": float(max(np.percentile(ab, 95), np.percentile(ba, 95)))}
+
+
+def assumed_geometry(obj: GraspObject, contact_points: np.ndarray, fingertip_radius: float
+                     ) -> list[str]:
+    """For each contact set (G, n, 3) on ``obj``, "" when nothing it relies on is assumed,
+    else why: fingertips within their radius of assumed (unobserved) surface, or a mass and
+    CoG from a completed partial view."""
+    points = np.asarray(contact_points, float)
+    if not isinstance(obj, CloudObject):
+        return [""] * len(points)
+    near = obj.assumed_distance(points) < fingertip_radius
+    out = []
+    for row in near:
+        reasons = []
+        if row.any():
+            reasons.append(f"{int(row.sum())} fingertip(s) within r_f of assumed surface")
+        if obj.mass_uncertain:
+            reasons.append("CoG from the completed view")
+        out.append("; ".join(reasons))
+    return out
+
+
+__all__ = [
+    "CloudObject",
+    "CloudParameters",
+    "PointCloudError",
+    "assumed_geometry",
+    "complete_partial_view",
+    "detect_support_plane",
+    "estimate_normals",
+    "footprint_points",
+    "is_point_cloud",
+    "load_point_cloud",
+    "read_point_cloud",
+    "reconstruct_surface",
+    "surface_distances",
+    "surface_nets",
+    "table_frame",
+    "write_point_cloud",
+]
