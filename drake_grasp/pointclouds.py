@@ -16,9 +16,10 @@ named steps (:func:`load_point_cloud`):
    viewpoint when it is known, else away from the cloud's centroid and then (full clouds) out of
    the filled volume. A normal is *reliable* where the local fit is flat enough and, with a
    viewpoint, the surface is not seen at a grazing angle (> ``grazing_angle_deg``) **[ours]**.
-4. **Full or partial** (``view="auto"``): a cloud whose points, with the footprint on the table
-   when there is one, enclose a volume (a voxel fill of the dilated points has an interior) is
-   *full* (a fused, multi-view cloud); otherwise it is *partial* (one view) **[ours]**.
+4. **Full or partial** (``view="auto"``): a cloud is *full* (a fused, multi-view cloud) when
+   its points enclose a volume (a voxel fill of the dilated points has an interior) or, on a
+   table, when its normals face all around (their azimuths fill 10 of 12 sectors); otherwise
+   it is *partial* (one view; also whenever a viewpoint is given) **[ours]**.
 5. **Reconstruction** (:func:`reconstruct_surface`): a watertight surface. ``"surface_nets"``
    (ours, numpy + scipy only, the default): an implicit function, the mean signed distance to
    the tangent planes of the nearest points (Hoppe et al. 1992, Gaussian-weighted), signed by
@@ -459,7 +460,9 @@ def load_point_cloud(
             raise PointCloudError(f"{label}: no table plane under the object was found "
                                   "(table='auto' or 'keep' plans without one)")
         if plane is not None:
-            keep = ~on_plane & (points @ plane[:3] - plane[3] > params.plane_threshold)
+            # Noisy table points reach a few thresholds above the plane; the object's lowest
+            # part lost with them comes back as the footprint.
+            keep = ~on_plane & (points @ plane[:3] - plane[3] > 2.0 * params.plane_threshold)
             if keep.sum() < max(MIN_POINTS, 0.02 * len(points)):
                 raise PointCloudError(
                     f"{label} is mostly a table plane ({on_plane.sum()} of {len(points)} points "
@@ -467,65 +470,74 @@ def load_point_cloud(
             points = points[keep]
             normals = None if normals is None else normals[keep]
     viewpoint = None if params.viewpoint is None else np.asarray(params.viewpoint, float)
-    spacing = _spacing(points)
-    extent = float(np.ptp(points, axis=0).max())
+    # Work in the table frame T (the plane z = 0, +z up) when there is a table; the mesh goes
+    # back to the cloud's frame O at the end.
+    X_TO = table_frame(plane) if plane is not None else np.eye(4)
+    R, t = X_TO[:3, :3], X_TO[:3, 3]
+    floor = plane is not None
+    points_T = points @ R.T + t
+    viewpoint_T = None if viewpoint is None else R @ viewpoint + t
+    spacing = _spacing(points_T)
+    extent = float(np.ptp(points_T, axis=0).max())
     pitch = params.pitch or max(2.0 * spacing, extent / 90.0, 0.0015)
-    shell_solid = _points_solid(points, plane, pitch)
-    view = params.view
-    if view == "auto":
-        view = "partial" if viewpoint is not None or not shell_solid.encloses else "full"
-
+    shell_solid = _points_solid(points_T, floor, pitch)
     given_normals = normals is not None
     if normals is None:
-        normals, flatness = estimate_normals(points, params.normal_neighbours, viewpoint)
+        normals_T, flatness = estimate_normals(points_T, params.normal_neighbours, viewpoint_T)
+        # Flatness over a wider neighbourhood: over k points the sensor noise dominates.
+        flatness = estimate_normals(points_T, 3 * params.normal_neighbours)[1]
     else:
-        normals, flatness = _unit(normals, label), np.ones(len(points))
-    if viewpoint is None and view == "partial":
-        viewpoint = _estimated_viewpoint(points, normals, extent)
+        normals_T, flatness = _unit(normals, label) @ R.T, np.ones(len(points))
+    view = params.view
+    if view == "auto":
+        # On a table the space under the object is filled anyway: ask whether the object was
+        # seen from all around instead.
+        closed = _seen_all_around(normals_T) if floor else shell_solid.encloses
+        view = "partial" if viewpoint is not None or not closed else "full"
+    if viewpoint_T is None and view == "partial":
+        viewpoint_T = _estimated_viewpoint(points_T, normals_T, extent)
         if not given_normals:
-            normals = _orient_towards(points, normals, viewpoint)
+            normals_T = _orient_towards(points_T, normals_T, viewpoint_T)
     if view == "full" and not given_normals:
-        normals = shell_solid.orient_outward(points, normals)
-    reliable = flatness >= 0.8
+        normals_T = shell_solid.orient_outward(points_T, normals_T)
+    reliable = flatness >= 0.6
     if view == "partial":
-        to_camera = viewpoint - points
+        to_camera = viewpoint_T - points_T
         to_camera /= np.linalg.norm(to_camera, axis=1, keepdims=True)
-        facing = np.einsum("ij,ij->i", normals, to_camera)
+        facing = np.einsum("ij,ij->i", normals_T, to_camera)
         reliable &= facing >= math.cos(math.radians(params.grazing_angle_deg))
 
-    cap = np.zeros((0, 3))
-    if plane is not None:
-        cap = footprint_points(points, plane, pitch)
     notes = [f"point cloud: {len(points)} object points, {view} view, reconstructed by "
              f"{params.reconstruction}"]
-    if plane is not None:
-        notes.append("a table plane was detected and removed; the object's footprint on it is "
-                     "assumed flat")
+    if floor:
+        notes.append("a table plane was detected and removed; the space under the object down "
+                     "to it is assumed filled")
     if view == "partial":
-        shape_points, shape_normals = complete_partial_view(points, normals, viewpoint, plane)
+        shape_points, shape_normals = complete_partial_view(points_T, normals_T, viewpoint_T,
+                                                            floor)
         notes.append("partial view: the unseen back is a mirror completion; mass and CoG are "
                      "estimates (uncertain); contacts only on observed surface")
     else:
-        shape_points, shape_normals = points, normals
-    if len(cap):
-        shape_points = np.concatenate([shape_points, cap])
-        shape_normals = np.concatenate([shape_normals, np.tile(-plane[:3], (len(cap), 1))])
-    mesh = reconstruct_surface(shape_points, shape_normals, params.reconstruction, pitch,
-                               floor=plane)
+        shape_points, shape_normals = points_T, normals_T
+    mesh_T = reconstruct_surface(shape_points, shape_normals, params.reconstruction, pitch,
+                                 floor=floor)
+    mesh = mesh_T.apply_transform(np.linalg.inv(X_TO))
+    normals = normals_T @ R
     obj = load_object(mesh, density=density, mass=mass, cog=cog,
                       name=name or _default_name(source), voxel_resolution=voxel_resolution)
     fields_of = {f.name: getattr(obj, f.name) for f in fields(GraspObject)}
     fields_of["notes"] = tuple(notes) + tuple(obj.notes)
     fields_of["source"] = str(source) if isinstance(source, str | Path) else None
     assumed = _assumed_faces(obj.mesh, points, normals, 2.0 * pitch)
+    if viewpoint_T is not None:
+        viewpoint = R.T @ (viewpoint_T - t)
     if view == "partial":
         fields_of["occupancy"] = _with_unseen_volume(obj.occupancy, points, viewpoint)
         fields_of["mass_method"] = f"{obj.mass_method} of the mirror-completed view"
-    cloud = CloudObject(**fields_of, points=points, normals=normals, reliable=reliable,
-                        view=view, reconstruction=params.reconstruction, support_plane=plane,
-                        viewpoint=viewpoint, assumed_faces=assumed,
-                        mass_uncertain=view == "partial")
-    return cloud
+    return CloudObject(**fields_of, points=points, normals=normals, reliable=reliable,
+                       view=view, reconstruction=params.reconstruction, support_plane=plane,
+                       viewpoint=viewpoint, assumed_faces=assumed,
+                       mass_uncertain=view == "partial")
 
 
 def _default_name(source: object) -> str:
@@ -590,9 +602,10 @@ def detect_support_plane(points: np.ndarray, threshold: float = 0.003, seed: int
                          iterations: int = 300) -> tuple[np.ndarray | None, np.ndarray]:
     """RANSAC for a table under the object: the plane (n, d), n . p = d, with the most inliers
     (within ``threshold``) among planes that have at least 5 % of the points, at most 1 % of
-    the others below them, and at least a fifth of their inliers outside the object's footprint
-    (the other points' projected convex hull, grown by 5 mm), so the object's own flat face is
-    not a table [ours]. Returns (plane or None, inlier mask); n points to the object."""
+    the others more than 2 thresholds below them, and at least a fifth of their inliers
+    outside the object's footprint (the projected convex hull of the points above it, grown by
+    5 mm), so the object's own flat face is not a table [ours]. Returns (plane or None,
+    inlier mask); n points to the object."""
     rng = np.random.default_rng(seed)
     n = len(points)
     best: tuple[int, np.ndarray, np.ndarray] | None = None
@@ -619,9 +632,11 @@ def detect_support_plane(points: np.ndarray, threshold: float = 0.003, seed: int
         if rest.sum() and np.mean(distance[rest] > 0) < 0.5:
             plane, distance = -plane, -distance
         tried.append(plane)
-        if rest.sum() and np.mean(distance[rest] < 0) > 0.01:
+        # Sensor noise puts some table points just below the plane: only count those deeper.
+        if rest.sum() and np.mean(distance[rest] < -2.0 * threshold) > 0.01:
             continue
-        if rest.sum() >= 3 and not _reaches_beyond(points, plane, inliers):
+        above = distance > 2.0 * threshold
+        if above.sum() >= 3 and not _reaches_beyond(points, plane, inliers, above):
             continue
         best = (int(inliers.sum()), plane, inliers)
     if best is None:
@@ -636,12 +651,14 @@ def _refit(points: np.ndarray, normal: np.ndarray) -> np.ndarray:
     return np.r_[fitted, fitted @ centre]
 
 
-def _reaches_beyond(points: np.ndarray, plane: np.ndarray, inliers: np.ndarray) -> bool:
-    """Whether a fifth of the plane's inliers lie outside the footprint of the other points
-    (their projection's convex hull grown by 5 mm)."""
+def _reaches_beyond(points: np.ndarray, plane: np.ndarray, inliers: np.ndarray,
+                    above: np.ndarray) -> bool:
+    """Whether a fifth of the plane's inliers lie outside the footprint of the points
+    ``above`` it (their projection's convex hull grown by 5 mm; noisy table points just above
+    the threshold are left out of ``above``)."""
     R = table_frame(plane)[:3, :3]
     flat_in = (points[inliers] @ R.T)[:, :2]
-    flat_out = (points[~inliers] @ R.T)[:, :2]
+    flat_out = (points[above] @ R.T)[:, :2]
     try:
         hull = ConvexHull(flat_out)
     except Exception:  # collinear: the object is a line, anything reaches beyond it
@@ -669,27 +686,18 @@ def table_frame(plane: np.ndarray) -> np.ndarray:
     return X
 
 
-def footprint_points(points: np.ndarray, plane: np.ndarray, pitch: float,
-                     height: float = 0.01) -> np.ndarray:
-    """Points on the table filling the object's footprint: the points within ``height`` of the
-    plane, projected onto it, rasterized at ``pitch``, closed over 3 pixels and filled in 2-D
-    [ours]; the part an object stands on is never seen, so this flat bottom is assumed."""
-    X = table_frame(plane)
-    local = points @ X[:3, :3].T + X[:3, 3]
-    low = local[local[:, 2] <= height, :2]
-    if len(low) < 3:
-        return np.zeros((0, 3))
-    origin = low.min(axis=0) - 5 * pitch
-    index = np.floor((low - origin) / pitch).astype(int)
-    shape = index.max(axis=0) + 6
-    mask = np.zeros(shape, bool)
+def footprint_points(points: np.ndarray, pitch: float) -> np.ndarray:
+    """Points on the table z = 0 filling the object's footprint (table frame): the points
+    projected onto it, rasterized at ``pitch``, closed over 3 pixels and filled in 2-D [ours];
+    the part an object stands on is never seen, so this flat bottom is assumed."""
+    flat = points[:, :2]
+    origin = flat.min(axis=0) - 5 * pitch
+    index = np.floor((flat - origin) / pitch).astype(int)
+    mask = np.zeros(index.max(axis=0) + 6, bool)
     mask[index[:, 0], index[:, 1]] = True
-    mask = ndimage.binary_closing(mask, iterations=3)
-    mask = ndimage.binary_fill_holes(mask)
-    cells = np.argwhere(mask)
-    flat = origin + (cells + 0.5) * pitch
-    on_plane = np.column_stack([flat, np.zeros(len(flat))])
-    return (on_plane - X[:3, 3]) @ X[:3, :3]
+    mask = ndimage.binary_fill_holes(ndimage.binary_closing(mask, iterations=3))
+    cells = origin + (np.argwhere(mask) + 0.5) * pitch
+    return np.column_stack([cells, np.zeros(len(cells))])
 
 
 # --------------------------------------------------------------------------------------------
@@ -762,36 +770,70 @@ def _lookup(grid: np.ndarray, origin: np.ndarray, pitch: float, points: np.ndarr
     return out
 
 
-def _points_solid(points: np.ndarray, plane: np.ndarray | None, pitch: float) -> _PointSolid:
-    cloud = points
-    if plane is not None:
-        cloud = np.concatenate([points, footprint_points(points, plane, pitch)])
-    margin = 4
-    origin = cloud.min(axis=0) - margin * pitch
-    index = np.floor((cloud - origin) / pitch).astype(int)
+def _seen_all_around(normals: np.ndarray, bins: int = 12, needed: int = 10) -> bool:
+    """Whether the points' outward normals (table frame) face all around: of the normals
+    with a horizontal component above 0.5, their azimuths fill at least ``needed`` of ``bins``
+    equal sectors (each with 0.2 % of them). One view sees about half the sectors [ours]."""
+    horizontal = normals[np.linalg.norm(normals[:, :2], axis=1) > 0.5]
+    if len(horizontal) < 20:
+        return False
+    sector = np.floor((np.arctan2(horizontal[:, 1], horizontal[:, 0]) + math.pi)
+                      / (2 * math.pi) * bins).astype(int) % bins
+    counts = np.bincount(sector, minlength=bins)
+    return int((counts >= 0.002 * len(horizontal)).sum()) >= needed
+
+
+def _points_solid(points: np.ndarray, floor: bool, pitch: float) -> _PointSolid:
+    """The voxel shell of the points (table frame), with the columns under it down to z = 0
+    when on a table, filled (module docstring, step 4)."""
+    origin, shell = _voxel_shell(points, pitch, floor)
+    solid, encloses = _fill(shell)
+    return _PointSolid(origin, pitch, solid, encloses)
+
+
+def _voxel_shell(points: np.ndarray, pitch: float, floor: bool, margin: int = 4
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """A voxel grid (origin, cells of side ``pitch``) marking the cells that hold a point and,
+    with a ``floor`` (the table z = 0), every cell below a marked one down to the table: the
+    object stands there, and the space under it is never seen [ours]."""
+    lower = points.min(axis=0)
+    if floor:
+        lower[2] = 0.0
+    origin = lower - margin * pitch
+    index = np.floor((points - origin) / pitch).astype(int)
     shape = index.max(axis=0) + margin + 1
     shell = np.zeros(shape, bool)
     shell[index[:, 0], index[:, 1], index[:, 2]] = True
-    # Gaps between the points up to about 6 voxels close when the shell is thickened by up to
-    # 3; a view's open back is much wider than that.
+    if floor:
+        table = int(np.floor(-origin[2] / pitch))
+        has = shell.any(axis=2)
+        lowest = np.argmax(shell, axis=2)
+        k = np.arange(shape[2])[None, None, :]
+        shell |= has[:, :, None] & (k >= table) & (k <= lowest[:, :, None])
+    return origin, shell
+
+
+def _fill(shell: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The shell filled, and whether it enclosed anything: gaps between the points up to about
+    6 voxels close when the shell is thickened by up to 3 (and thinned back); a view's open
+    back is much wider than that."""
     for thickening in (1, 2, 3):
         thick = ndimage.binary_dilation(shell, iterations=thickening)
         filled = ndimage.binary_fill_holes(thick)
         if (filled & ~thick).sum() >= 0.05 * thick.sum():
-            solid = ndimage.binary_erosion(filled, iterations=thickening) | shell
-            return _PointSolid(origin, pitch, solid, True)
-    return _PointSolid(origin, pitch, shell, False)
+            return ndimage.binary_erosion(filled, iterations=thickening) | shell, True
+    return shell, False
 
 
 def complete_partial_view(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray,
-                          plane: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+                          floor: bool) -> tuple[np.ndarray, np.ndarray]:
     """The observed points plus their mirror image about the plane through the farthest
-    observed point, perpendicular to the view direction (made horizontal on a table, so the
-    mirror stands on it) [ours]: a symmetric completion of the unseen back."""
+    observed point, perpendicular to the view direction (made horizontal on a table, the
+    frame's z = 0, so the mirror stands on it) [ours]: a symmetric completion of the unseen
+    back."""
     direction = points.mean(axis=0) - viewpoint
-    if plane is not None:
-        up = plane[:3] / np.linalg.norm(plane[:3])
-        direction = direction - (direction @ up) * up
+    if floor:
+        direction[2] = 0.0
     direction /= max(np.linalg.norm(direction), 1e-12)
     depth = points @ direction
     far = float(np.percentile(depth, 99.5))
@@ -840,58 +882,53 @@ def _with_unseen_volume(occupancy: Occupancy, points: np.ndarray, viewpoint: np.
 
 
 def reconstruct_surface(points: np.ndarray, normals: np.ndarray, method: str = "surface_nets",
-                        pitch: float | None = None, floor: np.ndarray | None = None
-                        ) -> trimesh.Trimesh:
-    """A closed surface through oriented points (module docstring, step 5); ``floor`` (a
-    plane (n, d)) clips the result to n . p >= d (an object cannot reach through its table)."""
+                        pitch: float | None = None, floor: bool = False) -> trimesh.Trimesh:
+    """A closed surface through oriented points (module docstring, step 5). With ``floor``
+    the points stand on the table z = 0: the space under them down to it is filled and the
+    surface kept above it."""
     if method not in _METHODS:
         raise InvalidParameterError(f"reconstruction must be one of {_METHODS}, got {method!r}")
-    pitch = pitch or max(_spacing(points) * 1.2, float(np.ptp(points, axis=0).max()) / 90.0)
-    if method == "convex_hull":
-        mesh = trimesh.convex.convex_hull(points)
-    elif method == "surface_nets":
-        mesh = _surface_nets_reconstruction(points, normals, pitch)
+    pitch = pitch or max(_spacing(points) * 2.0, float(np.ptp(points, axis=0).max()) / 90.0)
+    if method == "surface_nets":
+        mesh = _surface_nets_reconstruction(points, normals, pitch, floor)
     else:
-        mesh = _open3d_reconstruction(points, normals, method, pitch)
-    if floor is not None and method != "convex_hull":
-        below = mesh.vertices @ floor[:3] - floor[3]
-        # Snap the flat bottom's vertices onto the table (interpolation leaves them within a
-        # voxel of it), so the object rests on the plane.
-        moved = mesh.vertices - np.minimum(below, 0.0)[:, None] * floor[:3]
-        mesh = trimesh.Trimesh(moved, mesh.faces, process=False)
+        if floor:  # the other methods get the footprint as points, facing down
+            cap = footprint_points(points, pitch)
+            points = np.concatenate([points, cap])
+            normals = np.concatenate([normals, np.tile([0.0, 0.0, -1.0], (len(cap), 1))])
+        if method == "convex_hull":
+            mesh = trimesh.convex.convex_hull(points)
+        else:
+            mesh = _open3d_reconstruction(points, normals, method, pitch)
+    if floor:
+        # Interpolation leaves the flat bottom within a voxel of the table: snap it onto it,
+        # so the object rests on the plane and does not reach through it.
+        vertices = mesh.vertices.copy()
+        vertices[:, 2] = np.maximum(vertices[:, 2], 0.0)
+        vertices[vertices[:, 2] < 0.5 * pitch, 2] = 0.0
+        mesh = trimesh.Trimesh(vertices, mesh.faces, process=False)
     if len(mesh.faces) == 0:
         raise PointCloudError("the reconstruction produced no surface: the cloud is too sparse "
                               "or too thin for the voxel size")
     return mesh
 
 
-def _surface_nets_reconstruction(points: np.ndarray, normals: np.ndarray, pitch: float
-                                 ) -> trimesh.Trimesh:
-    """Hoppe's signed distance (Gaussian-weighted over 8 neighbours), signed far from the
-    points by a voxel fill, contoured by naive surface nets [ours]."""
-    margin = 4
-    origin = points.min(axis=0) - margin * pitch
-    shape = np.ceil((points.max(axis=0) - origin) / pitch).astype(int) + margin + 1
-    # Voxel fill of the points (a dilated shell, filled, thinned back) for the sign far away.
-    index = np.floor((points - origin) / pitch).astype(int)
-    shell = np.zeros(shape - 1, bool)
-    shell[index[:, 0], index[:, 1], index[:, 2]] = True
-    filled = shell
-    for thickening in (1, 2, 3):
-        thick = ndimage.binary_dilation(shell, iterations=thickening)
-        candidate = ndimage.binary_fill_holes(thick)
-        if (candidate & ~thick).any():
-            filled = ndimage.binary_erosion(candidate, iterations=thickening) | shell
-            break
-    grid = np.stack(np.meshgrid(*(np.arange(s) for s in shape), indexing="ij"), axis=-1)
-    nodes = origin + pitch * grid.reshape(-1, 3)
-    tree = cKDTree(points)
+def _surface_nets_reconstruction(points: np.ndarray, normals: np.ndarray, pitch: float,
+                                 floor: bool) -> trimesh.Trimesh:
+    """Hoppe's signed distance (Gaussian-weighted over 8 neighbours) near the points, the sign
+    of the points' voxel fill (:func:`_voxel_shell`, :func:`_fill`) away from them, contoured by
+    naive surface nets [ours]."""
+    origin, shell = _voxel_shell(points, pitch, floor)
+    filled, _ = _fill(shell)
+    shape = np.array(shell.shape) + 1  # nodes: the cells' corners
+    grid = np.stack(np.meshgrid(*(np.arange(n) for n in shape), indexing="ij"), axis=-1)
+    grid = grid.reshape(-1, 3)
+    nodes = origin + pitch * grid
     k = min(8, len(points))
-    distance, nearest = tree.query(nodes, k=k, distance_upper_bound=3.0 * pitch)
+    distance, nearest = cKDTree(points).query(nodes, k=k, distance_upper_bound=3.0 * pitch)
     near = np.isfinite(distance[:, 0])
     value = np.empty(len(nodes))
-    # Far nodes: the fill's sign (the node's cells, at the corner below it) times the distance.
-    cell = np.minimum(grid.reshape(-1, 3), np.array(shape) - 2)
+    cell = np.minimum(grid, np.array(shell.shape) - 1)
     inside_far = filled[cell[:, 0], cell[:, 1], cell[:, 2]]
     value[~near] = np.where(inside_far[~near], -3.0 * pitch, 3.0 * pitch)
     idx = np.flatnonzero(near)
@@ -901,14 +938,16 @@ def _surface_nets_reconstruction(points: np.ndarray, normals: np.ndarray, pitch:
     weight = np.where(valid, np.exp(-(d / pitch) ** 2), 0.0)
     offset = np.einsum("nkj,nkj->nk", nodes[idx][:, None, :] - points[nn], normals[nn])
     value[idx] = (weight * offset).sum(axis=1) / np.maximum(weight.sum(axis=1), 1e-300)
+    if floor:
+        value[nodes[:, 2] < -0.25 * pitch] = pitch  # nothing below the table
     field = value.reshape(shape)
     field[[0, -1], :, :] = field[:, [0, -1], :] = field[:, :, [0, -1]] = pitch
     vertices, faces = surface_nets(field, origin, pitch)
     mesh = trimesh.Trimesh(vertices, faces, process=True)
-    # Keep the largest piece: noise can leave tiny closed bubbles.
+    # Keep the largest piece: noise can leave small closed bubbles.
     pieces = mesh.split(only_watertight=False)
     if len(pieces) > 1:
-        mesh = max(pieces, key=lambda m: abs(m.volume) if m.is_watertight else m.area)
+        mesh = max(pieces, key=lambda m: m.area)
     return mesh
 
 
