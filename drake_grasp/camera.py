@@ -106,14 +106,13 @@ def render_views(mesh: str | Path | trimesh.Trimesh, X_WO: np.ndarray, eyes: lis
     params = params or CameraParameters()
     X_WO = np.asarray(X_WO, float)
     with tempfile.TemporaryDirectory() as folder:
-        if isinstance(mesh, trimesh.Trimesh):
-            path = os.path.join(folder, "object.obj")
-            mesh.export(path)
-            world_mesh = mesh.copy().apply_transform(X_WO)
-        else:
-            path = str(mesh)
-            world_mesh = trimesh.load(path, force="mesh", process=False,
-                                      skip_materials=True).apply_transform(X_WO)
+        if not isinstance(mesh, trimesh.Trimesh):
+            mesh = trimesh.load(str(mesh), force="mesh", process=False, skip_materials=True)
+        # Drake's VTK reader needs vertex normals in the OBJ: write one that has them.
+        path = os.path.join(folder, "object.obj")
+        Path(path).write_text(trimesh.exchange.obj.export_obj(mesh, include_normals=True,
+                                                              include_texture=False))
+        world_mesh = mesh.copy().apply_transform(X_WO)
         scene_graph = SceneGraph()
         scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
         source = scene_graph.RegisterSource("camera_views")

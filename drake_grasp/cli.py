@@ -119,7 +119,8 @@ def _build_parser() -> argparse.ArgumentParser:
         "force-closure grasps. Prints the report and the grasps; --json writes them.",
         epilog=exit_status_epilog(), formatter_class=_HelpFormatter,
     )
-    contacts.add_argument("object", type=Path, help="object mesh (STL, OBJ, PLY) in metres")
+    contacts.add_argument("object", type=Path, help="object mesh (STL, OBJ, PLY) or point cloud "
+                          "(PLY, PCD, .npy, .npz) in metres")
     contacts.add_argument("--fingers", "-n", type=int, default=3,
                           help="number of fingers, thumb included, 2..5 (default 3)")
     contacts.add_argument("--grasps", "-k", type=int, default=5,
@@ -146,6 +147,7 @@ def _build_parser() -> argparse.ArgumentParser:
                           help="ray casting engine (default: embree when installed)")
     contacts.add_argument("--json", type=Path, metavar="OUT",
                           help="write the grasps and the report as JSON")
+    _add_cloud_arguments(contacts)
     _add_debug_argument(contacts, top_level=False)
     contacts.set_defaults(handler=_contacts)
 
@@ -158,7 +160,8 @@ def _build_parser() -> argparse.ArgumentParser:
         "torques, kinematic indices. Writes the PlanResult as JSON (see the README).",
         epilog=exit_status_epilog(), formatter_class=_HelpFormatter,
     )
-    plan.add_argument("object", type=Path, help="object mesh (STL, OBJ, PLY) in metres")
+    plan.add_argument("object", type=Path, help="object mesh (STL, OBJ, PLY) or point cloud "
+                      "(PLY, PCD, .npy, .npz) in metres")
     plan.add_argument("--hand", type=Path, default=_default_hand(),
                       help="hand model (SDFormat, URDF or MJCF); default: the shipped human "
                       "hand, models/sdf/human_hand.sdf")
@@ -198,6 +201,7 @@ def _build_parser() -> argparse.ArgumentParser:
                       metavar="box:SX,SY,SZ@X,Y,Z",
                       help="a box obstacle (full sizes, then its centre, metres, world "
                       "frame); repeat for more")
+    _add_cloud_arguments(plan)
     plan.add_argument("--no-progress", action="store_true", help="no progress bar")
     from .viz.meshcat_cli import add_arguments as add_meshcat_arguments
 
@@ -213,6 +217,42 @@ def _build_parser() -> argparse.ArgumentParser:
     verify.epilog, verify.formatter_class = exit_status_epilog(), _HelpFormatter
     _add_debug_argument(verify, top_level=False)
     return parser
+
+
+def _add_cloud_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options for an object given as a point cloud (PLY/PCD without faces, .npy, .npz)."""
+    group = parser.add_argument_group("point-cloud objects (drake_grasp.pointclouds)")
+    group.add_argument("--view", choices=("auto", "full", "partial"), default="auto",
+                       help="a fused cloud from all around (full) or one camera view (partial); "
+                       "default: decided from the cloud")
+    group.add_argument("--viewpoint", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                       help="the camera position in the cloud's frame (a single view)")
+    group.add_argument("--reconstruction", default="surface_nets",
+                       choices=("surface_nets", "convex_hull", "poisson", "ball_pivoting"),
+                       help="surface reconstruction (poisson, ball_pivoting: pip install "
+                       "drake_grasp[pointcloud]); default surface_nets")
+    group.add_argument("--cloud-table", choices=("auto", "remove", "keep"), default="auto",
+                       help="remove a table plane under the object (auto: when one is found)")
+
+
+def _cloud_parameters(args: argparse.Namespace) -> object:
+    from .pointclouds import CloudParameters
+
+    return CloudParameters(view=args.view, table=args.cloud_table,
+                           viewpoint=tuple(args.viewpoint) if args.viewpoint else None,
+                           reconstruction=args.reconstruction)
+
+
+def _print_assumed_geometry(obj: GraspObject, contact_points: list, radius: float) -> None:
+    """For an object from a point cloud: which grasps rely on assumed geometry."""
+    from .pointclouds import CloudObject, assumed_geometry
+
+    if not isinstance(obj, CloudObject) or not contact_points:
+        return
+    reasons = assumed_geometry(obj, np.asarray(contact_points, float), radius)
+    print(f"point cloud ({obj.view} view): grasps relying on assumed geometry:")
+    for rank, why in enumerate(reasons):
+        print(f"  grasp {rank}: {why or 'none (observed surface only)'}")
 
 
 def _obstacle(text: str) -> BoxObstacle:
@@ -243,6 +283,8 @@ def _scene(args: argparse.Namespace, obj: GraspObject) -> Scene | None:
                                         "--no-table)")
         return None
     if args.object_pose is None:
+        if getattr(obj, "support_plane", None) is not None:  # a point cloud's detected table
+            return obj.support_scene(obstacles=tuple(args.obstacle))
         return resting_scene(obj, obstacles=tuple(args.obstacle))
     x, y, z, roll, pitch, yaw = args.object_pose
     from scipy.spatial.transform import Rotation
@@ -262,7 +304,8 @@ def _plan(args: argparse.Namespace) -> int:
     passed), NO_GRASP when none, NOT_VERIFIED when every returned grasp failed."""
     from .planner import GraspPlanner, PlannerConfig
 
-    obj = load_object(args.object, scale=args.scale, mass=args.mass, cog=args.cog)
+    obj = load_object(args.object, scale=args.scale, mass=args.mass, cog=args.cog,
+                      cloud=_cloud_parameters(args))
     scene = _scene(args, obj)
     if scene is not None:
         scene.check_resting(obj)  # a clear error before any planning
@@ -288,6 +331,8 @@ def _plan(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     print(result.summary())
+    _print_assumed_geometry(obj, [g.contact_points for g in result.grasps],
+                            planner.hand_parameters(args.fingers).fingertip_radius)
     if args.out:
         result.to_json(args.out)
         print(f"wrote {args.out}")
@@ -319,13 +364,14 @@ def _plan(args: argparse.Namespace) -> int:
 def _contacts(args: argparse.Namespace) -> int:
     """``drake-grasp contacts``: OK when force-closure contact sets were found, else NO_GRASP."""
     obj = load_object(args.object, scale=args.scale, density=args.density, mass=args.mass,
-                      cog=args.cog)
+                      cog=args.cog, cloud=_cloud_parameters(args))
     hand = HandParameters(fingertip_radius=args.fingertip_radius,
                           max_aperture=args.max_aperture)
     params = PipelineParameters(friction=args.friction, num_grasps=args.grasps)
     planner = ContactPlanner(obj, hand, params, ray_backend=args.ray_backend)
     plan = planner.plan(args.fingers, seed=args.seed)
     print(plan.report.summary())
+    _print_assumed_geometry(obj, [g.points for g in plan.grasps], hand.fingertip_radius)
     if plan.grasps:
         print(f"{'rank':>4} {'I_D':>6} {'I_E':>10} {'I_C':>4} {'I_G':>6} {'epsilon':>8}  classes")
         for g in plan.grasps:

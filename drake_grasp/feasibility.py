@@ -22,6 +22,11 @@ frame) **[ours]**, a **scene** test runs between spacing and palm: every fingert
 (radius r_f, centred r_f out along its contact's normal) must keep ``scene_clearance`` from the
 table and the obstacles; and the palm test's curves are blocked by the scene as by the object,
 so the palm turns to a free side (a grasp from under the table has none).
+
+For an object reconstructed from a point cloud (:class:`~drake_grasp.pointclouds.CloudObject`)
+an **observed** test runs first: every contact must lie on observed surface with a reliable
+normal (:func:`observed_surface_test`), not on the reconstruction's assumed parts **[ours]**.
+A partial view's unseen volume is already in the occupancy grid the palm test reads.
 """
 
 from __future__ import annotations
@@ -36,7 +41,7 @@ from .objects import GraspObject
 from .parameters import HandParameters, PipelineParameters
 from .scene import SceneGeometry
 
-FEASIBILITY_TESTS: tuple[str, ...] = ("aperture", "spacing", "scene", "palm")
+FEASIBILITY_TESTS: tuple[str, ...] = ("observed", "aperture", "spacing", "scene", "palm")
 
 _MAX_CURVE_SAMPLES = 48
 
@@ -81,12 +86,16 @@ def check_feasibility(
     params: PipelineParameters,
     scene: SceneGeometry | None = None,
 ) -> FeasibilityResult:
-    """Apply the aperture, spacing, scene (with a ``scene``) and palm tests in that order
-    (METHOD A4)."""
+    """Apply the observed (a point cloud), aperture, spacing, scene (with a ``scene``) and
+    palm tests in that order (METHOD A4)."""
     points = candidates.points
     n_candidates = candidates.size
     alive = np.ones(n_candidates, dtype=bool)
     rejected: dict[str, int] = {}
+
+    observed_ok = observed_surface_test(obj, points, candidates.normals)
+    rejected["observed"] = int((alive & ~observed_ok).sum())
+    alive &= observed_ok
 
     aperture_ok = aperture_test(points, hand.max_aperture)
     rejected["aperture"] = int((alive & ~aperture_ok).sum())
@@ -115,6 +124,16 @@ def check_feasibility(
     rejected["palm"] = int((alive & ~palm_ok).sum())
     alive &= palm_ok
     return FeasibilityResult(feasible=alive, rejected=rejected, palm_direction=palm_direction)
+
+
+def observed_surface_test(obj: GraspObject, points: np.ndarray, normals: np.ndarray
+                          ) -> np.ndarray:
+    """(N,) True where every contact lies on observed surface with a reliable normal (a point
+    cloud's :meth:`~drake_grasp.pointclouds.CloudObject.observed_contacts`); True for a mesh."""
+    observed = getattr(obj, "observed_contacts", None)
+    if observed is None or not len(points):
+        return np.ones(len(points), dtype=bool)
+    return np.all(observed(points, normals), axis=1)
 
 
 def aperture_test(points: np.ndarray, max_aperture: float) -> np.ndarray:

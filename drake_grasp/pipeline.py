@@ -362,6 +362,9 @@ def _rejections(report: PlanReport) -> str:
 
 def _advice(test: str, hand: HandParameters) -> str:
     return {
+        "observed": "Every candidate puts a fingertip on surface the camera did not see (or "
+                    "saw at a grazing angle): a point cloud from more viewpoints, or a view of "
+                    "two opposite sides, gives the fingers observed surface.",
         "aperture": f"The object is wider than the hand's maximum aperture "
                     f"({hand.max_aperture * 100:.1f} cm) along every candidate line.",
         "spacing": f"Adjacent fingers land closer than {hand.min_spacing * 100:.1f} cm or farther "

@@ -14,8 +14,9 @@ named steps (:func:`load_point_cloud`):
    plane is refused.
 3. **Normals** (:func:`estimate_normals`): PCA over the k nearest points, oriented towards the
    viewpoint when it is known, else away from the cloud's centroid and then (full clouds) out of
-   the filled volume. A normal is *reliable* where the local fit is flat enough and, with a
-   viewpoint, the surface is not seen at a grazing angle (> ``grazing_angle_deg``) **[ours]**.
+   the filled volume. A normal is *reliable* where the surface over 3 k points is no rougher
+   than twice the cloud's median (its noise floor; not an edge or a corner) and, in a single
+   view, not seen at a grazing angle (> ``grazing_angle_deg``) **[ours]**.
 4. **Full or partial** (``view="auto"``): a cloud is *full* (a fused, multi-view cloud) when
    its points enclose a volume (a voxel fill of the dilated points has an interior) or, on a
    table, when its normals face all around (their azimuths fill 10 of 12 sectors); otherwise
@@ -34,7 +35,10 @@ named steps (:func:`load_point_cloud`):
    cans, balls, boxes seen face-on), plus the footprint; the mass and CoG come from that
    completed shape and are marked uncertain (``mass_uncertain``). Contacts are allowed only on
    observed surface with reliable normals (:meth:`CloudObject.observed_contacts`, the contact
-   pipeline's "observed" feasibility test and its R_G filter); the unseen volume, everything
+   pipeline's "observed" feasibility test and its R_G filter), and since one view never sees
+   where the line through the CoG leaves the object, a thumb region's squeeze line joins it to
+   the observed region that holds a squeeze with it nearest the CoG
+   (:func:`~drake_grasp.regions.observed_partners`); the unseen volume, everything
    behind the observed surface as seen from the camera, is marked occupied in the occupancy
    grid that the palm test reads, so the palm never passes through space the camera could not
    see (conservative). :func:`assumed_geometry` says which grasps still rely on the completion
@@ -173,9 +177,8 @@ class CloudObject(GraspObject):
     def observed_contacts(self, points: np.ndarray, normals: np.ndarray,
                           tolerance: float | None = None) -> np.ndarray:
         """(...) True where a contact (points, normals (..., 3)) lies on observed surface with
-        a reliable normal: within ``tolerance`` (default 1.5 voxel pitches of the
-        reconstruction) of a reliable point whose normal is within 30 degrees of the contact's
-        [ours]. Every contact passes on a full cloud's observed surface."""
+        a reliable normal: within ``tolerance`` (default 4 mm or two occupancy voxels) of a
+        reliable point whose normal is within 20 degrees of the contact's [ours]. Every contact passes on a full cloud's observed surface."""
         tol = self._tolerance(tolerance)
         good = np.flatnonzero(self.reliable)
         if not len(good):
@@ -184,7 +187,7 @@ class CloudObject(GraspObject):
         flat = np.asarray(points, float).reshape(-1, 3)
         distance, index = tree.query(flat, k=1)
         agree = np.einsum("ij,ij->i", self.normals[good][np.minimum(index, len(good) - 1)],
-                          np.asarray(normals, float).reshape(-1, 3)) >= math.cos(math.radians(30))
+                          np.asarray(normals, float).reshape(-1, 3)) >= math.cos(math.radians(20))
         return ((distance <= tol) & agree).reshape(np.shape(points)[:-1])
 
     def assumed_distance(self, points: np.ndarray) -> np.ndarray:
@@ -483,11 +486,12 @@ def load_point_cloud(
     shell_solid = _points_solid(points_T, floor, pitch)
     given_normals = normals is not None
     if normals is None:
-        normals_T, flatness = estimate_normals(points_T, params.normal_neighbours, viewpoint_T)
-        # Flatness over a wider neighbourhood: over k points the sensor noise dominates.
-        flatness = estimate_normals(points_T, 3 * params.normal_neighbours)[1]
+        normals_T, _ = estimate_normals(points_T, params.normal_neighbours, viewpoint_T)
     else:
-        normals_T, flatness = _unit(normals, label) @ R.T, np.ones(len(points))
+        normals_T = _unit(normals, label) @ R.T
+    # Flatness over a wider neighbourhood (over k points the sensor noise dominates), also
+    # with given normals: an edge or a corner is no place for a fingertip on a cloud.
+    flatness = estimate_normals(points_T, 3 * params.normal_neighbours)[1]
     view = params.view
     if view == "auto":
         # On a table the space under the object is filled anyway: ask whether the object was
@@ -500,7 +504,10 @@ def load_point_cloud(
             normals_T = _orient_towards(points_T, normals_T, viewpoint_T)
     if view == "full" and not given_normals:
         normals_T = shell_solid.orient_outward(points_T, normals_T)
-    reliable = flatness >= 0.6
+    # Rougher than twice the cloud's typical (noise-floor) roughness, or than 0.5: an edge, a
+    # corner, a thin rim.
+    roughness = 1.0 - flatness
+    reliable = roughness <= min(0.5, max(0.02, 2.0 * float(np.median(roughness))))
     if view == "partial":
         to_camera = viewpoint_T - points_T
         to_camera /= np.linalg.norm(to_camera, axis=1, keepdims=True)

@@ -20,7 +20,9 @@
   line, and lies inside the friction cone at the patch itself, so a squeeze along the line holds
   the object with no moment about its CoG **[ours: the article's definition was not
   recovered; the check at the patch is ours]**. "Leaves again" means the first exit beyond the
-  CoG, so that a cup's line crosses its cavity to the far wall.
+  CoG, so that a cup's line crosses its cavity to the far wall. On an object from a point
+  cloud, R_G also needs the patch's contact point on observed surface (:func:`observed_patches`),
+  and on a single view the squeeze line joins two observed patches (:func:`observed_partners`).
 """
 
 from __future__ import annotations
@@ -201,7 +203,12 @@ def compute_regions(
         point, normal, -normal, np.maximum(0.0, np.einsum("ij,ij->i", to_cog, -normal)),
         patch_of_face, params.friction, caster,
     )
-    is_grasping = big_enough & minimal_inertia
+    observed = observed_patches(obj, point, normal)
+    partners = observed_partners(obj, point, normal, representative_face, big_enough & observed,
+                                 params.friction)
+    if partners is not None:  # a single view: the CoG line's far end is never observed
+        minimal_inertia, opposite_point, opposite_face = partners
+    is_grasping = big_enough & minimal_inertia & observed
     return RegionSet(
         patch_of_face=patch_of_face,
         point=point,
@@ -220,6 +227,51 @@ def compute_regions(
         too_small=int((~big_enough).sum()),
         not_minimal_inertia=int((big_enough & ~minimal_inertia).sum()),
     )
+
+
+def observed_patches(obj: GraspObject, point: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """(P,) True for patches whose contact point is observed surface with a reliable normal
+    (a point cloud's :meth:`~drake_grasp.pointclouds.CloudObject.observed_contacts`; every
+    patch of a mesh): only those can be grasping regions [ours]."""
+    observed = getattr(obj, "observed_contacts", None)
+    return np.ones(len(point), dtype=bool) if observed is None else observed(point, normal)
+
+
+def observed_partners(obj: GraspObject, point: np.ndarray, normal: np.ndarray,
+                      representative_face: np.ndarray, eligible: np.ndarray, friction: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """For a partial view (:class:`~drake_grasp.pointclouds.CloudObject` with ``view ==
+    "partial"``; None otherwise), the minimal-inertia test among observed patches only: each
+    eligible patch's partner is the eligible patch whose connecting line lies inside the
+    friction cone at both ends and passes nearest the CoG [ours: one view never sees where the
+    line through the CoG leaves the object]. Returns the test, the partners' points and their
+    representative faces (NaN and -1 where none)."""
+    if getattr(obj, "view", None) != "partial":
+        return None
+    n = len(point)
+    ok = np.zeros(n, dtype=bool)
+    opposite_point = np.full((n, 3), np.nan)
+    opposite_face = np.full(n, -1, dtype=np.int64)
+    ids = np.flatnonzero(eligible)
+    if len(ids) < 2:
+        return ok, opposite_point, opposite_face
+    p, nrm = point[ids], normal[ids]
+    chord = p[None, :, :] - p[:, None, :]  # (i, j): from i to j
+    length = np.linalg.norm(chord, axis=2)
+    unit = chord / np.maximum(length, 1e-12)[..., None]
+    cos_cone = math.cos(math.atan(friction))
+    holds = (np.einsum("ijk,ik->ij", unit, -nrm) >= cos_cone) & \
+        (np.einsum("ijk,jk->ij", unit, nrm) >= cos_cone) & (length > 1e-6)
+    to_cog = obj.com - p
+    along = np.einsum("ijk,ik->ij", unit, to_cog)
+    offset = np.linalg.norm(to_cog[:, None, :] - along[..., None] * unit, axis=2)
+    offset = np.where(holds, offset, np.inf)
+    best = np.argmin(offset, axis=1)
+    found = np.isfinite(offset[np.arange(len(ids)), best])
+    ok[ids[found]] = True
+    opposite_point[ids[found]] = p[best[found]]
+    opposite_face[ids[found]] = representative_face[ids[best[found]]]
+    return ok, opposite_point, opposite_face
 
 
 def _seed_faces(

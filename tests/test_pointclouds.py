@@ -1,0 +1,296 @@
+"""Point clouds as object input (issue 16): reading, table removal, reconstruction, partial
+views, and the contact pipeline on clouds compared with the meshes they were sampled from."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import trimesh
+from conftest import REPO, box_mesh, sphere_mesh
+
+import drake_grasp as dg
+from drake_grasp.errors import MeshUnitsError, NonFiniteMeshError
+from drake_grasp.pipeline import ContactPlanner
+from drake_grasp.pointclouds import (
+    CloudObject,
+    CloudParameters,
+    PointCloudError,
+    assumed_geometry,
+    detect_support_plane,
+    read_point_cloud,
+    surface_distances,
+    surface_nets,
+    write_point_cloud,
+)
+from drake_grasp.quality import force_closure_epsilon
+
+RADIUS = 0.04
+BOX = np.array([0.06, 0.08, 0.10])
+FULL = CloudParameters(table="keep")
+
+
+def sampled(mesh: trimesh.Trimesh, count: int = 8000) -> tuple[np.ndarray, np.ndarray]:
+    points, faces = trimesh.sample.sample_surface_even(mesh, count, seed=0)
+    return points, mesh.face_normals[faces]
+
+
+@pytest.fixture(scope="module")
+def sphere_plan() -> dg.ContactPlan:
+    return ContactPlanner(dg.load_object(sphere_mesh(RADIUS), name="sphere")).plan(3)
+
+
+@pytest.fixture(scope="module")
+def box_plan() -> dg.ContactPlan:
+    return ContactPlanner(dg.load_object(box_mesh(tuple(BOX)), name="box")).plan(
+        3, num_grasps=20)
+
+
+# --- reading --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("suffix", [".ply", ".pcd", ".npy", ".npz"])
+@pytest.mark.parametrize("with_normals", [True, False])
+def test_formats_round_trip(tmp_path, suffix, with_normals):
+    points, normals = sampled(sphere_mesh(RADIUS), 500)
+    path = write_point_cloud(tmp_path / f"cloud{suffix}", points,
+                             normals if with_normals else None)
+    read, read_normals, _ = read_point_cloud(path)
+    np.testing.assert_allclose(read, points, atol=1e-6)  # float32 in PLY and PCD
+    if with_normals:
+        np.testing.assert_allclose(read_normals, normals, atol=1e-6)
+    else:
+        assert read_normals is None
+    assert dg.load_object(path, cloud=FULL).view == "full"
+
+
+def test_drake_point_cloud():
+    from pydrake.perception import BaseField, Fields, PointCloud
+
+    points, normals = sampled(sphere_mesh(RADIUS), 3000)
+    cloud = PointCloud(len(points), Fields(BaseField.kXYZs | BaseField.kNormals))
+    cloud.mutable_xyzs()[:] = points.T
+    cloud.mutable_normals()[:] = normals.T
+    obj = dg.load_object(cloud, cloud=FULL)
+    assert isinstance(obj, CloudObject) and obj.view == "full"
+    np.testing.assert_allclose(obj.normals, normals, atol=1e-6)  # given normals are kept
+
+
+# --- known answers --------------------------------------------------------------------------
+
+
+def test_surface_nets_sphere_known_answer():
+    """The zero level of |x| - r on a grid: every vertex within a tenth of a voxel of the
+    sphere, a closed surface whose volume is the ball's within 2 %."""
+    pitch, r = 0.002, 0.03
+    n = 40
+    origin = np.full(3, -n / 2 * pitch)
+    grid = origin + pitch * np.stack(np.meshgrid(*[np.arange(n)] * 3, indexing="ij"), axis=-1)
+    vertices, faces = surface_nets(np.linalg.norm(grid, axis=-1) - r, origin, pitch)
+    assert np.abs(np.linalg.norm(vertices, axis=1) - r).max() < 0.1 * pitch
+    mesh = trimesh.Trimesh(vertices, faces)
+    assert mesh.is_watertight and mesh.is_winding_consistent
+    assert mesh.volume == pytest.approx(4 / 3 * math.pi * r**3, rel=0.02)  # outward winding
+
+
+def test_table_plane_found_and_a_box_face_is_not_a_table():
+    """A box on a tilted table (points in a camera-like frame): the plane is the table, within
+    a degree and a millimetre; the box alone has large flat faces but no table."""
+    box, _ = sampled(trimesh.creation.box(BOX), 6000)
+    box = box[box[:, 2] > -BOX[2] / 2 + 1e-4]  # the face on the table is not seen
+    rng = np.random.default_rng(0)
+    table = np.column_stack([rng.uniform(-0.15, 0.15, (4000, 2)), np.full(4000, -BOX[2] / 2)])
+    table = table[np.any(np.abs(table[:, :2]) > BOX[:2] / 2 + 0.002, axis=1)]
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.from_euler("xyz", [30, -20, 10], degrees=True).as_matrix()
+    cloud = np.concatenate([box, table]) @ R.T + [0.1, 0.0, 0.5]
+    plane, inliers = detect_support_plane(cloud)
+    assert plane is not None
+    assert math.degrees(math.acos(min(1.0, plane[:3] @ R[:, 2]))) < 1.0
+    assert plane[3] == pytest.approx(R[:, 2] @ ([0.1, 0.0, 0.5] + R @ [0, 0, -BOX[2] / 2]),
+                                     abs=1e-3)
+    assert inliers.sum() == pytest.approx(len(table), rel=0.05)
+    assert detect_support_plane(box)[0] is None
+
+    obj = dg.load_object(cloud)
+    assert obj.support_plane is not None and len(obj.points) < len(box) + 10
+    scene = obj.support_scene()
+    scene.check_resting(obj)  # the reconstruction stands on the detected table
+    # The world z of the object's top is the box's height.
+    top = (obj.mesh.vertices @ scene.X_WO[:3, :3].T + scene.X_WO[:3, 3])[:, 2].max()
+    assert top == pytest.approx(BOX[2], abs=0.003)
+
+
+# --- full clouds give the mesh's grasps -----------------------------------------------------
+
+
+@pytest.mark.parametrize("with_normals", [True, False])
+def test_sphere_cloud_grasps_equal_the_mesh_ones(sphere_plan, with_normals):
+    """Every grasp on the cloud of a sphere has its contacts on the true sphere with radial
+    normals, and force closure as good as the mesh plan's (the sphere's grasps are all alike
+    up to a rotation, so positions are not compared)."""
+    points, normals = sampled(sphere_mesh(RADIUS))
+    obj = dg.load_object(points if not with_normals else np.column_stack([points, normals]),
+                         cloud=FULL)
+    assert obj.view == "full" and not obj.mass_uncertain
+    assert surface_distances(obj.mesh, sphere_mesh(RADIUS))["chamfer"] < 0.001
+    plan = ContactPlanner(obj).plan(3)
+    assert len(plan.grasps) == len(sphere_plan.grasps) > 0
+    mesh_epsilon = min(g.epsilon for g in sphere_plan.grasps)
+    for grasp in plan.grasps:
+        radial = grasp.points / np.linalg.norm(grasp.points, axis=1, keepdims=True)
+        assert np.abs(np.linalg.norm(grasp.points, axis=1) - RADIUS).max() < 0.0015
+        assert np.degrees(np.arccos(np.einsum("ij,ij->i", radial, grasp.normals))).max() < 10
+        true_epsilon = force_closure_epsilon(grasp.points, radial, np.zeros(3), RADIUS, 0.5)
+        assert true_epsilon >= 0.8 * mesh_epsilon
+
+
+def _box_normals(points: np.ndarray) -> np.ndarray:
+    k = np.argmax(np.abs(points) / (BOX / 2), axis=-1)
+    normals = np.zeros_like(points)
+    np.put_along_axis(normals, k[..., None],
+                      np.sign(np.take_along_axis(points, k[..., None], axis=-1)), axis=-1)
+    return normals
+
+
+@pytest.mark.parametrize("with_normals", [True, False])
+def test_box_cloud_grasps_match_mesh_candidates(box_plan, with_normals):
+    """Each grasp on the box's cloud uses the contact regions of one of the mesh pipeline's
+    feasible candidates (the same box faces, the thumb within a patch, 2.5 cm, of such a
+    candidate's thumb), lies on the true box, and is in force closure with the true normals."""
+    points, normals = sampled(box_mesh(tuple(BOX)))
+    obj = dg.load_object(points if not with_normals else np.column_stack([points, normals]),
+                         cloud=FULL)
+    plan = ContactPlanner(obj).plan(3, num_grasps=5)
+    assert len(plan.grasps) == 5
+    feasible = box_plan.candidates.points[box_plan.feasibility.feasible]
+    for grasp in plan.grasps:
+        on_box = np.max(np.abs(grasp.points) / (BOX / 2), axis=1)
+        assert np.abs(on_box - 1).max() * BOX.min() / 2 < 0.002
+        # The same faces, in any finger order; then the nearest such candidate contact by
+        # contact (the two surfaces' patches are seeded apart, up to a patch, 2.5 r_f).
+        faces = np.sort(_box_normals(feasible) @ [1, 2, 3], axis=1)
+        mine = np.sort(_box_normals(grasp.points) @ [1, 2, 3])
+        same = np.all(faces == mine, axis=1)
+        assert same.any(), f"no mesh candidate on the faces {mine}"
+        nearest = np.linalg.norm(feasible[same][:, 0] - grasp.points[0], axis=1).min()
+        assert nearest < 0.025, f"nearest mesh thumb {1000 * nearest:.1f} mm"
+        epsilon = force_closure_epsilon(grasp.points, _box_normals(grasp.points), np.zeros(3),
+                                        float(np.linalg.norm(BOX / 2)), 0.5)
+        assert epsilon > 0
+
+
+# --- a rendered single view -----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def mug_view():
+    from drake_grasp.camera import CameraParameters, render_views, resting_pose
+
+    path = dg.bundled_object("mug")
+    true = dg.load_object(path)
+    X_WO = resting_pose(true.mesh)
+    world = true.mesh.copy().apply_transform(X_WO)
+    eye = world.bounds.mean(axis=0) + np.array([0.35, 0.1, 0.3])
+    (view,) = render_views(path, X_WO, [eye], CameraParameters(width=320, height=240))
+    return world, view
+
+
+def test_single_view_contacts_lie_on_the_observed_side(mug_view):
+    """The mug seen once from a camera on a table: a partial view with the table removed; every
+    contact the pipeline returns faces the camera and is visible from it on the TRUE mesh (the
+    ray from the camera reaches it first), and the report names the assumed geometry."""
+    world, view = mug_view
+    obj = dg.load_object(view.points, cloud=CloudParameters(viewpoint=tuple(view.eye)))
+    assert obj.view == "partial" and obj.mass_uncertain and obj.support_plane is not None
+    assert obj.support_plane[:3] @ [0, 0, 1] > 0.999 and abs(obj.support_plane[3]) < 0.002
+    scene = obj.support_scene()
+    plan = ContactPlanner(obj, scene=scene.in_object_frame()).plan(3, num_grasps=5)
+    assert plan.grasps, plan.report.message
+    assert plan.report.rejected["observed"] > 0
+    caster = trimesh.ray.ray_triangle.RayMeshIntersector(world)
+    for grasp in plan.grasps:
+        closest, _, face = trimesh.proximity.closest_point(world, grasp.points)
+        assert np.linalg.norm(closest - grasp.points, axis=1).max() < 0.005
+        to_eye = view.eye - grasp.points
+        assert np.all(np.einsum("ij,ij->i", world.face_normals[face], to_eye) > 0)
+        direction = -to_eye / np.linalg.norm(to_eye, axis=1, keepdims=True)
+        hits, rays, _ = caster.intersects_location(np.tile(view.eye, (len(grasp.points), 1)),
+                                                  direction, multiple_hits=False)
+        first = np.full(len(grasp.points), np.inf)
+        first[rays] = np.linalg.norm(hits - view.eye, axis=1)
+        assert np.all(first >= np.linalg.norm(to_eye, axis=1) - 0.006)
+    reasons = assumed_geometry(obj, np.array([g.points for g in plan.grasps]), 0.01)
+    assert all("CoG from the completed view" in r for r in reasons)
+
+
+def test_unseen_volume_blocks_the_palm(mug_view):
+    """The occupancy grid the palm test reads marks the space behind the observed surface:
+    a point 2 cm behind the mug's visible side along the camera ray is occupied, although the
+    completion may not reach there; a point 2 cm in front is free."""
+    _, view = mug_view
+    obj = dg.load_object(view.points, cloud=CloudParameters(viewpoint=tuple(view.eye)))
+    p = obj.points[obj.reliable][0]
+    ray = (p - view.eye) / np.linalg.norm(p - view.eye)
+    assert obj.occupancy.contains(p + 0.02 * ray, deep=True)
+    assert not obj.occupancy.contains(p - 0.02 * ray, deep=True)
+
+
+# --- bad input ------------------------------------------------------------------------------
+
+
+def _run_plan(path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "drake_grasp.cli", "plan", str(path),
+                           "--no-progress"], capture_output=True, text=True, cwd=REPO,
+                          timeout=300)
+
+
+def _table_only() -> np.ndarray:
+    rng = np.random.default_rng(1)
+    table = np.column_stack([rng.uniform(-0.2, 0.2, (3000, 2)), rng.normal(0, 0.0005, 3000)])
+    blob = rng.normal([0, 0, 0.01], 0.001, (50, 3))  # a crumb on the table
+    return np.concatenate([table, blob])
+
+
+@pytest.mark.parametrize(("make", "message", "error"), [
+    (lambda p: np.where(np.arange(len(p))[:, None] == 7, np.nan, p), "NaN or infinite",
+     NonFiniteMeshError),
+    (lambda p: p[:50], "at least 200", PointCloudError),
+    (lambda p: 1000 * p, "scale=0.001", MeshUnitsError),
+    (lambda p: _table_only(), "mostly a table plane", PointCloudError),
+])
+def test_bad_clouds_exit_2_with_one_line(tmp_path, make, message, error):
+    points, _ = sampled(sphere_mesh(RADIUS), 2000)
+    path = write_point_cloud(tmp_path / "bad.ply", make(points))
+    with pytest.raises(error, match=message):
+        dg.load_object(path)
+    result = _run_plan(path)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and "Traceback" not in result.stderr
+
+
+def test_cli_plans_on_a_cloud(tmp_path):
+    """``drake-grasp contacts CLOUD.npz`` finds grasps on a sampled box cloud (exit 0)."""
+    points, normals = sampled(box_mesh(tuple(BOX)), 6000)
+    path = write_point_cloud(tmp_path / "box.npz", points, normals)
+    result = subprocess.run([sys.executable, "-m", "drake_grasp.cli", "contacts", str(path),
+                             "--cloud-table", "keep"], capture_output=True, text=True,
+                            cwd=REPO, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert "point cloud (full view)" in result.stdout
+
+
+# --- the optional extra ---------------------------------------------------------------------
+
+
+def test_open3d_poisson_reconstruction():
+    pytest.importorskip("open3d")
+    points, normals = sampled(sphere_mesh(RADIUS))
+    obj = dg.load_object(np.column_stack([points, normals]),
+                         cloud=CloudParameters(table="keep", reconstruction="poisson"))
+    assert surface_distances(obj.mesh, sphere_mesh(RADIUS))["chamfer"] < 0.001
