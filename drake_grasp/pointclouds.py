@@ -178,7 +178,7 @@ class CloudObject(GraspObject):
                           tolerance: float | None = None) -> np.ndarray:
         """(...) True where a contact (points, normals (..., 3)) lies on observed surface with
         a reliable normal: within ``tolerance`` (default 4 mm or two occupancy voxels) of a
-        reliable point whose normal is within 20 degrees of the contact's [ours]. Every contact passes on a full cloud's observed surface."""
+        reliable point whose normal is within 20 degrees of the contact's [ours]."""
         tol = self._tolerance(tolerance)
         good = np.flatnonzero(self.reliable)
         if not len(good):
