@@ -74,7 +74,7 @@ def concatenate_feasibility(
     return FeasibilityResult(
         feasible=np.concatenate([first.feasible, second.feasible]),
         rejected={k: first.rejected.get(k, 0) + second.rejected.get(k, 0)
-                  for k in FEASIBILITY_TESTS},
+                  for k in FEASIBILITY_TESTS if k in first.rejected or k in second.rejected},
         palm_direction=np.concatenate([first.palm_direction, second.palm_direction]),
     )
 
@@ -93,9 +93,10 @@ def check_feasibility(
     alive = np.ones(n_candidates, dtype=bool)
     rejected: dict[str, int] = {}
 
-    observed_ok = observed_surface_test(obj, points, candidates.normals)
-    rejected["observed"] = int((alive & ~observed_ok).sum())
-    alive &= observed_ok
+    if hasattr(obj, "observed_contacts"):  # a point cloud's object (counted only there)
+        observed_ok = observed_surface_test(obj, points, candidates.normals)
+        rejected["observed"] = int((alive & ~observed_ok).sum())
+        alive &= observed_ok
 
     aperture_ok = aperture_test(points, hand.max_aperture)
     rejected["aperture"] = int((alive & ~aperture_ok).sum())
