@@ -1,8 +1,16 @@
-"""Shared fixtures: analytic test objects and the paths of the shared data."""
+"""Shared fixtures: analytic test objects, a private cache, and the test data found once.
+
+The YCB scans and the published hands (the Allegro among them) live in ``../shared`` beside the
+clone, or where ``$DRAKE_GRASP_SHARED`` points; a user's clone has neither. Every path into it
+is built here and nowhere else: a test that needs one goes through :func:`require`,
+:func:`shared_hand`, :func:`ycb` or :func:`ycb_params`, which skip with the reason when it is
+absent. Everything else runs on what the clone bundles (``drake_grasp/data``, ``models/sdf``).
+"""
 
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -12,22 +20,41 @@ import trimesh
 import drake_grasp as dg
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared"
+#: The shipped hand models (``dg.bundled_hand`` reads the same folder).
+MODELS = REPO / "models" / "sdf"
+SHARED = Path(os.environ.get("DRAKE_GRASP_SHARED") or REPO.parent / "shared")
 YCB_DIR = SHARED / "objects" / "ycb"
 YCB_OBJECTS = sorted(YCB_DIR.glob("*.obj"))
+HANDS_DIR = SHARED / "hands"
+ALLEGRO = HANDS_DIR / "allegro_right" / "allegro_rh.sdf"
+_ABSENT = (f"not found: the shared test data (YCB scans, published hands) is not at {SHARED} "
+           "(put ../shared beside the clone, or set DRAKE_GRASP_SHARED, to run this test)")
 
 
 def require(path: Path) -> Path:
-    """``path``, or skip the test with a reason when it is not there (the YCB scans and the
-    published hands live in ../shared, which a user's clone does not have)."""
+    """``path``, or skip the test with the reason when it is not there."""
     if not path.exists():
-        pytest.skip(f"{path} not found: ../shared (YCB scans, published hands) is not beside "
-                    "this clone")
+        pytest.skip(f"{path} {_ABSENT}")
     return path
+
+
+def shared_hand(relative: str) -> Path:
+    """A published hand model in ../shared/hands (e.g. ``"allegro_right/allegro_rh.sdf"``), or
+    skip."""
+    return require(HANDS_DIR / relative)
+
+
+def ycb_params() -> list:
+    """The YCB scans as ``parametrize`` values: one skipped case with the reason when absent
+    (pytest's own note for an empty list does not say why it is empty)."""
+    if YCB_OBJECTS:
+        return YCB_OBJECTS
+    return [pytest.param(None, id="ycb", marks=pytest.mark.skip(reason=f"{YCB_DIR} {_ABSENT}"))]
 
 
 def ycb(prefix: str) -> Path:
     """Path of the YCB object whose file name starts with ``prefix`` (e.g. "006")."""
+    require(YCB_DIR)
     matches = [p for p in YCB_OBJECTS if p.name.startswith(prefix)]
     if not matches:
         pytest.skip(f"YCB object {prefix} not found in {YCB_DIR}")
@@ -79,3 +106,35 @@ def box_object() -> dg.GraspObject:
 @pytest.fixture(scope="session")
 def mug_object() -> dg.GraspObject:
     return dg.load_object(dg.bundled_object("mug"))
+
+
+# ------------------------------------------------------------------------------------------
+# The environment: the hand and decomposition caches live under $DRAKE_GRASP_CACHE.
+
+_OURS = "DRAKE_GRASP"
+
+
+def _our_environment() -> dict[str, str]:
+    return {k: v for k, v in os.environ.items() if k.startswith(_OURS)}
+
+
+_ENVIRONMENT_AT_START = _our_environment()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _environment_is_restored(request):
+    """Fails a module (an error at its last teardown) that leaves a DRAKE_GRASP_* variable
+    changed for the modules after it, also through a session-scoped fixture of its own."""
+    yield
+    assert _our_environment() == _ENVIRONMENT_AT_START, \
+        f"{request.module.__name__} leaked its environment to the modules after it"
+
+
+@pytest.fixture(scope="module")
+def private_cache(tmp_path_factory) -> Path:
+    """A fresh, empty $DRAKE_GRASP_CACHE for the module's tests and module fixtures (list it
+    before them), restored when the module ends."""
+    with pytest.MonkeyPatch.context() as patch:
+        path = tmp_path_factory.mktemp("cache")
+        patch.setenv("DRAKE_GRASP_CACHE", str(path))
+        yield path

@@ -5,38 +5,23 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ALLEGRO, REPO, require
+from hand_reference import aperture_from_link_lengths
 
 from drake_grasp import hands as hand_module
 from drake_grasp.errors import HandModelError
 from drake_grasp.hands import __main__ as hands_cli
 from drake_grasp.hands import cache as hand_cache
 from drake_grasp.hands import load_hand
+from drake_grasp.hands import loader as hand_loader
 from drake_grasp.hands.shipped_models import MODEL_DIR, SHIPPED_HANDS, TEST_FORMAT_HAND
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conftest import require
-from hand_reference import aperture_from_link_lengths
-
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared"
-ALLEGRO = SHARED / "hands" / "allegro_right" / "allegro_rh.sdf"
 DATA = Path(__file__).resolve().parent / "data"
-
-
-@pytest.fixture(scope="session", autouse=True)
-def _cache(tmp_path_factory):
-    old = os.environ.get("DRAKE_GRASP_CACHE")
-    os.environ["DRAKE_GRASP_CACHE"] = str(tmp_path_factory.mktemp("cache"))
-    yield
-    if old is None:
-        os.environ.pop("DRAKE_GRASP_CACHE", None)
-    else:
-        os.environ["DRAKE_GRASP_CACHE"] = old
+pytestmark = pytest.mark.usefixtures("private_cache")
 
 
 @pytest.mark.parametrize("name", sorted(SHIPPED_HANDS))
@@ -138,15 +123,34 @@ def test_subset_parameters_and_too_many_fingers():
         load_hand(MODEL_DIR / "four_finger_hand.sdf", num_fingers=5)
 
 
-def test_second_load_is_cached():
+def test_second_load_is_cached(monkeypatch, tmp_path):
+    """The analysis runs once: a second load is answered by the memory cache, and with that
+    emptied by the disk cache (benchmarks/timing.py measures what it saves)."""
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
+    analysed = []
+    describe = hand_loader._describe
+
+    def counting_describe(*args, **kwargs):
+        analysed.append(args[0])
+        return describe(*args, **kwargs)
+
+    monkeypatch.setattr(hand_loader, "_describe", counting_describe)
+    monkeypatch.setattr(hand_cache, "_memory_cache", {})
+    monkeypatch.setattr(hand_loader, "_memory_cache", hand_cache._memory_cache)
     path = MODEL_DIR / "four_finger_hand.sdf"
-    load_hand(path)
+    first = load_hand(path)
+    assert analysed == [path]
+    assert hand_cache.cache_file(first.cache_key).exists()
+    from_memory = load_hand(path)
     hand_cache._memory_cache.clear()
-    start = time.perf_counter()
-    hand = load_hand(path)
-    assert time.perf_counter() - start < 0.5
-    assert hand.num_fingers == 4
-    assert hand_cache.cache_file(hand.cache_key).exists()
+    from_disk = load_hand(path)
+    assert analysed == [path]  # neither parsed nor analysed again
+    for again in (from_memory, from_disk):
+        assert again.cache_key == first.cache_key
+        _compare(first, again)
+    # Without the cache, the model is analysed afresh.
+    load_hand(path, use_cache=False)
+    assert analysed == [path, path]
 
 
 def test_override_and_its_template(tmp_path):
@@ -232,7 +236,7 @@ def test_zero_mass_mjcf_is_patched(tmp_path):
             "print(h.num_fingers, any('zero-mass' in n for n in h.notes))")
     env = {**os.environ, "DRAKE_GRASP_CACHE": str(tmp_path)}
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                            env=env, cwd=ROOT, timeout=120)
+                            env=env, cwd=REPO, timeout=120)
     assert result.returncode == 0, result.stderr[-2000:]
     assert result.stdout.split() == ["2", "True"]
 

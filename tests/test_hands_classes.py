@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import MODELS
 
 import drake_grasp as dg
 from drake_grasp.hands import load_hand
@@ -49,11 +50,6 @@ def write(tmp_path: Path, name: str, text: str) -> Path:
     path = tmp_path / name
     path.write_text(text)
     return path
-
-
-@pytest.fixture
-def private_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path / "cache"))
 
 
 def test_urdf_without_transmissions_gets_actuators_with_its_effort_limits(tmp_path,
@@ -166,8 +162,7 @@ def test_gripper_keeps_its_whole_stroke_in_the_contact_pipeline(tmp_path, privat
     assert planner.aperture_fraction == 1.0
     assert planner.hand_parameters(2).max_aperture == pytest.approx(hand.parameters.max_aperture)
     # A dexterous hand's derived span (fingers spread flat) is cut; an explicit fraction wins.
-    shipped = dg.GraspPlanner(Path(__file__).resolve().parents[1] / "models" / "sdf" /
-                              "three_finger_hand.sdf")
+    shipped = dg.GraspPlanner(MODELS / "three_finger_hand.sdf")
     assert shipped.aperture_fraction == 0.6
     forced = dg.GraspPlanner(hand, dg.PlannerConfig(aperture_fraction=0.5))
     assert forced.hand_parameters(2).max_aperture == pytest.approx(

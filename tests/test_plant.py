@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-import os
-import time
-from pathlib import Path
-
 import numpy as np
 import pytest
 import trimesh
-from conftest import require
+from conftest import ALLEGRO, require
 
 from drake_grasp import plant as plant_module
 from drake_grasp.decomposition import ConvexDecomposition, convex_pieces
@@ -18,18 +14,7 @@ from drake_grasp.hands.shipped_models import MODEL_DIR
 from drake_grasp.objects import load_object
 from drake_grasp.plant import build_plant
 
-YCB = Path(__file__).resolve().parents[1].parent / "shared" / "objects" / "ycb"
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _cache(tmp_path_factory):
-    old = os.environ.get("DRAKE_GRASP_CACHE")
-    os.environ["DRAKE_GRASP_CACHE"] = str(tmp_path_factory.mktemp("cache"))
-    yield
-    if old is None:
-        os.environ.pop("DRAKE_GRASP_CACHE", None)
-    else:
-        os.environ["DRAKE_GRASP_CACHE"] = old
+pytestmark = pytest.mark.usefixtures("private_cache")
 
 
 @pytest.fixture(scope="module")
@@ -87,18 +72,36 @@ def test_torus_hole_is_free_with_decomposition_not_with_hull(hand, torus, monkey
     assert distance_hull < 0
 
 
-def test_decomposition_is_cached(torus):
-    first = convex_pieces(torus.mesh, torus.mesh_hash)
-    second = convex_pieces(torus.mesh, torus.mesh_hash)
-    assert second.from_cache and second.seconds == 0.0
-    assert len(first.pieces) == len(second.pieces)
+def test_decomposition_is_cached(hand, torus, monkeypatch, tmp_path):
+    """CoACD runs once per mesh: the memory cache answers the second call, the disk cache the
+    third; ``use_cache=False`` runs it again (benchmarks/timing.py measures the plant builds)."""
     from drake_grasp import decomposition
 
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
+    monkeypatch.setattr(decomposition, "_memory", {})
+    runs = []
+
+    def counting_coacd(mesh, params):  # CoACD itself is the torus test's: the hull stands in
+        runs.append(len(mesh.faces))
+        return (np.asarray(mesh.convex_hull.vertices), np.asarray(mesh.vertices[:8]))
+
+    monkeypatch.setattr(decomposition, "_run_coacd", counting_coacd)
+    first = convex_pieces(torus.mesh, torus.mesh_hash)
+    assert not first.from_cache and first.method == "coacd" and runs == [len(torus.faces)]
+    second = convex_pieces(torus.mesh, torus.mesh_hash)
+    assert second.from_cache and second.seconds == 0.0
     decomposition._memory.clear()
     third = convex_pieces(torus.mesh, torus.mesh_hash)
     assert third.from_cache  # from the disk cache
-    for a, b in zip(first.pieces, third.pieces, strict=True):
-        np.testing.assert_allclose(a, b)
+    for again in (second, third):
+        assert len(again.pieces) == len(first.pieces)
+        for a, b in zip(first.pieces, again.pieces, strict=True):
+            np.testing.assert_allclose(a, b)
+    assert build_plant(hand, torus).decomposition.from_cache
+    assert runs == [len(torus.faces)]
+    uncached = build_plant(hand, torus, use_cache=False)
+    assert not uncached.decomposition.from_cache and uncached.decomposition.method == "coacd"
+    assert len(runs) == 2
 
 
 def test_convex_object_is_one_piece():
@@ -185,10 +188,7 @@ def test_hydroelastic_tips_are_compliant_spheres_on_rigid_pieces(hand, torus):
 
 @pytest.mark.parametrize("model", ["human_hand.sdf", "allegro"])
 def test_hand_is_collision_free_at_rest(model, torus):
-    path = (Path(__file__).resolve().parents[1].parent / "shared" / "hands" / "allegro_right"
-            / "allegro_rh.sdf") if model == "allegro" else MODEL_DIR / model
-    require(path)
-    hand = load_hand(path)
+    hand = load_hand(require(ALLEGRO) if model == "allegro" else MODEL_DIR / model)
     X_WO = np.eye(4)
     X_WO[:3, 3] = [1.0, 0.0, 0.0]  # the object out of the way
     hp = build_plant(hand, torus, X_WO=X_WO)
@@ -197,13 +197,4 @@ def test_hand_is_collision_free_at_rest(model, torus):
     query = hp.scene_graph.get_query_output_port().Eval(
         hp.scene_graph.GetMyContextFromRoot(context))
     pairs = query.ComputeSignedDistancePairwiseClosestPoints(0.002)
-    assert pairs == [] or min(p.distance for p in pairs) > 0.001
-
-
-@pytest.mark.slow
-def test_ycb_plant_build_time():
-    obj = load_object(YCB / "006_mustard_bottle.obj")
-    hand = load_hand(MODEL_DIR / "human_hand.sdf")
-    start = time.perf_counter()
-    build_plant(hand, obj, use_cache=False)
-    assert time.perf_counter() - start < 15.0
+    assert all(p.distance > 0.001 for p in pairs), [p.distance for p in pairs]
