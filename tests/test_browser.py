@@ -14,12 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import REPO
 
 import drake_grasp as dg
 from drake_grasp import viewer as vw
 
-REPO = Path(__file__).resolve().parents[1]
-ALLEGRO = REPO.parent / "shared" / "hands" / "allegro_right" / "allegro_rh.sdf"
 CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
                   "--disable-background-networking", "--disable-component-update",
                   "--disable-sync", "--no-first-run", "--window-size=1280,800",
@@ -66,13 +65,11 @@ def test_static_page_renders_object_and_hand(tmp_path: Path) -> None:
     if chromium is None:
         print(f"SKIP: {reason}")
         pytest.skip(reason)
-    if not ALLEGRO.exists():
-        pytest.skip(f"Allegro hand not found at {ALLEGRO}")
     from PIL import Image
 
-    result = dg.GraspPlanner(str(ALLEGRO)).plan(dg.bundled_object("mug"), n_fingers=3,
-                                                num_grasps=1)
-    assert result.grasps
+    result = dg.GraspPlanner(dg.bundled_hand("three_finger_hand")).plan(
+        dg.bundled_object("mug"), n_fingers=3, num_grasps=1)
+    assert result.grasps, result.refinement.message
     page = vw.write_html(result, tmp_path / "view.html")
     png = tmp_path / "view.png"
     run = screenshot(chromium, page, png)

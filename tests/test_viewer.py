@@ -18,19 +18,16 @@ import drake_grasp as dg
 from drake_grasp import meshcat_cli
 from drake_grasp import viewer as vw
 
-ALLEGRO = Path(__file__).resolve().parents[2] / "shared" / "hands" / "allegro_right" / \
-    "allegro_rh.sdf"
-
 
 @pytest.fixture(scope="module")
 def planned() -> dict:
-    if not ALLEGRO.exists():
-        pytest.skip(f"Allegro hand not found at {ALLEGRO}")
-    planner = dg.GraspPlanner(str(ALLEGRO))
+    """Two grasps for n = 2 and two for n = 3 of the bundled mug, with the shipped three-finger
+    hand (nothing outside the clone)."""
+    planner = dg.GraspPlanner(dg.bundled_hand("three_finger_hand"))
     obj = dg.load_object(dg.bundled_object("mug"))
     results = {n: planner.plan(obj, n_fingers=n, num_grasps=2) for n in (2, 3)}
     for n, result in results.items():
-        assert result.grasps, f"n = {n}: the fixture needs refined grasps"
+        assert len(result.grasps) == 2, f"n = {n}: {result.refinement.message}"
     return {"planner": planner, "obj": obj, "results": results}
 
 
@@ -129,8 +126,7 @@ def test_browse_with_sliders_and_buttons(planned: dict) -> None:
     results = planned["results"]
     meshcat = dg.viewer.show(results, local_meshcat())
     viewer = vw.viewer_of(meshcat)
-    assert [(s.n_fingers, s.rank) for s in viewer.states] == [(2, 0), (2, 1), (3, 0), (3, 1)][
-        :len(viewer.states)]
+    assert [(s.n_fingers, s.rank) for s in viewer.states] == [(2, 0), (2, 1), (3, 0), (3, 1)]
     assert viewer.selected == 0
     meshcat.SetSliderValue("fingers n", 3)
     assert viewer.poll()
