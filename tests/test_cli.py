@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 import trimesh
-from conftest import REPO
+from conftest import MODELS
 
 import drake_grasp as dg
 from drake_grasp import cli, simulate
@@ -75,7 +75,7 @@ def test_help_and_version_exit_cleanly(argv):
 # 'plan', 'plan --verify' and 'verify'.
 
 MUG = dg.bundled_object("mug")
-THREE_FINGER = REPO / "models" / "sdf" / "three_finger_hand.sdf"
+THREE_FINGER = MODELS / "three_finger_hand.sdf"
 
 
 @pytest.fixture(scope="module")

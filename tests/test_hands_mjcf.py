@@ -7,14 +7,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import HANDS_DIR, require
 
 from drake_grasp.errors import HandModelError
 from drake_grasp.hands.mjcf import TINY_MASS, _resolve_defaults, patch_mjcf
 from drake_grasp.hands.model_facts import JointCoupling, LoopClosure
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-SHADOW = SHARED / "hands" / "shadow_hand_mjcf" / "right_hand.xml"
-ROBOTIQ = SHARED / "hands" / "robotiq_2f85_mjcf" / "2f85.xml"
+SHADOW = HANDS_DIR / "shadow_hand_mjcf" / "right_hand.xml"
+ROBOTIQ = HANDS_DIR / "robotiq_2f85_mjcf" / "2f85.xml"
 DRAKE = "http://drake.mit.edu"
 
 
@@ -40,9 +40,7 @@ def to_text(root: ET.Element) -> str:
 
 
 def real_file(path: Path) -> ET.Element:
-    if not path.exists():
-        pytest.skip(f"{path} not found (the shared hand models are not installed)")
-    return ET.parse(path).getroot()
+    return ET.parse(require(path)).getroot()
 
 
 # ---------------------------------------------------------------------------------------------

@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import SHARED
+from conftest import shared_hand
 
 import drake_grasp as dg
 from drake_grasp.simulate import VerificationParameters, verify_result
 
-HANDS = SHARED / "hands"
 #: file, finger count, thumb's tip body.
 PUBLISHED = {
     "allegro": ("allegro_right/allegro_rh.sdf", 4, "algr_rh_th_ds"),
@@ -19,6 +18,10 @@ PUBLISHED = {
     "shadow": ("shadow_hand_mjcf/right_hand.xml", 5, "rh_thdistal"),
     "robotiq": ("robotiq_2f85_mjcf/2f85.xml", 2, None),
 }
+#: Finger joints without an actuator on purpose: the 2F-85's linkage, driven through its two
+#: loop closures by the one actuated joint.
+PASSIVE = {"robotiq": {f"{side}_{joint}_joint" for side in ("left", "right")
+                       for joint in ("coupler", "follower", "spring_link")}}
 #: Known to fail the verification, with the reason (see the README's hands section): hand
 #: name, or (hand name, n).
 WEAK = {
@@ -32,20 +35,13 @@ WEAK = {
 }
 
 
-def _path(name: str):
-    path = HANDS / PUBLISHED[name][0]
-    if not path.exists():
-        pytest.skip(f"{path} not found: the published hands live in ../shared/hands")
-    return path
-
-
 @pytest.fixture(scope="module")
 def published_hand():
     cache: dict[str, dg.HandDescription] = {}
 
     def get(name: str) -> dg.HandDescription:
         if name not in cache:
-            cache[name] = dg.load_hand(_path(name))
+            cache[name] = dg.load_hand(shared_hand(PUBLISHED[name][0]))
         return cache[name]
 
     return get
@@ -58,12 +54,15 @@ def test_loads_with_the_right_fingers_and_thumb(name, published_hand):
     assert hand.num_fingers == fingers
     if thumb is not None:
         assert hand.thumb.tip_body == thumb
-    # Every hand can act: each independent joint of a finger has a finite effort limit.
+    # Every hand can act: each independent joint of a finger has a finite effort limit, but
+    # for the passive joints of a closed linkage, which its loop closures move.
     used = {j for f in hand.fingers for j in f.joint_names}
-    actuated = {j for j, e, free in zip(hand.joint_names, hand.effort_limits,
-                                        hand.independent_joints, strict=True)
-                if np.isfinite(e) and free}
-    assert actuated and actuated <= used | set(hand.joint_names)
+    free = {j for j, independent in zip(hand.joint_names, hand.independent_joints, strict=True)
+            if independent}
+    actuated = {j for j, e in zip(hand.joint_names, hand.effort_limits, strict=True)
+                if np.isfinite(e)}
+    assert used & free & actuated
+    assert (used & free) - actuated == PASSIVE.get(name, set())
 
 
 def test_leap_urdf_is_actuated_with_its_effort_limits(published_hand):

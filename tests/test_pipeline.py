@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import YCB_OBJECTS, box_mesh, sphere_mesh, ycb
+from conftest import box_mesh, sphere_mesh, ycb, ycb_params
 
 import drake_grasp as dg
 from drake_grasp.ranking import line_distance, quality_table
@@ -89,7 +89,7 @@ def test_grasp_round_trips_through_a_dict(mug_object):
     assert again.epsilon == grasp.epsilon
 
 
-@pytest.mark.parametrize("path", YCB_OBJECTS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", ycb_params(), ids=lambda p: p.stem)
 def test_every_ycb_object_has_force_closure_grasps_for_every_n(path):
     planner = dg.ContactPlanner(path)
     for n in (2, 3, 4, 5):

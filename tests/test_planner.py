@@ -7,13 +7,11 @@ import json
 
 import numpy as np
 import pytest
-from conftest import REPO, SHARED, require, sphere_mesh, ycb_object
+from conftest import ALLEGRO, MODELS, require, sphere_mesh, ycb_object
 
 import drake_grasp as dg
 from drake_grasp.cli import main
 
-MODELS = REPO / "models" / "sdf"
-ALLEGRO = SHARED / "hands" / "allegro_right" / "allegro_rh.sdf"
 # Boxes, bottle, banana, apple, brick at their measured masses. (The 411 g cracker box 003 is
 # too heavy for these hands' fingertips against a 1 m g push: see the torque-rejection test.)
 END_TO_END = ("008", "006", "011", "013", "061")

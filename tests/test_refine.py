@@ -6,13 +6,10 @@ import time
 
 import numpy as np
 import pytest
-from conftest import REPO, SHARED, box_mesh, require, sphere_mesh, ycb_object
+from conftest import ALLEGRO, MODELS, box_mesh, require, sphere_mesh, ycb_object
 
 import drake_grasp as dg
 from drake_grasp.refine import HandIK, IKParameters, kinematic_indices
-
-MODELS = REPO / "models" / "sdf"
-ALLEGRO = SHARED / "hands" / "allegro_right" / "allegro_rh.sdf"
 
 
 @pytest.fixture(scope="module")

@@ -1,17 +1,18 @@
 """Physics verification (drake_grasp.simulate) and the benchmark baselines
 (drake_grasp.baselines): a held sphere passes, a slippery one slips, fingers off the object and
-an empty hand fail, the report's fields, determinism, errors, the CLI pieces."""
+an empty hand fail, the report's fields, determinism, errors, the CLI pieces. The sphere cases
+use the shipped four-finger hand (0.7 N m joints, like the Allegro's), so they run on a clone
+alone; the YCB cases use the Allegro of ../shared."""
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
 
 import numpy as np
 import pytest
-from conftest import REPO, SHARED, sphere_mesh, ycb_object
+from conftest import ALLEGRO, MODELS, require, sphere_mesh, ycb_object
 
 import drake_grasp as dg
 from drake_grasp import baselines, simulate
@@ -22,15 +23,15 @@ from drake_grasp.simulate import (
     verify_grasp,
 )
 
-ALLEGRO = SHARED / "hands" / "allegro_right" / "allegro_rh.sdf"
-MODELS = REPO / "models" / "sdf"
+
+@pytest.fixture(scope="module")
+def planner() -> dg.GraspPlanner:
+    return dg.GraspPlanner(MODELS / "four_finger_hand.sdf")
 
 
 @pytest.fixture(scope="module")
 def allegro() -> dg.GraspPlanner:
-    if not ALLEGRO.exists():
-        pytest.skip("Allegro hand not found")
-    return dg.GraspPlanner(ALLEGRO)
+    return dg.GraspPlanner(require(ALLEGRO))
 
 
 @pytest.fixture(scope="module")
@@ -39,15 +40,15 @@ def sphere() -> dg.GraspObject:
 
 
 @pytest.fixture(scope="module")
-def sphere_plan(allegro, sphere) -> dg.PlanResult:
-    result = allegro.plan(sphere, n_fingers=3, num_grasps=1)
+def sphere_plan(planner, sphere) -> dg.PlanResult:
+    result = planner.plan(sphere, n_fingers=3, num_grasps=1)
     assert result.grasps, result.refinement.message
     return result
 
 
 @pytest.fixture(scope="module")
-def held(allegro, sphere, sphere_plan) -> VerificationResult:
-    return verify_grasp(allegro.hand, sphere, sphere_plan.best)
+def held(planner, sphere, sphere_plan) -> VerificationResult:
+    return verify_grasp(planner.hand, sphere, sphere_plan.best)
 
 
 def test_sphere_held_by_three_fingers_passes(held, sphere_plan):
@@ -65,7 +66,7 @@ def test_sphere_held_by_three_fingers_passes(held, sphere_plan):
     assert held.fingers == sphere_plan.best.fingers
 
 
-def test_squeeze_is_balanced_and_capped_by_the_effort_limits(allegro, sphere, sphere_plan,
+def test_squeeze_is_balanced_and_capped_by_the_effort_limits(planner, sphere, sphere_plan,
                                                              held):
     grasp = sphere_plan.best
     f = held.squeeze_forces
@@ -78,9 +79,9 @@ def test_squeeze_is_balanced_and_capped_by_the_effort_limits(allegro, sphere, sp
     assert normal.mean() == pytest.approx(held.squeeze_force, rel=1e-6)
     # Asked for 3 (1 + k) m g / (0.5 n) per finger: a light sphere gets it ...
     assert held.squeeze_force == pytest.approx(3 * 2 * 9.81 * sphere.mass / (0.5 * 3), rel=1e-6)
-    # ... a 3 kg one does not: the Allegro's 0.7 N m joints cap the squeeze, and say so.
+    # ... a 3 kg one does not: the hand's 0.7 N m joints cap the squeeze, and say so.
     heavy = dg.load_object(sphere_mesh(0.04), name="sphere", mass=3.0)
-    v = verify_grasp(allegro.hand, heavy, grasp, VerificationParameters(directions=("-z",)))
+    v = verify_grasp(planner.hand, heavy, grasp, VerificationParameters(directions=("-z",)))
     assert v.squeeze_limit == "effort"
     assert v.squeeze_force < 3 * 2 * 9.81 * 3.0 / (0.5 * 3)
     assert not v.passed and "capped the squeeze" in v.reason, v.reason
@@ -89,17 +90,17 @@ def test_squeeze_is_balanced_and_capped_by_the_effort_limits(allegro, sphere, sp
     # lost within the IK's contact tolerance).
     light = dg.load_object(sphere_mesh(0.04), name="sphere", mass=0.005)
     wanted = 3 * 2 * 9.81 * 0.005 / (0.5 * 3)
-    v = verify_grasp(allegro.hand, light, grasp, VerificationParameters(directions=("-z",)))
+    v = verify_grasp(planner.hand, light, grasp, VerificationParameters(directions=("-z",)))
     assert v.squeeze_force > 2 * wanted and v.squeeze_limit == ""
     np.testing.assert_allclose(v.squeeze_forces.sum(axis=0), 0.0,
                                atol=1e-4 * np.abs(v.squeeze_forces).max())
-    exact = verify_grasp(allegro.hand, light, grasp,
+    exact = verify_grasp(planner.hand, light, grasp,
                          VerificationParameters(directions=("-z",), min_squeeze_travel=1e-9,
                                                 squeeze_covers_design_loads=False))
     assert exact.squeeze_force == pytest.approx(wanted, rel=1e-6)
     # By default the squeeze also covers the normal forces the planner's contact-force
     # program needs for its design loads (planned here for the heavier sphere).
-    covered = verify_grasp(allegro.hand, light, grasp,
+    covered = verify_grasp(planner.hand, light, grasp,
                            VerificationParameters(directions=("-z",), min_squeeze_travel=1e-9))
     assert covered.squeeze_force == pytest.approx(
         max(wanted, float(np.mean(grasp.finger_max_normal_force))), rel=1e-6)
@@ -120,14 +121,14 @@ def test_two_finger_pinch_needs_the_hydroelastic_patch_to_resist_torsion(allegro
     assert "hydroelastic" in patch.contact_model
 
 
-def test_cog_override_reaches_the_simulated_body(allegro, tmp_path):
+def test_cog_override_reaches_the_simulated_body(planner, tmp_path):
     """A plan made with a CoG override is verified with that CoG (and the plan's mass), also
     when the object is reloaded from the plan's JSON; the simulated free body carries it."""
     mesh_path = tmp_path / "ball.obj"
     sphere_mesh(0.04).export(mesh_path)
     cog = np.array([0.01, 0.0, -0.005])
     obj = dg.load_object(mesh_path, cog=cog, mass=0.2)
-    result = allegro.plan(obj, n_fingers=3, num_grasps=1)
+    result = planner.plan(obj, n_fingers=3, num_grasps=1)
     assert result.grasps, result.refinement.message
     plan_path = tmp_path / "plan.json"
     result.to_json(plan_path)
@@ -176,15 +177,15 @@ def test_trajectories_and_json_round_trip(held):
     np.testing.assert_array_equal(back.X_W_root, held.X_W_root)
 
 
-def test_deterministic(allegro, sphere, sphere_plan, held):
+def test_deterministic(planner, sphere, sphere_plan, held):
     # Through verify_result with a planner and a grasp list: the same simulation.
-    again, = simulate.verify_result(allegro, obj=sphere, grasps=[sphere_plan.best])
+    again, = simulate.verify_result(planner, obj=sphere, grasps=[sphere_plan.best])
     for a, b in zip(again.directions, held.directions, strict=True):
         np.testing.assert_array_equal(a.trajectory.object_pose, b.trajectory.object_pose)
 
 
-def test_low_friction_slips(allegro, sphere, sphere_plan):
-    slippery = verify_grasp(allegro.hand, sphere, sphere_plan.best,
+def test_low_friction_slips(planner, sphere, sphere_plan):
+    slippery = verify_grasp(planner.hand, sphere, sphere_plan.best,
                             VerificationParameters(friction=0.05))
     assert not slippery.passed
     assert slippery.friction == 0.05
@@ -193,21 +194,21 @@ def test_low_friction_slips(allegro, sphere, sphere_plan):
                                                                 *slippery.directions))
 
 
-def test_fingers_off_the_object_lose_contact(allegro, sphere_plan):
+def test_fingers_off_the_object_lose_contact(planner, sphere_plan):
     # The same grasp on a sphere 1 cm smaller: every fingertip is 1 cm off the surface.
     smaller = dg.load_object(sphere_mesh(0.03), name="smaller_sphere")
-    off = verify_grasp(allegro.hand, smaller, sphere_plan.best)
+    off = verify_grasp(planner.hand, smaller, sphere_plan.best)
     assert not off.passed
     assert "contact" in off.reason, off.summary()
     assert set(off.settle.no_contact) | set(off.settle.lost_contact) == set(off.fingers)
     assert not any(d.passed for d in off.directions)
 
 
-def test_empty_hand_drops_the_object_in_every_direction(allegro, sphere, sphere_plan):
+def test_empty_hand_drops_the_object_in_every_direction(planner, sphere, sphere_plan):
     grasp = sphere_plan.best
     X = grasp.X_W_root.copy()
     X[:3, 3] += 0.3 * X[:3, 3] / np.linalg.norm(X[:3, 3])  # the hand 30 cm further out
-    empty = verify_grasp(allegro.hand, sphere, dataclasses.replace(grasp, X_W_root=X))
+    empty = verify_grasp(planner.hand, sphere, dataclasses.replace(grasp, X_W_root=X))
     assert not empty.passed
     assert not empty.settle.passed and "slipped while settling" in empty.settle.reason
     assert all(not d.passed for d in empty.directions)
@@ -215,11 +216,11 @@ def test_empty_hand_drops_the_object_in_every_direction(allegro, sphere, sphere_
     assert set(empty.settle.no_contact) == set(grasp.fingers)
 
 
-def test_divergence_and_time_cap_are_reported(allegro, sphere, sphere_plan):
+def test_divergence_and_time_cap_are_reported(planner, sphere, sphere_plan):
     with pytest.raises(SimulationDivergedError, match="diverged during settle"):
-        verify_grasp(allegro.hand, sphere, sphere_plan.best,
+        verify_grasp(planner.hand, sphere, sphere_plan.best,
                      VerificationParameters(max_speed=1e-9, settle_time=0.02))
-    capped = verify_grasp(allegro.hand, sphere, sphere_plan.best,
+    capped = verify_grasp(planner.hand, sphere, sphere_plan.best,
                           VerificationParameters(wall_time_limit=1e-6))
     assert capped.timed_out and not capped.passed
     assert all("time cap" in d.reason for d in capped.directions)
@@ -241,28 +242,27 @@ def test_parameters():
     assert VerificationParameters.from_dict(json.loads(json.dumps(p.to_dict()))) == p
 
 
-def test_verify_command(allegro, sphere_plan, tmp_path, capsys):
+def test_verify_command(planner, tmp_path, capsys):
+    """``drake-grasp verify PLAN.json`` through the real command line (cli.main)."""
+    from drake_grasp import cli
+
     mesh_path = tmp_path / "sphere.obj"
     sphere_mesh(0.04).export(mesh_path)
-    result = allegro.plan(dg.load_object(mesh_path), n_fingers=3, num_grasps=1)
+    result = planner.plan(dg.load_object(mesh_path), n_fingers=3, num_grasps=1)
+    assert result.grasps, result.refinement.message
     plan_path = tmp_path / "plan.json"
     result.to_json(plan_path)
-    parser = argparse.ArgumentParser(prog="drake-grasp")
-    sub = parser.add_subparsers(dest="command")
-    simulate.add_verify_command(sub)
     out = tmp_path / "verify.json"
-    args = parser.parse_args(["verify", str(plan_path), "--grasp", "0", "--no-progress",
-                              "--verify-out", str(out)])
-    status = args.handler(args)
+    status = cli.main(["verify", str(plan_path), "--grasp", "0", "--no-progress",
+                       "--verify-out", str(out)])
     text = capsys.readouterr().out
     assert "verified: 1/1 grasps passed" in text, text
-    assert status == 0
+    assert status == cli.ExitStatus.OK
     assert simulate.load_verifications(out)[0].passed
-    # A moved object file is reported clearly.
+    # A moved object file is reported clearly: bad input, one line naming the option to use.
     mesh_path.unlink()
-    args = parser.parse_args(["verify", str(plan_path), "--no-progress"])
-    with pytest.raises(dg.InvalidParameterError, match="--object"):
-        args.handler(args)
+    assert cli.main(["verify", str(plan_path), "--no-progress"]) == cli.ExitStatus.BAD_INPUT
+    assert "--object" in capsys.readouterr().err
 
 
 def test_plan_verify_html_end_to_end(tmp_path, capsys):
@@ -271,7 +271,7 @@ def test_plan_verify_html_end_to_end(tmp_path, capsys):
     from drake_grasp import cli
 
     page = tmp_path / "mug.html"
-    status = cli.main(["plan", str(REPO / "drake_grasp" / "data" / "mug.obj"), "--fingers", "3",
+    status = cli.main(["plan", str(dg.bundled_object("mug")), "--fingers", "3",
                        "--grasps", "1", "--verify", "--html", str(page), "--no-progress"])
     text = capsys.readouterr().out
     assert "verified: 1/1 grasps passed" in text, text
@@ -281,51 +281,47 @@ def test_plan_verify_html_end_to_end(tmp_path, capsys):
 
 
 def test_verify_options_fit_the_plan_command():
-    """``plan --verify`` takes the verification options without clashing with plan's."""
+    """``plan --verify`` takes the verification options without clashing with plan's: the
+    command line's own parser, as ``drake-grasp`` builds it (nothing added here)."""
     from drake_grasp import cli
 
     parser = cli._build_parser()
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    if "verify" not in sub.choices:
-        simulate.add_verify_command(sub)
-    plan = sub.choices["plan"]
-    if not any("--verify-out" in a.option_strings for a in plan._actions):
-        plan.add_argument("--verify", action="store_true")
-        simulate.add_verify_arguments(plan, standalone=False)
     args = parser.parse_args(["plan", "x.obj", "-k", "2", "--verify", "--time-step", "0.001",
-                              "--dexgraspbench"])
-    assert args.grasps == 2
+                              "--dexgraspbench", "--verify-out", "v.json"])
+    assert args.command == "plan" and args.grasps == 2 and args.verify
+    assert args.verify_out is not None and args.verify_out.name == "v.json"
     params = simulate.parameters_from_args(args)
     assert params.time_step == 0.001 and params.force_mode == "mass"
+    assert not parser.parse_args(["plan", "x.obj"]).verify
 
 
-def test_baseline_candidates(allegro, sphere):
-    random = baselines.random_pose_candidates(allegro, sphere, 3, 5, seed=1)
-    again = baselines.random_pose_candidates(allegro, sphere, 3, 5, seed=1)
+def test_baseline_candidates(planner, sphere):
+    random = baselines.random_pose_candidates(planner, sphere, 3, 5, seed=1)
+    again = baselines.random_pose_candidates(planner, sphere, 3, 5, seed=1)
     assert len(random) == 5
     for a, b in zip(random, again, strict=True):
         np.testing.assert_array_equal(a.points, b.points)
         assert a.points.shape == (3, 3)
         np.testing.assert_allclose(np.linalg.norm(a.points, axis=1), 0.04, atol=1e-3)
-    pairs = baselines.antipodal_candidates(allegro, sphere, 5, seed=0)
+    pairs = baselines.antipodal_candidates(planner, sphere, 5, seed=0)
     assert pairs
-    cone = math.cos(math.atan(allegro.config.pipeline.friction))
+    cone = math.cos(math.atan(planner.config.pipeline.friction))
     for c in pairs:
         axis = (c.points[1] - c.points[0]) / np.linalg.norm(c.points[1] - c.points[0])
         assert -c.normals[0] @ axis >= cone - 1e-9 and c.normals[1] @ axis >= cone - 1e-9
         assert abs(c.palm_direction @ axis) < 1e-9
-    refined = baselines.refine_candidates(allegro, sphere, pairs, 2, 1, method="antipodal")
+    refined = baselines.refine_candidates(planner, sphere, pairs, 2, 1, method="antipodal")
     assert refined.grasps and refined.grasps[0].n_fingers == 2
     assert "antipodal" in refined.contact_report.message
 
 
 @pytest.mark.slow
-def test_sphere_held_by_four_fingers_and_slips_when_slippery(allegro, sphere):
-    result = allegro.plan(sphere, n_fingers=4, num_grasps=2)
+def test_sphere_held_by_four_fingers_and_slips_when_slippery(planner, sphere):
+    result = planner.plan(sphere, n_fingers=4, num_grasps=2)
     assert result.grasps, result.refinement.message
-    verified = simulate.verify_result(result, allegro.hand, sphere)
+    verified = simulate.verify_result(result, planner.hand, sphere)
     assert all(v.passed for v in verified), [v.summary() for v in verified]
-    slippery = simulate.verify_result(result, allegro.hand, sphere,
+    slippery = simulate.verify_result(result, planner.hand, sphere,
                                       VerificationParameters(friction=0.05))
     assert not any(v.passed for v in slippery)
     assert all("slipped" in v.reason for v in slippery)
@@ -334,13 +330,14 @@ def test_sphere_held_by_four_fingers_and_slips_when_slippery(allegro, sphere):
 @pytest.mark.slow
 @pytest.mark.parametrize("prefix", ["013", "054", "061", "005"])
 def test_ycb_grasps_pass(allegro, prefix):
-    """Measured: 013 3/3, 005 1/3 (its -z and +x pushes) with the Allegro hand, n = 4."""
+    """At least one grasp holds, and every verdict explains a failure and only a failure.
+    (Measured with the Allegro, n = 4: all three returned grasps pass on each object.)"""
     obj = ycb_object(prefix)
     result = allegro.plan(obj, n_fingers=4, num_grasps=3)
     verified = simulate.verify_result(result, allegro.hand, obj)
     assert any(v.passed for v in verified), [v.summary() for v in verified]
-    for v in verified:
-        assert v.passed or v.reason
+    for v in verified:  # a failure says why; a pass has nothing to explain
+        assert bool(v.reason) != v.passed, v.summary()
 
 
 @pytest.mark.slow
@@ -353,8 +350,8 @@ def test_ycb_initial_penetration_within_1mm(allegro):
 
 
 @pytest.mark.slow
-def test_dexgraspbench_mode(allegro, sphere, sphere_plan):
-    v = verify_grasp(allegro.hand, sphere, sphere_plan.best,
+def test_dexgraspbench_mode(planner, sphere, sphere_plan):
+    v = verify_grasp(planner.hand, sphere, sphere_plan.best,
                      VerificationParameters.dexgraspbench())
     assert v.passed, v.summary()
     assert v.force_magnitude == pytest.approx(10 * sphere.mass)
@@ -362,10 +359,13 @@ def test_dexgraspbench_mode(allegro, sphere, sphere_plan):
 
 @pytest.mark.slow
 def test_human_hand_five_fingers():
+    """Five fingers on a ball of the YCB softball's size and mass (9.6 cm, 191 g): the shipped
+    human hand finds the two grasps asked for and both hold (measured, as on the scan 054)."""
     planner = dg.GraspPlanner(MODELS / "human_hand.sdf")
-    obj = ycb_object("054")
-    result = planner.plan(obj, n_fingers=5, num_grasps=2)
-    if not result.grasps:
-        pytest.skip(result.refinement.message)
-    verified = simulate.verify_result(result, planner.hand, obj)
-    assert verified and all(v.contact_model in ("point", "none") for v in verified)
+    ball = dg.load_object(sphere_mesh(0.048), name="softball", mass=0.191)
+    result = planner.plan(ball, n_fingers=5, num_grasps=2)
+    assert len(result.grasps) == 2, result.refinement.message
+    assert all(g.n_fingers == 5 for g in result.grasps)
+    verified = simulate.verify_result(result, planner.hand, ball)
+    assert all(v.passed for v in verified), [v.summary() for v in verified]
+    assert all(v.contact_model == "point" for v in verified)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO
+from conftest import MODELS
 
 import drake_grasp as dg
 from drake_grasp import simulate
@@ -19,7 +19,7 @@ from drake_grasp.cli import ExitStatus, main
 from drake_grasp.simulate import SimulationDivergedError, VerificationResult
 
 MUG = dg.bundled_object("mug")
-THREE_FINGER = REPO / "models" / "sdf" / "three_finger_hand.sdf"
+THREE_FINGER = MODELS / "three_finger_hand.sdf"
 
 
 @pytest.fixture(scope="module")
