@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from conftest import ALLEGRO, MODELS, box_mesh, require, sphere_mesh, ycb_object
@@ -108,15 +106,30 @@ def test_an_unreachable_contact_set_fails_with_a_reason(human_hand):
     assert result.reason
 
 
+class _RecordingSolver:
+    """Stands in for the IK's IPOPT: solves with it and keeps IPOPT's own exit status."""
+
+    def __init__(self, solver):
+        self.solver, self.statuses = solver, []
+
+    def Solve(self, program, guess, options):  # noqa: N802 (the pydrake name)
+        result = self.solver.Solve(program, guess, options)
+        self.statuses.append(result.get_solver_details().ConvertStatusToString())
+        return result
+
+
 def test_ipopt_time_cap_is_honoured(human_hand):
+    """IPOPT stops at the time cap, by its own account (its CPU-time status, not our clock:
+    benchmarks/timing.py measures the wall time), and the IK reports the grasp as failed. With
+    100000 iterations allowed and 5 ms per solve, nothing else stops it first."""
     obj = dg.load_object(box_mesh(extents=(0.05, 0.07, 0.09)), name="box")
-    params = IKParameters(solver="ipopt", time_limit=0.02, max_iterations=100000, attempts=1)
+    params = IKParameters(solver="ipopt", time_limit=0.005, max_iterations=100000, attempts=1)
     contacts, ik, _ = _refine(human_hand, obj, 4, count=2, params=params)
+    ik._ipopt = _RecordingSolver(ik._ipopt)
     for grasp in contacts.grasps:
-        start = time.perf_counter()
-        ik.solve(grasp)
-        # Two stages of at most 20 ms each, plus building and measuring.
-        assert time.perf_counter() - start < 0.5
+        result = ik.solve(grasp)
+        assert not result.success and "IPOPT" in result.reason, result.reason
+    assert ik._ipopt.statuses and set(ik._ipopt.statuses) == {"CPU time exceeded"}
 
 
 def test_ik_parameter_errors():

@@ -4,7 +4,6 @@ result with its reason, the margin, the time cap, input errors, joint torques.""
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -261,16 +260,14 @@ def test_margin_is_zero_when_a_case_cannot_be_held():
 
 
 def test_time_limit_is_honoured():
-    """A tiny time limit on a larger program (40 contacts x 12 cases) returns a result, not an
-    exception, well within a bounded time."""
+    """A tiny time limit on a larger program (40 contacts x 12 cases) returns a result that says
+    the limit stopped it, not an exception (benchmarks/timing.py measures how soon)."""
     rng = np.random.default_rng(0)
     normals = rng.normal(size=(40, 3))
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     points = R * normals
     loads = disturbance_set(M)
-    start = time.perf_counter()
     result = optimize_contact_forces(points, normals, M, ORIGIN, 0.5, loads=loads, time_limit=1e-4)
-    assert time.perf_counter() - start < 0.5
     assert not result.feasible and result.status == "time limit"
     assert "time_limit" in result.reason
     assert np.all(np.isnan(result.forces)) and math.isnan(result.max_normal_force)
@@ -292,14 +289,13 @@ def test_clarabel_time_limit_option_is_passed_to_the_solver():
     assert outcome.kind == "time limit" and "MaxTime" in outcome.detail
 
 
-def test_small_program_is_fast():
-    """4 contacts x 6 gravity cases: a few ms (loose bound for slow CI machines)."""
-    a = np.radians([0.0, 90.0, 180.0, 270.0])
-    points, normals = equator(np.degrees(a))
-    optimize_contact_forces(points, normals, M, ORIGIN, 0.5)  # warm-up
+def test_small_program_reports_its_times():
+    """4 contacts x 6 gravity cases: solved, and the result says how long the solver and the
+    whole call took (benchmarks/timing.py measures how long that is)."""
+    points, normals = equator([0.0, 90.0, 180.0, 270.0])
     result = optimize_contact_forces(points, normals, M, ORIGIN, 0.5)
     assert result.feasible
-    assert result.solve_time < 0.05 and result.total_time < 0.1
+    assert 0.0 < result.solve_time <= result.total_time
 
 
 # -------------------------------------------------------------------------------- load cases
