@@ -91,7 +91,9 @@ def _cases():
     for name, (_, fingers, _) in sorted(PUBLISHED.items()):
         for n in sorted({2, min(3, fingers), fingers}):
             weak = WEAK.get(name) or WEAK.get((name, n))
-            marks = [pytest.mark.xfail(reason=weak, strict=False)] if weak else []
+            marks = []
+            if weak:  # strict: one that starts passing fails the run, and leaves WEAK
+                marks.append(pytest.mark.xfail(reason=weak, strict=True, raises=AssertionError))
             if n > 3:  # the full finger count of the 4-5-finger hands: 1-2 min each
                 marks.append(pytest.mark.slow)
             yield pytest.param(name, n, id=f"{name}-n{n}", marks=marks)
@@ -109,6 +111,9 @@ def test_plans_on_the_mug_and_two_of_three_pass(name, n, published_hand):
         for c in hand.couplings:  # the IK keeps every coupling
             assert q[c.follower] == pytest.approx(c.multiplier * q[c.leader] + c.offset,
                                                   abs=1e-6)
-    verdicts = verify_result(result, hand, mug, VerificationParameters())
+    # No wall-time cap: the verdict must not depend on the machine's load. (LEAP's pads take
+    # about 60 s of CPU per grasp at n = 2; on a busy two-core machine the default 120 s of
+    # wall time ran out and two grasps that hold failed with "time cap reached".)
+    verdicts = verify_result(result, hand, mug, VerificationParameters(wall_time_limit=None))
     passed = sum(v.passed for v in verdicts)
     assert passed >= 2 * len(verdicts) / 3, [v.reason for v in verdicts]

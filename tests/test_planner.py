@@ -68,7 +68,7 @@ def test_other_shipped_hands_on_ycb(hand, prefix, request):
         request.applymarker(pytest.mark.xfail(
             reason="measured (benchmarks/results/hands): with the 90th-percentile palm "
                    "clearance every 4-finger candidate on the mustard bottle fails IK or needs "
-                   "more than the 0.7 N m joints give", strict=False))
+                   "more than the 0.7 N m joints give", strict=True, raises=AssertionError))
     planner = dg.GraspPlanner(MODELS / f"{hand}.sdf")
     n = min(4, planner.hand.num_fingers)
     _check(planner.plan(ycb_object(prefix), n_fingers=n, num_grasps=1), n)
