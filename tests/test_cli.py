@@ -99,7 +99,7 @@ def test_exit_status_table_is_in_every_help():
         assert "exit status:" in text
         for code in codes:
             assert f"  {code:>3}  " in text, (command, code)
-    assert "internal error" in text and "--debug" in text
+        assert "internal error" in text and "--debug" in text, command
 
 
 def test_plan_found_is_0(tmp_path, capsys):
