@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 import trimesh
-from conftest import REPO
+from conftest import MODELS
 
 import drake_grasp as dg
 from drake_grasp import cli, simulate
@@ -77,7 +77,7 @@ def test_help_and_version_exit_cleanly(argv):
 # 'plan', 'plan --verify' and 'verify'.
 
 MUG = dg.bundled_object("mug")
-THREE_FINGER = REPO / "models" / "sdf" / "three_finger_hand.sdf"
+THREE_FINGER = MODELS / "three_finger_hand.sdf"
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +101,7 @@ def test_exit_status_table_is_in_every_help():
         assert "exit status:" in text
         for code in codes:
             assert f"  {code:>3}  " in text, (command, code)
-    assert "internal error" in text and "--debug" in text
+        assert "internal error" in text and "--debug" in text, command
 
 
 def test_plan_found_is_0(tmp_path, capsys):
