@@ -33,6 +33,8 @@ from .errors import (
     NonFiniteMeshError,
     ObjectFileNotFoundError,
     ObjectLoadError,
+    OutputPathError,
+    ResultFileError,
 )
 from .hands import Finger, HandDescription, load_hand
 from .objects import GraspObject, load_object
@@ -103,12 +105,14 @@ __all__ = [
     "NonFiniteMeshError",
     "ObjectFileNotFoundError",
     "ObjectLoadError",
+    "OutputPathError",
     "PipelineParameters",
     "PlanReport",
     "PlanResult",
     "PlannerConfig",
     "RefinedGrasp",
     "RegionSet",
+    "ResultFileError",
     "WrenchResult",
     "__version__",
     "build_plant",

@@ -36,6 +36,7 @@ from collections.abc import Sequence
 from enum import IntEnum
 from pathlib import Path
 
+from ._files import atomic_write, check_output_path, same_file
 from ._version import __version__
 from .errors import DrakeGraspError
 from .objects import DEFAULT_DENSITY, load_object
@@ -268,13 +269,44 @@ def _contacts(args: argparse.Namespace) -> int:
             print(f"{g.rank:>4} {g.distribution:6.3f} {g.extension:10.3g} {g.curvature:4.0f} "
                   f"{g.isotropy:6.3f} {g.epsilon:8.4f}  {', '.join(g.curvature_classes)}")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(plan.to_dict(hand, params), indent=1))
+        atomic_write(args.json, json.dumps(plan.to_dict(hand, params), indent=1))
         print(f"wrote {args.json}")
     if not plan.grasps:
         print(f"drake-grasp: no {args.fingers}-finger grasp found (the report above says why)",
               file=sys.stderr)
     return ExitStatus.OK if plan.grasps else ExitStatus.NO_GRASP
+
+
+#: The output options of every command (argparse destination -> option), and the inputs an
+#: output must not overwrite.
+_OUTPUT_OPTIONS = {"out": "--out", "json": "--json", "html": "--html",
+                   "verify_out": "--verify-out"}
+_INPUT_OPTIONS = {"object": "the object file", "result": "the plan result", "hand": "--hand"}
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Check, before any work, that every output option names a file that can be written
+    (:func:`~drake_grasp._files.check_output_path`), that no two outputs are the same file and
+    that no output is one of the command's input files (it would be overwritten).
+    Raises :class:`~drake_grasp.errors.OutputPathError`."""
+    from .errors import OutputPathError
+
+    outputs = [(flag, getattr(args, name)) for name, flag in _OUTPUT_OPTIONS.items()
+               if getattr(args, name, None) is not None]
+    if getattr(args, "verify_out", None) is not None and not getattr(args, "verify", True):
+        raise OutputPathError("--verify-out needs --verify (nothing would be written)")
+    for flag, path in outputs:
+        check_output_path(path, flag)
+    for k, (flag, path) in enumerate(outputs):
+        for other_flag, other in outputs[k + 1:]:
+            if same_file(path, other):
+                raise OutputPathError(f"{flag} and {other_flag} are the same file {path}: "
+                                      "one would overwrite the other")
+        for name, what in _INPUT_OPTIONS.items():
+            source = getattr(args, name, None)
+            if source is not None and Path(source).exists() and same_file(source, path):
+                raise OutputPathError(f"{flag} {path} is {what}: writing it would destroy "
+                                      "the input; give another path")
 
 
 def _simulation_failure(error: BaseException) -> bool:
@@ -297,6 +329,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)  # argparse's own usage errors exit with 2 (BAD_INPUT)
     debug = bool(getattr(args, "debug", False))
     try:
+        check_outputs(args)  # an unwritable output costs one line, not a plan
         return int(args.handler(args))
     except KeyboardInterrupt:
         print("drake-grasp: interrupted", file=sys.stderr)

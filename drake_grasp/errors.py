@@ -42,3 +42,13 @@ class InvalidParameterError(DrakeGraspError, ValueError):
 
 class HandModelError(DrakeGraspError, ValueError):
     """A hand model cannot be read or does not describe a usable hand."""
+
+
+class OutputPathError(DrakeGraspError, OSError):
+    """An output file cannot be written where asked (missing or read-only directory, a path
+    that is a directory or a device); raised before any planning starts."""
+
+
+class ResultFileError(InvalidParameterError):
+    """A plan-result or verification file is not valid: unreadable, not JSON, or a field is
+    missing, of the wrong type or shape, or not finite (the message names the field)."""

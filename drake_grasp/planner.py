@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from ._files import atomic_write
 from ._json import jsonable
 from ._version import __version__ as _version
 from .errors import InvalidParameterError
@@ -336,7 +337,7 @@ class PlanResult:
         text = json.dumps(self.to_dict(), indent=indent, allow_nan=True)
         if path is not None:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
-            Path(path).write_text(text)
+            atomic_write(path, text)  # a failed write keeps the previous file
         return text
 
     @classmethod

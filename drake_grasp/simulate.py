@@ -95,6 +95,7 @@ from typing import Any
 
 import numpy as np
 
+from ._files import atomic_write
 from ._json import jsonable
 from .errors import DrakeGraspError, InvalidParameterError
 from .hands import HandDescription, load_hand
@@ -1144,7 +1145,7 @@ def verifications_to_json(results: Sequence[VerificationResult], path: str | Pat
                       allow_nan=True)
     if path is not None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(text)
+        atomic_write(path, text)  # a failed write keeps the previous file
     return text
 
 

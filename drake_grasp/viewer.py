@@ -71,6 +71,7 @@ from typing import Any
 
 import numpy as np
 
+from ._files import atomic_write
 from .errors import InvalidParameterError
 from .feasibility import aperture_test, spacing_test
 from .hands import HandDescription, add_hand_to_plant, load_hand
@@ -851,7 +852,7 @@ def write_html(result: PlanResult | Mapping[int, Any] | Sequence[PlanResult] | N
     page = viewer.static_html()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(page, encoding="utf-8")
+    atomic_write(path, page)  # a failed write keeps the previous page
     viewer.close()
     return path
 
