@@ -15,7 +15,9 @@ The defaults keep a 16k-face YCB scan at a few seconds on two cores **[ours]**.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import io
 import json
 import logging
 import os
@@ -108,15 +110,10 @@ def convex_pieces(mesh: trimesh.Trimesh, key: str | None = None,
     if use_cache:
         if name in _memory:
             return ConvexDecomposition(_memory[name], True, 0.0, "cache")
-        if file.exists():
-            try:
-                with np.load(file) as data:
-                    vertices, offsets = data["vertices"], data["offsets"]
-                pieces = tuple(np.split(vertices, offsets[1:-1]))
-                _memory[name] = pieces
-                return ConvexDecomposition(pieces, True, 0.0, "cache")
-            except (OSError, KeyError, ValueError) as exc:
-                logger.warning("ignoring unreadable decomposition cache %s: %s", file, exc)
+        cached = _read_pieces(file)
+        if cached is not None:
+            _memory[name] = cached
+            return ConvexDecomposition(cached, True, 0.0, "cache")
     start = time.perf_counter()
     hull = mesh.convex_hull
     if mesh.is_watertight and mesh.volume > 0 and mesh.volume >= 0.99 * hull.volume:
@@ -128,15 +125,48 @@ def convex_pieces(mesh: trimesh.Trimesh, key: str | None = None,
     seconds = time.perf_counter() - start
     if use_cache:
         _memory[name] = pieces
-        try:
-            file.parent.mkdir(parents=True, exist_ok=True)
-            offsets = np.cumsum([0] + [len(p) for p in pieces])
-            tmp = file.with_name(f"{name}.{os.getpid()}.tmp.npz")
-            np.savez(tmp, vertices=np.vstack(pieces), offsets=offsets)
-            tmp.replace(file)
-        except OSError as exc:
-            logger.warning("could not write the decomposition cache %s: %s", file, exc)
+        _write_pieces(file, pieces)
     return ConvexDecomposition(pieces, False, seconds, method)
+
+
+def _read_pieces(file: Path) -> tuple[np.ndarray, ...] | None:
+    """The pieces cached in ``file`` (``vertices`` (N, 3) finite floats, ``offsets`` from 0
+    to N, at least 4 vertices a piece; read without pickle), or None when there is no entry.
+    An entry that does not read back so (truncated, corrupt, edited) is logged and deleted,
+    so it is recomputed once rather than failing every later run."""
+    if not file.is_file():
+        return None
+    try:
+        with np.load(file, allow_pickle=False) as data:
+            vertices, offsets = data["vertices"], data["offsets"]
+        if vertices.dtype.kind != "f" or vertices.ndim != 2 or vertices.shape[1] != 3 \
+                or not np.isfinite(vertices).all():
+            raise ValueError("vertices are not finite (N, 3) floats")
+        if offsets.dtype.kind not in "iu" or offsets.ndim != 1 or len(offsets) < 2 \
+                or offsets[0] != 0 or offsets[-1] != len(vertices) \
+                or np.any(np.diff(offsets) < 4):
+            raise ValueError("offsets do not split the vertices into pieces of >= 4")
+        return tuple(np.split(vertices, offsets[1:-1]))
+    except Exception as exc:  # any failure to read is a bad entry
+        logger.warning("discarding the unreadable decomposition cache %s (%s: %s); it is "
+                       "recomputed", file, type(exc).__name__, exc)
+        with contextlib.suppress(OSError):
+            file.unlink()
+        return None
+
+
+def _write_pieces(file: Path, pieces: tuple[np.ndarray, ...]) -> None:
+    """Cache ``pieces`` in ``file`` atomically (a failure is logged, not raised)."""
+    from ._files import atomic_write
+
+    try:
+        file.parent.mkdir(parents=True, exist_ok=True)
+        buffer = io.BytesIO()
+        np.savez(buffer, vertices=np.vstack(pieces).astype(float),
+                 offsets=np.cumsum([0] + [len(p) for p in pieces]).astype(np.int64))
+        atomic_write(file, buffer.getvalue())
+    except OSError as exc:
+        logger.warning("could not write the decomposition cache %s: %s", file, exc)
 
 
 def _run_coacd(mesh: trimesh.Trimesh, params: DecompositionParameters) -> tuple[np.ndarray, ...]:
