@@ -25,6 +25,7 @@ from pathlib import Path
 from ._version import __version__
 from .errors import (
     DegenerateMeshError,
+    DisconnectedMeshError,
     DrakeGraspError,
     EmptyMeshError,
     HandModelError,
@@ -87,6 +88,7 @@ __all__ = [
     "ContactPlanner",
     "CurvatureClass",
     "DegenerateMeshError",
+    "DisconnectedMeshError",
     "DisturbanceSet",
     "DrakeGraspError",
     "EmptyMeshError",

@@ -68,6 +68,8 @@ EXIT_STATUS_MEANING: dict[ExitStatus, str] = {
 }
 
 EPILOG_TITLE = "exit status:"
+LARGEST_BODY_HELP = ("when the mesh holds several separate bodies, plan on the largest "
+                     "(default: refuse such a mesh)")
 
 
 def exit_status_epilog() -> str:
@@ -128,6 +130,7 @@ def _build_parser() -> argparse.ArgumentParser:
     contacts.add_argument("--density", type=float, default=DEFAULT_DENSITY,
                           help=f"density in kg/m^3 (default {DEFAULT_DENSITY:g})")
     contacts.add_argument("--mass", type=float, help="total mass in kg (overrides --density)")
+    contacts.add_argument("--largest-body", action="store_true", help=LARGEST_BODY_HELP)
     contacts.add_argument("--friction", type=float, default=PipelineParameters.friction,
                           help=f"friction coefficient mu (default {PipelineParameters.friction})")
     contacts.add_argument("--fingertip-radius", type=float,
@@ -168,6 +171,7 @@ def _build_parser() -> argparse.ArgumentParser:
                       help="override the centre of gravity (metres, mesh frame)")
     plan.add_argument("--scale", type=float, help="multiply the mesh coordinates by this")
     plan.add_argument("--mass", type=float, help="object mass in kg (default: from density)")
+    plan.add_argument("--largest-body", action="store_true", help=LARGEST_BODY_HELP)
     plan.add_argument("--friction", type=float, default=PipelineParameters.friction,
                       help=f"friction coefficient (default {PipelineParameters.friction})")
     plan.add_argument("--max-finger-force", type=float, default=10.0,
@@ -206,7 +210,8 @@ def _plan(args: argparse.Namespace) -> int:
     passed), NO_GRASP when none, NOT_VERIFIED when every returned grasp failed."""
     from .planner import GraspPlanner, PlannerConfig
 
-    obj = load_object(args.object, scale=args.scale, mass=args.mass, cog=args.cog)
+    obj = load_object(args.object, scale=args.scale, mass=args.mass, cog=args.cog,
+                      largest_body=args.largest_body)
     config = PlannerConfig(pipeline=PipelineParameters(friction=args.friction),
                            max_finger_force=args.max_finger_force, time_budget=args.time_budget,
                            aperture_fraction=args.aperture_fraction)
@@ -256,7 +261,7 @@ def _plan(args: argparse.Namespace) -> int:
 def _contacts(args: argparse.Namespace) -> int:
     """``drake-grasp contacts``: OK when force-closure contact sets were found, else NO_GRASP."""
     obj = load_object(args.object, scale=args.scale, density=args.density, mass=args.mass,
-                      cog=args.cog)
+                      cog=args.cog, largest_body=args.largest_body)
     hand = HandParameters(fingertip_radius=args.fingertip_radius,
                           max_aperture=args.max_aperture)
     params = PipelineParameters(friction=args.friction, num_grasps=args.grasps)

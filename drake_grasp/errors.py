@@ -32,6 +32,10 @@ class DegenerateMeshError(DrakeGraspError, ValueError):
     """Every face of the mesh is degenerate (zero area), or what is left cannot be grasped."""
 
 
+class DisconnectedMeshError(DrakeGraspError, ValueError):
+    """The mesh holds several separate bodies, not one rigid object."""
+
+
 class MeshUnitsError(DrakeGraspError, ValueError):
     """The mesh's size says it is not in metres (e.g. millimetres)."""
 

@@ -27,9 +27,12 @@ from pathlib import Path
 import numpy as np
 import trimesh
 from scipy import ndimage
+from scipy.spatial import ConvexHull, QhullError
 
+from ._validate import require_int
 from .errors import (
     DegenerateMeshError,
+    DisconnectedMeshError,
     EmptyMeshError,
     InvalidParameterError,
     MeshUnitsError,
@@ -44,6 +47,16 @@ MAX_PLAUSIBLE_EXTENT_M = 2.0
 MIN_PLAUSIBLE_EXTENT_M = 0.005
 #: Default density (kg/m^3): household objects (packaging, fruit, plastic) are lighter than water.
 DEFAULT_DENSITY = 500.0
+#: The occupancy grid's resolution (voxels along the largest extent): default and bounds (a
+#: grid of 384 is ~60 M voxels per layer; more would need gigabytes).
+DEFAULT_VOXEL_RESOLUTION = 96
+VOXEL_RESOLUTION_RANGE = (8, 384)
+#: A hand-sized object's largest extent (m): the units hint suggests the scale closest to it.
+HAND_SIZED_EXTENT_M = 0.1
+#: Scales the units hint considers (name, factor to metres).
+_UNIT_SCALES = (("millimetres", 0.001), ("centimetres", 0.01))
+#: A separate body smaller than this fraction of the occupied volume is ignored (a fragment).
+MIN_BODY_FRACTION = 0.005
 
 _SUPPORTED_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb", ".gltf")
 
@@ -158,7 +171,8 @@ def load_object(
     mass: float | None = None,
     cog: np.ndarray | list[float] | tuple[float, ...] | None = None,
     name: str | None = None,
-    voxel_resolution: int = 96,
+    voxel_resolution: int = DEFAULT_VOXEL_RESOLUTION,
+    largest_body: bool = False,
 ) -> GraspObject:
     """Load, validate and repair an object mesh and compute its mass properties (METHOD A1).
 
@@ -170,11 +184,17 @@ def load_object(
         mass: total mass in kg; overrides ``density``.
         cog: a centre of gravity that overrides the computed one (metres, mesh frame).
         name: defaults to the file stem.
-        voxel_resolution: voxels along the largest extent of the occupancy grid.
+        voxel_resolution: voxels along the largest extent of the occupancy grid (an integer
+            in :data:`VOXEL_RESOLUTION_RANGE`).
+        largest_body: when the mesh holds several separate bodies (more than a voxel apart),
+            plan on the largest (by volume) and say so in ``notes``; without it such a mesh is
+            refused (DisconnectedMeshError), since one rigid object with its centre of gravity
+            between the bodies would be a silently wrong answer.
 
     Raises:
         ObjectFileNotFoundError, ObjectLoadError, EmptyMeshError, NonFiniteMeshError,
-        DegenerateMeshError, MeshUnitsError, InvalidParameterError.
+        DegenerateMeshError (also a flat mesh: no volume), DisconnectedMeshError,
+        MeshUnitsError, InvalidParameterError.
     """
     path: str | None = None
     if isinstance(source, trimesh.Trimesh):
@@ -190,6 +210,8 @@ def load_object(
             f"load_object expects a file path or a trimesh.Trimesh, got {type(source).__name__}"
         )
     label = path or "the mesh"
+    voxel_resolution = require_int("voxel_resolution", voxel_resolution,
+                                   *VOXEL_RESOLUTION_RANGE)
     _check_positive("density", density)
     if mass is not None:
         _check_positive("mass", mass)
@@ -218,7 +240,22 @@ def load_object(
     _check_units(vertices[np.unique(faces)], label, scale)
 
     mesh, repair = _repair(vertices, faces, label)
+    _check_solid(mesh, label)
     notes: list[str] = []
+    occupancy = _occupancy(mesh, voxel_resolution)
+    bodies = _separate_bodies(mesh, occupancy)
+    if len(bodies) > 1:
+        fractions = ", ".join(f"{100 * fraction:.0f} %" for _, fraction in bodies)
+        if not largest_body:
+            raise DisconnectedMeshError(
+                f"{label} holds {len(bodies)} separate bodies (volume shares {fractions}), "
+                "more than a voxel apart: drake_grasp plans on one rigid object; give a file "
+                "with one body, or plan on the largest with largest_body=True (CLI: "
+                "--largest-body)")
+        mesh, repair = _repair(mesh.vertices, mesh.faces[bodies[0][0]], label)
+        occupancy = _occupancy(mesh, voxel_resolution)
+        notes.append(f"planned on the largest of {len(bodies)} separate bodies "
+                     f"(volume shares {fractions})")
     if repair.merged_vertices:
         notes.append(f"merged {repair.merged_vertices} duplicate vertices")
     if repair.removed_degenerate_faces or repair.removed_duplicate_faces:
@@ -234,7 +271,6 @@ def load_object(
         notes.append("filled small holes to close the mesh")
 
     watertight = bool(mesh.is_watertight and mesh.is_winding_consistent)
-    occupancy = _occupancy(mesh, voxel_resolution)
     mass_value, com, inertia, method = _mass_properties(mesh, watertight, occupancy, density)
     if method == "voxel_fill":
         notes.append(
@@ -246,6 +282,9 @@ def load_object(
             "the mesh is not watertight and its holes are too large to fill: mass properties "
             "from its convex hull (overestimates the volume); pass cog= and mass= if known"
         )
+    if not (math.isfinite(mass_value) and mass_value > 0):
+        raise DegenerateMeshError(f"{label} encloses no volume (a flat or inside-out surface): "
+                                  "a rigid object to grasp needs a solid")
     volume = mass_value / density
     if mass is not None:
         inertia = inertia * (float(mass) / mass_value)
@@ -305,23 +344,50 @@ def _read_mesh_file(path: Path) -> tuple[np.ndarray, np.ndarray]:
     finally:
         trimesh_logger.setLevel(level)
     if isinstance(loaded, trimesh.Trimesh):
-        return np.asarray(loaded.vertices, dtype=float), np.asarray(loaded.faces, dtype=np.int64)
-    if isinstance(loaded, trimesh.Scene) and not loaded.geometry:
-        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
-    if isinstance(loaded, trimesh.PointCloud):
-        return np.asarray(loaded.vertices, dtype=float), np.zeros((0, 3), dtype=np.int64)
-    raise ObjectLoadError(
-        f"{path} holds a {type(loaded).__name__}, not a triangle mesh"
-    )
+        vertices = np.asarray(loaded.vertices, dtype=float)
+        faces = np.asarray(loaded.faces, dtype=np.int64)
+    elif isinstance(loaded, trimesh.Scene) and not loaded.geometry:
+        vertices, faces = np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+    elif isinstance(loaded, trimesh.PointCloud):
+        vertices = np.asarray(loaded.vertices, dtype=float)
+        faces = np.zeros((0, 3), dtype=np.int64)
+    else:
+        raise ObjectLoadError(f"{path} holds a {type(loaded).__name__}, not a triangle mesh")
+    if len(faces) == 0:
+        _explain_no_faces(path, len(vertices))
+    return vertices, faces
+
+
+def _explain_no_faces(path: Path, n_vertices: int) -> None:
+    """Raise ObjectLoadError when a file that read as no faces is not an empty mesh but not a
+    mesh at all (binary data in a text format, or bytes no face could be read from); return
+    for a genuinely empty mesh or a point cloud (EmptyMeshError follows)."""
+    size = path.stat().st_size
+    with path.open("rb") as stream:
+        head = stream.read(4096)
+    text_format = path.suffix.lower() in (".obj", ".off", ".gltf")
+    if text_format and b"\0" in head:
+        raise ObjectLoadError(
+            f"{path} is not a {path.suffix.lower()} mesh: it holds binary data ({size} bytes), "
+            "not text; check that it is the right file")
+    if size > 0 and n_vertices == 0 and not head.strip().startswith((b"#", b"solid")):
+        raise ObjectLoadError(
+            f"no triangle could be read from {path} ({size} bytes): it is corrupt or not a "
+            f"{path.suffix.lower()} file")
 
 
 def _check_units(vertices: np.ndarray, label: str, scale: float | None) -> None:
     extent = float((vertices.max(axis=0) - vertices.min(axis=0)).max())
     if extent > MAX_PLAUSIBLE_EXTENT_M:
-        if extent / 1000.0 >= MIN_PLAUSIBLE_EXTENT_M and extent / 1000.0 <= 0.5:
-            hint = "it looks like millimetres: pass scale=0.001 (CLI: --scale 0.001)"
-        elif extent / 100.0 <= 0.5:
-            hint = "it looks like centimetres: pass scale=0.01 (CLI: --scale 0.01)"
+        # The unit that makes the object closest to hand-sized (in ratio), among those that
+        # give a plausible size at all.
+        plausible = [(unit, factor) for unit, factor in _UNIT_SCALES
+                     if MIN_PLAUSIBLE_EXTENT_M <= extent * factor <= MAX_PLAUSIBLE_EXTENT_M]
+        if plausible:
+            unit, factor = min(plausible, key=lambda u: abs(math.log(
+                extent * u[1] / HAND_SIZED_EXTENT_M)))
+            hint = (f"it looks like {unit} ({extent * factor:.3g} m across): pass "
+                    f"scale={factor:g} (CLI: --scale {factor:g})")
         else:
             hint = "pass scale= to convert it to metres"
         given = f" after scale={scale}" if scale is not None else ""
@@ -390,6 +456,49 @@ def _repair(
         filled_holes=filled,
         removed_fragments=n_fragments,
     )
+
+
+def _check_solid(mesh: trimesh.Trimesh, label: str) -> None:
+    """Raise DegenerateMeshError when the mesh spans no volume: its vertices lie in a plane
+    (a sheet, a single triangle) or the plane's thickness is below a millionth of its size."""
+    points = np.asarray(mesh.vertices, float)
+    size = float(mesh.extents.max())
+    thickness = 0.0
+    if len(points) >= 4:
+        # The smallest singular value of the centred points: their spread off the best plane.
+        thickness = float(np.linalg.svd(points - points.mean(axis=0), compute_uv=False)[-1]
+                          / math.sqrt(len(points)))
+    if thickness <= 1e-6 * size:
+        raise DegenerateMeshError(
+            f"{label} is flat ({len(mesh.faces)} faces in one plane): it has no volume, so it "
+            "is not a solid object to grasp; export the object's closed surface")
+    try:
+        ConvexHull(points)
+    except QhullError as error:
+        raise DegenerateMeshError(f"{label} spans no volume (its convex hull cannot be "
+                                  f"built: {str(error).splitlines()[0]})") from error
+
+
+def _separate_bodies(mesh: trimesh.Trimesh, occupancy: Occupancy
+                     ) -> list[tuple[np.ndarray, float]]:
+    """The separate bodies of the mesh, largest first: (face mask, share of the occupied
+    volume) for each group of faces whose occupied voxels touch (26-connected), ignoring
+    groups below MIN_BODY_FRACTION. One entry for one body (nested shells, such as a hollow
+    part's inner wall, are one body: the fill joins them)."""
+    grid = occupancy.solid
+    labels, count = ndimage.label(grid, structure=np.ones((3, 3, 3), bool))
+    if count <= 1:
+        return [(np.ones(len(mesh.faces), bool), 1.0)]
+    sizes = np.bincount(labels.reshape(-1))[1:].astype(float)
+    share = sizes / sizes.sum()
+    # Each face goes with the body of the voxel at its centroid (a surface voxel: occupied).
+    index = np.rint((mesh.triangles_center - occupancy.origin) / occupancy.pitch).astype(int)
+    index = np.clip(index, 0, np.array(grid.shape) - 1)
+    face_label = labels[index[:, 0], index[:, 1], index[:, 2]]
+    bodies = [(face_label == k + 1, float(share[k])) for k in np.argsort(-share)
+              if share[k] >= MIN_BODY_FRACTION]
+    bodies = [(mask, fraction) for mask, fraction in bodies if mask.any()]
+    return bodies or [(np.ones(len(mesh.faces), bool), 1.0)]
 
 
 def _occupancy(mesh: trimesh.Trimesh, resolution: int) -> Occupancy:
@@ -518,6 +627,16 @@ def _validate_cog(cog: object, mesh: trimesh.Trimesh) -> np.ndarray:
             f"{lower.round(4).tolist()} .. {upper.round(4).tolist()}: a centre of gravity must "
             "be within the object (same frame and units as the mesh, metres)"
         )
+    # The centre of gravity of any mass distribution in the object lies in its convex hull
+    # (not necessarily in its material: a mug's or a ring's is in the hollow), so the hull is
+    # the test; a bounding-box corner of a ball is not a possible centre of gravity.
+    hull = ConvexHull(np.asarray(mesh.vertices, float))
+    distance = float(np.max(hull.equations[:, :3] @ value + hull.equations[:, 3]))
+    if distance > tolerance:
+        raise InvalidParameterError(
+            f"cog {value.tolist()} lies {1000 * distance:.1f} mm outside the object's convex "
+            "hull: no distribution of the object's mass has its centre of gravity there (same "
+            "frame and units as the mesh, metres)")
     return value
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from ._validate import require_int, require_seed
 from .candidates import CandidateSet, concatenate_candidates, generate_candidates
 from .errors import InvalidParameterError
 from .feasibility import (
@@ -177,7 +178,8 @@ class ContactPlanner:
 
     def plan(self, n_fingers: int = 3, seed: int = 0, num_grasps: int | None = None) -> ContactPlan:
         """Ranked force-closure contact sets for ``n_fingers`` fingers (METHOD A3-A6)."""
-        if not isinstance(n_fingers, (int, np.integer)) or not 2 <= n_fingers <= 5:
+        if isinstance(n_fingers, bool) or not isinstance(n_fingers, (int, np.integer)) \
+                or not 2 <= n_fingers <= 5:
             raise InvalidParameterError(
                 f"n_fingers must be an integer from 2 to 5 (a thumb and 1 to 4 opposed fingers), "
                 f"got {n_fingers!r}"
@@ -189,8 +191,9 @@ class ContactPlanner:
                 f"{n_fingers}-finger grasp: ask for n_fingers <= {self.hand.num_fingers} or use a "
                 "hand with more fingers"
             )
-        if not isinstance(seed, (int, np.integer)):
-            raise InvalidParameterError(f"seed must be an integer, got {seed!r}")
+        seed = require_seed(seed)
+        if num_grasps is not None:
+            num_grasps = require_int("num_grasps", num_grasps, 1)
         params = self.params if num_grasps is None else self.params.replace(num_grasps=num_grasps)
         obj, regions = self.object, self.regions
         report = PlanReport(

@@ -34,6 +34,7 @@ import trimesh
 
 from ._files import atomic_write
 from ._json import jsonable
+from ._validate import require_int, require_seed
 from ._version import __version__ as _version
 from .errors import InvalidParameterError
 from .hands import HandDescription, load_hand
@@ -388,7 +389,8 @@ class GraspPlanner:
     def __init__(self, hand: HandDescription | str | Path,
                  config: PlannerConfig | None = None) -> None:
         self.hand = hand if isinstance(hand, HandDescription) else load_hand(hand)
-        self.config = config or PlannerConfig()
+        # ``config or PlannerConfig()`` would turn a wrong but empty config ({}) into defaults.
+        self.config = PlannerConfig() if config is None else config
         if not isinstance(self.config, PlannerConfig):
             raise InvalidParameterError(
                 f"config must be a PlannerConfig, got {type(self.config).__name__}")
@@ -441,9 +443,10 @@ class GraspPlanner:
 
         ``progress(done, total)`` is called after each candidate is refined.
         """
-        if not isinstance(num_grasps, int) or num_grasps < 1:
-            raise InvalidParameterError(f"num_grasps must be an integer >= 1, got {num_grasps!r}")
+        num_grasps = require_int("num_grasps", num_grasps, 1)
+        seed = require_seed(seed)
         self.hand.select_fingers(n_fingers)  # clear error for too few fingers
+        n_fingers = int(n_fingers)
         start = time.perf_counter()
         obj = obj if isinstance(obj, GraspObject) else load_object(obj)
         seconds = {"load": time.perf_counter() - start}

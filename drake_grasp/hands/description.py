@@ -184,7 +184,11 @@ class HandDescription:
     def select_fingers(self, num_fingers: int) -> tuple[Finger, ...]:
         """The fingers used for an n-finger grasp: the thumb and the first n-1 others (index,
         middle, ...). Raises HandModelError if the hand has fewer fingers."""
-        if not isinstance(num_fingers, int) or num_fingers < 2:
+        if isinstance(num_fingers, bool) or not isinstance(num_fingers, (int, np.integer)):
+            raise HandModelError(f"the number of fingers must be an integer, got "
+                                 f"{num_fingers!r} ({type(num_fingers).__name__})")
+        num_fingers = int(num_fingers)
+        if num_fingers < 2:
             raise HandModelError(f"a grasp needs at least 2 fingers, got {num_fingers!r}")
         if num_fingers > self.num_fingers:
             raise HandModelError(
