@@ -32,9 +32,11 @@ import json
 import sys
 import textwrap
 import traceback
+import warnings
 from collections.abc import Sequence
 from enum import IntEnum
 from pathlib import Path
+from typing import Any
 
 from ._files import atomic_write, check_output_path, same_file
 from ._version import __version__
@@ -333,6 +335,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     args = parser.parse_args(argv)  # argparse's own usage errors exit with 2 (BAD_INPUT)
     debug = bool(getattr(args, "debug", False))
+    with warnings.catch_warnings():
+        # A warning is one line on stderr, like an error (not Python's file:line + source).
+        warnings.showwarning = _show_warning
+        return _run(args, debug)
+
+
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  file: Any = None, line: str | None = None) -> None:
+    print(f"drake-grasp: warning: {message}", file=sys.stderr)
+
+
+def _run(args: argparse.Namespace, debug: bool) -> int:
+    """Run the command of ``args`` and map its outcome to the exit status (see :func:`main`)."""
     try:
         check_outputs(args)  # an unwritable output costs one line, not a plan
         return int(args.handler(args))

@@ -36,7 +36,7 @@ from ._files import atomic_write
 from ._json import jsonable
 from ._validate import require_int, require_seed
 from ._version import __version__ as _version
-from .errors import InvalidParameterError
+from .errors import InvalidParameterError, ResultFileError
 from .hands import HandDescription, load_hand
 from .objects import GraspObject, load_object
 from .parameters import HandParameters, PipelineParameters
@@ -342,37 +342,48 @@ class PlanResult:
         return text
 
     @classmethod
-    def from_dict(cls, data: dict) -> PlanResult:
-        if data.get("format") != RESULT_FORMAT:
-            raise InvalidParameterError(
-                f"not a drake_grasp plan result (format {data.get('format')!r}, expected "
-                f"{RESULT_FORMAT!r})")
+    def from_dict(cls, data: dict, *, label: str = "the plan result") -> PlanResult:
+        """The result of a :meth:`to_dict` document, validated whole first
+        (:mod:`drake_grasp.result_schema`). Raises ResultFileError naming the first wrong
+        field (``label`` names the document in the message)."""
+        from .result_schema import PlanResultSchema, check_format, validate
+
+        what = "drake_grasp PlanResult"
+        check_format(data, RESULT_FORMAT, label, "drake_grasp plan result")
+        validate(PlanResultSchema, data, label, what)
+        parts: dict[str, Any] = {}
+        # The report and configuration sections are the dataclasses' own fields: their
+        # constructors check them; name the section when they refuse.
+        for section, build in (
+                ("contact_report", lambda d: PlanReport(**d)),
+                ("refinement", RefinementReport.from_dict),
+                ("config", PlannerConfig.from_dict)):
+            try:
+                parts[section] = build(data[section])
+            except (KeyError, TypeError, ValueError) as error:
+                raise ResultFileError(f"{label} is not a valid {what}: {section}: "
+                                      f"{type(error).__name__}: {error}") from None
         return cls(
             grasps=[RefinedGrasp.from_dict(g) for g in data["grasps"]],
-            contact_report=PlanReport(**data["contact_report"]),
-            refinement=RefinementReport.from_dict(data["refinement"]),
+            contact_report=parts["contact_report"],
+            refinement=parts["refinement"],
             object_info=data["object"],
             hand_info=data["hand"],
             n_fingers=int(data["n_fingers"]),
             seed=int(data["seed"]),
-            config=PlannerConfig.from_dict(data["config"]),
+            config=parts["config"],
             version=data["version"],
         )
 
     @classmethod
     def load(cls, source: str | Path) -> PlanResult:
-        """Read a result written by :meth:`to_json` (a path or the JSON text)."""
-        text = str(source)
-        if not text.lstrip().startswith("{"):
-            path = Path(source)
-            if not path.exists():
-                raise InvalidParameterError(f"plan result file not found: {path}")
-            text = path.read_text()
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as error:
-            raise InvalidParameterError(f"plan result is not valid JSON: {error}") from error
-        return cls.from_dict(data)
+        """Read a result written by :meth:`to_json` (a path or the JSON text), validated
+        (:meth:`from_dict`). Raises ResultFileError for a missing, unreadable or invalid
+        file, naming what is wrong."""
+        from .result_schema import read_document
+
+        data, label = read_document(source, "plan result")
+        return cls.from_dict(data, label=label)
 
 
 class GraspPlanner:

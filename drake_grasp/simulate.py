@@ -88,6 +88,7 @@ import json
 import math
 import sys
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -97,7 +98,7 @@ import numpy as np
 
 from ._files import atomic_write
 from ._json import jsonable
-from .errors import DrakeGraspError, InvalidParameterError
+from .errors import DrakeGraspError, InvalidParameterError, ResultFileError
 from .hands import HandDescription, load_hand
 from .objects import GraspObject, load_object
 from .plant import HandObjectPlant, build_plant
@@ -109,6 +110,13 @@ DIRECTIONS: dict[str, tuple[float, float, float]] = {
     "-y": (0.0, -1.0, 0.0), "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0),
 }
 GRAVITY = 9.81
+#: The verification time step (s): the default; above WARN_TIME_STEP a warning, above
+#: MAX_TIME_STEP an error (a point contact between a fingertip and the object is then resolved
+#: in too few steps for its stiffness); each phase needs MIN_STEPS_PER_PHASE steps **[ours]**.
+DEFAULT_TIME_STEP = 0.002
+WARN_TIME_STEP = 0.005
+MAX_TIME_STEP = 0.02
+MIN_STEPS_PER_PHASE = 10
 
 
 class SimulationDivergedError(DrakeGraspError, RuntimeError):
@@ -178,7 +186,7 @@ class VerificationParameters:
             where each measured better (module docstring).
     """
 
-    time_step: float = 0.002
+    time_step: float = DEFAULT_TIME_STEP
     friction: float | None = None
     force_factor: float = 1.0
     force_mode: str = "weight"
@@ -240,6 +248,29 @@ class VerificationParameters:
             raise InvalidParameterError("VerificationParameters.squeeze_force must be >= 0")
         if self.wall_time_limit is not None and not self.wall_time_limit > 0:
             raise InvalidParameterError("VerificationParameters.wall_time_limit must be > 0")
+        self._check_time_step()
+
+    def _check_time_step(self) -> None:
+        """Refuse a time step at which the verdict would be the integrator's, not the grasp's:
+        above MAX_TIME_STEP, or fewer than MIN_STEPS_PER_PHASE steps in the ramp, the
+        settling or a disturbance; warn above WARN_TIME_STEP."""
+        step = self.time_step
+        phases = {"settle_time": self.settle_time, "disturb_time": self.disturb_time}
+        if self.ramp_time > 0:
+            phases["ramp_time"] = self.ramp_time
+        short = [f"{name} {value:g} s" for name, value in phases.items()
+                 if value < MIN_STEPS_PER_PHASE * step]
+        if step > MAX_TIME_STEP or short:
+            why = (f"more than {MAX_TIME_STEP:g} s" if step > MAX_TIME_STEP else
+                   f"fewer than {MIN_STEPS_PER_PHASE} steps in {', '.join(short)}")
+            raise InvalidParameterError(
+                f"VerificationParameters.time_step {step:g} s is {why}: the contact "
+                "simulation would not resolve the grasp and its verdict would mean nothing "
+                f"(default {DEFAULT_TIME_STEP:g} s)")
+        if step > WARN_TIME_STEP:
+            warnings.warn(f"verification time step {step:g} s is {step / DEFAULT_TIME_STEP:.0f}x "
+                          f"the default {DEFAULT_TIME_STEP:g} s: a failure may be the "
+                          "integrator's, not the grasp's", stacklevel=3)
 
     @classmethod
     def dexgraspbench(cls, **changes: Any) -> VerificationParameters:
@@ -910,6 +941,26 @@ def _names(names: list[str]) -> str:
     return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
 
 
+def _check_grasp(grasp: Any, hand: HandDescription) -> None:
+    """Raise InvalidParameterError unless ``grasp``'s joint positions (one per hand joint),
+    root pose (4x4) and contacts ((n, 3)) are finite: a NaN there would reach Drake's C++
+    checks, which end the process rather than raise."""
+    n = len(getattr(grasp, "fingers", ()))
+    expected = {"joint_positions": (len(hand.joint_names),), "X_W_root": (4, 4),
+                "contact_points": (n, 3), "contact_normals": (n, 3)}
+    for name, shape in expected.items():
+        try:
+            value = np.asarray(getattr(grasp, name), dtype=float)
+        except (AttributeError, TypeError, ValueError) as error:
+            raise InvalidParameterError(f"the grasp has no numeric {name}: {error}") from error
+        if value.shape != shape:
+            raise InvalidParameterError(f"the grasp's {name} has shape {value.shape}, "
+                                        f"expected {shape} for this hand and grasp")
+        if not np.isfinite(value).all():
+            raise InvalidParameterError(f"the grasp's {name} is not finite (NaN or inf): "
+                                        "it cannot be simulated")
+
+
 def verify_grasp(hand: HandDescription | str | Path, obj: GraspObject | str | Path, grasp: Any,
                  params: VerificationParameters | None = None, *,
                  friction: float | None = None) -> VerificationResult:
@@ -922,6 +973,7 @@ def verify_grasp(hand: HandDescription | str | Path, obj: GraspObject | str | Pa
     params = params or VerificationParameters()
     hand = hand if isinstance(hand, HandDescription) else load_hand(hand)
     obj = obj if isinstance(obj, GraspObject) else load_object(obj)
+    _check_grasp(grasp, hand)
     mu = params.friction if params.friction is not None else (
         friction if friction is not None else 0.5)
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -1150,14 +1202,22 @@ def verifications_to_json(results: Sequence[VerificationResult], path: str | Pat
 
 
 def load_verifications(source: str | Path) -> list[VerificationResult]:
-    """Read :func:`verifications_to_json` output (a path or the text)."""
-    text = str(source)
-    if not text.lstrip().startswith("{"):
-        text = Path(source).read_text()
-    data = json.loads(text)
-    if data.get("format") != VERIFICATION_FORMAT:
-        raise InvalidParameterError(f"not a drake_grasp verification file ({data.get('format')})")
-    return [VerificationResult.from_dict(d) for d in data["verifications"]]
+    """Read :func:`verifications_to_json` output (a path or the text). Raises
+    ResultFileError for a missing, unreadable or invalid file, naming what is wrong."""
+    from .result_schema import VerificationFileSchema, check_format, read_document, validate
+
+    what = "drake_grasp verification file"
+    data, label = read_document(source, "verification")
+    check_format(data, VERIFICATION_FORMAT, label, what)
+    validate(VerificationFileSchema, data, label, what)
+    results = []
+    for k, entry in enumerate(data["verifications"]):
+        try:
+            results.append(VerificationResult.from_dict(entry))
+        except (KeyError, TypeError, ValueError, AttributeError) as error:
+            raise ResultFileError(f"{label} is not a valid {what}: verifications.{k}: "
+                                  f"{type(error).__name__}: {error}") from None
+    return results
 
 
 
@@ -1233,14 +1293,7 @@ def run_verify_command(args: argparse.Namespace) -> int:
     command line's BAD_INPUT)."""
     from .planner import PlanResult
 
-    try:
-        result = PlanResult.load(args.result)
-    except (KeyError, TypeError, ValueError) as error:
-        if isinstance(error, DrakeGraspError):
-            raise
-        raise InvalidParameterError(f"{args.result} is not a drake_grasp PlanResult (from "
-                                    f"'drake-grasp plan --out'): {_first_line(error)}"
-                                    ) from error
+    result = PlanResult.load(args.result)  # validated whole: ResultFileError names the field
     hand, obj = hand_and_object_for(result, args.hand, args.object)
     grasps = result.grasps
     if args.grasp:

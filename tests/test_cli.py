@@ -164,7 +164,8 @@ def test_bad_input_and_environment_is_2(tmp_path, capsys, mug_plan):
     assert "not a drake_grasp plan result" in _one_error_line(capsys)
     bogus.write_text('{"format": "drake_grasp.PlanResult/1", "grasps": []}')  # truncated
     assert main(["verify", str(bogus), "--no-progress"]) == 2
-    assert "not a drake_grasp PlanResult" in _one_error_line(capsys)
+    assert "not a valid drake_grasp PlanResult: version: Field required" in \
+        _one_error_line(capsys)
     assert main(["verify", str(tmp_path / "none.json"), "--no-progress"]) == 2
     _one_error_line(capsys)
     assert main(["verify", str(mug_plan), "--grasp", "7", "--no-progress"]) == 2
