@@ -36,7 +36,7 @@ import warnings
 from collections.abc import Sequence
 from enum import IntEnum
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from ._files import atomic_write, check_output_path, same_file
 from ._version import __version__
@@ -93,6 +93,15 @@ class _HelpFormatter(argparse.HelpFormatter):
         return super()._fill_text(text, width, indent)
 
 
+class _ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser whose usage errors are one line on stderr (exit status 2), like
+    every other bad input, instead of the usage text and the error."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(ExitStatus.BAD_INPUT,
+                  f"drake-grasp: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def _add_debug_argument(parser: argparse.ArgumentParser, *, top_level: bool) -> None:
     """``--debug`` on the top-level parser (default False) and on each command (no default,
     so the command's parser does not reset a ``--debug`` given before the command)."""
@@ -102,7 +111,7 @@ def _add_debug_argument(parser: argparse.ArgumentParser, *, top_level: bool) -> 
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _ArgumentParser(
         prog="drake-grasp",
         description="Grasp planning for multi-fingered hands (grasping regions, cone-sampled "
         "candidates, hierarchical ranking, force closure).",

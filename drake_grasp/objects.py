@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -370,7 +371,9 @@ def _explain_no_faces(path: Path, n_vertices: int) -> None:
         raise ObjectLoadError(
             f"{path} is not a {path.suffix.lower()} mesh: it holds binary data ({size} bytes), "
             "not text; check that it is the right file")
-    if size > 0 and n_vertices == 0 and not head.strip().startswith((b"#", b"solid")):
+    vertices_only = path.suffix.lower() == ".obj" and re.search(rb"^v\s", head, re.M)
+    if size > 0 and n_vertices == 0 and not vertices_only \
+            and not head.strip().startswith((b"#", b"solid")):
         raise ObjectLoadError(
             f"no triangle could be read from {path} ({size} bytes): it is corrupt or not a "
             f"{path.suffix.lower()} file")

@@ -10,6 +10,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .._files import atomic_open
 from ..errors import HandModelError
 from .cache import cache_dir
 from .model_facts import ModelFacts
@@ -89,9 +90,8 @@ def prepare_model(path: str | os.PathLike) -> PreparedModel:
     out_dir.mkdir(parents=True, exist_ok=True)
     out = out_dir / path.name
     ET.register_namespace("drake", DRAKE_NAMESPACE)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    ET.ElementTree(root).write(tmp, encoding="utf-8", xml_declaration=True)
-    tmp.replace(out)
+    with atomic_open(out, "wb") as stream:  # no half-written model for the next run
+        ET.ElementTree(root).write(stream, encoding="utf-8", xml_declaration=True)
     return PreparedModel(out, fmt, tuple(notes), facts)
 
 

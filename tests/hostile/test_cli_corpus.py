@@ -1,0 +1,59 @@
+"""Every bad input of the corpus (:mod:`hostile_corpus`) through the command line in a
+subprocess: the documented exit status, one line on stderr naming the problem, no traceback."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hostile_corpus import CASES, MUG, THREE_FINGER, Case, build
+
+import drake_grasp as dg
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory) -> dict[str, Path]:
+    """The corpus files, with a real one-grasp plan of the mug to derive the bad plans from."""
+    directory = tmp_path_factory.mktemp("corpus")
+    result = dg.GraspPlanner(THREE_FINGER).plan(dg.load_object(MUG), n_fingers=3, num_grasps=1)
+    assert result.grasps, result.refinement.message
+    plan = directory / "plan.json"
+    result.to_json(plan)
+    paths = build(directory, plan)
+    paths["dir"] = directory
+    return paths
+
+
+def run_cli(argv: list[str], env_extra: dict[str, str] | None = None,
+            **kwargs) -> subprocess.CompletedProcess:
+    """``python -m drake_grasp.cli *argv`` with this checkout first on the path."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(REPO), os.environ.get("PYTHONPATH", "")]), **(env_extra or {})}
+    return subprocess.run([sys.executable, "-m", "drake_grasp.cli", *argv],
+                          capture_output=True, text=True, env=env, timeout=300, **kwargs)
+
+
+def test_the_corpus_is_large_and_its_ids_unique():
+    assert len(CASES) >= 40
+    assert len({c.id for c in CASES}) == len(CASES)
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_bad_input(case: Case, corpus):
+    argv = [part.format(**corpus) for part in case.argv]
+    done = run_cli(argv)
+    err = done.stderr.strip()
+    assert "Traceback" not in done.stderr, done.stderr
+    assert done.returncode == case.status, (done.returncode, done.stdout[-500:], err)
+    if case.status == 2:
+        lines = err.splitlines()
+        assert len(lines) == 1, err
+        assert lines[0].startswith("drake-grasp: error: "), err
+        assert case.message.lower() in lines[0].lower(), err
+    else:
+        assert case.message.lower() in (done.stdout + err).lower()
