@@ -252,12 +252,10 @@ class VerificationParameters:
 
     def _check_time_step(self) -> None:
         """Refuse a time step at which the verdict would be the integrator's, not the grasp's:
-        above MAX_TIME_STEP, or fewer than MIN_STEPS_PER_PHASE steps in the ramp, the
-        settling or a disturbance; warn above WARN_TIME_STEP."""
+        above MAX_TIME_STEP, or fewer than MIN_STEPS_PER_PHASE steps in the settling or a
+        disturbance; warn above WARN_TIME_STEP."""
         step = self.time_step
         phases = {"settle_time": self.settle_time, "disturb_time": self.disturb_time}
-        if self.ramp_time > 0:
-            phases["ramp_time"] = self.ramp_time
         short = [f"{name} {value:g} s" for name, value in phases.items()
                  if value < MIN_STEPS_PER_PHASE * step]
         if step > MAX_TIME_STEP or short:

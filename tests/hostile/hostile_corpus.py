@@ -11,6 +11,9 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
+import subprocess
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -20,6 +23,7 @@ import trimesh
 
 import drake_grasp as dg
 
+REPO = Path(__file__).resolve().parents[2]
 MUG = dg.bundled_object("mug")
 THREE_FINGER = dg.bundled_hand("three_finger_hand")
 BAD_INPUT, NO_GRASP, OK = 2, 1, 0
@@ -33,6 +37,16 @@ class Case(NamedTuple):
     argv: tuple[str, ...]
     status: int
     message: str
+
+
+def run_cli(argv: list[str], env_extra: dict[str, str] | None = None,
+            **kwargs: Any) -> subprocess.CompletedProcess:
+    """``python -m drake_grasp.cli *argv`` in a subprocess, this checkout first on the path
+    (the code under test, not an installed copy)."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(REPO), os.environ.get("PYTHONPATH", "")]), **(env_extra or {})}
+    return subprocess.run([sys.executable, "-m", "drake_grasp.cli", *argv],
+                          capture_output=True, text=True, env=env, timeout=300, **kwargs)
 
 
 def _box(extents: tuple[float, float, float] = (0.06, 0.06, 0.06)) -> trimesh.Trimesh:

@@ -3,17 +3,12 @@ subprocess: the documented exit status, one line on stderr naming the problem, n
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from hostile_corpus import CASES, MUG, THREE_FINGER, Case, build
+from hostile_corpus import CASES, MUG, THREE_FINGER, Case, build, run_cli
 
 import drake_grasp as dg
-
-REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
@@ -27,15 +22,6 @@ def corpus(tmp_path_factory) -> dict[str, Path]:
     paths = build(directory, plan)
     paths["dir"] = directory
     return paths
-
-
-def run_cli(argv: list[str], env_extra: dict[str, str] | None = None,
-            **kwargs) -> subprocess.CompletedProcess:
-    """``python -m drake_grasp.cli *argv`` with this checkout first on the path."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-        [str(REPO), os.environ.get("PYTHONPATH", "")]), **(env_extra or {})}
-    return subprocess.run([sys.executable, "-m", "drake_grasp.cli", *argv],
-                          capture_output=True, text=True, env=env, timeout=300, **kwargs)
 
 
 def test_the_corpus_is_large_and_its_ids_unique():
