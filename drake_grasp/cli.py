@@ -188,7 +188,8 @@ def _build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--max-finger-force", type=float, default=10.0,
                       help="per-finger normal-force limit for the wrench margin, N (default 10)")
     plan.add_argument("--time-budget", type=float,
-                      help="seconds allowed for refinement (default: no limit)")
+                      help="seconds allowed for the whole plan: contact pipeline, convex "
+                      "decomposition and refinement (default: no limit)")
     plan.add_argument("--aperture-fraction", type=float, default=None,
                       help="fraction of the hand's derived maximum aperture the contact "
                       "pipeline uses (default: 1.0 for a gripper, whose derived aperture is its "

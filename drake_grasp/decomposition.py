@@ -21,13 +21,14 @@ import io
 import json
 import logging
 import os
+import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
-from .errors import InvalidParameterError
+from .errors import DrakeGraspError, InvalidParameterError
 
 logger = logging.getLogger(__name__)
 
@@ -88,8 +89,8 @@ def mesh_hash(mesh: trimesh.Trimesh) -> str:
 
 
 def convex_pieces(mesh: trimesh.Trimesh, key: str | None = None,
-                  params: DecompositionParameters | None = None, *, use_cache: bool = True
-                  ) -> ConvexDecomposition:
+                  params: DecompositionParameters | None = None, *, use_cache: bool = True,
+                  timeout: float | None = None) -> ConvexDecomposition:
     """Approximately convex pieces covering ``mesh`` (see the module docstring).
 
     Args:
@@ -97,9 +98,9 @@ def convex_pieces(mesh: trimesh.Trimesh, key: str | None = None,
         key: the mesh's hash (``GraspObject.mesh_hash``); computed when not given.
         params: CoACD settings.
         use_cache: read and write the disk and memory caches.
+        timeout: seconds CoACD may take (None: no limit); CoACD runs in a child process
+            that Ctrl-C or the timeout stops at once (DecompositionTimeoutError), caching nothing.
     """
-    import time
-
     params = params or DecompositionParameters()
     if params.threshold <= 0 or params.threshold >= 1:
         raise InvalidParameterError(f"decomposition threshold must be in (0, 1), got "
@@ -120,7 +121,7 @@ def convex_pieces(mesh: trimesh.Trimesh, key: str | None = None,
         pieces: tuple[np.ndarray, ...] = (np.asarray(hull.vertices, float),)
         method = "convex"
     else:
-        pieces = _run_coacd(mesh, params)
+        pieces = _run_coacd(mesh, params, timeout, file.parent if use_cache else None)
         method = "coacd"
     seconds = time.perf_counter() - start
     if use_cache:
@@ -169,28 +170,57 @@ def _write_pieces(file: Path, pieces: tuple[np.ndarray, ...]) -> None:
         logger.warning("could not write the decomposition cache %s: %s", file, exc)
 
 
-def _run_coacd(mesh: trimesh.Trimesh, params: DecompositionParameters) -> tuple[np.ndarray, ...]:
-    import coacd
+class DecompositionTimeoutError(DrakeGraspError, TimeoutError):
+    """CoACD did not finish within the time it was given (the child process was stopped;
+    nothing was cached)."""
 
-    coacd.set_log_level("error")
-    parts = coacd.run_coacd(
-        coacd.Mesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)),
-        threshold=params.threshold,
-        max_convex_hull=params.max_pieces,
-        preprocess_mode="auto",
-        preprocess_resolution=params.preprocess_resolution,
-        resolution=params.resolution,
-        mcts_nodes=params.mcts_nodes,
-        mcts_iterations=params.mcts_iterations,
-        mcts_max_depth=params.mcts_max_depth,
-        max_ch_vertex=params.max_piece_vertices,
-        seed=params.seed,
-    )
-    pieces = []
-    for vertices, _faces in parts:
-        v = np.asarray(vertices, float)
-        if len(v) >= 4 and np.linalg.matrix_rank(v - v.mean(axis=0), tol=1e-9) == 3:
-            pieces.append(v)
+
+def _run_coacd(mesh: trimesh.Trimesh, params: DecompositionParameters,
+               timeout: float | None = None, work_dir: Path | None = None
+               ) -> tuple[np.ndarray, ...]:
+    """CoACD's pieces of ``mesh``, computed in a child process (:mod:`._coacd_worker`) that
+    is killed on Ctrl-C or after ``timeout`` seconds (DecompositionTimeoutError); its files live
+    in ``work_dir`` (a temporary directory by default) and are removed in every case."""
+    import subprocess
+    import sys
+    import tempfile
+
+    if timeout is not None and timeout <= 0:
+        raise DecompositionTimeoutError("no time was left for CoACD")
+    worker = Path(__file__).with_name("_coacd_worker.py")
+    if work_dir is not None:
+        work_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=".coacd-", dir=work_dir) as folder:
+        source, target = Path(folder) / "in.npz", Path(folder) / "out.npz"
+        log = Path(folder) / "stderr.txt"
+        np.savez(source, vertices=np.asarray(mesh.vertices, float),
+                 faces=np.asarray(mesh.faces, np.int64),
+                 params=np.frombuffer(json.dumps(asdict(params)).encode("utf-8"), np.uint8))
+        deadline = None if timeout is None else time.monotonic() + max(timeout, 0.0)
+        with log.open("wb") as errors:
+            child = subprocess.Popen([sys.executable, str(worker), str(source), str(target)],
+                                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                     stderr=errors)
+            try:
+                # Poll rather than wait() so that Ctrl-C and the deadline are seen at once.
+                while child.poll() is None:
+                    if deadline is not None and time.monotonic() > deadline:
+                        raise DecompositionTimeoutError(
+                            f"CoACD did not finish within {timeout:.3g} s")
+                    with contextlib.suppress(subprocess.TimeoutExpired):
+                        child.wait(timeout=0.05)
+            finally:
+                if child.poll() is None:
+                    child.kill()
+                    child.wait()
+        if child.returncode != 0:
+            tail = log.read_text(errors="replace").strip().splitlines()[-1:] or ["no output"]
+            raise RuntimeError(f"the convex decomposition (CoACD) failed with exit status "
+                               f"{child.returncode}: {tail[0]}")
+        with np.load(target, allow_pickle=False) as data:
+            vertices, offsets = data["vertices"], data["offsets"]
+    pieces = [p for p in np.split(vertices, offsets[1:-1]) if len(p) >= 4] if len(offsets) > 1 \
+        else []
     if not pieces:
         pieces = [np.asarray(mesh.convex_hull.vertices, float)]
     return tuple(pieces)

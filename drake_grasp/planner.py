@@ -36,6 +36,7 @@ from ._files import atomic_write
 from ._json import jsonable
 from ._validate import require_int, require_seed
 from ._version import __version__ as _version
+from .decomposition import DecompositionTimeoutError, convex_pieces
 from .errors import InvalidParameterError, ResultFileError
 from .hands import HandDescription, load_hand
 from .objects import GraspObject, load_object
@@ -88,7 +89,9 @@ class PlannerConfig:
             where no fingertip grasp is comfortable. None (the default): 0.6, or 1.0 for a
             gripper (``hand.detection["palm_normal"] == "gripper"``), whose derived aperture is
             its jaws' real stroke, pad face to pad face.
-        time_budget: seconds for the refinement of one plan (None: no limit).
+        time_budget: seconds for one :meth:`GraspPlanner.plan` call, decomposition and
+            refinement included (None: no limit); :meth:`GraspPlanner.refine` counts it from
+            the start of refinement.
     """
 
     pipeline: PipelineParameters = field(default_factory=PipelineParameters)
@@ -406,6 +409,7 @@ class GraspPlanner:
             raise InvalidParameterError(
                 f"config must be a PlannerConfig, got {type(self.config).__name__}")
         self._systems: dict[str, tuple[HandObjectPlant, HandIK]] = {}
+        self._hand_parameters: dict[tuple[int, float, float], HandParameters] = {}
 
     @property
     def aperture_fraction(self) -> float:
@@ -419,19 +423,33 @@ class GraspPlanner:
         """The contact pipeline's hand parameters for ``n_fingers`` fingers of this hand, with
         the fingertip spacing widened so neighbouring spheres keep the IK clearance and the
         aperture cut to ``aperture_fraction`` of the span."""
+        # Derived from the finger workspaces (a few tenths of a second): once per finger count
+        # and the settings it depends on.
+        key = (int(n_fingers), self.aperture_fraction, self.config.spacing_clearance)
+        if key in self._hand_parameters:
+            return self._hand_parameters[key]
         params = self.hand.parameters_for(n_fingers)
         params = replace(params, max_aperture=params.max_aperture * self.aperture_fraction)
         min_spacing = max(params.min_spacing,
                           2.0 * params.fingertip_radius + self.config.spacing_clearance)
-        return replace(params, min_spacing=min_spacing,
-                       max_spacing=max(params.max_spacing, min_spacing))
+        params = replace(params, min_spacing=min_spacing,
+                         max_spacing=max(params.max_spacing, min_spacing))
+        self._hand_parameters[key] = params
+        return params
 
-    def _system(self, obj: GraspObject) -> tuple[HandObjectPlant, HandIK, float]:
+    def _system(self, obj: GraspObject, deadline: float | None = None
+                ) -> tuple[HandObjectPlant, HandIK, float]:
+        """The plant and IK of ``obj`` (built once per object). The convex decomposition is
+        stopped at ``deadline`` (perf_counter time; DecompositionTimeoutError)."""
         key = f"{obj.mesh_hash}:{obj.com.tobytes().hex()}:{obj.mass}"
         if key in self._systems:
             system, ik = self._systems[key]
             return system, ik, 0.0
         start = time.perf_counter()
+        if deadline is not None:
+            # Decomposed first, within the budget; build_plant then finds it in the cache.
+            convex_pieces(obj.mesh, obj.mesh_hash or None,
+                          timeout=max(deadline - time.perf_counter(), 0.0))
         system = build_plant(self.hand, obj, friction=self.config.pipeline.friction)
         ik = HandIK(system, obj, self.config.ik)
         self._systems[key] = (system, ik)
@@ -453,7 +471,15 @@ class GraspPlanner:
         """Refined grasps for ``obj`` with ``n_fingers`` fingers of the hand (module docstring).
 
         ``progress(done, total)`` is called after each candidate is refined.
+        ``PlannerConfig.time_budget`` covers the whole call (loading, the contact pipeline,
+        the convex decomposition, refinement): the decomposition is stopped when the budget
+        runs out, and refinement starts no new solver program after it (the overrun is at
+        most one bounded IK program, or a contact-pipeline stage); the report says when the
+        budget cut the search short.
         """
+        plan_start = time.perf_counter()
+        budget = self.config.time_budget
+        deadline = None if budget is None else plan_start + budget
         num_grasps = require_int("num_grasps", num_grasps, 1)
         seed = require_seed(seed)
         self.hand.select_fingers(n_fingers)  # clear error for too few fingers
@@ -467,8 +493,18 @@ class GraspPlanner:
         contacts = ContactPlanner(obj, hand_params, config.pipeline.replace(
             max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2))
         seconds["contacts"] = time.perf_counter() - start
-        _, ik, plant_seconds = self._system(obj)
+        if _past(deadline):
+            return self._out_of_time_result(obj, n_fingers, num_grasps, seed, seconds,
+                                            plan_start, "the contact pipeline's regions")
+        try:
+            _, ik, plant_seconds = self._system(obj, deadline)
+        except DecompositionTimeoutError:
+            return self._out_of_time_result(obj, n_fingers, num_grasps, seed, seconds,
+                                            plan_start, "the object's convex decomposition")
         seconds["plant"] = plant_seconds
+        if _past(deadline):
+            return self._out_of_time_result(obj, n_fingers, num_grasps, seed, seconds,
+                                            plan_start, "the plant's construction")
 
         loads = held_load_set(obj.mass, config.push_factor, torque_arm=config.torque_arm)
         report = RefinementReport(coupled=bool(self.hand.couplings))
@@ -486,7 +522,7 @@ class GraspPlanner:
             report.candidates = len(contact_plan.grasps)
             self._refine_in_order(obj, ik, loads, contact_plan.grasps[tried:], num_grasps,
                                   report, accepted, refine_start, progress,
-                                  len(contact_plan.grasps))
+                                  len(contact_plan.grasps), deadline=deadline)
             tried = report.refined
             if (len(accepted) >= num_grasps or report.budget_exhausted
                     or len(contact_plan.grasps) < batch or batch >= config.max_candidates):
@@ -499,22 +535,48 @@ class GraspPlanner:
                          candidates: list[ContactGrasp], num_grasps: int,
                          report: RefinementReport, accepted: list[dict[str, Any]],
                          refine_start: float, progress: Callable[[int, int], None] | None,
-                         total: int) -> None:
+                         total: int, *, deadline: float | None = None) -> None:
         """Refine ``candidates`` in order into ``accepted`` until ``num_grasps`` are there or
-        the time budget is spent (counted in ``report``)."""
+        the time budget is spent (counted in ``report``): at ``deadline`` (perf_counter
+        time), or ``time_budget`` after ``refine_start`` when no deadline is given."""
         budget = self.config.time_budget
-        for candidate in candidates:
-            if len(accepted) >= num_grasps:
-                break
-            if budget is not None and time.perf_counter() - refine_start > budget:
+        if deadline is None and budget is not None:
+            deadline = refine_start + budget
+        ik.deadline = deadline  # the IK starts no new program after it
+        try:
+            for candidate in candidates:
+                if len(accepted) >= num_grasps:
+                    break
+                if deadline is not None and time.perf_counter() > deadline:
+                    report.budget_exhausted = True
+                    break
+                report.refined += 1
+                entry = self._refine(obj, ik, candidate, loads, report)
+                if entry is not None:
+                    accepted.append(entry)
+                if progress is not None:
+                    progress(report.refined, total)
+            if deadline is not None and time.perf_counter() > deadline and \
+                    len(accepted) < num_grasps:
                 report.budget_exhausted = True
-                break
-            report.refined += 1
-            entry = self._refine(obj, ik, candidate, loads, report)
-            if entry is not None:
-                accepted.append(entry)
-            if progress is not None:
-                progress(report.refined, total)
+        finally:
+            ik.deadline = None
+
+    def _out_of_time_result(self, obj: GraspObject, n_fingers: int, num_grasps: int,
+                            seed: int, seconds: dict[str, float], plan_start: float,
+                            stage: str) -> PlanResult:
+        """The result of a plan whose time budget ran out in ``stage``, before refinement."""
+        report = RefinementReport(coupled=bool(self.hand.couplings), budget_exhausted=True)
+        contact_report = PlanReport.for_given_candidates(obj, n_fingers, 0, "refined")
+        contact_report.message = f"not reached: the time budget ran out during {stage}"
+        result = self._result(obj, n_fingers, num_grasps, seed, report, [], seconds,
+                              time.perf_counter(), contact_report)
+        result.refinement.message = (
+            f"No refined {n_fingers}-finger grasp: the time budget of "
+            f"{self.config.time_budget:g} s ran out during {stage} (after "
+            f"{time.perf_counter() - plan_start:.1f} s); give a larger time budget, or plan once "
+            "without one: the decomposition is cached when it finishes.")
+        return result
 
     def _result(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
                 report: RefinementReport, accepted: list[dict[str, Any]],
@@ -638,6 +700,11 @@ class GraspPlanner:
             "seconds": {"ik": ik_seconds, "wrench": wrench_seconds,
                         "indices": time.perf_counter() - start},
         }
+
+
+def _past(deadline: float | None) -> bool:
+    """Whether the perf_counter ``deadline`` (None: none) has passed."""
+    return deadline is not None and time.perf_counter() > deadline
 
 
 def _rank(entries: list[dict[str, Any]], hand: HandDescription) -> list[RefinedGrasp]:

@@ -46,6 +46,9 @@ from .objects import GraspObject
 from .plant import HandObjectPlant
 from .ranking import ContactGrasp
 
+#: The reason of a seed the time budget stopped (HandIK.deadline).
+TIME_BUDGET_REASON = "not solved: the time budget ran out"
+
 
 @dataclass(frozen=True)
 class IKParameters:
@@ -163,6 +166,10 @@ class HandIK:
         if system.object_free:
             raise InvalidParameterError("inverse kinematics needs a plant with the object welded")
         self.system = system
+        #: time.perf_counter() value after which solve() starts no new program (the plan's
+        #: time budget; None: no limit). A program already running finishes: each is bounded
+        #: by IKParameters.max_iterations (SNOPT) and time_limit (IPOPT).
+        self.deadline: float | None = None
         self._object_mesh = obj.mesh
         self.params = params or IKParameters()
         self.hand = system.hand
@@ -330,6 +337,9 @@ class HandIK:
         log: list[str] = []
         best: IKResult | None = None
         for attempt, direction in enumerate(directions, start=1):
+            if self._out_of_time():
+                log.append(f"seed {attempt}: {TIME_BUDGET_REASON}")
+                break
             q_seed, assignment, targets = self._seed(grasp, fingers, direction)
             normals = grasp.normals[assignment]
             q, solver, message = self._two_stage(fingers, targets, normals, q_seed)
@@ -349,11 +359,16 @@ class HandIK:
                                    seconds=time.perf_counter() - start, attempt_log=tuple(log))
         return self._failed(fingers, reason, len(directions), start, log)
 
+    def _out_of_time(self) -> bool:
+        return self.deadline is not None and time.perf_counter() > self.deadline
+
     def _two_stage(self, fingers: tuple[Finger, ...], targets: np.ndarray, normals: np.ndarray,
                    q_seed: np.ndarray) -> tuple[np.ndarray | None, str, str]:
         q1, solver, message = self._solve_program(fingers, targets, normals, q_seed, False)
         if q1 is None:
             return None, solver, f"without collision constraints: {message}"
+        if self._out_of_time():
+            return None, solver, f"with collision constraints: {TIME_BUDGET_REASON}"
         q2, solver, message = self._solve_program(fingers, targets, normals, q1, True)
         if q2 is None:
             return None, solver, f"with collision constraints: {message}"

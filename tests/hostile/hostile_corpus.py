@@ -14,14 +14,17 @@ import math
 import os
 import subprocess
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+import pytest
 import trimesh
 
 import drake_grasp as dg
+from drake_grasp import decomposition
+from drake_grasp.hands import cache as hand_cache
 
 REPO = Path(__file__).resolve().parents[2]
 MUG = dg.bundled_object("mug")
@@ -37,6 +40,21 @@ class Case(NamedTuple):
     argv: tuple[str, ...]
     status: int
     message: str
+
+
+def use_private_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
+    """The body of a ``private_cache`` fixture: an empty cache directory for the test, the
+    in-memory caches emptied meanwhile (``yield from`` it)."""
+    root = tmp_path / "cache"
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(root))
+    saved_hands, saved_pieces = dict(hand_cache._memory_cache), dict(decomposition._memory)
+    hand_cache._memory_cache.clear()
+    decomposition._memory.clear()
+    yield root
+    hand_cache._memory_cache.clear()
+    hand_cache._memory_cache.update(saved_hands)
+    decomposition._memory.clear()
+    decomposition._memory.update(saved_pieces)
 
 
 def run_cli(argv: list[str], env_extra: dict[str, str] | None = None,

@@ -13,13 +13,14 @@ import pickle
 import resource
 import subprocess
 import sys
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
-from hostile_corpus import MUG, REPO, THREE_FINGER, run_cli
+from hostile_corpus import MUG, REPO, THREE_FINGER, run_cli, use_private_cache
 
 import drake_grasp as dg
 from drake_grasp import decomposition
@@ -30,25 +31,15 @@ BALL = trimesh.creation.icosphere(3, radius=0.04)
 
 
 @pytest.fixture
+def private_cache(tmp_path, monkeypatch) -> Iterator[Path]:
+    yield from use_private_cache(tmp_path, monkeypatch)
+
+
+@pytest.fixture
 def ball_file(tmp_path) -> Path:
     path = tmp_path / "ball.stl"
     BALL.export(path)
     return path
-
-
-@pytest.fixture
-def private_cache(tmp_path, monkeypatch) -> Path:
-    """An empty cache directory for this test, the in-memory caches emptied meanwhile."""
-    root = tmp_path / "cache"
-    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(root))
-    saved_hands, saved_pieces = dict(hand_cache._memory_cache), dict(decomposition._memory)
-    hand_cache._memory_cache.clear()
-    decomposition._memory.clear()
-    yield root
-    hand_cache._memory_cache.clear()
-    hand_cache._memory_cache.update(saved_hands)
-    decomposition._memory.clear()
-    decomposition._memory.update(saved_pieces)
 
 
 def _limit_file_size(limit: int):
