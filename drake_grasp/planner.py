@@ -562,21 +562,29 @@ class GraspPlanner:
         finally:
             ik.deadline = None
 
+    def _early_result(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
+                      seconds: dict[str, float], message: str, stage: str, *,
+                      budget: bool = False) -> PlanResult:
+        """The result of a plan that stopped in ``stage`` before refinement, ``message``
+        saying why (``budget``: the time budget stopped it)."""
+        report = RefinementReport(coupled=bool(self.hand.couplings), budget_exhausted=budget)
+        contact_report = PlanReport.for_given_candidates(obj, n_fingers, 0, "refined")
+        contact_report.message = f"not reached: the plan stopped at {stage}"
+        result = self._result(obj, n_fingers, num_grasps, seed, report, [], seconds,
+                              time.perf_counter(), contact_report)
+        result.refinement.message = message
+        return result
+
     def _out_of_time_result(self, obj: GraspObject, n_fingers: int, num_grasps: int,
                             seed: int, seconds: dict[str, float], plan_start: float,
                             stage: str) -> PlanResult:
         """The result of a plan whose time budget ran out in ``stage``, before refinement."""
-        report = RefinementReport(coupled=bool(self.hand.couplings), budget_exhausted=True)
-        contact_report = PlanReport.for_given_candidates(obj, n_fingers, 0, "refined")
-        contact_report.message = f"not reached: the time budget ran out during {stage}"
-        result = self._result(obj, n_fingers, num_grasps, seed, report, [], seconds,
-                              time.perf_counter(), contact_report)
-        result.refinement.message = (
-            f"No refined {n_fingers}-finger grasp: the time budget of "
-            f"{self.config.time_budget:g} s ran out during {stage} (after "
+        return self._early_result(
+            obj, n_fingers, num_grasps, seed, seconds,
+            f"No refined {n_fingers}-finger grasp: the time budget ran out during {stage} "
+            f"({self.config.time_budget:g} s; stopped after "
             f"{time.perf_counter() - plan_start:.1f} s); give a larger time budget, or plan once "
-            "without one: the decomposition is cached when it finishes.")
-        return result
+            "without one: the decomposition is cached when it finishes.", stage, budget=True)
 
     def _result(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
                 report: RefinementReport, accepted: list[dict[str, Any]],
