@@ -6,7 +6,7 @@ for the contact forces, then the final choice.
     result = planner.plan("mug.obj", n_fingers=3, num_grasps=5, seed=0)
     result.grasps[0].joint_positions, result.grasps[0].X_W_palm, result.grasps[0].forces
 
-For each candidate, best first: IK (:mod:`drake_grasp.refine`); at the achieved contacts the
+For each candidate, best first: IK (:mod:`drake_grasp.ik`); at the achieved contacts the
 friction-cone SOCP over the design loads (the weight, and the weight plus a k m g push along
 each axis direction or a torque: :func:`~drake_grasp.wrench.held_load_set`, what the physics
 verification applies), its margin against the per-finger force limit, the joint torques
@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -39,19 +39,21 @@ from ._version import __version__ as _version
 from .decomposition import DecompositionTimeoutError, convex_pieces
 from .errors import InvalidParameterError, ResultFileError
 from .hands import HandDescription, load_hand
+from .ik import HandIK, IKParameters, IKResult, KinematicIndices, kinematic_indices
 from .objects import GraspObject, load_object
 from .parameters import HandParameters, PipelineParameters
 from .pipeline import ContactPlanner, PlanReport
 from .plant import HandObjectPlant, build_plant
 from .quality import force_closure_epsilon
 from .ranking import ContactGrasp
-from .refine import HandIK, IKParameters, IKResult, kinematic_indices
+from .scene import Scene
 from .wrench import (
+    WrenchResult,
     balanced_squeeze,
     held_load_set,
     joint_torques,
     optimize_contact_forces,
-    squeeze_force_needed,
+    squeeze_to_hold,
 )
 
 RESULT_FORMAT = "drake_grasp.PlanResult/1"
@@ -78,10 +80,13 @@ class PlannerConfig:
             effort limits, for the design loads or for its squeeze, is rejected (the hand
             could not hold the object); None keeps such grasps, ranked after the others.
         squeeze_safety: the squeeze checked against the effort limits: balanced forces
-            (:func:`~drake_grasp.wrench.balanced_squeeze`) with a mean normal force of
-            squeeze_safety (1 + k) m g / (mu n), what friction mu needs to carry the weight
-            and the push with this safety factor. A fingertip grasp holds a tangential push
-            only by friction, so the hand must be able to press this hard in balance.
+            (:func:`~drake_grasp.wrench.balanced_squeeze`) with the mean normal force of
+            :func:`~drake_grasp.wrench.squeeze_to_hold`: at least squeeze_safety (1 + k) m g /
+            (mu n), what friction mu needs to carry the weight and the push with this safety
+            factor, and at least the mean of the per-finger largest normal forces the
+            contact-force program needs for the design loads. A fingertip grasp held by a
+            position-controlled hand carries a load through its preload, so the hand must be
+            able to press this hard in balance.
         spacing_clearance: added to 2 r_f as the smallest spacing of adjacent fingertips, so
             neighbouring fingertip spheres keep the IK's minimum distance.
         aperture_fraction: the contact pipeline uses this fraction of the hand's derived
@@ -164,8 +169,9 @@ class RefinedGrasp:
         load_labels: the load cases of ``load_forces``.
         load_forces: (K, n, 3) contact forces for every load case.
         squeeze_forces: (n, 3) the balanced squeeze checked against the effort limits (zero
-            net wrench on the object, mean normal force squeeze_safety (1 + k) m g / (mu n),
-            N): what a hand controller should press with; zeros when the contacts cannot
+            net wrench on the object, mean normal force
+            :func:`~drake_grasp.wrench.squeeze_to_hold`, N): what a hand controller should
+            press with; zeros when the contacts cannot
             squeeze in balance.
         max_normal_force: the SOCP's optimum, the largest normal force over the load cases (N).
         finger_max_normal_force: (n,) per finger.
@@ -173,11 +179,15 @@ class RefinedGrasp:
         joint_torques: (nj,) largest |tau| per joint over the load cases (N m).
         torque_ratio: max over joints of |tau| / effort limit (<= 1: within limits).
         epsilon: Ferrari-Canny epsilon (L1) at the achieved contacts.
-        manipulability, joint_limit_index: kinematic indices (see :mod:`drake_grasp.refine`).
+        manipulability, joint_limit_index: kinematic indices (see :mod:`drake_grasp.ik`).
         score: the final-choice score (module docstring).
         contact: the contact-pipeline candidate that seeded it.
         ik_solver, ik_attempts: solver and seeds used.
         seconds: time per refinement stage ("ik", "wrench", "indices").
+        pregrasp_joint_positions: (nj,) the open posture the fingers approach in and close
+            from (:mod:`drake_grasp.approach`); empty when not computed.
+        approach: (K, 4, 4) root poses X_W_root (object frame) from the stand-off to the
+            grasp pose, the fingers at the pre-grasp; empty when not computed.
     """
 
     rank: int
@@ -211,10 +221,17 @@ class RefinedGrasp:
     ik_solver: str
     ik_attempts: int
     seconds: dict[str, float]
+    pregrasp_joint_positions: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    approach: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
 
     @property
     def n_fingers(self) -> int:
         return len(self.fingers)
+
+    def approach_in_world(self, X_WO: np.ndarray) -> np.ndarray:
+        """The approach's root poses (K, 4, 4) in a world where the object sits at ``X_WO``
+        (the grasp's own poses are in the object frame)."""
+        return np.asarray(X_WO, float) @ self.approach
 
     @property
     def torques_within_limits(self) -> bool:
@@ -235,6 +252,12 @@ class RefinedGrasp:
         for f in fields(cls):
             if f.name == "squeeze_forces" and f.name not in data:  # older files
                 data = {**data, f.name: np.zeros((len(data["fingers"]), 3))}
+            if f.name == "pregrasp_joint_positions" and f.name not in data:  # older files
+                data = {**data, f.name: np.zeros(0)}
+            if f.name == "approach":
+                kwargs[f.name] = np.asarray(data.get(f.name, np.zeros((0, 4, 4))),
+                                            float).reshape(-1, 4, 4)
+                continue
             value = data[f.name]
             if f.name == "contact":
                 value = ContactGrasp.from_dict(value)
@@ -251,7 +274,7 @@ class RefinedGrasp:
 _ARRAY_FIELDS = {"joint_positions", "X_W_root", "X_W_palm", "q", "contact_points",
                  "contact_normals", "sphere_centers", "contact_residuals", "pad_angles_deg",
                  "forces", "load_forces", "squeeze_forces", "finger_max_normal_force",
-                 "joint_torques"}
+                 "joint_torques", "pregrasp_joint_positions"}
 
 
 @dataclass
@@ -295,6 +318,12 @@ class PlanResult:
         n_fingers, seed: as asked.
         config: the :class:`PlannerConfig` used.
         version: drake_grasp's version.
+        verifications: each grasp's verdict (aligned with ``grasps``; a JSON-ready summary:
+            passed, reason, per-direction motion, squeeze, protocol parameters; no
+            trajectories) when the result came from :meth:`with_verifications`, else None.
+        scene: the :class:`~drake_grasp.scene.Scene` planned in (the object on its table,
+            the obstacles), or None for the free-floating object. Grasp poses stay in the
+            object frame; ``scene.X_WO`` takes them to the world.
     """
 
     grasps: list[RefinedGrasp]
@@ -306,10 +335,20 @@ class PlanResult:
     seed: int
     config: PlannerConfig
     version: str = _version
+    verifications: list[dict] | None = None
+    scene: Scene | None = None
 
     @property
     def best(self) -> RefinedGrasp | None:
         return self.grasps[0] if self.grasps else None
+
+    def with_verifications(self, verifications: Sequence[Any]) -> PlanResult:
+        """This result with each grasp's verdict stored next to it (``verifications``: the
+        :func:`drake_grasp.verify` results, one per grasp, in order)."""
+        if len(verifications) != len(self.grasps):
+            raise InvalidParameterError(
+                f"{len(verifications)} verifications for {len(self.grasps)} grasps")
+        return replace(self, verifications=[v.verdict() for v in verifications])
 
     def summary(self) -> str:
         lines = [self.contact_report.summary(), self.refinement.message]
@@ -333,6 +372,9 @@ class PlanResult:
             "grasps": [g.to_dict() for g in self.grasps],
             "contact_report": jsonable(self.contact_report.to_dict()),
             "refinement": jsonable(self.refinement.to_dict()),
+            **({"verifications": jsonable(self.verifications)}
+               if self.verifications is not None else {}),
+            **({"scene": jsonable(self.scene.to_dict())} if self.scene is not None else {}),
         }
 
     def to_json(self, path: str | Path | None = None, indent: int | None = 1) -> str:
@@ -360,10 +402,11 @@ class PlanResult:
         for section, build in (
                 ("contact_report", lambda d: PlanReport(**d)),
                 ("refinement", RefinementReport.from_dict),
-                ("config", PlannerConfig.from_dict)):
+                ("config", PlannerConfig.from_dict),
+                ("scene", lambda d: Scene.from_dict(d) if d else None)):
             try:
-                parts[section] = build(data[section])
-            except (KeyError, TypeError, ValueError) as error:
+                parts[section] = build(data.get(section))
+            except (KeyError, TypeError, ValueError, AttributeError) as error:
                 raise ResultFileError(f"{label} is not a valid {what}: {section}: "
                                       f"{type(error).__name__}: {error}") from None
         return cls(
@@ -376,6 +419,8 @@ class PlanResult:
             seed=int(data["seed"]),
             config=parts["config"],
             version=data["version"],
+            verifications=data.get("verifications"),
+            scene=parts["scene"],
         )
 
     @classmethod
@@ -389,8 +434,31 @@ class PlanResult:
         return cls.from_dict(data, label=label)
 
 
+@dataclass
+class _Refined:
+    """One candidate that came through the refinement (:meth:`GraspPlanner._refine`), before
+    the final ranking turns it into a :class:`RefinedGrasp`: the IK posture, the contact
+    forces, the kinematic indices, the joint torques (largest over the loads), the torque
+    ratio (loads and squeeze), the balanced squeeze, epsilon at the achieved contacts, the
+    index of the gravity-alone load case, and the seconds per stage."""
+
+    solution: IKResult
+    wrench: WrenchResult
+    indices: KinematicIndices
+    candidate: ContactGrasp
+    torques: np.ndarray
+    torque_ratio: float
+    squeeze: np.ndarray
+    epsilon: float
+    gravity_case: int
+    seconds: dict[str, float]
+
+
 class GraspPlanner:
-    """Plans refined grasps for one hand (METHOD parts A and B).
+    """Plans grasps one real hand can make (METHOD parts A and B): the contact sets of
+    :class:`~drake_grasp.pipeline.ContactPlanner` (part A), each turned into a hand posture
+    by inverse kinematics on the hand's model, with contact forces in friction cones and
+    joint torques within the hand's effort limits (part B).
 
     Args:
         hand: a :class:`~drake_grasp.hands.HandDescription` or a hand model path (SDFormat,
@@ -456,7 +524,7 @@ class GraspPlanner:
         return system, ik, time.perf_counter() - start
 
     def inverse_kinematics(self, obj: GraspObject) -> HandIK:
-        """The planner's :class:`~drake_grasp.refine.HandIK` for ``obj`` (built once per
+        """The planner's :class:`~drake_grasp.ik.HandIK` for ``obj`` (built once per
         object and cached; what :meth:`plan` and :meth:`refine` use)."""
         return self._system(obj)[1]
 
@@ -508,7 +576,7 @@ class GraspPlanner:
 
         loads = held_load_set(obj.mass, config.push_factor, torque_arm=config.torque_arm)
         report = RefinementReport(coupled=bool(self.hand.couplings))
-        accepted: list[dict[str, Any]] = []
+        accepted: list[_Refined] = []
         refine_start = time.perf_counter()
         # Candidates come in growing batches: the first num_grasps * candidates_per_grasp, then,
         # while too few refine, up to max_candidates (the pipeline's order is deterministic, so
@@ -533,7 +601,7 @@ class GraspPlanner:
 
     def _refine_in_order(self, obj: GraspObject, ik: HandIK, loads: Any,
                          candidates: list[ContactGrasp], num_grasps: int,
-                         report: RefinementReport, accepted: list[dict[str, Any]],
+                         report: RefinementReport, accepted: list[_Refined],
                          refine_start: float, progress: Callable[[int, int], None] | None,
                          total: int, *, deadline: float | None = None) -> None:
         """Refine ``candidates`` in order into ``accepted`` until ``num_grasps`` are there or
@@ -587,12 +655,12 @@ class GraspPlanner:
             "without one: the decomposition is cached when it finishes.", stage, budget=True)
 
     def _result(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
-                report: RefinementReport, accepted: list[dict[str, Any]],
+                report: RefinementReport, accepted: list[_Refined],
                 seconds: dict[str, float], refine_start: float,
                 contact_report: PlanReport) -> PlanResult:
         """Rank the accepted grasps, finish the report and assemble the PlanResult."""
         for stage in ("ik", "wrench", "indices"):
-            seconds[stage] = sum(e["seconds"].get(stage, 0.0) for e in accepted) + \
+            seconds[stage] = sum(e.seconds.get(stage, 0.0) for e in accepted) + \
                 report.seconds.get(f"{stage}_failed", 0.0)
         seconds["refinement"] = time.perf_counter() - refine_start
         report.seconds.update(seconds)
@@ -622,7 +690,7 @@ class GraspPlanner:
                               torque_arm=self.config.torque_arm)
         report = RefinementReport(candidates=len(candidates),
                                   coupled=bool(self.hand.couplings))
-        accepted: list[dict[str, Any]] = []
+        accepted: list[_Refined] = []
         start = time.perf_counter()
         self._refine_in_order(obj, ik, loads, list(candidates), num_grasps, report, accepted,
                               start, progress, len(candidates))
@@ -632,7 +700,7 @@ class GraspPlanner:
                             {"plant": plant_seconds}, start, contact_report)
 
     def _refine(self, obj: GraspObject, ik: HandIK, candidate: ContactGrasp, loads: Any,
-                report: RefinementReport) -> dict[str, Any] | None:
+                report: RefinementReport) -> _Refined | None:
         config = self.config
         start = time.perf_counter()
         solution: IKResult = ik.solve(candidate)
@@ -676,8 +744,9 @@ class GraspPlanner:
             config.pipeline.torsional_friction)
         squeeze = balanced_squeeze(
             solution.contact_points, solution.contact_normals, obj.com,
-            squeeze_force_needed(obj.mass, len(solution.fingers), config.pipeline.friction,
-                                 config.push_factor, config.squeeze_safety),
+            squeeze_to_hold(obj.mass, len(solution.fingers), config.pipeline.friction,
+                            config.push_factor, config.squeeze_safety,
+                            wrench.finger_max_normal_force),
             config.pipeline.friction)
         squeeze_torques = (np.abs(B.T @ joint_torques(indices.jacobians, squeeze))
                            if squeeze is not None else np.zeros_like(worst))
@@ -700,14 +769,13 @@ class GraspPlanner:
                                                                        0.0) + value
             return None
         down = wrench.labels.index("gravity -z") if "gravity -z" in wrench.labels else 0
-        return {
-            "solution": solution, "wrench": wrench, "indices": indices, "candidate": candidate,
-            "torques": np.max(np.abs(per_joint), axis=0), "torque_ratio": ratio,
-            "squeeze": squeeze if squeeze is not None else np.zeros((len(solution.fingers), 3)),
-            "epsilon": epsilon, "down": down,
-            "seconds": {"ik": ik_seconds, "wrench": wrench_seconds,
-                        "indices": time.perf_counter() - start},
-        }
+        return _Refined(
+            solution=solution, wrench=wrench, indices=indices, candidate=candidate,
+            torques=np.max(np.abs(per_joint), axis=0), torque_ratio=ratio,
+            squeeze=squeeze if squeeze is not None else np.zeros((len(solution.fingers), 3)),
+            epsilon=epsilon, gravity_case=down,
+            seconds={"ik": ik_seconds, "wrench": wrench_seconds,
+                     "indices": time.perf_counter() - start})
 
 
 def _past(deadline: float | None) -> bool:
@@ -715,43 +783,43 @@ def _past(deadline: float | None) -> bool:
     return deadline is not None and time.perf_counter() > deadline
 
 
-def _rank(entries: list[dict[str, Any]], hand: HandDescription) -> list[RefinedGrasp]:
+def _rank(entries: list[_Refined], hand: HandDescription) -> list[RefinedGrasp]:
     """Order refined grasps by the final-choice score (module docstring)."""
     if not entries:
         return []
 
-    def normalized(key: Callable[[dict[str, Any]], float]) -> np.ndarray:
+    def normalized(key: Callable[[_Refined], float]) -> np.ndarray:
         values = np.array([max(key(e), 0.0) for e in entries])
         best = values.max()
         return values / best if best > 0 else np.ones_like(values)
 
-    epsilon = normalized(lambda e: e["epsilon"])
-    margin = normalized(lambda e: e["wrench"].margin or 0.0)
-    manipulability = normalized(lambda e: e["indices"].manipulability)
-    limits = np.array([e["indices"].joint_limit_index for e in entries])
+    epsilon = normalized(lambda e: e.epsilon)
+    margin = normalized(lambda e: e.wrench.margin or 0.0)
+    manipulability = normalized(lambda e: e.indices.manipulability)
+    limits = np.array([e.indices.joint_limit_index for e in entries])
     stacked = np.maximum(np.stack([epsilon, margin, manipulability, limits]), 1e-3)
     score = np.exp(np.mean(np.log(stacked), axis=0))
-    within = np.array([e["torque_ratio"] <= 1.0 for e in entries])
+    within = np.array([e.torque_ratio <= 1.0 for e in entries])
     order = sorted(range(len(entries)), key=lambda i: (not within[i], -score[i], i))
     grasps = []
     for rank, i in enumerate(order):
         e = entries[i]
-        s, w, k = e["solution"], e["wrench"], e["indices"]
+        s, w, k = e.solution, e.wrench, e.indices
         grasps.append(RefinedGrasp(
             rank=rank, fingers=s.fingers, joint_names=hand.joint_names,
             joint_positions=s.joint_positions, X_W_root=s.X_W_root, X_W_palm=s.X_W_palm, q=s.q,
             contact_points=s.contact_points, contact_normals=s.contact_normals,
             sphere_centers=s.sphere_centers, contact_residuals=s.contact_residuals,
             pad_angles_deg=s.pad_angles_deg, max_penetration=s.max_penetration,
-            min_clearance=s.min_clearance, forces=w.forces[e["down"]],
-            load_labels=w.labels, load_forces=w.forces, squeeze_forces=e["squeeze"],
+            min_clearance=s.min_clearance, forces=w.forces[e.gravity_case],
+            load_labels=w.labels, load_forces=w.forces, squeeze_forces=e.squeeze,
             max_normal_force=w.max_normal_force,
             finger_max_normal_force=w.finger_max_normal_force,
-            wrench_margin=float(w.margin or 0.0), joint_torques=e["torques"],
-            torque_ratio=e["torque_ratio"], epsilon=e["epsilon"],
+            wrench_margin=float(w.margin or 0.0), joint_torques=e.torques,
+            torque_ratio=e.torque_ratio, epsilon=e.epsilon,
             manipulability=k.manipulability, joint_limit_index=k.joint_limit_index,
-            score=float(score[i]), contact=e["candidate"], ik_solver=s.solver,
-            ik_attempts=s.attempts, seconds=e["seconds"],
+            score=float(score[i]), contact=e.candidate, ik_solver=s.solver,
+            ik_attempts=s.attempts, seconds=e.seconds,
         ))
     return grasps
 

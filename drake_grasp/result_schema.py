@@ -98,6 +98,8 @@ class GraspSchema(_Model):
     ik_solver: str
     ik_attempts: int
     seconds: dict[str, Number]
+    pregrasp_joint_positions: list[FiniteFloat] | None = None  # older files have none
+    approach: list[Matrix4] | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> GraspSchema:
@@ -118,6 +120,11 @@ class GraspSchema(_Model):
             _check_rigid(name, np.asarray(getattr(self, name)))
         _check_q(np.asarray(self.q), np.asarray(self.joint_positions),
                  np.asarray(self.X_W_root))
+        if self.pregrasp_joint_positions:  # empty: not computed
+            _same_length("pregrasp_joint_positions", self.pregrasp_joint_positions, nj,
+                         "joint_names")
+        for k, X in enumerate(self.approach or []):
+            _check_rigid(f"approach.{k}", np.asarray(X))
         return self
 
 
@@ -200,6 +207,8 @@ class PlanResultSchema(_Model):
     grasps: list[GraspSchema]
     contact_report: dict[str, Any]
     refinement: dict[str, Any]
+    verifications: list[dict[str, Any]] | None = None
+    scene: dict[str, Any] | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> PlanResultSchema:
@@ -209,6 +218,9 @@ class PlanResultSchema(_Model):
                                  f"n_fingers = {self.n_fingers}")
             if grasp.joint_names != self.hand.joint_names:
                 raise ValueError(f"grasps.{k}.joint_names differ from hand.joint_names")
+        if self.verifications is not None and len(self.verifications) != len(self.grasps):
+            raise ValueError(f"{len(self.verifications)} verifications for "
+                             f"{len(self.grasps)} grasps")
         return self
 
 

@@ -18,14 +18,14 @@ What is simulated (every choice below is **[ours]**; METHOD B only names the tes
   rubber pad; Hunt-Crossley dissipation 5 s/m) and the object's convex pieces rigid ones, so
   each fingertip touches through a pressure patch that also resists torsion about the normal
   (the soft-finger model the planner's force closure and wrench program assume); every other
-  pair (phalanges, palm) stays point contact. Measured on the benchmark
-  (``benchmarks/results``): two-finger pinches need the patch's torsion, they spin about
-  their axis with point contacts (n = 2, five hands, three objects: 19/22 pass hydroelastic,
-  4/22 point); multi-finger grasps do better with point contacts (4-5-finger hands on the 20
-  YCB objects: 121/132 point, 50/86 hydroelastic over the first 56 plans: objects creep and
-  turn under the sustained push, which we do not understand yet). :func:`contact_model_in_use`
-  reports what Drake actually produced and the tests check it. A compliant tip's penetration
-  is its deformation (1-3 mm at a few newtons).
+  pair (phalanges, palm) stays point contact. Why "auto" chooses per finger count: a
+  two-finger pinch holds a torque about its axis only through the patch's torsion (with point
+  contacts the object spins about that axis), while with three or more fingers the
+  hydroelastic patches let objects creep and turn under a sustained push, which we do not
+  understand yet; the measurements behind both are in ``benchmarks/results``
+  (``verify_quick_2_fingers_hydroelastic``, ``verify_ycb_4-5_fingers``).
+  :func:`contact_model_in_use` reports what Drake actually produced and the tests check it.
+  A compliant tip's penetration is its deformation (1-3 mm at a few newtons).
 * **The hand**: its root body at the planned pose, **welded** by locking its floating-base
   joint (``Joint.Lock``; SAP removes locked degrees of freedom, so the palm does not move at
   all, as if bolted to a rigid arm). The hand joints are driven by the model's actuators under
@@ -102,7 +102,7 @@ from .errors import DrakeGraspError, InvalidParameterError, ResultFileError
 from .hands import HandDescription, load_hand
 from .objects import GraspObject, load_object
 from .plant import HandObjectPlant, build_plant
-from .wrench import balanced_squeeze, squeeze_force_needed
+from .wrench import balanced_squeeze, squeeze_to_hold
 
 VERIFICATION_FORMAT = "drake_grasp.Verification/1"
 DIRECTIONS: dict[str, tuple[float, float, float]] = {
@@ -354,7 +354,7 @@ class DirectionResult:
     reason: str
     trajectory: Trajectory
 
-    # The viewer's duck-typed trajectory interface (drake_grasp.viewer).
+    # The viewer's duck-typed trajectory interface (drake_grasp.viz.viewer).
     @property
     def times(self) -> np.ndarray:
         """``trajectory.times``."""
@@ -458,6 +458,22 @@ class VerificationResult:
                          f"{1000 * d.translation:6.1f} mm {d.rotation_deg:5.1f} deg{lost}")
         return "\n".join(lines)
 
+    def verdict(self) -> dict:
+        """The verdict without the trajectories (what a plan result stores next to its
+        grasp): passed, reason, the settle and per-direction motion, the squeeze, the
+        penetration, the contact model and the protocol's parameters."""
+        def motion(d: DirectionResult) -> dict:
+            return {"direction": d.direction, "passed": bool(d.passed),
+                    "translation": float(d.translation), "rotation_deg": float(d.rotation_deg),
+                    "lost_contact": list(d.lost_contact)}
+
+        return {"passed": bool(self.passed), "reason": self.reason,
+                "passed_directions": self.passed_directions,
+                "settle": motion(self.settle), "directions": [motion(d) for d in self.directions],
+                "squeeze_force": float(self.squeeze_force), "squeeze_limit": self.squeeze_limit,
+                "initial_penetration": float(self.initial_penetration),
+                "contact_model": self.contact_model, "params": dict(self.params)}
+
     def to_dict(self) -> dict:
         data = {f.name: getattr(self, f.name) for f in fields(self)}
         data["format"] = VERIFICATION_FORMAT
@@ -522,6 +538,59 @@ def _system(hand: HandDescription, obj: GraspObject, params: VerificationParamet
     return _SYSTEMS[key]
 
 
+@dataclass(frozen=True)
+class SqueezeCommand:
+    """The squeeze as the position servos command it (:func:`squeeze_command`).
+
+    Attributes:
+        forces: (n, 3) the fingertip forces on the object after scaling (N).
+        joint_offsets: (na,) commanded actuator positions past the contact posture, tau / Kp.
+        scale: the one factor applied to the balanced squeeze (keeps its balance).
+        limit: "" (the squeeze as wanted, or raised to the minimum travel), "effort" (capped
+            at ``squeeze_effort_fraction`` of an effort limit) or "travel" (capped at
+            ``max_squeeze_travel`` of commanded fingertip travel).
+    """
+
+    forces: np.ndarray
+    joint_offsets: np.ndarray
+    scale: float
+    limit: str
+
+
+def squeeze_command(jacobians: np.ndarray, forces: np.ndarray, kp: np.ndarray,
+                    effort: np.ndarray, params: VerificationParameters) -> SqueezeCommand:
+    """Scale a balanced squeeze ``forces`` (n, 3) to what the hand's position servos can
+    command **[ours]** (module docstring, "Squeeze"): with fingertip Jacobians ``jacobians``
+    (n, 3, na) over the actuators, torques tau = sum J_i^T f_i, offsets dq = tau / Kp. One
+    factor for all fingers (the balance is kept): up until every fingertip is commanded at
+    least ``params.min_squeeze_travel`` past its contact, then down within
+    ``params.squeeze_effort_fraction`` of every effort limit, then within
+    ``params.max_squeeze_travel``. Actuators without a gain (Kp = 0) get no offset; zero
+    effort limits are not limits."""
+    jacobians = np.asarray(jacobians, float)
+    forces = np.asarray(forces, float)
+    kp, effort = np.asarray(kp, float), np.asarray(effort, float)
+    n = len(forces)
+    tau = np.einsum("ijq,ij->q", jacobians, forces)
+    limited = effort > 0
+    ratio = float(np.max(np.abs(tau[limited]) / effort[limited])) if limited.any() else 0.0
+    dq = np.divide(tau, kp, out=np.zeros_like(tau), where=kp > 0)
+    travels = np.array([float(np.linalg.norm(jacobians[i] @ dq)) for i in range(n)])
+    # A light object asks for so little force that a stiff finger would be commanded a
+    # fraction of a millimetre past its contact, less than the IK's contact tolerance: press
+    # harder (in balance) until every finger travels at least min_squeeze_travel.
+    scale, limit = 1.0, ""
+    if travels.size and 0 < travels.min() < params.min_squeeze_travel:
+        scale = params.min_squeeze_travel / travels.min()
+    if ratio * scale > params.squeeze_effort_fraction:
+        scale, limit = params.squeeze_effort_fraction / ratio, "effort"
+    travel = float(travels.max()) * scale if travels.size else 0.0
+    if travel > params.max_squeeze_travel:
+        scale *= params.max_squeeze_travel / travel
+        limit = "travel"
+    return SqueezeCommand(forces * scale, dq * scale, float(scale), limit)
+
+
 class _Run:
     """One grasp's simulation state: the diagram context, ports and measurement helpers."""
 
@@ -574,13 +643,13 @@ class _Run:
         if params.squeeze_force is not None:
             squeeze = float(params.squeeze_force)
         else:
-            squeeze = squeeze_force_needed(
+            squeeze = squeeze_to_hold(
                 obj.mass, max(n, 1), params.design_friction,
                 push_factor=params.force_magnitude(obj.mass) / (obj.mass * GRAVITY),
-                safety=params.squeeze_safety, g=GRAVITY, weight=params.gravity)
-            planned = np.asarray(getattr(grasp, "finger_max_normal_force", ()), float)
-            if params.squeeze_covers_design_loads and planned.size and np.isfinite(planned).all():
-                squeeze = max(squeeze, float(planned.mean()))
+                safety=params.squeeze_safety,
+                design_normal_forces=getattr(grasp, "finger_max_normal_force", None)
+                if params.squeeze_covers_design_loads else None,
+                g=GRAVITY, weight=params.gravity)
         world = plant.world_frame()
         points = np.asarray(grasp.contact_points, float)
         normals = np.asarray(grasp.contact_normals, float)
@@ -615,27 +684,12 @@ class _Run:
         f_squeeze = balanced_squeeze(points, normals, obj.com, squeeze, params.design_friction)
         if f_squeeze is None:  # the contacts cannot squeeze in balance: press along normals
             f_squeeze = -squeeze * normals / np.linalg.norm(normals, axis=1, keepdims=True)
-        tau = np.einsum("ijq,ij->q", jacobians, f_squeeze)
-        limited = self.effort > 0
-        ratio = np.max(np.abs(tau[limited]) / self.effort[limited]) if limited.any() else 0.0
-        dq = np.divide(tau, self.kp, out=np.zeros_like(tau), where=self.kp > 0)
-        travels = np.array([float(np.linalg.norm(jacobians[i] @ dq)) for i in range(n)])
-        # A light object asks for so little force that a stiff finger would be commanded a
-        # fraction of a millimetre past its contact, less than the IK's contact tolerance:
-        # press harder (in balance) until every finger travels at least min_squeeze_travel.
-        scale, self.squeeze_limit = 1.0, ""
-        if travels.min() > 0 and travels.min() < params.min_squeeze_travel:
-            scale = params.min_squeeze_travel / travels.min()
-        if ratio * scale > params.squeeze_effort_fraction:
-            scale, self.squeeze_limit = params.squeeze_effort_fraction / ratio, "effort"
-        travel = float(travels.max()) * scale
-        if travel > params.max_squeeze_travel:
-            scale *= params.max_squeeze_travel / travel
-            self.squeeze_limit = "travel"
+        command = squeeze_command(jacobians, f_squeeze, self.kp, self.effort, params)
+        self.squeeze_limit = command.limit
         self.squeeze_wanted = squeeze
-        self.squeeze_forces = f_squeeze * scale
+        self.squeeze_forces = command.forces
         self.squeeze = float(np.mean(-np.sum(self.squeeze_forces * normals, axis=1)))
-        q_desired += dq * scale
+        q_desired += command.joint_offsets
         # The fingers close until they touch, then squeeze: where a finger's real collision
         # geometry starts short of the object (the planner's contact sphere is an
         # approximation of a mesh fingertip, within the IK's tolerance), its command also
@@ -1142,6 +1196,21 @@ def verify_result(result: Any, hand: HandDescription | str | Path | None = None,
 SIMULATION_FAILURES: tuple[type[Exception], ...] = (RuntimeError, ValueError, ArithmeticError)
 
 
+def verify(result: Any, params: VerificationParameters | None = None, *,
+           hand: HandDescription | str | Path | None = None,
+           obj: GraspObject | str | Path | None = None,
+           progress: Callable[[int, int], None] | None = None) -> list[VerificationResult]:
+    """Verify every grasp of a plan result in the Drake simulation (module docstring: the
+    protocol): one :class:`VerificationResult` per grasp, in order (:func:`verify_result`).
+    The hand and the object default to the ones the result names (its model path and object
+    source); pass them when the result was planned on objects built in memory.
+    ``result.with_verifications(verdicts)`` is the result with each verdict next to its grasp
+    (what ``to_json`` then writes)."""
+    if not hasattr(result, "grasps") or hasattr(result, "plan"):
+        raise InvalidParameterError("verify: give a PlanResult (GraspPlanner.plan's answer)")
+    return verify_result(result, hand, obj, params, progress=progress)
+
+
 def _first_line(error: BaseException) -> str:
     text = str(error).strip()
     line = text.splitlines()[0] if text else ""
@@ -1364,6 +1433,7 @@ __all__ = [
     "parameters_from_args",
     "run_verify_command",
     "verifications_to_json",
+    "verify",
     "verify_and_report",
     "verify_grasp",
     "verify_result",

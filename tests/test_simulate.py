@@ -319,6 +319,28 @@ def test_baseline_candidates(allegro, sphere):
     assert "antipodal" in refined.contact_report.message
 
 
+def test_surface_approach_candidates_face_the_object_from_outside(sphere):
+    planner = dg.GraspPlanner(dg.bundled_hand("three_finger_hand"))
+    sets = baselines.surface_approach_candidates(planner, sphere, 3, 6, seed=2,
+                                                 max_tilt_deg=0.0)
+    again = baselines.surface_approach_candidates(planner, sphere, 3, 6, seed=2,
+                                                  max_tilt_deg=0.0)
+    assert len(sets) == 6
+    for a, b in zip(sets, again, strict=True):
+        np.testing.assert_array_equal(a.points, b.points)  # deterministic in the seed
+        assert a.points.shape == (3, 3) and a.fingers[0] == "thumb"
+        # on the surface, with outward normals
+        np.testing.assert_allclose(np.linalg.norm(a.points, axis=1), 0.04, atol=1e-3)
+        assert np.all(np.einsum("ij,ij->i", a.normals, a.points) > 0)
+        # no tilt on a sphere: the palm direction is the radial hull normal at q, and the
+        # fingertips' centroid sits on that side of the centre
+        d = a.palm_direction
+        assert abs(np.linalg.norm(d) - 1.0) < 1e-9
+        assert a.points.mean(axis=0) @ d > 0
+    with pytest.raises(dg.InvalidParameterError):
+        baselines.surface_approach_candidates(planner, sphere, 3, 0)
+
+
 @pytest.mark.slow
 def test_sphere_held_by_four_fingers_and_slips_when_slippery(allegro, sphere):
     result = allegro.plan(sphere, n_fingers=4, num_grasps=2)
@@ -369,3 +391,51 @@ def test_human_hand_five_fingers():
         pytest.skip(result.refinement.message)
     verified = simulate.verify_result(result, planner.hand, obj)
     assert verified and all(v.contact_model in ("point", "none") for v in verified)
+
+
+# The squeeze the servos command: a pure function with known answers (one joint per finger,
+# fingertip moving along x with unit lever, two fingers pressing against each other).
+def _pinch_jacobians() -> np.ndarray:
+    jacobians = np.zeros((2, 3, 2))
+    jacobians[0, 0, 0] = 1.0  # finger 0's joint moves its tip along +x (1 m/rad)
+    jacobians[1, 0, 1] = -1.0  # finger 1's joint moves its tip along -x
+    return jacobians
+
+
+def test_squeeze_command_as_wanted_when_within_every_limit():
+    from drake_grasp.simulate import squeeze_command
+
+    forces = np.array([[2.0, 0, 0], [-2.0, 0, 0]])  # 2 N each, in balance
+    command = squeeze_command(_pinch_jacobians(), forces, kp=np.array([500.0, 500.0]),
+                              effort=np.array([10.0, 10.0]), params=VerificationParameters())
+    assert command.limit == "" and command.scale == pytest.approx(1.0)
+    np.testing.assert_allclose(command.joint_offsets, [2.0 / 500, 2.0 / 500])  # tau / Kp
+    np.testing.assert_allclose(command.forces, forces)
+
+
+def test_squeeze_command_raised_to_the_minimum_travel_then_capped_by_effort():
+    from drake_grasp.simulate import squeeze_command
+
+    params = VerificationParameters()  # min travel 1 mm, 90 % of effort, max travel 2 cm
+    forces = np.array([[0.1, 0, 0], [-0.1, 0, 0]])
+    stiff = squeeze_command(_pinch_jacobians(), forces, np.array([1000.0, 1000.0]),
+                            np.array([10.0, 10.0]), params)
+    # 0.1 N / 1000 N/m = 0.1 mm of travel: raised ten times, to 1 mm
+    assert stiff.limit == "" and stiff.scale == pytest.approx(10.0)
+    np.testing.assert_allclose(np.abs(stiff.joint_offsets), [1e-3, 1e-3])
+    weak = squeeze_command(_pinch_jacobians(), forces, np.array([1000.0, 1000.0]),
+                           np.array([0.5, 0.5]), params)
+    # the raise would need 1 N m of a 0.5 N m joint: capped at 90 % of it, 0.45 N
+    assert weak.limit == "effort"
+    np.testing.assert_allclose(np.abs(weak.forces[:, 0]), [0.45, 0.45])
+
+
+def test_squeeze_command_capped_by_travel_on_a_soft_servo():
+    from drake_grasp.simulate import squeeze_command
+
+    forces = np.array([[5.0, 0, 0], [-5.0, 0, 0]])
+    command = squeeze_command(_pinch_jacobians(), forces, np.array([50.0, 50.0]),
+                              np.array([100.0, 100.0]), VerificationParameters())
+    # 5 N / 50 N/m = 10 cm of travel > 2 cm: scaled to 2 cm, i.e. 1 N
+    assert command.limit == "travel" and command.scale == pytest.approx(0.2)
+    np.testing.assert_allclose(np.abs(command.joint_offsets), [0.02, 0.02])

@@ -24,6 +24,12 @@ from hostile_corpus import MUG, REPO, THREE_FINGER, run_cli, use_private_cache
 
 import drake_grasp as dg
 from drake_grasp import decomposition
+from drake_grasp.errors import (
+    DegenerateMeshError,
+    DisconnectedMeshError,
+    MeshUnitsError,
+    ResultFileError,
+)
 from drake_grasp.hands import cache as hand_cache
 from drake_grasp.simulate import VerificationParameters, verify_grasp
 
@@ -248,10 +254,10 @@ def test_voxel_resolution_is_checked(resolution):
 
 def test_flat_and_separate_meshes_raise_package_errors():
     square = np.array([[0, 0, 0], [0.1, 0, 0], [0.1, 0.1, 0], [0, 0.1, 0]], float)
-    with pytest.raises(dg.DegenerateMeshError, match="flat"):
+    with pytest.raises(DegenerateMeshError, match="flat"):
         dg.load_object(trimesh.Trimesh(square, [[0, 1, 2], [0, 2, 3]]))
     two = trimesh.util.concatenate([BALL, BALL.copy().apply_translation([0.0, 0.0, 0.15])])
-    with pytest.raises(dg.DisconnectedMeshError, match="2 separate bodies"):
+    with pytest.raises(DisconnectedMeshError, match="2 separate bodies"):
         dg.load_object(two)
     big = trimesh.creation.icosphere(3, radius=0.05).apply_translation([0.0, 0.0, 0.15])
     largest = dg.load_object(trimesh.util.concatenate([BALL, big]), largest_body=True)
@@ -277,7 +283,7 @@ def test_cog_must_lie_in_the_convex_hull():
 def test_the_units_hint_makes_the_object_hand_sized():
     for extents, scale in (((6.0, 6.0, 8.0), "0.01"), ((60.0, 60.0, 80.0), "0.001"),
                            ((30.0, 30.0, 30.0), "0.01"), ((300.0, 250.0, 200.0), "0.001")):
-        with pytest.raises(dg.MeshUnitsError, match=f"scale={scale} "):
+        with pytest.raises(MeshUnitsError, match=f"scale={scale} "):
             dg.load_object(trimesh.creation.box(extents=extents))
 
 
@@ -309,15 +315,15 @@ def mug_result() -> dg.PlanResult:
 def test_plan_result_load_names_the_field(mug_result, tmp_path):
     data = mug_result.to_dict()
     data["grasps"][0]["joint_positions"][0] = math.nan
-    with pytest.raises(dg.ResultFileError, match=r"grasps\.0\.joint_positions\.0"):
+    with pytest.raises(ResultFileError, match=r"grasps\.0\.joint_positions\.0"):
         dg.PlanResult.load(json.dumps(data))
-    with pytest.raises(dg.ResultFileError, match="is a directory"):
+    with pytest.raises(ResultFileError, match="is a directory"):
         dg.PlanResult.load(tmp_path)
     binary = tmp_path / "binary.json"
     binary.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(range(256)))
-    with pytest.raises(dg.ResultFileError, match="not UTF-8"):
+    with pytest.raises(ResultFileError, match="not UTF-8"):
         dg.PlanResult.load(binary)
-    with pytest.raises(dg.ResultFileError, match="null"):
+    with pytest.raises(ResultFileError, match="null"):
         dg.PlanResult.from_dict(None)
     assert dg.PlanResult.load(mug_result.to_json()).to_json() == mug_result.to_json()
 
