@@ -1,8 +1,9 @@
 """Stage 1, objects: load, validate and repair a triangle mesh; mass properties (METHOD A1).
 
 The object is a rigid body given by a triangle mesh in metres. Loading checks the input
-(missing file, unreadable file, empty mesh, NaN/inf coordinates, all-degenerate faces, a size
-that says millimetres) and repairs what can be repaired (duplicate vertices, degenerate and
+(missing file, unreadable or binary file, empty mesh, NaN/inf coordinates, all-degenerate
+faces, a flat mesh with no volume, a size that says millimetres or centimetres, several
+separate bodies) and repairs what can be repaired (duplicate vertices, degenerate and
 duplicate faces, inconsistent winding, small holes). Scanned meshes are often not watertight;
 their mass properties then come from a documented fallback, reported in ``mass_method``:
 
