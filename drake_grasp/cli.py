@@ -33,12 +33,15 @@ import json
 import sys
 import textwrap
 import traceback
+import warnings
 from collections.abc import Sequence
 from enum import IntEnum
 from pathlib import Path
+from typing import Any, NoReturn
 
 import numpy as np
 
+from ._files import atomic_write, check_output_path, same_file
 from ._version import __version__
 from .errors import DrakeGraspError, InvalidParameterError
 from .objects import DEFAULT_DENSITY, GraspObject, load_object
@@ -71,6 +74,8 @@ EXIT_STATUS_MEANING: dict[ExitStatus, str] = {
 }
 
 EPILOG_TITLE = "exit status:"
+LARGEST_BODY_HELP = ("when the mesh holds several separate bodies, plan on the largest "
+                     "(default: refuse such a mesh)")
 
 
 def exit_status_epilog() -> str:
@@ -92,6 +97,15 @@ class _HelpFormatter(argparse.HelpFormatter):
         return super()._fill_text(text, width, indent)
 
 
+class _ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser whose usage errors are one line on stderr (exit status 2), like
+    every other bad input, instead of the usage text and the error."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(ExitStatus.BAD_INPUT,
+                  f"drake-grasp: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def _add_debug_argument(parser: argparse.ArgumentParser, *, top_level: bool) -> None:
     """``--debug`` on the top-level parser (default False) and on each command (no default,
     so the command's parser does not reset a ``--debug`` given before the command)."""
@@ -101,7 +115,7 @@ def _add_debug_argument(parser: argparse.ArgumentParser, *, top_level: bool) -> 
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _ArgumentParser(
         prog="drake-grasp",
         description="Grasp planning for multi-fingered hands (grasping regions, cone-sampled "
         "candidates, hierarchical ranking, force closure).",
@@ -132,6 +146,7 @@ def _build_parser() -> argparse.ArgumentParser:
     contacts.add_argument("--density", type=float, default=DEFAULT_DENSITY,
                           help=f"density in kg/m^3 (default {DEFAULT_DENSITY:g})")
     contacts.add_argument("--mass", type=float, help="total mass in kg (overrides --density)")
+    contacts.add_argument("--largest-body", action="store_true", help=LARGEST_BODY_HELP)
     contacts.add_argument("--friction", type=float, default=PipelineParameters.friction,
                           help=f"friction coefficient mu (default {PipelineParameters.friction})")
     contacts.add_argument("--fingertip-radius", type=float,
@@ -174,12 +189,14 @@ def _build_parser() -> argparse.ArgumentParser:
                       help="override the centre of gravity (metres, mesh frame)")
     plan.add_argument("--scale", type=float, help="multiply the mesh coordinates by this")
     plan.add_argument("--mass", type=float, help="object mass in kg (default: from density)")
+    plan.add_argument("--largest-body", action="store_true", help=LARGEST_BODY_HELP)
     plan.add_argument("--friction", type=float, default=PipelineParameters.friction,
                       help=f"friction coefficient (default {PipelineParameters.friction})")
     plan.add_argument("--max-finger-force", type=float, default=10.0,
                       help="per-finger normal-force limit for the wrench margin, N (default 10)")
     plan.add_argument("--time-budget", type=float,
-                      help="seconds allowed for refinement (default: no limit)")
+                      help="seconds allowed for the whole plan: contact pipeline, convex "
+                      "decomposition and refinement (default: no limit)")
     plan.add_argument("--aperture-fraction", type=float, default=None,
                       help="fraction of the hand's derived maximum aperture the contact "
                       "pipeline uses (default: 1.0 for a gripper, whose derived aperture is its "
@@ -305,7 +322,7 @@ def _plan(args: argparse.Namespace) -> int:
     from .planner import GraspPlanner, PlannerConfig
 
     obj = load_object(args.object, scale=args.scale, mass=args.mass, cog=args.cog,
-                      cloud=_cloud_parameters(args))
+                      cloud=_cloud_parameters(args), largest_body=args.largest_body)
     scene = _scene(args, obj)
     if scene is not None:
         scene.check_resting(obj)  # a clear error before any planning
@@ -364,7 +381,8 @@ def _plan(args: argparse.Namespace) -> int:
 def _contacts(args: argparse.Namespace) -> int:
     """``drake-grasp contacts``: OK when force-closure contact sets were found, else NO_GRASP."""
     obj = load_object(args.object, scale=args.scale, density=args.density, mass=args.mass,
-                      cog=args.cog, cloud=_cloud_parameters(args))
+                      cog=args.cog, cloud=_cloud_parameters(args),
+                      largest_body=args.largest_body)
     hand = HandParameters(fingertip_radius=args.fingertip_radius,
                           max_aperture=args.max_aperture)
     params = PipelineParameters(friction=args.friction, num_grasps=args.grasps)
@@ -378,13 +396,44 @@ def _contacts(args: argparse.Namespace) -> int:
             print(f"{g.rank:>4} {g.distribution:6.3f} {g.extension:10.3g} {g.curvature:4.0f} "
                   f"{g.isotropy:6.3f} {g.epsilon:8.4f}  {', '.join(g.curvature_classes)}")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(plan.to_dict(hand, params), indent=1))
+        atomic_write(args.json, json.dumps(plan.to_dict(hand, params), indent=1))
         print(f"wrote {args.json}")
     if not plan.grasps:
         print(f"drake-grasp: no {args.fingers}-finger grasp found (the report above says why)",
               file=sys.stderr)
     return ExitStatus.OK if plan.grasps else ExitStatus.NO_GRASP
+
+
+#: The output options of every command (argparse destination -> option), and the inputs an
+#: output must not overwrite.
+_OUTPUT_OPTIONS = {"out": "--out", "json": "--json", "html": "--html",
+                   "verify_out": "--verify-out"}
+_INPUT_OPTIONS = {"object": "the object file", "result": "the plan result", "hand": "--hand"}
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Check, before any work, that every output option names a file that can be written
+    (:func:`~drake_grasp._files.check_output_path`), that no two outputs are the same file and
+    that no output is one of the command's input files (it would be overwritten).
+    Raises :class:`~drake_grasp.errors.OutputPathError`."""
+    from .errors import OutputPathError
+
+    outputs = [(flag, getattr(args, name)) for name, flag in _OUTPUT_OPTIONS.items()
+               if getattr(args, name, None) is not None]
+    if getattr(args, "verify_out", None) is not None and not getattr(args, "verify", True):
+        raise OutputPathError("--verify-out needs --verify (nothing would be written)")
+    for flag, path in outputs:
+        check_output_path(path, flag)
+    for k, (flag, path) in enumerate(outputs):
+        for other_flag, other in outputs[k + 1:]:
+            if same_file(path, other):
+                raise OutputPathError(f"{flag} and {other_flag} are the same file {path}: "
+                                      "one would overwrite the other")
+        for name, what in _INPUT_OPTIONS.items():
+            source = getattr(args, name, None)
+            if source is not None and Path(source).exists() and same_file(source, path):
+                raise OutputPathError(f"{flag} {path} is {what}: writing it would destroy "
+                                      "the input; give another path")
 
 
 def _simulation_failure(error: BaseException) -> bool:
@@ -406,7 +455,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     args = parser.parse_args(argv)  # argparse's own usage errors exit with 2 (BAD_INPUT)
     debug = bool(getattr(args, "debug", False))
+    with warnings.catch_warnings():
+        # A warning is one line on stderr, like an error (not Python's file:line + source).
+        warnings.showwarning = _show_warning
+        return _run(args, debug)
+
+
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  file: Any = None, line: str | None = None) -> None:
+    print(f"drake-grasp: warning: {message}", file=sys.stderr)
+
+
+def _run(args: argparse.Namespace, debug: bool) -> int:
+    """Run the command of ``args`` and map its outcome to the exit status (see :func:`main`)."""
     try:
+        check_outputs(args)  # an unwritable output costs one line, not a plan
         return int(args.handler(args))
     except KeyboardInterrupt:
         print("drake-grasp: interrupted", file=sys.stderr)
