@@ -49,13 +49,22 @@ What is simulated (every choice below is **[ours]**; METHOD B only names the tes
   own weight is cancelled by feed-forward torques (``gravity_compensation``); optionally
   (``feedforward``) the grasp's optimized contact forces for gravity are added as well.
   Fingers the grasp does not use hold their posture.
-* **Protocol**: settle for ``settle_time`` from the planned posture (gravity on, no
-  disturbance); then, from that same settled state (a cloned context), for each direction
-  d in +x, -x, +y, -y, +z, -z, apply an external force ``F d`` at the object's CoG, ramped
-  linearly over ``ramp_time`` and held until ``disturb_time``, with F = k m g
-  (``force_factor`` = k, 1 by default). A direction passes when the object's CoG moved less
-  than ``max_translation`` and the object turned less than ``max_rotation_deg`` from the
-  settled pose, both measured as maxima over the recorded samples. The grasp passes when the
+* **Protocol** (``mode="hold"``): settle for ``settle_time`` from the planned posture
+  (gravity on, no disturbance); then, from that same settled state (a cloned context), for
+  each direction d in +x, -x, +y, -y, +z, -z, load the object so that its **net external
+  force** (gravity plus the applied push) is ``F d``, F = k m g (``force_factor`` = k, 1 by
+  default): "gravity turned to each axis", the DexGraspNet validation convention
+  (:data:`DISTURBANCE_CONVENTION`, also in every result's JSON as ``disturbance``). The push
+  applied at the CoG is therefore ``F d - m g_vec`` (g_vec the gravity vector, zero when
+  gravity is off), ramped linearly from zero over ``ramp_time`` and held until
+  ``disturb_time``; with k = 1 the six cases are: -z gravity alone (no push), +z a push of
+  2 m g up (the object's weight pulling it out of the hand upwards), and +-x, +-y a push of
+  m g sideways plus m g up (gravity replaced by a sideways weight). Why not the push alone
+  (``F d`` on top of gravity, the convention before issue 13): with k = 1 its +z push exactly
+  cancelled gravity, so that direction tested nothing (a slippery grasp, or none at all,
+  "passed" it). A direction passes when the object's CoG moved less than
+  ``max_translation`` and the object turned less than ``max_rotation_deg`` from the settled
+  pose, both measured as maxima over the recorded samples. The grasp passes when the
   settling itself stayed within the thresholds (from the planned pose) and every direction
   passes.
 * **DexGraspBench-like mode** (:meth:`VerificationParameters.dexgraspbench`): the issue's
@@ -84,6 +93,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import math
 import sys
@@ -108,6 +118,15 @@ DIRECTIONS: dict[str, tuple[float, float, float]] = {
     "-y": (0.0, -1.0, 0.0), "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0),
 }
 GRAVITY = 9.81
+#: What the hold mode's six disturbance cases are (module docstring), as its results say.
+DISTURBANCE_CONVENTION = (
+    "net external force F d on the object (gravity plus the applied push) for each d of +x, "
+    "-x, +y, -y, +z, -z: gravity turned to each axis (the DexGraspNet validation convention); "
+    "the push applied at the CoG is F d - m g_vec, F = k m g (force_mode 'weight') or k m "
+    "(force_mode 'mass'); with k = 1 and gravity on: -z is gravity alone, +z a 2 m g push up, "
+    "+-x and +-y a push of m g sideways plus m g up")
+#: The convention of results written before issue 13 (their JSON has no ``disturbance``).
+OLD_DISTURBANCE_CONVENTION = "push F d applied on top of gravity (before issue 13)"
 
 
 class SimulationDivergedError(DrakeGraspError, RuntimeError):
@@ -250,8 +269,17 @@ class VerificationParameters:
         return cls(**base)
 
     def force_magnitude(self, mass: float) -> float:
-        """The disturbance force (N) for an object of ``mass`` kg."""
+        """The disturbance F (N) for an object of ``mass`` kg: the net external force's
+        magnitude in each direction."""
         return self.force_factor * mass * (GRAVITY if self.force_mode == "weight" else 1.0)
+
+    def disturbance(self, mass: float, direction: str) -> tuple[np.ndarray, np.ndarray]:
+        """(push, net) for ``direction`` (a key of :data:`DIRECTIONS`): the push applied at
+        the CoG, F d - m g_vec, and the net external force F d it makes with gravity
+        (:data:`DISTURBANCE_CONVENTION`), N, world frame."""
+        net = self.force_magnitude(mass) * np.asarray(DIRECTIONS[direction], float)
+        g_vec = np.array([0.0, 0.0, -GRAVITY]) if self.gravity else np.zeros(3)
+        return net - mass * g_vec, net
 
     def to_dict(self) -> dict:
         data = asdict(self)
@@ -295,7 +323,9 @@ class DirectionResult:
 
     Attributes:
         direction: "+x", ..., "-z" (or "settle" for the settling phase).
-        force: (3,) the applied force at full strength (N, world frame).
+        force: (3,) the push applied at the CoG at full strength (N, world frame).
+        net_force: (3,) the net external force on the object at full strength, gravity plus
+            ``force`` (N; :data:`DISTURBANCE_CONVENTION`).
         passed: translation and rotation within the thresholds.
         translation: largest CoG displacement from the phase's start (m).
         rotation_deg: largest rotation from the phase's start (degrees).
@@ -323,6 +353,7 @@ class DirectionResult:
     max_penetration: float
     reason: str
     trajectory: Trajectory
+    net_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     # The viewer's duck-typed trajectory interface (drake_grasp.viz.viewer).
     @property
@@ -343,6 +374,7 @@ class DirectionResult:
     def to_dict(self) -> dict:
         data = {f.name: getattr(self, f.name) for f in fields(self)}
         data["force"] = self.force.tolist()
+        data["net_force"] = np.asarray(self.net_force, float).tolist()
         data["lost_contact"] = list(self.lost_contact)
         data["lost_contact_times"] = list(self.lost_contact_times)
         data["no_contact"] = list(self.no_contact)
@@ -353,6 +385,7 @@ class DirectionResult:
     def from_dict(cls, data: dict) -> DirectionResult:
         data = dict(data)
         data["force"] = np.asarray(data["force"], float)
+        data["net_force"] = np.asarray(data.get("net_force", np.zeros(3)), float)
         for name in ("lost_contact", "lost_contact_times", "no_contact"):
             data[name] = tuple(data[name])
         data["trajectory"] = Trajectory.from_dict(data["trajectory"])
@@ -386,6 +419,7 @@ class VerificationResult:
         timed_out: the wall-time cap stopped it.
         seconds, cpu_seconds: wall and CPU time of the verification.
         params: the :class:`VerificationParameters` as a dictionary.
+        disturbance: what the six directions are (:data:`DISTURBANCE_CONVENTION`).
     """
 
     passed: bool
@@ -408,6 +442,7 @@ class VerificationResult:
     seconds: float
     cpu_seconds: float
     params: dict = field(default_factory=dict)
+    disturbance: str = DISTURBANCE_CONVENTION
 
     @property
     def passed_directions(self) -> int:
@@ -442,7 +477,8 @@ class VerificationResult:
                 "settle": motion(self.settle), "directions": [motion(d) for d in self.directions],
                 "squeeze_force": float(self.squeeze_force), "squeeze_limit": self.squeeze_limit,
                 "initial_penetration": float(self.initial_penetration),
-                "contact_model": self.contact_model, "params": dict(self.params)}
+                "contact_model": self.contact_model, "disturbance": self.disturbance,
+                "params": dict(self.params)}
 
     def to_dict(self) -> dict:
         data = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -460,6 +496,7 @@ class VerificationResult:
         data = dict(data)
         data.pop("format", None)
         data.setdefault("squeeze_limit", "")
+        data.setdefault("disturbance", OLD_DISTURBANCE_CONVENTION)
         data["squeeze_forces"] = np.asarray(data.get("squeeze_forces", np.zeros((0, 3))),
                                             float).reshape(-1, 3)
         data["settle"] = DirectionResult.from_dict(data["settle"])
@@ -997,7 +1034,7 @@ def verify_grasp(hand: HandDescription | str | Path, obj: GraspObject | str | Pa
     directions = []
     timed_out = stopped
     for label in params.directions:
-        force = force_mag * np.asarray(DIRECTIONS[label])
+        force, net = params.disturbance(obj.mass, label)
         if timed_out:
             directions.append(DirectionResult(
                 direction=label, force=force, passed=False, translation=math.nan,
@@ -1006,15 +1043,16 @@ def verify_grasp(hand: HandDescription | str | Path, obj: GraspObject | str | Pa
                 max_penetration=math.nan, reason=f"time cap: {label} not simulated",
                 trajectory=Trajectory(np.zeros(0), np.zeros((0, 7)),
                                       np.zeros((0, len(hand.joint_names))),
-                                      np.zeros((0, len(run.fingers)), bool))))
+                                      np.zeros((0, len(run.fingers)), bool)),
+                net_force=net))
             continue
         context = settled.Clone()
         traj, depth, stopped, seen = run.simulate(context, params.disturb_time, force, label,
                                                   deadline)
         kinds |= seen
-        directions.append(_phase_result(run, label, force, traj, settled_pose,
-                                        settled_contacts, settled_depth, depth, stopped,
-                                        params))
+        directions.append(dataclasses.replace(
+            _phase_result(run, label, force, traj, settled_pose, settled_contacts,
+                          settled_depth, depth, stopped, params), net_force=net))
         timed_out = timed_out or stopped
     failed = [d for d in directions if not d.passed]
     passed = settle.passed and not failed
@@ -1194,8 +1232,9 @@ def failed_verification(hand: HandDescription, obj: GraspObject, grasp: Any,
     magnitude = params.force_magnitude(obj.mass)
     return VerificationResult(
         passed=False, reason=reason, settle=not_simulated("settle", np.zeros(3)),
-        directions=tuple(not_simulated(label, magnitude * np.asarray(DIRECTIONS[label]))
-                         for label in params.directions),
+        directions=tuple(dataclasses.replace(not_simulated(label, push), net_force=net)
+                         for label in params.directions
+                         for push, net in [params.disturbance(obj.mass, label)]),
         fingers=fingers, joint_names=tuple(hand.joint_names),
         X_W_root=np.asarray(getattr(grasp, "X_W_root", np.eye(4)), float),
         initial_penetration=math.nan, max_penetration=math.nan, squeeze_force=0.0,
@@ -1247,7 +1286,8 @@ def add_verify_arguments(parser: argparse.ArgumentParser, *, standalone: bool = 
     parser.add_argument("--sim-friction", type=float,
                         help="friction in the simulation (default: the plan's)")
     parser.add_argument("--force-factor", type=float, default=defaults.force_factor,
-                        help="disturbance k x m g (default 1)")
+                        help="hold mode: the net force on the object (gravity plus the push) "
+                        "is k x m g along each of +-x, +-y, +-z (default 1)")
     parser.add_argument("--time-step", type=float, default=defaults.time_step,
                         help=f"simulation time step, s (default {defaults.time_step})")
     parser.add_argument("--max-translation", type=float, default=defaults.max_translation,
@@ -1284,7 +1324,8 @@ def add_verify_command(subparsers: Any) -> argparse.ArgumentParser:
         "verify",
         help="verify planned grasps in a Drake physics simulation (squeeze, then disturb)",
         description="Load a PlanResult, hold each grasp's hand at its planned palm pose, "
-        "squeeze, then push the object with k x m g along +-x, +-y, +-z from the settled "
+        "squeeze, then load the object so that its net force (gravity plus the push) is "
+        "k x m g along +-x, +-y, +-z in turn (gravity turned to each axis) from the settled "
         "state; a grasp passes when the object stays within the thresholds in every "
         "direction. The exit status is in the table below (0: at least one grasp passed, 3: "
         "none did, 1: the plan has no grasp).")

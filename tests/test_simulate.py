@@ -54,12 +54,19 @@ def test_sphere_held_by_three_fingers_passes(held, sphere_plan):
     assert held.passed, held.summary()
     assert held.reason == ""
     assert [d.direction for d in held.directions] == ["+x", "-x", "+y", "-y", "+z", "-z"]
+    mg = 9.81 * sphere_plan.object_info["mass"]
     for d in held.directions:
         assert d.passed and d.translation < 0.02 and d.rotation_deg < 15
         assert not d.lost_contact and not d.no_contact
-        np.testing.assert_allclose(np.linalg.norm(d.force), held.force_magnitude)
+        # Gravity turned to each axis: the net force is k m g along d, the push is that
+        # minus gravity (so -z pushes nothing and +z pulls 2 m g up).
+        d_unit = np.asarray(simulate.DIRECTIONS[d.direction])
+        np.testing.assert_allclose(d.net_force, held.force_magnitude * d_unit)
+        np.testing.assert_allclose(d.force, d.net_force + np.array([0.0, 0.0, mg]), atol=1e-12)
     # k = 1: the disturbance is the object's weight.
-    assert held.force_magnitude == pytest.approx(9.81 * sphere_plan.object_info["mass"])
+    assert held.force_magnitude == pytest.approx(mg)
+    assert held.disturbance == simulate.DISTURBANCE_CONVENTION
+    assert "gravity turned to each axis" in held.verdict()["disturbance"]
     assert held.initial_penetration < 1e-3
     assert held.contact_model == "point"  # no hydroelastic properties: point contact
     assert held.fingers == sphere_plan.best.fingers
@@ -181,6 +188,49 @@ def test_deterministic(allegro, sphere, sphere_plan, held):
     again, = simulate.verify_result(allegro, obj=sphere, grasps=[sphere_plan.best])
     for a, b in zip(again.directions, held.directions, strict=True):
         np.testing.assert_array_equal(a.trajectory.object_pose, b.trajectory.object_pose)
+
+
+def _rotated(grasp, R: np.ndarray):
+    """``grasp`` turned by the rotation ``R`` about the object frame's origin (a symmetry of a
+    sphere centred there: the same grasp with gravity pointing elsewhere on the object)."""
+    T = np.eye(4)
+    T[:3, :3] = R
+    return dataclasses.replace(
+        grasp, X_W_root=T @ grasp.X_W_root, X_W_palm=T @ grasp.X_W_palm,
+        contact_points=grasp.contact_points @ R.T, contact_normals=grasp.contact_normals @ R.T,
+        sphere_centers=grasp.sphere_centers @ R.T, forces=grasp.forces @ R.T)
+
+
+def _rotation_taking(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The rotation about a x b taking unit vector ``a`` to unit vector ``b``."""
+    v, c = np.cross(a, b), float(a @ b)
+    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + K + K @ K / (1.0 + c)
+
+
+def test_plus_z_loads_the_grasp_gravity_turned_to_each_axis(allegro, sphere, sphere_plan):
+    """Issue 13: a slippery grasp (friction 0.01, no squeeze: the fingers hold their posture)
+    turned so that gravity points into its fingertips' cradle (along the sum of the outward
+    contact normals) is held by the contact normals alone: it settles and passes -z (gravity
+    alone). The +z case must load it: its net force is m g up, which nothing holds, so it
+    slips. With the push-only convention (before issue 13) the +z push cancelled gravity and
+    this case passed."""
+    grasp = sphere_plan.best
+    down = grasp.contact_normals.sum(axis=0)
+    cradle = _rotated(grasp, _rotation_taking(down / np.linalg.norm(down),
+                                              np.array([0.0, 0.0, -1.0])))
+    v = verify_grasp(allegro.hand, sphere, cradle,
+                     VerificationParameters(friction=0.01, squeeze_force=0.0,
+                                            directions=("-z", "+z")))
+    minus, plus = v.directions
+    assert v.settle.passed, v.summary()  # held under gravity, friction 0.01
+    assert minus.passed, v.summary()  # -z is gravity alone
+    assert not plus.passed and "slipped along +z" in plus.reason, v.summary()
+    assert plus.translation > 0.02
+    mg = 9.81 * sphere.mass
+    np.testing.assert_allclose(plus.net_force, [0.0, 0.0, mg])
+    np.testing.assert_allclose(plus.force, [0.0, 0.0, 2.0 * mg])
+    np.testing.assert_allclose(minus.force, 0.0, atol=1e-12)
 
 
 def test_low_friction_slips(allegro, sphere, sphere_plan):
