@@ -240,10 +240,11 @@ def _plan(args: argparse.Namespace) -> int:
         from .simulate import parameters_from_args, verify_and_report
 
         verifications = []
-        # OK when at least one grasp passed, else NOT_VERIFIED.
+        # OK when at least one grasp passed, else NOT_VERIFIED; --mode, or by default the
+        # pick test when the plan has a scene (a table), else the hold test.
         status = verify_and_report(
             result, planner.hand, obj, parameters_from_args(args), out=args.verify_out,
-            progress=not args.no_progress, collect=verifications)
+            progress=not args.no_progress, collect=verifications, mode=args.mode)
         if args.out:  # the verdicts next to their grasps
             result = result.with_verifications(verifications)
             result.to_json(args.out)

@@ -38,6 +38,14 @@ from .scene import TABLE_BOX_SIZE, SceneGeometry
 
 #: A PD gain for actuators the model gives none: full effort at this position error (rad).
 DEFAULT_GAIN_ANGLE = 0.35
+#: The driven base (``build_plant(driven_base=...)``): its model instance, its joints in
+#: order (translations along the world's x, y, z; rotations about the reference frame's z, y,
+#: x: R_WRoot = R_WF Rz Ry Rx), its servo frequency (Hz) and the length (m) that turns the
+#: translational gains into rotational ones (Kp_rot = Kp L^2: a hand about 10 cm across).
+DRIVEN_BASE_INSTANCE = "drake_grasp_driven_base"
+DRIVEN_BASE_JOINTS = ("base_x", "base_y", "base_z", "base_rz", "base_ry", "base_rx")
+DRIVEN_BASE_BANDWIDTH = 50.0
+DRIVEN_BASE_LENGTH = 0.1
 
 
 @dataclass
@@ -61,6 +69,8 @@ class HandObjectPlant:
         time_step: 0 for a continuous plant.
         object_free: whether the object is a free body.
         scene_geometries: GeometryIds of the table and obstacle boxes (proximity role).
+        base_instance: the driven base's model instance (``build_plant(driven_base=...)``:
+            joints :data:`DRIVEN_BASE_JOINTS` in that order), or None (a floating root).
     """
 
     diagram: Any
@@ -80,6 +90,7 @@ class HandObjectPlant:
     object_free: bool
     notes: tuple[str, ...] = field(default_factory=tuple)
     scene_geometries: tuple[Any, ...] = ()
+    base_instance: Any = None
 
     def create_context(self) -> tuple[Any, Any]:
         """A new diagram context and the plant's context inside it."""
@@ -130,7 +141,9 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
                 hydroelastic_tips: bool = False,
                 tip_hydroelastic_modulus: float = 1.0e6,
                 tip_dissipation: float = 5.0,
-                scene: SceneGeometry | None = None) -> HandObjectPlant:
+                scene: SceneGeometry | None = None,
+                driven_base: np.ndarray | None = None,
+                driven_base_bandwidth: float = DRIVEN_BASE_BANDWIDTH) -> HandObjectPlant:
     """Build the MultibodyPlant + SceneGraph diagram of ``hand`` and ``obj``.
 
     Args:
@@ -161,6 +174,14 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
             at the origin, :meth:`Scene.in_world_frame` with ``X_WO`` for a pick), welded to
             the world as boxes (the table a large thin box whose top is its plane) with
             friction ``friction``.
+        driven_base: a 4x4 pose X_WF: the hand's root is moved by a robot-arm-like driven
+            base instead of the free floating joint (:func:`_add_driven_base`: three prismatic
+            joints along the world's axes, then three revolute joints about F's z, y, x axes,
+            PD-actuated in their own model instance ``DRIVEN_BASE_INSTANCE``; all zero puts
+            the root at X_WF), for a simulation that moves the hand (the pick test). A
+            discrete plant only (the base is PD-controlled).
+        driven_base_bandwidth: the driven base's PD servo natural frequency (Hz) with the
+            hand's mass, critically damped.
     """
     from pydrake.math import RigidTransform
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, DiscreteContactApproximation
@@ -179,6 +200,12 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
         plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)
     hand_instance = add_hand_to_plant(plant, hand.parse_path, hand.model_facts,
                                       model_path=hand.model_path)
+    base_instance = None
+    if driven_base is not None:
+        if not time_step > 0:
+            raise InvalidParameterError("a driven base needs a discrete plant (time_step > 0)")
+        base_instance = _add_driven_base(plant, hand, hand_instance, np.asarray(driven_base),
+                                         driven_base_bandwidth)
     tip_bodies = {hand.finger(f).tip_body for f in hand.finger_names} \
         if hydroelastic_tips else set()
     _set_hand_contact_properties(plant, scene_graph, hand_instance, friction, tip_bodies,
@@ -210,6 +237,7 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
             dtype=int),
         floating_base_position_start=_floating_base_start(plant, hand_instance),
         time_step=float(time_step), object_free=object_free, notes=tuple(notes),
+        base_instance=base_instance,
     )
 
 
@@ -360,6 +388,62 @@ def _add_scene(plant: Any, scene: SceneGeometry, friction: float) -> tuple[Any, 
         plant.RegisterVisualGeometry(world, X, box, f"{name}_visual",
                                      np.array([0.6, 0.5, 0.4, 0.6]))
     return tuple(ids)
+
+
+def _add_driven_base(plant: Any, hand: HandDescription, hand_instance: Any, X_WF: np.ndarray,
+                     bandwidth: float) -> Any:
+    """Replace the hand's free floating joint by a driven base (``build_plant``'s
+    ``driven_base``) and return its model instance. Why joints and not a force on the root:
+    Drake's discrete SAP solver treats a PD-controlled actuator implicitly (stable at any
+    gain at the 2 ms step), while a spatial force computed from the state is applied
+    explicitly, one step late. Gains: Kp = m w^2, Kd = 2 m w (w = 2 pi ``bandwidth``, m the
+    hand's mass), the rotational ones times :data:`DRIVEN_BASE_LENGTH` squared; no effort
+    limit (a robot arm is much stronger than the fingers)."""
+    from pydrake.math import RigidTransform, RotationMatrix
+    from pydrake.multibody.tree import (
+        PdControllerGains,
+        PrismaticJoint,
+        RevoluteJoint,
+        RotationalInertia,
+        SpatialInertia,
+    )
+
+    plant.RemoveJoint(plant.GetJointByName(FLOATING_BASE_JOINT, hand_instance))
+    mass = sum(plant.get_body(i).default_mass() for i in plant.GetBodyIndices(hand_instance))
+    instance = plant.AddModelInstance(DRIVEN_BASE_INSTANCE)
+    # Light links between the joints (the hand outboard carries the inertia).
+    tiny = SpatialInertia.MakeFromCentralInertia(1e-3, np.zeros(3),
+                                                 RotationalInertia(1e-7, 1e-7, 1e-7))
+    X_WF = RigidTransform(np.asarray(X_WF, float))
+    parent = plant.world_frame()
+    X_PF = RigidTransform(X_WF.translation())  # the translations start at F's origin
+    omega = 2.0 * np.pi * float(bandwidth)
+    kp, kd = mass * omega ** 2, 2.0 * mass * omega
+    axes = np.eye(3)
+    for k, name in enumerate(DRIVEN_BASE_JOINTS):
+        body = plant.AddRigidBody(f"{name}_link", instance, tiny)
+        frame = plant.AddFrame(_fixed_frame(f"{name}_parent", parent, X_PF))
+        if k < 3:
+            joint = plant.AddJoint(PrismaticJoint(name, frame, body.body_frame(), axes[k]))
+            gains = PdControllerGains(p=kp, d=kd)
+        else:
+            joint = plant.AddJoint(RevoluteJoint(name, frame, body.body_frame(),
+                                                 axes[5 - k]))  # z, y, x
+            scale = DRIVEN_BASE_LENGTH ** 2
+            gains = PdControllerGains(p=kp * scale, d=kd * scale)
+        plant.AddJointActuator(f"{name}_actuator", joint).set_controller_gains(gains)
+        parent = body.body_frame()
+        # After the translations, the rotations are about the reference frame's axes.
+        X_PF = RigidTransform(X_WF.rotation()) if k == 2 else RigidTransform()
+    root = plant.GetBodyByName(hand.root_body, hand_instance)
+    plant.WeldFrames(parent, root.body_frame(), RigidTransform(RotationMatrix()))
+    return instance
+
+
+def _fixed_frame(name: str, parent: Any, X_PF: Any) -> Any:
+    from pydrake.multibody.tree import FixedOffsetFrame
+
+    return FixedOffsetFrame(name, parent, X_PF)
 
 
 def _filter_against_everything(scene_graph: Any, geometry: Any) -> None:

@@ -67,6 +67,46 @@ What is simulated (every choice below is **[ours]**; METHOD B only names the tes
   pose, both measured as maxima over the recorded samples. The grasp passes when the
   settling itself stayed within the thresholds (from the planned pose) and every direction
   passes.
+* **Pick and lift** (``mode="pick"``, issue 13; the default for a plan with a scene): the
+  test a robot would run. The plant also holds the scene's table and obstacles (welded
+  boxes); the object is a free body resting on the table at the scene's pose (moved along z
+  so that its convex pieces, what the plant collides, touch the table); the hand's root is on
+  a **driven base** (``build_plant(driven_base=...)``: three prismatic and three revolute
+  joints under Drake's PD-controlled actuators, natural frequency ``base_bandwidth`` with the
+  hand's mass, critically damped, no effort limit, the hand's weight cancelled by
+  feed-forward: a stiff position-controlled arm). Why joints, not a kinematic trajectory or a
+  force: a MultibodyPlant has no kinematically prescribed body (a locked joint cannot move),
+  and a PD force on the root computed from the state is applied explicitly, one step late, so
+  it diverges at stiff gains at the 2 ms step (measured on the Allegro: unstable from a
+  100 Hz bandwidth on), while SAP treats PD actuators implicitly (stable at any gain we
+  tried, 500 Hz included). The desired base and finger states are set at every time step
+  (the target at the step's end). The phases (:data:`PICK_PHASES`):
+  **settle** (``settle_time``: the object settles on the table, the hand waits at the
+  stand-off, the first approach waypoint, in the pre-grasp posture); **approach** (the root
+  follows the grasp's approach waypoints to the grasp pose with a smooth start and stop, mean
+  speed ``approach_speed``); **close** (the fingers move from the pre-grasp to the grasp
+  posture over ``close_time``, all together, then the squeeze command of the hold mode, the
+  same balanced squeeze and gap cover, ramps in over the first half of ``squeeze_time``);
+  **lift** (the root rises ``lift_height`` at a mean ``lift_speed``, smooth start and stop,
+  then holds ``hold_time``); **shake** (per axis of ``shake_axes``, one ``shake_period`` of
+  a (1 - cos w t) / w^2 along it: out and back, peak acceleration a =
+  ``shake_acceleration``, reached three times per axis; the palm's measured peak is
+  reported). A grasp without a pre-grasp or an approach (plans made before issue 13) gets
+  the default ones, and its report says so: each grasp finger opened ``pregrasp_opening``
+  along its outward contact normal (first order, through the fingertip Jacobian, clipped to
+  the joint limits), and the root moved back ``standoff`` along the palm's approach axis
+  (:func:`default_approach`). **Pass**: the object rested while settling, moved less than
+  ``max_translation`` and turned less than ``max_rotation_deg`` during the approach (else
+  "knocked the object during the approach", with the link that touched it first) and during
+  the closing (from its pose at each phase's start, in the world), and during the lift and the
+  shake relative to the palm (the root's frame, from its pose in the palm at the lift's start)
+  while being off the table at the end of each (no contact with it, its CoG up by more than
+  half the lift). The first failing phase ends the simulation and gives the reason ("slipped
+  during the lift: the object stayed on the table ...", "dropped in the shake along y after
+  0.31 s: ...; index lost contact 0.28 s into the shake (along y)", "...; no contact: thumb
+  never touched the object"). The report (:class:`PickReport`) gives per grasp the object's
+  largest motion during the approach and during the closing (the issue's aim: below 5 mm
+  and 5 degrees; measured, not a pass criterion beyond the thresholds above).
 * **DexGraspBench-like mode** (:meth:`VerificationParameters.dexgraspbench`): the issue's
   description of that benchmark's protocol: a force of 10 x mass (N per kg, about 1 g), a
   10 cm translation threshold; we also turn gravity off and do not bound the rotation, which is
@@ -84,9 +124,12 @@ Recorded trajectories (:class:`Trajectory`, for an animated Meshcat view): sampl
 ``record_rate`` Hz (50 by default) from the start of each phase; ``times`` (T,) seconds from the
 phase's start; ``object_pose`` (T, 7) the object's mesh frame in the world as quaternion
 w, x, y, z then position x, y, z (the world is the planned object frame: the object starts at
-the identity); ``hand_joints`` (T, nj) the hand's joints in ``joint_names`` order (the root is
-fixed at ``VerificationResult.X_W_root``); ``contacts`` (T, n) whether each grasp finger
-touches the object.
+the identity; in the pick test too, where the simulated world has the object at
+``PickReport.X_WO``: its poses are expressed in that initial object frame, so they line up
+with the plan's object-frame poses); ``hand_joints`` (T, nj) the hand's joints in
+``joint_names`` order (the root is fixed at ``VerificationResult.X_W_root``; in the pick test
+it moves: ``root_pose`` (T, 7), same frame and layout); ``contacts`` (T, n) whether each grasp
+finger touches the object.
 """
 
 from __future__ import annotations
@@ -109,7 +152,8 @@ from ._json import jsonable
 from .errors import DrakeGraspError, InvalidParameterError
 from .hands import HandDescription, load_hand
 from .objects import GraspObject, load_object
-from .plant import HandObjectPlant, build_plant
+from .plant import DRIVEN_BASE_BANDWIDTH, DRIVEN_BASE_LENGTH, HandObjectPlant, build_plant
+from .scene import Scene, resting_scene
 from .wrench import balanced_squeeze, squeeze_to_hold
 
 VERIFICATION_FORMAT = "drake_grasp.Verification/1"
@@ -194,6 +238,19 @@ class VerificationParameters:
             pieces: pressure patches that resist torsion; every other pair stays point
             contact), or "auto": hydroelastic for two-finger grasps, point contact otherwise,
             where each measured better (module docstring).
+        standoff, approach_step: the pick test's default approach for a grasp without one:
+            from this far back along the palm's approach axis (m), in steps of at most this.
+        pregrasp_opening: the default pre-grasp opens each grasp finger this far (m) along
+            its contact normal.
+        approach_speed: mean speed along the approach (m/s; rotations weigh 0.1 m per rad).
+        close_time: seconds to close the fingers from the pre-grasp to the grasp posture.
+        squeeze_time: seconds of squeezing before the lift (the command ramps in over the
+            first half).
+        lift_height, lift_speed, hold_time: the lift (m), its mean speed (m/s), the hold
+            after it (s).
+        shake_axes, shake_period, shake_acceleration: the shake: the world axes shaken in
+            turn (empty: no shake), seconds per axis, peak acceleration (m/s^2).
+        base_bandwidth: the driven base's servo frequency (Hz; module docstring).
     """
 
     time_step: float = 0.002
@@ -223,13 +280,29 @@ class VerificationParameters:
     squeeze_covers_design_loads: bool = True
     contact: str = "auto"
     tip_hydroelastic_modulus: float = 1.0e6
+    # The pick test (mode "pick"; module docstring, "Pick and lift").
+    standoff: float = 0.10
+    approach_step: float = 0.005
+    pregrasp_opening: float = 0.02
+    approach_speed: float = 0.10
+    close_time: float = 0.5
+    squeeze_time: float = 0.4
+    lift_height: float = 0.10
+    lift_speed: float = 0.10
+    hold_time: float = 1.0
+    shake_axes: tuple[str, ...] = ("x", "y", "z")
+    shake_period: float = 0.5
+    shake_acceleration: float = 2.0
+    base_bandwidth: float = DRIVEN_BASE_BANDWIDTH
 
     def __post_init__(self) -> None:
         positive = ("time_step", "force_factor", "max_translation", "max_rotation_deg",
                     "settle_time", "disturb_time", "squeeze_safety", "design_friction",
                     "max_squeeze_travel", "min_squeeze_travel", "squeeze_effort_fraction",
                     "record_rate",
-                    "max_speed", "gain_angle")
+                    "max_speed", "gain_angle", "standoff", "approach_step", "approach_speed",
+                    "close_time", "squeeze_time", "lift_height", "lift_speed", "shake_period",
+                    "base_bandwidth")
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0 and not math.isnan(value)):
@@ -258,6 +331,15 @@ class VerificationParameters:
             raise InvalidParameterError("VerificationParameters.squeeze_force must be >= 0")
         if self.wall_time_limit is not None and not self.wall_time_limit > 0:
             raise InvalidParameterError("VerificationParameters.wall_time_limit must be > 0")
+        for name in ("hold_time", "shake_acceleration", "pregrasp_opening"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise InvalidParameterError(
+                    f"VerificationParameters.{name} must be >= 0, got {value!r}")
+        if any(a not in ("x", "y", "z") for a in self.shake_axes) or \
+                len(set(self.shake_axes)) != len(self.shake_axes):
+            raise InvalidParameterError("VerificationParameters.shake_axes: distinct axes among "
+                                        f"'x', 'y', 'z', got {self.shake_axes!r}")
 
     @classmethod
     def dexgraspbench(cls, **changes: Any) -> VerificationParameters:
@@ -284,37 +366,48 @@ class VerificationParameters:
     def to_dict(self) -> dict:
         data = asdict(self)
         data["directions"] = list(self.directions)
+        data["shake_axes"] = list(self.shake_axes)
         return data
 
     @classmethod
     def from_dict(cls, data: dict) -> VerificationParameters:
         data = dict(data)
         data["directions"] = tuple(data.get("directions", cls.directions))
+        data["shake_axes"] = tuple(data.get("shake_axes", cls.shake_axes))
         return cls(**data)
 
 
 @dataclass(frozen=True)
 class Trajectory:
     """A recorded phase (module docstring): ``times`` (T,), ``object_pose`` (T, 7: w, x, y, z,
-    px, py, pz), ``hand_joints`` (T, nj), ``contacts`` (T, n) booleans per grasp finger."""
+    px, py, pz), ``hand_joints`` (T, nj), ``contacts`` (T, n) booleans per grasp finger;
+    ``root_pose`` (T, 7) the hand root's pose in the same frame when it moves (the pick
+    test), None when it stays at ``VerificationResult.X_W_root``."""
 
     times: np.ndarray
     object_pose: np.ndarray
     hand_joints: np.ndarray
     contacts: np.ndarray
+    root_pose: np.ndarray | None = None
 
     def to_dict(self) -> dict:
-        return {"times": self.times.tolist(), "object_pose": self.object_pose.tolist(),
+        data = {"times": self.times.tolist(), "object_pose": self.object_pose.tolist(),
                 "hand_joints": self.hand_joints.tolist(),
                 "contacts": self.contacts.astype(bool).tolist()}
+        if self.root_pose is not None:
+            data["root_pose"] = self.root_pose.tolist()
+        return data
 
     @classmethod
     def from_dict(cls, data: dict) -> Trajectory:
         times = np.asarray(data["times"], float)
+        root = data.get("root_pose")
         return cls(times=times,
                    object_pose=np.asarray(data["object_pose"], float).reshape(len(times), 7),
                    hand_joints=np.asarray(data["hand_joints"], float).reshape(len(times), -1),
-                   contacts=np.asarray(data["contacts"], bool).reshape(len(times), -1))
+                   contacts=np.asarray(data["contacts"], bool).reshape(len(times), -1),
+                   root_pose=None if root is None else
+                   np.asarray(root, float).reshape(len(times), 7))
 
 
 @dataclass(frozen=True)
@@ -368,8 +461,20 @@ class DirectionResult:
 
     @property
     def hand_q(self) -> np.ndarray:
-        """``trajectory.hand_joints`` (the root stays at the planned pose)."""
-        return self.trajectory.hand_joints
+        """``trajectory.hand_joints`` (the root stays at the planned pose), or for a moving
+        root (the pick) the hand plant's positions: the root's quaternion and position, then
+        the joints."""
+        t = self.trajectory
+        if t.root_pose is None:
+            return t.hand_joints
+        return np.hstack([t.root_pose, t.hand_joints])
+
+    @property
+    def name(self) -> str:
+        """The label the viewer shows: "push +x", ..., "settle", or "pick: approach", ..."""
+        if self.direction in DIRECTIONS:
+            return f"push {self.direction}"
+        return self.direction if self.direction == "settle" else f"pick: {self.direction}"
 
     def to_dict(self) -> dict:
         data = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -393,15 +498,80 @@ class DirectionResult:
 
 
 @dataclass(frozen=True)
+class PickReport:
+    """What the pick test measured besides its phases (``mode="pick"``; module docstring).
+
+    Attributes:
+        X_WO: (4, 4) the object's resting pose in the simulated world (the scene's, lowered
+            or raised onto its simulated convex pieces).
+        scene: "plan" (the scene given) or "resting" (none given: the object's most stable
+            resting pose on the table z = 0, :func:`~drake_grasp.scene.resting_scene`).
+        pregrasp, approach: "plan" (the grasp's own) or "default" (the grasp has none: the
+            fingers opened ``pregrasp_opening`` along their contact normals; the root moved
+            back ``standoff`` along the palm's approach axis in ``approach_step`` steps).
+        approach_translation, approach_rotation_deg: the object's largest motion during the
+            approach, from its settled pose (m, degrees).
+        closing_translation, closing_rotation_deg: during the closing and the squeeze, from
+            its pose when the fingers started closing.
+        lifted: off the table (no contact with it, its CoG up by more than half the lift) at
+            the end of the lift and of the shake (those simulated).
+        lift_translation, lift_rotation_deg, shake_translation, shake_rotation_deg: the
+            largest motion relative to the palm (the hand's root frame) during the lift and
+            hold, and during the shake, from its pose in the palm at the lift's start (NaN
+            when not simulated).
+        shake_acceleration: the smallest over the shaken axes of the palm's peak acceleration
+            along that axis, measured from the root's velocity at every step (m/s^2).
+        failed_phase: the first phase that failed ("" when passed).
+        hand_touched_table: hand links that touched the table or an obstacle before the lift.
+        phase_times: phase name -> [start, end] on the protocol's clock (s).
+    """
+
+    X_WO: np.ndarray
+    scene: str
+    pregrasp: str
+    approach: str
+    approach_translation: float
+    approach_rotation_deg: float
+    closing_translation: float
+    closing_rotation_deg: float
+    lifted: bool
+    lift_translation: float
+    lift_rotation_deg: float
+    shake_translation: float
+    shake_rotation_deg: float
+    shake_acceleration: float
+    failed_phase: str
+    hand_touched_table: tuple[str, ...]
+    phase_times: dict[str, list[float]]
+
+    def to_dict(self) -> dict:
+        data = {f.name: getattr(self, f.name) for f in fields(self)}
+        data["X_WO"] = np.asarray(self.X_WO, float).tolist()
+        data["hand_touched_table"] = list(self.hand_touched_table)
+        data["lifted"] = bool(self.lifted)
+        return jsonable(data)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> PickReport:
+        data = dict(data)
+        data["X_WO"] = np.asarray(data["X_WO"], float)
+        data["hand_touched_table"] = tuple(data.get("hand_touched_table", ()))
+        return cls(**data)
+
+
+@dataclass(frozen=True)
 class VerificationResult:
     """The physics verification of one grasp.
 
     Attributes:
-        passed: the settling and every direction passed.
+        passed: the settling and every direction (every pick phase) passed.
         reason: one line: "" when passed, else the settling's or the first failing direction's
-            reason with the count of failed directions.
-        settle: the settling phase (its translation and rotation from the planned pose).
-        directions: one :class:`DirectionResult` per disturbance direction.
+            reason with the count of failed directions (the pick: the first failing phase's).
+        settle: the settling phase (its translation and rotation from the planned pose; the
+            pick: the object settling on the table, the hand at the stand-off).
+        directions: one :class:`DirectionResult` per disturbance direction; the pick: one per
+            phase after the settling, ``direction`` "approach", "close", "lift", "shake"
+            (module docstring).
         fingers, joint_names: the grasp's fingers, the hand joints of ``hand_joints``.
         X_W_root: 4x4 fixed pose of the hand's root (the world is the planned object frame).
         initial_penetration: deepest hand-object penetration of the planned posture (m).
@@ -420,6 +590,8 @@ class VerificationResult:
         seconds, cpu_seconds: wall and CPU time of the verification.
         params: the :class:`VerificationParameters` as a dictionary.
         disturbance: what the six directions are (:data:`DISTURBANCE_CONVENTION`).
+        mode: "hold" (squeeze, then disturb) or "pick" (pick and lift from the table).
+        pick: the pick test's :class:`PickReport` (None in the hold mode).
     """
 
     passed: bool
@@ -443,14 +615,18 @@ class VerificationResult:
     cpu_seconds: float
     params: dict = field(default_factory=dict)
     disturbance: str = DISTURBANCE_CONVENTION
+    mode: str = "hold"
+    pick: PickReport | None = None
 
     @property
     def passed_directions(self) -> int:
         return sum(d.passed for d in self.directions)
 
     def summary(self) -> str:
-        """A few lines: verdict and one per direction."""
+        """A few lines: verdict and one per direction (per pick phase)."""
         limited = f" ({self.squeeze_limit}-limited)" if self.squeeze_limit else ""
+        if self.mode == "pick" and self.pick is not None:
+            return self._pick_summary(limited)
         head = (f"grasp #{self.grasp_rank}: {'PASS' if self.passed else 'FAIL'} "
                 f"({self.passed_directions}/{len(self.directions)} directions; settle "
                 f"{1000 * self.settle.translation:.1f} mm, {self.settle.rotation_deg:.1f} deg; "
@@ -458,6 +634,28 @@ class VerificationResult:
                 f"{self.squeeze_force:.2f} N{limited}; force {self.force_magnitude:.2f} N)")
         lines = [head + (f": {self.reason}" if self.reason else "")]
         for d in self.directions:
+            lost = f", lost {','.join(d.lost_contact)}" if d.lost_contact else ""
+            lines.append(f"  {d.direction}: {'pass' if d.passed else 'FAIL'} "
+                         f"{1000 * d.translation:6.1f} mm {d.rotation_deg:5.1f} deg{lost}")
+        return "\n".join(lines)
+
+    def _pick_summary(self, limited: str) -> str:
+        r = self.pick
+
+        def mm(x: float) -> str:
+            return f"{1000 * x:.1f} mm" if math.isfinite(x) else "-"
+
+        def deg(x: float) -> str:
+            return f"{x:.1f} deg" if math.isfinite(x) else "-"
+
+        head = (f"grasp #{self.grasp_rank}: pick {'PASS' if self.passed else 'FAIL'} (approach "
+                f"{mm(r.approach_translation)} {deg(r.approach_rotation_deg)}, closing "
+                f"{mm(r.closing_translation)} {deg(r.closing_rotation_deg)}; in the palm: lift "
+                f"{mm(r.lift_translation)} {deg(r.lift_rotation_deg)}, shake "
+                f"{mm(r.shake_translation)} {deg(r.shake_rotation_deg)}; squeeze "
+                f"{self.squeeze_force:.2f} N{limited})")
+        lines = [head + (f": {self.reason}" if self.reason else "")]
+        for d in (self.settle, *self.directions):
             lost = f", lost {','.join(d.lost_contact)}" if d.lost_contact else ""
             lines.append(f"  {d.direction}: {'pass' if d.passed else 'FAIL'} "
                          f"{1000 * d.translation:6.1f} mm {d.rotation_deg:5.1f} deg{lost}")
@@ -477,7 +675,9 @@ class VerificationResult:
                 "settle": motion(self.settle), "directions": [motion(d) for d in self.directions],
                 "squeeze_force": float(self.squeeze_force), "squeeze_limit": self.squeeze_limit,
                 "initial_penetration": float(self.initial_penetration),
-                "contact_model": self.contact_model, "disturbance": self.disturbance,
+                "contact_model": self.contact_model, "mode": self.mode,
+                **({"disturbance": self.disturbance} if self.mode == "hold" else {}),
+                **({"pick": self.pick.to_dict()} if self.pick is not None else {}),
                 "params": dict(self.params)}
 
     def to_dict(self) -> dict:
@@ -489,6 +689,7 @@ class VerificationResult:
         data["joint_names"] = list(self.joint_names)
         data["X_W_root"] = self.X_W_root.tolist()
         data["squeeze_forces"] = self.squeeze_forces.tolist()
+        data["pick"] = self.pick.to_dict() if self.pick is not None else None
         return data
 
     @classmethod
@@ -504,6 +705,9 @@ class VerificationResult:
         data["fingers"] = tuple(data["fingers"])
         data["joint_names"] = tuple(data["joint_names"])
         data["X_W_root"] = np.asarray(data["X_W_root"], float)
+        data.setdefault("mode", "hold")
+        if data.get("pick") is not None:
+            data["pick"] = PickReport.from_dict(data["pick"])
         return cls(**data)
 
 
@@ -599,10 +803,17 @@ def squeeze_command(jacobians: np.ndarray, forces: np.ndarray, kp: np.ndarray,
 
 
 class _Run:
-    """One grasp's simulation state: the diagram context, ports and measurement helpers."""
+    """One grasp's simulation state: the diagram context, ports and measurement helpers.
+
+    The context starts at the grasp: the object at ``X_WO`` (the identity in the hold mode,
+    whose world is the planned object frame), the hand's root at ``X_WO @ grasp.X_W_root``
+    with the grasp's joints; the squeeze, the gap cover and the gravity compensation are
+    computed there (world-frame contacts). The hold mode locks the floating root; the pick
+    mode's plant has a driven base (:func:`drake_grasp.plant.build_plant`'s
+    ``driven_base``, its reference the grasp pose, so all zero is the grasp)."""
 
     def __init__(self, system: HandObjectPlant, obj: GraspObject, grasp: Any,
-                 params: VerificationParameters) -> None:
+                 params: VerificationParameters, X_WO: np.ndarray | None = None) -> None:
         from pydrake.multibody.tree import JacobianWrtVariable
 
         self.system, self.obj, self.params = system, obj, params
@@ -610,16 +821,18 @@ class _Run:
         self.plant = plant
         hand = system.hand
         self.fingers = tuple(grasp.fingers)
+        self.X_WO = np.eye(4) if X_WO is None else np.asarray(X_WO, float)
         self.context, self.plant_context = system.create_context()
         self.system.set_hand_posture(self.plant_context, np.asarray(grasp.joint_positions, float),
-                                     np.asarray(grasp.X_W_root, float))
-        plant.SetFreeBodyPose(self.plant_context, system.object_body,
-                              _rigid(np.eye(4)))
-        joint = plant.GetJointByName(hand.floating_base_joint or "", system.hand_instance) \
-            if hand.floating_base_joint else None
-        if joint is None:
-            raise InvalidParameterError("the hand has no floating base joint to hold it")
-        joint.Lock(self.plant_context)
+                                     None if system.base_instance is not None else
+                                     self.X_WO @ np.asarray(grasp.X_W_root, float))
+        plant.SetFreeBodyPose(self.plant_context, system.object_body, _rigid(self.X_WO))
+        if system.base_instance is None:
+            joint = plant.GetJointByName(hand.floating_base_joint or "", system.hand_instance) \
+                if hand.floating_base_joint else None
+            if joint is None:
+                raise InvalidParameterError("the hand has no floating base joint to hold it")
+            joint.Lock(self.plant_context)
 
         # Finger bodies, for contact bookkeeping.
         by_name = {f.name: f for f in hand.fingers}
@@ -658,9 +871,13 @@ class _Run:
                 if params.squeeze_covers_design_loads else None,
                 g=GRAVITY, weight=params.gravity)
         world = plant.world_frame()
-        points = np.asarray(grasp.contact_points, float)
-        normals = np.asarray(grasp.contact_normals, float)
-        forces = np.asarray(getattr(grasp, "forces", np.zeros((n, 3))), float)
+        # The grasp's contacts are in the object frame; the simulation's world has the object
+        # at X_WO.
+        R_WO, p_WO = self.X_WO[:3, :3], self.X_WO[:3, 3]
+        points = np.asarray(grasp.contact_points, float) @ R_WO.T + p_WO
+        normals = np.asarray(grasp.contact_normals, float) @ R_WO.T
+        forces = np.asarray(getattr(grasp, "forces", np.zeros((n, 3))), float) @ R_WO.T
+        com = R_WO @ np.asarray(obj.com, float) + p_WO
         # Fingertip Jacobians per actuator: a coupled joint (mimic, tendon) moves with its
         # leader, so the leader's column is J B (B: hand.coupling_matrix), and each finger only
         # through its own chain's joints.
@@ -688,7 +905,8 @@ class _Run:
         jacobians = np.array(jacobians).reshape(n, 3, len(actuators))
         if hand.model_facts.closures:
             jacobians = self._linkage_jacobians(hand, by_name, actuators, points, q0)
-        f_squeeze = balanced_squeeze(points, normals, obj.com, squeeze, params.design_friction)
+        self.jacobians, self.normals, self.actuators = jacobians, normals, actuators
+        f_squeeze = balanced_squeeze(points, normals, com, squeeze, params.design_friction)
         if f_squeeze is None:  # the contacts cannot squeeze in balance: press along normals
             f_squeeze = -squeeze * normals / np.linalg.norm(normals, axis=1, keepdims=True)
         command = squeeze_command(jacobians, f_squeeze, self.kp, self.effort, params)
@@ -708,16 +926,26 @@ class _Run:
         tau_ff = np.zeros(len(actuators))
         if params.feedforward:
             tau_ff += np.einsum("ijq,ij->q", jacobians, forces[:n])
+        tau_g = plant.CalcGravityGeneralizedForces(self.plant_context)
         if params.gravity_compensation and params.gravity:
-            tau_g = plant.CalcGravityGeneralizedForces(self.plant_context)
             tau_ff -= tau_g[self.actuator_v]
-        lower = np.array([a.joint().position_lower_limits()[0] for a in actuators])
-        upper = np.array([a.joint().position_upper_limits()[0] for a in actuators])
-        q_desired = np.clip(q_desired, lower, upper)
+        self.lower = np.array([a.joint().position_lower_limits()[0] for a in actuators])
+        self.upper = np.array([a.joint().position_upper_limits()[0] for a in actuators])
+        q_desired = np.clip(q_desired, self.lower, self.upper)
         self.q_desired = q_desired
-        plant.get_desired_state_input_port(system.hand_instance).FixValue(
+        self.hand_desired = plant.get_desired_state_input_port(system.hand_instance).FixValue(
             self.plant_context, np.concatenate([q_desired, np.zeros(len(actuators))]))
         plant.get_actuation_input_port(system.hand_instance).FixValue(self.plant_context, tau_ff)
+        if system.base_instance is not None:
+            # The driven base carries the hand's weight by feed-forward, as an arm's
+            # controller does (its PD then only tracks the motion and the object's load).
+            base = [plant.get_joint_actuator(i)
+                    for i in plant.GetJointActuatorIndices(system.base_instance)]
+            base_v = np.array([a.joint().velocity_start() for a in base], int)
+            plant.get_actuation_input_port(system.base_instance).FixValue(
+                self.plant_context, -tau_g[base_v] if params.gravity else np.zeros(len(base)))
+            self.base_desired = plant.get_desired_state_input_port(
+                system.base_instance).FixValue(self.plant_context, np.zeros(2 * len(base)))
         self._set_force(self.plant_context, np.zeros(3))
         self.hand_q_index = system.hand_position_indices
         self.initial_penetration = self.penetration(self.context)
@@ -770,10 +998,12 @@ class _Run:
 
         sg_context = self.system.scene_graph.GetMyContextFromRoot(self.context)
         query = self.system.scene_graph.get_query_output_port().Eval(sg_context)
-        # The object starts at the identity: its pieces' facet planes (outward unit normals)
-        # give a point's distance outside each piece (exact off the faces, less at edges).
+        # The object starts at X_WO: its pieces' facet planes (outward unit normals, object
+        # frame) give a point's distance outside each piece (exact off the faces, less at
+        # edges).
         self._piece_planes = [ConvexHull(np.asarray(v, float)).equations
                               for v in self.system.decomposition.pieces]
+        X_OW = np.linalg.inv(self.X_WO)
         gaps = []
         for name in self.fingers:
             finger = by_name[name]
@@ -786,6 +1016,7 @@ class _Run:
                             query.ComputeSignedDistancePairClosestPoints(g, piece).distance)
             center = self.plant.EvalBodyPoseInWorld(self.plant_context, tip).multiply(
                 finger.sphere_center)
+            center = X_OW[:3, :3] @ center + X_OW[:3, 3]
             sphere = [float(np.max(eq[:, :3] @ center + eq[:, 3])) for eq in self._piece_planes]
             if not distances or not sphere:
                 gaps.append(0.0)
@@ -813,8 +1044,37 @@ class _Run:
 
     def contacts(self, plant_context: Any) -> tuple[np.ndarray, str]:
         """Per grasp finger, whether it touches the object; and the contact model seen."""
-        results = self.plant.get_contact_results_output_port().Eval(plant_context)
+        pairs, kind = self.contact_pairs(plant_context)
         touching = np.zeros(len(self.fingers), bool)
+        for a, b in pairs:
+            other = b if a == self.object_index else a if b == self.object_index else None
+            if other is None:
+                continue
+            for k, bodies in enumerate(self.finger_bodies):
+                if other in bodies:
+                    touching[k] = True
+        return touching, kind
+
+    def scene_contacts(self, plant_context: Any) -> tuple[bool, set[int], set[int]]:
+        """Whether the object touches the world (the table or an obstacle, welded to it); the
+        hand bodies touching the object; the hand bodies touching the world."""
+        pairs, _ = self.contact_pairs(plant_context)
+        world = int(self.plant.world_body().index())
+        on_support, on_object, on_world = False, set(), set()
+        for pair in pairs:
+            for a, b in (pair, pair[::-1]):
+                if a == self.object_index and b == world:
+                    on_support = True
+                elif a == self.object_index and b in self.hand_bodies:
+                    on_object.add(b)
+                elif a == world and b in self.hand_bodies:
+                    on_world.add(b)
+        return on_support, on_object, on_world
+
+    def contact_pairs(self, plant_context: Any) -> tuple[list[tuple[int, int]], str]:
+        """The body-index pairs in contact (point and hydroelastic) and the contact models
+        seen ("point", "hydroelastic", "hydroelastic+point" or "none")."""
+        results = self.plant.get_contact_results_output_port().Eval(plant_context)
         kinds = set()
         pairs = []
         for i in range(results.num_point_pair_contacts()):
@@ -829,24 +1089,19 @@ class _Run:
                 b = self.plant.GetBodyFromFrameId(inspector.GetFrameId(surface.id_N()))
                 pairs.append((int(a.index()), int(b.index())))
                 kinds.add("hydroelastic")
-        for a, b in pairs:
-            other = b if a == self.object_index else a if b == self.object_index else None
-            if other is None:
-                continue
-            for k, bodies in enumerate(self.finger_bodies):
-                if other in bodies:
-                    touching[k] = True
-        return touching, "+".join(sorted(kinds)) if kinds else "none"
+        return pairs, "+".join(sorted(kinds)) if kinds else "none"
 
     def penetration(self, root_context: Any) -> float:
         """Deepest penetration between a hand geometry and an object piece (m), in the diagram
-        context ``root_context``."""
+        context ``root_context`` (the table and obstacles are not counted)."""
         sg_context = self.system.scene_graph.GetMyContextFromRoot(root_context)
         query = self.system.scene_graph.get_query_output_port().Eval(sg_context)
         pieces = set(self.system.piece_geometries)
+        scene = set(self.system.scene_geometries)
         depth = 0.0
         for pair in query.ComputePointPairPenetration():
-            if (pair.id_A in pieces) != (pair.id_B in pieces):
+            if (pair.id_A in pieces) != (pair.id_B in pieces) and \
+                    pair.id_A not in scene and pair.id_B not in scene:
                 depth = max(depth, float(pair.depth))
         return depth
 
@@ -912,7 +1167,12 @@ class _Run:
                 f"the verification simulation failed during {label} at t = "
                 f"{simulator.get_context().get_time():.3f} s: {str(error).splitlines()[0]}"
             ) from error
-        plant_context = self.plant.GetMyContextFromRoot(simulator.get_context())
+        self.check_state(simulator.get_context(), t, label)
+
+    def check_state(self, root_context: Any, t: float, label: str) -> None:
+        """Raise :class:`SimulationDivergedError` when the state is not finite or the object
+        moves faster than ``max_speed``."""
+        plant_context = self.plant.GetMyContextFromRoot(root_context)
         x = self.plant.GetPositionsAndVelocities(plant_context)
         if not np.all(np.isfinite(x)):
             raise SimulationDivergedError(
@@ -1000,20 +1260,41 @@ def _names(names: list[str]) -> str:
     return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
 
 
+MODES = ("hold", "pick")
+#: The pick test's phases, in order (module docstring).
+PICK_PHASES = ("settle", "approach", "close", "lift", "shake")
+
+
+def resolve_mode(mode: str | None, scene: Any) -> str:
+    """``mode``, or when None: "pick" when there is a scene (a plan made on a table), else
+    "hold". Raises InvalidParameterError for an unknown mode."""
+    mode = mode or ("pick" if scene is not None else "hold")
+    if mode not in MODES:
+        raise InvalidParameterError(f"verification mode must be one of {MODES}, got {mode!r}")
+    return mode
+
+
 def verify_grasp(hand: HandDescription | str | Path, obj: GraspObject | str | Path, grasp: Any,
                  params: VerificationParameters | None = None, *,
-                 friction: float | None = None) -> VerificationResult:
+                 friction: float | None = None, mode: str | None = None,
+                 scene: Scene | None = None) -> VerificationResult:
     """Simulate ``grasp`` (a :class:`~drake_grasp.planner.RefinedGrasp`, or anything with
-    ``fingers``, ``joint_positions``, ``X_W_root``, ``contact_points``, ``contact_normals``)
-    held by ``hand`` on ``obj``: settle, then disturb along each direction from the settled
-    state (module docstring, METHOD part B). ``friction`` is used when ``params.friction`` is
-    None (0.5 when both are). Raises :class:`SimulationDivergedError` when the simulation
+    ``fingers``, ``joint_positions``, ``X_W_root``, ``X_W_palm``, ``contact_points``,
+    ``contact_normals``) on ``obj`` with ``hand`` (module docstring, METHOD part B):
+    ``mode="hold"``: the hand held at the planned pose, settle, then disturb along each
+    direction from the settled state; ``mode="pick"``: pick the object up from the table of
+    ``scene`` (:class:`~drake_grasp.scene.Scene`; without one the object's most stable resting
+    pose on the table z = 0) along the grasp's approach, lift and shake it. ``mode=None``:
+    "pick" when a scene is given, else "hold". ``friction`` is used when ``params.friction``
+    is None (0.5 when both are). Raises :class:`SimulationDivergedError` when the simulation
     blows up."""
     params = params or VerificationParameters()
     hand = hand if isinstance(hand, HandDescription) else load_hand(hand)
     obj = obj if isinstance(obj, GraspObject) else load_object(obj)
     mu = params.friction if params.friction is not None else (
         friction if friction is not None else 0.5)
+    if resolve_mode(mode, scene) == "pick":
+        return _verify_pick(hand, obj, grasp, params, float(mu), scene)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     deadline = wall0 + params.wall_time_limit if params.wall_time_limit else None
     system = _system(hand, obj, params, float(mu), contact_for(params, len(grasp.fingers)))
@@ -1086,6 +1367,599 @@ def verify_grasp(hand: HandDescription | str | Path, obj: GraspObject | str | Pa
         params=params.to_dict())
 
 
+# ------------------------------------------------------------------------------------------
+# The pick test (module docstring, "Pick and lift").
+
+def _smoothstep(u: float) -> tuple[float, float]:
+    """sigma(u) = 3 u^2 - 2 u^3 for u clamped to [0, 1], and d sigma / du: a move that starts
+    and ends at rest."""
+    u = min(max(float(u), 0.0), 1.0)
+    return 3.0 * u * u - 2.0 * u ** 3, 6.0 * u - 6.0 * u * u
+
+
+def default_approach(grasp: Any, standoff: float = 0.10, step: float = 0.005) -> np.ndarray:
+    """(K, 4, 4) root poses X_W_root in the object frame from a stand-off to the grasp: the
+    grasp's root moved back ``standoff`` along the palm's approach axis (``X_W_palm``'s z, the
+    direction the hand moves to reach the object), then forward in steps of at most ``step``;
+    the last is ``grasp.X_W_root``. What the pick test uses for a grasp without an approach."""
+    X = np.asarray(grasp.X_W_root, float)
+    axis = np.asarray(grasp.X_W_palm, float)[:3, 2]
+    count = max(1, math.ceil(standoff / step - 1e-9))
+    out = np.repeat(X[None], count + 1, axis=0)
+    out[:, :3, 3] -= np.linspace(standoff, 0.0, count + 1)[:, None] * axis
+    return out
+
+
+def _base_coordinates(X_ref: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """The driven base's joint positions (:data:`drake_grasp.plant.DRIVEN_BASE_JOINTS`) that
+    put the root at ``X`` (world) when all zero puts it at ``X_ref``."""
+    from pydrake.math import RollPitchYaw, RotationMatrix
+
+    R = RotationMatrix.ProjectToRotationMatrix(X_ref[:3, :3].T @ X[:3, :3])
+    roll, pitch, yaw = RollPitchYaw(R).vector()
+    return np.array([*(X[:3, 3] - X_ref[:3, 3]), yaw, pitch, roll])
+
+
+@dataclass(frozen=True)
+class _PickMotion:
+    """The commanded motion of the pick test on the protocol's clock: the phases and, at any
+    time, the driven base's and the finger actuators' desired positions and velocities
+    (module docstring, "Pick and lift")."""
+
+    phases: tuple[tuple[str, float, float], ...]
+    path: np.ndarray  # (K, 6) the approach waypoints in base coordinates
+    arc: np.ndarray  # (K,) path length along them (m; rotations weighted by DRIVEN_BASE_LENGTH)
+    q_pre: np.ndarray
+    q_grasp: np.ndarray
+    q_squeeze: np.ndarray
+    params: VerificationParameters
+
+    @classmethod
+    def make(cls, path: np.ndarray, q_pre: np.ndarray, q_grasp: np.ndarray,
+             q_squeeze: np.ndarray, params: VerificationParameters) -> _PickMotion:
+        weights = np.array([1.0, 1.0, 1.0, *[DRIVEN_BASE_LENGTH] * 3])
+        steps = np.linalg.norm(np.diff(path, axis=0) * weights, axis=1)
+        arc = np.concatenate([[0.0], np.cumsum(steps)])
+        durations = [("settle", params.settle_time),
+                     ("approach", max(arc[-1] / params.approach_speed, 10 * params.time_step)),
+                     ("close", params.close_time + params.squeeze_time),
+                     ("lift", params.lift_height / params.lift_speed + params.hold_time)]
+        if params.shake_axes:
+            durations.append(("shake", len(params.shake_axes) * params.shake_period))
+        phases, t = [], 0.0
+        for name, duration in durations:
+            # On the step grid, so that every phase ends on a simulated sample.
+            end = round((t + duration) / params.time_step) * params.time_step
+            phases.append((name, t, end))
+            t = end
+        return cls(tuple(phases), np.asarray(path, float), arc, np.asarray(q_pre, float),
+                   np.asarray(q_grasp, float), np.asarray(q_squeeze, float), params)
+
+    def span(self, name: str) -> tuple[float, float]:
+        for phase, t0, t1 in self.phases:
+            if phase == name:
+                return t0, t1
+        return math.inf, math.inf
+
+    def base(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Desired base positions and velocities at ``t``: at the stand-off while the object
+        settles; along the approach waypoints (a smooth start and stop, mean speed
+        ``approach_speed``); at the grasp while the fingers close; up ``lift_height`` (smooth,
+        mean ``lift_speed``), held; then per shaken axis one period of
+        a (1 - cos w tau) / w^2 (peak acceleration a = ``shake_acceleration``)."""
+        p = self.params
+        a0, a1 = self.span("approach")
+        if t <= a0:
+            return self.path[0].copy(), np.zeros(6)
+        if t < a1 and self.arc[-1] > 0:
+            s, ds = _smoothstep((t - a0) / (a1 - a0))
+            x = s * self.arc[-1]
+            k = int(np.clip(np.searchsorted(self.arc, x, side="right") - 1, 0,
+                            len(self.arc) - 2))
+            length = self.arc[k + 1] - self.arc[k]
+            slope = (self.path[k + 1] - self.path[k]) / length if length > 0 else np.zeros(6)
+            q = self.path[k] + slope * (x - self.arc[k])
+            return q, slope * ds * self.arc[-1] / (a1 - a0)
+        q, v = self.path[-1].copy(), np.zeros(6)
+        l0, _ = self.span("lift")
+        if t > l0:
+            duration = p.lift_height / p.lift_speed
+            s, ds = _smoothstep((t - l0) / duration)
+            q[2] += p.lift_height * s
+            v[2] += p.lift_height * ds / duration
+        s0, s1 = self.span("shake")
+        if s0 < t <= s1:
+            k = min(int((t - s0) // p.shake_period), len(p.shake_axes) - 1)
+            tau = min(t - s0 - k * p.shake_period, p.shake_period)
+            w = 2.0 * math.pi / p.shake_period
+            amplitude = p.shake_acceleration / w ** 2
+            axis = "xyz".index(p.shake_axes[k])
+            q[axis] += amplitude * (1.0 - math.cos(w * tau))
+            v[axis] += amplitude * w * math.sin(w * tau)
+        return q, v
+
+    def fingers(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Desired finger actuator positions and velocities at ``t``: the pre-grasp until the
+        closing; to the grasp posture over ``close_time`` (all fingers together, smooth); then
+        the squeeze command over the first half of ``squeeze_time``, held."""
+        p = self.params
+        c0, _ = self.span("close")
+        if t <= c0:
+            return self.q_pre.copy(), np.zeros_like(self.q_pre)
+        if t < c0 + p.close_time:
+            s, ds = _smoothstep((t - c0) / p.close_time)
+            delta = self.q_grasp - self.q_pre
+            return self.q_pre + s * delta, delta * ds / p.close_time
+        ramp = p.squeeze_time / 2.0
+        s, ds = _smoothstep((t - c0 - p.close_time) / ramp)
+        delta = self.q_squeeze - self.q_grasp
+        return self.q_grasp + s * delta, delta * ds / ramp
+
+
+@dataclass
+class _PickRecord:
+    """The samples of a pick simulation (world frame), at ``record_rate`` and at every phase's
+    end."""
+
+    times: list = field(default_factory=list)
+    X_object: list = field(default_factory=list)
+    X_root: list = field(default_factory=list)
+    joints: list = field(default_factory=list)
+    fingers: list = field(default_factory=list)
+    on_support: list = field(default_factory=list)
+    on_object: list = field(default_factory=list)
+    on_world: list = field(default_factory=list)
+    depth: list = field(default_factory=list)
+    kinds: set = field(default_factory=set)
+
+    def between(self, t0: float, t1: float) -> np.ndarray:
+        times = np.asarray(self.times)
+        return np.nonzero((times >= t0 - 1e-9) & (times <= t1 + 1e-9))[0]
+
+
+class _PickSimulation:
+    """Steps a pick: at every time step the driven base's and the fingers' desired states from
+    :class:`_PickMotion` (the target at the end of the step: SAP's PD is implicit), samples
+    recorded at ``record_rate``."""
+
+    def __init__(self, run: _Run, motion: _PickMotion) -> None:
+        from pydrake.systems.analysis import Simulator
+
+        self.run, self.motion = run, motion
+        self.simulator = Simulator(run.system.diagram, run.context)
+        self.simulator.Initialize()
+        self.dt = run.params.time_step
+        self.every = max(1, round(1.0 / (run.params.record_rate * self.dt)))
+        self.step = 0
+        self.root = run.plant.GetBodyByName(run.system.hand.root_body, run.system.hand_instance)
+        self.record = _PickRecord()
+        #: The root's translational velocity after every step of the shake (t, v), for its
+        #: measured acceleration.
+        self.shake_velocities: list[tuple[float, np.ndarray]] = []
+        self._sample()
+
+    def _sample(self) -> None:
+        run, pc, r = self.run, self.run.plant_context, self.record
+        r.times.append(self.step * self.dt)
+        r.X_object.append(run.plant.EvalBodyPoseInWorld(pc, run.system.object_body)
+                          .GetAsMatrix4())
+        r.X_root.append(run.plant.EvalBodyPoseInWorld(pc, self.root).GetAsMatrix4())
+        r.joints.append(run.plant.GetPositions(pc)[run.hand_q_index].copy())
+        touching, kind = run.contacts(pc)
+        if kind != "none":
+            r.kinds.update(kind.split("+"))
+        support, on_object, on_world = run.scene_contacts(pc)
+        r.fingers.append(touching)
+        r.on_support.append(support)
+        r.on_object.append(on_object)
+        r.on_world.append(on_world)
+        r.depth.append(run.penetration(run.context))
+
+    def advance(self, t_end: float, label: str, deadline: float | None) -> bool:
+        """Simulate to ``t_end``; True when the wall-time ``deadline`` stopped it first."""
+        run, pc = self.run, self.run.plant_context
+        plant, system = run.plant, run.system
+        last = round(t_end / self.dt)
+        while self.step < last:
+            self.step += 1
+            t = self.step * self.dt
+            q_base, v_base = self.motion.base(t)
+            q_hand, v_hand = self.motion.fingers(t)
+            plant.get_desired_state_input_port(system.base_instance).FixValue(
+                pc, np.concatenate([q_base, v_base]))
+            plant.get_desired_state_input_port(system.hand_instance).FixValue(
+                pc, np.concatenate([q_hand, v_hand]))
+            try:
+                self.simulator.AdvanceTo(t)
+            except RuntimeError as error:
+                raise SimulationDivergedError(
+                    f"the pick simulation failed during the {label} at t = {t:.3f} s: "
+                    f"{str(error).splitlines()[0]}") from error
+            if label == "shake":
+                self.shake_velocities.append((t, plant.EvalBodySpatialVelocityInWorld(
+                    pc, self.root).translational().copy()))
+            if self.step % self.every == 0 or self.step == last:
+                run.check_state(run.context, t, f"the {label}")
+                self._sample()
+                if deadline is not None and time.perf_counter() > deadline:
+                    return True
+        return False
+
+
+def _motion(X: np.ndarray, X0: np.ndarray, com: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For poses ``X`` (T, 4, 4) of the object in some frame and a reference ``X0``: the CoG's
+    displacement (T,) (m) and the rotation angle (T,) (degrees) from ``X0``."""
+    c = X[:, :3, :3] @ com + X[:, :3, 3]
+    c0 = X0[:3, :3] @ com + X0[:3, 3]
+    R = np.einsum("ji,tjk->tik", X0[:3, :3], X[:, :3, :3])
+    cos = np.clip((np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    return np.linalg.norm(c - c0, axis=1), np.degrees(np.arccos(cos))
+
+
+def _pose7(X: np.ndarray) -> np.ndarray:
+    """(T, 4, 4) -> (T, 7) quaternion w, x, y, z then position."""
+    from pydrake.common.eigen_geometry import Quaternion  # noqa: F401 (the type it returns)
+    from pydrake.math import RotationMatrix
+
+    out = np.zeros((len(X), 7))
+    for k, M in enumerate(X):
+        q = RotationMatrix.ProjectToRotationMatrix(M[:3, :3]).ToQuaternion()
+        out[k] = [q.w(), q.x(), q.y(), q.z(), *M[:3, 3]]
+    return out
+
+
+class _PickTest:
+    """One grasp's pick test: the run, the commanded motion, the simulation and the phases'
+    verdicts (module docstring, "Pick and lift")."""
+
+    def __init__(self, run: _Run, motion: _PickMotion, X_WO: np.ndarray) -> None:
+        self.run, self.motion, self.X_WO = run, motion, X_WO
+        self.params = run.params
+        self.sim = _PickSimulation(run, motion)
+        self.com = np.asarray(run.obj.com, float)
+        hand, plant = run.system.hand, run.plant
+        finger_of = {b: f.name for f in hand.fingers for b in f.chain_bodies}
+        self.body_label = {}
+        for i in run.hand_bodies:
+            name = plant.get_body(_body_index(i)).name()
+            self.body_label[i] = f"{finger_of[name]} ({name})" if name in finger_of else name
+        self.touched_table: set[str] = set()
+
+    def arrays(self, index: np.ndarray) -> tuple[np.ndarray, ...]:
+        r = self.sim.record
+        return (np.asarray(r.times)[index], np.asarray(r.X_object)[index],
+                np.asarray(r.X_root)[index], np.asarray(r.fingers, bool)[index])
+
+    def trajectory(self, index: np.ndarray, t0: float) -> Trajectory:
+        """The samples ``index`` in the planned object frame (the object's initial pose is
+        the identity), times from ``t0``."""
+        times, X_obj, X_root, fingers = self.arrays(index)
+        X_OW = np.linalg.inv(self.X_WO)
+        return Trajectory(times - t0, _pose7(X_OW @ X_obj),
+                          np.asarray(self.sim.record.joints)[index], fingers,
+                          root_pose=_pose7(X_OW @ X_root))
+
+    def phase(self, name: str, deadline: float | None) -> tuple[DirectionResult, dict]:
+        """Simulate phase ``name`` and judge it; its result and the numbers for the report."""
+        t0, t1 = self.motion.span(name)
+        stopped = self.sim.advance(t1, name, deadline)
+        index = self.sim.record.between(t0, t1)
+        times, X_obj, X_root, fingers = self.arrays(index)
+        r, p = self.sim.record, self.params
+        if name in ("settle", "approach", "close"):  # in the world, from the phase's start
+            translation, rotation = _motion(X_obj, X_obj[0], self.com)
+            for k in index:
+                self.touched_table |= {self.body_label[b] for b in r.on_world[k]}
+        else:  # relative to the palm, from the lift's start
+            start = self.sim.record.between(*self.motion.span("lift"))[0]
+            X_in_palm = np.linalg.inv(X_root) @ X_obj
+            X0 = np.linalg.inv(r.X_root[start]) @ r.X_object[start]
+            translation, rotation = _motion(X_in_palm, X0, self.com)
+        extra: dict = {}
+        moved = float(translation.max()) >= p.max_translation
+        turned = float(rotation.max()) >= p.max_rotation_deg
+        passed = not (moved or turned or stopped)
+        start_contacts = fingers[0]
+        if name == "close":
+            start_contacts = fingers.any(axis=0)
+        lost, lost_times = _lost_contacts(self.run.fingers, start_contacts, fingers, times - t0)
+        no_contact = tuple(n for k, n in enumerate(self.run.fingers) if not start_contacts[k])
+        what = f"{1000 * translation.max():.0f} mm and turned {rotation.max():.0f} deg"
+        if name == "settle":
+            reason = f"the object did not rest on the table: moved {what} while settling"
+        elif name == "approach":
+            reason = f"knocked the object during the approach: moved {what}"
+            touched = [k for k in index if r.on_object[k]]
+            if touched:
+                first = touched[0]
+                labels = sorted(self.body_label[b] for b in r.on_object[first])
+                reason += (f"; first touched by {_names(labels)} after "
+                           f"{r.times[first] - t0:.2f} s")
+        elif name == "close":
+            reason = f"the closing moved the object {what}"
+        else:
+            lifted = not r.on_support[index[-1]] and \
+                (r.X_object[index[-1]] @ [*self.com, 1.0])[2] - \
+                (self.X_WO @ [*self.com, 1.0])[2] > p.lift_height / 2.0
+            extra["lifted"] = lifted
+            passed = passed and lifted
+            relative = f"moved {what} relative to the palm"
+            if name == "lift":
+                reason = "slipped during the lift: " + (
+                    relative if lifted else f"the object stayed on the table ({relative})")
+            else:
+                over = np.nonzero((translation >= p.max_translation) |
+                                  (rotation >= p.max_rotation_deg))[0]
+                when = times[over[0]] - t0 if len(over) else times[-1] - t0
+                reason = (f"dropped in the shake along {self._shaken_axis(when)} after "
+                          f"{when:.2f} s: " + (relative if lifted else
+                                               f"the object fell on the table ({relative})"))
+        if lost:
+            first = int(np.argmin(lost_times))
+            into = f" into the shake (along {self._shaken_axis(lost_times[first])})" \
+                if name == "shake" else f" into the {name}"
+            reason += f"; {lost[first]} lost contact {lost_times[first]:.2f} s{into}"
+            if len(lost) > 1:
+                reason += f" (then {_names([n for n in lost if n != lost[first]])})"
+        elif name in ("lift", "shake") and moved and not no_contact:
+            reason += "; every finger kept contact"
+        if stopped:
+            reason = f"time cap reached during the {name}; " + reason
+        extra.update(translation=float(translation.max()), rotation=float(rotation.max()))
+        if name == "shake":
+            extra["acceleration"] = self._shake_acceleration()
+        depth = np.asarray(r.depth)[index]
+        return DirectionResult(
+            direction=name, force=np.zeros(3), passed=passed,
+            translation=float(translation.max()), rotation_deg=float(rotation.max()),
+            final_translation=float(translation[-1]), lost_contact=tuple(lost),
+            lost_contact_times=tuple(lost_times), no_contact=no_contact,
+            initial_penetration=float(depth[0]), max_penetration=float(depth.max()),
+            reason="" if passed else reason, trajectory=self.trajectory(index, t0)), extra
+
+    def _shaken_axis(self, tau: float) -> str:
+        """The axis shaken ``tau`` seconds into the shake."""
+        p = self.params
+        return p.shake_axes[min(int(tau // p.shake_period), len(p.shake_axes) - 1)]
+
+    def _shake_acceleration(self) -> float:
+        """The smallest over the shaken axes of the palm's peak acceleration along that axis
+        (m/s^2), from the root's velocity after every time step of the shake."""
+        p = self.params
+        samples = self.sim.shake_velocities
+        if len(samples) < 2:
+            return math.nan
+        times = np.array([t for t, _ in samples])
+        velocity = np.array([v for _, v in samples])
+        acceleration = np.diff(velocity, axis=0) / np.diff(times)[:, None]
+        tau = times[1:] - self.motion.span("shake")[0]
+        peaks = []
+        for k, axis in enumerate(p.shake_axes):
+            inside = (tau > k * p.shake_period) & (tau <= (k + 1) * p.shake_period)
+            if inside.any():
+                peaks.append(float(np.abs(acceleration[inside, "xyz".index(axis)]).max()))
+        return min(peaks) if peaks else math.nan
+
+
+def _body_index(i: int) -> Any:
+    from pydrake.multibody.tree import BodyIndex
+
+    return BodyIndex(int(i))
+
+
+def _lost_contacts(names: Sequence[str], start: np.ndarray, contacts: np.ndarray,
+                   times: np.ndarray) -> tuple[list[str], list[float]]:
+    """The fingers touching at the start (``start``) and not at the end of ``contacts``
+    (T, n), with the time each lost contact for good."""
+    lost, lost_times = [], []
+    for k, name in enumerate(names):
+        if start[k] and not contacts[-1, k]:
+            touching = np.nonzero(contacts[:, k])[0]
+            last = int(touching[-1]) if len(touching) else 0
+            lost.append(name)
+            lost_times.append(float(times[min(last + 1, len(times) - 1)]))
+    return lost, lost_times
+
+
+def _not_simulated(name: str, reason: str, nj: int, n: int) -> DirectionResult:
+    empty = Trajectory(np.zeros(0), np.zeros((0, 7)), np.zeros((0, nj)),
+                       np.zeros((0, n), bool), root_pose=np.zeros((0, 7)))
+    return DirectionResult(
+        direction=name, force=np.zeros(3), passed=False, translation=math.nan,
+        rotation_deg=math.nan, final_translation=math.nan, lost_contact=(),
+        lost_contact_times=(), no_contact=(), initial_penetration=math.nan,
+        max_penetration=math.nan, reason=reason, trajectory=empty)
+
+
+def _resting_on_pieces(obj: GraspObject, scene: Scene) -> np.ndarray:
+    """``scene.X_WO`` moved along z so that the object's simulated collision geometry (its
+    convex pieces) touches the table: the scene rests the mesh, the plant collides with the
+    pieces (which may reach a little below or above the mesh)."""
+    from .decomposition import convex_pieces
+
+    X = np.array(scene.X_WO, float)
+    pieces = convex_pieces(obj.mesh, obj.mesh_hash or None, None, use_cache=True).pieces
+    low = min(float((np.asarray(v, float) @ X[:3, :3].T + X[:3, 3])[:, 2].min())
+              for v in pieces)
+    X[2, 3] += scene.table_height - low
+    return X
+
+
+def _pick_system(hand: HandDescription, obj: GraspObject, params: VerificationParameters,
+                 friction: float, contact: str, scene: Scene, X_WO: np.ndarray,
+                 X_ref: np.ndarray) -> HandObjectPlant:
+    """The pick test's plant (cached like :func:`_system`): the object free at ``X_WO``, the
+    scene's table and obstacles welded, the hand on a driven base whose zero is ``X_ref``."""
+    key = ("pick", str(hand.model_path), hand.cache_key, obj.mesh_hash, obj.com.tobytes(),
+           float(obj.mass), obj.inertia.tobytes(), friction, params.time_step, params.gravity,
+           params.gain_angle, params.controller_gains, contact,
+           params.tip_hydroelastic_modulus, params.base_bandwidth, X_WO.tobytes(),
+           X_ref.tobytes(), json.dumps(jsonable(scene.to_dict())))
+    if key not in _SYSTEMS:
+        if len(_SYSTEMS) > 8:
+            _SYSTEMS.pop(next(iter(_SYSTEMS)))
+        _SYSTEMS[key] = build_plant(
+            hand, obj, time_step=params.time_step, friction=friction, object_free=True,
+            X_WO=X_WO, gravity=params.gravity, gain_angle=params.gain_angle,
+            override_gains=params.controller_gains == "effort",
+            hydroelastic_tips=contact == "hydroelastic",
+            tip_hydroelastic_modulus=params.tip_hydroelastic_modulus,
+            scene=scene.in_world_frame(), driven_base=X_ref,
+            driven_base_bandwidth=params.base_bandwidth)
+    return _SYSTEMS[key]
+
+
+def _actuator_positions(run: _Run, joints: np.ndarray) -> np.ndarray:
+    """The hand actuators' positions for hand joints ``joints`` (``joint_names`` order)."""
+    q = run.q0.copy()
+    q[run.hand_q_index] = np.asarray(joints, float)
+    return q[run.actuator_q]
+
+
+def _default_pregrasp(run: _Run, opening: float) -> np.ndarray:
+    """The pre-grasp for a grasp without one, as actuator positions: each grasp finger opened
+    by ``opening`` (m) along its outward contact normal, to first order (the least joint
+    motion that moves its fingertip contact point there, through the fingertip Jacobian at the
+    grasp), clipped to the joint limits; other fingers stay."""
+    q = run.q0[run.actuator_q].copy()
+    for J, n in zip(run.jacobians, run.normals, strict=True):
+        columns = np.any(np.abs(J) > 1e-12, axis=0)
+        if columns.any():
+            q[columns] += np.linalg.lstsq(J[:, columns], opening * n, rcond=None)[0]
+    return np.clip(q, run.lower, run.upper)
+
+
+def _set_hand_from_actuators(run: _Run, q_actuators: np.ndarray) -> None:
+    """Put the hand's joints at actuator positions ``q_actuators`` (followers of couplings
+    with their leaders, a linkage's passive joints solved) in the run's context."""
+    hand, plant = run.system.hand, run.plant
+    q = plant.GetPositions(run.plant_context).copy()
+    q[run.actuator_q] = q_actuators
+    hand_q = q[run.hand_q_index]
+    if hand.couplings:
+        B, b = hand.coupling_matrix()
+        hand_q = B @ hand_q[hand.independent_joints] + b
+    q[run.hand_q_index] = hand_q
+    if hand.model_facts.closures:
+        from drake_grasp.hands.linkages import LinkageSolver
+
+        actuated = {plant.get_joint_actuator(i).joint().name()
+                    for i in plant.GetJointActuatorIndices(run.system.hand_instance)}
+        followers = {c.follower for c in hand.couplings}
+        passive = [j for j in hand.joint_names if j not in actuated and j not in followers]
+        scratch = plant.CreateDefaultContext()
+        q = LinkageSolver(plant, scratch, run.system.hand_instance, hand.model_facts.closures,
+                          passive).solve(q)
+    plant.SetPositions(run.plant_context, q)
+
+
+def _verify_pick(hand: HandDescription, obj: GraspObject, grasp: Any,
+                 params: VerificationParameters, mu: float, scene: Scene | None
+                 ) -> VerificationResult:
+    """The pick test of ``grasp`` (module docstring, "Pick and lift")."""
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    deadline = wall0 + params.wall_time_limit if params.wall_time_limit else None
+    scene_source = "plan"
+    if scene is None:
+        scene, scene_source = resting_scene(obj), "resting"
+    if scene.table_height is None:
+        raise InvalidParameterError("the pick test needs a scene with a table")
+    X_WO = _resting_on_pieces(obj, scene)
+    X_ref = X_WO @ np.asarray(grasp.X_W_root, float)
+    contact = contact_for(params, len(grasp.fingers))
+    system = _pick_system(hand, obj, params, mu, contact, scene, X_WO, X_ref)
+    run = _Run(system, obj, grasp, params, X_WO=X_WO)
+
+    approach = np.asarray(getattr(grasp, "approach", np.zeros((0, 4, 4))), float)
+    approach_source = "plan" if len(approach) else "default"
+    if not len(approach):
+        approach = default_approach(grasp, params.standoff, params.approach_step)
+    pregrasp = np.asarray(getattr(grasp, "pregrasp_joint_positions", np.zeros(0)), float)
+    pregrasp_source = "plan" if len(pregrasp) else "default"
+    q_pre = _actuator_positions(run, pregrasp) if len(pregrasp) else \
+        _default_pregrasp(run, params.pregrasp_opening)
+    path = np.array([_base_coordinates(X_ref, X_WO @ X) for X in approach])
+    motion = _PickMotion.make(path, q_pre, run.q0[run.actuator_q], run.q_desired, params)
+
+    # The start: the hand at the stand-off in its pre-grasp, the object resting.
+    plant = run.plant
+    base = [plant.get_joint_actuator(i).joint()
+            for i in plant.GetJointActuatorIndices(system.base_instance)]
+    q = plant.GetPositions(run.plant_context).copy()
+    for joint, value in zip(base, path[0], strict=True):
+        q[joint.position_start()] = value
+    plant.SetPositions(run.plant_context, q)
+    if len(pregrasp):
+        q[run.hand_q_index] = pregrasp
+        plant.SetPositions(run.plant_context, q)
+    else:
+        _set_hand_from_actuators(run, q_pre)
+    plant.SetVelocities(run.plant_context, np.zeros(plant.num_velocities()))
+
+    test = _PickTest(run, motion, X_WO)
+    phases: list[DirectionResult] = []
+    numbers: dict[str, dict] = {}
+    failed = ""
+    nj, n = len(hand.joint_names), len(run.fingers)
+    for name, _, _ in motion.phases:
+        if failed:
+            phases.append(_not_simulated(name, f"not simulated: the {failed} failed", nj, n))
+            continue
+        result, extra = test.phase(name, deadline)
+        phases.append(result)
+        numbers[name] = extra
+        if not result.passed:
+            failed = name
+    # A finger that never touched the object from the closing on is named in the reason.
+    record = test.sim.record
+    closing = record.between(motion.span("close")[0], math.inf)
+    never = [f for k, f in enumerate(run.fingers)
+             if closing.size and not np.asarray(record.fingers, bool)[closing, k].any()]
+    reason = next((d.reason for d in phases if not d.passed), "")
+    if reason and never and failed in ("lift", "shake"):
+        reason += f"; no contact: {_names(never)} never touched the object"
+    if reason and test.touched_table:
+        reason += f"; the hand touched the table ({_names(sorted(test.touched_table))})"
+    if reason and run.squeeze_limit:
+        cap = {"effort": "the joint effort limits",
+               "travel": "max_squeeze_travel with the hand's PD gains"}[run.squeeze_limit]
+        reason += (f"; {cap} capped the squeeze at {run.squeeze:.1f} N per finger "
+                   f"({run.squeeze_wanted:.1f} N wanted)")
+
+    def number(phase: str, key: str) -> float:
+        return float(numbers.get(phase, {}).get(key, math.nan))
+
+    lifted = [numbers[p]["lifted"] for p in ("lift", "shake") if p in numbers]
+    report = PickReport(
+        X_WO=X_WO, scene=scene_source, pregrasp=pregrasp_source, approach=approach_source,
+        approach_translation=number("approach", "translation"),
+        approach_rotation_deg=number("approach", "rotation"),
+        closing_translation=number("close", "translation"),
+        closing_rotation_deg=number("close", "rotation"),
+        lifted=bool(lifted) and all(lifted),
+        lift_translation=number("lift", "translation"),
+        lift_rotation_deg=number("lift", "rotation"),
+        shake_translation=number("shake", "translation"),
+        shake_rotation_deg=number("shake", "rotation"),
+        shake_acceleration=number("shake", "acceleration"), failed_phase=failed,
+        hand_touched_table=tuple(sorted(test.touched_table)),
+        phase_times={name: [t0, t1] for name, t0, t1 in motion.phases})
+    depths = [d.max_penetration for d in phases if math.isfinite(d.max_penetration)]
+    kinds = record.kinds
+    return VerificationResult(
+        passed=not failed, reason=reason, settle=phases[0], directions=tuple(phases[1:]),
+        fingers=run.fingers, joint_names=tuple(hand.joint_names),
+        X_W_root=np.asarray(grasp.X_W_root, float), initial_penetration=run.initial_penetration,
+        max_penetration=float(max(depths)) if depths else math.nan,
+        squeeze_force=run.squeeze, force_magnitude=0.0,
+        squeeze_forces=np.asarray(run.squeeze_forces, float), squeeze_limit=run.squeeze_limit,
+        friction=float(mu), contact_model="+".join(sorted(kinds)) if kinds else "none",
+        grasp_rank=int(getattr(grasp, "rank", -1)),
+        timed_out=any(d.reason.startswith("time cap") for d in phases),
+        seconds=time.perf_counter() - wall0, cpu_seconds=time.process_time() - cpu0,
+        params=params.to_dict(), disturbance="", mode="pick", pick=report)
+
+
 def contact_model_in_use(results: Sequence[VerificationResult]) -> str:
     """The contact models Drake produced over ``results`` ("point", "hydroelastic", ...)."""
     kinds = set()
@@ -1132,7 +2006,8 @@ def verify_result(result: Any, hand: HandDescription | str | Path | None = None,
                   obj: GraspObject | str | Path | None = None,
                   params: VerificationParameters | None = None, *,
                   grasps: Sequence[Any] | None = None,
-                  progress: Callable[[int, int], None] | None = None
+                  progress: Callable[[int, int], None] | None = None,
+                  mode: str | None = None, scene: Scene | None = None
                   ) -> list[VerificationResult]:
     """Verify every grasp of a :class:`~drake_grasp.planner.PlanResult` (or ``grasps``, e.g.
     a baseline's), in order: one :class:`VerificationResult` per grasp. A grasp whose
@@ -1141,8 +2016,11 @@ def verify_result(result: Any, hand: HandDescription | str | Path | None = None,
     (:func:`failed_verification`), and the others are still verified. The simulated friction
     defaults to the plan's. ``result`` may also be a :class:`~drake_grasp.planner.GraspPlanner`
     (its hand and friction are used; give ``obj`` and ``grasps``) or None (give ``hand``,
-    ``obj`` and ``grasps``)."""
+    ``obj`` and ``grasps``). ``mode``: "hold" or "pick" (module docstring); None: "pick" when
+    the plan has a scene (``result.scene``, or ``scene``), else "hold"."""
     friction = None
+    scene = scene if scene is not None else getattr(result, "scene", None)
+    mode = resolve_mode(mode, scene)
     if result is None or hasattr(result, "plan"):
         if result is not None:
             hand = hand or result.hand
@@ -1160,7 +2038,8 @@ def verify_result(result: Any, hand: HandDescription | str | Path | None = None,
     for k, grasp in enumerate(todo, start=1):
         wall0, cpu0 = time.perf_counter(), time.process_time()
         try:
-            verification = verify_grasp(hand, obj, grasp, params, friction=friction)
+            verification = verify_grasp(hand, obj, grasp, params, friction=friction,
+                                        mode=mode, scene=scene)
         except SIMULATION_FAILURES as error:
             if isinstance(error, DrakeGraspError) and \
                     not isinstance(error, SimulationDivergedError):
@@ -1168,7 +2047,7 @@ def verify_result(result: Any, hand: HandDescription | str | Path | None = None,
             verification = failed_verification(
                 hand, obj, grasp, params, f"simulation failed: {_first_line(error)}",
                 friction=friction, seconds=time.perf_counter() - wall0,
-                cpu_seconds=time.process_time() - cpu0)
+                cpu_seconds=time.process_time() - cpu0, mode=mode)
         out.append(verification)
         if progress is not None:
             progress(k, len(todo))
@@ -1186,16 +2065,18 @@ SIMULATION_FAILURES: tuple[type[Exception], ...] = (RuntimeError, ValueError, Ar
 def verify(result: Any, params: VerificationParameters | None = None, *,
            hand: HandDescription | str | Path | None = None,
            obj: GraspObject | str | Path | None = None,
-           progress: Callable[[int, int], None] | None = None) -> list[VerificationResult]:
+           progress: Callable[[int, int], None] | None = None,
+           mode: str | None = None) -> list[VerificationResult]:
     """Verify every grasp of a plan result in the Drake simulation (module docstring: the
     protocol): one :class:`VerificationResult` per grasp, in order (:func:`verify_result`).
     The hand and the object default to the ones the result names (its model path and object
     source); pass them when the result was planned on objects built in memory.
     ``result.with_verifications(verdicts)`` is the result with each verdict next to its grasp
-    (what ``to_json`` then writes)."""
+    (what ``to_json`` then writes). ``mode``: "pick" (the default for a plan made on a
+    table, ``result.scene``) or "hold" (the default without a scene)."""
     if not hasattr(result, "grasps") or hasattr(result, "plan"):
         raise InvalidParameterError("verify: give a PlanResult (GraspPlanner.plan's answer)")
-    return verify_result(result, hand, obj, params, progress=progress)
+    return verify_result(result, hand, obj, params, progress=progress, mode=mode)
 
 
 def _first_line(error: BaseException) -> str:
@@ -1207,13 +2088,14 @@ def _first_line(error: BaseException) -> str:
 def failed_verification(hand: HandDescription, obj: GraspObject, grasp: Any,
                         params: VerificationParameters | None, reason: str, *,
                         friction: float | None = None, seconds: float = 0.0,
-                        cpu_seconds: float = 0.0) -> VerificationResult:
+                        cpu_seconds: float = 0.0, mode: str = "hold") -> VerificationResult:
     """A failed :class:`VerificationResult` for ``grasp`` of ``hand`` on ``obj`` whose
     simulation could not run (``reason``, e.g. "simulation failed: RuntimeError: ..."): the
     settling and every direction of ``params`` failed with that reason, not simulated (NaN
     motion and penetration, empty trajectories, zero squeeze), the disturbance ``params``
     gives for the object's mass, ``contact_model`` "none", the friction :func:`verify_grasp`
-    would have used."""
+    would have used; ``mode="pick"``: every pick phase failed so (NaN motion in the
+    :class:`PickReport`)."""
     params = params or VerificationParameters()
     mu = params.friction if params.friction is not None else (
         friction if friction is not None else 0.5)
@@ -1230,6 +2112,25 @@ def failed_verification(hand: HandDescription, obj: GraspObject, grasp: Any,
             max_penetration=math.nan, reason=reason, trajectory=empty)
 
     magnitude = params.force_magnitude(obj.mass)
+    if mode == "pick":
+        phases = [_not_simulated(name, reason, nj, len(fingers)) for name in PICK_PHASES]
+        nan = math.nan
+        report = PickReport(
+            X_WO=np.eye(4), scene="", pregrasp="", approach="", approach_translation=nan,
+            approach_rotation_deg=nan, closing_translation=nan, closing_rotation_deg=nan,
+            lifted=False, lift_translation=nan, lift_rotation_deg=nan, shake_translation=nan,
+            shake_rotation_deg=nan, shake_acceleration=nan, failed_phase="simulation",
+            hand_touched_table=(), phase_times={})
+        return VerificationResult(
+            passed=False, reason=reason, settle=phases[0], directions=tuple(phases[1:]),
+            fingers=fingers, joint_names=tuple(hand.joint_names),
+            X_W_root=np.asarray(getattr(grasp, "X_W_root", np.eye(4)), float),
+            initial_penetration=math.nan, max_penetration=math.nan, squeeze_force=0.0,
+            force_magnitude=0.0, squeeze_forces=np.zeros((len(fingers), 3)),
+            squeeze_limit="", friction=float(mu), contact_model="none",
+            grasp_rank=int(getattr(grasp, "rank", -1)), timed_out=False,
+            seconds=float(seconds), cpu_seconds=float(cpu_seconds), params=params.to_dict(),
+            disturbance="", mode="pick", pick=report)
     return VerificationResult(
         passed=False, reason=reason, settle=not_simulated("settle", np.zeros(3)),
         directions=tuple(dataclasses.replace(not_simulated(label, push), net_force=net)
@@ -1283,6 +2184,11 @@ def add_verify_arguments(parser: argparse.ArgumentParser, *, standalone: bool = 
                             help="object mesh (default: the plan's object source)")
         parser.add_argument("--grasp", type=int, action="append",
                             help="verify only this grasp index (repeatable)")
+    parser.add_argument("--mode", choices=MODES, default=None,
+                        help="pick: pick the object up from its table along the grasp's "
+                        "approach, lift 10 cm, shake; hold: the hand held at the grasp, push "
+                        "in six directions (default: pick when the plan has a scene, i.e. was "
+                        "planned on a table, else hold)")
     parser.add_argument("--sim-friction", type=float,
                         help="friction in the simulation (default: the plan's)")
     parser.add_argument("--force-factor", type=float, default=defaults.force_factor,
@@ -1359,19 +2265,21 @@ def run_verify_command(args: argparse.Namespace) -> int:
                                         f"{len(grasps)} grasps)")
         grasps = [grasps[i] for i in args.grasp]
     return verify_and_report(result, hand, obj, parameters_from_args(args), grasps=grasps,
-                             out=args.verify_out, progress=not args.no_progress)
+                             out=args.verify_out, progress=not args.no_progress,
+                             mode=args.mode)
 
 
 def verify_and_report(result: Any, hand: HandDescription, obj: GraspObject,
                       params: VerificationParameters, *, grasps: Sequence[Any] | None = None,
                       out: Path | None = None, progress: bool = True,
-                      collect: list | None = None) -> int:
+                      collect: list | None = None, mode: str | None = None) -> int:
     """Verify (:func:`verify_result`: a grasp whose simulation crashes is a failed grasp),
     print one summary per grasp and the count passed, optionally write JSON. Returns the exit
     status (:class:`drake_grasp.cli.ExitStatus`): OK when at least one grasp passed,
     NOT_VERIFIED when every grasp failed, NO_GRASP when there was no grasp to verify. What
     ``plan --verify`` calls; the verifications are appended to ``collect`` when given (for the
-    viewer's animation)."""
+    viewer's animation). ``mode``: as :func:`verify_result` (None: "pick" for a plan with a
+    scene)."""
     from .cli import ExitStatus
 
     todo = list(result.grasps if grasps is None else grasps)
@@ -1386,7 +2294,8 @@ def verify_and_report(result: Any, hand: HandDescription, obj: GraspObject,
                    file=sys.stderr)
     try:
         verifications = verify_result(result, hand, obj, params, grasps=todo,
-                                      progress=(lambda d, t: bar.update(1)) if bar else None)
+                                      progress=(lambda d, t: bar.update(1)) if bar else None,
+                                      mode=mode)
     finally:
         if bar is not None:
             bar.close()
@@ -1395,7 +2304,8 @@ def verify_and_report(result: Any, hand: HandDescription, obj: GraspObject,
     for v in verifications:
         print(v.summary())
     passed = sum(v.passed for v in verifications)
-    print(f"verified: {passed}/{len(verifications)} grasps passed "
+    test = verifications[0].mode if verifications else "hold"
+    print(f"verified: {passed}/{len(verifications)} grasps passed the {test} test "
           f"({contact_model_in_use(verifications)} contact, friction "
           f"{verifications[0].friction if verifications else float('nan'):.2f})")
     if out is not None:
@@ -1409,7 +2319,10 @@ def verify_and_report(result: Any, hand: HandDescription, obj: GraspObject,
 
 __all__ = [
     "DIRECTIONS",
+    "DISTURBANCE_CONVENTION",
+    "MODES",
     "DirectionResult",
+    "PickReport",
     "SimulationDivergedError",
     "Trajectory",
     "VerificationParameters",
@@ -1417,9 +2330,11 @@ __all__ = [
     "add_verify_arguments",
     "add_verify_command",
     "contact_model_in_use",
+    "default_approach",
     "hand_and_object_for",
     "load_verifications",
     "parameters_from_args",
+    "resolve_mode",
     "run_verify_command",
     "verifications_to_json",
     "verify",
