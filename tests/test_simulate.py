@@ -316,18 +316,19 @@ def test_verify_command(allegro, sphere_plan, tmp_path, capsys):
 
 
 def test_plan_verify_html_end_to_end(tmp_path, capsys):
-    """``drake-grasp plan MUG --verify --html PAGE``: plans, verifies, and the page carries the
-    recorded physics motion (its direction labels)."""
+    """``drake-grasp plan MUG --verify --html PAGE``: plans on the table (the default), picks
+    each grasp up (the default test with a scene), and the page carries the recorded physics
+    motion (its phase labels)."""
     from drake_grasp import cli
 
     page = tmp_path / "mug.html"
     status = cli.main(["plan", str(REPO / "drake_grasp" / "data" / "mug.obj"), "--fingers", "3",
                        "--grasps", "1", "--verify", "--html", str(page), "--no-progress"])
     text = capsys.readouterr().out
-    assert "verified: 1/1 grasps passed" in text, text
+    assert "verified: 1/1 grasps passed the pick test" in text, text
     assert status == 0
     html = page.read_text()
-    assert "push +x" in html and "push -z" in html
+    assert "pick: approach" in html and "pick: shake" in html
 
 
 def test_verify_options_fit_the_plan_command():

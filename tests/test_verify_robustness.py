@@ -53,11 +53,11 @@ def _crash_on(monkeypatch, ranks: set[int], error: BaseException) -> list[int]:
     real = simulate.verify_grasp
     calls: list[int] = []
 
-    def verify_grasp(hand, obj, grasp, params=None, *, friction=None):
+    def verify_grasp(hand, obj, grasp, params=None, *, friction=None, **options):
         calls.append(grasp.rank)
         if grasp.rank in ranks:
             raise error
-        return real(hand, obj, grasp, params, friction=friction)
+        return real(hand, obj, grasp, params, friction=friction, **options)
 
     monkeypatch.setattr(simulate, "verify_grasp", verify_grasp)
     return calls
