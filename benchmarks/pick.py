@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import statistics
 import sys
 import time
 import traceback
@@ -40,7 +39,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from hands import hand_label, write_json_atomically, ycb_paths
+from hands import _median, load_hands, write_json_atomically, ycb_paths
 from verify import QUICK, ROOT, SHARED, YCB, YCB_MASSES
 
 import drake_grasp as dg
@@ -82,11 +81,6 @@ def run_plan(planner: dg.GraspPlanner, obj: dg.GraspObject, scene: Any, n: int, 
     return {"returned": len(result.grasps), "plan_seconds": plan_seconds,
             "plan_cpu": plan_cpu, "grasps": grasps,
             "message": "" if result.grasps else result.refinement.message, "error": None}
-
-
-def _median(values: list[float]) -> float:
-    values = [v for v in values if v is not None and math.isfinite(v)]
-    return statistics.median(values) if values else math.nan
 
 
 def _quiet(pick: dict[str, Any]) -> bool:
@@ -175,22 +169,6 @@ def write_outputs(data: dict[str, Any], out: Path) -> str:
     Path(f"{out}.md").write_text(text)
     print(f"wrote {out}.md and {out}.json")
     return text
-
-
-def load_hands(paths: list[Path]) -> tuple[list[dict[str, Any]], dict[str, dg.GraspPlanner]]:
-    """A planner per hand that loads; every hand's entry (label, path, fingers or error)."""
-    hands, planners = [], {}
-    for path in paths:
-        entry: dict[str, Any] = {"label": hand_label(path), "path": str(path), "fingers": None,
-                                 "error": None}
-        try:
-            planners[entry["label"]] = dg.GraspPlanner(path)
-            entry["fingers"] = len(planners[entry["label"]].hand.fingers)
-        except Exception as error:  # a hand that fails to load is a row, not a crash
-            entry["error"] = f"{type(error).__name__}: {str(error).strip()[:200]}"
-            print(f"hand {entry['label']}: {entry['error']}", file=sys.stderr)
-        hands.append(entry)
-    return hands, planners
 
 
 def main(argv: list[str] | None = None) -> int:

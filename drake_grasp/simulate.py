@@ -49,7 +49,8 @@ What is simulated (every choice below is **[ours]**; METHOD B only names the tes
   own weight is cancelled by feed-forward torques (``gravity_compensation``); optionally
   (``feedforward``) the grasp's optimized contact forces for gravity are added as well.
   Fingers the grasp does not use hold their posture.
-* **Protocol** (``mode="hold"``): settle for ``settle_time`` from the planned posture
+* **Protocol** (``mode="hold"``; a plan's scene is not simulated here: the object starts in
+  the hand, away from any table): settle for ``settle_time`` from the planned posture
   (gravity on, no disturbance); then, from that same settled state (a cloned context), for
   each direction d in +x, -x, +y, -y, +z, -z, load the object so that its **net external
   force** (gravity plus the applied push) is ``F d``, F = k m g (``force_factor`` = k, 1 by

@@ -44,6 +44,13 @@ def ycb_object(prefix: str, **kwargs) -> dg.GraspObject:
     return dg.load_object(path, mass=YCB_MASSES.get(path.stem), **kwargs)
 
 
+def rotation_taking(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The rotation about a x b taking unit vector ``a`` to unit vector ``b`` (Rodrigues)."""
+    v, c = np.cross(a, b), float(a @ b)
+    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + K + K @ K / (1.0 + c)
+
+
 def sphere_mesh(radius: float = 0.04, subdivisions: int = 4) -> trimesh.Trimesh:
     return trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
 

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import SHARED, require, sphere_mesh
+from conftest import SHARED, require, rotation_taking, sphere_mesh
 
 import drake_grasp as dg
 from drake_grasp import simulate
@@ -23,13 +23,6 @@ RADIUS = 0.04
 LIGHT = 0.05  # kg
 
 
-def _rotation_taking(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The rotation about a x b taking unit vector ``a`` to unit vector ``b``."""
-    v, c = np.cross(a, b), float(a @ b)
-    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-    return np.eye(3) + K + K @ K / (1.0 + c)
-
-
 def _top_down_scene(grasp: dg.RefinedGrasp, sphere: dg.GraspObject) -> Scene:
     """``sphere`` (centred at the object frame's origin) resting on the table z = 0, turned so
     that the grasp's palm approaches straight down (the hand comes from above, its fingers
@@ -37,10 +30,10 @@ def _top_down_scene(grasp: dg.RefinedGrasp, sphere: dg.GraspObject) -> Scene:
     nearest to the bottom lies flat on the table: a polyhedral ball set on a vertex tips and
     rolls away."""
     down = np.array([0.0, 0.0, -1.0])
-    R = _rotation_taking(grasp.X_W_palm[:3, 2], down)
+    R = rotation_taking(grasp.X_W_palm[:3, 2], down)
     normals = sphere.mesh.convex_hull.face_normals
     facet = normals[np.argmax(normals @ (R.T @ down))]
-    R = _rotation_taking(R @ facet, down) @ R
+    R = rotation_taking(R @ facet, down) @ R
     X = np.eye(4)
     X[:3, :3] = R
     X[2, 3] = -float((sphere.mesh.vertices @ R.T)[:, 2].min())
@@ -250,7 +243,7 @@ def test_driven_base_puts_the_root_where_its_coordinates_say(allegro, light_sphe
 
     hand = allegro.hand
     X_ref = np.eye(4)
-    X_ref[:3, :3] = _rotation_taking(np.array([0.0, 0.0, 1.0]),
+    X_ref[:3, :3] = rotation_taking(np.array([0.0, 0.0, 1.0]),
                                      np.array([0.6, 0.0, 0.8]))
     X_ref[:3, 3] = [0.1, -0.2, 0.3]
     system = build_plant(hand, light_sphere, time_step=0.002, object_free=True,
@@ -267,7 +260,7 @@ def test_driven_base_puts_the_root_where_its_coordinates_say(allegro, light_sphe
     np.testing.assert_allclose(plant.EvalBodyPoseInWorld(context, root).GetAsMatrix4(), X_ref,
                                atol=1e-12)
     target = X_ref.copy()
-    target[:3, :3] = _rotation_taking(np.array([0.0, 0.0, 1.0]),
+    target[:3, :3] = rotation_taking(np.array([0.0, 0.0, 1.0]),
                                       np.array([0.0, 0.6, 0.8])) @ X_ref[:3, :3]
     target[:3, 3] += [0.05, 0.02, -0.1]
     q = plant.GetPositions(context).copy()

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import REPO, SHARED, sphere_mesh, ycb_object
+from conftest import REPO, SHARED, rotation_taking, sphere_mesh, ycb_object
 
 import drake_grasp as dg
 from drake_grasp import baselines, simulate
@@ -201,13 +201,6 @@ def _rotated(grasp, R: np.ndarray):
         sphere_centers=grasp.sphere_centers @ R.T, forces=grasp.forces @ R.T)
 
 
-def _rotation_taking(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The rotation about a x b taking unit vector ``a`` to unit vector ``b``."""
-    v, c = np.cross(a, b), float(a @ b)
-    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-    return np.eye(3) + K + K @ K / (1.0 + c)
-
-
 def test_plus_z_loads_the_grasp_gravity_turned_to_each_axis(allegro, sphere, sphere_plan):
     """Issue 13: a slippery grasp (friction 0.01, no squeeze: the fingers hold their posture)
     turned so that gravity points into its fingertips' cradle (along the sum of the outward
@@ -217,7 +210,7 @@ def test_plus_z_loads_the_grasp_gravity_turned_to_each_axis(allegro, sphere, sph
     this case passed."""
     grasp = sphere_plan.best
     down = grasp.contact_normals.sum(axis=0)
-    cradle = _rotated(grasp, _rotation_taking(down / np.linalg.norm(down),
+    cradle = _rotated(grasp, rotation_taking(down / np.linalg.norm(down),
                                               np.array([0.0, 0.0, -1.0])))
     v = verify_grasp(allegro.hand, sphere, cradle,
                      VerificationParameters(friction=0.01, squeeze_force=0.0,
