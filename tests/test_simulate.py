@@ -209,18 +209,18 @@ def _rotated(grasp, R: np.ndarray):
         sphere_centers=grasp.sphere_centers @ R.T, forces=grasp.forces @ R.T)
 
 
-def test_plus_z_loads_the_grasp_gravity_turned_to_each_axis(planner, sphere, sphere_plan):
+def test_plus_z_loads_the_grasp_gravity_turned_to_each_axis(allegro, sphere):
     """Issue 13: a slippery grasp (friction 0.01, no squeeze: the fingers hold their posture)
     turned so that gravity points into its fingertips' cradle (along the sum of the outward
     contact normals) is held by the contact normals alone: it settles and passes -z (gravity
     alone). The +z case must load it: its net force is m g up, which nothing holds, so it
     slips. With the push-only convention (before issue 13) the +z push cancelled gravity and
     this case passed."""
-    grasp = sphere_plan.best
+    grasp = allegro.plan(sphere, n_fingers=3, num_grasps=1).best  # measured on this hand
     down = grasp.contact_normals.sum(axis=0)
     cradle = _rotated(grasp, rotation_taking(down / np.linalg.norm(down),
                                               np.array([0.0, 0.0, -1.0])))
-    v = verify_grasp(planner.hand, sphere, cradle,
+    v = verify_grasp(allegro.hand, sphere, cradle,
                      VerificationParameters(friction=0.01, squeeze_force=0.0,
                                             directions=("-z", "+z")))
     minus, plus = v.directions
