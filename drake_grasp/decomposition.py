@@ -10,6 +10,9 @@ is already convex (volume within 1 % of its hull's) is one piece without running
 The pieces (vertex arrays; Drake takes the convex hull of each) are cached on disk in
 ``$DRAKE_GRASP_CACHE/convex/<mesh hash>_<parameter hash>.npz`` (default cache directory
 ``~/.cache/drake_grasp``) and in memory, so a second plant for the same object costs nothing.
+The bundled objects' pieces ship with the package (``drake_grasp/data/convex/``, the same file
+names, written by ``python -m drake_grasp.data.make_objects``), so their first plan does not
+wait for CoACD either.
 The defaults keep a 16k-face YCB scan at a few seconds on two cores **[ours]**.
 """
 
@@ -28,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from ._files import atomic_write
 from .errors import DrakeGraspError, InvalidParameterError
 
 logger = logging.getLogger(__name__)
@@ -75,6 +79,9 @@ class ConvexDecomposition:
 
 _memory: dict[str, tuple[np.ndarray, ...]] = {}
 
+#: The bundled objects' pieces, named like the disk cache's files.
+SHIPPED_DIR = Path(__file__).resolve().parent / "data" / "convex"
+
 
 def _cache_root() -> Path:
     return Path(os.environ.get("DRAKE_GRASP_CACHE", Path.home() / ".cache" / "drake_grasp"))
@@ -106,15 +113,16 @@ def convex_pieces(mesh: trimesh.Trimesh, key: str | None = None,
         raise InvalidParameterError(f"decomposition threshold must be in (0, 1), got "
                                     f"{params.threshold}")
     key = key or mesh_hash(mesh)
-    name = f"{key}_{params.key()}"
+    name = cache_name(key, params)
     file = _cache_root() / "convex" / f"{name}.npz"
     if use_cache:
         if name in _memory:
             return ConvexDecomposition(_memory[name], True, 0.0, "cache")
-        cached = _read_pieces(file)
-        if cached is not None:
-            _memory[name] = cached
-            return ConvexDecomposition(cached, True, 0.0, "cache")
+        for source, method in ((SHIPPED_DIR / f"{name}.npz", "shipped"), (file, "cache")):
+            cached = _read_pieces(source)
+            if cached is not None:
+                _memory[name] = cached
+                return ConvexDecomposition(cached, True, 0.0, method)
     start = time.perf_counter()
     hull = mesh.convex_hull
     if mesh.is_watertight and mesh.volume > 0 and mesh.volume >= 0.99 * hull.volume:
@@ -154,6 +162,29 @@ def _read_pieces(file: Path) -> tuple[np.ndarray, ...] | None:
         with contextlib.suppress(OSError):
             file.unlink()
         return None
+
+
+def cache_name(key: str, params: DecompositionParameters | None = None) -> str:
+    """The file stem of a mesh's pieces in the caches: ``<mesh hash>_<parameter hash>``."""
+    return f"{key}_{(params or DecompositionParameters()).key()}"
+
+
+def read_pieces(file: Path) -> tuple[np.ndarray, ...]:
+    """The pieces stored in ``file`` by :func:`write_pieces` (read without pickle; an
+    unreadable file raises)."""
+    with np.load(file, allow_pickle=False) as data:
+        vertices, offsets = data["vertices"], data["offsets"]
+    return tuple(np.split(vertices, offsets[1:-1]))
+
+
+def write_pieces(file: Path, pieces: tuple[np.ndarray, ...]) -> None:
+    """Store ``pieces`` in ``file`` (.npz: the stacked vertices and the offsets), atomically
+    (a unique temporary file beside it, then a rename)."""
+    file.parent.mkdir(parents=True, exist_ok=True)
+    buffer = io.BytesIO()
+    np.savez(buffer, vertices=np.vstack(pieces).astype(float),
+             offsets=np.cumsum([0] + [len(p) for p in pieces]).astype(np.int64))
+    atomic_write(file, buffer.getvalue())
 
 
 def _write_pieces(file: Path, pieces: tuple[np.ndarray, ...]) -> None:

@@ -43,13 +43,12 @@ from .errors import (
     ObjectFileNotFoundError,
     ObjectLoadError,
 )
+from .parameters import DEFAULT_DENSITY
 
 #: Objects whose largest extent is above this are taken to be in millimetres (or centimetres).
 MAX_PLAUSIBLE_EXTENT_M = 2.0
 #: Objects whose largest extent is below this are too small for fingertips (or in other units).
 MIN_PLAUSIBLE_EXTENT_M = 0.005
-#: Default density (kg/m^3): household objects (packaging, fruit, plastic) are lighter than water.
-DEFAULT_DENSITY = 500.0
 #: The occupancy grid's resolution (voxels along the largest extent): default and bounds (a
 #: grid of 384 is ~60 M voxels per layer; more would need gigabytes).
 DEFAULT_VOXEL_RESOLUTION = 96

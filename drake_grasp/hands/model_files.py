@@ -10,6 +10,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .._atomic import temp_path
 from .._files import atomic_open
 from ..errors import HandModelError
 from .cache import cache_dir
@@ -217,7 +218,7 @@ def _convert_mesh(mesh_path: Path, model: Path) -> Path:
             "(e.g. in Blender or MeshLab) and refer to the .obj"
         ) from exc
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(f".{os.getpid()}.tmp.obj")
+    tmp = temp_path(out, ".obj")
     mesh.export(str(tmp))
     tmp.replace(out)
     return out
