@@ -1,0 +1,33 @@
+"""A second judge: the DexGraspBench grasp test in MuJoCo (optional: ``pip install
+'drake_grasp[mujoco]'``).
+
+    from drake_grasp.mujoco import MujocoParameters, verify_mujoco
+    results = verify_mujoco(plan)                               # the benchmark's main settings
+    paper = verify_mujoco(plan, params=MujocoParameters.bodex_paper())
+
+:mod:`.model` builds the MuJoCo scene (the hand from its own MJCF or URDF file, an SDFormat hand
+converted to an MJCF twin), :mod:`.protocol` runs the protocol, :mod:`.export` writes plans in
+DexGraspBench's input format. Importing this package does not import ``mujoco``; running a
+verification without it raises :class:`MissingDependencyError`, which names the install command.
+"""
+
+from .model import MissingDependencyError, hand_source, mjcf_twin, require_mujoco
+from .protocol import (
+    BENCHMARK_DIRECTIONS,
+    MujocoParameters,
+    closing_configurations,
+    verify_mujoco,
+    verify_mujoco_grasp,
+)
+
+__all__ = [
+    "BENCHMARK_DIRECTIONS",
+    "MissingDependencyError",
+    "MujocoParameters",
+    "closing_configurations",
+    "hand_source",
+    "mjcf_twin",
+    "require_mujoco",
+    "verify_mujoco",
+    "verify_mujoco_grasp",
+]
