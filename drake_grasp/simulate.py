@@ -1175,6 +1175,20 @@ def add_verify_arguments(parser: argparse.ArgumentParser, *, standalone: bool = 
                             help="object mesh (default: the plan's object source)")
         parser.add_argument("--grasp", type=int, action="append",
                             help="verify only this grasp index (repeatable)")
+        parser.add_argument("--engine", choices=("drake", "mujoco"), default="drake",
+                            help="drake (default): drake_grasp's own test; mujoco: the "
+                            "DexGraspBench protocol in MuJoCo, with that benchmark's settings "
+                            "(pip install 'drake_grasp[mujoco]'; of the options below only "
+                            "--sim-friction and --verify-out apply)")
+        parser.add_argument("--bodex-paper", action="store_true",
+                            help="with --engine mujoco: the BODex paper's older settings "
+                            "(30 g object, servo kp 2)")
+        parser.add_argument("--closing", choices=("planned", "scaled"), default="planned",
+                            help="with --engine mujoco: the plan's pregrasp and squeeze "
+                            "(default) or DexGraspBench's 0.9 q / 1.1 q recipe")
+        parser.add_argument("--mujoco-hand", type=Path, metavar="MODEL",
+                            help="with --engine mujoco: a URDF or MJCF twin of the hand for "
+                            "MuJoCo (default: the hand's own file; SDFormat is converted)")
     parser.add_argument("--sim-friction", type=float,
                         help="friction in the simulation (default: the plan's)")
     parser.add_argument("--force-factor", type=float, default=defaults.force_factor,
@@ -1248,20 +1262,29 @@ def run_verify_command(args: argparse.Namespace) -> int:
             raise InvalidParameterError(f"grasp index {bad} out of range (the plan has "
                                         f"{len(grasps)} grasps)")
         grasps = [grasps[i] for i in args.grasp]
+    if getattr(args, "engine", "drake") == "mujoco":
+        from .mujoco import mujoco_parameters_from_args, verify_mujoco
+
+        return verify_and_report(
+            result, hand, obj, mujoco_parameters_from_args(args), grasps=grasps,
+            out=args.verify_out, progress=not args.no_progress,
+            verify=lambda *a, **k: verify_mujoco(*a, hand_model=args.mujoco_hand, **k))
     return verify_and_report(result, hand, obj, parameters_from_args(args), grasps=grasps,
                              out=args.verify_out, progress=not args.no_progress)
 
 
 def verify_and_report(result: Any, hand: HandDescription, obj: GraspObject,
-                      params: VerificationParameters, *, grasps: Sequence[Any] | None = None,
+                      params: Any, *, grasps: Sequence[Any] | None = None,
                       out: Path | None = None, progress: bool = True,
-                      collect: list | None = None) -> int:
+                      collect: list | None = None,
+                      verify: Callable[..., list[VerificationResult]] | None = None) -> int:
     """Verify (:func:`verify_result`: a grasp whose simulation crashes is a failed grasp),
     print one summary per grasp and the count passed, optionally write JSON. Returns the exit
     status (:class:`drake_grasp.cli.ExitStatus`): OK when at least one grasp passed,
     NOT_VERIFIED when every grasp failed, NO_GRASP when there was no grasp to verify. What
     ``plan --verify`` calls; the verifications are appended to ``collect`` when given (for the
-    viewer's animation)."""
+    viewer's animation). ``verify`` replaces :func:`verify_result` (same signature; e.g.
+    :func:`drake_grasp.mujoco.verify_mujoco`) and ``params`` are then its parameters."""
     from .cli import ExitStatus
 
     todo = list(result.grasps if grasps is None else grasps)
@@ -1275,8 +1298,9 @@ def verify_and_report(result: Any, hand: HandDescription, obj: GraspObject,
         bar = tqdm(total=len(todo), desc="verifying", unit="grasp", leave=False,
                    file=sys.stderr)
     try:
-        verifications = verify_result(result, hand, obj, params, grasps=todo,
-                                      progress=(lambda d, t: bar.update(1)) if bar else None)
+        verifications = (verify or verify_result)(
+            result, hand, obj, params, grasps=todo,
+            progress=(lambda d, t: bar.update(1)) if bar else None)
     finally:
         if bar is not None:
             bar.close()

@@ -16,6 +16,7 @@ from .protocol import (
     BENCHMARK_DIRECTIONS,
     MujocoParameters,
     closing_configurations,
+    mujoco_parameters_from_args,
     verify_mujoco,
     verify_mujoco_grasp,
 )
@@ -27,6 +28,7 @@ __all__ = [
     "closing_configurations",
     "hand_source",
     "mjcf_twin",
+    "mujoco_parameters_from_args",
     "require_mujoco",
     "verify_mujoco",
     "verify_mujoco_grasp",
