@@ -42,7 +42,7 @@ from .pipeline import ContactPlanner, PlanReport
 from .plant import HandObjectPlant, build_plant
 from .quality import force_closure_epsilon
 from .ranking import ContactGrasp
-from .refine import HandIK, IKParameters, IKResult, kinematic_indices
+from .refine import HandIK, IKParameters, IKResult, closing_postures, kinematic_indices
 from .wrench import (
     balanced_squeeze,
     held_load_set,
@@ -173,6 +173,13 @@ class RefinedGrasp:
         contact: the contact-pipeline candidate that seeded it.
         ik_solver, ik_attempts: solver and seeds used.
         seconds: time per refinement stage ("ik", "wrench", "indices").
+        pregrasp_joint_positions, squeeze_joint_positions: the postures the hand closes
+            through (:func:`drake_grasp.refine.closing_postures`: each contacting fingertip
+            backed off / pushed in along its contact normal by ``IKParameters``'
+            ``pregrasp_distance`` / ``squeeze_distance``, the root fixed); None in plans made
+            before they existed.
+        closing_offsets: (n, 2) the achieved fingertip offsets along the normals of those two
+            postures (m; short of the asked distance where a joint limit stops a finger).
     """
 
     rank: int
@@ -206,6 +213,9 @@ class RefinedGrasp:
     ik_solver: str
     ik_attempts: int
     seconds: dict[str, float]
+    pregrasp_joint_positions: np.ndarray | None = None
+    squeeze_joint_positions: np.ndarray | None = None
+    closing_offsets: np.ndarray | None = None
 
     @property
     def n_fingers(self) -> int:
@@ -230,6 +240,8 @@ class RefinedGrasp:
         for f in fields(cls):
             if f.name == "squeeze_forces" and f.name not in data:  # older files
                 data = {**data, f.name: np.zeros((len(data["fingers"]), 3))}
+            if f.name in _OPTIONAL_FIELDS and data.get(f.name) is None:  # older files
+                continue
             value = data[f.name]
             if f.name == "contact":
                 value = ContactGrasp.from_dict(value)
@@ -246,7 +258,10 @@ class RefinedGrasp:
 _ARRAY_FIELDS = {"joint_positions", "X_W_root", "X_W_palm", "q", "contact_points",
                  "contact_normals", "sphere_centers", "contact_residuals", "pad_angles_deg",
                  "forces", "load_forces", "squeeze_forces", "finger_max_normal_force",
-                 "joint_torques"}
+                 "joint_torques", "pregrasp_joint_positions", "squeeze_joint_positions",
+                 "closing_offsets"}
+#: Fields that older plan files do not have (None then).
+_OPTIONAL_FIELDS = {"pregrasp_joint_positions", "squeeze_joint_positions", "closing_offsets"}
 
 
 @dataclass
@@ -511,7 +526,7 @@ class GraspPlanner:
                 report.seconds.get(f"{stage}_failed", 0.0)
         seconds["refinement"] = time.perf_counter() - refine_start
         report.seconds.update(seconds)
-        grasps = _rank(accepted, self.hand)
+        grasps = _with_closing_postures(self.inverse_kinematics(obj), _rank(accepted, self.hand))
         report.accepted = len(grasps)
         report.torque_limited = sum(not g.torques_within_limits for g in grasps)
         report.message = _explain(report, contact_report, num_grasps, n_fingers)
@@ -664,6 +679,18 @@ def _rank(entries: list[dict[str, Any]], hand: HandDescription) -> list[RefinedG
             ik_attempts=s.attempts, seconds=e["seconds"],
         ))
     return grasps
+
+
+def _with_closing_postures(ik: HandIK, grasps: list[RefinedGrasp]) -> list[RefinedGrasp]:
+    """``grasps`` with their pregrasp and squeeze postures
+    (:func:`drake_grasp.refine.closing_postures`)."""
+    out = []
+    for g in grasps:
+        closing = closing_postures(ik, g)
+        out.append(replace(g, pregrasp_joint_positions=closing.pregrasp,
+                           squeeze_joint_positions=closing.squeeze,
+                           closing_offsets=closing.offsets))
+    return out
 
 
 def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int) -> str:

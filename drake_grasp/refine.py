@@ -70,6 +70,11 @@ class IKParameters:
         idle_posture: posture of the fingers a grasp does not use: "rest" (the model's zero
             posture, extended for most hands), "relaxed" (mid-range) or "curled" (upper
             limits).
+        pregrasp_distance: the pregrasp posture backs each contacting fingertip off by this
+            much along its contact's outward normal (m; :func:`closing_postures`).
+        squeeze_distance: the squeeze posture pushes each contacting fingertip this far into
+            the object along the normal (m): the set point a position-controlled hand is
+            commanded to, so that it presses on the surface.
     """
 
     position_tolerance: float = 1e-4
@@ -84,8 +89,14 @@ class IKParameters:
     contact_tolerance: float = 1e-3
     penetration_tolerance: float = 1e-3
     idle_posture: str = "rest"
+    pregrasp_distance: float = 0.01
+    squeeze_distance: float = 0.01
 
     def __post_init__(self) -> None:
+        for name in ("pregrasp_distance", "squeeze_distance"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise InvalidParameterError(f"IKParameters.{name} must be >= 0, got {value!r}")
         for name in ("position_tolerance", "pad_angle_deg", "influence_distance", "time_limit",
                      "contact_tolerance", "penetration_tolerance"):
             value = getattr(self, name)
@@ -623,3 +634,102 @@ def kinematic_indices(ik: HandIK, result: IKResult) -> KinematicIndices:
     manipulability = float(np.exp(np.mean(np.log(np.maximum(volumes, 1e-300)))))
     return KinematicIndices(np.array(jacobians), manipulability,
                             float(np.clip(min(limit_index), 0.0, 1.0)))
+
+
+@dataclass(frozen=True)
+class ClosingPostures:
+    """The postures a hand closes through onto a grasp (:func:`closing_postures`).
+
+    Attributes:
+        pregrasp, squeeze: hand joints (``hand.joint_names`` order).
+        offsets: (n, 2) how far each contacting fingertip's sphere centre moved along its
+            contact's outward normal from the grasp posture: the pregrasp's (> 0, out) and the
+            squeeze's (< 0, in), m; short of the asked distance where a joint limit stops it.
+    """
+
+    pregrasp: np.ndarray
+    squeeze: np.ndarray
+    offsets: np.ndarray
+
+
+def closing_postures(ik: HandIK, grasp: Any) -> ClosingPostures:
+    """Pregrasp and squeeze postures of a solved grasp (``joint_positions``, ``X_W_root``,
+    ``fingers``, ``sphere_centers``, ``contact_normals``) by inverse kinematics on ``ik``'s
+    plant: the root and every finger not in the grasp stay where they are, and the contacting
+    fingers' joints (within their limits and couplings) move as little as they can (least
+    squared joint change) while each fingertip sphere centre goes to its centre at the grasp
+    plus ``pregrasp_distance`` (or minus ``squeeze_distance``) times the contact's outward
+    normal (within ``position_tolerance``); where the limits do not allow it, they minimise the
+    fingertips' squared distance from those targets instead. No
+    collision constraints: the pregrasp only backs off, and the squeeze is inside the object by
+    design (what a position-controlled hand is commanded to so that it presses). Where the
+    solver fails, the grasp posture is returned (its offsets read 0)."""
+    from pydrake.multibody.inverse_kinematics import InverseKinematics
+
+    system, hand, p = ik.system, ik.hand, ik.params
+    plant = system.plant
+    q0 = plant.GetPositions(ik._plant_context).copy()
+    q0[system.hand_position_indices] = np.asarray(grasp.joint_positions, float)
+    plant.SetPositions(ik._plant_context, q0)
+    root = plant.GetBodyByName(hand.root_body, system.hand_instance)
+    from pydrake.math import RigidTransform
+
+    plant.SetFreeBodyPose(ik._plant_context, root, RigidTransform(np.asarray(grasp.X_W_root,
+                                                                             float)))
+    q0 = plant.GetPositions(ik._plant_context).copy()
+    fingers = [hand.finger(name) for name in grasp.fingers]
+    free = np.zeros(len(q0), bool)
+    index = dict(zip(hand.joint_names, system.hand_position_indices, strict=True))
+    for finger in fingers:
+        for joint in finger.joint_names:
+            if joint in index:
+                free[index[joint]] = True
+    centers = np.asarray(grasp.sphere_centers, float)
+    normals = np.asarray(grasp.contact_normals, float)
+    normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+
+    def solve(distance: float, exact: bool) -> np.ndarray | None:
+        program_ik = InverseKinematics(plant, ik._plant_context, with_joint_limits=True)
+        q = program_ik.q()
+        prog = program_ik.get_mutable_prog()
+        fixed = np.nonzero(~free)[0]
+        prog.AddBoundingBoxConstraint(q0[fixed], q0[fixed], q[fixed])
+        for finger, center, normal in zip(fingers, centers, normals, strict=True):
+            frame = ik._tip_body[finger.name].body_frame()
+            target = center + distance * normal
+            if exact:
+                tolerance = np.full(3, p.position_tolerance)
+                program_ik.AddPositionConstraint(frame, finger.sphere_center,
+                                                 plant.world_frame(), target - tolerance,
+                                                 target + tolerance)
+            else:
+                program_ik.AddPositionCost(plant.world_frame(), target, frame,
+                                           finger.sphere_center, np.eye(3) * 1.0e4)
+        for follower, leader, multiplier, offset in ik._couplings:
+            prog.AddLinearEqualityConstraint(np.array([[1.0, -multiplier]]),
+                                             np.array([offset]), [q[follower], q[leader]])
+        for frame_a, p_AP, frame_b, p_BQ in ik._closures:
+            program_ik.AddPositionConstraint(frame_b, p_BQ, frame_a, p_AP - 1e-4, p_AP + 1e-4)
+        weights = np.where(free, 1.0 if exact else p.posture_weight, 0.0)
+        prog.AddQuadraticErrorCost(np.diag(weights), q0, q)
+        prog.SetInitialGuess(q, q0)
+        return ik._run(prog, q)[0]
+
+    postures, offsets = [], []
+    for distance in (p.pregrasp_distance, -p.squeeze_distance):
+        # The smallest joint motion that puts every fingertip on its target; where the joint
+        # limits do not allow that, the nearest the fingertips can get.
+        q = solve(distance, exact=True)
+        if q is None:
+            q = solve(distance, exact=False)
+        if q is None:  # the limits and couplings still hold at the grasp posture
+            q = q0.copy()
+        plant.SetPositions(ik._plant_context, q)
+        moved = []
+        for finger, center, normal in zip(fingers, centers, normals, strict=True):
+            X = plant.EvalBodyPoseInWorld(ik._plant_context, ik._tip_body[finger.name])
+            moved.append(float((X.multiply(finger.sphere_center) - center) @ normal))
+        postures.append(q[system.hand_position_indices].copy())
+        offsets.append(moved)
+    return ClosingPostures(pregrasp=postures[0], squeeze=postures[1],
+                           offsets=np.array(offsets).T.reshape(len(fingers), 2))
