@@ -1,0 +1,95 @@
+"""Pregrasp and squeeze postures by inverse kinematics (drake_grasp.refine.closing_postures):
+each contacting fingertip backed off / pushed in along its contact normal, the root and the
+other fingers where they are, within the joint limits; stored in the PlanResult."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from conftest import REPO, sphere_mesh
+
+import drake_grasp as dg
+from drake_grasp.refine import closing_postures
+
+HAND = REPO / "models" / "sdf" / "three_finger_hand.sdf"
+
+
+@pytest.fixture(scope="module")
+def planned():
+    planner = dg.GraspPlanner(HAND)
+    sphere = dg.load_object(sphere_mesh(0.04), name="sphere")
+    plan = planner.plan(sphere, n_fingers=2, num_grasps=1)
+    assert plan.grasps, plan.refinement.message
+    return planner, sphere, plan
+
+
+def _tips(planner, sphere, grasp, joints):
+    """Fingertip sphere centres (n, 3) of ``joints`` at the grasp's root pose."""
+    ik = planner.inverse_kinematics(sphere)
+    system = ik.system
+    context = system.plant.CreateDefaultContext()
+    system.set_hand_posture(context, joints, grasp.X_W_root)
+    out = []
+    for name in grasp.fingers:
+        finger = planner.hand.finger(name)
+        body = system.plant.GetBodyByName(finger.tip_body, system.hand_instance)
+        out.append(system.plant.EvalBodyPoseInWorld(context, body).multiply(
+            finger.sphere_center))
+    return np.array(out)
+
+
+def test_fingertips_back_off_and_push_in_along_their_normals(planned):
+    planner, sphere, plan = planned
+    g = plan.best
+    hand = planner.hand
+    n = g.contact_normals / np.linalg.norm(g.contact_normals, axis=1, keepdims=True)
+    for joints, distance in ((g.pregrasp_joint_positions, 0.01),
+                             (g.squeeze_joint_positions, -0.01)):
+        moved = _tips(planner, sphere, g, joints) - g.sphere_centers
+        # On a ball the targets are reachable: each centre moved 1 cm along its normal.
+        np.testing.assert_allclose(moved, distance * n, atol=5e-4)
+        assert np.all(joints >= hand.joint_lower - 1e-9)
+        assert np.all(joints <= hand.joint_upper + 1e-9)
+        # The finger the two-finger grasp does not use stays where it was.
+        unused = [k for k, name in enumerate(hand.joint_names)
+                  if not any(name in hand.finger(f).joint_names for f in g.fingers)]
+        assert unused
+        np.testing.assert_allclose(joints[unused], g.joint_positions[unused])
+    np.testing.assert_allclose(g.closing_offsets, [[0.01, -0.01]] * 2, atol=5e-4)
+
+
+def test_unreachable_targets_stop_at_the_joint_limits(planned):
+    """Backing off 30 cm is out of reach: the fingers go as far as their limits let them, no
+    further, and the offsets say how far that is."""
+    planner, sphere, plan = planned
+    ik = planner.inverse_kinematics(sphere)
+    far = dg.refine.HandIK(ik.system, sphere, dataclasses.replace(
+        ik.params, pregrasp_distance=0.3, squeeze_distance=0.0))
+    closing = closing_postures(far, plan.best)
+    assert np.all(closing.offsets[:, 0] < 0.3 - 0.05) and np.all(closing.offsets[:, 0] > 0.01)
+    assert np.all(closing.pregrasp >= planner.hand.joint_lower - 1e-9)
+    assert np.all(closing.pregrasp <= planner.hand.joint_upper + 1e-9)
+    # No distance: the grasp posture itself.
+    np.testing.assert_allclose(closing.squeeze, plan.best.joint_positions, atol=1e-6)
+    np.testing.assert_allclose(closing.offsets[:, 1], 0.0, atol=1e-6)
+
+
+def test_postures_survive_the_json_and_older_files_load(planned):
+    _, _, plan = planned
+    again = dg.PlanResult.load(plan.to_json())
+    for a, b in zip(again.grasps, plan.grasps, strict=True):
+        np.testing.assert_array_equal(a.pregrasp_joint_positions, b.pregrasp_joint_positions)
+        np.testing.assert_array_equal(a.squeeze_joint_positions, b.squeeze_joint_positions)
+        np.testing.assert_array_equal(a.closing_offsets, b.closing_offsets)
+    data = json.loads(plan.to_json())
+    for g in data["grasps"]:
+        for key in ("pregrasp_joint_positions", "squeeze_joint_positions", "closing_offsets"):
+            del g[key]
+    old = dg.PlanResult.from_dict(data)
+    assert old.best.pregrasp_joint_positions is None and old.best.closing_offsets is None
+    assert dg.IKParameters().pregrasp_distance == 0.01 == dg.IKParameters().squeeze_distance
+    with pytest.raises(dg.InvalidParameterError):
+        dg.IKParameters(squeeze_distance=-0.01)

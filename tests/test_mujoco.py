@@ -1,0 +1,306 @@
+"""The second judge (drake_grasp.mujoco): the DexGraspBench protocol in MuJoCo. The two engines
+see the same hand (forward kinematics agree), the protocol's settings are the benchmark's, and
+its verdicts have known answers: a sphere held by a good three-finger grasp passes, the same
+grasp with friction 0.01 fails, fingers 1 cm off fail, a hand started inside the object fails
+the start check."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import REPO, SHARED, require, sphere_mesh
+
+import drake_grasp as dg
+from drake_grasp.errors import HandModelError, InvalidParameterError
+
+mujoco = pytest.importorskip("mujoco", reason="the MuJoCo judge needs pip install "
+                             "'drake_grasp[mujoco]'")
+
+from drake_grasp.mujoco import (  # noqa: E402 (after the skip)
+    MissingDependencyError,
+    MujocoParameters,
+    hand_source,
+    verify_mujoco,
+    verify_mujoco_grasp,
+)
+from drake_grasp.mujoco.model import set_hand, tip_positions  # noqa: E402
+from drake_grasp.mujoco.protocol import scene_for  # noqa: E402
+from drake_grasp.simulate import VerificationResult, load_verifications  # noqa: E402
+
+SHIPPED = sorted((REPO / "models" / "sdf").glob("*.sdf"))
+DEV_HANDS = {
+    "leap": "leap_hand_urdf/leap_hand_right.urdf",
+    "panda": "panda_gripper_urdf/panda_gripper_glb.urdf",
+    "shadow": "shadow_hand_mjcf/right_hand.xml",
+    "robotiq": "robotiq_2f85_mjcf/2f85.xml",
+    "allegro": "allegro_right/allegro_rh.sdf",
+}
+ALLEGRO = SHARED / "hands" / DEV_HANDS["allegro"]
+
+
+@pytest.fixture(scope="module")
+def sphere(tmp_path_factory) -> dg.GraspObject:
+    """A 4 cm ball, from a file so that the command line can load the same mesh."""
+    path = tmp_path_factory.mktemp("mujoco") / "sphere.obj"
+    sphere_mesh(0.04).export(path)
+    return dg.load_object(path)
+
+
+def _fk_error(hand: dg.HandDescription, sphere: dg.GraspObject, samples: int = 20) -> float:
+    """Largest distance (m) between Drake's and MuJoCo's fingertip sphere centres over random
+    joint values within the limits and random root poses."""
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    from drake_grasp.hands.parsing import parse_for_analysis
+
+    scene = scene_for(hand, sphere, MujocoParameters())
+    data = mujoco.MjData(scene.model)
+    parsed = parse_for_analysis(hand.parse_path, hand.model_facts, hand.model_path)
+    plant, context, instance = parsed.plant, parsed.plant_context, parsed.instance
+    index = [plant.GetJointByName(n, instance).position_start() for n in hand.joint_names]
+    root = plant.GetBodyByName(hand.root_body, instance)
+    lower = np.where(np.isfinite(hand.joint_lower), hand.joint_lower, -1.0)
+    upper = np.where(np.isfinite(hand.joint_upper), hand.joint_upper, 1.0)
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(samples):
+        q = rng.uniform(lower, upper)
+        X = RigidTransform(RollPitchYaw(rng.uniform(-3, 3, 3)), rng.uniform(-0.2, 0.2, 3))
+        positions = plant.GetPositions(context).copy()
+        positions[index] = q
+        plant.SetPositions(context, positions)
+        plant.SetFreeBodyPose(context, root, X)
+        set_hand(scene, data, q, X.GetAsMatrix4())
+        mujoco.mj_kinematics(scene.model, data)
+        tips = tip_positions(scene, data, hand)
+        for finger in hand.fingers:
+            body = plant.GetBodyByName(finger.tip_body, instance)
+            p = plant.EvalBodyPoseInWorld(context, body).multiply(finger.sphere_center)
+            worst = max(worst, float(np.linalg.norm(p - tips[finger.name])))
+    return worst
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_shipped_hands_have_the_same_kinematics_in_both_engines(path, sphere):
+    hand = dg.load_hand(path)
+    assert hand_source(hand).kind == "twin"  # SDFormat: converted from Drake's plant
+    assert _fk_error(hand, sphere) < 1e-4
+
+
+@pytest.mark.parametrize("name", list(DEV_HANDS))
+def test_published_hands_have_the_same_kinematics_in_both_engines(name, sphere):
+    """MuJoCo reads the MJCF and URDF files itself (an independent reading of the file);
+    Drake's Allegro SDFormat goes through the twin."""
+    hand = dg.load_hand(require(SHARED / "hands" / DEV_HANDS[name]))
+    expected = {"leap": "urdf", "panda": "urdf", "shadow": "mjcf", "robotiq": "mjcf",
+                "allegro": "twin"}[name]
+    assert hand_source(hand).kind == expected
+    assert _fk_error(hand, sphere) < 1e-4
+
+
+def test_parameters_are_the_benchmarks():
+    p = MujocoParameters()
+    assert (p.time_step, p.friction, p.torsional_friction, p.noslip_iterations, p.impratio,
+            p.gravity) == (0.004, 0.6, 0.02, 2, 10.0, False)
+    assert (p.object_mass, p.hand_kp, p.force_factor) == (0.1, 5.0, 10.0)
+    assert (p.hold_time, p.check_interval, p.checks, p.steps_per_check) == (2.0, 0.2, 10, 50)
+    assert (p.interpolation_steps, p.steps_per_set_point) == (10, 10)
+    assert (p.max_start_penetration, p.max_translation, p.max_rotation_deg) == (0.01, 0.05, 15.0)
+    assert set(p.directions) == {"+x", "-x", "+y", "-y", "+z", "-z"}
+    paper = MujocoParameters.bodex_paper()
+    assert (paper.object_mass, paper.hand_kp) == (0.03, 2.0)
+    assert dataclasses.replace(paper, object_mass=0.1, hand_kp=5.0) == p
+    assert MujocoParameters.from_dict({"engine": "mujoco", **paper.to_dict()}) == paper
+    for bad in ({"friction": -1}, {"time_step": 0}, {"closing": "x"}, {"directions": ("up",)},
+                {"object_mass": 0.0}, {"check_interval": 3.0}):
+        with pytest.raises(InvalidParameterError):
+            MujocoParameters(**bad)
+
+
+def test_scene_follows_the_protocol(sphere):
+    hand = dg.load_hand(require(ALLEGRO))
+    scene = scene_for(hand, sphere, MujocoParameters())
+    m = scene.model
+    assert m.opt.timestep == 0.004 and m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert m.opt.noslip_iterations == 2 and m.opt.impratio == 10
+    assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_GRAVITY
+    assert np.all(m.geom_condim == 4)
+    np.testing.assert_allclose(m.geom_friction[:, :2], [[0.6, 0.02]] * m.ngeom)
+    assert m.body_mass[scene.object_body] == pytest.approx(0.1)
+    # A uniform sphere: its inertia is 2/5 m r^2 (the 642-vertex icosphere a little less).
+    np.testing.assert_allclose(m.body_inertia[scene.object_body], 0.4 * 0.1 * 0.04**2,
+                               rtol=0.02)
+    hand_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] in scene.hand_bodies]
+    np.testing.assert_allclose(m.geom_solref[hand_geoms], [[0.005, 1.0]] * len(hand_geoms))
+    assert m.nu == 16 and np.all(m.actuator_gainprm[:, 0] == 5.0)
+    np.testing.assert_allclose(scene.ctrl_of_qpos, np.eye(16))  # a servo per joint
+    paper = scene_for(hand, sphere, MujocoParameters.bodex_paper())
+    assert paper.model.body_mass[paper.object_body] == pytest.approx(0.03)
+    assert np.all(paper.model.actuator_gainprm[:, 0] == 2.0)
+
+
+@pytest.fixture(scope="module")
+def allegro_plan(sphere) -> tuple[dg.GraspPlanner, dg.PlanResult]:
+    planner = dg.GraspPlanner(require(ALLEGRO))
+    plan = planner.plan(sphere, n_fingers=3, num_grasps=1)
+    assert plan.grasps, plan.refinement.message
+    return planner, plan
+
+
+SCALED = MujocoParameters(closing="scaled")
+
+
+def test_sphere_held_by_three_fingers_passes(allegro_plan, sphere):
+    planner, plan = allegro_plan
+    (v,) = verify_mujoco(plan, planner.hand, sphere, SCALED)
+    assert isinstance(v, VerificationResult)
+    assert v.passed, v.summary()
+    assert v.contact_model == "mujoco" and v.params["engine"] == "mujoco"
+    assert v.force_magnitude == pytest.approx(1.0)  # 10 x 0.1 kg
+    assert [d.direction for d in v.directions] == ["-x", "+x", "-y", "+y", "-z", "+z"]
+    for d in v.directions:
+        assert d.passed and d.translation < 0.05 and d.rotation_deg < 15
+        assert len(d.trajectory.times) == 10  # a check every 0.2 s for 2 s
+        np.testing.assert_allclose(d.trajectory.times[-1], 2.0)
+        assert not d.lost_contact and not d.no_contact
+    assert len(v.settle.trajectory.times) == 21  # the reset and 2 x 10 set points
+    assert v.settle.trajectory.contacts[-1].all()  # every finger touches after the squeeze
+    # The fingers press on the sphere: the contact forces point into it and nearly balance.
+    f = v.squeeze_forces
+    assert np.all(np.sum(f * plan.best.contact_normals, axis=1) < -0.5)
+    assert np.linalg.norm(f.sum(axis=0)) < 0.2 * np.abs(f).sum()
+
+
+def test_slippery_sphere_fails(allegro_plan, sphere):
+    planner, plan = allegro_plan
+    (v,) = verify_mujoco(plan, planner.hand, sphere, dataclasses.replace(SCALED, friction=0.01))
+    assert not v.passed and "along" in v.reason, v.summary()
+
+
+@pytest.mark.parametrize("offset", [0.01, -0.01])
+def test_fingers_one_centimetre_off_fail(allegro_plan, sphere, offset):
+    """The hand moved 1 cm along its approach axis: the fingers close 1 cm too deep or too
+    short, and the grasp fails (at the start check or in a hold)."""
+    planner, plan = allegro_plan
+    g = plan.best
+    X = g.X_W_root.copy()
+    X[:3, 3] += offset * g.X_W_palm[:3, 2]
+    v = verify_mujoco_grasp(planner.hand, sphere, dataclasses.replace(g, X_W_root=X), SCALED)
+    assert not v.passed, v.summary()
+    assert v.reason.startswith("start check") or "along" in v.reason
+
+
+def test_hand_started_inside_the_object_fails_the_start_check(allegro_plan, sphere):
+    planner, plan = allegro_plan
+    g = plan.best
+    X = g.X_W_root.copy()
+    X[:3, 3] -= 0.03 * g.contact_normals[0]  # the thumb's contact normal: 3 cm into the ball
+    v = verify_mujoco_grasp(planner.hand, sphere, dataclasses.replace(g, X_W_root=X), SCALED)
+    assert not v.passed and v.reason.startswith("start check"), v.reason
+    assert v.initial_penetration > 0.01
+    assert all(not d.passed and math.isnan(d.translation) for d in v.directions)
+    # The planned posture itself starts clear of the ball.
+    ok = verify_mujoco_grasp(planner.hand, sphere, g, SCALED)
+    assert ok.initial_penetration < 0.01 and not ok.reason.startswith("start check")
+
+
+def test_planned_and_scaled_closing(allegro_plan, sphere):
+    """closing="planned" uses the plan's IK postures, "scaled" 0.9 q and 1.1 q; a plan without
+    the postures asks for "scaled"."""
+    from drake_grasp.mujoco import closing_configurations
+
+    planner, plan = allegro_plan
+    g = plan.best
+    pre, _, squeeze = closing_configurations(g, MujocoParameters())
+    np.testing.assert_array_equal(pre, g.pregrasp_joint_positions)
+    np.testing.assert_array_equal(squeeze, g.squeeze_joint_positions)
+    pre, _, squeeze = closing_configurations(g, SCALED)
+    np.testing.assert_allclose(pre, 0.9 * g.joint_positions)
+    np.testing.assert_allclose(squeeze, 1.1 * g.joint_positions)
+    old = dataclasses.replace(g, pregrasp_joint_positions=None, squeeze_joint_positions=None)
+    with pytest.raises(InvalidParameterError, match="scaled"):
+        verify_mujoco_grasp(planner.hand, sphere, old, MujocoParameters())
+    # Deterministic: the same grasp gives the same motion.
+    a = verify_mujoco_grasp(planner.hand, sphere, g, MujocoParameters.bodex_paper())
+    b = verify_mujoco_grasp(planner.hand, sphere, g, MujocoParameters.bodex_paper())
+    assert [d.translation for d in a.directions] == [d.translation for d in b.directions]
+
+
+def test_sdformat_hand_that_cannot_be_converted_asks_for_a_twin(sphere):
+    """A closed linkage has no SDFormat-to-MJCF conversion here: the error names the way out."""
+    hand = dg.load_hand(require(SHARED / "hands" / DEV_HANDS["robotiq"]))
+    as_sdf = dataclasses.replace(hand, model_format="sdf")
+    with pytest.raises(HandModelError, match="URDF or MJCF twin"):
+        hand_source(as_sdf)
+    # With a twin given, it is used.
+    assert hand_source(as_sdf, hand.model_path).kind == "mjcf"
+
+
+def test_motor_actuated_hand_is_refused(sphere):
+    """The protocol drives position servos; an MJCF hand with torque motors is refused."""
+    hand = dg.load_hand(REPO / "tests" / "data" / "three_finger_hand.xml")
+    with pytest.raises(HandModelError, match="position servos"):
+        scene_for(hand, sphere, MujocoParameters())
+
+
+def test_missing_mujoco_names_the_install_command(monkeypatch):
+    from drake_grasp.mujoco import require_mujoco
+
+    monkeypatch.setitem(sys.modules, "mujoco", None)
+    with pytest.raises(MissingDependencyError, match=r"pip install 'drake_grasp\[mujoco\]'"):
+        require_mujoco()
+
+
+def test_cli_verify_with_the_mujoco_engine(allegro_plan, sphere, tmp_path):
+    _, plan = allegro_plan
+    mesh = sphere.source
+    plan_file = tmp_path / "plan.json"
+    plan.to_json(plan_file)
+    out = tmp_path / "mujoco.json"
+    run = subprocess.run(
+        [sys.executable, "-m", "drake_grasp.cli", "verify", str(plan_file), "--object",
+         str(mesh), "--hand", str(ALLEGRO), "--engine", "mujoco", "--closing", "scaled",
+         "--no-progress", "--verify-out", str(out)], capture_output=True, text=True,
+        timeout=600)
+    assert run.returncode == 0, run.stderr
+    assert "verified: 1/1 grasps passed (mujoco contact, friction 0.60)" in run.stdout
+    (v,) = load_verifications(out)
+    assert v.passed and v.params["closing"] == "scaled"
+    assert json.loads(out.read_text())["params"]["object_mass"] == 0.1
+    # --bodex-paper and --sim-friction reach the parameters.
+    run = subprocess.run(
+        [sys.executable, "-m", "drake_grasp.cli", "verify", str(plan_file), "--object",
+         str(mesh), "--hand", str(ALLEGRO), "--engine", "mujoco", "--closing", "scaled",
+         "--sim-friction", "0.01", "--bodex-paper", "--no-progress"],
+        capture_output=True, text=True, timeout=600)
+    assert run.returncode == 3, run.stdout + run.stderr  # NOT_VERIFIED
+    assert "friction 0.01" in run.stdout
+
+
+def test_free_object_under_the_disturbance_moves_as_newton_says(allegro_plan, sphere):
+    """With the hand 1 m away nothing touches the ball: the 10 x 0.1 kg = 1 N push accelerates
+    it at 10 m/s^2, so at the first check (0.2 s) it has moved a t^2 / 2 = 0.2 m along the
+    push (semi-implicit Euler over 50 steps: a dt^2 50 x 51 / 2 = 0.204 m), and the grasp
+    fails in every direction; the BODex-paper 0.3 N on 30 g gives the same acceleration."""
+    planner, plan = allegro_plan
+    g = plan.best
+    X = g.X_W_root.copy()
+    X[:3, 3] += [1.0, 0.0, 0.0]
+    far = dataclasses.replace(g, X_W_root=X)
+    for params in (SCALED, MujocoParameters.bodex_paper(closing="scaled")):
+        v = verify_mujoco_grasp(planner.hand, sphere, far, params)
+        assert not v.passed and v.settle.translation == 0.0
+        assert v.initial_penetration == 0.0
+        for d in v.directions:
+            assert not d.passed
+            np.testing.assert_allclose(d.trajectory.object_pose[0, 4:],
+                                       0.204 * np.asarray(dg.simulate.DIRECTIONS[d.direction]),
+                                       atol=1e-6)
+            assert d.trajectory.contacts.sum() == 0
