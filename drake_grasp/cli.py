@@ -2,7 +2,8 @@
 
     drake-grasp contacts OBJECT --fingers N [--cog X Y Z] [--json OUT]
     drake-grasp plan OBJECT [--hand HAND] [--fingers N] [--grasps K] [--verify] [--out OUT]
-    drake-grasp verify RESULT.json [--hand HAND] [--object OBJECT] [--grasp I]
+    drake-grasp verify RESULT.json [--hand HAND] [--object OBJECT] [--grasp I] [--engine mujoco]
+    drake-grasp export RESULT.json --format dexgraspbench OUT
 
 Exit status (:class:`ExitStatus`; the same for every command, listed in ``--help``):
 
@@ -193,6 +194,11 @@ def _build_parser() -> argparse.ArgumentParser:
     verify = add_verify_command(sub)  # drake-grasp verify RESULT.json [--hand H] ...
     verify.epilog, verify.formatter_class = exit_status_epilog(), _HelpFormatter
     _add_debug_argument(verify, top_level=False)
+    from .mujoco.export import add_export_command
+
+    export = add_export_command(sub)  # drake-grasp export RESULT.json --format dexgraspbench OUT
+    export.epilog, export.formatter_class = exit_status_epilog(), _HelpFormatter
+    _add_debug_argument(export, top_level=False)
     return parser
 
 

@@ -11,6 +11,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -304,3 +305,65 @@ def test_free_object_under_the_disturbance_moves_as_newton_says(allegro_plan, sp
                                        0.204 * np.asarray(dg.simulate.DIRECTIONS[d.direction]),
                                        atol=1e-6)
             assert d.trajectory.contacts.sum() == 0
+
+
+def test_dexgraspbench_export_round_trip(allegro_plan, sphere, tmp_path):
+    """export writes one file per grasp in the benchmark's layout; reading it back gives the
+    plan's joints and root pose for the three stages, and the object's pieces and volume."""
+    import trimesh
+
+    from drake_grasp.decomposition import convex_pieces
+    from drake_grasp.mujoco.export import ALLEGRO as BENCHMARK_ALLEGRO
+    from drake_grasp.mujoco.export import (
+        benchmark_to_drake,
+        drake_to_benchmark,
+        export_dexgraspbench,
+        load_dexgraspbench,
+    )
+
+    planner, plan = allegro_plan
+    hand = planner.hand
+    g = plan.best
+    plan_file = tmp_path / "plan.json"
+    plan.to_json(plan_file)
+    out = tmp_path / "bench"
+    run = subprocess.run(
+        [sys.executable, "-m", "drake_grasp.cli", "export", str(plan_file), "--format",
+         "dexgraspbench", str(out), "--hand", str(ALLEGRO),
+         "--object", str(sphere.source)], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    files = sorted(out.glob("graspdata/*/*/*.npy"))  # the benchmark's three levels
+    assert len(files) == len(plan.grasps)
+    record = load_dexgraspbench(files[0])
+    for stage, joints in (("pregrasp", g.pregrasp_joint_positions), ("grasp", g.joint_positions),
+                          ("squeeze", g.squeeze_joint_positions)):
+        qpos = record[f"{stage}_qpos"]
+        assert qpos.shape == (23,)
+        assert np.linalg.norm(qpos[3:7]) == pytest.approx(1.0)
+        back, X = benchmark_to_drake(hand, qpos)
+        np.testing.assert_allclose(back, joints, atol=1e-12)
+        np.testing.assert_allclose(X, g.X_W_root, atol=1e-12)
+    # The benchmark's joint order: index (ff), middle, ring, then the thumb.
+    by_name = dict(zip(hand.joint_names, g.joint_positions, strict=True))
+    np.testing.assert_allclose(record["grasp_qpos"][7:11],
+                               [by_name[f"algr_rh_if_{j}"] for j in ("axl", "mcp", "pip", "dip")])
+    np.testing.assert_allclose(record["grasp_qpos"][-4:],
+                               [by_name[n] for n in BENCHMARK_ALLEGRO.joints[-4:]])
+    # The root frame (at Menagerie's palm origin) is 9.5 cm up Drake's palm z, turned half
+    # about (x + z).
+    qpos = drake_to_benchmark(hand, g.joint_positions, np.eye(4))
+    np.testing.assert_allclose(qpos[:3], [0.0, 0.0, 0.095], atol=1e-12)
+    np.testing.assert_allclose(np.abs(qpos[3:7]), [0, 1 / np.sqrt(2), 0, 1 / np.sqrt(2)],
+                               atol=1e-12)
+    np.testing.assert_allclose(record["obj_pose"], [0, 0, 0, 1, 0, 0, 0])
+    folder = Path(record["obj_path"])
+    assert folder.is_absolute() and record["obj_scale"] == 1.0
+    pieces = convex_pieces(sphere.mesh, sphere.mesh_hash).pieces
+    files = sorted((folder / "urdf" / "meshes").glob("convex_piece_*.obj"))
+    assert len(files) == len(pieces)
+    info = json.loads((folder / "info" / "simplified.json").read_text())
+    volume = sum(trimesh.load(f).volume for f in files)
+    assert info["mass"] / (info["density"] * info["scale"] ** 3) == pytest.approx(volume)
+    assert info["mass"] == pytest.approx(sphere.mass)
+    with pytest.raises(InvalidParameterError, match="supports"):
+        export_dexgraspbench(plan, tmp_path / "x", dg.load_hand(SHIPPED[0]), sphere)
