@@ -367,3 +367,14 @@ def test_dexgraspbench_export_round_trip(allegro_plan, sphere, tmp_path):
     assert info["mass"] == pytest.approx(sphere.mass)
     with pytest.raises(InvalidParameterError, match="supports"):
         export_dexgraspbench(plan, tmp_path / "x", dg.load_hand(SHIPPED[0]), sphere)
+
+
+def test_gripper_jaw_servos_get_the_lever_equivalent_gain(sphere):
+    """A slide joint's servo: kp / lever^2 = 5 / 0.1^2 = 500 N/m (a revolute servo's
+    fingertip stiffness with a 10 cm lever); with hand_kp None, the model's gains."""
+    hand = dg.load_hand(require(SHARED / "hands" / DEV_HANDS["panda"]))
+    scene = scene_for(hand, sphere, MujocoParameters())
+    np.testing.assert_allclose(scene.model.actuator_gainprm[:, 0], [500.0])
+    np.testing.assert_allclose(scene.model.actuator_biasprm[:, 1], [-500.0])
+    paper = scene_for(hand, sphere, MujocoParameters.bodex_paper())
+    np.testing.assert_allclose(paper.model.actuator_gainprm[:, 0], [200.0])

@@ -19,7 +19,8 @@ raises :class:`~drake_grasp.errors.HandModelError` asking for a URDF or MJCF twi
 converted hands get a ``<position>`` servo on every joint Drake actuates, with ``ctrlrange`` the
 joint range and no force limit (as Menagerie's Allegro). Pure position servos (gain = -bias, as
 every ``<position>``) get ``kp = MujocoParameters.hand_kp`` (the benchmark sets one kp for its
-hands); other position-like actuators (the Robotiq's ``<general>`` with ctrl in 0..255) keep the
+hands; on a slide joint ``kp / slide_lever**2`` N/m, ours: the benchmark has no gripper);
+other position-like actuators (the Robotiq's ``<general>`` with ctrl in 0..255) keep the
 model's gains, and their set point is scaled from the joint target by their own gain ratio.
 Actuators that are not position servos (``<motor>``) are refused.
 
@@ -387,9 +388,14 @@ class Scene:
     notes: tuple[str, ...] = field(default_factory=tuple)
 
 
-def _set_servo_gains(mujoco: Any, spec: Any, kp: float | None, notes: list[str]) -> None:
-    """Check every hand actuator is a position servo and give the pure ones ``kp``."""
+def _set_servo_gains(mujoco: Any, spec: Any, kp: float | None, slide_lever: float,
+                     notes: list[str]) -> None:
+    """Check every hand actuator is a position servo and give the pure ones ``kp`` (N m/rad);
+    a servo on a slide joint gets ``kp / slide_lever**2`` N/m, the fingertip stiffness of a
+    revolute servo with that lever (**[ours]**: the benchmark's hands have revolute joints
+    only, and 5 N/m on a gripper's jaw would squeeze with 0.05 N)."""
     bad, kept = [], []
+    slides = {j.name for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_SLIDE}
     for actuator in spec.actuators:
         position_like = (actuator.gaintype == mujoco.mjtGain.mjGAIN_FIXED
                          and actuator.biastype == mujoco.mjtBias.mjBIAS_AFFINE
@@ -399,8 +405,11 @@ def _set_servo_gains(mujoco: Any, spec: Any, kp: float | None, notes: list[str])
             continue
         pure = math.isclose(actuator.gainprm[0], -actuator.biasprm[1], rel_tol=1e-9)
         if kp is not None and pure:
-            actuator.gainprm[0] = float(kp)
-            actuator.biasprm[1] = -float(kp)
+            on_slide = (actuator.trntype == mujoco.mjtTrn.mjTRN_JOINT
+                        and actuator.target in slides)
+            gain = float(kp) / slide_lever**2 if on_slide else float(kp)
+            actuator.gainprm[0] = gain
+            actuator.biasprm[1] = -gain
         elif kp is not None:
             kept.append(actuator.name)
     if bad:
@@ -421,7 +430,7 @@ def build_scene(hand: HandDescription, pieces: tuple[np.ndarray, ...], params: A
     notes: list[str] = []
     source = hand_source(hand, hand_model)
     child = load_hand_spec(mujoco, hand, source)
-    _set_servo_gains(mujoco, child, params.hand_kp, notes)
+    _set_servo_gains(mujoco, child, params.hand_kp, params.slide_lever, notes)
     for geom in child.geoms:
         geom.solref[:2] = HAND_SOLREF
         geom.solimp[:3] = HAND_SOLIMP

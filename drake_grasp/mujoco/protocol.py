@@ -70,7 +70,10 @@ class MujocoParameters:
         noslip_iterations, impratio: MuJoCo solver options.
         gravity: gravity on (the benchmark's force-closure test has none).
         object_mass: the object's simulated mass (kg); None: the object's own mass.
-        hand_kp: stiffness of the hand's position servos (N m/rad or N/m); None: the model's.
+        hand_kp: stiffness of the hand's position servos (N m/rad); None: the model's.
+        slide_lever: servos on slide joints (a gripper's jaws) get hand_kp / slide_lever**2
+            N/m, the fingertip stiffness of a revolute servo with this lever (m) **[ours]**:
+            the benchmark's hands have revolute joints only.
         force_factor: the disturbance is force_factor x object mass newtons.
         hold_time: seconds each disturbance is held.
         check_interval: seconds between checks of the object's pose during a hold.
@@ -94,6 +97,7 @@ class MujocoParameters:
     gravity: bool = False
     object_mass: float | None = 0.1
     hand_kp: float | None = 5.0
+    slide_lever: float = 0.1
     force_factor: float = 10.0
     hold_time: float = 2.0
     check_interval: float = 0.2
@@ -109,6 +113,7 @@ class MujocoParameters:
 
     def __post_init__(self) -> None:
         for name in ("time_step", "force_factor", "hold_time", "check_interval", "impratio",
+                     "slide_lever",
                      "max_start_penetration", "max_translation", "max_rotation_deg"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0 and not math.isnan(value)):
@@ -201,7 +206,7 @@ def scene_for(hand: HandDescription, obj: GraspObject, params: MujocoParameters,
     key = (str(hand.model_path), hand.cache_key, str(hand_model), obj.mesh_hash,
            obj.mesh.vertices.tobytes() if not obj.mesh_hash else b"", mass, params.time_step,
            params.friction, params.torsional_friction, params.noslip_iterations,
-           params.impratio, params.gravity, params.hand_kp)
+           params.impratio, params.gravity, params.hand_kp, params.slide_lever)
     if key not in _SCENES:
         if len(_SCENES) > 8:
             _SCENES.pop(next(iter(_SCENES)))
