@@ -3,7 +3,8 @@
     drake-grasp contacts OBJECT --fingers N [--cog X Y Z] [--json OUT]
     drake-grasp plan OBJECT [--hand HAND] [--fingers N] [--grasps K] [--verify] [--out OUT]
                      [--no-table | --object-pose X Y Z R P Y] [--obstacle box:S,S,S@X,Y,Z]
-    drake-grasp verify RESULT.json [--hand HAND] [--object OBJECT] [--grasp I]
+    drake-grasp verify RESULT.json [--hand HAND] [--object OBJECT] [--grasp I] [--engine mujoco]
+    drake-grasp export RESULT.json --format dexgraspbench OUT
     drake-grasp batch OBJECTS... --hand H [--hand H2] --fingers 3 4 --grasps K [--verify]
                       --out DATASET/ [--workers N | --scheduler ADDRESS]
 
@@ -258,6 +259,15 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
     else:  # its line in the top-level help only
         sub.add_parser("verify", help=VERIFY_HELP)
     _add_batch_command(sub)
+    if full or command == "export":
+        from .mujoco.export import add_export_command
+
+        export = add_export_command(sub)  # drake-grasp export RESULT.json --format ... OUT
+        export.epilog, export.formatter_class = exit_status_epilog(), _HelpFormatter
+        _add_debug_argument(export, top_level=False)
+    else:  # its line in the top-level help only
+        sub.add_parser("export", help="export a plan result to another benchmark's format "
+                       "(DexGraspBench)")
     return parser
 
 

@@ -40,7 +40,14 @@ from .approach import Approach, ApproachParameters, plan_approach
 from .decomposition import DecompositionTimeoutError, convex_pieces
 from .errors import InvalidParameterError, ResultFileError
 from .hands import HandDescription, load_hand
-from .ik import HandIK, IKParameters, IKResult, KinematicIndices, kinematic_indices
+from .ik import (
+    HandIK,
+    IKParameters,
+    IKResult,
+    KinematicIndices,
+    closing_postures,
+    kinematic_indices,
+)
 from .objects import GraspObject, load_object
 from .parameters import HandParameters, PipelineParameters
 from .pipeline import ContactPlanner, PlanReport
@@ -200,6 +207,15 @@ class RefinedGrasp:
             from (:mod:`drake_grasp.approach`); empty when not computed.
         approach: (K, 4, 4) root poses X_W_root (object frame) from the stand-off to the
             grasp pose, the fingers at the pre-grasp; empty when not computed.
+        squeeze_joint_positions: the posture a position-controlled hand is commanded to so
+            that it presses: each contacting fingertip pushed in along its contact normal by
+            ``IKParameters.squeeze_distance`` (:func:`drake_grasp.ik.closing_postures`, the root
+            fixed); None in plans made before it existed.
+        closing_offsets: (n, 2) the achieved fingertip offsets along the normals of the
+            IK pregrasp (out, ``IKParameters.pregrasp_distance``) and of the squeeze posture
+            (m; short of the asked distance where a joint limit stops a finger). The stored
+            pre-grasp is the approach's when the grasp has one (2 cm open, checked
+            collision-free), else this IK pregrasp.
     """
 
     rank: int
@@ -235,6 +251,8 @@ class RefinedGrasp:
     seconds: dict[str, float]
     pregrasp_joint_positions: np.ndarray = field(default_factory=lambda: np.zeros(0))
     approach: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
+    squeeze_joint_positions: np.ndarray | None = None
+    closing_offsets: np.ndarray | None = None
 
     @property
     def n_fingers(self) -> int:
@@ -270,6 +288,8 @@ class RefinedGrasp:
                 kwargs[f.name] = np.asarray(data.get(f.name, np.zeros((0, 4, 4))),
                                             float).reshape(-1, 4, 4)
                 continue
+            if f.name in _OPTIONAL_FIELDS and data.get(f.name) is None:  # older files
+                continue
             value = data[f.name]
             if f.name == "contact":
                 value = ContactGrasp.from_dict(value)
@@ -286,7 +306,10 @@ class RefinedGrasp:
 _ARRAY_FIELDS = {"joint_positions", "X_W_root", "X_W_palm", "q", "contact_points",
                  "contact_normals", "sphere_centers", "contact_residuals", "pad_angles_deg",
                  "forces", "load_forces", "squeeze_forces", "finger_max_normal_force",
-                 "joint_torques", "pregrasp_joint_positions"}
+                 "joint_torques", "pregrasp_joint_positions", "squeeze_joint_positions",
+                 "closing_offsets"}
+#: Fields that older plan files do not have (None then).
+_OPTIONAL_FIELDS = {"squeeze_joint_positions", "closing_offsets"}
 
 
 @dataclass
@@ -738,7 +761,9 @@ class GraspPlanner:
                 report.seconds.get(f"{stage}_failed", 0.0)
         seconds["refinement"] = time.perf_counter() - refine_start
         report.seconds.update(seconds)
-        grasps = _rank(accepted, self.hand)
+        ranked = _rank(accepted, self.hand)
+        grasps = _with_closing_postures(self.inverse_kinematics(obj, scene), ranked) \
+            if ranked else ranked
         report.accepted = len(grasps)
         report.torque_limited = sum(not g.torques_within_limits for g in grasps)
         report.message = _explain(report, contact_report, num_grasps, n_fingers)
@@ -915,6 +940,20 @@ def _rank(entries: list[_Refined], hand: HandDescription) -> list[RefinedGrasp]:
             approach=e.approach.waypoints if e.approach else np.zeros((0, 4, 4)),
         ))
     return grasps
+
+
+def _with_closing_postures(ik: HandIK, grasps: list[RefinedGrasp]) -> list[RefinedGrasp]:
+    """``grasps`` with their pregrasp and squeeze postures
+    (:func:`drake_grasp.ik.closing_postures`)."""
+    out = []
+    for g in grasps:
+        closing = closing_postures(ik, g)
+        pregrasp = g.pregrasp_joint_positions if g.pregrasp_joint_positions is not None and \
+            np.size(g.pregrasp_joint_positions) else closing.pregrasp  # the approach's, if any
+        out.append(replace(g, pregrasp_joint_positions=pregrasp,
+                           squeeze_joint_positions=closing.squeeze,
+                           closing_offsets=closing.offsets))
+    return out
 
 
 def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int) -> str:
