@@ -3,7 +3,8 @@
     drake-grasp contacts OBJECT --fingers N [--cog X Y Z] [--json OUT]
     drake-grasp plan OBJECT [--hand HAND] [--fingers N] [--grasps K] [--verify] [--out OUT]
                      [--no-table | --object-pose X Y Z R P Y] [--obstacle box:S,S,S@X,Y,Z]
-    drake-grasp verify RESULT.json [--hand HAND] [--object OBJECT] [--grasp I]
+    drake-grasp verify RESULT.json [--hand HAND] [--object OBJECT] [--grasp I] [--engine mujoco]
+    drake-grasp export RESULT.json --format dexgraspbench OUT
     drake-grasp batch OBJECTS... --hand H [--hand H2] --fingers 3 4 --grasps K [--verify]
                       --out DATASET/ [--workers N | --scheduler ADDRESS]
 
@@ -41,11 +42,13 @@ import json
 import sys
 import textwrap
 import traceback
+import warnings
 from collections.abc import Sequence
 from enum import IntEnum
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
+from ._files import atomic_write, check_output_path, same_file
 from ._version import __version__
 from .errors import DrakeGraspError, InvalidParameterError
 from .parameters import DEFAULT_DENSITY, HandParameters, PipelineParameters
@@ -85,6 +88,8 @@ EXIT_STATUS_MEANING: dict[ExitStatus, str] = {
 }
 
 EPILOG_TITLE = "exit status:"
+LARGEST_BODY_HELP = ("when the mesh holds several separate bodies, plan on the largest "
+                     "(default: refuse such a mesh)")
 
 
 def exit_status_epilog() -> str:
@@ -106,6 +111,15 @@ class _HelpFormatter(argparse.HelpFormatter):
         return super()._fill_text(text, width, indent)
 
 
+class _ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser whose usage errors are one line on stderr (exit status 2), like
+    every other bad input, instead of the usage text and the error."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(ExitStatus.BAD_INPUT,
+                  f"drake-grasp: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def _add_debug_argument(parser: argparse.ArgumentParser, *, top_level: bool) -> None:
     """``--debug`` on the top-level parser (default False) and on each command (no default,
     so the command's parser does not reset a ``--debug`` given before the command)."""
@@ -120,7 +134,7 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
     viewer, left out so nothing heavy is imported); None builds every option of every
     command."""
     full = command is None
-    parser = argparse.ArgumentParser(
+    parser = _ArgumentParser(
         prog="drake-grasp",
         description="Grasp planning for multi-fingered hands (grasping regions, cone-sampled "
         "candidates, hierarchical ranking, force closure).",
@@ -138,7 +152,8 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
         "force-closure grasps. Prints the report and the grasps; --json writes them.",
         epilog=exit_status_epilog(), formatter_class=_HelpFormatter,
     )
-    contacts.add_argument("object", type=Path, help="object mesh (STL, OBJ, PLY) in metres")
+    contacts.add_argument("object", type=Path, help="object mesh (STL, OBJ, PLY) or point cloud "
+                          "(PLY, PCD, .npy, .npz) in metres")
     contacts.add_argument("--fingers", "-n", type=int, default=3,
                           help="number of fingers, thumb included, 2..5 (default 3)")
     contacts.add_argument("--grasps", "-k", type=int, default=5,
@@ -150,6 +165,7 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
     contacts.add_argument("--density", type=float, default=DEFAULT_DENSITY,
                           help=f"density in kg/m^3 (default {DEFAULT_DENSITY:g})")
     contacts.add_argument("--mass", type=float, help="total mass in kg (overrides --density)")
+    contacts.add_argument("--largest-body", action="store_true", help=LARGEST_BODY_HELP)
     contacts.add_argument("--friction", type=float, default=PipelineParameters.friction,
                           help=f"friction coefficient mu (default {PipelineParameters.friction})")
     contacts.add_argument("--fingertip-radius", type=float,
@@ -165,6 +181,7 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
                           help="ray casting engine (default: embree when installed)")
     contacts.add_argument("--json", type=Path, metavar="OUT",
                           help="write the grasps and the report as JSON")
+    _add_cloud_arguments(contacts)
     _add_debug_argument(contacts, top_level=False)
     contacts.set_defaults(handler=_contacts)
 
@@ -177,7 +194,8 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
         "torques, kinematic indices. Writes the PlanResult as JSON (see the README).",
         epilog=exit_status_epilog(), formatter_class=_HelpFormatter,
     )
-    plan.add_argument("object", type=Path, help="object mesh (STL, OBJ, PLY) in metres")
+    plan.add_argument("object", type=Path, help="object mesh (STL, OBJ, PLY) or point cloud "
+                      "(PLY, PCD, .npy, .npz) in metres")
     plan.add_argument("--hand", type=Path, default=_default_hand(),
                       help="hand model (SDFormat, URDF or MJCF); default: the shipped human "
                       "hand, models/sdf/human_hand.sdf")
@@ -190,12 +208,14 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
                       help="override the centre of gravity (metres, mesh frame)")
     plan.add_argument("--scale", type=float, help="multiply the mesh coordinates by this")
     plan.add_argument("--mass", type=float, help="object mass in kg (default: from density)")
+    plan.add_argument("--largest-body", action="store_true", help=LARGEST_BODY_HELP)
     plan.add_argument("--friction", type=float, default=PipelineParameters.friction,
                       help=f"friction coefficient (default {PipelineParameters.friction})")
     plan.add_argument("--max-finger-force", type=float, default=10.0,
                       help="per-finger normal-force limit for the wrench margin, N (default 10)")
     plan.add_argument("--time-budget", type=float,
-                      help="seconds allowed for refinement (default: no limit)")
+                      help="seconds allowed for the whole plan: contact pipeline, convex "
+                      "decomposition and refinement (default: no limit)")
     plan.add_argument("--aperture-fraction", type=float, default=None,
                       help="fraction of the hand's derived maximum aperture the contact "
                       "pipeline uses (default: 1.0 for a gripper, whose derived aperture is its "
@@ -217,6 +237,7 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
                       metavar="box:SX,SY,SZ@X,Y,Z",
                       help="a box obstacle (full sizes, then its centre, metres, world "
                       "frame); repeat for more")
+    _add_cloud_arguments(plan)
     plan.add_argument("--no-progress", action="store_true", help="no progress bar")
     if full or command == "plan":
         from .viz.meshcat_cli import add_arguments as add_meshcat_arguments
@@ -238,7 +259,54 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
     else:  # its line in the top-level help only
         sub.add_parser("verify", help=VERIFY_HELP)
     _add_batch_command(sub)
+    if full or command == "export":
+        from .mujoco.export import add_export_command
+
+        export = add_export_command(sub)  # drake-grasp export RESULT.json --format ... OUT
+        export.epilog, export.formatter_class = exit_status_epilog(), _HelpFormatter
+        _add_debug_argument(export, top_level=False)
+    else:  # its line in the top-level help only
+        sub.add_parser("export", help="export a plan result to another benchmark's format "
+                       "(DexGraspBench)")
     return parser
+
+
+def _add_cloud_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options for an object given as a point cloud (PLY/PCD without faces, .npy, .npz)."""
+    group = parser.add_argument_group("point-cloud objects (drake_grasp.pointclouds)")
+    group.add_argument("--view", choices=("auto", "full", "partial"), default="auto",
+                       help="a fused cloud from all around (full) or one camera view (partial); "
+                       "default: decided from the cloud")
+    group.add_argument("--viewpoint", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                       help="the camera position in the cloud's frame (a single view)")
+    group.add_argument("--reconstruction", default="surface_nets",
+                       choices=("surface_nets", "convex_hull", "poisson", "ball_pivoting"),
+                       help="surface reconstruction (poisson, ball_pivoting: pip install "
+                       "drake_grasp[pointcloud]); default surface_nets")
+    group.add_argument("--cloud-table", choices=("auto", "remove", "keep"), default="auto",
+                       help="remove a table plane under the object (auto: when one is found)")
+
+
+def _cloud_parameters(args: argparse.Namespace) -> object:
+    from .pointclouds import CloudParameters
+
+    return CloudParameters(view=args.view, table=args.cloud_table,
+                           viewpoint=tuple(args.viewpoint) if args.viewpoint else None,
+                           reconstruction=args.reconstruction)
+
+
+def _print_assumed_geometry(obj: GraspObject, contact_points: list, radius: float) -> None:
+    """For an object from a point cloud: which grasps rely on assumed geometry."""
+    from .pointclouds import CloudObject, assumed_geometry
+
+    if not isinstance(obj, CloudObject) or not contact_points:
+        return
+    import numpy as np
+
+    reasons = assumed_geometry(obj, np.asarray(contact_points, float), radius)
+    print(f"point cloud ({obj.view} view): grasps relying on assumed geometry:")
+    for rank, why in enumerate(reasons):
+        print(f"  grasp {rank}: {why or 'none (observed surface only)'}")
 
 
 def _add_batch_command(sub: Any) -> None:
@@ -369,6 +437,8 @@ def _scene(args: argparse.Namespace, obj: GraspObject) -> Scene | None:
                                         "--no-table)")
         return None
     if args.object_pose is None:
+        if getattr(obj, "support_plane", None) is not None:  # a point cloud's detected table
+            return obj.support_scene(obstacles=tuple(args.obstacle))
         return resting_scene(obj, obstacles=tuple(args.obstacle))
     x, y, z, roll, pitch, yaw = args.object_pose
     from scipy.spatial.transform import Rotation
@@ -389,7 +459,8 @@ def _plan(args: argparse.Namespace) -> int:
     from .objects import load_object
     from .planner import GraspPlanner, PlannerConfig
 
-    obj = load_object(args.object, scale=args.scale, mass=args.mass, cog=args.cog)
+    obj = load_object(args.object, scale=args.scale, mass=args.mass, cog=args.cog,
+                      cloud=_cloud_parameters(args), largest_body=args.largest_body)
     scene = _scene(args, obj)
     if scene is not None:
         scene.check_resting(obj)  # a clear error before any planning
@@ -415,6 +486,8 @@ def _plan(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     print(result.summary())
+    _print_assumed_geometry(obj, [g.contact_points for g in result.grasps],
+                            planner.hand_parameters(args.fingers).fingertip_radius)
     if args.out:
         result.to_json(args.out)
         print(f"wrote {args.out}")
@@ -427,10 +500,11 @@ def _plan(args: argparse.Namespace) -> int:
         from .simulate import parameters_from_args, verify_and_report
 
         verifications = []
-        # OK when at least one grasp passed, else NOT_VERIFIED.
+        # OK when at least one grasp passed, else NOT_VERIFIED; --mode, or by default the
+        # pick test when the plan has a scene (a table), else the hold test.
         status = verify_and_report(
             result, planner.hand, obj, parameters_from_args(args), out=args.verify_out,
-            progress=not args.no_progress, collect=verifications)
+            progress=not args.no_progress, collect=verifications, mode=args.mode)
         if args.out:  # the verdicts next to their grasps
             result = result.with_verifications(verifications)
             result.to_json(args.out)
@@ -449,26 +523,59 @@ def _contacts(args: argparse.Namespace) -> int:
     from .pipeline import ContactPlanner
 
     obj = load_object(args.object, scale=args.scale, density=args.density, mass=args.mass,
-                      cog=args.cog)
+                      cog=args.cog, cloud=_cloud_parameters(args),
+                      largest_body=args.largest_body)
     hand = HandParameters(fingertip_radius=args.fingertip_radius,
                           max_aperture=args.max_aperture)
     params = PipelineParameters(friction=args.friction, num_grasps=args.grasps)
     planner = ContactPlanner(obj, hand, params, ray_backend=args.ray_backend)
     plan = planner.plan(args.fingers, seed=args.seed)
     print(plan.report.summary())
+    _print_assumed_geometry(obj, [g.points for g in plan.grasps], hand.fingertip_radius)
     if plan.grasps:
         print(f"{'rank':>4} {'I_D':>6} {'I_E':>10} {'I_C':>4} {'I_G':>6} {'epsilon':>8}  classes")
         for g in plan.grasps:
             print(f"{g.rank:>4} {g.distribution:6.3f} {g.extension:10.3g} {g.curvature:4.0f} "
                   f"{g.isotropy:6.3f} {g.epsilon:8.4f}  {', '.join(g.curvature_classes)}")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(plan.to_dict(hand, params), indent=1))
+        atomic_write(args.json, json.dumps(plan.to_dict(hand, params), indent=1))
         print(f"wrote {args.json}")
     if not plan.grasps:
         print(f"drake-grasp: no {args.fingers}-finger grasp found (the report above says why)",
               file=sys.stderr)
     return ExitStatus.OK if plan.grasps else ExitStatus.NO_GRASP
+
+
+#: The output options of every command (argparse destination -> option), and the inputs an
+#: output must not overwrite.
+_OUTPUT_OPTIONS = {"out": "--out", "json": "--json", "html": "--html",
+                   "verify_out": "--verify-out"}
+_INPUT_OPTIONS = {"object": "the object file", "result": "the plan result", "hand": "--hand"}
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Check, before any work, that every output option names a file that can be written
+    (:func:`~drake_grasp._files.check_output_path`), that no two outputs are the same file and
+    that no output is one of the command's input files (it would be overwritten).
+    Raises :class:`~drake_grasp.errors.OutputPathError`."""
+    from .errors import OutputPathError
+
+    outputs = [(flag, getattr(args, name)) for name, flag in _OUTPUT_OPTIONS.items()
+               if getattr(args, name, None) is not None]
+    if getattr(args, "verify_out", None) is not None and not getattr(args, "verify", True):
+        raise OutputPathError("--verify-out needs --verify (nothing would be written)")
+    for flag, path in outputs:
+        check_output_path(path, flag)
+    for k, (flag, path) in enumerate(outputs):
+        for other_flag, other in outputs[k + 1:]:
+            if same_file(path, other):
+                raise OutputPathError(f"{flag} and {other_flag} are the same file {path}: "
+                                      "one would overwrite the other")
+        for name, what in _INPUT_OPTIONS.items():
+            source = getattr(args, name, None)
+            if source is not None and Path(source).exists() and same_file(source, path):
+                raise OutputPathError(f"{flag} {path} is {what}: writing it would destroy "
+                                      "the input; give another path")
 
 
 def _simulation_failure(error: BaseException) -> bool:
@@ -492,7 +599,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser(next((a for a in argv if a in COMMANDS), ""))
     args = parser.parse_args(argv)  # argparse's own usage errors exit with 2 (BAD_INPUT)
     debug = bool(getattr(args, "debug", False))
+    with warnings.catch_warnings():
+        # A warning is one line on stderr, like an error (not Python's file:line + source).
+        warnings.showwarning = _show_warning
+        return _run(args, debug)
+
+
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  file: Any = None, line: str | None = None) -> None:
+    print(f"drake-grasp: warning: {message}", file=sys.stderr)
+
+
+def _run(args: argparse.Namespace, debug: bool) -> int:
+    """Run the command of ``args`` and map its outcome to the exit status (see :func:`main`)."""
     try:
+        check_outputs(args)  # an unwritable output costs one line, not a plan
         return int(args.handler(args))
     except KeyboardInterrupt:
         print("drake-grasp: interrupted", file=sys.stderr)

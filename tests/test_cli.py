@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 import trimesh
-from conftest import REPO
+from conftest import MODELS
 
 import drake_grasp as dg
 from drake_grasp import cli, objects, simulate
@@ -92,7 +92,7 @@ def test_help_and_version_exit_cleanly(argv):
 # 'plan', 'plan --verify' and 'verify'.
 
 MUG = dg.bundled_object("mug")
-THREE_FINGER = REPO / "models" / "sdf" / "three_finger_hand.sdf"
+THREE_FINGER = MODELS / "three_finger_hand.sdf"
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +116,7 @@ def test_exit_status_table_is_in_every_help():
         assert "exit status:" in text
         for code in codes:
             assert f"  {code:>3}  " in text, (command, code)
-    assert "internal error" in text and "--debug" in text
+        assert "internal error" in text and "--debug" in text, command
 
 
 def test_plan_found_is_0(tmp_path, capsys):
@@ -181,7 +181,8 @@ def test_bad_input_and_environment_is_2(tmp_path, capsys, mug_plan):
     assert "not a drake_grasp plan result" in _one_error_line(capsys)
     bogus.write_text('{"format": "drake_grasp.PlanResult/1", "grasps": []}')  # truncated
     assert main(["verify", str(bogus), "--no-progress"]) == 2
-    assert "not a drake_grasp PlanResult" in _one_error_line(capsys)
+    assert "not a valid drake_grasp PlanResult: version: Field required" in \
+        _one_error_line(capsys)
     assert main(["verify", str(tmp_path / "none.json"), "--no-progress"]) == 2
     _one_error_line(capsys)
     assert main(["verify", str(mug_plan), "--grasp", "7", "--no-progress"]) == 2

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO
+from conftest import MODELS
 
 import drake_grasp as dg
 from drake_grasp import simulate
@@ -19,7 +19,7 @@ from drake_grasp.cli import ExitStatus, main
 from drake_grasp.simulate import SimulationDivergedError, VerificationResult
 
 MUG = dg.bundled_object("mug")
-THREE_FINGER = REPO / "models" / "sdf" / "three_finger_hand.sdf"
+THREE_FINGER = MODELS / "three_finger_hand.sdf"
 
 
 @pytest.fixture(scope="module")
@@ -53,11 +53,11 @@ def _crash_on(monkeypatch, ranks: set[int], error: BaseException) -> list[int]:
     real = simulate.verify_grasp
     calls: list[int] = []
 
-    def verify_grasp(hand, obj, grasp, params=None, *, friction=None):
+    def verify_grasp(hand, obj, grasp, params=None, *, friction=None, **options):
         calls.append(grasp.rank)
         if grasp.rank in ranks:
             raise error
-        return real(hand, obj, grasp, params, friction=friction)
+        return real(hand, obj, grasp, params, friction=friction, **options)
 
     monkeypatch.setattr(simulate, "verify_grasp", verify_grasp)
     return calls
