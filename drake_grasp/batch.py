@@ -45,7 +45,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ._atomic import atomic_write_text
+from ._files import atomic_write
 from .errors import InvalidParameterError
 
 #: The index row's fields, in order.
@@ -254,7 +254,7 @@ def read_index(out: str | Path) -> tuple[dict[str, dict], bool]:
 
 def _rewrite_index(out: Path, rows: Iterable[dict]) -> None:
     text = "".join(json.dumps(r, allow_nan=True) + "\n" for r in rows)
-    atomic_write_text(out / INDEX_NAME, text)
+    atomic_write(out / INDEX_NAME, text)
 
 
 class _IndexWriter:
@@ -317,7 +317,8 @@ def run_task(task: BatchTask, out: str) -> dict:
     row["worker"] = f"{os.uname().nodename}:{os.getpid()}"
     marker = Path(out) / RUNNING_DIR / task.task
     with contextlib.suppress(OSError):
-        atomic_write_text(marker, json.dumps({"worker": _worker_address(), "start": time.time()}))
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(marker, json.dumps({"worker": _worker_address(), "start": time.time()}))
     try:
         obj = load_object(task.object_path, mass=task.mass)
         row["mesh_hash"], row["mass"] = obj.mesh_hash, obj.mass
@@ -338,7 +339,8 @@ def run_task(task: BatchTask, out: str) -> dict:
             row["verified"] = sum(bool(v["passed"]) for v in result.verifications)
         elif task.verify:
             row["verified"] = 0
-        atomic_write_text(Path(out) / task.result, result.to_json(indent=None))
+        (Path(out) / RESULTS_DIR).mkdir(parents=True, exist_ok=True)
+        atomic_write(Path(out) / task.result, result.to_json(indent=None))
         row.update(grasps=len(result.grasps), message=result.refinement.message,
                    result=task.result, seconds=seconds)
     except Exception as error:  # recorded; the batch goes on

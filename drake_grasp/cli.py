@@ -58,10 +58,12 @@ if TYPE_CHECKING:
     from .scene import BoxObstacle, Scene
 
 #: The commands, in the order of ``--help``.
-COMMANDS = ("contacts", "plan", "verify", "batch")
+COMMANDS = ("contacts", "plan", "verify", "batch", "export")
 #: ``verify``'s line in the top-level help (what :func:`~drake_grasp.simulate.add_verify_command`
 #: says; a test keeps them equal), so ``--help`` need not import the simulation.
 VERIFY_HELP = "verify planned grasps in a Drake physics simulation (squeeze, then disturb)"
+#: ``export``'s line (what :func:`~drake_grasp.mujoco.export.add_export_command` says).
+EXPORT_HELP = "write a plan in another tool's input format (DexGraspBench)"
 
 
 class ExitStatus(IntEnum):
@@ -266,8 +268,7 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
         export.epilog, export.formatter_class = exit_status_epilog(), _HelpFormatter
         _add_debug_argument(export, top_level=False)
     else:  # its line in the top-level help only
-        sub.add_parser("export", help="export a plan result to another benchmark's format "
-                       "(DexGraspBench)")
+        sub.add_parser("export", help=EXPORT_HELP)
     return parser
 
 

@@ -188,15 +188,9 @@ def write_pieces(file: Path, pieces: tuple[np.ndarray, ...]) -> None:
 
 
 def _write_pieces(file: Path, pieces: tuple[np.ndarray, ...]) -> None:
-    """Cache ``pieces`` in ``file`` atomically (a failure is logged, not raised)."""
-    from ._files import atomic_write
-
+    """Cache ``pieces`` in ``file`` (:func:`write_pieces`; a failure is logged, not raised)."""
     try:
-        file.parent.mkdir(parents=True, exist_ok=True)
-        buffer = io.BytesIO()
-        np.savez(buffer, vertices=np.vstack(pieces).astype(float),
-                 offsets=np.cumsum([0] + [len(p) for p in pieces]).astype(np.int64))
-        atomic_write(file, buffer.getvalue())
+        write_pieces(file, pieces)
     except OSError as exc:
         logger.warning("could not write the decomposition cache %s: %s", file, exc)
 

@@ -10,8 +10,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .._atomic import temp_path
-from .._files import atomic_open
+from .._files import atomic_open, atomic_write
 from ..errors import HandModelError
 from .cache import cache_dir
 from .model_facts import ModelFacts
@@ -218,9 +217,7 @@ def _convert_mesh(mesh_path: Path, model: Path) -> Path:
             "(e.g. in Blender or MeshLab) and refer to the .obj"
         ) from exc
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = temp_path(out, ".obj")
-    mesh.export(str(tmp))
-    tmp.replace(out)
+    atomic_write(out, mesh.export(file_type="obj"))  # unique temporary file, then a rename
     return out
 
 
