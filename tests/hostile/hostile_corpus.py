@@ -28,6 +28,9 @@ from drake_grasp.hands import cache as hand_cache
 
 REPO = Path(__file__).resolve().parents[2]
 MUG = dg.bundled_object("mug")
+#: Load the mug with this scale for a mesh whose convex pieces do not ship with the package
+#: (drake_grasp/data/convex/ holds the bundled mug's), so CoACD runs on it.
+UNSHIPPED = 1.001
 THREE_FINGER = dg.bundled_hand("three_finger_hand")
 BAD_INPUT, NO_GRASP, OK = 2, 1, 0
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-from hostile_corpus import MUG, REPO, THREE_FINGER, run_cli, use_private_cache
+from hostile_corpus import MUG, REPO, THREE_FINGER, UNSHIPPED, run_cli, use_private_cache
 
 import drake_grasp as dg
 from drake_grasp import decomposition
@@ -191,7 +191,7 @@ def test_a_hand_cache_entry_of_another_key_or_shape_is_refused(private_cache, ca
 
 
 def test_a_corrupt_decomposition_cache_entry_is_recomputed(private_cache, caplog):
-    obj = dg.load_object(MUG)
+    obj = dg.load_object(MUG, scale=UNSHIPPED)  # a mug whose pieces do not ship
     first = decomposition.convex_pieces(obj.mesh, obj.mesh_hash)
     assert not first.from_cache and len(first.pieces) > 1
     entry = next((private_cache / "convex").glob("*.npz"))

@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from hostile_corpus import MUG, REPO, THREE_FINGER, use_private_cache
+from hostile_corpus import MUG, REPO, THREE_FINGER, UNSHIPPED, use_private_cache
 
 import drake_grasp as dg
 from drake_grasp import decomposition
@@ -28,7 +28,8 @@ def private_cache(tmp_path, monkeypatch) -> Iterator[Path]:
 
 
 def test_the_budget_covers_the_convex_decomposition(private_cache):
-    obj = dg.load_object(MUG)  # CoACD takes several seconds on it
+    # CoACD takes several seconds on it (scaled: the bundled mug's own pieces ship with it)
+    obj = dg.load_object(MUG, scale=UNSHIPPED)
     planner = dg.GraspPlanner(THREE_FINGER, dg.PlannerConfig(time_budget=1.0))
     start = time.perf_counter()
     result = planner.plan(obj, n_fingers=3, num_grasps=1)
@@ -76,8 +77,8 @@ def test_ctrl_c_during_the_decomposition_stops_at_once(tmp_path):
     cache = tmp_path / "cache"
     env = {**os.environ, "PYTHONPATH": str(REPO), "DRAKE_GRASP_CACHE": str(cache)}
     child = subprocess.Popen(
-        [sys.executable, "-m", "drake_grasp.cli", "plan", str(MUG), "--hand",
-         str(THREE_FINGER), "--no-progress", "-k", "1"],
+        [sys.executable, "-m", "drake_grasp.cli", "plan", str(MUG), "--scale", str(UNSHIPPED),
+         "--hand", str(THREE_FINGER), "--no-progress", "-k", "1"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         convex = cache / "convex"
