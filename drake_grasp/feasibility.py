@@ -16,6 +16,17 @@
    grid and a sample blocks only when it lies more than two voxels deep inside the object (the
    grid's ``core``), so a curve may graze the surface; samples within 2 r_f of either end are
    skipped, since the fingertip itself touches the surface there.
+
+With a scene (a table, obstacles: :class:`~drake_grasp.scene.SceneGeometry` in the object
+frame) **[ours]**, a **scene** test runs between spacing and palm: every fingertip sphere
+(radius r_f, centred r_f out along its contact's normal) must keep ``scene_clearance`` from the
+table and the obstacles; and the palm test's curves are blocked by the scene as by the object,
+so the palm turns to a free side (a grasp from under the table has none).
+
+For an object reconstructed from a point cloud (:class:`~drake_grasp.pointclouds.CloudObject`)
+an **observed** test runs first: every contact must lie on observed surface with a reliable
+normal (:func:`observed_surface_test`), not on the reconstruction's assumed parts **[ours]**.
+A partial view's unseen volume is already in the occupancy grid the palm test reads.
 """
 
 from __future__ import annotations
@@ -28,8 +39,9 @@ import numpy as np
 from .candidates import CandidateSet
 from .objects import GraspObject
 from .parameters import HandParameters, PipelineParameters
+from .scene import SceneGeometry
 
-FEASIBILITY_TESTS: tuple[str, ...] = ("aperture", "spacing", "palm")
+FEASIBILITY_TESTS: tuple[str, ...] = ("observed", "aperture", "spacing", "scene", "palm")
 
 _MAX_CURVE_SAMPLES = 48
 
@@ -62,7 +74,7 @@ def concatenate_feasibility(
     return FeasibilityResult(
         feasible=np.concatenate([first.feasible, second.feasible]),
         rejected={k: first.rejected.get(k, 0) + second.rejected.get(k, 0)
-                  for k in FEASIBILITY_TESTS},
+                  for k in FEASIBILITY_TESTS if k in first.rejected or k in second.rejected},
         palm_direction=np.concatenate([first.palm_direction, second.palm_direction]),
     )
 
@@ -72,12 +84,19 @@ def check_feasibility(
     candidates: CandidateSet,
     hand: HandParameters,
     params: PipelineParameters,
+    scene: SceneGeometry | None = None,
 ) -> FeasibilityResult:
-    """Apply the aperture, spacing and palm tests in that order (METHOD A4)."""
+    """Apply the observed (a point cloud), aperture, spacing, scene (with a ``scene``) and
+    palm tests in that order (METHOD A4)."""
     points = candidates.points
     n_candidates = candidates.size
     alive = np.ones(n_candidates, dtype=bool)
     rejected: dict[str, int] = {}
+
+    if hasattr(obj, "observed_contacts"):  # a point cloud's object (counted only there)
+        observed_ok = observed_surface_test(obj, points, candidates.normals)
+        rejected["observed"] = int((alive & ~observed_ok).sum())
+        alive &= observed_ok
 
     aperture_ok = aperture_test(points, hand.max_aperture)
     rejected["aperture"] = int((alive & ~aperture_ok).sum())
@@ -87,11 +106,18 @@ def check_feasibility(
     rejected["spacing"] = int((alive & ~spacing_ok).sum())
     alive &= spacing_ok
 
+    scene_ok = np.ones(n_candidates, dtype=bool)
+    if scene is not None and not scene.empty:
+        scene_ok = scene_test(points, candidates.normals, hand.fingertip_radius,
+                              params.scene_clearance, scene)
+    rejected["scene"] = int((alive & ~scene_ok).sum())
+    alive &= scene_ok
+
     palm_direction = np.full((n_candidates, 3), np.nan)
     idx = np.flatnonzero(alive)
     palm_ok_sub, direction_sub = palm_test(
         obj, points[idx], hand.palm_clearance, hand.fingertip_radius,
-        params.palm_rotation_step_deg,
+        params.palm_rotation_step_deg, scene=scene,
     )
     palm_ok = np.zeros(n_candidates, dtype=bool)
     palm_ok[idx] = palm_ok_sub
@@ -99,6 +125,16 @@ def check_feasibility(
     rejected["palm"] = int((alive & ~palm_ok).sum())
     alive &= palm_ok
     return FeasibilityResult(feasible=alive, rejected=rejected, palm_direction=palm_direction)
+
+
+def observed_surface_test(obj: GraspObject, points: np.ndarray, normals: np.ndarray
+                          ) -> np.ndarray:
+    """(N,) True where every contact lies on observed surface with a reliable normal (a point
+    cloud's :meth:`~drake_grasp.pointclouds.CloudObject.observed_contacts`); True for a mesh."""
+    observed = getattr(obj, "observed_contacts", None)
+    if observed is None or not len(points):
+        return np.ones(len(points), dtype=bool)
+    return np.all(observed(points, normals), axis=1)
 
 
 def aperture_test(points: np.ndarray, max_aperture: float) -> np.ndarray:
@@ -115,12 +151,24 @@ def spacing_test(points: np.ndarray, min_spacing: float, max_spacing: float) -> 
     return np.all((gap >= min_spacing) & (gap <= max_spacing), axis=1)
 
 
+def scene_test(points: np.ndarray, normals: np.ndarray, fingertip_radius: float,
+               clearance: float, scene: SceneGeometry) -> np.ndarray:
+    """(N,) True where every fingertip sphere (radius r_f on its contact, centre r_f out
+    along the outward normal) keeps ``clearance`` from the scene's table and obstacles."""
+    normals = np.asarray(normals, float)
+    normals = normals / np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-12)
+    centres = np.asarray(points, float) + fingertip_radius * normals
+    distance = scene.signed_distance(centres)
+    return np.all(distance >= fingertip_radius + clearance, axis=1)
+
+
 def palm_test(
     obj: GraspObject,
     points: np.ndarray,
     palm_clearance: float,
     fingertip_radius: float,
     rotation_step_deg: float,
+    scene: SceneGeometry | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Semi-elliptical palm curves (A4.3): (N,) pass flags and the (N, 3) palm direction used.
 
@@ -172,7 +220,10 @@ def palm_test(
                  + (half_length[todo][:, :, None, None] * cos_t[samples][None, None, :, None])
                  * u[todo][:, :, None, :]
                  + palm_clearance * sin_t[samples][None, None, :, None] * w[:, :, None, :])
-        blocked = obj.occupancy.contains(curve, deep=True) & checked[todo][:, :, samples]
+        blocked = obj.occupancy.contains(curve, deep=True)
+        if scene is not None and not scene.empty:
+            blocked |= scene.signed_distance(curve) < 0.0
+        blocked &= checked[todo][:, :, samples]
         return ~blocked.any(axis=(1, 2))
 
     for offset in offsets[:count]:

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from ._validate import require_int, require_seed
 from .candidates import CandidateSet, concatenate_candidates, generate_candidates
 from .errors import InvalidParameterError
 from .feasibility import (
@@ -28,6 +29,7 @@ from .parameters import HandParameters, PipelineParameters
 from .ranking import ContactGrasp, ForceClosureStats, quality_table, select_force_closure
 from .raycast import RayCaster
 from .regions import RegionSet, compute_regions
+from .scene import SceneGeometry
 
 
 @dataclass
@@ -139,7 +141,11 @@ class ContactPlan:
 
 
 class ContactPlanner:
-    """Plans contact sets on one object for any finger count (METHOD part A).
+    """Plans contact sets on one object for any finger count (METHOD part A): fingertip
+    points and normals with their quality indices, from hand parameters alone (fingertip
+    radius, aperture, palm size); no hand model, no kinematics. For postures of a real hand
+    (inverse kinematics, contact forces, torques) use :class:`drake_grasp.GraspPlanner`,
+    which starts from these contact sets.
 
     Args:
         obj: a :class:`GraspObject`, a mesh path or a ``trimesh.Trimesh`` (loaded with
@@ -147,6 +153,8 @@ class ContactPlanner:
         hand: hand parameters (defaults: a human hand).
         params: pipeline parameters.
         ray_backend: "auto", "embree" or "python".
+        scene: the table and obstacles in the object frame
+            (:meth:`drake_grasp.scene.Scene.in_object_frame`), or None (free-floating).
     """
 
     def __init__(
@@ -155,6 +163,7 @@ class ContactPlanner:
         hand: HandParameters | None = None,
         params: PipelineParameters | None = None,
         ray_backend: str = "auto",
+        scene: SceneGeometry | None = None,
     ) -> None:
         start = time.perf_counter()
         self.object = obj if isinstance(obj, GraspObject) else load_object(obj)
@@ -162,6 +171,7 @@ class ContactPlanner:
         self.load_seconds = None if isinstance(obj, GraspObject) else time.perf_counter() - start
         self.hand = hand or HandParameters()
         self.params = params or PipelineParameters()
+        self.scene = scene
         if not isinstance(self.hand, HandParameters):
             raise InvalidParameterError(
                 f"hand must be a HandParameters, got {type(self.hand).__name__}"
@@ -177,7 +187,8 @@ class ContactPlanner:
 
     def plan(self, n_fingers: int = 3, seed: int = 0, num_grasps: int | None = None) -> ContactPlan:
         """Ranked force-closure contact sets for ``n_fingers`` fingers (METHOD A3-A6)."""
-        if not isinstance(n_fingers, (int, np.integer)) or not 2 <= n_fingers <= 5:
+        if isinstance(n_fingers, bool) or not isinstance(n_fingers, (int, np.integer)) \
+                or not 2 <= n_fingers <= 5:
             raise InvalidParameterError(
                 f"n_fingers must be an integer from 2 to 5 (a thumb and 1 to 4 opposed fingers), "
                 f"got {n_fingers!r}"
@@ -189,8 +200,9 @@ class ContactPlanner:
                 f"{n_fingers}-finger grasp: ask for n_fingers <= {self.hand.num_fingers} or use a "
                 "hand with more fingers"
             )
-        if not isinstance(seed, (int, np.integer)):
-            raise InvalidParameterError(f"seed must be an integer, got {seed!r}")
+        seed = require_seed(seed)
+        if num_grasps is not None:
+            num_grasps = require_int("num_grasps", num_grasps, 1)
         params = self.params if num_grasps is None else self.params.replace(num_grasps=num_grasps)
         obj, regions = self.object, self.regions
         report = PlanReport(
@@ -264,7 +276,8 @@ class ContactPlanner:
         )
         timed("candidates", start)
         start = time.perf_counter()
-        feasibility = check_feasibility(self.object, candidates, self.hand, params)
+        feasibility = check_feasibility(self.object, candidates, self.hand, params,
+                                        self.scene)
         timed("feasibility", start)
         offset = 0
         if earlier is not None:
@@ -352,11 +365,18 @@ def _rejections(report: PlanReport) -> str:
 
 def _advice(test: str, hand: HandParameters) -> str:
     return {
+        "observed": "Every candidate puts a fingertip on surface the camera did not see (or "
+                    "saw at a grazing angle): a point cloud from more viewpoints, or a view of "
+                    "two opposite sides, gives the fingers observed surface.",
         "aperture": f"The object is wider than the hand's maximum aperture "
                     f"({hand.max_aperture * 100:.1f} cm) along every candidate line.",
         "spacing": f"Adjacent fingers land closer than {hand.min_spacing * 100:.1f} cm or farther "
                    f"than {hand.max_spacing * 100:.1f} cm apart: the object is too small or too "
                    "large for this many fingers.",
+        "scene": "The table or an obstacle blocks the fingertips: every candidate puts a "
+                 "fingertip into it (an object lying flat offers only its top and sides; "
+                 "move the object or the obstacle, or plan without the table).",
         "palm": f"The palm cannot clear the object: it bulges more than the palm clearance "
-                f"({hand.palm_clearance * 100:.1f} cm) beyond every contact chord.",
+                f"({hand.palm_clearance * 100:.1f} cm) beyond every contact chord, or the "
+                "table or an obstacle is in the palm's way on every side.",
     }[test]

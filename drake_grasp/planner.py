@@ -6,7 +6,7 @@ for the contact forces, then the final choice.
     result = planner.plan("mug.obj", n_fingers=3, num_grasps=5, seed=0)
     result.grasps[0].joint_positions, result.grasps[0].X_W_palm, result.grasps[0].forces
 
-For each candidate, best first: IK (:mod:`drake_grasp.refine`); at the achieved contacts the
+For each candidate, best first: IK (:mod:`drake_grasp.ik`); at the achieved contacts the
 friction-cone SOCP over the design loads (the weight, and the weight plus a k m g push along
 each axis direction or a torque: :func:`~drake_grasp.wrench.held_load_set`, what the physics
 verification applies), its margin against the per-finger force limit, the joint torques
@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -32,23 +32,36 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from ._files import atomic_write
 from ._json import jsonable
+from ._validate import require_int, require_seed
 from ._version import __version__ as _version
-from .errors import InvalidParameterError
+from .approach import Approach, ApproachParameters, plan_approach
+from .decomposition import DecompositionTimeoutError, convex_pieces
+from .errors import InvalidParameterError, ResultFileError
 from .hands import HandDescription, load_hand
+from .ik import (
+    HandIK,
+    IKParameters,
+    IKResult,
+    KinematicIndices,
+    closing_postures,
+    kinematic_indices,
+)
 from .objects import GraspObject, load_object
 from .parameters import HandParameters, PipelineParameters
 from .pipeline import ContactPlanner, PlanReport
 from .plant import HandObjectPlant, build_plant
 from .quality import force_closure_epsilon
 from .ranking import ContactGrasp
-from .refine import HandIK, IKParameters, IKResult, closing_postures, kinematic_indices
+from .scene import Scene
 from .wrench import (
+    WrenchResult,
     balanced_squeeze,
     held_load_set,
     joint_torques,
     optimize_contact_forces,
-    squeeze_force_needed,
+    squeeze_to_hold,
 )
 
 RESULT_FORMAT = "drake_grasp.PlanResult/1"
@@ -75,10 +88,13 @@ class PlannerConfig:
             effort limits, for the design loads or for its squeeze, is rejected (the hand
             could not hold the object); None keeps such grasps, ranked after the others.
         squeeze_safety: the squeeze checked against the effort limits: balanced forces
-            (:func:`~drake_grasp.wrench.balanced_squeeze`) with a mean normal force of
-            squeeze_safety (1 + k) m g / (mu n), what friction mu needs to carry the weight
-            and the push with this safety factor. A fingertip grasp holds a tangential push
-            only by friction, so the hand must be able to press this hard in balance.
+            (:func:`~drake_grasp.wrench.balanced_squeeze`) with the mean normal force of
+            :func:`~drake_grasp.wrench.squeeze_to_hold`: at least squeeze_safety (1 + k) m g /
+            (mu n), what friction mu needs to carry the weight and the push with this safety
+            factor, and at least the mean of the per-finger largest normal forces the
+            contact-force program needs for the design loads. A fingertip grasp held by a
+            position-controlled hand carries a load through its preload, so the hand must be
+            able to press this hard in balance.
         spacing_clearance: added to 2 r_f as the smallest spacing of adjacent fingertips, so
             neighbouring fingertip spheres keep the IK's minimum distance.
         aperture_fraction: the contact pipeline uses this fraction of the hand's derived
@@ -86,7 +102,12 @@ class PlannerConfig:
             where no fingertip grasp is comfortable. None (the default): 0.6, or 1.0 for a
             gripper (``hand.detection["palm_normal"] == "gripper"``), whose derived aperture is
             its jaws' real stroke, pad face to pad face.
-        time_budget: seconds for the refinement of one plan (None: no limit).
+        time_budget: seconds for one :meth:`GraspPlanner.plan` call, decomposition and
+            refinement included (None: no limit); :meth:`GraspPlanner.refine` counts it from
+            the start of refinement.
+        approach: the pre-grasp and approach every returned grasp gets
+            (:mod:`drake_grasp.approach`); a grasp without a collision-free way in is rejected.
+            None skips them.
     """
 
     pipeline: PipelineParameters = field(default_factory=PipelineParameters)
@@ -101,6 +122,7 @@ class PlannerConfig:
     aperture_fraction: float | None = None
     max_candidates: int = 60
     time_budget: float | None = None
+    approach: ApproachParameters | None = field(default_factory=ApproachParameters)
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_candidates, int) or self.max_candidates < 1:
@@ -132,6 +154,8 @@ class PlannerConfig:
         data = dict(data)
         data["pipeline"] = PipelineParameters(**data["pipeline"])
         data["ik"] = IKParameters(**data["ik"])
+        if data.get("approach") is not None:
+            data["approach"] = ApproachParameters(**data["approach"])
         return cls(**data)
 
 
@@ -159,8 +183,9 @@ class RefinedGrasp:
         load_labels: the load cases of ``load_forces``.
         load_forces: (K, n, 3) contact forces for every load case.
         squeeze_forces: (n, 3) the balanced squeeze checked against the effort limits (zero
-            net wrench on the object, mean normal force squeeze_safety (1 + k) m g / (mu n),
-            N): what a hand controller should press with; zeros when the contacts cannot
+            net wrench on the object, mean normal force
+            :func:`~drake_grasp.wrench.squeeze_to_hold`, N): what a hand controller should
+            press with; zeros when the contacts cannot
             squeeze in balance.
         max_normal_force: the SOCP's optimum, the largest normal force over the load cases (N).
         finger_max_normal_force: (n,) per finger.
@@ -168,16 +193,20 @@ class RefinedGrasp:
         joint_torques: (nj,) largest |tau| per joint over the load cases (N m).
         torque_ratio: max over joints of |tau| / effort limit (<= 1: within limits).
         epsilon: Ferrari-Canny epsilon (L1) at the achieved contacts.
-        manipulability, joint_limit_index: kinematic indices (see :mod:`drake_grasp.refine`).
+        manipulability, joint_limit_index: kinematic indices (see :mod:`drake_grasp.ik`).
         score: the final-choice score (module docstring).
         contact: the contact-pipeline candidate that seeded it.
         ik_solver, ik_attempts: solver and seeds used.
         seconds: time per refinement stage ("ik", "wrench", "indices").
-        pregrasp_joint_positions, squeeze_joint_positions: the postures the hand closes
-            through (:func:`drake_grasp.refine.closing_postures`: each contacting fingertip
-            backed off / pushed in along its contact normal by ``IKParameters``'
-            ``pregrasp_distance`` / ``squeeze_distance``, the root fixed); None in plans made
-            before they existed.
+        pregrasp_joint_positions: (nj,) the open posture the fingers approach in and close
+            from (:mod:`drake_grasp.approach`); empty when not computed.
+        approach: (K, 4, 4) root poses X_W_root (object frame) from the stand-off to the
+            grasp pose, the fingers at the pre-grasp; empty when not computed.
+        ik_pregrasp_joint_positions, squeeze_joint_positions: the postures the hand closes
+            through in the DexGraspBench protocol (:func:`drake_grasp.ik.closing_postures`:
+            each contacting fingertip backed off / pushed in along its contact normal by
+            ``IKParameters``' ``pregrasp_distance`` / ``squeeze_distance``, the root fixed, by
+            the least joint motion); None in plans made before they existed.
         closing_offsets: (n, 2) the achieved fingertip offsets along the normals of those two
             postures (m; short of the asked distance where a joint limit stops a finger).
     """
@@ -213,13 +242,20 @@ class RefinedGrasp:
     ik_solver: str
     ik_attempts: int
     seconds: dict[str, float]
-    pregrasp_joint_positions: np.ndarray | None = None
+    pregrasp_joint_positions: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    approach: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
+    ik_pregrasp_joint_positions: np.ndarray | None = None
     squeeze_joint_positions: np.ndarray | None = None
     closing_offsets: np.ndarray | None = None
 
     @property
     def n_fingers(self) -> int:
         return len(self.fingers)
+
+    def approach_in_world(self, X_WO: np.ndarray) -> np.ndarray:
+        """The approach's root poses (K, 4, 4) in a world where the object sits at ``X_WO``
+        (the grasp's own poses are in the object frame)."""
+        return np.asarray(X_WO, float) @ self.approach
 
     @property
     def torques_within_limits(self) -> bool:
@@ -240,7 +276,13 @@ class RefinedGrasp:
         for f in fields(cls):
             if f.name == "squeeze_forces" and f.name not in data:  # older files
                 data = {**data, f.name: np.zeros((len(data["fingers"]), 3))}
+            if f.name == "pregrasp_joint_positions" and f.name not in data:  # older files
+                data = {**data, f.name: np.zeros(0)}
             if f.name in _OPTIONAL_FIELDS and data.get(f.name) is None:  # older files
+                continue
+            if f.name == "approach":
+                kwargs[f.name] = np.asarray(data.get(f.name, np.zeros((0, 4, 4))),
+                                            float).reshape(-1, 4, 4)
                 continue
             value = data[f.name]
             if f.name == "contact":
@@ -258,10 +300,10 @@ class RefinedGrasp:
 _ARRAY_FIELDS = {"joint_positions", "X_W_root", "X_W_palm", "q", "contact_points",
                  "contact_normals", "sphere_centers", "contact_residuals", "pad_angles_deg",
                  "forces", "load_forces", "squeeze_forces", "finger_max_normal_force",
-                 "joint_torques", "pregrasp_joint_positions", "squeeze_joint_positions",
-                 "closing_offsets"}
+                 "joint_torques", "pregrasp_joint_positions", "ik_pregrasp_joint_positions",
+                 "squeeze_joint_positions", "closing_offsets"}
 #: Fields that older plan files do not have (None then).
-_OPTIONAL_FIELDS = {"pregrasp_joint_positions", "squeeze_joint_positions", "closing_offsets"}
+_OPTIONAL_FIELDS = {"ik_pregrasp_joint_positions", "squeeze_joint_positions", "closing_offsets"}
 
 
 @dataclass
@@ -275,6 +317,8 @@ class RefinementReport:
     accepted: int = 0
     torque_limited: int = 0
     torque_rejected: int = 0
+    approach_rejected: int = 0
+    approach_failures: list[str] = field(default_factory=list)
     ik_failures: list[str] = field(default_factory=list)
     wrench_failures: list[str] = field(default_factory=list)
     torque_failures: list[str] = field(default_factory=list)
@@ -305,6 +349,12 @@ class PlanResult:
         n_fingers, seed: as asked.
         config: the :class:`PlannerConfig` used.
         version: drake_grasp's version.
+        verifications: each grasp's verdict (aligned with ``grasps``; a JSON-ready summary:
+            passed, reason, per-direction motion, squeeze, protocol parameters; no
+            trajectories) when the result came from :meth:`with_verifications`, else None.
+        scene: the :class:`~drake_grasp.scene.Scene` planned in (the object on its table,
+            the obstacles), or None for the free-floating object. Grasp poses stay in the
+            object frame; ``scene.X_WO`` takes them to the world.
     """
 
     grasps: list[RefinedGrasp]
@@ -316,10 +366,20 @@ class PlanResult:
     seed: int
     config: PlannerConfig
     version: str = _version
+    verifications: list[dict] | None = None
+    scene: Scene | None = None
 
     @property
     def best(self) -> RefinedGrasp | None:
         return self.grasps[0] if self.grasps else None
+
+    def with_verifications(self, verifications: Sequence[Any]) -> PlanResult:
+        """This result with each grasp's verdict stored next to it (``verifications``: the
+        :func:`drake_grasp.verify` results, one per grasp, in order)."""
+        if len(verifications) != len(self.grasps):
+            raise InvalidParameterError(
+                f"{len(verifications)} verifications for {len(self.grasps)} grasps")
+        return replace(self, verifications=[v.verdict() for v in verifications])
 
     def summary(self) -> str:
         lines = [self.contact_report.summary(), self.refinement.message]
@@ -343,6 +403,9 @@ class PlanResult:
             "grasps": [g.to_dict() for g in self.grasps],
             "contact_report": jsonable(self.contact_report.to_dict()),
             "refinement": jsonable(self.refinement.to_dict()),
+            **({"verifications": jsonable(self.verifications)}
+               if self.verifications is not None else {}),
+            **({"scene": jsonable(self.scene.to_dict())} if self.scene is not None else {}),
         }
 
     def to_json(self, path: str | Path | None = None, indent: int | None = 1) -> str:
@@ -351,45 +414,83 @@ class PlanResult:
         text = json.dumps(self.to_dict(), indent=indent, allow_nan=True)
         if path is not None:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
-            Path(path).write_text(text)
+            atomic_write(path, text)  # a failed write keeps the previous file
         return text
 
     @classmethod
-    def from_dict(cls, data: dict) -> PlanResult:
-        if data.get("format") != RESULT_FORMAT:
-            raise InvalidParameterError(
-                f"not a drake_grasp plan result (format {data.get('format')!r}, expected "
-                f"{RESULT_FORMAT!r})")
+    def from_dict(cls, data: dict, *, label: str = "the plan result") -> PlanResult:
+        """The result of a :meth:`to_dict` document, validated whole first
+        (:mod:`drake_grasp.result_schema`). Raises ResultFileError naming the first wrong
+        field (``label`` names the document in the message)."""
+        from .result_schema import PlanResultSchema, check_format, validate
+
+        what = "drake_grasp PlanResult"
+        check_format(data, RESULT_FORMAT, label, "drake_grasp plan result")
+        validate(PlanResultSchema, data, label, what)
+        parts: dict[str, Any] = {}
+        # The report and configuration sections are the dataclasses' own fields: their
+        # constructors check them; name the section when they refuse.
+        for section, build in (
+                ("contact_report", lambda d: PlanReport(**d)),
+                ("refinement", RefinementReport.from_dict),
+                ("config", PlannerConfig.from_dict),
+                ("scene", lambda d: Scene.from_dict(d) if d else None)):
+            try:
+                parts[section] = build(data.get(section))
+            except (KeyError, TypeError, ValueError, AttributeError) as error:
+                raise ResultFileError(f"{label} is not a valid {what}: {section}: "
+                                      f"{type(error).__name__}: {error}") from None
         return cls(
             grasps=[RefinedGrasp.from_dict(g) for g in data["grasps"]],
-            contact_report=PlanReport(**data["contact_report"]),
-            refinement=RefinementReport.from_dict(data["refinement"]),
+            contact_report=parts["contact_report"],
+            refinement=parts["refinement"],
             object_info=data["object"],
             hand_info=data["hand"],
             n_fingers=int(data["n_fingers"]),
             seed=int(data["seed"]),
-            config=PlannerConfig.from_dict(data["config"]),
+            config=parts["config"],
             version=data["version"],
+            verifications=data.get("verifications"),
+            scene=parts["scene"],
         )
 
     @classmethod
     def load(cls, source: str | Path) -> PlanResult:
-        """Read a result written by :meth:`to_json` (a path or the JSON text)."""
-        text = str(source)
-        if not text.lstrip().startswith("{"):
-            path = Path(source)
-            if not path.exists():
-                raise InvalidParameterError(f"plan result file not found: {path}")
-            text = path.read_text()
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as error:
-            raise InvalidParameterError(f"plan result is not valid JSON: {error}") from error
-        return cls.from_dict(data)
+        """Read a result written by :meth:`to_json` (a path or the JSON text), validated
+        (:meth:`from_dict`). Raises ResultFileError for a missing, unreadable or invalid
+        file, naming what is wrong."""
+        from .result_schema import read_document
+
+        data, label = read_document(source, "plan result")
+        return cls.from_dict(data, label=label)
+
+
+@dataclass
+class _Refined:
+    """One candidate that came through the refinement (:meth:`GraspPlanner._refine`), before
+    the final ranking turns it into a :class:`RefinedGrasp`: the IK posture, the contact
+    forces, the kinematic indices, the joint torques (largest over the loads), the torque
+    ratio (loads and squeeze), the balanced squeeze, epsilon at the achieved contacts, the
+    index of the gravity-alone load case, and the seconds per stage."""
+
+    solution: IKResult
+    wrench: WrenchResult
+    indices: KinematicIndices
+    candidate: ContactGrasp
+    torques: np.ndarray
+    torque_ratio: float
+    squeeze: np.ndarray
+    epsilon: float
+    gravity_case: int
+    seconds: dict[str, float]
+    approach: Approach | None = None
 
 
 class GraspPlanner:
-    """Plans refined grasps for one hand (METHOD parts A and B).
+    """Plans grasps one real hand can make (METHOD parts A and B): the contact sets of
+    :class:`~drake_grasp.pipeline.ContactPlanner` (part A), each turned into a hand posture
+    by inverse kinematics on the hand's model, with contact forces in friction cones and
+    joint torques within the hand's effort limits (part B).
 
     Args:
         hand: a :class:`~drake_grasp.hands.HandDescription` or a hand model path (SDFormat,
@@ -402,11 +503,13 @@ class GraspPlanner:
     def __init__(self, hand: HandDescription | str | Path,
                  config: PlannerConfig | None = None) -> None:
         self.hand = hand if isinstance(hand, HandDescription) else load_hand(hand)
-        self.config = config or PlannerConfig()
+        # ``config or PlannerConfig()`` would turn a wrong but empty config ({}) into defaults.
+        self.config = PlannerConfig() if config is None else config
         if not isinstance(self.config, PlannerConfig):
             raise InvalidParameterError(
                 f"config must be a PlannerConfig, got {type(self.config).__name__}")
         self._systems: dict[str, tuple[HandObjectPlant, HandIK]] = {}
+        self._hand_parameters: dict[tuple[int, float, float], HandParameters] = {}
 
     @property
     def aperture_fraction(self) -> float:
@@ -420,28 +523,48 @@ class GraspPlanner:
         """The contact pipeline's hand parameters for ``n_fingers`` fingers of this hand, with
         the fingertip spacing widened so neighbouring spheres keep the IK clearance and the
         aperture cut to ``aperture_fraction`` of the span."""
+        # Derived from the finger workspaces (a few tenths of a second): once per finger count
+        # and the settings it depends on.
+        key = (int(n_fingers), self.aperture_fraction, self.config.spacing_clearance)
+        if key in self._hand_parameters:
+            return self._hand_parameters[key]
         params = self.hand.parameters_for(n_fingers)
         params = replace(params, max_aperture=params.max_aperture * self.aperture_fraction)
         min_spacing = max(params.min_spacing,
                           2.0 * params.fingertip_radius + self.config.spacing_clearance)
-        return replace(params, min_spacing=min_spacing,
-                       max_spacing=max(params.max_spacing, min_spacing))
+        params = replace(params, min_spacing=min_spacing,
+                         max_spacing=max(params.max_spacing, min_spacing))
+        self._hand_parameters[key] = params
+        return params
 
-    def _system(self, obj: GraspObject) -> tuple[HandObjectPlant, HandIK, float]:
+    def _system(self, obj: GraspObject, scene: Scene | None = None,
+                deadline: float | None = None) -> tuple[HandObjectPlant, HandIK, float]:
+        """The plant and IK of ``obj`` in ``scene`` (built once per object and scene). The
+        convex decomposition is stopped at ``deadline`` (perf_counter time;
+        DecompositionTimeoutError)."""
+        geometry = scene.in_object_frame() if scene is not None else None
         key = f"{obj.mesh_hash}:{obj.com.tobytes().hex()}:{obj.mass}"
+        if geometry is not None:
+            key += ":" + geometry.planes.tobytes().hex() + "".join(
+                size.tobytes().hex() + X.tobytes().hex() for size, X in geometry.boxes)
         if key in self._systems:
             system, ik = self._systems[key]
             return system, ik, 0.0
         start = time.perf_counter()
-        system = build_plant(self.hand, obj, friction=self.config.pipeline.friction)
+        if deadline is not None:
+            # Decomposed first, within the budget; build_plant then finds it in the cache.
+            convex_pieces(obj.mesh, obj.mesh_hash or None,
+                          timeout=max(deadline - time.perf_counter(), 0.0))
+        system = build_plant(self.hand, obj, friction=self.config.pipeline.friction,
+                             scene=geometry)
         ik = HandIK(system, obj, self.config.ik)
         self._systems[key] = (system, ik)
         return system, ik, time.perf_counter() - start
 
-    def inverse_kinematics(self, obj: GraspObject) -> HandIK:
-        """The planner's :class:`~drake_grasp.refine.HandIK` for ``obj`` (built once per
-        object and cached; what :meth:`plan` and :meth:`refine` use)."""
-        return self._system(obj)[1]
+    def inverse_kinematics(self, obj: GraspObject, scene: Scene | None = None) -> HandIK:
+        """The planner's :class:`~drake_grasp.ik.HandIK` for ``obj`` (in ``scene``; built
+        once per object and scene and cached; what :meth:`plan` and :meth:`refine` use)."""
+        return self._system(obj, scene)[1]
 
     def plan(
         self,
@@ -450,29 +573,61 @@ class GraspPlanner:
         num_grasps: int = 5,
         seed: int = 0,
         progress: Callable[[int, int], None] | None = None,
+        scene: Scene | None = None,
     ) -> PlanResult:
         """Refined grasps for ``obj`` with ``n_fingers`` fingers of the hand (module docstring).
 
-        ``progress(done, total)`` is called after each candidate is refined.
+        ``scene``: the object on a table, with obstacles (:class:`~drake_grasp.scene.Scene`;
+        :func:`~drake_grasp.scene.resting_scene` puts it in its most stable resting pose),
+        or None for the free-floating object. The contact pipeline, the inverse kinematics
+        and the approach keep clear of the table and the obstacles, and the design loads
+        use the scene's gravity. ``progress(done, total)`` is called after each candidate
+        is refined.
+        ``PlannerConfig.time_budget`` covers the whole call (loading, the contact pipeline,
+        the convex decomposition, refinement): the decomposition is stopped when the budget
+        runs out, and refinement starts no new solver program after it (the overrun is at
+        most one bounded IK program, or a contact-pipeline stage); the report says when the
+        budget cut the search short.
         """
-        if not isinstance(num_grasps, int) or num_grasps < 1:
-            raise InvalidParameterError(f"num_grasps must be an integer >= 1, got {num_grasps!r}")
+        if scene is not None and not isinstance(scene, Scene):
+            raise InvalidParameterError(
+                f"scene must be a drake_grasp.scene.Scene or None, got {type(scene).__name__}")
+        plan_start = time.perf_counter()
+        budget = self.config.time_budget
+        deadline = None if budget is None else plan_start + budget
+        num_grasps = require_int("num_grasps", num_grasps, 1)
+        seed = require_seed(seed)
         self.hand.select_fingers(n_fingers)  # clear error for too few fingers
+        n_fingers = int(n_fingers)
         start = time.perf_counter()
         obj = obj if isinstance(obj, GraspObject) else load_object(obj)
         seconds = {"load": time.perf_counter() - start}
+        if scene is not None:
+            scene.check_resting(obj)
+        geometry = scene.in_object_frame() if scene is not None else None
         config = self.config
         hand_params = self.hand_parameters(n_fingers)
         start = time.perf_counter()
         contacts = ContactPlanner(obj, hand_params, config.pipeline.replace(
-            max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2))
+            max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2),
+            scene=geometry)
         seconds["contacts"] = time.perf_counter() - start
-        _, ik, plant_seconds = self._system(obj)
+        if _past(deadline):
+            return self._out_of_time_result(obj, n_fingers, num_grasps, seed, seconds,
+                                            plan_start, "the contact pipeline's regions")
+        try:
+            _, ik, plant_seconds = self._system(obj, scene, deadline)
+        except DecompositionTimeoutError:
+            return self._out_of_time_result(obj, n_fingers, num_grasps, seed, seconds,
+                                            plan_start, "the object's convex decomposition")
         seconds["plant"] = plant_seconds
+        if _past(deadline):
+            return self._out_of_time_result(obj, n_fingers, num_grasps, seed, seconds,
+                                            plan_start, "the plant's construction")
 
-        loads = held_load_set(obj.mass, config.push_factor, torque_arm=config.torque_arm)
+        loads = self._loads(obj, scene)
         report = RefinementReport(coupled=bool(self.hand.couplings))
-        accepted: list[dict[str, Any]] = []
+        accepted: list[_Refined] = []
         refine_start = time.perf_counter()
         # Candidates come in growing batches: the first num_grasps * candidates_per_grasp, then,
         # while too few refine, up to max_candidates (the pipeline's order is deterministic, so
@@ -486,47 +641,93 @@ class GraspPlanner:
             report.candidates = len(contact_plan.grasps)
             self._refine_in_order(obj, ik, loads, contact_plan.grasps[tried:], num_grasps,
                                   report, accepted, refine_start, progress,
-                                  len(contact_plan.grasps))
+                                  len(contact_plan.grasps), deadline=deadline)
             tried = report.refined
             if (len(accepted) >= num_grasps or report.budget_exhausted
                     or len(contact_plan.grasps) < batch or batch >= config.max_candidates):
                 break
             batch = min(config.max_candidates, 4 * batch)
         return self._result(obj, n_fingers, num_grasps, seed, report, accepted, seconds,
-                            refine_start, contact_plan.report)
+                            refine_start, contact_plan.report, scene)
+
+    def _loads(self, obj: GraspObject, scene: Scene | None) -> Any:
+        """The design loads (:func:`~drake_grasp.wrench.held_load_set`), the weight along the
+        scene's gravity as seen from the object (-z of the object frame without a scene)."""
+        config = self.config
+        if scene is None:
+            return held_load_set(obj.mass, config.push_factor, torque_arm=config.torque_arm)
+        down = scene.X_WO[:3, :3].T @ scene.gravity
+        return held_load_set(obj.mass, config.push_factor, g=float(np.linalg.norm(down)),
+                             torque_arm=config.torque_arm, down=down)
 
     def _refine_in_order(self, obj: GraspObject, ik: HandIK, loads: Any,
                          candidates: list[ContactGrasp], num_grasps: int,
-                         report: RefinementReport, accepted: list[dict[str, Any]],
+                         report: RefinementReport, accepted: list[_Refined],
                          refine_start: float, progress: Callable[[int, int], None] | None,
-                         total: int) -> None:
+                         total: int, *, deadline: float | None = None) -> None:
         """Refine ``candidates`` in order into ``accepted`` until ``num_grasps`` are there or
-        the time budget is spent (counted in ``report``)."""
+        the time budget is spent (counted in ``report``): at ``deadline`` (perf_counter
+        time), or ``time_budget`` after ``refine_start`` when no deadline is given."""
         budget = self.config.time_budget
-        for candidate in candidates:
-            if len(accepted) >= num_grasps:
-                break
-            if budget is not None and time.perf_counter() - refine_start > budget:
+        if deadline is None and budget is not None:
+            deadline = refine_start + budget
+        ik.deadline = deadline  # the IK starts no new program after it
+        try:
+            for candidate in candidates:
+                if len(accepted) >= num_grasps:
+                    break
+                if deadline is not None and time.perf_counter() > deadline:
+                    report.budget_exhausted = True
+                    break
+                report.refined += 1
+                entry = self._refine(obj, ik, candidate, loads, report)
+                if entry is not None:
+                    accepted.append(entry)
+                if progress is not None:
+                    progress(report.refined, total)
+            if deadline is not None and time.perf_counter() > deadline and \
+                    len(accepted) < num_grasps:
                 report.budget_exhausted = True
-                break
-            report.refined += 1
-            entry = self._refine(obj, ik, candidate, loads, report)
-            if entry is not None:
-                accepted.append(entry)
-            if progress is not None:
-                progress(report.refined, total)
+        finally:
+            ik.deadline = None
+
+    def _early_result(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
+                      seconds: dict[str, float], message: str, stage: str, *,
+                      budget: bool = False) -> PlanResult:
+        """The result of a plan that stopped in ``stage`` before refinement, ``message``
+        saying why (``budget``: the time budget stopped it)."""
+        report = RefinementReport(coupled=bool(self.hand.couplings), budget_exhausted=budget)
+        contact_report = PlanReport.for_given_candidates(obj, n_fingers, 0, "refined")
+        contact_report.message = f"not reached: the plan stopped at {stage}"
+        result = self._result(obj, n_fingers, num_grasps, seed, report, [], seconds,
+                              time.perf_counter(), contact_report)
+        result.refinement.message = message
+        return result
+
+    def _out_of_time_result(self, obj: GraspObject, n_fingers: int, num_grasps: int,
+                            seed: int, seconds: dict[str, float], plan_start: float,
+                            stage: str) -> PlanResult:
+        """The result of a plan whose time budget ran out in ``stage``, before refinement."""
+        return self._early_result(
+            obj, n_fingers, num_grasps, seed, seconds,
+            f"No refined {n_fingers}-finger grasp: the time budget ran out during {stage} "
+            f"({self.config.time_budget:g} s; stopped after "
+            f"{time.perf_counter() - plan_start:.1f} s); give a larger time budget, or plan once "
+            "without one: the decomposition is cached when it finishes.", stage, budget=True)
 
     def _result(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
-                report: RefinementReport, accepted: list[dict[str, Any]],
+                report: RefinementReport, accepted: list[_Refined],
                 seconds: dict[str, float], refine_start: float,
-                contact_report: PlanReport) -> PlanResult:
+                contact_report: PlanReport, scene: Scene | None = None) -> PlanResult:
         """Rank the accepted grasps, finish the report and assemble the PlanResult."""
         for stage in ("ik", "wrench", "indices"):
-            seconds[stage] = sum(e["seconds"].get(stage, 0.0) for e in accepted) + \
+            seconds[stage] = sum(e.seconds.get(stage, 0.0) for e in accepted) + \
                 report.seconds.get(f"{stage}_failed", 0.0)
         seconds["refinement"] = time.perf_counter() - refine_start
         report.seconds.update(seconds)
-        grasps = _with_closing_postures(self.inverse_kinematics(obj), _rank(accepted, self.hand))
+        grasps = _rank(accepted, self.hand)
+        if grasps:
+            grasps = _with_closing_postures(self.inverse_kinematics(obj, scene), grasps)
         report.accepted = len(grasps)
         report.torque_limited = sum(not g.torques_within_limits for g in grasps)
         report.message = _explain(report, contact_report, num_grasps, n_fingers)
@@ -539,6 +740,7 @@ class GraspPlanner:
             n_fingers=n_fingers,
             seed=seed,
             config=self.config,
+            scene=scene,
         )
 
     def refine(self, obj: GraspObject, candidates: list[ContactGrasp], n_fingers: int,
@@ -548,11 +750,10 @@ class GraspPlanner:
         """Refine given contact candidates (e.g. a baseline's) in order, with the same IK,
         wrench program, indices and final ranking as :meth:`plan`."""
         _, ik, plant_seconds = self._system(obj)
-        loads = held_load_set(obj.mass, self.config.push_factor,
-                              torque_arm=self.config.torque_arm)
+        loads = self._loads(obj, None)
         report = RefinementReport(candidates=len(candidates),
                                   coupled=bool(self.hand.couplings))
-        accepted: list[dict[str, Any]] = []
+        accepted: list[_Refined] = []
         start = time.perf_counter()
         self._refine_in_order(obj, ik, loads, list(candidates), num_grasps, report, accepted,
                               start, progress, len(candidates))
@@ -562,7 +763,7 @@ class GraspPlanner:
                             {"plant": plant_seconds}, start, contact_report)
 
     def _refine(self, obj: GraspObject, ik: HandIK, candidate: ContactGrasp, loads: Any,
-                report: RefinementReport) -> dict[str, Any] | None:
+                report: RefinementReport) -> _Refined | None:
         config = self.config
         start = time.perf_counter()
         solution: IKResult = ik.solve(candidate)
@@ -606,8 +807,9 @@ class GraspPlanner:
             config.pipeline.torsional_friction)
         squeeze = balanced_squeeze(
             solution.contact_points, solution.contact_normals, obj.com,
-            squeeze_force_needed(obj.mass, len(solution.fingers), config.pipeline.friction,
-                                 config.push_factor, config.squeeze_safety),
+            squeeze_to_hold(obj.mass, len(solution.fingers), config.pipeline.friction,
+                            config.push_factor, config.squeeze_safety,
+                            wrench.finger_max_normal_force),
             config.pipeline.friction)
         squeeze_torques = (np.abs(B.T @ joint_torques(indices.jacobians, squeeze))
                            if squeeze is not None else np.zeros_like(worst))
@@ -629,65 +831,88 @@ class GraspPlanner:
                 report.seconds[f"{stage}_failed"] = report.seconds.get(f"{stage}_failed",
                                                                        0.0) + value
             return None
+        approach = None
+        if config.approach is not None:
+            approach_start = time.perf_counter()
+            approach = plan_approach(ik.system, solution.joint_positions, solution.X_W_root,
+                                     solution.X_W_palm, solution.fingers,
+                                     solution.contact_points, solution.contact_normals,
+                                     config.approach)
+            report.seconds["approach"] = report.seconds.get("approach", 0.0) + \
+                time.perf_counter() - approach_start
+            if not approach.ok:
+                report.approach_rejected += 1
+                report.approach_failures.append(f"candidate {candidate.rank}: {approach.reason}")
+                for stage, value in (("ik", ik_seconds), ("wrench", wrench_seconds)):
+                    report.seconds[f"{stage}_failed"] = report.seconds.get(
+                        f"{stage}_failed", 0.0) + value
+                return None
         down = wrench.labels.index("gravity -z") if "gravity -z" in wrench.labels else 0
-        return {
-            "solution": solution, "wrench": wrench, "indices": indices, "candidate": candidate,
-            "torques": np.max(np.abs(per_joint), axis=0), "torque_ratio": ratio,
-            "squeeze": squeeze if squeeze is not None else np.zeros((len(solution.fingers), 3)),
-            "epsilon": epsilon, "down": down,
-            "seconds": {"ik": ik_seconds, "wrench": wrench_seconds,
-                        "indices": time.perf_counter() - start},
-        }
+        return _Refined(
+            solution=solution, wrench=wrench, indices=indices, candidate=candidate,
+            torques=np.max(np.abs(per_joint), axis=0), torque_ratio=ratio,
+            squeeze=squeeze if squeeze is not None else np.zeros((len(solution.fingers), 3)),
+            epsilon=epsilon, gravity_case=down, approach=approach,
+            seconds={"ik": ik_seconds, "wrench": wrench_seconds,
+                     "indices": time.perf_counter() - start})
 
 
-def _rank(entries: list[dict[str, Any]], hand: HandDescription) -> list[RefinedGrasp]:
+def _past(deadline: float | None) -> bool:
+    """Whether the perf_counter ``deadline`` (None: none) has passed."""
+    return deadline is not None and time.perf_counter() > deadline
+
+
+def _rank(entries: list[_Refined], hand: HandDescription) -> list[RefinedGrasp]:
     """Order refined grasps by the final-choice score (module docstring)."""
     if not entries:
         return []
 
-    def normalized(key: Callable[[dict[str, Any]], float]) -> np.ndarray:
+    def normalized(key: Callable[[_Refined], float]) -> np.ndarray:
         values = np.array([max(key(e), 0.0) for e in entries])
         best = values.max()
         return values / best if best > 0 else np.ones_like(values)
 
-    epsilon = normalized(lambda e: e["epsilon"])
-    margin = normalized(lambda e: e["wrench"].margin or 0.0)
-    manipulability = normalized(lambda e: e["indices"].manipulability)
-    limits = np.array([e["indices"].joint_limit_index for e in entries])
+    epsilon = normalized(lambda e: e.epsilon)
+    margin = normalized(lambda e: e.wrench.margin or 0.0)
+    manipulability = normalized(lambda e: e.indices.manipulability)
+    limits = np.array([e.indices.joint_limit_index for e in entries])
     stacked = np.maximum(np.stack([epsilon, margin, manipulability, limits]), 1e-3)
     score = np.exp(np.mean(np.log(stacked), axis=0))
-    within = np.array([e["torque_ratio"] <= 1.0 for e in entries])
+    within = np.array([e.torque_ratio <= 1.0 for e in entries])
     order = sorted(range(len(entries)), key=lambda i: (not within[i], -score[i], i))
     grasps = []
     for rank, i in enumerate(order):
         e = entries[i]
-        s, w, k = e["solution"], e["wrench"], e["indices"]
+        s, w, k = e.solution, e.wrench, e.indices
         grasps.append(RefinedGrasp(
             rank=rank, fingers=s.fingers, joint_names=hand.joint_names,
             joint_positions=s.joint_positions, X_W_root=s.X_W_root, X_W_palm=s.X_W_palm, q=s.q,
             contact_points=s.contact_points, contact_normals=s.contact_normals,
             sphere_centers=s.sphere_centers, contact_residuals=s.contact_residuals,
             pad_angles_deg=s.pad_angles_deg, max_penetration=s.max_penetration,
-            min_clearance=s.min_clearance, forces=w.forces[e["down"]],
-            load_labels=w.labels, load_forces=w.forces, squeeze_forces=e["squeeze"],
+            min_clearance=s.min_clearance, forces=w.forces[e.gravity_case],
+            load_labels=w.labels, load_forces=w.forces, squeeze_forces=e.squeeze,
             max_normal_force=w.max_normal_force,
             finger_max_normal_force=w.finger_max_normal_force,
-            wrench_margin=float(w.margin or 0.0), joint_torques=e["torques"],
-            torque_ratio=e["torque_ratio"], epsilon=e["epsilon"],
+            wrench_margin=float(w.margin or 0.0), joint_torques=e.torques,
+            torque_ratio=e.torque_ratio, epsilon=e.epsilon,
             manipulability=k.manipulability, joint_limit_index=k.joint_limit_index,
-            score=float(score[i]), contact=e["candidate"], ik_solver=s.solver,
-            ik_attempts=s.attempts, seconds=e["seconds"],
+            score=float(score[i]), contact=e.candidate, ik_solver=s.solver,
+            ik_attempts=s.attempts, seconds=e.seconds,
+            pregrasp_joint_positions=(e.approach.pregrasp_joint_positions if e.approach
+                                      else np.zeros(0)),
+            approach=e.approach.waypoints if e.approach else np.zeros((0, 4, 4)),
         ))
     return grasps
 
 
 def _with_closing_postures(ik: HandIK, grasps: list[RefinedGrasp]) -> list[RefinedGrasp]:
-    """``grasps`` with their pregrasp and squeeze postures
-    (:func:`drake_grasp.refine.closing_postures`)."""
+    """``grasps`` with their IK pregrasp and squeeze postures
+    (:func:`drake_grasp.ik.closing_postures`)."""
     out = []
     for g in grasps:
         closing = closing_postures(ik, g)
-        out.append(replace(g, pregrasp_joint_positions=closing.pregrasp,
+        out.append(replace(g, ik_pregrasp_joint_positions=closing.pregrasp,
                            squeeze_joint_positions=closing.squeeze,
                            closing_offsets=closing.offsets))
     return out
@@ -704,6 +929,9 @@ def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int
                  "limits to hold the design loads")
     if report.torque_limited:
         text += f"; {report.torque_limited} need more joint torque than the hand's limits"
+    if report.approach_rejected:
+        text += (f", {report.approach_rejected} have no collision-free approach (pre-grasp, "
+                 "approach along the palm axis, closing)")
     text += "."
     unreachable = [f for f in report.ik_failures if "with collision constraints" not in f
                    and "without collision constraints" in f]
@@ -720,6 +948,8 @@ def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int
             text += f" First wrench failure: {report.wrench_failures[0]}"
         if report.torque_failures:
             text += f" First torque rejection: {report.torque_failures[0]}"
+        if report.approach_failures:
+            text += f" First approach rejection: {report.approach_failures[0]}"
     return text
 
 

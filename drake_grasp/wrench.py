@@ -205,11 +205,13 @@ def held_load_set(
     push_factor: float = 1.0,
     g: float = STANDARD_GRAVITY,
     torque_arm: float = DEFAULT_TORQUE_ARM,
+    down: Sequence[float] = (0.0, 0.0, -1.0),
 ) -> DisturbanceSet:
-    """The loads of the physics verification **[ours]**: the weight m g along -z alone, the
-    weight plus a push of ``push_factor`` m g along each of +x, -x, +y, -y, +z, -z (a case
-    where the push cancels the weight is left out: nothing to hold), and the weight plus each
-    of the six torques +-m g ``torque_arm``.
+    """The loads of the physics verification **[ours]**: the weight m g along ``down`` (the
+    object frame's -z by default; the world's -z seen from the object when it rests in a
+    scene) alone, the weight plus a push of ``push_factor`` m g along each of +x, -x, +y, -y,
+    +z, -z (a case where the push cancels the weight is left out: nothing to hold), and the
+    weight plus each of the six torques +-m g ``torque_arm``.
 
     A grasp that holds every case holds the object against gravity and a k m g push from any
     axis direction, what :mod:`drake_grasp.simulate` tests (k = 1 by default).
@@ -219,7 +221,10 @@ def held_load_set(
     torque_arm = _check_positive("torque_arm", torque_arm)
     if not (math.isfinite(push_factor) and push_factor >= 0):
         raise InvalidParameterError(f"push_factor must be finite and >= 0, got {push_factor}")
-    weight = np.array([0.0, 0.0, -mass * g, 0.0, 0.0, 0.0])
+    down = np.asarray(down, float).reshape(3)
+    if not (np.all(np.isfinite(down)) and np.linalg.norm(down) > 0):
+        raise InvalidParameterError(f"down must be a non-zero direction, got {down}")
+    weight = np.concatenate([mass * g * down / np.linalg.norm(down), np.zeros(3)])
     wrenches, labels = [weight], ["gravity -z"]
     for name, d in _directions("all6"):
         wrench = weight + np.concatenate([push_factor * mass * g * d, np.zeros(3)])
@@ -1003,6 +1008,25 @@ def squeeze_force_needed(mass: float, n_fingers: int, friction: float,
     if not (isinstance(n_fingers, int) and n_fingers >= 1):
         raise InvalidParameterError(f"n_fingers must be an int >= 1, got {n_fingers!r}")
     return safety * ((1.0 if weight else 0.0) + push_factor) * mass * g / (mu * n_fingers)
+
+
+def squeeze_to_hold(mass: float, n_fingers: int, friction: float, push_factor: float = 1.0,
+                    safety: float = 1.0, design_normal_forces: Sequence[float] | None = None,
+                    g: float = STANDARD_GRAVITY, weight: bool = True) -> float:
+    """Mean normal force per finger (N) a squeeze needs to hold the object **[ours]**: the
+    friction formula :func:`squeeze_force_needed`, and at least the mean of
+    ``design_normal_forces`` (the per-finger largest normal forces the contact-force program
+    needs for the design loads, when given and finite). A fingertip grasp held by a
+    position-controlled hand carries a load through its preload: a squeeze smaller than the
+    normal forces the loads need cannot hold them (a two-finger pinch resisting a torque
+    about its axis needs several times the friction formula's force). The planner checks this
+    squeeze against the effort limits; the verification applies it."""
+    needed = squeeze_force_needed(mass, n_fingers, friction, push_factor, safety, g, weight)
+    if design_normal_forces is not None:
+        design = np.asarray(design_normal_forces, float)
+        if design.size and np.isfinite(design).all():
+            needed = max(needed, float(design.mean()))
+    return needed
 
 
 def balanced_squeeze(points: np.ndarray, normals: np.ndarray, com: np.ndarray,

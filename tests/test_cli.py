@@ -9,11 +9,13 @@ from pathlib import Path
 
 import pytest
 import trimesh
-from conftest import REPO
+from conftest import MODELS
 
 import drake_grasp as dg
 from drake_grasp import cli, simulate
 from drake_grasp.cli import EXIT_STATUS_MEANING, ExitStatus, main
+from drake_grasp.parameters import HandParameters
+from drake_grasp.planner import PlanResult
 
 
 def test_contacts_writes_json(tmp_path, capsys):
@@ -26,7 +28,7 @@ def test_contacts_writes_json(tmp_path, capsys):
     assert len(data["grasps"]) == 5
     assert data["grasps"][0]["fingers"] == ["thumb", "index", "middle"]
     assert data["report"]["n_fingers"] == 3
-    assert data["hand"]["fingertip_radius"] == dg.HandParameters().fingertip_radius
+    assert data["hand"]["fingertip_radius"] == HandParameters().fingertip_radius
 
 
 def test_cog_override_reaches_the_object(tmp_path):
@@ -75,7 +77,7 @@ def test_help_and_version_exit_cleanly(argv):
 # 'plan', 'plan --verify' and 'verify'.
 
 MUG = dg.bundled_object("mug")
-THREE_FINGER = REPO / "models" / "sdf" / "three_finger_hand.sdf"
+THREE_FINGER = MODELS / "three_finger_hand.sdf"
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +101,7 @@ def test_exit_status_table_is_in_every_help():
         assert "exit status:" in text
         for code in codes:
             assert f"  {code:>3}  " in text, (command, code)
-    assert "internal error" in text and "--debug" in text
+        assert "internal error" in text and "--debug" in text, command
 
 
 def test_plan_found_is_0(tmp_path, capsys):
@@ -164,7 +166,8 @@ def test_bad_input_and_environment_is_2(tmp_path, capsys, mug_plan):
     assert "not a drake_grasp plan result" in _one_error_line(capsys)
     bogus.write_text('{"format": "drake_grasp.PlanResult/1", "grasps": []}')  # truncated
     assert main(["verify", str(bogus), "--no-progress"]) == 2
-    assert "not a drake_grasp PlanResult" in _one_error_line(capsys)
+    assert "not a valid drake_grasp PlanResult: version: Field required" in \
+        _one_error_line(capsys)
     assert main(["verify", str(tmp_path / "none.json"), "--no-progress"]) == 2
     _one_error_line(capsys)
     assert main(["verify", str(mug_plan), "--grasp", "7", "--no-progress"]) == 2
@@ -186,11 +189,15 @@ def test_verify_passed_is_0_and_all_failed_is_3(mug_plan, tmp_path, capsys):
     assert not simulate.load_verifications(out)[0].passed
 
 
-def test_plan_verify_all_failed_is_3(capsys):
+def test_plan_verify_all_failed_is_3_and_out_keeps_the_verdicts(tmp_path, capsys):
+    out = tmp_path / "plan.json"
     status = main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "3", "-k", "1",
-                   "--verify", "--sim-friction", "0", "--no-progress"])
+                   "--verify", "--sim-friction", "0", "--no-progress", "--out", str(out)])
     assert status == ExitStatus.NOT_VERIFIED
     assert "verified: 0/1 grasps passed" in capsys.readouterr().out
+    stored = PlanResult.load(out).verifications
+    assert stored is not None and len(stored) == 1 and not stored[0]["passed"]
+    assert stored[0]["params"]["friction"] == 0.0
 
 
 def test_an_unexpected_exception_is_4_in_one_line(monkeypatch, capsys):

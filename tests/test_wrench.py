@@ -4,7 +4,6 @@ result with its reason, the margin, the time cap, input errors, joint torques.""
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -24,6 +23,7 @@ from drake_grasp.wrench import (
     joint_torques,
     optimize_contact_forces,
     squeeze_force_needed,
+    squeeze_to_hold,
     wrench_margin,
 )
 
@@ -260,16 +260,14 @@ def test_margin_is_zero_when_a_case_cannot_be_held():
 
 
 def test_time_limit_is_honoured():
-    """A tiny time limit on a larger program (40 contacts x 12 cases) returns a result, not an
-    exception, well within a bounded time."""
+    """A tiny time limit on a larger program (40 contacts x 12 cases) returns a result that says
+    the limit stopped it, not an exception (benchmarks/timing.py measures how soon)."""
     rng = np.random.default_rng(0)
     normals = rng.normal(size=(40, 3))
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     points = R * normals
     loads = disturbance_set(M)
-    start = time.perf_counter()
     result = optimize_contact_forces(points, normals, M, ORIGIN, 0.5, loads=loads, time_limit=1e-4)
-    assert time.perf_counter() - start < 0.5
     assert not result.feasible and result.status == "time limit"
     assert "time_limit" in result.reason
     assert np.all(np.isnan(result.forces)) and math.isnan(result.max_normal_force)
@@ -291,14 +289,13 @@ def test_clarabel_time_limit_option_is_passed_to_the_solver():
     assert outcome.kind == "time limit" and "MaxTime" in outcome.detail
 
 
-def test_small_program_is_fast():
-    """4 contacts x 6 gravity cases: a few ms (loose bound for slow CI machines)."""
-    a = np.radians([0.0, 90.0, 180.0, 270.0])
-    points, normals = equator(np.degrees(a))
-    optimize_contact_forces(points, normals, M, ORIGIN, 0.5)  # warm-up
+def test_small_program_reports_its_times():
+    """4 contacts x 6 gravity cases: solved, and the result says how long the solver and the
+    whole call took (benchmarks/timing.py measures how long that is)."""
+    points, normals = equator([0.0, 90.0, 180.0, 270.0])
     result = optimize_contact_forces(points, normals, M, ORIGIN, 0.5)
     assert result.feasible
-    assert result.solve_time < 0.05 and result.total_time < 0.1
+    assert 0.0 < result.solve_time <= result.total_time
 
 
 # -------------------------------------------------------------------------------- load cases
@@ -449,6 +446,20 @@ def test_squeeze_force_needed_is_safety_times_weight_plus_push_over_mu_n():
         1.5 * 2 * 0.5 * 9.81 / (0.5 * 4), rel=1e-9)
     with pytest.raises(InvalidParameterError):
         squeeze_force_needed(0.5, 0, 0.5)
+
+
+def test_squeeze_to_hold_covers_the_design_loads_normal_forces():
+    friction_formula = squeeze_force_needed(0.5, 2, 0.5, safety=1.25)  # 12.26 N
+    assert squeeze_to_hold(0.5, 2, 0.5, safety=1.25) == pytest.approx(friction_formula)
+    # a pinch whose design loads need 20 and 30 N at its two fingers must preload 25 N ...
+    assert squeeze_to_hold(0.5, 2, 0.5, safety=1.25, design_normal_forces=[20.0, 30.0]) == \
+        pytest.approx(25.0)
+    # ... but loads lighter than the friction formula do not lower it, and a missing or
+    # non-finite set is ignored
+    assert squeeze_to_hold(0.5, 2, 0.5, safety=1.25, design_normal_forces=[1.0, 2.0]) == \
+        pytest.approx(friction_formula)
+    assert squeeze_to_hold(0.5, 2, 0.5, safety=1.25, design_normal_forces=[np.nan, 40.0]) == \
+        pytest.approx(friction_formula)
 
 
 def test_held_load_set_is_the_weight_plus_pushes_and_torques():
