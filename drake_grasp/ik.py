@@ -73,8 +73,8 @@ class IKParameters:
         idle_posture: posture of the fingers a grasp does not use: "rest" (the model's zero
             posture, extended for most hands), "relaxed" (mid-range) or "curled" (upper
             limits).
-        pregrasp_distance: the pregrasp posture backs each contacting fingertip off by this
-            much along its contact's outward normal (m; :func:`closing_postures`).
+        pregrasp_distance: the IK pregrasp posture backs each contacting fingertip off by
+            this much along its contact's outward normal (m; :func:`closing_postures`).
         squeeze_distance: the squeeze posture pushes each contacting fingertip this far into
             the object along the normal (m): the set point a position-controlled hand is
             commanded to, so that it presses on the surface.

@@ -1,4 +1,4 @@
-"""Pregrasp and squeeze postures by inverse kinematics (drake_grasp.refine.closing_postures):
+"""Pregrasp and squeeze postures by inverse kinematics (drake_grasp.ik.closing_postures):
 each contacting fingertip backed off / pushed in along its contact normal, the root and the
 other fingers where they are, within the joint limits; stored in the PlanResult."""
 
@@ -12,7 +12,7 @@ import pytest
 from conftest import REPO, sphere_mesh
 
 import drake_grasp as dg
-from drake_grasp.refine import closing_postures
+from drake_grasp.ik import HandIK, closing_postures
 
 HAND = REPO / "models" / "sdf" / "three_finger_hand.sdf"
 
@@ -46,7 +46,7 @@ def test_fingertips_back_off_and_push_in_along_their_normals(planned):
     g = plan.best
     hand = planner.hand
     n = g.contact_normals / np.linalg.norm(g.contact_normals, axis=1, keepdims=True)
-    for joints, distance in ((g.pregrasp_joint_positions, 0.01),
+    for joints, distance in ((g.ik_pregrasp_joint_positions, 0.01),
                              (g.squeeze_joint_positions, -0.01)):
         moved = _tips(planner, sphere, g, joints) - g.sphere_centers
         # On a ball the targets are reachable: each centre moved 1 cm along its normal.
@@ -66,7 +66,7 @@ def test_unreachable_targets_stop_at_the_joint_limits(planned):
     further, and the offsets say how far that is."""
     planner, sphere, plan = planned
     ik = planner.inverse_kinematics(sphere)
-    far = dg.refine.HandIK(ik.system, sphere, dataclasses.replace(
+    far = HandIK(ik.system, sphere, dataclasses.replace(
         ik.params, pregrasp_distance=0.3, squeeze_distance=0.0))
     closing = closing_postures(far, plan.best)
     assert np.all(closing.offsets[:, 0] < 0.3 - 0.05) and np.all(closing.offsets[:, 0] > 0.01)
@@ -81,15 +81,17 @@ def test_postures_survive_the_json_and_older_files_load(planned):
     _, _, plan = planned
     again = dg.PlanResult.load(plan.to_json())
     for a, b in zip(again.grasps, plan.grasps, strict=True):
-        np.testing.assert_array_equal(a.pregrasp_joint_positions, b.pregrasp_joint_positions)
+        np.testing.assert_array_equal(a.ik_pregrasp_joint_positions,
+                                      b.ik_pregrasp_joint_positions)
         np.testing.assert_array_equal(a.squeeze_joint_positions, b.squeeze_joint_positions)
         np.testing.assert_array_equal(a.closing_offsets, b.closing_offsets)
     data = json.loads(plan.to_json())
     for g in data["grasps"]:
-        for key in ("pregrasp_joint_positions", "squeeze_joint_positions", "closing_offsets"):
+        for key in ("ik_pregrasp_joint_positions", "squeeze_joint_positions",
+                    "closing_offsets"):
             del g[key]
     old = dg.PlanResult.from_dict(data)
-    assert old.best.pregrasp_joint_positions is None and old.best.closing_offsets is None
+    assert old.best.ik_pregrasp_joint_positions is None and old.best.closing_offsets is None
     assert dg.IKParameters().pregrasp_distance == 0.01 == dg.IKParameters().squeeze_distance
     with pytest.raises(dg.InvalidParameterError):
         dg.IKParameters(squeeze_distance=-0.01)
