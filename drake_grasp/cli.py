@@ -58,7 +58,7 @@ if TYPE_CHECKING:
     from .scene import BoxObstacle, Scene
 
 #: The commands, in the order of ``--help``.
-COMMANDS = ("contacts", "plan", "verify", "batch")
+COMMANDS = ("contacts", "plan", "verify", "batch", "export")
 #: ``verify``'s line in the top-level help (what :func:`~drake_grasp.simulate.add_verify_command`
 #: says; a test keeps them equal), so ``--help`` need not import the simulation.
 VERIFY_HELP = "verify planned grasps in a Drake physics simulation (squeeze, then disturb)"

@@ -190,8 +190,11 @@ def test_a_hand_cache_entry_of_another_key_or_shape_is_refused(private_cache, ca
     assert not hand_cache.cache_file("bad").exists()
 
 
-def test_a_corrupt_decomposition_cache_entry_is_recomputed(private_cache, caplog):
+def test_a_corrupt_decomposition_cache_entry_is_recomputed(private_cache, caplog, monkeypatch):
     obj = dg.load_object(MUG)
+    # the bundled mug's pieces also ship with the package: look past them to the cache
+    monkeypatch.setattr(decomposition, "SHIPPED_DIR", private_cache / "no-shipped-pieces")
+    decomposition._memory.clear()
     first = decomposition.convex_pieces(obj.mesh, obj.mesh_hash)
     assert not first.from_cache and len(first.pieces) > 1
     entry = next((private_cache / "convex").glob("*.npz"))
