@@ -1666,10 +1666,9 @@ class _PickTest:
         lost, lost_times = _lost_contacts(self.run.fingers, start_contacts, fingers, times - t0)
         no_contact = tuple(n for k, n in enumerate(self.run.fingers) if not start_contacts[k])
         what = f"{1000 * translation.max():.0f} mm and turned {rotation.max():.0f} deg"
-        if name == "settle":
-            reason = f"the object did not rest on the table: moved {what} while settling"
-        elif name == "approach":
-            reason = f"knocked the object during the approach: moved {what}"
+        if name in ("settle", "approach"):
+            reason = f"the object did not rest on the table: moved {what} while settling" \
+                if name == "settle" else f"knocked the object during the approach: moved {what}"
             touched = [k for k in index if r.on_object[k]]
             if touched:
                 first = touched[0]

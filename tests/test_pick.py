@@ -73,7 +73,9 @@ def test_light_sphere_pick_passes(picked, grasp):
     assert r.lift_translation < 0.02 and r.lift_rotation_deg < 15
     assert r.shake_translation < 0.02 and r.shake_rotation_deg < 15
     assert r.shake_acceleration >= 2.0  # the issue's "at least 2 m/s^2", measured
-    assert r.pregrasp == "default" and r.approach == "default" and r.scene == "plan"
+    # The planner's own pre-grasp and approach (it plans them also without a scene).
+    assert len(grasp.pregrasp_joint_positions) and len(grasp.approach)
+    assert r.pregrasp == "plan" and r.approach == "plan" and r.scene == "plan"
     assert not r.hand_touched_table
     # Recorded in the planned object frame: the grasp fingers all touch from the lift on, and
     # the object rises with the root by the lift height (independently of the report, from
@@ -104,6 +106,21 @@ def test_light_sphere_pick_passes(picked, grasp):
     for x in (r.approach_translation, r.approach_rotation_deg, r.closing_translation,
               r.closing_rotation_deg):
         assert math.isfinite(x)
+
+
+def test_a_grasp_without_pregrasp_and_approach_gets_the_defaults(allegro, light_sphere, grasp):
+    """A plan written before issue 13 has no pre-grasp and no approach: the pick test opens
+    the fingers along their contact normals and backs the root off along the palm axis, says
+    so, and the good grasp is still picked."""
+    older = dataclasses.replace(grasp, pregrasp_joint_positions=np.zeros(0),
+                                approach=np.zeros((0, 4, 4)))
+    v = verify_grasp(allegro.hand, light_sphere, older, scene=_top_down_scene(grasp, light_sphere))
+    assert v.passed, v.summary()
+    assert v.pick.pregrasp == "default" and v.pick.approach == "default"
+    # The default stand-off: the root starts 10 cm back along the palm's approach axis.
+    start = v.directions[0].trajectory.root_pose[0, 4:]
+    np.testing.assert_allclose(start, grasp.X_W_root[:3, 3] - 0.10 * grasp.X_W_palm[:3, 2],
+                               atol=2e-3)
 
 
 def test_pick_result_json_round_trip(picked):
