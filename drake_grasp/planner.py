@@ -32,18 +32,29 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from ._files import atomic_write
 from ._json import jsonable
+from ._validate import require_int, require_seed
 from ._version import __version__ as _version
 from .approach import Approach, ApproachParameters, plan_approach
-from .errors import InvalidParameterError
+from .decomposition import DecompositionTimeoutError, convex_pieces
+from .errors import InvalidParameterError, ResultFileError
 from .hands import HandDescription, load_hand
-from .ik import HandIK, IKParameters, IKResult, KinematicIndices, kinematic_indices
+from .ik import (
+    HandIK,
+    IKParameters,
+    IKResult,
+    KinematicIndices,
+    closing_postures,
+    kinematic_indices,
+)
 from .objects import GraspObject, load_object
 from .parameters import HandParameters, PipelineParameters
 from .pipeline import ContactPlanner, PlanReport
 from .plant import HandObjectPlant, build_plant
 from .quality import force_closure_epsilon
 from .ranking import ContactGrasp
+from .reach import Screen
 from .scene import Scene
 from .wrench import (
     WrenchResult,
@@ -92,10 +103,15 @@ class PlannerConfig:
             where no fingertip grasp is comfortable. None (the default): 0.6, or 1.0 for a
             gripper (``hand.detection["palm_normal"] == "gripper"``), whose derived aperture is
             its jaws' real stroke, pad face to pad face.
-        time_budget: seconds for the refinement of one plan (None: no limit).
+        time_budget: seconds for one :meth:`GraspPlanner.plan` call, decomposition and
+            refinement included (None: no limit); :meth:`GraspPlanner.refine` counts it from
+            the start of refinement.
         approach: the pre-grasp and approach every returned grasp gets
             (:mod:`drake_grasp.approach`); a grasp without a collision-free way in is rejected.
             None skips them.
+        fast_no: the fast "no" of :mod:`drake_grasp.reach`: an object too big for the hand
+            refused before planning, candidates out of the fingers' reach skipped before IK,
+            refinement stopped when the failures say the rest will fail the same way.
     """
 
     pipeline: PipelineParameters = field(default_factory=PipelineParameters)
@@ -111,6 +127,7 @@ class PlannerConfig:
     max_candidates: int = 60
     time_budget: float | None = None
     approach: ApproachParameters | None = field(default_factory=ApproachParameters)
+    fast_no: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_candidates, int) or self.max_candidates < 1:
@@ -190,6 +207,15 @@ class RefinedGrasp:
             from (:mod:`drake_grasp.approach`); empty when not computed.
         approach: (K, 4, 4) root poses X_W_root (object frame) from the stand-off to the
             grasp pose, the fingers at the pre-grasp; empty when not computed.
+        squeeze_joint_positions: the posture a position-controlled hand is commanded to so
+            that it presses: each contacting fingertip pushed in along its contact normal by
+            ``IKParameters.squeeze_distance`` (:func:`drake_grasp.ik.closing_postures`, the root
+            fixed); None in plans made before it existed.
+        closing_offsets: (n, 2) the achieved fingertip offsets along the normals of the
+            IK pregrasp (out, ``IKParameters.pregrasp_distance``) and of the squeeze posture
+            (m; short of the asked distance where a joint limit stops a finger). The stored
+            pre-grasp is the approach's when the grasp has one (2 cm open, checked
+            collision-free), else this IK pregrasp.
     """
 
     rank: int
@@ -225,6 +251,8 @@ class RefinedGrasp:
     seconds: dict[str, float]
     pregrasp_joint_positions: np.ndarray = field(default_factory=lambda: np.zeros(0))
     approach: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
+    squeeze_joint_positions: np.ndarray | None = None
+    closing_offsets: np.ndarray | None = None
 
     @property
     def n_fingers(self) -> int:
@@ -260,6 +288,8 @@ class RefinedGrasp:
                 kwargs[f.name] = np.asarray(data.get(f.name, np.zeros((0, 4, 4))),
                                             float).reshape(-1, 4, 4)
                 continue
+            if f.name in _OPTIONAL_FIELDS and data.get(f.name) is None:  # older files
+                continue
             value = data[f.name]
             if f.name == "contact":
                 value = ContactGrasp.from_dict(value)
@@ -276,7 +306,10 @@ class RefinedGrasp:
 _ARRAY_FIELDS = {"joint_positions", "X_W_root", "X_W_palm", "q", "contact_points",
                  "contact_normals", "sphere_centers", "contact_residuals", "pad_angles_deg",
                  "forces", "load_forces", "squeeze_forces", "finger_max_normal_force",
-                 "joint_torques", "pregrasp_joint_positions"}
+                 "joint_torques", "pregrasp_joint_positions", "squeeze_joint_positions",
+                 "closing_offsets"}
+#: Fields that older plan files do not have (None then).
+_OPTIONAL_FIELDS = {"squeeze_joint_positions", "closing_offsets"}
 
 
 @dataclass
@@ -299,6 +332,9 @@ class RefinementReport:
     seconds: dict[str, float] = field(default_factory=dict)
     message: str = ""
     coupled: bool = False
+    screened: int = 0  # the fast "no" (drake_grasp.reach): skipped before IK, out of reach
+    screen_failures: list[str] = field(default_factory=list)
+    stopped: str = ""  # why refinement stopped early (drake_grasp.reach), or ""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -387,43 +423,55 @@ class PlanResult:
         text = json.dumps(self.to_dict(), indent=indent, allow_nan=True)
         if path is not None:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
-            Path(path).write_text(text)
+            atomic_write(path, text)  # a failed write keeps the previous file
         return text
 
     @classmethod
-    def from_dict(cls, data: dict) -> PlanResult:
-        if data.get("format") != RESULT_FORMAT:
-            raise InvalidParameterError(
-                f"not a drake_grasp plan result (format {data.get('format')!r}, expected "
-                f"{RESULT_FORMAT!r})")
+    def from_dict(cls, data: dict, *, label: str = "the plan result") -> PlanResult:
+        """The result of a :meth:`to_dict` document, validated whole first
+        (:mod:`drake_grasp.result_schema`). Raises ResultFileError naming the first wrong
+        field (``label`` names the document in the message)."""
+        from .result_schema import PlanResultSchema, check_format, validate
+
+        what = "drake_grasp PlanResult"
+        check_format(data, RESULT_FORMAT, label, "drake_grasp plan result")
+        validate(PlanResultSchema, data, label, what)
+        parts: dict[str, Any] = {}
+        # The report and configuration sections are the dataclasses' own fields: their
+        # constructors check them; name the section when they refuse.
+        for section, build in (
+                ("contact_report", lambda d: PlanReport(**d)),
+                ("refinement", RefinementReport.from_dict),
+                ("config", PlannerConfig.from_dict),
+                ("scene", lambda d: Scene.from_dict(d) if d else None)):
+            try:
+                parts[section] = build(data.get(section))
+            except (KeyError, TypeError, ValueError, AttributeError) as error:
+                raise ResultFileError(f"{label} is not a valid {what}: {section}: "
+                                      f"{type(error).__name__}: {error}") from None
         return cls(
             grasps=[RefinedGrasp.from_dict(g) for g in data["grasps"]],
-            contact_report=PlanReport(**data["contact_report"]),
-            refinement=RefinementReport.from_dict(data["refinement"]),
+            contact_report=parts["contact_report"],
+            refinement=parts["refinement"],
             object_info=data["object"],
             hand_info=data["hand"],
             n_fingers=int(data["n_fingers"]),
             seed=int(data["seed"]),
-            config=PlannerConfig.from_dict(data["config"]),
+            config=parts["config"],
             version=data["version"],
             verifications=data.get("verifications"),
-            scene=Scene.from_dict(data["scene"]) if data.get("scene") else None,
+            scene=parts["scene"],
         )
 
     @classmethod
     def load(cls, source: str | Path) -> PlanResult:
-        """Read a result written by :meth:`to_json` (a path or the JSON text)."""
-        text = str(source)
-        if not text.lstrip().startswith("{"):
-            path = Path(source)
-            if not path.exists():
-                raise InvalidParameterError(f"plan result file not found: {path}")
-            text = path.read_text()
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as error:
-            raise InvalidParameterError(f"plan result is not valid JSON: {error}") from error
-        return cls.from_dict(data)
+        """Read a result written by :meth:`to_json` (a path or the JSON text), validated
+        (:meth:`from_dict`). Raises ResultFileError for a missing, unreadable or invalid
+        file, naming what is wrong."""
+        from .result_schema import read_document
+
+        data, label = read_document(source, "plan result")
+        return cls.from_dict(data, label=label)
 
 
 @dataclass
@@ -464,11 +512,13 @@ class GraspPlanner:
     def __init__(self, hand: HandDescription | str | Path,
                  config: PlannerConfig | None = None) -> None:
         self.hand = hand if isinstance(hand, HandDescription) else load_hand(hand)
-        self.config = config or PlannerConfig()
+        # ``config or PlannerConfig()`` would turn a wrong but empty config ({}) into defaults.
+        self.config = PlannerConfig() if config is None else config
         if not isinstance(self.config, PlannerConfig):
             raise InvalidParameterError(
                 f"config must be a PlannerConfig, got {type(self.config).__name__}")
         self._systems: dict[str, tuple[HandObjectPlant, HandIK]] = {}
+        self._hand_parameters: dict[tuple[int, float, float], HandParameters] = {}
 
     @property
     def aperture_fraction(self) -> float:
@@ -482,15 +532,25 @@ class GraspPlanner:
         """The contact pipeline's hand parameters for ``n_fingers`` fingers of this hand, with
         the fingertip spacing widened so neighbouring spheres keep the IK clearance and the
         aperture cut to ``aperture_fraction`` of the span."""
+        # Derived from the finger workspaces (a few tenths of a second): once per finger count
+        # and the settings it depends on.
+        key = (int(n_fingers), self.aperture_fraction, self.config.spacing_clearance)
+        if key in self._hand_parameters:
+            return self._hand_parameters[key]
         params = self.hand.parameters_for(n_fingers)
         params = replace(params, max_aperture=params.max_aperture * self.aperture_fraction)
         min_spacing = max(params.min_spacing,
                           2.0 * params.fingertip_radius + self.config.spacing_clearance)
-        return replace(params, min_spacing=min_spacing,
-                       max_spacing=max(params.max_spacing, min_spacing))
+        params = replace(params, min_spacing=min_spacing,
+                         max_spacing=max(params.max_spacing, min_spacing))
+        self._hand_parameters[key] = params
+        return params
 
-    def _system(self, obj: GraspObject, scene: Scene | None = None
-                ) -> tuple[HandObjectPlant, HandIK, float]:
+    def _system(self, obj: GraspObject, scene: Scene | None = None,
+                deadline: float | None = None) -> tuple[HandObjectPlant, HandIK, float]:
+        """The plant and IK of ``obj`` in ``scene`` (built once per object and scene). The
+        convex decomposition is stopped at ``deadline`` (perf_counter time;
+        DecompositionTimeoutError)."""
         geometry = scene.in_object_frame() if scene is not None else None
         key = f"{obj.mesh_hash}:{obj.com.tobytes().hex()}:{obj.mass}"
         if geometry is not None:
@@ -500,6 +560,10 @@ class GraspPlanner:
             system, ik = self._systems[key]
             return system, ik, 0.0
         start = time.perf_counter()
+        if deadline is not None:
+            # Decomposed first, within the budget; build_plant then finds it in the cache.
+            convex_pieces(obj.mesh, obj.mesh_hash or None,
+                          timeout=max(deadline - time.perf_counter(), 0.0))
         system = build_plant(self.hand, obj, friction=self.config.pipeline.friction,
                              scene=geometry)
         ik = HandIK(system, obj, self.config.ik)
@@ -528,13 +592,22 @@ class GraspPlanner:
         and the approach keep clear of the table and the obstacles, and the design loads
         use the scene's gravity. ``progress(done, total)`` is called after each candidate
         is refined.
+        ``PlannerConfig.time_budget`` covers the whole call (loading, the contact pipeline,
+        the convex decomposition, refinement): the decomposition is stopped when the budget
+        runs out, and refinement starts no new solver program after it (the overrun is at
+        most one bounded IK program, or a contact-pipeline stage); the report says when the
+        budget cut the search short.
         """
         if scene is not None and not isinstance(scene, Scene):
             raise InvalidParameterError(
                 f"scene must be a drake_grasp.scene.Scene or None, got {type(scene).__name__}")
-        if not isinstance(num_grasps, int) or num_grasps < 1:
-            raise InvalidParameterError(f"num_grasps must be an integer >= 1, got {num_grasps!r}")
+        plan_start = time.perf_counter()
+        budget = self.config.time_budget
+        deadline = None if budget is None else plan_start + budget
+        num_grasps = require_int("num_grasps", num_grasps, 1)
+        seed = require_seed(seed)
         self.hand.select_fingers(n_fingers)  # clear error for too few fingers
+        n_fingers = int(n_fingers)
         start = time.perf_counter()
         obj = obj if isinstance(obj, GraspObject) else load_object(obj)
         seconds = {"load": time.perf_counter() - start}
@@ -543,13 +616,27 @@ class GraspPlanner:
         geometry = scene.in_object_frame() if scene is not None else None
         config = self.config
         hand_params = self.hand_parameters(n_fingers)
+        screen = Screen(self, obj, n_fingers) if config.fast_no else None  # drake_grasp.reach
+        refusal = screen.refusal() if screen is not None else None
+        if refusal is not None:
+            return self._refused(obj, n_fingers, num_grasps, seed, seconds, refusal, scene)
         start = time.perf_counter()
         contacts = ContactPlanner(obj, hand_params, config.pipeline.replace(
             max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2),
             scene=geometry)
         seconds["contacts"] = time.perf_counter() - start
-        _, ik, plant_seconds = self._system(obj, scene)
+        if _past(deadline):
+            return self._out_of_time_result(obj, n_fingers, num_grasps, seed, seconds,
+                                            plan_start, "the contact pipeline's regions")
+        try:
+            _, ik, plant_seconds = self._system(obj, scene, deadline)
+        except DecompositionTimeoutError:
+            return self._out_of_time_result(obj, n_fingers, num_grasps, seed, seconds,
+                                            plan_start, "the object's convex decomposition")
         seconds["plant"] = plant_seconds
+        if _past(deadline):
+            return self._out_of_time_result(obj, n_fingers, num_grasps, seed, seconds,
+                                            plan_start, "the plant's construction")
 
         loads = self._loads(obj, scene)
         report = RefinementReport(coupled=bool(self.hand.couplings))
@@ -567,14 +654,26 @@ class GraspPlanner:
             report.candidates = len(contact_plan.grasps)
             self._refine_in_order(obj, ik, loads, contact_plan.grasps[tried:], num_grasps,
                                   report, accepted, refine_start, progress,
-                                  len(contact_plan.grasps))
+                                  len(contact_plan.grasps), screen, deadline=deadline)
             tried = report.refined
-            if (len(accepted) >= num_grasps or report.budget_exhausted
+            if (len(accepted) >= num_grasps or report.budget_exhausted or report.stopped
                     or len(contact_plan.grasps) < batch or batch >= config.max_candidates):
                 break
             batch = min(config.max_candidates, 4 * batch)
         return self._result(obj, n_fingers, num_grasps, seed, report, accepted, seconds,
                             refine_start, contact_plan.report, scene)
+
+    def _refused(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
+                 seconds: dict[str, float], reason: str, scene: Scene | None) -> PlanResult:
+        """The answer for an object the fast "no" refused: no grasp, ``reason`` as the
+        message."""
+        report = RefinementReport(coupled=bool(self.hand.couplings), stopped=reason)
+        result = self._result(obj, n_fingers, num_grasps, seed, report, [], seconds,
+                              time.perf_counter(),
+                              PlanReport.for_given_candidates(obj, n_fingers, 0, "planned"),
+                              scene)
+        result.refinement.message = f"No refined {n_fingers}-finger grasp: {reason}"
+        return result
 
     def _loads(self, obj: GraspObject, scene: Scene | None) -> Any:
         """The design loads (:func:`~drake_grasp.wrench.held_load_set`), the weight along the
@@ -590,22 +689,67 @@ class GraspPlanner:
                          candidates: list[ContactGrasp], num_grasps: int,
                          report: RefinementReport, accepted: list[_Refined],
                          refine_start: float, progress: Callable[[int, int], None] | None,
-                         total: int) -> None:
+                         total: int, screen: Screen | None = None, *,
+                         deadline: float | None = None) -> None:
         """Refine ``candidates`` in order into ``accepted`` until ``num_grasps`` are there or
-        the time budget is spent (counted in ``report``)."""
+        the time budget is spent (counted in ``report``): at ``deadline`` (perf_counter
+        time), or ``time_budget`` after ``refine_start`` when no deadline is given.
+        ``screen``: the fast "no" skips the candidates out of reach and stops when the rest
+        would fail the same way."""
         budget = self.config.time_budget
-        for candidate in candidates:
-            if len(accepted) >= num_grasps:
-                break
-            if budget is not None and time.perf_counter() - refine_start > budget:
+        if deadline is None and budget is not None:
+            deadline = refine_start + budget
+        ik.deadline = deadline  # the IK starts no new program after it
+        try:
+            for candidate in candidates:
+                if len(accepted) >= num_grasps:
+                    break
+                if deadline is not None and time.perf_counter() > deadline:
+                    report.budget_exhausted = True
+                    break
+                report.refined += 1
+                reason = screen.unreachable(candidate) if screen is not None else None
+                if reason is not None:
+                    report.screened += 1
+                    report.screen_failures.append(f"candidate {candidate.rank}: {reason}")
+                else:
+                    entry = self._refine(obj, ik, candidate, loads, report)
+                    if entry is not None:
+                        accepted.append(entry)
+                if progress is not None:
+                    progress(report.refined, total)
+                if screen is not None and (stop := screen.should_stop(report, len(accepted))):
+                    report.stopped = stop
+                    break
+            if deadline is not None and time.perf_counter() > deadline and \
+                    len(accepted) < num_grasps:
                 report.budget_exhausted = True
-                break
-            report.refined += 1
-            entry = self._refine(obj, ik, candidate, loads, report)
-            if entry is not None:
-                accepted.append(entry)
-            if progress is not None:
-                progress(report.refined, total)
+        finally:
+            ik.deadline = None
+
+    def _early_result(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
+                      seconds: dict[str, float], message: str, stage: str, *,
+                      budget: bool = False) -> PlanResult:
+        """The result of a plan that stopped in ``stage`` before refinement, ``message``
+        saying why (``budget``: the time budget stopped it)."""
+        report = RefinementReport(coupled=bool(self.hand.couplings), budget_exhausted=budget)
+        contact_report = PlanReport.for_given_candidates(obj, n_fingers, 0, "refined")
+        contact_report.message = f"not reached: the plan stopped at {stage}"
+        result = self._result(obj, n_fingers, num_grasps, seed, report, [], seconds,
+                              time.perf_counter(), contact_report)
+        result.refinement.message = message
+        return result
+
+    def _out_of_time_result(self, obj: GraspObject, n_fingers: int, num_grasps: int,
+                            seed: int, seconds: dict[str, float], plan_start: float,
+                            stage: str) -> PlanResult:
+        """The result of a plan whose time budget ran out in ``stage``, before refinement."""
+        return self._early_result(
+            obj, n_fingers, num_grasps, seed, seconds,
+            f"No refined {n_fingers}-finger grasp: the time budget ran out during {stage} "
+            f"({self.config.time_budget:g} s; stopped after "
+            f"{time.perf_counter() - plan_start:.1f} s); give a larger time budget, or plan once "
+            "without one: the decomposition is cached when it finishes.", stage, budget=True)
 
     def _result(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
                 report: RefinementReport, accepted: list[_Refined],
@@ -617,7 +761,9 @@ class GraspPlanner:
                 report.seconds.get(f"{stage}_failed", 0.0)
         seconds["refinement"] = time.perf_counter() - refine_start
         report.seconds.update(seconds)
-        grasps = _rank(accepted, self.hand)
+        ranked = _rank(accepted, self.hand)
+        grasps = _with_closing_postures(self.inverse_kinematics(obj, scene), ranked) \
+            if ranked else ranked
         report.accepted = len(grasps)
         report.torque_limited = sum(not g.torques_within_limits for g in grasps)
         report.message = _explain(report, contact_report, num_grasps, n_fingers)
@@ -747,6 +893,11 @@ class GraspPlanner:
                      "indices": time.perf_counter() - start})
 
 
+def _past(deadline: float | None) -> bool:
+    """Whether the perf_counter ``deadline`` (None: none) has passed."""
+    return deadline is not None and time.perf_counter() > deadline
+
+
 def _rank(entries: list[_Refined], hand: HandDescription) -> list[RefinedGrasp]:
     """Order refined grasps by the final-choice score (module docstring)."""
     if not entries:
@@ -791,6 +942,20 @@ def _rank(entries: list[_Refined], hand: HandDescription) -> list[RefinedGrasp]:
     return grasps
 
 
+def _with_closing_postures(ik: HandIK, grasps: list[RefinedGrasp]) -> list[RefinedGrasp]:
+    """``grasps`` with their pregrasp and squeeze postures
+    (:func:`drake_grasp.ik.closing_postures`)."""
+    out = []
+    for g in grasps:
+        closing = closing_postures(ik, g)
+        pregrasp = g.pregrasp_joint_positions if g.pregrasp_joint_positions is not None and \
+            np.size(g.pregrasp_joint_positions) else closing.pregrasp  # the approach's, if any
+        out.append(replace(g, pregrasp_joint_positions=pregrasp,
+                           squeeze_joint_positions=closing.squeeze,
+                           closing_offsets=closing.offsets))
+    return out
+
+
 def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int) -> str:
     if report.candidates == 0:
         return f"No refined {n}-finger grasp: the contact pipeline found none. {contacts.message}"
@@ -805,7 +970,12 @@ def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int
     if report.approach_rejected:
         text += (f", {report.approach_rejected} have no collision-free approach (pre-grasp, "
                  "approach along the palm axis, closing)")
+    if report.screened:
+        text += (f", {report.screened} are out of the fingers' reach (skipped before IK; "
+                 f"first: {report.screen_failures[0]})")
     text += "."
+    if report.stopped:
+        text += f" {report.stopped}"
     unreachable = [f for f in report.ik_failures if "with collision constraints" not in f
                    and "without collision constraints" in f]
     if unreachable:

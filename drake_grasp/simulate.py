@@ -142,6 +142,7 @@ import json
 import math
 import sys
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -149,8 +150,9 @@ from typing import Any
 
 import numpy as np
 
+from ._files import atomic_write
 from ._json import jsonable
-from .errors import DrakeGraspError, InvalidParameterError
+from .errors import DrakeGraspError, InvalidParameterError, ResultFileError
 from .hands import HandDescription, load_hand
 from .objects import GraspObject, load_object
 from .plant import DRIVEN_BASE_BANDWIDTH, DRIVEN_BASE_LENGTH, HandObjectPlant, build_plant
@@ -163,6 +165,13 @@ DIRECTIONS: dict[str, tuple[float, float, float]] = {
     "-y": (0.0, -1.0, 0.0), "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0),
 }
 GRAVITY = 9.81
+#: The verification time step (s): the default; above WARN_TIME_STEP a warning, above
+#: MAX_TIME_STEP an error (a point contact between a fingertip and the object is then resolved
+#: in too few steps for its stiffness); each phase needs MIN_STEPS_PER_PHASE steps **[ours]**.
+DEFAULT_TIME_STEP = 0.002
+WARN_TIME_STEP = 0.005
+MAX_TIME_STEP = 0.02
+MIN_STEPS_PER_PHASE = 10
 #: What the hold mode's six disturbance cases are (module docstring), as its results say.
 DISTURBANCE_CONVENTION = (
     "net external force F d on the object (gravity plus the applied push) for each d of +x, "
@@ -254,7 +263,7 @@ class VerificationParameters:
         base_bandwidth: the driven base's servo frequency (Hz; module docstring).
     """
 
-    time_step: float = 0.002
+    time_step: float = DEFAULT_TIME_STEP
     friction: float | None = None
     force_factor: float = 1.0
     force_mode: str = "weight"
@@ -341,6 +350,27 @@ class VerificationParameters:
                 len(set(self.shake_axes)) != len(self.shake_axes):
             raise InvalidParameterError("VerificationParameters.shake_axes: distinct axes among "
                                         f"'x', 'y', 'z', got {self.shake_axes!r}")
+        self._check_time_step()
+
+    def _check_time_step(self) -> None:
+        """Refuse a time step at which the verdict would be the integrator's, not the grasp's:
+        above MAX_TIME_STEP, or fewer than MIN_STEPS_PER_PHASE steps in the settling or a
+        disturbance; warn above WARN_TIME_STEP."""
+        step = self.time_step
+        phases = {"settle_time": self.settle_time, "disturb_time": self.disturb_time}
+        short = [f"{name} {value:g} s" for name, value in phases.items()
+                 if value < MIN_STEPS_PER_PHASE * step]
+        if step > MAX_TIME_STEP or short:
+            why = (f"more than {MAX_TIME_STEP:g} s" if step > MAX_TIME_STEP else
+                   f"fewer than {MIN_STEPS_PER_PHASE} steps in {', '.join(short)}")
+            raise InvalidParameterError(
+                f"VerificationParameters.time_step {step:g} s is {why}: the contact "
+                "simulation would not resolve the grasp and its verdict would mean nothing "
+                f"(default {DEFAULT_TIME_STEP:g} s)")
+        if step > WARN_TIME_STEP:
+            warnings.warn(f"verification time step {step:g} s is {step / DEFAULT_TIME_STEP:.0f}x "
+                          f"the default {DEFAULT_TIME_STEP:g} s: a failure may be the "
+                          "integrator's, not the grasp's", stacklevel=3)
 
     @classmethod
     def dexgraspbench(cls, **changes: Any) -> VerificationParameters:
@@ -1261,6 +1291,26 @@ def _names(names: list[str]) -> str:
     return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
 
 
+def _check_grasp(grasp: Any, hand: HandDescription) -> None:
+    """Raise InvalidParameterError unless ``grasp``'s joint positions (one per hand joint),
+    root pose (4x4) and contacts ((n, 3)) are finite: a NaN there would reach Drake's C++
+    checks, which end the process rather than raise."""
+    n = len(getattr(grasp, "fingers", ()))
+    expected = {"joint_positions": (len(hand.joint_names),), "X_W_root": (4, 4),
+                "contact_points": (n, 3), "contact_normals": (n, 3)}
+    for name, shape in expected.items():
+        try:
+            value = np.asarray(getattr(grasp, name), dtype=float)
+        except (AttributeError, TypeError, ValueError) as error:
+            raise InvalidParameterError(f"the grasp has no numeric {name}: {error}") from error
+        if value.shape != shape:
+            raise InvalidParameterError(f"the grasp's {name} has shape {value.shape}, "
+                                        f"expected {shape} for this hand and grasp")
+        if not np.isfinite(value).all():
+            raise InvalidParameterError(f"the grasp's {name} is not finite (NaN or inf): "
+                                        "it cannot be simulated")
+
+
 MODES = ("hold", "pick")
 #: The pick test's phases, in order (module docstring).
 PICK_PHASES = ("settle", "approach", "close", "lift", "shake")
@@ -1292,6 +1342,7 @@ def verify_grasp(hand: HandDescription | str | Path, obj: GraspObject | str | Pa
     params = params or VerificationParameters()
     hand = hand if isinstance(hand, HandDescription) else load_hand(hand)
     obj = obj if isinstance(obj, GraspObject) else load_object(obj)
+    _check_grasp(grasp, hand)
     mu = params.friction if params.friction is not None else (
         friction if friction is not None else 0.5)
     if resolve_mode(mode, scene) == "pick":
@@ -2153,19 +2204,27 @@ def verifications_to_json(results: Sequence[VerificationResult], path: str | Pat
                       allow_nan=True)
     if path is not None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(text)
+        atomic_write(path, text)  # a failed write keeps the previous file
     return text
 
 
 def load_verifications(source: str | Path) -> list[VerificationResult]:
-    """Read :func:`verifications_to_json` output (a path or the text)."""
-    text = str(source)
-    if not text.lstrip().startswith("{"):
-        text = Path(source).read_text()
-    data = json.loads(text)
-    if data.get("format") != VERIFICATION_FORMAT:
-        raise InvalidParameterError(f"not a drake_grasp verification file ({data.get('format')})")
-    return [VerificationResult.from_dict(d) for d in data["verifications"]]
+    """Read :func:`verifications_to_json` output (a path or the text). Raises
+    ResultFileError for a missing, unreadable or invalid file, naming what is wrong."""
+    from .result_schema import VerificationFileSchema, check_format, read_document, validate
+
+    what = "drake_grasp verification file"
+    data, label = read_document(source, "verification")
+    check_format(data, VERIFICATION_FORMAT, label, what)
+    validate(VerificationFileSchema, data, label, what)
+    results = []
+    for k, entry in enumerate(data["verifications"]):
+        try:
+            results.append(VerificationResult.from_dict(entry))
+        except (KeyError, TypeError, ValueError, AttributeError) as error:
+            raise ResultFileError(f"{label} is not a valid {what}: verifications.{k}: "
+                                  f"{type(error).__name__}: {error}") from None
+    return results
 
 
 
@@ -2184,6 +2243,20 @@ def add_verify_arguments(parser: argparse.ArgumentParser, *, standalone: bool = 
                             help="object mesh (default: the plan's object source)")
         parser.add_argument("--grasp", type=int, action="append",
                             help="verify only this grasp index (repeatable)")
+        parser.add_argument("--engine", choices=("drake", "mujoco"), default="drake",
+                            help="drake (default): drake_grasp's own test; mujoco: the "
+                            "DexGraspBench protocol in MuJoCo, with that benchmark's settings "
+                            "(pip install 'drake_grasp[mujoco]'; of the options below only "
+                            "--sim-friction and --verify-out apply)")
+        parser.add_argument("--bodex-paper", action="store_true",
+                            help="with --engine mujoco: the BODex paper's older settings "
+                            "(30 g object, servo kp 2)")
+        parser.add_argument("--closing", choices=("planned", "scaled"), default="planned",
+                            help="with --engine mujoco: the plan's pregrasp and squeeze "
+                            "(default) or DexGraspBench's 0.9 q / 1.1 q recipe")
+        parser.add_argument("--mujoco-hand", type=Path, metavar="MODEL",
+                            help="with --engine mujoco: a URDF or MJCF twin of the hand for "
+                            "MuJoCo (default: the hand's own file; SDFormat is converted)")
     parser.add_argument("--mode", choices=MODES, default=None,
                         help="pick: pick the object up from its table along the grasp's "
                         "approach, lift 10 cm, shake; hold: the hand held at the grasp, push "
@@ -2248,14 +2321,7 @@ def run_verify_command(args: argparse.Namespace) -> int:
     command line's BAD_INPUT)."""
     from .planner import PlanResult
 
-    try:
-        result = PlanResult.load(args.result)
-    except (KeyError, TypeError, ValueError) as error:
-        if isinstance(error, DrakeGraspError):
-            raise
-        raise InvalidParameterError(f"{args.result} is not a drake_grasp PlanResult (from "
-                                    f"'drake-grasp plan --out'): {_first_line(error)}"
-                                    ) from error
+    result = PlanResult.load(args.result)  # validated whole: ResultFileError names the field
     hand, obj = hand_and_object_for(result, args.hand, args.object)
     grasps = result.grasps
     if args.grasp:
@@ -2264,22 +2330,31 @@ def run_verify_command(args: argparse.Namespace) -> int:
             raise InvalidParameterError(f"grasp index {bad} out of range (the plan has "
                                         f"{len(grasps)} grasps)")
         grasps = [grasps[i] for i in args.grasp]
+    if getattr(args, "engine", "drake") == "mujoco":
+        from .mujoco import mujoco_parameters_from_args, verify_mujoco
+
+        return verify_and_report(
+            result, hand, obj, mujoco_parameters_from_args(args), grasps=grasps,
+            out=args.verify_out, progress=not args.no_progress,
+            verify=lambda *a, **k: verify_mujoco(*a, hand_model=args.mujoco_hand, **k))
     return verify_and_report(result, hand, obj, parameters_from_args(args), grasps=grasps,
                              out=args.verify_out, progress=not args.no_progress,
                              mode=args.mode)
 
 
 def verify_and_report(result: Any, hand: HandDescription, obj: GraspObject,
-                      params: VerificationParameters, *, grasps: Sequence[Any] | None = None,
+                      params: Any, *, grasps: Sequence[Any] | None = None,
                       out: Path | None = None, progress: bool = True,
-                      collect: list | None = None, mode: str | None = None) -> int:
+                      collect: list | None = None, mode: str | None = None,
+                      verify: Callable[..., list[VerificationResult]] | None = None) -> int:
     """Verify (:func:`verify_result`: a grasp whose simulation crashes is a failed grasp),
     print one summary per grasp and the count passed, optionally write JSON. Returns the exit
     status (:class:`drake_grasp.cli.ExitStatus`): OK when at least one grasp passed,
     NOT_VERIFIED when every grasp failed, NO_GRASP when there was no grasp to verify. What
     ``plan --verify`` calls; the verifications are appended to ``collect`` when given (for the
     viewer's animation). ``mode``: as :func:`verify_result` (None: "pick" for a plan with a
-    scene)."""
+    scene). ``verify`` replaces :func:`verify_result` (e.g.
+    :func:`drake_grasp.mujoco.verify_mujoco`) and ``params`` are then its parameters."""
     from .cli import ExitStatus
 
     todo = list(result.grasps if grasps is None else grasps)
@@ -2293,9 +2368,13 @@ def verify_and_report(result: Any, hand: HandDescription, obj: GraspObject,
         bar = tqdm(total=len(todo), desc="verifying", unit="grasp", leave=False,
                    file=sys.stderr)
     try:
-        verifications = verify_result(result, hand, obj, params, grasps=todo,
-                                      progress=(lambda d, t: bar.update(1)) if bar else None,
-                                      mode=mode)
+        progress_hook = (lambda d, t: bar.update(1)) if bar else None
+        if verify is None:
+            verifications = verify_result(result, hand, obj, params, grasps=todo,
+                                          progress=progress_hook, mode=mode)
+        else:
+            verifications = verify(result, hand, obj, params, grasps=todo,
+                                   progress=progress_hook)
     finally:
         if bar is not None:
             bar.close()

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 import trimesh
-from conftest import REPO
+from conftest import MODELS
 
 import drake_grasp as dg
 from drake_grasp import cli, simulate
@@ -65,6 +65,23 @@ def test_no_grasp_gives_status_1(tmp_path, capsys):
     assert "aperture" in capsys.readouterr().out
 
 
+def test_help_is_light_and_the_same_as_the_full_parsers():
+    """``--help`` and the light commands' help import neither numpy, trimesh nor Drake,
+    and the light top-level help says what the full parser says."""
+    from drake_grasp import cli
+
+    code = ("import sys, contextlib, io\nfrom drake_grasp.cli import main\n"
+            "for argv in (['--help'], ['contacts', '--help'], ['batch', '--help']):\n"
+            "    with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()):"
+            "\n        main(argv)\n"
+            "print(sorted(m for m in ('numpy', 'trimesh', 'pydrake', 'scipy', 'dask')"
+            " if m in sys.modules))")
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            check=True).stdout.strip()
+    assert loaded == "[]"
+    assert cli._build_parser("").format_help() == cli._build_parser().format_help()
+
+
 @pytest.mark.parametrize("argv", [["--version"], ["contacts", "--help"]])
 def test_help_and_version_exit_cleanly(argv):
     with pytest.raises(SystemExit) as exit_info:
@@ -77,7 +94,7 @@ def test_help_and_version_exit_cleanly(argv):
 # 'plan', 'plan --verify' and 'verify'.
 
 MUG = dg.bundled_object("mug")
-THREE_FINGER = REPO / "models" / "sdf" / "three_finger_hand.sdf"
+THREE_FINGER = MODELS / "three_finger_hand.sdf"
 
 
 @pytest.fixture(scope="module")
@@ -95,13 +112,13 @@ def test_exit_status_table_is_in_every_help():
     codes = {0, 1, 2, 3, 4, 130}
     assert {int(c) for c in ExitStatus} == codes
     assert set(EXIT_STATUS_MEANING) == set(ExitStatus)
-    for command in ([], ["plan"], ["verify"], ["contacts"]):
+    for command in ([], ["plan"], ["verify"], ["contacts"], ["batch"]):
         text = subprocess.run([sys.executable, "-m", "drake_grasp.cli", *command, "--help"],
                               capture_output=True, text=True, check=True).stdout
         assert "exit status:" in text
         for code in codes:
             assert f"  {code:>3}  " in text, (command, code)
-    assert "internal error" in text and "--debug" in text
+        assert "internal error" in text and "--debug" in text, command
 
 
 def test_plan_found_is_0(tmp_path, capsys):
@@ -166,7 +183,8 @@ def test_bad_input_and_environment_is_2(tmp_path, capsys, mug_plan):
     assert "not a drake_grasp plan result" in _one_error_line(capsys)
     bogus.write_text('{"format": "drake_grasp.PlanResult/1", "grasps": []}')  # truncated
     assert main(["verify", str(bogus), "--no-progress"]) == 2
-    assert "not a drake_grasp PlanResult" in _one_error_line(capsys)
+    assert "not a valid drake_grasp PlanResult: version: Field required" in \
+        _one_error_line(capsys)
     assert main(["verify", str(tmp_path / "none.json"), "--no-progress"]) == 2
     _one_error_line(capsys)
     assert main(["verify", str(mug_plan), "--grasp", "7", "--no-progress"]) == 2
