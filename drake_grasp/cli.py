@@ -266,8 +266,8 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
         export.epilog, export.formatter_class = exit_status_epilog(), _HelpFormatter
         _add_debug_argument(export, top_level=False)
     else:  # its line in the top-level help only
-        sub.add_parser("export", help="export a plan result to another benchmark's format "
-                       "(DexGraspBench)")
+        sub.add_parser("export",
+                       help="write a plan in another tool's input format (DexGraspBench)")
     return parser
 
 

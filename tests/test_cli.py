@@ -13,6 +13,7 @@ from conftest import MODELS
 
 import drake_grasp as dg
 from drake_grasp import cli, simulate
+from drake_grasp import objects as objects_module
 from drake_grasp.cli import EXIT_STATUS_MEANING, ExitStatus, main
 from drake_grasp.parameters import HandParameters
 from drake_grasp.planner import PlanResult
@@ -68,7 +69,6 @@ def test_no_grasp_gives_status_1(tmp_path, capsys):
 def test_help_is_light_and_the_same_as_the_full_parsers():
     """``--help`` and the light commands' help import neither numpy, trimesh nor Drake,
     and the light top-level help says what the full parser says."""
-    from drake_grasp import cli
 
     code = ("import sys, contextlib, io\nfrom drake_grasp.cli import main\n"
             "for argv in (['--help'], ['contacts', '--help'], ['batch', '--help']):\n"
@@ -223,7 +223,7 @@ def test_an_unexpected_exception_is_4_in_one_line(monkeypatch, capsys):
     def broken(*args, **kwargs):
         raise ZeroDivisionError("float division by zero")
 
-    monkeypatch.setattr(cli, "load_object", broken)
+    monkeypatch.setattr(objects_module, "load_object", broken)  # cli imports it when run
     argv = ["plan", str(MUG), "--hand", str(THREE_FINGER), "--no-progress"]
     assert main(argv) == ExitStatus.INTERNAL_ERROR == 4
     err = _one_error_line(capsys)
@@ -241,6 +241,6 @@ def test_keyboard_interrupt_is_130(monkeypatch, capsys):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli, "load_object", interrupted)
+    monkeypatch.setattr(objects_module, "load_object", interrupted)
     assert main(["contacts", str(MUG)]) == ExitStatus.INTERRUPTED == 130
     assert "interrupted" in _one_error_line(capsys)
