@@ -29,7 +29,14 @@ def test_the_corpus_is_large_and_its_ids_unique():
     assert len({c.id for c in CASES}) == len(CASES)
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+#: Every third case runs in the default test run (each costs an interpreter start-up with
+#: Drake, 2-10 s); ``-m slow`` runs the rest, so the whole corpus is still checked.
+DEFAULT_EVERY = 3
+
+
+@pytest.mark.parametrize("case", [
+    pytest.param(c, marks=() if k % DEFAULT_EVERY == 0 else pytest.mark.slow)
+    for k, c in enumerate(CASES)], ids=[c.id for c in CASES])
 def test_bad_input(case: Case, corpus):
     argv = [part.format(**corpus) for part in case.argv]
     done = run_cli(argv)
