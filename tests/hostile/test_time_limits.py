@@ -24,6 +24,9 @@ OVERRUN = 1.5
 
 @pytest.fixture
 def private_cache(tmp_path, monkeypatch) -> Iterator[Path]:
+    # The bundled mug's convex pieces ship with the package: these tests need CoACD to run.
+    monkeypatch.setattr(decomposition, "SHIPPED_DIR", tmp_path / "no-shipped-pieces")
+    decomposition._memory.clear()
     yield from use_private_cache(tmp_path, monkeypatch)
 
 
