@@ -81,7 +81,7 @@ def test_decomposition_is_cached(hand, torus, monkeypatch, tmp_path):
     monkeypatch.setattr(decomposition, "_memory", {})
     runs = []
 
-    def counting_coacd(mesh, params):  # CoACD itself is the torus test's: the hull stands in
+    def counting_coacd(mesh, params, *args):  # CoACD itself is the torus test's: the hull stands in
         runs.append(len(mesh.faces))
         return (np.asarray(mesh.convex_hull.vertices), np.asarray(mesh.vertices[:8]))
 
