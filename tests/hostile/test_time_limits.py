@@ -77,9 +77,15 @@ def test_the_ik_starts_no_program_after_its_deadline(private_cache):
 
 def test_ctrl_c_during_the_decomposition_stops_at_once(tmp_path):
     cache = tmp_path / "cache"
+    # A mug the package ships no convex pieces for (0.1 % larger: another mesh hash), so the
+    # plan runs CoACD.
+    import trimesh
+
+    variant = tmp_path / "mug_variant.obj"
+    trimesh.load(MUG, force="mesh").apply_scale(1.001).export(variant)
     env = {**os.environ, "PYTHONPATH": str(REPO), "DRAKE_GRASP_CACHE": str(cache)}
     child = subprocess.Popen(
-        [sys.executable, "-m", "drake_grasp.cli", "plan", str(MUG), "--hand",
+        [sys.executable, "-m", "drake_grasp.cli", "plan", str(variant), "--hand",
          str(THREE_FINGER), "--no-progress", "-k", "1"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
