@@ -30,6 +30,7 @@ def private_cache(tmp_path, monkeypatch) -> Iterator[Path]:
     yield from use_private_cache(tmp_path, monkeypatch)
 
 
+@pytest.mark.slow  # wall-clock budgets of 1-2 s: needs an idle machine
 def test_the_budget_covers_the_convex_decomposition(private_cache):
     obj = dg.load_object(MUG)  # CoACD takes several seconds on it
     planner = dg.GraspPlanner(THREE_FINGER, dg.PlannerConfig(time_budget=1.0))
@@ -42,6 +43,7 @@ def test_the_budget_covers_the_convex_decomposition(private_cache):
     assert not any((private_cache / "convex").iterdir())  # nothing half-written
 
 
+@pytest.mark.slow  # wall-clock budgets of 1-2 s: needs an idle machine
 def test_the_budget_bounds_refinement(private_cache):
     obj = dg.load_object(MUG)
     decomposition.convex_pieces(obj.mesh, obj.mesh_hash)  # cached: refinement is what is cut
