@@ -100,6 +100,11 @@ class GraspSchema(_Model):
     seconds: dict[str, Number]
     pregrasp_joint_positions: list[FiniteFloat] | None = None  # older files have none
     approach: list[Matrix4] | None = None
+    # The DexGraspBench closing postures (issue 12); older files have none.
+    ik_pregrasp_joint_positions: list[FiniteFloat] | None = None
+    squeeze_joint_positions: list[FiniteFloat] | None = None
+    closing_offsets: list[Annotated[list[Number], Field(min_length=2, max_length=2)]] | None \
+        = None
 
     @model_validator(mode="after")
     def _consistent(self) -> GraspSchema:
@@ -125,6 +130,11 @@ class GraspSchema(_Model):
                          "joint_names")
         for k, X in enumerate(self.approach or []):
             _check_rigid(f"approach.{k}", np.asarray(X))
+        for name in ("ik_pregrasp_joint_positions", "squeeze_joint_positions"):
+            if getattr(self, name) is not None:
+                _same_length(name, getattr(self, name), nj, "joint_names")
+        if self.closing_offsets is not None:
+            _same_length("closing_offsets", self.closing_offsets, n, "fingers")
         return self
 
 

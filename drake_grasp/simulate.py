@@ -1717,10 +1717,9 @@ class _PickTest:
         lost, lost_times = _lost_contacts(self.run.fingers, start_contacts, fingers, times - t0)
         no_contact = tuple(n for k, n in enumerate(self.run.fingers) if not start_contacts[k])
         what = f"{1000 * translation.max():.0f} mm and turned {rotation.max():.0f} deg"
-        if name == "settle":
-            reason = f"the object did not rest on the table: moved {what} while settling"
-        elif name == "approach":
-            reason = f"knocked the object during the approach: moved {what}"
+        if name in ("settle", "approach"):
+            reason = f"the object did not rest on the table: moved {what} while settling" \
+                if name == "settle" else f"knocked the object during the approach: moved {what}"
             touched = [k for k in index if r.on_object[k]]
             if touched:
                 first = touched[0]
@@ -2252,9 +2251,11 @@ def add_verify_arguments(parser: argparse.ArgumentParser, *, standalone: bool = 
         parser.add_argument("--bodex-paper", action="store_true",
                             help="with --engine mujoco: the BODex paper's older settings "
                             "(30 g object, servo kp 2)")
-        parser.add_argument("--closing", choices=("planned", "scaled"), default="planned",
-                            help="with --engine mujoco: the plan's pregrasp and squeeze "
-                            "(default) or DexGraspBench's 0.9 q / 1.1 q recipe")
+        parser.add_argument("--closing", choices=("planned", "approach", "scaled"),
+                            default="planned",
+                            help="with --engine mujoco: the plan's IK pregrasp and squeeze "
+                            "(default), the approach's open posture and the IK squeeze, or "
+                            "DexGraspBench's 0.9 q / 1.1 q recipe")
         parser.add_argument("--mujoco-hand", type=Path, metavar="MODEL",
                             help="with --engine mujoco: a URDF or MJCF twin of the hand for "
                             "MuJoCo (default: the hand's own file; SDFormat is converted)")
@@ -2354,8 +2355,9 @@ def verify_and_report(result: Any, hand: HandDescription, obj: GraspObject,
     NOT_VERIFIED when every grasp failed, NO_GRASP when there was no grasp to verify. What
     ``plan --verify`` calls; the verifications are appended to ``collect`` when given (for the
     viewer's animation). ``mode``: as :func:`verify_result` (None: "pick" for a plan with a
-    scene). ``verify`` replaces :func:`verify_result` (e.g.
-    :func:`drake_grasp.mujoco.verify_mujoco`) and ``params`` are then its parameters."""
+    scene). ``verify`` replaces :func:`verify_result` (the same positional arguments, ``grasps``
+    and ``progress``; e.g. :func:`drake_grasp.mujoco.verify_mujoco`, which has no ``mode``) and
+    ``params`` are then its parameters."""
     from .cli import ExitStatus
 
     todo = list(result.grasps if grasps is None else grasps)
@@ -2369,13 +2371,12 @@ def verify_and_report(result: Any, hand: HandDescription, obj: GraspObject,
         bar = tqdm(total=len(todo), desc="verifying", unit="grasp", leave=False,
                    file=sys.stderr)
     try:
-        progress_hook = (lambda d, t: bar.update(1)) if bar else None
-        if verify is None:
-            verifications = verify_result(result, hand, obj, params, grasps=todo,
-                                          progress=progress_hook, mode=mode)
+        bar_update = (lambda d, t: bar.update(1)) if bar else None
+        if verify is not None:
+            verifications = verify(result, hand, obj, params, grasps=todo, progress=bar_update)
         else:
-            verifications = verify(result, hand, obj, params, grasps=todo,
-                                   progress=progress_hook)
+            verifications = verify_result(result, hand, obj, params, grasps=todo,
+                                          progress=bar_update, mode=mode)
     finally:
         if bar is not None:
             bar.close()

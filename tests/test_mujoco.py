@@ -164,6 +164,7 @@ def test_sphere_held_by_three_fingers_passes(allegro_plan, sphere):
     assert isinstance(v, VerificationResult)
     assert v.passed, v.summary()
     assert v.contact_model == "mujoco" and v.params["engine"] == "mujoco"
+    assert v.mode == "dexgraspbench"
     assert v.force_magnitude == pytest.approx(1.0)  # 10 x 0.1 kg
     assert [d.direction for d in v.directions] == ["-x", "+x", "-y", "+y", "-z", "+z"]
     for d in v.directions:
@@ -220,12 +221,17 @@ def test_planned_and_scaled_closing(allegro_plan, sphere):
     planner, plan = allegro_plan
     g = plan.best
     pre, _, squeeze = closing_configurations(g, MujocoParameters())
-    np.testing.assert_array_equal(pre, g.pregrasp_joint_positions)
+    np.testing.assert_array_equal(pre, g.ik_pregrasp_joint_positions)
     np.testing.assert_array_equal(squeeze, g.squeeze_joint_positions)
     pre, _, squeeze = closing_configurations(g, SCALED)
     np.testing.assert_allclose(pre, 0.9 * g.joint_positions)
     np.testing.assert_allclose(squeeze, 1.1 * g.joint_positions)
-    old = dataclasses.replace(g, pregrasp_joint_positions=None, squeeze_joint_positions=None)
+    if len(g.pregrasp_joint_positions):  # the approach's open posture, when planned
+        pre, _, squeeze = closing_configurations(g, MujocoParameters(closing="approach"))
+        np.testing.assert_array_equal(pre, g.pregrasp_joint_positions)
+        np.testing.assert_array_equal(squeeze, g.squeeze_joint_positions)
+    old = dataclasses.replace(g, ik_pregrasp_joint_positions=None,
+                              squeeze_joint_positions=None)
     with pytest.raises(InvalidParameterError, match="scaled"):
         verify_mujoco_grasp(planner.hand, sphere, old, MujocoParameters())
     # Deterministic: the same grasp gives the same motion.
@@ -271,7 +277,8 @@ def test_cli_verify_with_the_mujoco_engine(allegro_plan, sphere, tmp_path):
          "--no-progress", "--verify-out", str(out)], capture_output=True, text=True,
         timeout=600)
     assert run.returncode == 0, run.stderr
-    assert "verified: 1/1 grasps passed (mujoco contact, friction 0.60)" in run.stdout
+    assert ("verified: 1/1 grasps passed the dexgraspbench test (mujoco contact, friction "
+            "0.60)") in run.stdout
     (v,) = load_verifications(out)
     assert v.passed and v.params["closing"] == "scaled"
     assert json.loads(out.read_text())["params"]["object_mass"] == 0.1
@@ -335,7 +342,8 @@ def test_dexgraspbench_export_round_trip(allegro_plan, sphere, tmp_path):
     files = sorted(out.glob("graspdata/*/*/*.npy"))  # the benchmark's three levels
     assert len(files) == len(plan.grasps)
     record = load_dexgraspbench(files[0])
-    for stage, joints in (("pregrasp", g.pregrasp_joint_positions), ("grasp", g.joint_positions),
+    for stage, joints in (("pregrasp", g.ik_pregrasp_joint_positions),
+                          ("grasp", g.joint_positions),
                           ("squeeze", g.squeeze_joint_positions)):
         qpos = record[f"{stage}_qpos"]
         assert qpos.shape == (23,)

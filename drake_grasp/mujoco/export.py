@@ -143,9 +143,10 @@ def _write_atomic(path: Path, write: Any) -> None:
 def export_dexgraspbench(result: Any, out: str | Path, hand: Any = None, obj: Any = None, *,
                          closing: str = "planned", tag: str | None = None) -> list[Path]:
     """Write ``result``'s grasps (a :class:`~drake_grasp.planner.PlanResult`) in DexGraspBench's
-    input format (module docstring) under ``out``; returns the grasp files. ``closing`` is
-    "planned" (the plan's IK pregrasp and squeeze) or "scaled" (0.9 q / 1.1 q, the benchmark's
-    converter). ``tag`` names the plan's folder (default: ``n<fingers>_seed<seed>``). Every file
+    input format (module docstring) under ``out``; returns the grasp files. ``closing`` is as
+    :func:`drake_grasp.mujoco.closing_configurations`: "planned" (the plan's IK pregrasp and
+    squeeze), "approach" or "scaled" (0.9 q / 1.1 q, the benchmark's converter). ``tag``
+    names the plan's folder (default: ``n<fingers>_seed<seed>``). Every file
     is written atomically."""
     import trimesh
 
@@ -209,8 +210,10 @@ def add_export_command(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--format", choices=(FORMAT,), required=True, help="output format")
     parser.add_argument("--hand", type=Path, help="hand model (default: the plan's)")
     parser.add_argument("--object", type=Path, help="object mesh (default: the plan's)")
-    parser.add_argument("--closing", choices=("planned", "scaled"), default="planned",
-                        help="the plan's pregrasp and squeeze (default) or 0.9 q / 1.1 q")
+    parser.add_argument("--closing", choices=("planned", "approach", "scaled"),
+                        default="planned",
+                        help="the plan's IK pregrasp and squeeze (default), the approach's open "
+                        "posture and the IK squeeze, or 0.9 q / 1.1 q")
     parser.set_defaults(handler=run_export_command)
     return parser
 

@@ -10,7 +10,9 @@ setting with a mocap hand), every number a :class:`MujocoParameters` default:
   body of its convex pieces with mass 0.1 kg;
 * input per grasp: the pregrasp, grasp and squeeze configurations (the root pose is the
   grasp's in all three). ``closing="planned"`` takes the planner's (fingertips backed off and
-  pushed in along their contact normals by inverse kinematics, :mod:`drake_grasp.closing`);
+  pushed in along their contact normals by inverse kinematics,
+  :func:`drake_grasp.ik.closing_postures`); ``closing="approach"`` starts from the approach's
+  wider open posture (:mod:`drake_grasp.approach`) instead;
   ``closing="scaled"`` is DexGraspBench's converter for other planners' grasps: pregrasp =
   0.9 q, squeeze = 1.1 q (every hand joint);
 * **start check**: reset to the pregrasp (object at the identity); the grasp is rejected when a
@@ -55,6 +57,13 @@ from ..objects import GraspObject, load_object
 from ..simulate import DIRECTIONS, DirectionResult, Trajectory, VerificationResult
 from .model import Scene, build_scene, require_mujoco, set_hand
 
+#: Where the closing's pregrasp and squeeze come from (:func:`closing_configurations`).
+CLOSINGS = ("planned", "approach", "scaled")
+#: ``VerificationResult.disturbance`` of this protocol's results.
+DISTURBANCE = ("push of force_factor x object mass N at the object's centre of mass along each "
+               "d, gravity off (DexGraspBench), motion measured from the initial pose")
+#: ``VerificationResult.mode`` of this protocol's results.
+MODE = "dexgraspbench"
 #: DexGraspBench's order of the disturbance directions.
 BENCHMARK_DIRECTIONS = ("-x", "+x", "-y", "+y", "-z", "+z")
 
@@ -84,8 +93,8 @@ class MujocoParameters:
         max_translation: a check passes below this displacement from the initial pose (m).
         max_rotation_deg: ... and below this rotation (degrees).
         directions: the disturbance directions (keys of :data:`drake_grasp.simulate.DIRECTIONS`).
-        closing: "planned" (the plan's IK pregrasp and squeeze) or "scaled" (pregrasp_scale q,
-            squeeze_scale q).
+        closing: "planned" (the plan's IK pregrasp and squeeze), "approach" (the approach's
+            open posture and the IK squeeze) or "scaled" (pregrasp_scale q, squeeze_scale q).
         pregrasp_scale, squeeze_scale: the "scaled" recipe's factors.
     """
 
@@ -139,9 +148,9 @@ class MujocoParameters:
         if bad or not self.directions:
             raise InvalidParameterError(f"unknown disturbance directions {bad}; use "
                                         f"{list(DIRECTIONS)}")
-        if self.closing not in ("planned", "scaled"):
-            raise InvalidParameterError("MujocoParameters.closing must be 'planned' or "
-                                        f"'scaled', got {self.closing!r}")
+        if self.closing not in CLOSINGS:
+            raise InvalidParameterError(f"MujocoParameters.closing must be one of {CLOSINGS}, "
+                                        f"got {self.closing!r}")
 
     @classmethod
     def bodex_paper(cls, **changes: Any) -> MujocoParameters:
@@ -177,16 +186,26 @@ class MujocoParameters:
 
 def closing_configurations(grasp: Any, params: MujocoParameters
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The (pregrasp, grasp, squeeze) hand joints of ``grasp`` for ``params.closing``."""
+    """The (pregrasp, grasp, squeeze) hand joints of ``grasp`` for ``params.closing``:
+    "planned", the plan's IK pregrasp and squeeze (``ik_pregrasp_joint_positions``,
+    ``squeeze_joint_positions``); "approach", the approach's open posture
+    (``pregrasp_joint_positions``, :mod:`drake_grasp.approach`) and the IK squeeze; "scaled",
+    0.9 q and 1.1 q."""
     q = np.asarray(grasp.joint_positions, float)
     if params.closing == "scaled":
         return params.pregrasp_scale * q, q, params.squeeze_scale * q
-    pregrasp = getattr(grasp, "pregrasp_joint_positions", None)
     squeeze = getattr(grasp, "squeeze_joint_positions", None)
+    if params.closing == "approach":
+        pregrasp = getattr(grasp, "pregrasp_joint_positions", None)
+        if pregrasp is not None and len(pregrasp) == 0:
+            pregrasp = None
+    else:
+        pregrasp = getattr(grasp, "ik_pregrasp_joint_positions", None)
     if pregrasp is None or squeeze is None:
         raise InvalidParameterError(
-            "the grasp has no planned pregrasp and squeeze configurations (a plan made before "
-            "they were added): re-plan, or use closing='scaled' (--closing scaled), "
+            f"the grasp has no {'approach' if params.closing == 'approach' else 'IK'} "
+            "pregrasp or no squeeze posture (a plan made before they were added, or without "
+            "an approach): re-plan, or use closing='scaled' (--closing scaled), "
             "DexGraspBench's 0.9 q / 1.1 q recipe")
     return np.asarray(pregrasp, float), q, np.asarray(squeeze, float)
 
@@ -349,7 +368,8 @@ def verify_mujoco_grasp(hand: HandDescription | str | Path, obj: GraspObject | s
                   X_W_root=run.X_W_root, initial_penetration=start_ho, friction=params.friction,
                   contact_model="mujoco", grasp_rank=int(getattr(grasp, "rank", -1)),
                   timed_out=False, force_magnitude=magnitude, squeeze_limit="",
-                  params={"engine": "mujoco", **params.to_dict()})
+                  params={"engine": "mujoco", **params.to_dict()}, mode=MODE,
+                  disturbance=DISTURBANCE)
     if max(start_ho, start_hh) > params.max_start_penetration:
         what = "the object" if start_ho >= start_hh else "another hand link"
         reason = (f"start check: at the pregrasp the hand is {1000 * max(start_ho, start_hh):.1f}"
@@ -523,7 +543,8 @@ def _failed(hand: HandDescription, grasp: Any, params: MujocoParameters, reason:
         force_magnitude=math.nan, squeeze_forces=np.zeros((n, 3)), squeeze_limit="",
         friction=params.friction, contact_model="none",
         grasp_rank=int(getattr(grasp, "rank", -1)), timed_out=False, seconds=seconds,
-        cpu_seconds=0.0, params={"engine": "mujoco", **params.to_dict()})
+        cpu_seconds=0.0, params={"engine": "mujoco", **params.to_dict()}, mode=MODE,
+        disturbance=DISTURBANCE)
 
 
 

@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from hostile_corpus import MUG, REPO, THREE_FINGER, UNSHIPPED, use_private_cache
+from hostile_corpus import MUG, REPO, THREE_FINGER, use_private_cache
 
 import drake_grasp as dg
 from drake_grasp import decomposition
@@ -24,12 +24,15 @@ OVERRUN = 1.5
 
 @pytest.fixture
 def private_cache(tmp_path, monkeypatch) -> Iterator[Path]:
+    # The bundled mug's convex pieces ship with the package: these tests need CoACD to run.
+    monkeypatch.setattr(decomposition, "SHIPPED_DIR", tmp_path / "no-shipped-pieces")
+    decomposition._memory.clear()
     yield from use_private_cache(tmp_path, monkeypatch)
 
 
+@pytest.mark.slow  # wall-clock budgets of 1-2 s: needs an idle machine
 def test_the_budget_covers_the_convex_decomposition(private_cache):
-    # CoACD takes several seconds on it (scaled: the bundled mug's own pieces ship with it)
-    obj = dg.load_object(MUG, scale=UNSHIPPED)
+    obj = dg.load_object(MUG)  # CoACD takes several seconds on it
     planner = dg.GraspPlanner(THREE_FINGER, dg.PlannerConfig(time_budget=1.0))
     start = time.perf_counter()
     result = planner.plan(obj, n_fingers=3, num_grasps=1)
@@ -40,6 +43,7 @@ def test_the_budget_covers_the_convex_decomposition(private_cache):
     assert not any((private_cache / "convex").iterdir())  # nothing half-written
 
 
+@pytest.mark.slow  # wall-clock budgets of 1-2 s: needs an idle machine
 def test_the_budget_bounds_refinement(private_cache):
     obj = dg.load_object(MUG)
     decomposition.convex_pieces(obj.mesh, obj.mesh_hash)  # cached: refinement is what is cut
@@ -75,10 +79,16 @@ def test_the_ik_starts_no_program_after_its_deadline(private_cache):
 
 def test_ctrl_c_during_the_decomposition_stops_at_once(tmp_path):
     cache = tmp_path / "cache"
+    # A mug the package ships no convex pieces for (0.1 % larger: another mesh hash), so the
+    # plan runs CoACD.
+    import trimesh
+
+    variant = tmp_path / "mug_variant.obj"
+    trimesh.load(MUG, force="mesh").apply_scale(1.001).export(variant)
     env = {**os.environ, "PYTHONPATH": str(REPO), "DRAKE_GRASP_CACHE": str(cache)}
     child = subprocess.Popen(
-        [sys.executable, "-m", "drake_grasp.cli", "plan", str(MUG), "--scale", str(UNSHIPPED),
-         "--hand", str(THREE_FINGER), "--no-progress", "-k", "1"],
+        [sys.executable, "-m", "drake_grasp.cli", "plan", str(variant), "--hand",
+         str(THREE_FINGER), "--no-progress", "-k", "1"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         convex = cache / "convex"
