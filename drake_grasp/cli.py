@@ -354,7 +354,7 @@ def _add_batch_command(sub: Any) -> None:
                        help="run again the tasks whose row has an error")
     batch.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_debug_argument(batch, top_level=False)
-    batch.set_defaults(handler=_batch)
+    batch.set_defaults(handler=_batch, dataset_out=True)  # --out is a folder (check_outputs)
 
 
 def _batch(args: argparse.Namespace) -> int:
@@ -561,6 +561,9 @@ def check_outputs(args: argparse.Namespace) -> None:
     Raises :class:`~drake_grasp.errors.OutputPathError`."""
     from .errors import OutputPathError
 
+    if getattr(args, "dataset_out", False):  # batch: --out is the dataset folder
+        _check_dataset_folder(args.out)
+        return
     outputs = [(flag, getattr(args, name)) for name, flag in _OUTPUT_OPTIONS.items()
                if getattr(args, name, None) is not None]
     if getattr(args, "verify_out", None) is not None and not getattr(args, "verify", True):
@@ -577,6 +580,21 @@ def check_outputs(args: argparse.Namespace) -> None:
             if source is not None and Path(source).exists() and same_file(source, path):
                 raise OutputPathError(f"{flag} {path} is {what}: writing it would destroy "
                                       "the input; give another path")
+
+
+def _check_dataset_folder(folder: Path) -> None:
+    """``batch --out``: a folder (made when missing) in which files can be written, else
+    :class:`~drake_grasp.errors.OutputPathError`."""
+    from .errors import OutputPathError
+
+    if folder.exists() and not folder.is_dir():
+        raise OutputPathError(f"--out {folder} is a file: a dataset is a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise OutputPathError(f"--out {folder}: cannot make the dataset folder ({error})"
+                              ) from error
+    check_output_path(folder / "index.jsonl", "--out")
 
 
 def _simulation_failure(error: BaseException) -> bool:

@@ -126,6 +126,22 @@ def test_index_drops_torn_lines_and_repeats_and_load_dataset_filters(tmp_path):
         dg.load_dataset(tmp_path)
 
 
+def test_cli_batch_checks_its_dataset_folder_before_planning(tmp_path, capsys):
+    """``--out`` is a folder (made when missing; a file there is refused in one line), and
+    several ``--hand`` are accepted by the output checks every command runs."""
+    from drake_grasp import cli
+
+    parser = cli._build_parser("batch")
+    args = parser.parse_args(["batch", "x.obj", "--hand", "a", "--hand", "b", "--out",
+                              str(tmp_path / "new" / "ds")])
+    cli.check_outputs(args)
+    assert (tmp_path / "new" / "ds").is_dir()
+    (tmp_path / "file").write_text("")
+    status = cli.main(["batch", str(tmp_path / "file"), "--hand", "two_finger_pinch", "--out",
+                       str(tmp_path / "file")])
+    assert status == 2 and "a dataset is a folder" in capsys.readouterr().err
+
+
 def test_without_dask_the_error_names_the_extra(monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "distributed", None)
     with pytest.raises(ImportError, match=r"drake_grasp\[batch\]"):
@@ -270,3 +286,21 @@ def test_a_task_over_the_timeout_is_recorded_and_the_batch_goes_on(tmp_path):
                             workers=1, progress=False, retry_errors=True)
     assert all(r["error"] is None and r["grasps"] == 3 for r in again)
     assert len(_index_lines(out)) == 2  # the error rows were replaced, not repeated
+
+
+def test_cli_batch_on_an_existing_scheduler(tmp_path, capsys):
+    """The CLI end to end in the default run (one worker, one small task): --scheduler, the
+    output checks, the exit status, the dataset."""
+    distributed = pytest.importorskip("distributed")
+    from drake_grasp.cli import main
+
+    objects = _write_objects(tmp_path / "objs", ("box",))
+    with batch.local_cluster(1) as cluster:
+        status = main(["batch", *map(str, objects), "--hand", "two_finger_pinch", "--fingers",
+                       "2", "--grasps", "1", "--out", str(tmp_path / "ds"), "--scheduler",
+                       cluster.scheduler_address, "--no-progress"])
+        with distributed.Client(cluster) as client:  # the cluster is still up: not ours to close
+            assert len(client.scheduler_info()["workers"]) == 1
+    assert status == 0, capsys.readouterr().err
+    (row,) = dg.load_dataset(tmp_path / "ds")
+    assert row.row["object"] == "box" and len(row.grasps) == 1
