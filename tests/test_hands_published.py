@@ -30,8 +30,6 @@ WEAK = {
     ("leap", 4): "LEAP's fingertips are long flat mesh pads, modelled by the planner as a "
                  "sphere: tilted pads start up to 14 mm inside the object and the object turns "
                  "16-17 deg while settling",
-    ("shadow", 2): "two-finger pinches of the Shadow hand's small mesh tips with hydroelastic "
-                   "pads turn or slip (thumb and index lose contact)",
 }
 
 
