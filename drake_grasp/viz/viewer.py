@@ -325,18 +325,19 @@ class GraspViewer:
         if scene is None:
             return
         geometry = scene.in_object_frame()
+        from pydrake.math import RigidTransform
+
         boxes = []
+        com = np.asarray(self.obj.com, float)
         for normal, offset in zip(geometry.planes[:, :3], geometry.planes[:, 3], strict=True):
             size = np.array([0.6, 0.6, TABLE_BOX_SIZE[2]])  # a table top, not the 2 m plane
-            X = np.eye(4)
-            X[:3, :3] = _rotation_with_z(normal)
-            X[:3, 3] = normal * offset - normal * size[2] / 2.0
-            X[:3, 3] += np.asarray(self.obj.com) - (np.asarray(self.obj.com) @ normal) * normal
-            boxes.append(("table", size, X))
-        boxes += [(f"obstacle_{k}", size, X) for k, (size, X) in enumerate(geometry.boxes)]
+            centre = normal * offset - normal * size[2] / 2.0 + com - (com @ normal) * normal
+            boxes.append(("table", size, _frame(centre, normal)))
+        boxes += [(f"obstacle_{k}", size, RigidTransform(X))
+                  for k, (size, X) in enumerate(geometry.boxes)]
         for name, size, X in boxes:
             self.meshcat.SetObject(f"{SCENE_PATH}/{name}", Box(*size), Rgba(*SCENE_COLOR))
-            self.meshcat.SetTransform(f"{SCENE_PATH}/{name}", _rigid(X))
+            self.meshcat.SetTransform(f"{SCENE_PATH}/{name}", X)
 
     def _convex_pieces(self) -> list[tuple[np.ndarray, np.ndarray]]:
         try:
@@ -1134,21 +1135,6 @@ def _inject_overlay(page: str, overlay: str) -> str:
     if at < 0:
         return page + overlay
     return page[:at] + overlay + page[at:]
-
-
-def _rotation_with_z(z: np.ndarray) -> np.ndarray:
-    """A rotation matrix whose third column is the unit vector along ``z``."""
-    z = np.asarray(z, float) / np.linalg.norm(z)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(z, x), z])
-
-
-def _rigid(X: np.ndarray) -> Any:
-    from pydrake.math import RigidTransform
-
-    return RigidTransform(np.asarray(X, float))
 
 
 def _f64(a: np.ndarray) -> np.ndarray:
