@@ -229,13 +229,10 @@ def _solve_linkages(system: HandObjectPlant, q: np.ndarray, X_W_root: np.ndarray
     hand = system.hand
     if not hand.model_facts.closures:
         return q
-    from .hands.linkages import LinkageSolver
+    from .hands.linkages import LinkageSolver, passive_linkage_joints
 
     plant = system.plant
-    actuated = {plant.get_joint_actuator(i).joint().name()
-                for i in plant.GetJointActuatorIndices(system.hand_instance)}
-    followers = {c.follower for c in hand.couplings}
-    passive = [j for j in hand.joint_names if j not in actuated and j not in followers]
+    passive = passive_linkage_joints(plant, system.hand_instance, hand)
     system.set_hand_posture(plant_context, q, X_W_root)
     solver = LinkageSolver(plant, plant_context, system.hand_instance,
                            hand.model_facts.closures, passive)

@@ -1892,12 +1892,9 @@ def _set_hand_from_actuators(run: _Run, q_actuators: np.ndarray) -> None:
         hand_q = B @ hand_q[hand.independent_joints] + b
     q[run.hand_q_index] = hand_q
     if hand.model_facts.closures:
-        from drake_grasp.hands.linkages import LinkageSolver
+        from drake_grasp.hands.linkages import LinkageSolver, passive_linkage_joints
 
-        actuated = {plant.get_joint_actuator(i).joint().name()
-                    for i in plant.GetJointActuatorIndices(run.system.hand_instance)}
-        followers = {c.follower for c in hand.couplings}
-        passive = [j for j in hand.joint_names if j not in actuated and j not in followers]
+        passive = passive_linkage_joints(plant, run.system.hand_instance, hand)
         scratch = plant.CreateDefaultContext()
         q = LinkageSolver(plant, scratch, run.system.hand_instance, hand.model_facts.closures,
                           passive).solve(q)

@@ -31,6 +31,15 @@ def closure_points(plant: Any, instance: Any, closures: tuple) -> list[tuple]:
     return out
 
 
+def passive_linkage_joints(plant: Any, instance: Any, hand: Any) -> list[str]:
+    """The hand joints a :class:`LinkageSolver` may move: neither actuated in ``plant`` nor a
+    coupling's follower (``hand``: its HandDescription)."""
+    actuated = {plant.get_joint_actuator(i).joint().name()
+                for i in plant.GetJointActuatorIndices(instance)}
+    followers = {c.follower for c in hand.couplings}
+    return [j for j in hand.joint_names if j not in actuated and j not in followers]
+
+
 class LinkageSolver:
     """Passive-joint solver for one plant and context (positions are the plant's full
     vector).
