@@ -62,6 +62,10 @@ class IKParameters:
         influence_distance: pairs farther apart than this are ignored by the distance
             constraint (m).
         posture_weight: weight of the squared joint distance from the relaxed posture.
+        spring_weight: weight of the squared distance of a spring-loaded passive joint (an
+            underactuated gripper's spring link, MJCF ``stiffness``) from its spring's rest
+            position clipped to its limits: where the spring holds the linkage before any
+            contact, so the planned posture is the one the gripper closes into.
         attempts: seeds tried per contact set (each a two-stage solve).
         max_iterations: SNOPT major iterations / IPOPT iterations per solve.
         time_limit: seconds per solve. IPOPT honours it (max_cpu_time); SNOPT's own "Time
@@ -85,6 +89,7 @@ class IKParameters:
     min_distance: float = 0.002
     influence_distance: float = 0.01
     posture_weight: float = 0.01
+    spring_weight: float = 1.0
     attempts: int = 3
     max_iterations: int = 60
     time_limit: float = 0.25
@@ -222,6 +227,10 @@ class HandIK:
             for name, geometries in system.fingertip_geometries.items()}
         self._posture_weights = np.zeros(plant.num_positions())
         self._posture_weights[system.hand_position_indices] = self.params.posture_weight
+        self._spring_rest = self._spring_loaded_passive_joints()
+        for position, rest in self._spring_rest.items():
+            self._posture_weights[position] = self.params.spring_weight
+            self._q_relaxed[position] = rest
         self._piece_hulls = [trimesh.convex.convex_hull(np.asarray(v, float))
                              for v in system.decomposition.pieces]
         # Couplings (mimic joints, coupled finger joints) and loop closures are constraints of
@@ -231,6 +240,25 @@ class HandIK:
         self._couplings = [(int(index[c.follower]), int(index[c.leader]), c.multiplier,
                             c.offset) for c in self.hand.couplings]
         self._closures = closure_points(plant, instance, self.hand.model_facts.closures)
+
+    def _spring_loaded_passive_joints(self) -> dict[int, float]:
+        """Plant position index -> rest position (the spring's reference clipped to the joint
+        limits) of every passive joint (not actuated, not a coupling's follower) that carries a
+        model spring. Without a load the spring holds such a joint at (or against the limit
+        nearest) its reference, so that is the posture target, not the mid-range."""
+        from .hands.linkages import passive_linkage_joints
+
+        plant, instance = self.system.plant, self.system.hand_instance
+        passive = set(passive_linkage_joints(plant, instance, self.hand))
+        rest = {}
+        for spring in self.hand.model_facts.springs:
+            if spring.joint not in passive:
+                continue
+            joint = plant.GetJointByName(spring.joint, instance)
+            rest[joint.position_start()] = float(np.clip(
+                spring.reference, joint.position_lower_limits()[0],
+                joint.position_upper_limits()[0]))
+        return rest
 
     @property
     def relaxed_fingertips(self) -> dict[str, np.ndarray]:

@@ -11,7 +11,7 @@ from conftest import HANDS_DIR, require
 
 from drake_grasp.errors import HandModelError
 from drake_grasp.hands.mjcf import TINY_MASS, _resolve_defaults, patch_mjcf
-from drake_grasp.hands.model_facts import JointCoupling, LoopClosure
+from drake_grasp.hands.model_facts import JointCoupling, JointSpring, LoopClosure
 
 SHADOW = HANDS_DIR / "shadow_hand_mjcf" / "right_hand.xml"
 ROBOTIQ = HANDS_DIR / "robotiq_2f85_mjcf" / "2f85.xml"
@@ -336,6 +336,67 @@ def test_zero_and_missing_masses():
 
 
 # ---------------------------------------------------------------------------------------------
+# Joint springs
+# ---------------------------------------------------------------------------------------------
+
+SPRINGS = """<mujoco model="m"><compiler angle="{angle}"/>
+  <default><default class="spring"><joint stiffness="0.5" springref="{ref}"/></default></default>
+  <worldbody><body name="base"><geom size="0.1" mass="1"/>
+    <body name="a"><joint name="hinge" class="spring" axis="1 0 0"/>
+      <geom size="0.1" mass="1"/></body>
+    <body name="b"><joint name="slide" type="slide" stiffness="20" springref="0.01"/>
+      <geom size="0.1" mass="1"/></body>
+    <body name="c"><joint name="free" type="hinge"/><geom size="0.1" mass="1"/></body>
+  </body></worldbody></mujoco>"""
+
+
+@pytest.mark.parametrize("angle, ref", [("radian", "1.5"), ("degree", "90")])
+def test_joint_springs_read_through_classes_in_radians(angle, ref):
+    _, _, facts = patched(SPRINGS.format(angle=angle, ref=ref))
+    expected = 1.5 if angle == "radian" else np.pi / 2
+    assert facts.springs == (JointSpring("hinge", 0.5, pytest.approx(expected), "mjcf stiffness"),
+                             JointSpring("slide", 20.0, 0.01, "mjcf stiffness"))
+
+
+def test_joint_springs_become_drake_force_elements():
+    """Drake's parser drops stiffness; apply_model_facts adds the spring, and its torque at a
+    known angle is MuJoCo's -k (q - springref)."""
+    from pydrake.all import (
+        AddMultibodyPlantSceneGraph,
+        DiagramBuilder,
+        ForceElementIndex,
+        MultibodyForces,
+        Parser,
+        PrismaticSpring,
+        RevoluteSpring,
+    )
+
+    from drake_grasp.hands.parsing import apply_model_facts
+
+    root, _, facts = patched(SPRINGS.format(angle="radian", ref="1.5"))
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, 0.0)
+    (instance,) = Parser(plant).AddModelsFromString(to_text(root), "xml")
+    notes = apply_model_facts(plant, instance, facts)
+    plant.Finalize()
+    assert any("joint springs" in n and "hinge" in n for n in notes)
+    elements = [plant.get_force_element(ForceElementIndex(k))
+                for k in range(plant.num_force_elements())]
+    kinds = {type(e).__name__: e for e in elements}
+    assert isinstance(kinds["RevoluteSpring"], RevoluteSpring)
+    assert isinstance(kinds["PrismaticSpring"], PrismaticSpring)
+    context = plant.CreateDefaultContext()
+    hinge, slide = plant.GetJointByName("hinge"), plant.GetJointByName("slide")
+    hinge.set_angle(context, 0.5)
+    slide.set_translation(context, 0.03)
+    forces = MultibodyForces(plant)
+    plant.CalcForceElementsContribution(context, forces)
+    tau = forces.generalized_forces()
+    assert tau[hinge.velocity_start()] == pytest.approx(-0.5 * (0.5 - 1.5))
+    assert tau[slide.velocity_start()] == pytest.approx(-20.0 * (0.03 - 0.01))
+
+
+# ---------------------------------------------------------------------------------------------
 # The real hands
 # ---------------------------------------------------------------------------------------------
 
@@ -390,6 +451,8 @@ def test_robotiq_2f85():
     assert facts.effort_limits == {"right_driver_joint": pytest.approx(5.0)}
     assert facts.controller_gains["right_driver_joint"] == pytest.approx((100.0, 10.0))
     assert facts.actuated_joints == ()
+    assert {(s.joint, s.stiffness, s.reference) for s in facts.springs} == {
+        ("right_spring_link_joint", 0.05, 2.62), ("left_spring_link_joint", 0.05, 2.62)}
     assert root.find("equality/joint") is None and root.find("equality/connect") is None
     assert {m.get("name") for m in root.iter("mesh") if m.get("file")} >= {"base", "pad"}
     # The pads' geoms are massless by class, but the pad body has an inertial of its own.

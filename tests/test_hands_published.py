@@ -25,8 +25,6 @@ PASSIVE = {"robotiq": {f"{side}_{joint}_joint" for side in ("left", "right")
 #: Known to fail the verification, with the reason (see the README's hands section): hand
 #: name, or (hand name, n).
 WEAK = {
-    "robotiq": "the 2F-85's fingers are underactuated: Drake ignores the MJCF spring of the "
-               "linkage's passive joint, so the pads swing open under the squeeze",
     ("leap", 4): "LEAP's fingertips are long flat mesh pads, modelled by the planner as a "
                  "sphere: tilted pads start up to 14 mm inside the object and the object turns "
                  "16-17 deg while settling",
@@ -109,9 +107,33 @@ def test_plans_on_the_mug_and_two_of_three_pass(name, n, published_hand):
         for c in hand.couplings:  # the IK keeps every coupling
             assert q[c.follower] == pytest.approx(c.multiplier * q[c.leader] + c.offset,
                                                   abs=1e-6)
+    _check_spring_loaded_linkages(hand, result)
     # No wall-time cap: the verdict must not depend on the machine's load. (LEAP's pads take
     # about 60 s of CPU per grasp at n = 2; on a busy two-core machine the default 120 s of
     # wall time ran out and two grasps that hold failed with "time cap reached".)
     verdicts = verify_result(result, hand, mug, VerificationParameters(wall_time_limit=None))
     passed = sum(v.passed for v in verdicts)
     assert passed >= 2 * len(verdicts) / 3, [v.reason for v in verdicts]
+
+
+def _check_spring_loaded_linkages(hand: dg.HandDescription, result: dg.PlanResult) -> None:
+    """An underactuated linkage's spring holds it at rest before contact: every spring-loaded
+    passive joint of a planned posture is at its spring's rest (clipped to its limits), or the
+    linkage is against a stop (a passive joint of the hand at a limit), as the 2F-85's
+    coupler is when its spring link pulls it closed. Drake's parser drops MJCF springs; without
+    them the IK posed the linkage mid-range and the pads swung under the squeeze."""
+    actuated = {j for j, e in zip(hand.joint_names, hand.effort_limits, strict=True)
+                if np.isfinite(e)}
+    followers = {c.follower for c in hand.couplings}
+    lower = dict(zip(hand.joint_names, hand.joint_lower, strict=True))
+    upper = dict(zip(hand.joint_names, hand.joint_upper, strict=True))
+    passive = [j for j in hand.joint_names if j not in actuated and j not in followers]
+    for spring in hand.model_facts.springs:
+        if spring.joint not in passive:
+            continue
+        rest = float(np.clip(spring.reference, lower[spring.joint], upper[spring.joint]))
+        for grasp in result.grasps:
+            q = dict(zip(grasp.joint_names, grasp.joint_positions, strict=True))
+            at_stop = [j for j in passive
+                       if min(abs(q[j] - lower[j]), abs(q[j] - upper[j])) < 2e-3]
+            assert abs(q[spring.joint] - rest) < 2e-3 or at_stop, (spring.joint, q)

@@ -42,7 +42,7 @@ from .cache import cache_dir
 from .description import Finger, FingerWorkspace, HandDescription
 from .hand_parameters import derive_parameters
 from .loader import ALGORITHM_VERSION, DEFAULT_FILTER_MARGIN, DEFAULT_SAMPLES, load_hand
-from .model_facts import JointCoupling, LoopClosure, ModelFacts
+from .model_facts import JointCoupling, JointSpring, LoopClosure, ModelFacts
 from .model_files import PreparedModel, model_format, prepare_model
 from .parsing import FLOATING_BASE_JOINT, add_hand_to_plant, apply_collision_filters
 
@@ -55,6 +55,7 @@ __all__ = [
     "FingerWorkspace",
     "HandDescription",
     "JointCoupling",
+    "JointSpring",
     "LoopClosure",
     "ModelFacts",
     "PreparedModel",

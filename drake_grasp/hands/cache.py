@@ -26,7 +26,7 @@ import numpy as np
 
 from ..parameters import HandParameters
 from .description import Finger, FingerWorkspace, HandDescription
-from .model_facts import JointCoupling, LoopClosure, ModelFacts
+from .model_facts import JointCoupling, JointSpring, LoopClosure, ModelFacts
 
 logger = logging.getLogger(__name__)
 
@@ -37,7 +37,7 @@ CACHE_FORMAT = "drake_grasp.HandCache/1"
 #: The only classes an entry may name (what a HandDescription is made of).
 _CLASSES: dict[str, type] = {cls.__name__: cls for cls in (
     HandDescription, Finger, FingerWorkspace, HandParameters, ModelFacts, JointCoupling,
-    LoopClosure)}
+    LoopClosure, JointSpring)}
 
 
 class CacheEntryError(ValueError):

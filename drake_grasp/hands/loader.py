@@ -44,7 +44,7 @@ from .parsing import (
 )
 
 #: Bump when the derivation changes: invalidates cached descriptions.
-ALGORITHM_VERSION = 7
+ALGORITHM_VERSION = 8
 #: Forward-kinematics samples per finger.
 DEFAULT_SAMPLES = 1200
 #: Bodies closer than this at rest (palm-finger or same-chain pairs) get a collision filter (m).

@@ -20,6 +20,9 @@ means but Drake does not read as :class:`~drake_grasp.hands.model_facts.ModelFac
   actuators with a warning, which is harmless), are reported: effort limits in MuJoCo's meaning
   (``forcerange``, ``gear``, joint ``actuatorfrcrange``; Drake uses ``ctrlrange`` instead),
   position-servo gains, and two-joint fixed tendons as couplings.
+* **Joint springs.** A joint's ``stiffness`` and ``springref`` (which Drake's MJCF parser
+  ignores with a warning; a gripper's spring link relies on it) are reported as
+  :class:`JointSpring`, ``springref`` converted to radians under ``<compiler angle="degree">``.
 
 Laws chosen (each is documented where it is computed):
 
@@ -49,7 +52,7 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from drake_grasp.errors import HandModelError
-from drake_grasp.hands.model_facts import JointCoupling, LoopClosure, ModelFacts
+from drake_grasp.hands.model_facts import JointCoupling, JointSpring, LoopClosure, ModelFacts
 
 DRAKE_NAMESPACE = "http://drake.mit.edu"
 # Registered so that ``drake:`` elements and attributes are written back with their usual
@@ -313,6 +316,12 @@ def patch_mjcf(root: ET.Element, path: Path) -> tuple[bool, ModelFacts]:
         elif joint_limit is not None:
             effort_limits[joint] = joint_limit
 
+    springs = _read_springs(tree, degrees, notes)
+    if springs:
+        # drake_grasp adds the springs itself; Drake would only warn about each attribute.
+        for joint in root.iter("joint"):
+            for key in ("stiffness", "springref"):
+                changed |= joint.attrib.pop(key, None) is not None
     for follower in couplings:
         if follower in direct:
             notes.append(f"MJCF joint {follower!r} is coupled to another joint but also has an "
@@ -325,9 +334,33 @@ def patch_mjcf(root: ET.Element, path: Path) -> tuple[bool, ModelFacts]:
         controller_gains=gains,
         couplings=tuple(couplings.values()),
         closures=tuple(closures),
+        springs=springs,
         notes=tuple(notes),
     )
     return changed, facts
+
+
+def _read_springs(tree: _Tree, degrees: bool, notes: list[str]) -> tuple[JointSpring, ...]:
+    """The joints with a positive ``stiffness`` (resolved through the default classes), as
+    MuJoCo's passive spring ``-stiffness (q - springref)``. ``springref`` is an angle for a
+    hinge (degrees when the compiler says so); free and ball joints have no scalar spring."""
+    springs, unsupported = [], []
+    for joint, attrs in tree.joints.items():
+        stiffness = _floats(attrs.get("stiffness", "0"), 1, what="joint stiffness")[0]
+        if stiffness <= 0.0:
+            continue
+        kind = attrs.get("type", "hinge")
+        if kind not in ("hinge", "slide"):
+            unsupported.append(joint)
+            continue
+        reference = _floats(attrs.get("springref", "0"), 1, what="joint springref")[0]
+        if kind == "hinge" and degrees:
+            reference = math.radians(reference)
+        springs.append(JointSpring(joint, stiffness, reference, "mjcf stiffness"))
+    if unsupported:
+        notes.append(f"MJCF joints {unsupported} have a stiffness on a free or ball joint: "
+                     "ignored (no scalar spring)")
+    return tuple(springs)
 
 
 def _patch_tree(worldbody: ET.Element, defaults: Defaults, tree: _Tree,

@@ -5,7 +5,8 @@ file's own meaning and returns :class:`ModelFacts`;
 :func:`drake_grasp.hands.parsing.add_hand_to_plant` then applies them to the parsed plant the
 same way for analysis, inverse kinematics and simulation: actuators for independent joints that
 have none, effort limits in the file's own meaning, joint couplings (URDF ``<mimic>``, MJCF
-joint equalities and two-joint tendons) and loop closures (MJCF ``<connect>``). Couplings and
+joint equalities and two-joint tendons), loop closures (MJCF ``<connect>``) and joint springs
+(MJCF ``stiffness``/``springref``, which Drake's MJCF parser ignores). Couplings and
 closures are removed from the patched file and owned here, so that every plant gets them from
 one place.
 """
@@ -51,6 +52,23 @@ class LoopClosure:
 
 
 @dataclass(frozen=True)
+class JointSpring:
+    """A spring on one joint: torque (or force) ``-stiffness * (q - reference)``.
+
+    Attributes:
+        joint: the joint's name.
+        stiffness: N m/rad (revolute) or N/m (prismatic), > 0.
+        reference: the spring's rest position (rad or m).
+        source: where it came from ("mjcf stiffness").
+    """
+
+    joint: str
+    stiffness: float
+    reference: float = 0.0
+    source: str = ""
+
+
+@dataclass(frozen=True)
 class ModelFacts:
     """The file's own meaning of its actuation and couplings.
 
@@ -67,6 +85,7 @@ class ModelFacts:
             adds or fixes.
         couplings: joint couplings (followers get no actuator).
         closures: loop closures.
+        springs: joint springs the parser does not make.
         notes: what the patcher changed or found, one sentence each.
     """
 
@@ -76,4 +95,5 @@ class ModelFacts:
     controller_gains: dict[str, tuple[float, float]] = field(default_factory=dict)
     couplings: tuple[JointCoupling, ...] = ()
     closures: tuple[LoopClosure, ...] = ()
+    springs: tuple[JointSpring, ...] = ()
     notes: tuple[str, ...] = ()

@@ -106,6 +106,36 @@ def hand_joints(plant: Any, instance: Any) -> list[Any]:
     return sorted(joints, key=lambda j: j.position_start())
 
 
+def _add_springs(plant: Any, joints: dict[str, Any], springs: tuple) -> list[str]:
+    """Add each :class:`~.model_facts.JointSpring` as a Drake force element; one note."""
+    from pydrake.multibody.tree import (
+        PrismaticJoint,
+        PrismaticSpring,
+        RevoluteJoint,
+        RevoluteSpring,
+    )
+
+    added, ignored = [], []
+    for spring in springs:
+        joint = joints.get(spring.joint)
+        if isinstance(joint, RevoluteJoint):
+            plant.AddForceElement(RevoluteSpring(joint, spring.reference, spring.stiffness))
+        elif isinstance(joint, PrismaticJoint):
+            plant.AddForceElement(PrismaticSpring(joint, spring.reference, spring.stiffness))
+        else:
+            ignored.append(spring.joint)
+            continue
+        added.append(f"{spring.joint} k={spring.stiffness:g} at {spring.reference:g}")
+    notes = []
+    if added:
+        notes.append(f"joint springs from the model ({springs[0].source}; Drake's parser "
+                     "ignores them) added: " + ", ".join(added))
+    if ignored:
+        notes.append(f"joint springs on {ignored} ignored: not a revolute or prismatic joint "
+                     "of the hand")
+    return notes
+
+
 def apply_model_facts(plant: Any, instance: Any, facts: ModelFacts) -> list[str]:
     """Apply what the model file means but Drake did not make of it (plant not finalized):
 
@@ -118,7 +148,9 @@ def apply_model_facts(plant: Any, instance: Any, facts: ModelFacts) -> list[str]
     * an existing actuator whose effort limit differs from the file's own meaning (an MJCF
       ``<position>`` actuator's ``forcerange``, which Drake ignores) gets the file's limit;
     * the file's servo gains (MJCF ``<position kp>``, also through a tendon) go to the
-      actuators drake_grasp added.
+      actuators drake_grasp added;
+    * **joint springs** (MJCF ``stiffness``) become Drake ``RevoluteSpring`` /
+      ``PrismaticSpring`` force elements.
 
     Returns one note per kind of change."""
     from pydrake.multibody.tree import PdControllerGains
@@ -151,6 +183,7 @@ def apply_model_facts(plant: Any, instance: Any, facts: ModelFacts) -> list[str]
     if facts.closures:
         notes.append(f"{len(facts.closures)} loop closure(s) ({facts.closures[0].source}) "
                      "become ball constraints")
+    notes.extend(_add_springs(plant, joints, facts.springs))
     existing = {}
     for index in plant.GetJointActuatorIndices():
         actuator = plant.get_joint_actuator(index)
