@@ -276,6 +276,107 @@ def _set_hand_contact_properties(plant: Any, scene_graph: Any, hand_instance: An
             scene_graph.AssignRole(source, gid, props, RoleAssign.kReplace)
 
 
+def compliant_contact_depth(inspector: Any, geometry: Any, direction_G: np.ndarray,
+                            force: float, max_depth: float = 0.01) -> float:
+    """How deep (m) a rigid plane must press into the compliant hydroelastic geometry
+    ``geometry`` (a GeometryId of ``inspector``'s SceneGraph with compliant hydroelastic
+    properties), moving along ``-direction_G`` (the geometry's frame G: the plane's normal points
+    out of the geometry along ``direction_G``), for Drake's pressure field to push back with
+    ``force`` (N): the deformation a compliant fingertip needs to carry a contact force.
+
+    Measured with Drake itself (the same shape, pose and properties in a one-pair SceneGraph
+    against a rigid half-space, the contact surface's pressure integrated over its polygons),
+    by bisection from the shape's support point along ``direction_G``; ``max_depth`` (at most
+    half the shape's thickness along ``direction_G``) when even that depth carries less. 0 for a geometry that is not compliant **[ours]**."""
+    from pydrake.geometry import (
+        AddRigidHydroelasticProperties,
+        FramePoseVector,
+        GeometryFrame,
+        GeometryInstance,
+        HalfSpace,
+        HydroelasticContactRepresentation,
+        ProximityProperties,
+        SceneGraph,
+    )
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    props = inspector.GetProximityProperties(geometry)
+    if force <= 0 or props is None or not props.HasProperty("hydroelastic", "compliance_type"):
+        return 0.0
+    u = np.asarray(direction_G, float)
+    u = u / np.linalg.norm(u)
+    shape = inspector.GetShape(geometry)
+    along = _support_vertices(shape) @ u
+    support = float(np.max(along))
+    # Past half its thickness the plane would cut the shape's far side, not press its pad.
+    max_depth = min(max_depth, 0.5 * float(np.max(along) - np.min(along)))
+    scene_graph = SceneGraph()
+    source = scene_graph.RegisterSource("compliant_contact_depth")
+    tip_frame = scene_graph.RegisterFrame(source, GeometryFrame("tip"))
+    plane_frame = scene_graph.RegisterFrame(source, GeometryFrame("plane"))
+    tip = scene_graph.RegisterGeometry(source, tip_frame,
+                                       GeometryInstance(RigidTransform(), shape.Clone(), "tip"))
+    scene_graph.AssignRole(source, tip, ProximityProperties(props))
+    plane = scene_graph.RegisterGeometry(source, plane_frame,
+                                         GeometryInstance(RigidTransform(), HalfSpace(), "plane"))
+    rigid = ProximityProperties()
+    AddRigidHydroelasticProperties(rigid)
+    scene_graph.AssignRole(source, plane, rigid)
+    context = scene_graph.CreateDefaultContext()
+    # A HalfSpace is z <= 0 of its frame: its z axis points out of the plane, into the tip.
+    R_GP = RotationMatrix.MakeFromOneVector(-u, 2)
+
+    def pushed_back(depth: float) -> float:
+        poses = FramePoseVector()
+        poses.set_value(tip_frame, RigidTransform())
+        poses.set_value(plane_frame, RigidTransform(R_GP, (support - depth) * u))
+        scene_graph.get_source_pose_port(source).FixValue(context, poses)
+        query = scene_graph.get_query_output_port().Eval(context)
+        total = 0.0
+        for surface in query.ComputeContactSurfaces(HydroelasticContactRepresentation.kPolygon):
+            mesh, pressure = surface.poly_mesh_W(), surface.poly_e_MN()
+            for face in range(mesh.num_faces()):
+                total += mesh.area(face) * pressure.EvaluateCartesian(
+                    face, mesh.element_centroid(face))
+        return total
+
+    if pushed_back(max_depth) < force:
+        return max_depth
+    low, high = 0.0, max_depth
+    for _ in range(20):  # max_depth / 2^20: well below a micrometre
+        middle = 0.5 * (low + high)
+        low, high = (middle, high) if pushed_back(middle) < force else (low, middle)
+    return high
+
+
+def _support_vertices(shape: Any) -> np.ndarray:
+    """Points of ``shape`` (its own frame) whose convex hull is the shape, or close enough for
+    a support point: the sphere, box, capsule, cylinder and ellipsoid sampled or exact; a
+    mesh's or convex's hull vertices."""
+    from pydrake.geometry import Box, Capsule, Cylinder, Ellipsoid, Sphere
+
+    if isinstance(shape, Box):
+        half = 0.5 * np.array([shape.width(), shape.depth(), shape.height()])
+        return np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+                        ) * half
+    sphere = trimesh.creation.icosphere(subdivisions=4).vertices
+    if isinstance(shape, Sphere):
+        return sphere * shape.radius()
+    if isinstance(shape, Ellipsoid):
+        return sphere * np.array([shape.a(), shape.b(), shape.c()])
+    if isinstance(shape, Capsule):
+        ends = np.array([[0, 0, -0.5 * shape.length()], [0, 0, 0.5 * shape.length()]])
+        return np.concatenate([sphere * shape.radius() + e for e in ends])
+    if isinstance(shape, Cylinder):
+        angles = np.linspace(0, 2 * np.pi, 256, endpoint=False)
+        ring = np.column_stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)])
+        ring *= shape.radius()
+        return np.concatenate([ring + [0, 0, -0.5 * shape.length()],
+                               ring + [0, 0, 0.5 * shape.length()]])
+    hull = shape.GetConvexHull()
+    return np.array([hull.vertex(i) for i in range(hull.num_vertices())])
+
+
 def _set_default_gains(plant: Any, hand_instance: Any, gain_angle: float,
                        override_gains: bool) -> list[str]:
     """PD gains p = effort / error, d = 0.01 p for the hand's actuators that have none (all of

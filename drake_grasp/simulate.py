@@ -45,7 +45,12 @@ What is simulated (every choice below is **[ours]**; METHOD B only names the tes
   contact (a light object's force would otherwise be lost in the IK's contact tolerance), then
   down within ``squeeze_effort_fraction`` of every joint's effort limit and within
   ``max_squeeze_travel`` of commanded fingertip travel ("a little past contact"); the result
-  records which limit capped it (``squeeze_limit``) and a failure's reason says so. The hand's
+  records which limit capped it (``squeeze_limit``) and a failure's reason says so. A
+  compliant (hydroelastic) fingertip carries its force only once pressed in: each finger's
+  command also covers the depth at which Drake's pressure field of its tip geometry pushes back
+  with its squeeze force (:func:`drake_grasp.plant.compliant_contact_depth`, measured against a
+  plane; about 1.7 mm for the shipped pinch's spheres at 6 N), or the servo's travel is spent
+  compressing the pad and the object is held with about a third of the force. The hand's
   own weight is cancelled by feed-forward torques (``gravity_compensation``); optionally
   (``feedforward``) the grasp's optimized contact forces for gravity are added as well.
   Fingers the grasp does not use hold their posture.
@@ -951,9 +956,13 @@ class _Run:
         # approximation of a mesh fingertip, within the IK's tolerance), its command also
         # covers that gap along the contact normal, so the squeeze is not spent on closing it.
         self.gaps = self._finger_gaps(by_name)
-        for i, gap in enumerate(self.gaps):
-            if gap > 0 and np.any(jacobians[i]):
-                q_desired += np.linalg.lstsq(jacobians[i], -normals[i] * gap, rcond=None)[0]
+        # A compliant (hydroelastic) fingertip carries its squeeze force only once it is
+        # pressed that deep: the command covers the deformation too, or the PD spring's travel
+        # is spent compressing the pad and the object is held with a fraction of the force.
+        self.pad_depths = self._compliant_depths(by_name, points, normals)
+        for i, travel in enumerate(self.gaps + self.pad_depths):
+            if travel > 0 and np.any(jacobians[i]):
+                q_desired += np.linalg.lstsq(jacobians[i], -normals[i] * travel, rcond=None)[0]
         tau_ff = np.zeros(len(actuators))
         if params.feedforward:
             tau_ff += np.einsum("ijq,ij->q", jacobians, forces[:n])
@@ -1055,6 +1064,35 @@ class _Run:
             sphere_gap = max(0.0, min(sphere) - finger.radius)
             gaps.append(max(0.0, min(distances) - sphere_gap))
         return np.array(gaps)
+
+    def _compliant_depths(self, by_name: dict, points: np.ndarray, normals: np.ndarray
+                          ) -> np.ndarray:
+        """Per grasp finger, how deep (m) its compliant tip geometry nearest the contact must
+        be pressed to carry the commanded squeeze normal force
+        (:func:`drake_grasp.plant.compliant_contact_depth`); 0 for a rigid (point-contact) tip."""
+        from drake_grasp.plant import compliant_contact_depth
+
+        sg_context = self.system.scene_graph.GetMyContextFromRoot(self.context)
+        query = self.system.scene_graph.get_query_output_port().Eval(sg_context)
+        inspector = query.inspector()
+        depths = np.zeros(len(self.fingers))
+        for i, name in enumerate(self.fingers):
+            tip = self.plant.GetBodyByName(by_name[name].tip_body, self.system.hand_instance)
+            compliant = [g for g in self.plant.GetCollisionGeometriesForBody(tip)
+                         if inspector.GetProximityProperties(g).HasProperty(
+                             "hydroelastic", "compliance_type")]
+            force = float(-self.squeeze_forces[i] @ normals[i])
+            if not compliant or force <= 0:
+                continue
+            distances = {d.id_G: abs(d.distance)
+                         for d in query.ComputeSignedDistanceToPoint(points[i], np.inf)
+                         if d.id_G in compliant}
+            geometry = min(compliant, key=lambda g: distances.get(g, np.inf))
+            R_GW = query.GetPoseInWorld(geometry).rotation().inverse()
+            depths[i] = compliant_contact_depth(inspector, geometry,
+                                                R_GW.multiply(-normals[i]), force,
+                                                max_depth=self.params.max_squeeze_travel)
+        return depths
 
     # Inputs and measurements ------------------------------------------------------------
 

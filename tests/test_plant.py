@@ -198,3 +198,65 @@ def test_hand_is_collision_free_at_rest(model, torus):
         hp.scene_graph.GetMyContextFromRoot(context))
     pairs = query.ComputeSignedDistancePairwiseClosestPoints(0.002)
     assert all(p.distance > 0.001 for p in pairs), [p.distance for p in pairs]
+
+
+def _compliant(shape, hint: float, modulus: float = 1e6):
+    """A SceneGraph holding ``shape`` with compliant hydroelastic properties: (inspector, id)."""
+    from pydrake.geometry import (AddCompliantHydroelasticProperties, GeometryFrame,
+                                  GeometryInstance, ProximityProperties, SceneGraph)
+    from pydrake.math import RigidTransform
+
+    scene_graph = SceneGraph()
+    source = scene_graph.RegisterSource("test")
+    frame = scene_graph.RegisterFrame(source, GeometryFrame("f"))
+    geometry = scene_graph.RegisterGeometry(source, frame,
+                                            GeometryInstance(RigidTransform(), shape, "tip"))
+    props = ProximityProperties()
+    AddCompliantHydroelasticProperties(hint, modulus, props)
+    scene_graph.AssignRole(source, geometry, props)
+    return scene_graph.model_inspector(), geometry
+
+
+@pytest.mark.parametrize("force", [2.0, 8.0])
+def test_compliant_contact_depth_of_a_sphere_matches_its_pressure_field(force):
+    """Drake's sphere field is p = E (1 - r/R); a plane at depth d cuts the disc of radius a,
+    a^2 = R^2 - h^2 (h = R - d), and carries F = 2 pi E (a^2/2 - (R^3 - h^3)/(3R)). With a fine
+    tetrahedral mesh (1 mm hint) Drake's discretized field is within a few per cent of it, in
+    any direction."""
+    from pydrake.geometry import Sphere
+
+    radius, modulus = 0.01, 1e6
+    inspector, geometry = _compliant(Sphere(radius), 0.001, modulus)
+    direction = np.array([0.3, 0.4, np.sqrt(1 - 0.25)])
+    depth = plant_module.compliant_contact_depth(inspector, geometry, direction, force)
+    h = radius - depth
+    analytic = 2 * np.pi * modulus * ((radius**2 - h**2) / 2 - (radius**3 - h**3) / (3 * radius))
+    assert analytic == pytest.approx(force, rel=0.08)
+    assert 0.5e-3 < depth < 3e-3
+
+
+def test_compliant_contact_depth_of_a_box_face_and_of_a_rigid_geometry():
+    """A box's field rises linearly from its faces to its medial axis, E at half its smallest
+    size h: a plane pressed flat on a whole face of area A at small depth d carries E A d / h.
+    A geometry without compliant properties needs no depth."""
+    from pydrake.geometry import Box
+
+    size, modulus = np.array([0.022, 0.008, 0.019]), 1e6
+    inspector, geometry = _compliant(Box(*size), 0.004, modulus)
+    depth = plant_module.compliant_contact_depth(inspector, geometry, np.array([0, 1.0, 0]),
+                                                 10.0)
+    expected = 10.0 * (0.5 * size[1]) / (modulus * size[0] * size[2])
+    assert depth == pytest.approx(expected, rel=0.05)
+
+    from pydrake.geometry import (GeometryFrame, GeometryInstance, ProximityProperties,
+                                  SceneGraph, Sphere)
+    from pydrake.math import RigidTransform
+
+    scene_graph = SceneGraph()
+    source = scene_graph.RegisterSource("rigid")
+    frame = scene_graph.RegisterFrame(source, GeometryFrame("f"))
+    rigid = scene_graph.RegisterGeometry(source, frame,
+                                         GeometryInstance(RigidTransform(), Sphere(0.01), "s"))
+    scene_graph.AssignRole(source, rigid, ProximityProperties())
+    assert plant_module.compliant_contact_depth(scene_graph.model_inspector(), rigid,
+                                                np.array([0, 0, 1.0]), 10.0) == 0.0

@@ -490,3 +490,41 @@ def test_squeeze_command_capped_by_travel_on_a_soft_servo():
     # 5 N / 50 N/m = 10 cm of travel > 2 cm: scaled to 2 cm, i.e. 1 N
     assert command.limit == "travel" and command.scale == pytest.approx(0.2)
     np.testing.assert_allclose(np.abs(command.joint_offsets), [0.02, 0.02])
+
+
+def test_compliant_fingertips_press_with_the_commanded_squeeze():
+    """With hydroelastic fingertips the pads deform before they carry force: the squeeze
+    command covers that deformation (:func:`drake_grasp.plant.compliant_contact_depth`), so the
+    simulated normal force of each pinching fingertip reaches the commanded squeeze instead of
+    the small part of it a rigid-contact command gives (about 10 % for the shipped pinch's
+    1 MPa spheres). Gravity off: the sphere stays between the pads."""
+    from pydrake.systems.analysis import Simulator
+
+    hand = dg.load_hand(MODELS / "two_finger_pinch.sdf")
+    ball = dg.load_object(sphere_mesh(0.03), name="ball")
+    grasp = dg.GraspPlanner(hand).plan(ball, n_fingers=2, num_grasps=1, seed=0).best
+    params = VerificationParameters(contact="hydroelastic", gravity=False)
+    system = simulate._system(hand, ball, params, 0.5, "hydroelastic")
+    run = simulate._Run(system, ball, grasp, params)
+    assert np.all(run.pad_depths > 0.3e-3), run.pad_depths
+    Simulator(system.diagram, run.context).AdvanceTo(0.2)
+    contacts = system.plant.get_contact_results_output_port().Eval(run.plant_context)
+    normals = np.asarray(grasp.contact_normals, float)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    commanded = -np.sum(run.squeeze_forces * normals, axis=1)
+    pressed = np.zeros(len(commanded))
+    object_body = system.object_body.index()
+    for k in range(contacts.num_hydroelastic_contacts()):
+        info = contacts.hydroelastic_contact_info(k)
+        surface = info.contact_surface()
+        inspector = system.scene_graph.model_inspector()
+        bodies = {system.plant.GetBodyFromFrameId(inspector.GetFrameId(g)).index()
+                  for g in (surface.id_M(), surface.id_N())}
+        if object_body not in bodies:
+            continue
+        force = info.F_Ac_W().translational()
+        # The force on the object pushes it along -normal at the finger that presses there.
+        centroid = surface.centroid()
+        i = int(np.argmin(np.linalg.norm(np.asarray(grasp.contact_points) - centroid, axis=1)))
+        pressed[i] += abs(float(force @ normals[i]))
+    assert pressed == pytest.approx(commanded, rel=0.35), (pressed, commanded)
