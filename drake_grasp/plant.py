@@ -287,7 +287,8 @@ def compliant_contact_depth(inspector: Any, geometry: Any, direction_G: np.ndarr
     Measured with Drake itself (the same shape, pose and properties in a one-pair SceneGraph
     against a rigid half-space, the contact surface's pressure integrated over its polygons),
     by bisection from the shape's support point along ``direction_G``; ``max_depth`` (at most
-    half the shape's thickness along ``direction_G``) when even that depth carries less. 0 for a geometry that is not compliant **[ours]**."""
+    half the shape's thickness along ``direction_G``) when even that depth carries less. 0 for
+    a geometry that is not compliant **[ours]**."""
     from pydrake.geometry import (
         AddRigidHydroelasticProperties,
         FramePoseVector,
@@ -371,8 +372,8 @@ def _support_vertices(shape: Any) -> np.ndarray:
         angles = np.linspace(0, 2 * np.pi, 256, endpoint=False)
         ring = np.column_stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)])
         ring *= shape.radius()
-        return np.concatenate([ring + [0, 0, -0.5 * shape.length()],
-                               ring + [0, 0, 0.5 * shape.length()]])
+        ends = np.array([[0, 0, -0.5 * shape.length()], [0, 0, 0.5 * shape.length()]])
+        return np.concatenate([ring + e for e in ends])
     hull = shape.GetConvexHull()
     return np.array([hull.vertex(i) for i in range(hull.num_vertices())])
 

@@ -202,8 +202,13 @@ def test_hand_is_collision_free_at_rest(model, torus):
 
 def _compliant(shape, hint: float, modulus: float = 1e6):
     """A SceneGraph holding ``shape`` with compliant hydroelastic properties: (inspector, id)."""
-    from pydrake.geometry import (AddCompliantHydroelasticProperties, GeometryFrame,
-                                  GeometryInstance, ProximityProperties, SceneGraph)
+    from pydrake.geometry import (
+        AddCompliantHydroelasticProperties,
+        GeometryFrame,
+        GeometryInstance,
+        ProximityProperties,
+        SceneGraph,
+    )
     from pydrake.math import RigidTransform
 
     scene_graph = SceneGraph()
@@ -248,8 +253,13 @@ def test_compliant_contact_depth_of_a_box_face_and_of_a_rigid_geometry():
     expected = 10.0 * (0.5 * size[1]) / (modulus * size[0] * size[2])
     assert depth == pytest.approx(expected, rel=0.05)
 
-    from pydrake.geometry import (GeometryFrame, GeometryInstance, ProximityProperties,
-                                  SceneGraph, Sphere)
+    from pydrake.geometry import (
+        GeometryFrame,
+        GeometryInstance,
+        ProximityProperties,
+        SceneGraph,
+        Sphere,
+    )
     from pydrake.math import RigidTransform
 
     scene_graph = SceneGraph()
