@@ -1084,9 +1084,14 @@ class _Run:
             force = float(-self.squeeze_forces[i] @ normals[i])
             if not compliant or force <= 0:
                 continue
-            distances = {d.id_G: abs(d.distance)
-                         for d in query.ComputeSignedDistanceToPoint(points[i], np.inf)
-                         if d.id_G in compliant}
+            # The compliant geometry that touches the object (nearest to its pieces; a point
+            # query would also ask the true mesh, which Drake cannot do for an open scan).
+            distances = {}
+            for g in compliant:
+                for piece in self.system.piece_geometries:
+                    with contextlib.suppress(RuntimeError):  # a shape pair Drake cannot do
+                        d = abs(query.ComputeSignedDistancePairClosestPoints(g, piece).distance)
+                        distances[g] = min(distances.get(g, np.inf), d)
             geometry = min(compliant, key=lambda g: distances.get(g, np.inf))
             R_GW = query.GetPoseInWorld(geometry).rotation().inverse()
             depths[i] = compliant_contact_depth(inspector, geometry,

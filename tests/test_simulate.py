@@ -528,3 +528,17 @@ def test_compliant_fingertips_press_with_the_commanded_squeeze():
         i = int(np.argmin(np.linalg.norm(np.asarray(grasp.contact_points) - centroid, axis=1)))
         pressed[i] += abs(float(force @ normals[i]))
     assert pressed == pytest.approx(commanded, rel=0.35), (pressed, commanded)
+
+
+@pytest.mark.slow
+def test_compliant_squeeze_on_an_open_scan_does_not_crash():
+    """The squeeze's compliant-depth step must not run point queries on the true mesh: on the
+    soup can's open scan Drake raises "FeatureNormalSet: Cannot compute..." for them, and every
+    two-finger verification of it failed with that error (a regression of the first version)."""
+    hand = dg.load_hand(MODELS / "two_finger_pinch.sdf")
+    can = ycb_object("005")
+    result = dg.GraspPlanner(hand).plan(can, n_fingers=2, num_grasps=2, seed=0)
+    assert result.grasps, result.refinement.message
+    verdicts = simulate.verify_result(result, hand, can)
+    assert not [v.reason for v in verdicts if "simulation failed" in v.reason]
+    assert any(v.passed for v in verdicts), [v.summary() for v in verdicts]
