@@ -59,8 +59,8 @@ if TYPE_CHECKING:
 
 #: The commands, in the order of ``--help``.
 COMMANDS = ("contacts", "plan", "verify", "batch", "export")
-#: ``verify``'s line in the top-level help (what :func:`~drake_grasp.simulate.add_verify_command`
-#: says; a test keeps them equal), so ``--help`` need not import the simulation.
+#: ``verify``'s line in the top-level help (:func:`~drake_grasp.cli_verify.add_verify_command`
+#: uses it too), so ``--help`` need not import the simulation.
 VERIFY_HELP = "verify planned grasps in a Drake physics simulation (squeeze, then disturb)"
 #: ``export``'s line (what :func:`~drake_grasp.mujoco.export.add_export_command` says).
 EXPORT_HELP = "write a plan in another tool's input format (DexGraspBench)"
@@ -132,7 +132,7 @@ def _add_debug_argument(parser: argparse.ArgumentParser, *, top_level: bool) -> 
 
 def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The ``drake-grasp`` parser. ``command``: the command being run (its options complete,
-    the other commands' heavy options, those of :mod:`~drake_grasp.simulate` and the
+    the other commands' heavy options, those of :mod:`~drake_grasp.cli_verify` and the
     viewer, left out so nothing heavy is imported); None builds every option of every
     command."""
     full = command is None
@@ -245,7 +245,7 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
         from .viz.meshcat_cli import add_arguments as add_meshcat_arguments
 
         add_meshcat_arguments(plan)  # --meshcat, --html PATH, --meshcat-host/-port, ...
-        from .simulate import add_verify_arguments
+        from .cli_verify import add_verify_arguments
 
         plan.add_argument("--verify", action="store_true",
                           help="verify every returned grasp in a Drake simulation (see 'verify')")
@@ -253,7 +253,7 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
     _add_debug_argument(plan, top_level=False)
     plan.set_defaults(handler=_plan)
     if full or command == "verify":
-        from .simulate import add_verify_command
+        from .cli_verify import add_verify_command
 
         verify = add_verify_command(sub)  # drake-grasp verify RESULT.json [--hand H] ...
         verify.epilog, verify.formatter_class = exit_status_epilog(), _HelpFormatter
@@ -498,7 +498,7 @@ def _plan(args: argparse.Namespace) -> int:
               file=sys.stderr)
     verifications: list | None = None
     if args.verify and result.grasps:
-        from .simulate import parameters_from_args, verify_and_report
+        from .cli_verify import parameters_from_args, verify_and_report
 
         verifications = []
         # OK when at least one grasp passed, else NOT_VERIFIED; --mode, or by default the

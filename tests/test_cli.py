@@ -242,3 +242,51 @@ def test_keyboard_interrupt_is_130(monkeypatch, capsys):
     monkeypatch.setattr(objects, "load_object", interrupted)
     assert main(["contacts", str(MUG)]) == ExitStatus.INTERRUPTED == 130
     assert "interrupted" in _one_error_line(capsys)
+
+
+# ------------------------------------------------------------------------------------------
+# The verification's command line lives in drake_grasp.cli_verify, the simulation in
+# drake_grasp.simulate (issue 11).
+
+def test_the_simulation_module_has_no_command_line():
+    """simulate.py holds the simulation only: no argparse, and the functions the command line
+    took are still reachable there, with a DeprecationWarning naming their new module."""
+    import inspect
+
+    from drake_grasp import cli_verify
+
+    assert "argparse" not in inspect.getsource(simulate)
+    for name in ("add_verify_arguments", "add_verify_command", "parameters_from_args",
+                 "run_verify_command", "verify_and_report"):
+        with pytest.warns(DeprecationWarning, match=f"simulate.{name} moved to "
+                          "drake_grasp.cli_verify"):
+            assert getattr(simulate, name) is getattr(cli_verify, name)
+    with pytest.raises(AttributeError):
+        simulate.no_such_name  # noqa: B018
+    args = cli._build_parser("verify").parse_args(["verify", "x.json"])
+    assert args.handler is cli_verify.run_verify_command
+    assert cli._build_parser("plan").parse_args(["plan", "x.obj", "--verify"]).verify
+
+
+def test_python_m_simulate_says_where_the_command_is():
+    run = subprocess.run([sys.executable, "-m", "drake_grasp.simulate"], capture_output=True,
+                         text=True)
+    assert run.returncode != 0
+    assert "drake-grasp verify" in run.stderr
+
+
+def test_mujoco_options_make_the_mujoco_parameters():
+    """``verify --engine mujoco``'s options (the command line's reading of them, not the
+    MuJoCo package's); the old name in drake_grasp.mujoco still resolves, with a warning."""
+    from drake_grasp import cli_verify, mujoco
+
+    parser = cli._build_parser("verify")
+    args = parser.parse_args(["verify", "x.json", "--engine", "mujoco", "--closing", "scaled",
+                              "--sim-friction", "0.4"])
+    params = cli_verify.mujoco_parameters_from_args(args)
+    assert params == mujoco.MujocoParameters(closing="scaled", friction=0.4)
+    paper = cli_verify.mujoco_parameters_from_args(
+        parser.parse_args(["verify", "x.json", "--engine", "mujoco", "--bodex-paper"]))
+    assert paper == mujoco.MujocoParameters.bodex_paper(closing="planned")
+    with pytest.warns(DeprecationWarning, match="moved to drake_grasp.cli_verify"):
+        assert mujoco.mujoco_parameters_from_args is cli_verify.mujoco_parameters_from_args

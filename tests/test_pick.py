@@ -14,7 +14,7 @@ import pytest
 from conftest import SHARED, require, rotation_taking, sphere_mesh
 
 import drake_grasp as dg
-from drake_grasp import simulate
+from drake_grasp import cli_verify, simulate
 from drake_grasp.scene import Scene
 from drake_grasp.simulate import VerificationParameters, verify_grasp
 
@@ -178,7 +178,7 @@ def test_mode_defaults_to_pick_with_a_scene(allegro, light_sphere, grasp, tmp_pa
     path = tmp_path / "plan.json"
     result.to_json(path)
     parser = argparse.ArgumentParser(prog="drake-grasp")
-    simulate.add_verify_command(parser.add_subparsers(dest="command"))
+    cli_verify.add_verify_command(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["verify", str(path), "--no-progress"])
     status = args.handler(args)
     text = capsys.readouterr().out

@@ -22,7 +22,7 @@ from conftest import (
 )
 
 import drake_grasp as dg
-from drake_grasp import baselines, simulate
+from drake_grasp import baselines, cli_verify, simulate
 from drake_grasp.simulate import (
     SimulationDivergedError,
     VerificationParameters,
@@ -341,7 +341,7 @@ def test_verify_options_fit_the_plan_command():
                               "--dexgraspbench", "--verify-out", "v.json"])
     assert args.command == "plan" and args.grasps == 2 and args.verify
     assert args.verify_out is not None and args.verify_out.name == "v.json"
-    params = simulate.parameters_from_args(args)
+    params = cli_verify.parameters_from_args(args)
     assert params.time_step == 0.001 and params.force_mode == "mass"
     assert not parser.parse_args(["plan", "x.obj"]).verify
 

@@ -11,12 +11,14 @@ DexGraspBench's input format. Importing this package does not import ``mujoco``;
 verification without it raises :class:`MissingDependencyError`, which names the install command.
 """
 
+import warnings
+from typing import Any
+
 from .model import MissingDependencyError, hand_source, mjcf_twin, require_mujoco
 from .protocol import (
     BENCHMARK_DIRECTIONS,
     MujocoParameters,
     closing_configurations,
-    mujoco_parameters_from_args,
     verify_mujoco,
     verify_mujoco_grasp,
 )
@@ -28,8 +30,18 @@ __all__ = [
     "closing_configurations",
     "hand_source",
     "mjcf_twin",
-    "mujoco_parameters_from_args",
     "require_mujoco",
     "verify_mujoco",
     "verify_mujoco_grasp",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "mujoco_parameters_from_args":  # the command line's, since issue 11
+        warnings.warn("drake_grasp.mujoco.mujoco_parameters_from_args moved to "
+                      "drake_grasp.cli_verify (the command line)", DeprecationWarning,
+                      stacklevel=2)
+        from ..cli_verify import mujoco_parameters_from_args
+
+        return mujoco_parameters_from_args
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -545,15 +545,3 @@ def _failed(hand: HandDescription, grasp: Any, params: MujocoParameters, reason:
         grasp_rank=int(getattr(grasp, "rank", -1)), timed_out=False, seconds=seconds,
         cpu_seconds=0.0, params={"engine": "mujoco", **params.to_dict()}, mode=MODE,
         disturbance=DISTURBANCE)
-
-
-
-def mujoco_parameters_from_args(args: Any) -> MujocoParameters:
-    """:class:`MujocoParameters` from ``drake-grasp verify --engine mujoco``'s options: the
-    main settings or ``--bodex-paper``, ``--closing``, and ``--sim-friction`` when given."""
-    changes: dict[str, Any] = {"closing": getattr(args, "closing", "planned")}
-    if getattr(args, "sim_friction", None) is not None:
-        changes["friction"] = float(args.sim_friction)
-    if getattr(args, "bodex_paper", False):
-        return MujocoParameters.bodex_paper(**changes)
-    return MujocoParameters(**changes)
