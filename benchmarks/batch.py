@@ -105,7 +105,7 @@ def time_to_no(hand: str, fingers: list[int]) -> list[dict]:
     cases = {"wood block 0.1 m, 0.73 kg": ((0.1, 0.1, 0.1), 0.73),
              "box 0.4 m, 0.3 kg": ((0.4, 0.4, 0.4), 0.3)}
     planner = dg.GraspPlanner(dg.bundled_hand(hand))
-    off = dg.GraspPlanner(planner.hand, dg.PlannerConfig(fast_no=False))
+    off = dg.GraspPlanner(planner.hand, dg.PlannerParameters(fast_no=False))
     for name, (extents, mass) in cases.items():
         mesh = trimesh.creation.box(extents=extents)
         for _ in range(3):

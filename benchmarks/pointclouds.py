@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> list[dict]:
         world, inputs = inputs_for(path, MASSES[path.stem])
         for hand_name in args.hands:
             planner = dg.GraspPlanner(dg.bundled_hand(hand_name),
-                                      dg.PlannerConfig(time_budget=args.time_budget))
+                                      dg.PlannerParameters(time_budget=args.time_budget))
             radius = planner.hand_parameters(args.fingers).fingertip_radius
             for label in INPUTS:
                 obj, scene, facts = inputs[label]

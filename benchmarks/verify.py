@@ -17,7 +17,7 @@ ranking) and every returned grasp is verified in the Drake simulation
 * ``antipodal`` (n = 2 only): antipodal point pairs (:func:`antipodal_candidates`).
 
 The same budget for every method: each refines candidates in order until K grasps are
-accepted or ``PlannerConfig.max_candidates`` (60) candidates were refined (the planner grows
+accepted or ``PlannerParameters.max_candidates`` (60) candidates were refined (the planner grows
 its batch up to that ceiling; a baseline gets all 60 up front), and every method starts with
 the same warm cache (the object's plant and IK are built before any method is timed). Besides
 the per-CPU-second figure, the table gives verified grasps per refined candidate.

@@ -47,7 +47,7 @@ if TYPE_CHECKING:
     from .objects import GraspObject, load_object
     from .parameters import PipelineParameters
     from .pipeline import ContactPlan, plan_contacts
-    from .planner import GraspPlanner, PlannerConfig, PlanResult, RefinedGrasp
+    from .planner import GraspPlanner, PlannerParameters, PlanResult, RefinedGrasp
     from .simulate import VerificationParameters, VerificationResult, verify
     from .viz.viewer import GraspViewer, show, write_html
 
@@ -55,8 +55,11 @@ if TYPE_CHECKING:
 _API = {
     "load_object": "objects", "GraspObject": "objects",
     "load_hand": "hands", "HandDescription": "hands",
-    "GraspPlanner": "planner", "PlannerConfig": "planner", "PlanResult": "planner",
+    "GraspPlanner": "planner", "PlannerParameters": "planner", "PlanResult": "planner",
     "RefinedGrasp": "planner",
+    # PlannerParameters' old name (before issue 11): the same class, resolved without a
+    # warning but left out of __all__ so the API lists one name.
+    "PlannerConfig": "planner",
     "PipelineParameters": "parameters", "IKParameters": "ik",
     "plan_contacts": "pipeline", "ContactPlan": "pipeline",
     "verify": "simulate", "VerificationParameters": "simulate",
@@ -135,7 +138,7 @@ __all__ = [
     "ObjectLoadError",
     "PipelineParameters",
     "PlanResult",
-    "PlannerConfig",
+    "PlannerParameters",
     "RefinedGrasp",
     "VerificationParameters",
     "VerificationResult",

@@ -92,7 +92,7 @@ class BatchTask:
     grasps_wanted: int
     seed: int
     verify: bool
-    config: Any = None  # a PlannerConfig, or None for the default
+    config: Any = None  # a PlannerParameters, or None for the default
 
     @property
     def result(self) -> str:
@@ -191,10 +191,10 @@ def make_tasks(objects: Sequence[tuple[Path, float | None]], hands: Sequence[str
     planner configuration."""
     from ._json import jsonable
     from .hands import load_hand
-    from .planner import PlannerConfig
+    from .planner import PlannerParameters
 
-    if config is not None and not isinstance(config, PlannerConfig):
-        raise InvalidParameterError(f"config must be a PlannerConfig, got {type(config)}")
+    if config is not None and not isinstance(config, PlannerParameters):
+        raise InvalidParameterError(f"config must be a PlannerParameters, got {type(config)}")
     settings = jsonable(config.to_dict()) if config is not None else None
 
     if not isinstance(grasps, int) or grasps < 1:
@@ -414,9 +414,9 @@ def plan_many(objects: Iterable[str | Path | tuple[str | Path, float]],
         masses: object mass (kg) by file stem.
         timeout: seconds a task may run before it is cancelled and recorded as timed out
             (its worker is restarted); None: no limit.
-        time_budget: the planner's refinement budget per task (``PlannerConfig.time_budget``,
+        time_budget: the planner's refinement budget per task (``PlannerParameters.time_budget``,
             replacing ``config``'s).
-        config: the :class:`~drake_grasp.planner.PlannerConfig` of every task (default: the
+        config: the :class:`~drake_grasp.planner.PlannerParameters` of every task (default: the
             planner's defaults).
         retry_errors: run again the tasks whose row has an error.
         progress: a tqdm bar on stderr (tasks, throughput, grasps per hour).
@@ -438,9 +438,9 @@ def plan_many(objects: Iterable[str | Path | tuple[str | Path, float]],
     if time_budget is not None:
         from dataclasses import replace
 
-        from .planner import PlannerConfig
+        from .planner import PlannerParameters
 
-        config = replace(config or PlannerConfig(), time_budget=time_budget)
+        config = replace(config or PlannerParameters(), time_budget=time_budget)
     tasks, notes = make_tasks(collect_objects(objects, masses), hands, list(fingers), grasps,
                               seed=seed, verify=verify, config=config)
     out = Path(out)

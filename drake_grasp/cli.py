@@ -458,14 +458,14 @@ def _plan(args: argparse.Namespace) -> int:
     """``drake-grasp plan``: OK when grasps were found (and, with ``--verify``, at least one
     passed), NO_GRASP when none, NOT_VERIFIED when every returned grasp failed."""
     from .objects import load_object
-    from .planner import GraspPlanner, PlannerConfig
+    from .planner import GraspPlanner, PlannerParameters
 
     obj = load_object(args.object, scale=args.scale, mass=args.mass, cog=args.cog,
                       cloud=_cloud_parameters(args), largest_body=args.largest_body)
     scene = _scene(args, obj)
     if scene is not None:
         scene.check_resting(obj)  # a clear error before any planning
-    config = PlannerConfig(pipeline=PipelineParameters(friction=args.friction),
+    config = PlannerParameters(pipeline=PipelineParameters(friction=args.friction),
                            max_finger_force=args.max_finger_force, time_budget=args.time_budget,
                            aperture_fraction=args.aperture_fraction)
     planner = GraspPlanner(args.hand, config)

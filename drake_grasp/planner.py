@@ -69,8 +69,9 @@ RESULT_FORMAT = "drake_grasp.PlanResult/1"
 
 
 @dataclass(frozen=True)
-class PlannerConfig:
-    """Configuration of :class:`GraspPlanner` **[ours]**.
+class PlannerParameters:
+    """The parameters of :class:`GraspPlanner` **[ours]** (``PlannerConfig`` is its old name,
+    still accepted).
 
     Attributes:
         pipeline: the contact pipeline's parameters (friction, bands, ...); its ``num_grasps``
@@ -131,37 +132,43 @@ class PlannerConfig:
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_candidates, int) or self.max_candidates < 1:
-            raise InvalidParameterError("PlannerConfig.max_candidates must be an int >= 1")
+            raise InvalidParameterError("PlannerParameters.max_candidates must be an int >= 1")
         if not isinstance(self.candidates_per_grasp, int) or self.candidates_per_grasp < 1:
-            raise InvalidParameterError("PlannerConfig.candidates_per_grasp must be an int >= 1")
+            raise InvalidParameterError(
+                "PlannerParameters.candidates_per_grasp must be an int >= 1")
         for name in ("max_finger_force", "torque_arm", "squeeze_safety"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise InvalidParameterError(f"PlannerConfig.{name} must be > 0, got {value!r}")
+                raise InvalidParameterError(f"PlannerParameters.{name} must be > 0, got {value!r}")
         if not (isinstance(self.push_factor, (int, float)) and math.isfinite(self.push_factor)
                 and self.push_factor >= 0):
-            raise InvalidParameterError("PlannerConfig.push_factor must be >= 0")
+            raise InvalidParameterError("PlannerParameters.push_factor must be >= 0")
         if self.max_torque_ratio is not None and not self.max_torque_ratio > 0:
-            raise InvalidParameterError("PlannerConfig.max_torque_ratio must be > 0 or None")
+            raise InvalidParameterError("PlannerParameters.max_torque_ratio must be > 0 or None")
         if self.aperture_fraction is not None and not 0 < self.aperture_fraction <= 1:
-            raise InvalidParameterError("PlannerConfig.aperture_fraction must be in (0, 1]")
+            raise InvalidParameterError("PlannerParameters.aperture_fraction must be in (0, 1]")
         if not (math.isfinite(self.spacing_clearance) and self.spacing_clearance >= 0):
-            raise InvalidParameterError("PlannerConfig.spacing_clearance must be >= 0")
+            raise InvalidParameterError("PlannerParameters.spacing_clearance must be >= 0")
         if self.time_budget is not None and not self.time_budget > 0:
-            raise InvalidParameterError("PlannerConfig.time_budget must be > 0 or None")
+            raise InvalidParameterError("PlannerParameters.time_budget must be > 0 or None")
 
     def to_dict(self) -> dict:
         data = asdict(self)
         return data
 
     @classmethod
-    def from_dict(cls, data: dict) -> PlannerConfig:
+    def from_dict(cls, data: dict) -> PlannerParameters:
         data = dict(data)
         data["pipeline"] = PipelineParameters(**data["pipeline"])
         data["ik"] = IKParameters(**data["ik"])
         if data.get("approach") is not None:
             data["approach"] = ApproachParameters(**data["approach"])
         return cls(**data)
+
+
+#: The old name of :class:`PlannerParameters` (before issue 11 gave every settings class the one
+#: suffix ``Parameters``); the same class, kept so existing code runs unchanged.
+PlannerConfig = PlannerParameters
 
 
 @dataclass(frozen=True)
@@ -355,7 +362,7 @@ class PlanResult:
         object_info: the object's name, source, mass properties, mesh hash.
         hand_info: the hand's model path, name, fingers, joints and derived parameters.
         n_fingers, seed: as asked.
-        config: the :class:`PlannerConfig` used.
+        config: the :class:`PlannerParameters` used.
         version: drake_grasp's version.
         verifications: each grasp's verdict (aligned with ``grasps``; a JSON-ready summary:
             passed, reason, per-direction motion, squeeze, protocol parameters; no
@@ -372,7 +379,7 @@ class PlanResult:
     hand_info: dict
     n_fingers: int
     seed: int
-    config: PlannerConfig
+    config: PlannerParameters
     version: str = _version
     verifications: list[dict] | None = None
     scene: Scene | None = None
@@ -441,7 +448,7 @@ class PlanResult:
         for section, build in (
                 ("contact_report", lambda d: PlanReport(**d)),
                 ("refinement", RefinementReport.from_dict),
-                ("config", PlannerConfig.from_dict),
+                ("config", PlannerParameters.from_dict),
                 ("scene", lambda d: Scene.from_dict(d) if d else None)):
             try:
                 parts[section] = build(data.get(section))
@@ -509,20 +516,20 @@ class GraspPlanner:
     """
 
     def __init__(self, hand: HandDescription | str | Path,
-                 config: PlannerConfig | None = None) -> None:
+                 config: PlannerParameters | None = None) -> None:
         self.hand = hand if isinstance(hand, HandDescription) else load_hand(hand)
-        # ``config or PlannerConfig()`` would turn a wrong but empty config ({}) into defaults.
-        self.config = PlannerConfig() if config is None else config
-        if not isinstance(self.config, PlannerConfig):
+        # ``config or PlannerParameters()`` would turn a wrong but empty config ({}) into defaults.
+        self.config = PlannerParameters() if config is None else config
+        if not isinstance(self.config, PlannerParameters):
             raise InvalidParameterError(
-                f"config must be a PlannerConfig, got {type(self.config).__name__}")
+                f"config must be a PlannerParameters, got {type(self.config).__name__}")
         self._systems: dict[str, tuple[HandObjectPlant, HandIK]] = {}
         self._hand_parameters: dict[tuple[int, float, float], HandParameters] = {}
 
     @property
     def aperture_fraction(self) -> float:
         """The fraction of the derived aperture the contact pipeline uses
-        (``PlannerConfig.aperture_fraction``; automatic when None)."""
+        (``PlannerParameters.aperture_fraction``; automatic when None)."""
         if self.config.aperture_fraction is not None:
             return float(self.config.aperture_fraction)
         return 1.0 if self.hand.detection.get("palm_normal") == "gripper" else 0.6
@@ -591,7 +598,7 @@ class GraspPlanner:
         and the approach keep clear of the table and the obstacles, and the design loads
         use the scene's gravity. ``progress(done, total)`` is called after each candidate
         is refined.
-        ``PlannerConfig.time_budget`` covers the whole call (loading, the contact pipeline,
+        ``PlannerParameters.time_budget`` covers the whole call (loading, the contact pipeline,
         the convex decomposition, refinement): the decomposition is stopped when the budget
         runs out, and refinement starts no new solver program after it (the overrun is at
         most one bounded IK program, or a contact-pipeline stage); the report says when the

@@ -53,8 +53,9 @@ from .objects import GraspObject
 
 
 @dataclass(frozen=True)
-class ReachConfig:
-    """Settings of the fast "no" (module docstring). ``enabled=False`` turns it off."""
+class ReachParameters:
+    """Settings of the fast "no" (module docstring). ``enabled=False`` turns it off.
+    ``ReachConfig`` is its old name."""
 
     enabled: bool = True
     margin: float = 0.005
@@ -65,6 +66,10 @@ class ReachConfig:
     torque_factor: float = 1.5
     patience: int | None = None
     min_torque_rejections: int = 3
+
+
+#: The old name of :class:`ReachParameters` (before issue 11); the same class.
+ReachConfig = ReachParameters
 
 
 _PAIR_CACHE: dict[str, dict[tuple[str, str], float]] = {}
@@ -124,8 +129,8 @@ class Screen:
     check (:meth:`rejects`) and the stop rule (:meth:`should_stop`); module docstring."""
 
     def __init__(self, planner: Any, obj: GraspObject, n_fingers: int,
-                 config: ReachConfig | None = None) -> None:
-        self.config = config or ReachConfig()
+                 config: ReachParameters | None = None) -> None:
+        self.config = config or ReachParameters()
         self.hand: HandDescription = planner.hand
         self.obj = obj
         self.n_fingers = n_fingers

@@ -229,7 +229,7 @@ class VerificationParameters:
             kp = 1, its LEAP kp = 3, the Shadow hand 0.5-2), chosen for stability at its time
             step, not a property of the hand; on hardware the user's controller sets them.
             What the hand physically can do is press up to its joints' effort limits, and that
-            is what the planner checks (``PlannerConfig.max_torque_ratio``, the squeeze
+            is what the planner checks (``PlannerParameters.max_torque_ratio``, the squeeze
             included: a grasp whose squeeze needs more than the effort limits is rejected
             there, with the joint named) and what this test lets the fingers do. With "model"
             gains a soft servo may not reach the squeeze within ``max_squeeze_travel``; the

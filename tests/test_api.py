@@ -28,6 +28,26 @@ def test_names_that_left_the_api_warn_with_their_new_home():
         dg.__getattr__("no_such_name")
 
 
+def test_every_settings_class_ends_in_parameters_and_the_old_names_still_work():
+    """One suffix for settings classes (issue 11): no class of the package is named
+    ``...Config``; PlannerConfig and ReachConfig, the old names, are the same classes."""
+    import re
+    from pathlib import Path
+
+    from drake_grasp import reach
+
+    package = Path(dg.__file__).parent
+    configs = [f"{path.relative_to(package)}: {name}" for path in package.rglob("*.py")
+               for name in re.findall(r"^class (\w+Config)\b", path.read_text(), re.M)]
+    assert configs == []
+    assert dg.PlannerConfig is dg.PlannerParameters and "PlannerParameters" in dg.__all__
+    from drake_grasp import PlannerConfig
+
+    assert PlannerConfig is dg.PlannerParameters
+    assert reach.ReachConfig is reach.ReachParameters
+    assert dg.PlannerConfig(time_budget=2.0) == dg.PlannerParameters(time_budget=2.0)
+
+
 def test_import_does_not_load_drake():
     code = "import sys, drake_grasp; print('pydrake' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

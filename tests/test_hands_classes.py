@@ -164,6 +164,6 @@ def test_gripper_keeps_its_whole_stroke_in_the_contact_pipeline(tmp_path, privat
     # A dexterous hand's derived span (fingers spread flat) is cut; an explicit fraction wins.
     shipped = dg.GraspPlanner(MODELS / "three_finger_hand.sdf")
     assert shipped.aperture_fraction == 0.6
-    forced = dg.GraspPlanner(hand, dg.PlannerConfig(aperture_fraction=0.5))
+    forced = dg.GraspPlanner(hand, dg.PlannerParameters(aperture_fraction=0.5))
     assert forced.hand_parameters(2).max_aperture == pytest.approx(
         0.5 * hand.parameters.max_aperture)

@@ -100,7 +100,7 @@ def test_same_seed_same_result(human):
 
 
 def test_time_budget_stops_refinement():
-    config = dg.PlannerConfig(time_budget=1e-6)
+    config = dg.PlannerParameters(time_budget=1e-6)
     planner = dg.GraspPlanner(MODELS / "human_hand.sdf", config)
     result = planner.plan(dg.bundled_object("mug"), n_fingers=3, num_grasps=5)
     assert result.refinement.budget_exhausted
@@ -149,7 +149,7 @@ def test_too_heavy_object_gets_no_grasp_and_the_joint_that_is_too_weak(allegro):
     message = result.refinement.message
     assert "need more joint torque than the hand's effort limits" in message
     assert "N m" in message and "algr_rh_" in message, message
-    kept = dg.GraspPlanner(allegro.hand, dg.PlannerConfig(max_torque_ratio=None)).plan(
+    kept = dg.GraspPlanner(allegro.hand, dg.PlannerParameters(max_torque_ratio=None)).plan(
         heavy, n_fingers=3, num_grasps=1)
     assert kept.grasps and not kept.grasps[0].torques_within_limits
     assert kept.grasps[0].torque_ratio > 1.0

@@ -90,7 +90,7 @@ def test_the_stop_rule_waits_for_evidence_and_a_clear_margin(four_finger):
     # (b), off by default: after 12, the reached ones all torque-limited, however close
     reached = _report(12, needs=(0.8, 1.2, 3.0, 1.0), ik_failed=8)
     assert screen.should_stop(reached, accepted=0) is None
-    screen = reach.Screen(four_finger, screen.obj, 3, reach.ReachConfig(patience=12))
+    screen = reach.Screen(four_finger, screen.obj, 3, reach.ReachParameters(patience=12))
     assert "could not reach 8" in screen.should_stop(reached, accepted=0)
     assert screen.should_stop(_report(11, needs=(0.8,) * 4, ik_failed=7), accepted=0) is None
     assert screen.should_stop(_report(12, needs=(0.8,) * 2, ik_failed=10), accepted=0) is None
@@ -118,7 +118,7 @@ def test_too_heavy_object_stops_early_with_the_reason(four_finger):
     assert not result.grasps
     assert "too heavy" in report.stopped and "too heavy" in report.message
     assert report.refined < 30  # IK did not run for every candidate (60 without the rule)
-    off = dg.GraspPlanner(four_finger.hand, dg.PlannerConfig(fast_no=False))
+    off = dg.GraspPlanner(four_finger.hand, dg.PlannerParameters(fast_no=False))
     assert off.config.fast_no is False
 
 

@@ -304,7 +304,7 @@ def test_seeds_and_counts_must_be_integers():
 
 
 def test_an_empty_config_is_an_error_not_the_defaults():
-    with pytest.raises(dg.InvalidParameterError, match="config must be a PlannerConfig"):
+    with pytest.raises(dg.InvalidParameterError, match="config must be a PlannerParameters"):
         dg.GraspPlanner(THREE_FINGER, config={})
 
 

@@ -33,7 +33,7 @@ def private_cache(tmp_path, monkeypatch) -> Iterator[Path]:
 @pytest.mark.slow  # wall-clock budgets of 1-2 s: needs an idle machine
 def test_the_budget_covers_the_convex_decomposition(private_cache):
     obj = dg.load_object(MUG)  # CoACD takes several seconds on it
-    planner = dg.GraspPlanner(THREE_FINGER, dg.PlannerConfig(time_budget=1.0))
+    planner = dg.GraspPlanner(THREE_FINGER, dg.PlannerParameters(time_budget=1.0))
     start = time.perf_counter()
     result = planner.plan(obj, n_fingers=3, num_grasps=1)
     wall = time.perf_counter() - start
@@ -48,7 +48,7 @@ def test_the_budget_bounds_refinement(private_cache):
     obj = dg.load_object(MUG)
     decomposition.convex_pieces(obj.mesh, obj.mesh_hash)  # cached: refinement is what is cut
     for budget in (0.5, 2.0):
-        planner = dg.GraspPlanner(dg.bundled_hand(), dg.PlannerConfig(time_budget=budget))
+        planner = dg.GraspPlanner(dg.bundled_hand(), dg.PlannerParameters(time_budget=budget))
         start = time.perf_counter()
         result = planner.plan(obj, n_fingers=3, num_grasps=50)  # more than the budget allows
         wall = time.perf_counter() - start
