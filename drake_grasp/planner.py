@@ -424,8 +424,9 @@ class PlanResult:
         }
 
     def to_json(self, path: str | Path | None = None, indent: int | None = 1) -> str:
-        """The result as JSON (written to ``path`` when given). :meth:`load` reads it back
-        exactly: floats are written with Python's shortest round-trip repr."""
+        """The result as JSON (written to ``path`` when given). :meth:`load` (the file) and
+        :meth:`from_json` (the text) read it back exactly: floats are written with Python's
+        shortest round-trip repr."""
         text = json.dumps(self.to_dict(), indent=indent, allow_nan=True)
         if path is not None:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -470,14 +471,22 @@ class PlanResult:
         )
 
     @classmethod
-    def load(cls, source: str | Path) -> PlanResult:
-        """Read a result written by :meth:`to_json` (a path or the JSON text), validated
-        (:meth:`from_dict`). Raises ResultFileError for a missing, unreadable or invalid
-        file, naming what is wrong."""
+    def load(cls, path: str | Path) -> PlanResult:
+        """Read the file ``path`` written by :meth:`to_json`, validated (:meth:`from_dict`).
+        Raises ResultFileError for a missing, unreadable or invalid file, naming what is
+        wrong (JSON text given as the path too: :meth:`from_json` reads text)."""
         from .result_schema import read_document
 
-        data, label = read_document(source, "plan result")
+        data, label = read_document(path, "plan result", "PlanResult.from_json")
         return cls.from_dict(data, label=label)
+
+    @classmethod
+    def from_json(cls, text: str) -> PlanResult:
+        """The result of the JSON text :meth:`to_json` returned, validated
+        (:meth:`from_dict`); ResultFileError when it is not a valid plan result."""
+        from .result_schema import parse_document
+
+        return cls.from_dict(parse_document(text, "plan result"), label="the JSON text")
 
 
 @dataclass

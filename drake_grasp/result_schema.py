@@ -1,5 +1,6 @@
 """The schema of the result files: what :meth:`drake_grasp.planner.PlanResult.load` and
-:func:`drake_grasp.simulate.load_verifications` accept.
+:func:`drake_grasp.simulate.load_verifications` accept (and their readers of JSON text,
+``PlanResult.from_json`` and ``simulate.verifications_from_json``).
 
 A file is validated whole before any of it is used (pydantic models, strict types: a string
 is not a number, a bool is not an integer): every required key present, every number finite
@@ -253,29 +254,45 @@ def _describe(error: ValidationError) -> str:
     return f"{location}: {message}{more}"
 
 
-def read_document(source: str | Path, what: str) -> tuple[Any, str]:
-    """The JSON document of ``source`` (a path, or the JSON text itself when it starts with
-    ``{``) and a label for messages. Raises ResultFileError for a missing file, a directory,
-    a file that is not UTF-8 text or not JSON."""
-    text = str(source)
-    label = "the JSON text"
-    if not text.lstrip().startswith("{"):
-        path = Path(source)
-        label = str(path)
-        if not path.exists():
-            raise ResultFileError(f"{what} file not found: {path}")
-        if path.is_dir():
-            raise ResultFileError(f"{path} is a directory, not a {what} file")
-        try:
-            text = path.read_text(encoding="utf-8")
-        except UnicodeDecodeError as error:
-            raise ResultFileError(f"{path} is not a {what} file: it is not UTF-8 text "
-                                  "(binary data?)") from error
-        except OSError as error:
-            raise ResultFileError(f"cannot read {path}: {error.strerror or error}") from error
+def read_document(path: str | Path, what: str, text_reader: str) -> tuple[Any, str]:
+    """The JSON document in the file ``path`` and a label for messages (the path). Raises
+    ResultFileError for a missing file, a directory, a file that is not UTF-8 text or not JSON,
+    and for JSON text given instead of a path (``text_reader`` names the function that parses
+    text, for the message: a path is never guessed to be the document itself)."""
+    path = Path(path)
+    label = str(path)
     try:
-        return json.loads(text), label
-    except (json.JSONDecodeError, RecursionError) as error:
+        exists = path.exists()
+    except (OSError, ValueError):  # a name too long for a path, a NUL byte: no such file
+        exists = False
+    if not exists:
+        if label.lstrip().startswith("{"):
+            shown = label if len(label) <= 40 else label[:37] + "..."
+            raise ResultFileError(f"{what} file not found: {shown!r} looks like JSON text; use "
+                                  f"{text_reader}(text) to read text, this function reads a "
+                                  "file")
+        raise ResultFileError(f"{what} file not found: {path}")
+    if path.is_dir():
+        raise ResultFileError(f"{path} is a directory, not a {what} file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as error:
+        raise ResultFileError(f"{path} is not a {what} file: it is not UTF-8 text "
+                              "(binary data?)") from error
+    except OSError as error:
+        raise ResultFileError(f"cannot read {path}: {error.strerror or error}") from error
+    return parse_document(text, what, label), label
+
+
+def parse_document(text: str | bytes, what: str, label: str = "the JSON text") -> Any:
+    """The JSON document of ``text``. Raises ResultFileError when it is not JSON (``label``
+    names the text in the message)."""
+    if not isinstance(text, (str, bytes, bytearray)):
+        raise ResultFileError(f"{label} is not JSON text: got a {type(text).__name__} (a file "
+                              "is read by load)")
+    try:
+        return json.loads(text)
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as error:
         raise ResultFileError(f"{label} is not valid JSON ({error}); a {what} file is the "
                               "JSON drake-grasp wrote") from error
 

@@ -2204,13 +2204,29 @@ def verifications_to_json(results: Sequence[VerificationResult], path: str | Pat
     return text
 
 
-def load_verifications(source: str | Path) -> list[VerificationResult]:
-    """Read :func:`verifications_to_json` output (a path or the text). Raises
-    ResultFileError for a missing, unreadable or invalid file, naming what is wrong."""
-    from .result_schema import VerificationFileSchema, check_format, read_document, validate
+def load_verifications(path: str | Path) -> list[VerificationResult]:
+    """Read the file ``path`` written by :func:`verifications_to_json`. Raises ResultFileError
+    for a missing, unreadable or invalid file, naming what is wrong (JSON text given as the
+    path too: :func:`verifications_from_json` reads text)."""
+    from .result_schema import read_document
+
+    data, label = read_document(path, "verification", "verifications_from_json")
+    return _verifications_from_dict(data, label)
+
+
+def verifications_from_json(text: str) -> list[VerificationResult]:
+    """The verifications of the JSON text :func:`verifications_to_json` returned;
+    ResultFileError when it is not a valid verification document."""
+    from .result_schema import parse_document
+
+    return _verifications_from_dict(parse_document(text, "verification"), "the JSON text")
+
+
+def _verifications_from_dict(data: Any, label: str) -> list[VerificationResult]:
+    """The verifications of a :func:`verifications_to_json` document, validated whole."""
+    from .result_schema import VerificationFileSchema, check_format, validate
 
     what = "drake_grasp verification file"
-    data, label = read_document(source, "verification")
     check_format(data, VERIFICATION_FORMAT, label, what)
     validate(VerificationFileSchema, data, label, what)
     results = []
@@ -2254,6 +2270,7 @@ __all__ = [
     "hand_and_object_for",
     "load_verifications",
     "resolve_mode",
+    "verifications_from_json",
     "verifications_to_json",
     "verify",
     "verify_grasp",

@@ -79,7 +79,7 @@ def test_unreachable_targets_stop_at_the_joint_limits(planned):
 
 def test_postures_survive_the_json_and_older_files_load(planned):
     _, _, plan = planned
-    again = dg.PlanResult.load(plan.to_json())
+    again = dg.PlanResult.from_json(plan.to_json())
     for a, b in zip(again.grasps, plan.grasps, strict=True):
         np.testing.assert_array_equal(a.ik_pregrasp_joint_positions,
                                       b.ik_pregrasp_joint_positions)

@@ -124,7 +124,7 @@ def test_a_grasp_without_pregrasp_and_approach_gets_the_defaults(allegro, light_
 
 
 def test_pick_result_json_round_trip(picked):
-    back = simulate.load_verifications(simulate.verifications_to_json([picked]))[0]
+    back = simulate.verifications_from_json(simulate.verifications_to_json([picked]))[0]
     assert back.mode == "pick" and back.passed == picked.passed
     assert back.pick == dataclasses.replace(back.pick)  # a PickReport, not a dict
     np.testing.assert_array_equal(back.pick.X_WO, picked.pick.X_WO)

@@ -11,6 +11,7 @@ from conftest import ALLEGRO, MODELS, require, sphere_mesh, ycb_object
 
 import drake_grasp as dg
 from drake_grasp.cli import main
+from drake_grasp.errors import ResultFileError
 
 # Boxes, bottle, banana, apple, brick at their measured masses. (The 411 g cracker box 003 is
 # too heavy for these hands' fingertips against a 1 m g push: see the torque-rejection test.)
@@ -80,6 +81,14 @@ def test_result_json_round_trip_is_exact(human, tmp_path):
     text = result.to_json(path)
     again = dg.PlanResult.load(path)
     assert again.to_json() == text
+    # load reads a file only, from_json text only (issue 11: no guessing from a leading "{").
+    assert dg.PlanResult.load(str(path)).to_json() == text
+    assert dg.PlanResult.from_json(text).to_json() == text
+    with pytest.raises(ResultFileError, match=r"looks like JSON text; use "
+                       r"PlanResult\.from_json\(text\)"):
+        dg.PlanResult.load(text)
+    with pytest.raises(ResultFileError, match="the JSON text is not valid JSON"):
+        dg.PlanResult.from_json(str(path))
     assert len(again.grasps) == len(result.grasps)
     for a, b in zip(result.grasps, again.grasps, strict=True):
         np.testing.assert_array_equal(a.joint_positions, b.joint_positions)
@@ -119,6 +128,11 @@ def test_bad_result_file(tmp_path):
     (tmp_path / "other.json").write_text('{"format": "something else"}')
     with pytest.raises(dg.InvalidParameterError, match="not a drake_grasp plan result"):
         dg.PlanResult.load(tmp_path / "other.json")
+    with pytest.raises(ResultFileError, match="looks like JSON text; use "
+                       r"PlanResult\.from_json"):
+        dg.PlanResult.load('{"format": "something else"}')
+    with pytest.raises(ResultFileError, match="not a drake_grasp plan result"):
+        dg.PlanResult.from_json('{"format": "something else"}')
 
 
 def test_cli_plan_writes_a_loadable_result(tmp_path, capsys):

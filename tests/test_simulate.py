@@ -23,6 +23,7 @@ from conftest import (
 
 import drake_grasp as dg
 from drake_grasp import baselines, cli_verify, simulate
+from drake_grasp.errors import ResultFileError
 from drake_grasp.simulate import (
     SimulationDivergedError,
     VerificationParameters,
@@ -182,13 +183,30 @@ def test_trajectories_and_json_round_trip(held):
     d = held.directions[0]
     assert d.times is d.trajectory.times and d.object_poses.shape[1] == 7
     assert d.hand_q.shape == d.trajectory.hand_joints.shape
-    back = simulate.load_verifications(simulate.verifications_to_json([held]))[0]
+    back = simulate.verifications_from_json(simulate.verifications_to_json([held]))[0]
     assert back.passed == held.passed and back.reason == held.reason
     for a, b in zip(back.directions, held.directions, strict=True):
         assert a.translation == b.translation and a.lost_contact == b.lost_contact
         np.testing.assert_array_equal(a.trajectory.object_pose, b.trajectory.object_pose)
         np.testing.assert_array_equal(a.trajectory.contacts, b.trajectory.contacts)
     np.testing.assert_array_equal(back.X_W_root, held.X_W_root)
+
+
+def test_verifications_load_a_file_and_from_json_parses_text(held, tmp_path):
+    """load_verifications reads a file only, verifications_from_json text only: JSON text
+    given as a path is a clear error, not a file-not-found about a strange path."""
+    path = tmp_path / "v.json"
+    text = simulate.verifications_to_json([held], path)
+    assert [v.reason for v in simulate.load_verifications(path)] == [held.reason]
+    assert [v.reason for v in simulate.load_verifications(str(path))] == [held.reason]
+    assert [v.reason for v in simulate.verifications_from_json(text)] == [held.reason]
+    with pytest.raises(ResultFileError, match="looks like JSON text; use "
+                       r"verifications_from_json\(text\)"):
+        simulate.load_verifications(text)
+    with pytest.raises(ResultFileError, match="not valid JSON"):
+        simulate.verifications_from_json(str(path))
+    with pytest.raises(ResultFileError, match="file not found"):
+        simulate.load_verifications(tmp_path / "none.json")
 
 
 def test_deterministic(planner, sphere, sphere_plan, held):

@@ -107,7 +107,7 @@ def test_a_failed_verification_is_written_as_json(monkeypatch, plan, planner, mu
 def test_a_failed_verification_round_trips_through_json(monkeypatch, plan, planner, mug):
     _crash_on(monkeypatch, {0, 1}, RuntimeError("boom"))
     results = simulate.verify_result(plan, planner.hand, mug)
-    again = simulate.load_verifications(simulate.verifications_to_json(results))
+    again = simulate.verifications_from_json(simulate.verifications_to_json(results))
     assert [r.reason for r in again] == [r.reason for r in results]
     assert all(isinstance(r, VerificationResult) and not r.passed for r in again)
     assert again[0].squeeze_forces.shape == (3, 3)

@@ -319,7 +319,7 @@ def test_plan_result_load_names_the_field(mug_result, tmp_path):
     data = mug_result.to_dict()
     data["grasps"][0]["joint_positions"][0] = math.nan
     with pytest.raises(ResultFileError, match=r"grasps\.0\.joint_positions\.0"):
-        dg.PlanResult.load(json.dumps(data))
+        dg.PlanResult.from_json(json.dumps(data))
     with pytest.raises(ResultFileError, match="is a directory"):
         dg.PlanResult.load(tmp_path)
     binary = tmp_path / "binary.json"
@@ -328,7 +328,7 @@ def test_plan_result_load_names_the_field(mug_result, tmp_path):
         dg.PlanResult.load(binary)
     with pytest.raises(ResultFileError, match="null"):
         dg.PlanResult.from_dict(None)
-    assert dg.PlanResult.load(mug_result.to_json()).to_json() == mug_result.to_json()
+    assert dg.PlanResult.from_json(mug_result.to_json()).to_json() == mug_result.to_json()
 
 
 def test_nan_joint_positions_never_reach_drake(mug_result):
