@@ -141,11 +141,13 @@ class ContactPlan:
 
 
 class ContactPlanner:
-    """Plans contact sets on one object for any finger count (METHOD part A): fingertip
-    points and normals with their quality indices, from hand parameters alone (fingertip
-    radius, aperture, palm size); no hand model, no kinematics. For postures of a real hand
-    (inverse kinematics, contact forces, torques) use :class:`drake_grasp.GraspPlanner`,
-    which starts from these contact sets.
+    """Contact sets only (METHOD part A): no hand model; :class:`~drake_grasp.GraspPlanner`
+    refines them into a hand's postures.
+
+    Plans contact sets on one object for any finger count: fingertip points and normals with
+    their quality indices, from hand parameters alone (fingertip radius, aperture, palm size);
+    no kinematics. For postures of a real hand (inverse kinematics, contact forces, torques)
+    use :class:`drake_grasp.GraspPlanner`, which starts from these contact sets.
 
     Args:
         obj: a :class:`GraspObject`, a mesh path or a ``trimesh.Trimesh`` (loaded with

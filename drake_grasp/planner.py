@@ -511,7 +511,10 @@ class _Refined:
 
 
 class GraspPlanner:
-    """Plans grasps one real hand can make (METHOD parts A and B): the contact sets of
+    """Contact sets refined with one hand's model (METHOD parts A and B): postures, forces,
+    torques; :class:`~drake_grasp.pipeline.ContactPlanner` gives the contact sets only.
+
+    Plans grasps one real hand can make: the contact sets of
     :class:`~drake_grasp.pipeline.ContactPlanner` (part A), each turned into a hand posture
     by inverse kinematics on the hand's model, with contact forces in friction cones and
     joint torques within the hand's effort limits (part B).

@@ -48,6 +48,17 @@ def test_every_settings_class_ends_in_parameters_and_the_old_names_still_work():
     assert dg.PlannerConfig(time_budget=2.0) == dg.PlannerParameters(time_budget=2.0)
 
 
+def test_the_two_planners_say_which_is_which_first():
+    """ContactPlanner (contact sets only) and GraspPlanner (refined with a hand's model): each
+    docstring's summary says which it is and names the other."""
+    from drake_grasp.pipeline import ContactPlanner
+
+    contact = " ".join(ContactPlanner.__doc__.split("\n\n")[0].split())
+    grasp = " ".join(dg.GraspPlanner.__doc__.split("\n\n")[0].split())
+    assert contact.startswith("Contact sets only") and "GraspPlanner" in contact
+    assert "hand's model" in grasp and "ContactPlanner` gives the contact sets only" in grasp
+
+
 def test_import_does_not_load_drake():
     code = "import sys, drake_grasp; print('pydrake' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
