@@ -74,7 +74,7 @@ def inputs_for(path: Path, mass: float) -> tuple[dg.GraspObject, dict]:
         obj = dg.load_object(points, mass=mass, name=f"{path.stem}_{label}", cloud=params)
         facts = {"points": len(points), "object_points": len(obj.points), "view": obj.view,
                  "load_seconds": time.perf_counter() - start,
-                 "cog_error_mm": 1000 * float(np.linalg.norm(obj.com - world.com)),
+                 "com_error_mm": 1000 * float(np.linalg.norm(obj.com - world.com)),
                  "assumed_area": float(obj.mesh.area_faces[obj.assumed_faces].sum()
                                        / obj.mesh.area),
                  **{f"{k}_mm": 1000 * v
@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> list[dict]:
 
 
 def _line(row: dict) -> str:
-    fid = (f"{row['chamfer_mm']:6.2f} {row['hausdorff_mm']:6.1f} {row['cog_error_mm']:6.1f}"
+    fid = (f"{row['chamfer_mm']:6.2f} {row['hausdorff_mm']:6.1f} {row['com_error_mm']:6.1f}"
            if "chamfer_mm" in row else f"{'-':>6} {'-':>6} {'-':>6}")
     rate = f"{row['passed'] / row['returned']:.0%}" if row["returned"] else "-"
     return (f"| {row['object']:<22} | {row['hand']:<17} | {row['input']:<6} | {fid} | "

@@ -52,8 +52,8 @@ def _contact_grasp(rank: int, fingers: Sequence[str], points: np.ndarray, normal
         normals=np.asarray(normals, float), region_ids=np.full(n, -1, dtype=int),
         curvature_classes=("unknown",) * n, distribution=math.nan, extension=math.nan,
         curvature=math.nan, isotropy=math.nan, epsilon=math.nan,
-        palm_direction=np.asarray(palm_direction, float), cog_distance=math.nan,
-        candidate_index=rank, through_cog=False)
+        palm_direction=np.asarray(palm_direction, float), com_distance=math.nan,
+        candidate_index=rank, through_com=False)
 
 
 def _random_rotation_about(d: np.ndarray, rng: np.random.Generator) -> np.ndarray:

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ._deprecation import renamed
 from .errors import InvalidParameterError
 from .objects import GraspObject
 from .parameters import FINGER_NAMES, HandParameters, PipelineParameters
@@ -62,8 +63,8 @@ class CandidateSet:
         rays_cast, rays_missed, rays_own_region, rays_leaving_at_thumb: ray statistics.
         thumbs: grasping regions tried as thumb positions (|R_G|).
         snapped: contacts snapped onto a grasping region.
-        through_cog: (N,) True for candidates whose axis is the CoG line ("cog" mode), False
-            for the inward-normal option.
+        through_com: (N,) True for candidates whose axis is the CoG line ("cog" mode), False
+            for the inward-normal option (``through_cog``: its old name, deprecated).
     """
 
     n_fingers: int
@@ -79,7 +80,9 @@ class CandidateSet:
     rays_leaving_at_thumb: int
     thumbs: int
     snapped: int
-    through_cog: np.ndarray
+    through_com: np.ndarray
+
+    through_cog = renamed("through_cog", "through_com")
 
     @property
     def size(self) -> int:
@@ -139,7 +142,7 @@ def generate_candidates(
     axis /= np.maximum(np.linalg.norm(axis, axis=1), 1e-12)[:, None]
     # Cone contacts are the first exits beyond half the CoG's depth along the axis: far enough
     # to cross a cup's cavity, near enough for the wide little-finger cone to land on a ball.
-    cog_depth = 0.5 * np.maximum(0.0, np.einsum("ij,ij->i", obj.com - p_c, axis))
+    com_depth = 0.5 * np.maximum(0.0, np.einsum("ij,ij->i", obj.com - p_c, axis))
 
     step = math.radians(params.directrix_step_deg)
     n_samples = max(1, math.floor(math.pi / step + 1e-9))
@@ -159,7 +162,7 @@ def generate_candidates(
         origin = np.broadcast_to(p_c[:, None, :], direction.shape)
         owner = np.broadcast_to(thumb_ids[:, None], direction.shape[:2])
         leaves_at_thumb = np.einsum("tsk,tk->ts", direction, n_c) >= 0.0
-        depth = np.broadcast_to(cog_depth[:, None] / np.maximum(cos_h[:, :, 0], 1e-6),
+        depth = np.broadcast_to(com_depth[:, None] / np.maximum(cos_h[:, :, 0], 1e-6),
                                 direction.shape[:2])
         flat = _cast(obj, regions, caster, snapper, origin.reshape(-1, 3),
                      direction.reshape(-1, 3), owner.reshape(-1), depth.reshape(-1),
@@ -219,7 +222,7 @@ def generate_candidates(
         rays_leaving_at_thumb=stats["outside"],
         thumbs=len(thumb_ids),
         snapped=stats["snapped"],
-        through_cog=np.full(len(points), mode == "cog"),
+        through_com=np.full(len(points), mode == "cog"),
     )
 
 
@@ -241,7 +244,7 @@ def concatenate_candidates(first: CandidateSet, second: CandidateSet) -> Candida
         rays_leaving_at_thumb=first.rays_leaving_at_thumb + second.rays_leaving_at_thumb,
         thumbs=first.thumbs + second.thumbs,
         snapped=first.snapped + second.snapped,
-        through_cog=np.concatenate([first.through_cog, second.through_cog]),
+        through_com=np.concatenate([first.through_com, second.through_com]),
     )
 
 

@@ -160,8 +160,9 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
                           help="number of fingers, thumb included, 2..5 (default 3)")
     contacts.add_argument("--grasps", "-k", type=int, default=5,
                           help="force-closure grasps wanted (default 5)")
-    contacts.add_argument("--cog", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                          help="override the centre of gravity (metres, mesh frame)")
+    contacts.add_argument("--cog", "--com", dest="com", type=float, nargs=3,
+                          metavar=("X", "Y", "Z"),
+                          help="override the centre of mass (metres, mesh frame)")
     contacts.add_argument("--scale", type=float,
                           help="multiply the mesh coordinates by this (0.001 for millimetres)")
     contacts.add_argument("--density", type=float, default=DEFAULT_DENSITY,
@@ -206,8 +207,9 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
     plan.add_argument("--grasps", "-k", type=int, default=5,
                       help="refined grasps wanted (default 5)")
     plan.add_argument("--out", "-o", type=Path, help="write the PlanResult JSON here")
-    plan.add_argument("--cog", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                      help="override the centre of gravity (metres, mesh frame)")
+    plan.add_argument("--cog", "--com", dest="com", type=float, nargs=3,
+                      metavar=("X", "Y", "Z"),
+                      help="override the centre of mass (metres, mesh frame)")
     plan.add_argument("--scale", type=float, help="multiply the mesh coordinates by this")
     plan.add_argument("--mass", type=float, help="object mass in kg (default: from density)")
     plan.add_argument("--largest-body", action="store_true", help=LARGEST_BODY_HELP)
@@ -460,7 +462,7 @@ def _plan(args: argparse.Namespace) -> int:
     from .objects import load_object
     from .planner import GraspPlanner, PlannerParameters
 
-    obj = load_object(args.object, scale=args.scale, mass=args.mass, cog=args.cog,
+    obj = load_object(args.object, scale=args.scale, mass=args.mass, com=args.com,
                       cloud=_cloud_parameters(args), largest_body=args.largest_body)
     scene = _scene(args, obj)
     if scene is not None:
@@ -524,7 +526,7 @@ def _contacts(args: argparse.Namespace) -> int:
     from .pipeline import ContactPlanner
 
     obj = load_object(args.object, scale=args.scale, density=args.density, mass=args.mass,
-                      cog=args.cog, cloud=_cloud_parameters(args),
+                      com=args.com, cloud=_cloud_parameters(args),
                       largest_body=args.largest_body)
     hand = HandParameters(fingertip_radius=args.fingertip_radius,
                           max_aperture=args.max_aperture)

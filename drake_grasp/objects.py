@@ -23,6 +23,7 @@ import hashlib
 import logging
 import math
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -110,7 +111,8 @@ class GraspObject:
         name: a short name (the file stem by default).
         mesh: the repaired triangle mesh (trimesh), used for ray casting and point queries.
         mass: kg.
-        com: centre of gravity c (3,), the user's override when ``com_is_override``.
+        com: centre of mass c (3,) (the article's centre of gravity, CoG), the user's
+            override when ``com_is_override``.
         inertia: rotational inertia about ``com`` (3, 3), kg m^2.
         mass_method: "exact", "voxel_fill" or "convex_hull" (see the module docstring).
         watertight: whether the repaired mesh is closed and consistently wound.
@@ -150,13 +152,31 @@ class GraspObject:
     def extents(self) -> np.ndarray:
         return self.mesh.extents
 
-    def with_cog(self, cog: np.ndarray | list[float] | tuple[float, ...]) -> GraspObject:
-        """The same object with its centre of gravity moved to ``cog`` (the article's
-        half-filled bottle); the inertia is shifted with the parallel-axis theorem."""
-        new_com = _validate_cog(cog, self.mesh)
+    def with_com(self, com: np.ndarray | list[float] | tuple[float, ...]) -> GraspObject:
+        """The same object with its centre of mass moved to ``com`` (the article's half-filled
+        bottle); the inertia is shifted with the parallel-axis theorem."""
+        new_com = _validate_com(com, self.mesh)
         inertia = _shift_inertia(self.inertia, self.mass, self.com, new_com)
         return _replace(self, com=new_com, inertia=inertia, com_is_override=True,
                         characteristic_length=_characteristic_length(self.mesh, new_com))
+
+    def with_cog(self, cog: np.ndarray | list[float] | tuple[float, ...]) -> GraspObject:
+        """The old name of :meth:`with_com` (deprecated)."""
+        warnings.warn("GraspObject.with_cog is deprecated: use with_com (the centre of mass)",
+                      DeprecationWarning, stacklevel=2)
+        return self.with_com(cog)
+
+
+def _com_argument(com: Any, cog: Any, where: str) -> Any:
+    """The centre-of-mass override given as ``com=`` or, the old keyword, ``cog=`` (with a
+    DeprecationWarning); InvalidParameterError when both are given."""
+    if cog is None:
+        return com
+    warnings.warn(f"{where}(cog=...) is deprecated: use com= (the centre of mass)",
+                  DeprecationWarning, stacklevel=3)
+    if com is not None:
+        raise InvalidParameterError(f"{where}: give com= or cog= (its old name), not both")
+    return cog
 
 
 def _replace(obj: GraspObject, **changes: object) -> GraspObject:
@@ -171,11 +191,12 @@ def load_object(
     scale: float | None = None,
     density: float = DEFAULT_DENSITY,
     mass: float | None = None,
-    cog: np.ndarray | list[float] | tuple[float, ...] | None = None,
+    com: np.ndarray | list[float] | tuple[float, ...] | None = None,
     name: str | None = None,
     voxel_resolution: int = DEFAULT_VOXEL_RESOLUTION,
     cloud: Any = None,
     largest_body: bool = False,
+    cog: np.ndarray | list[float] | tuple[float, ...] | None = None,
 ) -> GraspObject:
     """Load, validate and repair an object mesh and compute its mass properties (METHOD A1).
 
@@ -185,7 +206,7 @@ def load_object(
             a mesh larger than 2 m or smaller than 5 mm is refused with a suggested scale.
         density: kg/m^3, used unless ``mass`` is given.
         mass: total mass in kg; overrides ``density``.
-        cog: a centre of gravity that overrides the computed one (metres, mesh frame).
+        com: a centre of mass that overrides the computed one (metres, mesh frame).
         name: defaults to the file stem.
         voxel_resolution: voxels along the largest extent of the occupancy grid (an integer
             in :data:`VOXEL_RESOLUTION_RANGE`).
@@ -195,6 +216,7 @@ def load_object(
             between the bodies would be a silently wrong answer.
         cloud: for a point cloud (PLY/PCD without faces, .npy, .npz, an array, a Drake
             PointCloud), its :class:`~drake_grasp.pointclouds.CloudParameters`.
+        cog: the old name of ``com`` (deprecated: a DeprecationWarning).
 
     Raises:
         ObjectFileNotFoundError, ObjectLoadError, EmptyMeshError, NonFiniteMeshError,
@@ -203,9 +225,11 @@ def load_object(
     """
     from .pointclouds import is_point_cloud, load_point_cloud  # point clouds: issue 16
 
+    com_override = _com_argument(com, cog, "load_object")
     if is_point_cloud(source):
-        return load_point_cloud(source, scale=scale, density=density, mass=mass, cog=cog,
-                                name=name, voxel_resolution=voxel_resolution, params=cloud)
+        return load_point_cloud(source, scale=scale, density=density, mass=mass,
+                                com=com_override, name=name,
+                                voxel_resolution=voxel_resolution, params=cloud)
     path: str | None = None
     if isinstance(source, trimesh.Trimesh):
         vertices = np.asarray(source.vertices, dtype=float)
@@ -290,7 +314,7 @@ def load_object(
     elif method == "convex_hull":
         notes.append(
             "the mesh is not watertight and its holes are too large to fill: mass properties "
-            "from its convex hull (overestimates the volume); pass cog= and mass= if known"
+            "from its convex hull (overestimates the volume); pass com= and mass= if known"
         )
     if not (math.isfinite(mass_value) and mass_value > 0):
         raise DegenerateMeshError(f"{label} encloses no volume (a flat or inside-out surface): "
@@ -316,8 +340,8 @@ def load_object(
         mesh_hash=_mesh_hash(mesh),
         source=path,
     )
-    if cog is not None:
-        obj = obj.with_cog(cog)
+    if com_override is not None:
+        obj = obj.with_com(com_override)
     return obj
 
 
@@ -624,30 +648,33 @@ def _mass_properties(
     )
 
 
-def _validate_cog(cog: object, mesh: trimesh.Trimesh) -> np.ndarray:
+def _validate_com(com: object, mesh: trimesh.Trimesh) -> np.ndarray:
+    what = "the centre of mass override (com)"
     try:
-        value = np.asarray(cog, dtype=float).reshape(-1)
+        value = np.asarray(com, dtype=float).reshape(-1)
     except (TypeError, ValueError) as exc:
-        raise InvalidParameterError(f"cog must be three numbers (x, y, z), got {cog!r}") from exc
+        raise InvalidParameterError(f"{what} must be three numbers (x, y, z), got {com!r}"
+                                    ) from exc
     if value.shape != (3,) or not np.isfinite(value).all():
-        raise InvalidParameterError(f"cog must be three finite numbers (x, y, z), got {cog!r}")
+        raise InvalidParameterError(f"{what} must be three finite numbers (x, y, z), got "
+                                    f"{com!r}")
     lower, upper = mesh.bounds
     tolerance = 1e-3
     if np.any(value < lower - tolerance) or np.any(value > upper + tolerance):
         raise InvalidParameterError(
-            f"cog {value.tolist()} lies outside the object's bounding box "
-            f"{lower.round(4).tolist()} .. {upper.round(4).tolist()}: a centre of gravity must "
+            f"{what} {value.tolist()} lies outside the object's bounding box "
+            f"{lower.round(4).tolist()} .. {upper.round(4).tolist()}: a centre of mass must "
             "be within the object (same frame and units as the mesh, metres)"
         )
-    # The centre of gravity of any mass distribution in the object lies in its convex hull
-    # (not necessarily in its material: a mug's or a ring's is in the hollow), so the hull is
-    # the test; a bounding-box corner of a ball is not a possible centre of gravity.
+    # The centre of mass of any mass distribution in the object lies in its convex hull (not
+    # necessarily in its material: a mug's or a ring's is in the hollow), so the hull is the
+    # test; a bounding-box corner of a ball is not a possible centre of mass.
     hull = ConvexHull(np.asarray(mesh.vertices, float))
     distance = float(np.max(hull.equations[:, :3] @ value + hull.equations[:, 3]))
     if distance > tolerance:
         raise InvalidParameterError(
-            f"cog {value.tolist()} lies {1000 * distance:.1f} mm outside the object's convex "
-            "hull: no distribution of the object's mass has its centre of gravity there (same "
+            f"{what} {value.tolist()} lies {1000 * distance:.1f} mm outside the object's "
+            "convex hull: no distribution of the object's mass has its centre there (same "
             "frame and units as the mesh, metres)")
     return value
 

@@ -105,7 +105,9 @@ class PipelineParameters:
         adaptive_finger_angle: widen phi per thumb where the axis is too short for phi_F to
             keep adjacent fingers ``min_spacing`` apart (thin objects) [ours].
         opposite_mode: "cog" (the line from p_c through the CoG, the default) or "normal"
-            (along the inward normal) for the opposite point p_o [ours].
+            (along the inward normal) for the opposite point p_o [ours]. The value "cog" names
+            METHOD's CoG line and is what result files store, so it kept its spelling when the
+            code's centre of mass became ``com``.
         normal_fallback: when the CoG lines give fewer than ``num_grasps`` grasps, add
             candidates on inward-normal lines (thumbs on every fingertip-sized patch whose
             normal line holds a squeeze), ranked after the CoG-line grasps [ours]. Large boxes

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from ._deprecation import renamed
 from ._validate import require_int, require_seed
 from .candidates import CandidateSet, concatenate_candidates, generate_candidates
 from .errors import InvalidParameterError
@@ -30,6 +31,10 @@ from .ranking import ContactGrasp, ForceClosureStats, quality_table, select_forc
 from .raycast import RayCaster
 from .regions import RegionSet, compute_regions
 from .scene import SceneGeometry
+
+#: PlanReport fields whose JSON key is their name before issue 11 (the centre of mass was
+#: "cog"), kept so that files written before and after read the same.
+_REPORT_JSON_KEYS = {"candidates_through_com": "candidates_through_cog"}
 
 
 @dataclass
@@ -58,7 +63,7 @@ class PlanReport:
     rays_leaving_at_thumb: int = 0
     snapped_contacts: int = 0
     candidates: int = 0
-    candidates_through_cog: int = 0
+    candidates_through_com: int = 0
     fallback_used: bool = False
     rejected: dict[str, int] = field(default_factory=dict)
     feasible: int = 0
@@ -70,8 +75,16 @@ class PlanReport:
     seconds: dict[str, float] = field(default_factory=dict)
     message: str = ""
 
+    candidates_through_cog = renamed("candidates_through_cog", "candidates_through_com")
+
     def to_dict(self) -> dict:
-        return asdict(self)
+        return {_REPORT_JSON_KEYS.get(k, k): v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> PlanReport:
+        """Inverse of :meth:`to_dict`."""
+        field_of = {key: name for name, key in _REPORT_JSON_KEYS.items()}
+        return cls(**{field_of.get(k, k): v for k, v in data.items()})
 
     @classmethod
     def for_given_candidates(cls, obj: GraspObject, n_fingers: int, count: int,
@@ -239,7 +252,7 @@ class ContactPlanner:
             report.fallback_used = True
             stats = stats.merged(fallback_stats)
         report.candidates = candidates.size
-        report.candidates_through_cog = int(candidates.through_cog.sum())
+        report.candidates_through_com = int(candidates.through_com.sum())
         report.rays_cast = candidates.rays_cast
         report.rays_missed = candidates.rays_missed
         report.rays_own_region = candidates.rays_own_region

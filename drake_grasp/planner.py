@@ -447,7 +447,7 @@ class PlanResult:
         # The report and configuration sections are the dataclasses' own fields: their
         # constructors check them; name the section when they refuse.
         for section, build in (
-                ("contact_report", lambda d: PlanReport(**d)),
+                ("contact_report", PlanReport.from_dict),
                 ("refinement", RefinementReport.from_dict),
                 ("config", PlannerParameters.from_dict),
                 ("scene", lambda d: Scene.from_dict(d) if d else None)):

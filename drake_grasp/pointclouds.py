@@ -64,7 +64,14 @@ from scipy import ndimage
 from scipy.spatial import ConvexHull, cKDTree
 
 from .errors import DrakeGraspError, InvalidParameterError, NonFiniteMeshError, ObjectLoadError
-from .objects import DEFAULT_DENSITY, GraspObject, Occupancy, _check_units, load_object
+from .objects import (
+    DEFAULT_DENSITY,
+    GraspObject,
+    Occupancy,
+    _check_units,
+    _com_argument,
+    load_object,
+)
 
 #: Fewer object points than this cannot be reconstructed into a graspable surface.
 MIN_POINTS = 200
@@ -434,18 +441,21 @@ def load_point_cloud(
     scale: float | None = None,
     density: float = DEFAULT_DENSITY,
     mass: float | None = None,
-    cog: Any = None,
+    com: Any = None,
     name: str | None = None,
     voxel_resolution: int = 96,
     params: CloudParameters | None = None,
+    cog: Any = None,
 ) -> CloudObject:
     """A :class:`CloudObject` from a point cloud (the module docstring's steps); the mass
-    options are :func:`~drake_grasp.objects.load_object`'s.
+    options (``com``, the centre of mass; ``cog``, its deprecated old name) are
+    :func:`~drake_grasp.objects.load_object`'s.
 
     Raises:
         ObjectFileNotFoundError, ObjectLoadError, NonFiniteMeshError, MeshUnitsError,
         PointCloudError, InvalidParameterError.
     """
+    com = _com_argument(com, cog, "load_point_cloud")
     params = params or CloudParameters()
     if params.reconstruction in ("poisson", "ball_pivoting"):
         _require_open3d(params.reconstruction)
@@ -530,7 +540,7 @@ def load_point_cloud(
                                  floor=floor)
     mesh = mesh_T.apply_transform(np.linalg.inv(X_TO))
     normals = normals_T @ R
-    obj = load_object(mesh, density=density, mass=mass, cog=cog,
+    obj = load_object(mesh, density=density, mass=mass, com=com,
                       name=name or _default_name(source), voxel_resolution=voxel_resolution)
     fields_of = {f.name: getattr(obj, f.name) for f in fields(GraspObject)}
     fields_of["notes"] = tuple(notes) + tuple(obj.notes)

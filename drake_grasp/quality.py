@@ -61,12 +61,12 @@ def distribution_index(
     """I_D in [0, 1], lower is better: angular distribution and minimal inertia (METHOD A5).
 
     The article names the two criteria; the formula is ours:
-    I_D = (Q_angle + Q_cog) / 2 with
+    I_D = (Q_angle + Q_com) / 2 with
 
     * Q_angle = sum_i |alpha_i - 2 pi / n| / (4 pi (n - 1) / n), where alpha_i are the angles
       between consecutive contacts seen from their centroid in their best-fit plane (0 when the
       contacts are evenly spread, 1 when they coincide; always 0 for n = 2);
-    * Q_cog = min(1, mean_i d_i / L), d_i the distance from c to the line of action of contact
+    * Q_com = min(1, mean_i d_i / L), d_i the distance from c to the line of action of contact
       i (through p_i along n_i): 0 when every force points at the CoG.
     """
     points = np.asarray(points, dtype=float)
@@ -81,10 +81,10 @@ def distribution_index(
         q_angle = np.abs(gaps - 2.0 * math.pi / n).sum(axis=-1) / (4.0 * math.pi * (n - 1) / n)
     else:
         q_angle = np.zeros(points.shape[:-2])
-    to_cog = com - points
-    distance = np.linalg.norm(np.cross(to_cog, normals), axis=-1)
-    q_cog = np.minimum(1.0, distance.mean(axis=-1) / length)
-    return 0.5 * (q_angle + q_cog)
+    to_com = com - points
+    distance = np.linalg.norm(np.cross(to_com, normals), axis=-1)
+    q_com = np.minimum(1.0, distance.mean(axis=-1) / length)
+    return 0.5 * (q_angle + q_com)
 
 
 def extension_index(points: np.ndarray) -> np.ndarray:

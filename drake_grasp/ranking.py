@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._deprecation import renamed
 from .candidates import CandidateSet
 from .objects import GraspObject
 from .parameters import HandParameters, PipelineParameters
@@ -55,10 +56,14 @@ class ContactGrasp:
         distribution, extension, curvature, isotropy, epsilon: I_D, I_E, I_C, I_G and the
             Ferrari-Canny epsilon (L1).
         palm_direction: (3,) the palm direction that passed the palm test (METHOD A4).
-        cog_distance: distance from the CoG to the grasp's force line (the line from the thumb
-            contact through the centroid of the opposed contacts).
+        com_distance: distance from the centre of mass (the article's CoG) to the grasp's
+            force line (the line from the thumb contact through the centroid of the opposed
+            contacts).
         candidate_index: index in the candidate set C_n.
-        through_cog: whether the candidate's axis is the CoG line (else the inward normal).
+        through_com: whether the candidate's axis is the CoG line (else the inward normal).
+
+    ``cog_distance`` and ``through_cog`` are the old names of ``com_distance`` and
+    ``through_com`` (deprecated; still the JSON keys).
     """
 
     rank: int
@@ -73,9 +78,12 @@ class ContactGrasp:
     isotropy: float
     epsilon: float
     palm_direction: np.ndarray
-    cog_distance: float
+    com_distance: float
     candidate_index: int
-    through_cog: bool
+    through_com: bool
+
+    cog_distance = renamed("cog_distance", "com_distance")
+    through_cog = renamed("through_cog", "through_com")
 
     @property
     def n_fingers(self) -> int:
@@ -101,9 +109,11 @@ class ContactGrasp:
             "isotropy": self.isotropy,
             "epsilon": self.epsilon,
             "palm_direction": self.palm_direction.tolist(),
-            "cog_distance": self.cog_distance,
+            # The JSON keys keep their first names (files written before and after issue 11
+            # read the same); the fields say com.
+            "cog_distance": self.com_distance,
             "candidate_index": self.candidate_index,
-            "through_cog": self.through_cog,
+            "through_cog": self.through_com,
         }
 
     @classmethod
@@ -122,9 +132,9 @@ class ContactGrasp:
             isotropy=float(data["isotropy"]),
             epsilon=float(data["epsilon"]),
             palm_direction=np.asarray(data["palm_direction"], dtype=float),
-            cog_distance=float(data["cog_distance"]),
+            com_distance=float(data["cog_distance"]),
             candidate_index=int(data["candidate_index"]),
-            through_cog=bool(data["through_cog"]),
+            through_com=bool(data["through_cog"]),
         )
 
 
@@ -246,9 +256,9 @@ def select_force_closure(
             isotropy=float(table.isotropy[position]),
             epsilon=epsilon,
             palm_direction=palm_direction[index].copy(),
-            cog_distance=line_distance(obj.com, *force_line(points)),
+            com_distance=line_distance(obj.com, *force_line(points)),
             candidate_index=index,
-            through_cog=bool(candidates.through_cog[index]),
+            through_com=bool(candidates.through_com[index]),
         ))
     return grasps, stats
 

@@ -193,14 +193,14 @@ def compute_regions(
     ).astype(np.int64)
 
     big_enough = area >= params.min_region_area_factor * math.pi * r_f**2
-    to_cog = obj.com - point
-    cog_distance = np.linalg.norm(to_cog, axis=1)
+    to_com = obj.com - point
+    com_distance = np.linalg.norm(to_com, axis=1)
     minimal_inertia, opposite_point, opposite_face = _squeeze_line(
-        point, normal, to_cog / np.maximum(cog_distance, 1e-12)[:, None], cog_distance,
+        point, normal, to_com / np.maximum(com_distance, 1e-12)[:, None], com_distance,
         patch_of_face, params.friction, caster,
     )
     antipodal, normal_opposite_point, normal_opposite_face = _squeeze_line(
-        point, normal, -normal, np.maximum(0.0, np.einsum("ij,ij->i", to_cog, -normal)),
+        point, normal, -normal, np.maximum(0.0, np.einsum("ij,ij->i", to_com, -normal)),
         patch_of_face, params.friction, caster,
     )
     observed = observed_patches(obj, point, normal)
@@ -262,9 +262,9 @@ def observed_partners(obj: GraspObject, point: np.ndarray, normal: np.ndarray,
     cos_cone = math.cos(math.atan(friction))
     holds = (np.einsum("ijk,ik->ij", unit, -nrm) >= cos_cone) & \
         (np.einsum("ijk,jk->ij", unit, nrm) >= cos_cone) & (length > 1e-6)
-    to_cog = obj.com - p
-    along = np.einsum("ijk,ik->ij", unit, to_cog)
-    offset = np.linalg.norm(to_cog[:, None, :] - along[..., None] * unit, axis=2)
+    to_com = obj.com - p
+    along = np.einsum("ijk,ik->ij", unit, to_com)
+    offset = np.linalg.norm(to_com[:, None, :] - along[..., None] * unit, axis=2)
     offset = np.where(holds, offset, np.inf)
     best = np.argmin(offset, axis=1)
     found = np.isfinite(offset[np.arange(len(ids)), best])

@@ -60,6 +60,8 @@ class ContactSchema(_Model):
     isotropy: Number
     epsilon: Number
     palm_direction: Vec3
+    # The keys keep their names from before issue 11 (ContactGrasp.com_distance, through_com):
+    # old and new files read the same.
     cog_distance: Number
     candidate_index: int
     through_cog: bool

@@ -2039,8 +2039,8 @@ def hand_and_object_for(result: Any, hand: HandDescription | str | Path | None =
         if not source or not Path(source).exists():
             raise InvalidParameterError(f"the plan's object {source!r} is not available; give "
                                         "--object")
-        cog = info.get("com") if info.get("com_is_override") else None
-        obj = load_object(source, mass=info.get("mass"), cog=cog)
+        com = info.get("com") if info.get("com_is_override") else None
+        obj = load_object(source, mass=info.get("mass"), com=com)
         expected = info.get("mesh_hash")
         if expected and obj.mesh_hash and expected != obj.mesh_hash:
             raise InvalidParameterError(

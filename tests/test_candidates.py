@@ -91,7 +91,7 @@ def test_normal_mode_uses_inward_normals(box_object):
     regions = compute_regions(box_object, HAND, PARAMS, caster)
     candidates = generate_candidates(box_object, regions, 2, HAND, PARAMS, caster, mode="normal")
     assert candidates.size > regions.num_grasping
-    assert not candidates.through_cog.any()
+    assert not candidates.through_com.any()
     chord = candidates.points[:, 1] - candidates.points[:, 0]
     chord /= np.linalg.norm(chord, axis=1)[:, None]
     # Along the thumb's inward normal, onto the opposite face.

@@ -38,6 +38,9 @@ def test_cog_override_reaches_the_object(tmp_path):
     data = json.loads(out.read_text())
     assert data["object"]["com"] == [0.0, 0.0, 0.03]
     assert data["object"]["com_is_override"] is True
+    # --com is the same option (the code's name for the centre of mass).
+    assert cli._build_parser("plan").parse_args(["plan", "x.obj", "--com", "0", "0", "1"]
+                                                ).com == [0.0, 0.0, 1.0]
 
 
 def test_input_errors_are_one_line_with_status_2(tmp_path, capsys):

@@ -88,14 +88,31 @@ def test_inconsistent_winding_is_fixed():
     assert obj.mesh.volume > 0
 
 
-def test_cog_override_is_used_and_validated():
-    obj = dg.load_object(sphere_mesh(), cog=(0.0, 0.0, -0.02))
+def test_the_old_cog_keyword_and_method_still_work_with_a_warning():
+    """``load_object(cog=...)`` and ``GraspObject.with_cog``, the names before issue 11: the
+    same override, a DeprecationWarning that points at the caller's line."""
+    with pytest.warns(DeprecationWarning, match=r"load_object\(cog=\.\.\.\) is deprecated: "
+                      "use com=") as record:
+        obj = dg.load_object(sphere_mesh(), cog=(0.0, 0.0, -0.02))
+    assert record[0].filename == __file__
+    assert obj.com_is_override
+    np.testing.assert_allclose(obj.com, [0.0, 0.0, -0.02])
+    with pytest.warns(DeprecationWarning, match="with_cog is deprecated: use with_com"):
+        moved = obj.with_cog((0.0, 0.0, 0.01))
+    np.testing.assert_allclose(moved.com, [0.0, 0.0, 0.01])
+    with pytest.warns(DeprecationWarning), pytest.raises(dg.InvalidParameterError,
+                                                         match="not both"):
+        dg.load_object(sphere_mesh(), com=(0.0, 0.0, 0.0), cog=(0.0, 0.0, 0.0))
+
+
+def test_com_override_is_used_and_validated():
+    obj = dg.load_object(sphere_mesh(), com=(0.0, 0.0, -0.02))
     assert obj.com_is_override
     np.testing.assert_allclose(obj.com, [0.0, 0.0, -0.02])
     with pytest.raises(dg.InvalidParameterError, match="outside the object's bounding box"):
-        dg.load_object(sphere_mesh(), cog=(0.0, 0.0, 0.5))
+        dg.load_object(sphere_mesh(), com=(0.0, 0.0, 0.5))
     with pytest.raises(dg.InvalidParameterError, match="three finite numbers"):
-        dg.load_object(sphere_mesh(), cog=(0.0, float("nan"), 0.0))
+        dg.load_object(sphere_mesh(), com=(0.0, float("nan"), 0.0))
 
 
 def test_ycb_scan_with_missing_mtl_loads(caplog):

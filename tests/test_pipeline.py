@@ -11,7 +11,7 @@ from conftest import box_mesh, sphere_mesh, ycb, ycb_params
 
 import drake_grasp as dg
 from drake_grasp.parameters import HandParameters
-from drake_grasp.pipeline import ContactPlanner
+from drake_grasp.pipeline import ContactPlanner, PlanReport
 from drake_grasp.ranking import ContactGrasp, line_distance, quality_table
 from drake_grasp.regions import CurvatureClass
 
@@ -25,10 +25,34 @@ def test_sphere_two_finger_grasps_are_antipodal_with_best_distribution(sphere_ob
         # Antipodal: the chord runs along both inward normals, through the centre.
         assert direction @ -grasp.normals[0] > 0.99
         assert direction @ grasp.normals[1] > 0.99
-        assert grasp.cog_distance < 2e-3
+        assert grasp.com_distance < 2e-3
         assert grasp.distribution < 0.03  # near its best value, 0
-        assert grasp.through_cog
+        assert grasp.through_com
         assert grasp.epsilon > 0
+
+
+def test_the_old_cog_field_names_warn_and_the_json_keys_stay(sphere_object):
+    """Issue 11 renamed the cog fields com; the old names still read (with a warning) and the
+    JSON keys are the ones files have always had, so old and new files read the same."""
+    plan = dg.plan_contacts(sphere_object, n_fingers=2)
+    grasp = plan.best
+    with pytest.warns(DeprecationWarning, match="ContactGrasp.cog_distance is deprecated: use "
+                      "com_distance"):
+        assert grasp.cog_distance == grasp.com_distance
+    with pytest.warns(DeprecationWarning, match="use through_com"):
+        assert grasp.through_cog is grasp.through_com
+    with pytest.warns(DeprecationWarning, match="CandidateSet.through_cog"):
+        assert plan.candidates.through_cog is plan.candidates.through_com
+    with pytest.warns(DeprecationWarning, match="use candidates_through_com"):
+        assert plan.report.candidates_through_cog == plan.report.candidates_through_com > 0
+    data = grasp.to_dict()
+    assert data["cog_distance"] == grasp.com_distance and data["through_cog"] is True
+    assert "com_distance" not in data and "through_com" not in data
+    assert ContactGrasp.from_dict(data).com_distance == grasp.com_distance
+    report = plan.report.to_dict()
+    assert report["candidates_through_cog"] == plan.report.candidates_through_com
+    assert "candidates_through_com" not in report
+    assert PlanReport.from_dict(report) == plan.report
 
 
 def test_box_face_grasps_have_curvature_index_n():
@@ -47,18 +71,18 @@ def test_box_face_grasps_have_curvature_index_n():
     assert faces and all(g.curvature == 2 for g in faces)
 
 
-def test_cog_override_moves_the_best_grasp_toward_the_new_cog():
+def test_com_override_moves_the_best_grasp_toward_the_new_com():
     """The article's half-filled bottle: the CoG 4 cm lower. The new best grasp's force line
     passes closer to the new CoG than the old best grasp's does."""
     bottle = dg.load_object(ycb("006"))
-    half_filled = bottle.with_cog(bottle.com + np.array([0.0, 0.0, -0.04]))
+    half_filled = bottle.with_com(bottle.com + np.array([0.0, 0.0, -0.04]))
     for n in (2, 3, 4, 5):
         old = dg.plan_contacts(bottle, n_fingers=n).best
         new = dg.plan_contacts(half_filled, n_fingers=n).best
         assert old is not None and new is not None
         old_distance = line_distance(half_filled.com, *old.force_line)
-        assert new.cog_distance < old_distance, n
-        assert new.cog_distance == pytest.approx(line_distance(half_filled.com, *new.force_line))
+        assert new.com_distance < old_distance, n
+        assert new.com_distance == pytest.approx(line_distance(half_filled.com, *new.force_line))
 
 
 def test_same_seed_same_result_different_seed_other_candidates(mug_object):

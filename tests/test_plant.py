@@ -125,7 +125,7 @@ def test_welded_continuous_plant(hand, torus):
 
 
 def test_free_discrete_plant_with_mass_properties(hand, torus):
-    obj = torus.with_cog(torus.com + np.array([0.01, 0.0, 0.0]))
+    obj = torus.with_com(torus.com + np.array([0.01, 0.0, 0.0]))
     X_WO = np.eye(4)
     X_WO[:3, 3] = [0.3, 0.0, 0.1]
     hp = build_plant(hand, obj, time_step=0.001, object_free=True, X_WO=X_WO)

@@ -96,6 +96,23 @@ def test_surface_nets_sphere_known_answer():
     assert mesh.volume == pytest.approx(4 / 3 * math.pi * r**3, rel=0.02)  # outward winding
 
 
+def test_a_cloud_takes_the_com_override_and_the_old_cog_keyword():
+    """``com=`` reaches a cloud's object; ``cog=``, its name before issue 11, too, with a
+    DeprecationWarning (load_point_cloud's own keyword and load_object's)."""
+    from drake_grasp.pointclouds import load_point_cloud
+
+    points, normals = sampled(sphere_mesh(RADIUS), 3000)
+    cloud = np.hstack([points, normals])
+    com = (0.0, 0.0, 0.01)
+    np.testing.assert_allclose(load_point_cloud(cloud, com=com, params=FULL).com, com)
+    with pytest.warns(DeprecationWarning, match=r"load_point_cloud\(cog=\.\.\.\)"):
+        np.testing.assert_allclose(load_point_cloud(cloud, cog=com, params=FULL).com, com)
+    with pytest.warns(DeprecationWarning, match=r"load_object\(cog=\.\.\.\)"):
+        obj = dg.load_object(cloud, cog=com, cloud=FULL)
+    assert isinstance(obj, CloudObject) and obj.com_is_override
+    np.testing.assert_allclose(obj.com, com)
+
+
 def test_table_plane_found_and_a_box_face_is_not_a_table():
     """A box on a tilted table (points in a camera-like frame): the plane is the table, within
     a degree and a millimetre; the box alone has large flat faces but no table."""

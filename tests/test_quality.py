@@ -51,13 +51,13 @@ def test_isotropy_of_any_two_finger_grasp_is_zero():
     assert isotropy_index(points, ORIGIN, R) == pytest.approx(0.0, abs=1e-12)
 
 
-def test_distribution_index_is_zero_for_even_spread_through_the_cog():
+def test_distribution_index_is_zero_for_even_spread_through_the_com():
     for angles in ([0, 180], [0, 120, 240], [0, 90, 180, 270], [0, 72, 144, 216, 288]):
         points, normals = equator(angles)
         assert distribution_index(points, normals, ORIGIN, R) == pytest.approx(0.0, abs=1e-12)
 
 
-def test_distribution_index_penalizes_uneven_spread_and_cog_offset():
+def test_distribution_index_penalizes_uneven_spread_and_com_offset():
     points, normals = equator([0, 120, 240])
     even = distribution_index(points, normals, ORIGIN, R)
     # Contacts at (1, 0), (-1/2, +-1/2) (scaled) have their centroid at the origin and are
@@ -68,7 +68,7 @@ def test_distribution_index_penalizes_uneven_spread_and_cog_offset():
     assert distribution_index(uneven, radial, ORIGIN, R) == pytest.approx(0.5 * 60 / 480)
     assert even == pytest.approx(0.0, abs=1e-12)
     offset = distribution_index(points, normals, np.array([0.0, 0.0, 0.02]), R)
-    # Each normal line misses the shifted CoG by 2 cm: Q_cog = 0.02 / R.
+    # Each normal line misses the shifted CoG by 2 cm: Q_com = 0.02 / R.
     assert offset == pytest.approx(0.5 * 0.02 / R, rel=1e-9)
 
 

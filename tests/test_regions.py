@@ -128,12 +128,12 @@ def test_resolution_r_grows_linearly_rc_rg_level_off():
     assert grasping[-1] > 0.3 * patches[-1]
 
 
-def test_minimal_inertia_follows_the_cog():
+def test_minimal_inertia_follows_the_com():
     """On a long box, only regions whose CoG line is inside the friction cone at both ends
     are kept; moving the CoG off-centre moves R_G with it."""
     obj = dg.load_object(box_mesh(extents=(0.04, 0.04, 0.16)))
     centred = regions_of(obj)
-    shifted = regions_of(obj.with_cog((0.0, 0.0, 0.05)))
+    shifted = regions_of(obj.with_com((0.0, 0.0, 0.05)))
     z_centred = centred.point[centred.grasping_ids, 2]
     z_shifted = shifted.point[shifted.grasping_ids, 2]
     side = np.abs(centred.point[centred.grasping_ids, 0]) > 0.019

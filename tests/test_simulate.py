@@ -136,24 +136,24 @@ def test_two_finger_pinch_needs_the_hydroelastic_patch_to_resist_torsion(allegro
     assert "hydroelastic" in patch.contact_model
 
 
-def test_cog_override_reaches_the_simulated_body(planner, tmp_path):
+def test_com_override_reaches_the_simulated_body(planner, tmp_path):
     """A plan made with a CoG override is verified with that CoG (and the plan's mass), also
     when the object is reloaded from the plan's JSON; the simulated free body carries it."""
     mesh_path = tmp_path / "ball.obj"
     sphere_mesh(0.04).export(mesh_path)
-    cog = np.array([0.01, 0.0, -0.005])
-    obj = dg.load_object(mesh_path, cog=cog, mass=0.2)
+    com = np.array([0.01, 0.0, -0.005])
+    obj = dg.load_object(mesh_path, com=com, mass=0.2)
     result = planner.plan(obj, n_fingers=3, num_grasps=1)
     assert result.grasps, result.refinement.message
     plan_path = tmp_path / "plan.json"
     result.to_json(plan_path)
     hand, again = simulate.hand_and_object_for(dg.PlanResult.load(plan_path))
-    np.testing.assert_allclose(again.com, cog)
+    np.testing.assert_allclose(again.com, com)
     assert again.mass == pytest.approx(0.2) and again.com_is_override
     params = VerificationParameters(directions=("-z",))
     v = verify_grasp(hand, again, result.best, params)
     system = simulate._system(hand, again, params, v.friction, "point")
-    np.testing.assert_allclose(system.object_body.default_com(), cog)
+    np.testing.assert_allclose(system.object_body.default_com(), com)
     assert system.object_body.default_mass() == pytest.approx(0.2)
 
 

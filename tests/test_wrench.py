@@ -115,7 +115,7 @@ def test_box_pinched_on_opposite_faces_off_centre():
     check_solution(result, points, normals, ORIGIN, DOWN, mu)
 
 
-def test_box_pinched_beside_the_cog_needs_torsional_friction():
+def test_box_pinched_beside_the_com_needs_torsional_friction():
     """Pinched at (+-a, y0, 0): the weight makes a moment y0 m g about the pinch axis x. Point
     contacts cannot resist it (infeasible); with torsional friction |m_i| <= gamma f_n the two
     fingers need 2 gamma f_n >= y0 m g, so t* = max(m g / (2 mu), y0 m g / (2 gamma))."""

@@ -11,7 +11,8 @@ What is drawn (Drake's own :class:`pydrake.geometry.Meshcat`; every path below
 
 * ``object/mesh``: the true object mesh (orange, :data:`OBJECT_COLOR`); ``object/convex_pieces``
   its convex pieces (hidden, toggle them in the scene tree or with the live button);
-  ``object/cog``: the centre of gravity and the gravity arrow.
+  ``object/cog``: the centre of mass and the gravity arrow (the path keeps its first name,
+  which users' scripts toggle).
 * ``object/regions/<class> (<colour>)``: the grasping regions R_G coloured by curvature class
   (the path names are the legend); ``object/patches/...``: all patches R_C (hidden).
 * ``object/candidates/n<n>/<status> (<colour>)/{thumb,fingers}``: every candidate's contacts as
@@ -115,7 +116,7 @@ FORCE_COLOR = (0.9, 0.05, 0.05, 1.0)
 NORMAL_COLOR = (0.1, 0.1, 0.1, 1.0)
 CONE_COLOR = (0.2, 0.9, 0.9, 0.25)
 AXIS_COLOR = (0.1, 0.1, 0.6, 1.0)
-COG_COLOR = (0.05, 0.05, 0.05, 1.0)
+COM_COLOR = (0.05, 0.05, 0.05, 1.0)
 #: The table and obstacles (translucent wood) and the palm's approach path.
 SCENE_PATH = f"{ROOT}/scene"
 SCENE_COLOR = (0.55, 0.4, 0.25, 0.5)
@@ -309,10 +310,11 @@ class GraspViewer:
         if pieces:
             mc.SetProperty(f"{OBJECT_PATH}/convex_pieces", "visible", self.show_pieces)
         size = float(np.linalg.norm(obj.extents))
-        mc.SetObject(f"{OBJECT_PATH}/cog/point", Sphere(0.02 * size), Rgba(*COG_COLOR))
+        # The centre of mass under its original scene-tree name, "cog" (module docstring).
+        mc.SetObject(f"{OBJECT_PATH}/cog/point", Sphere(0.02 * size), Rgba(*COM_COLOR))
         mc.SetTransform(f"{OBJECT_PATH}/cog", _translation(obj.com))
         _arrow(mc, f"{OBJECT_PATH}/cog/gravity", np.zeros(3), np.array([0.0, 0.0, -0.25 * size]),
-               0.006 * size, COG_COLOR)
+               0.006 * size, COM_COLOR)
 
     def _draw_scene(self) -> None:
         """The table and the obstacles of the first result's scene, in the object frame
@@ -998,13 +1000,13 @@ def _object_from_info(info: Mapping[str, Any], notes: list[str]) -> GraspObject 
     source = info.get("source")
     if not source or not Path(str(source)).is_file():
         return None
-    cog = info.get("com") if info.get("com_is_override") else None
-    obj = load_object(source, mass=info.get("mass"), cog=cog)
+    com = info.get("com") if info.get("com_is_override") else None
+    obj = load_object(source, mass=info.get("mass"), com=com)
     extents = np.asarray(info.get("extents", obj.extents), float)
     if info.get("mesh_hash") and obj.mesh_hash != info["mesh_hash"]:
         ratio = float(np.median(extents / np.maximum(obj.extents, 1e-12)))
         if abs(ratio - 1.0) > 1e-6:
-            obj = load_object(source, scale=ratio, mass=info.get("mass"), cog=cog)
+            obj = load_object(source, scale=ratio, mass=info.get("mass"), com=com)
         if obj.mesh_hash != info["mesh_hash"]:
             notes.append(f"the object loaded from {source} differs from the planned one "
                          "(mesh hash); regions and candidates may not match")

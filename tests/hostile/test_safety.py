@@ -276,11 +276,11 @@ def test_a_hollow_or_nested_body_is_one_body():
     assert dg.load_object(shell).mass > 0
 
 
-def test_cog_must_lie_in_the_convex_hull():
+def test_com_must_lie_in_the_convex_hull():
     with pytest.raises(dg.InvalidParameterError, match="convex hull"):
-        dg.load_object(BALL, cog=(0.035, 0.035, 0.0))  # inside the bounding box
+        dg.load_object(BALL, com=(0.035, 0.035, 0.0))  # inside the bounding box
     ring = trimesh.creation.annulus(r_min=0.02, r_max=0.04, height=0.02)
-    assert np.allclose(dg.load_object(ring, cog=(0.0, 0.0, 0.0)).com, 0.0)  # in the hole
+    assert np.allclose(dg.load_object(ring, com=(0.0, 0.0, 0.0)).com, 0.0)  # in the hole
 
 
 def test_the_units_hint_makes_the_object_hand_sized():
