@@ -59,8 +59,8 @@ if TYPE_CHECKING:
 
 #: The commands, in the order of ``--help``.
 COMMANDS = ("contacts", "plan", "verify", "batch", "export")
-#: ``verify``'s line in the top-level help (what :func:`~drake_grasp.simulate.add_verify_command`
-#: says; a test keeps them equal), so ``--help`` need not import the simulation.
+#: ``verify``'s line in the top-level help (:func:`~drake_grasp.cli_verify.add_verify_command`
+#: uses it too), so ``--help`` need not import the simulation.
 VERIFY_HELP = "verify planned grasps in a Drake physics simulation (squeeze, then disturb)"
 #: ``export``'s line (what :func:`~drake_grasp.mujoco.export.add_export_command` says).
 EXPORT_HELP = "write a plan in another tool's input format (DexGraspBench)"
@@ -132,7 +132,7 @@ def _add_debug_argument(parser: argparse.ArgumentParser, *, top_level: bool) -> 
 
 def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The ``drake-grasp`` parser. ``command``: the command being run (its options complete,
-    the other commands' heavy options, those of :mod:`~drake_grasp.simulate` and the
+    the other commands' heavy options, those of :mod:`~drake_grasp.cli_verify` and the
     viewer, left out so nothing heavy is imported); None builds every option of every
     command."""
     full = command is None
@@ -160,8 +160,9 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
                           help="number of fingers, thumb included, 2..5 (default 3)")
     contacts.add_argument("--grasps", "-k", type=int, default=5,
                           help="force-closure grasps wanted (default 5)")
-    contacts.add_argument("--cog", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                          help="override the centre of gravity (metres, mesh frame)")
+    contacts.add_argument("--cog", "--com", dest="com", type=float, nargs=3,
+                          metavar=("X", "Y", "Z"),
+                          help="override the centre of mass (metres, mesh frame)")
     contacts.add_argument("--scale", type=float,
                           help="multiply the mesh coordinates by this (0.001 for millimetres)")
     contacts.add_argument("--density", type=float, default=DEFAULT_DENSITY,
@@ -206,8 +207,9 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
     plan.add_argument("--grasps", "-k", type=int, default=5,
                       help="refined grasps wanted (default 5)")
     plan.add_argument("--out", "-o", type=Path, help="write the PlanResult JSON here")
-    plan.add_argument("--cog", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                      help="override the centre of gravity (metres, mesh frame)")
+    plan.add_argument("--cog", "--com", dest="com", type=float, nargs=3,
+                      metavar=("X", "Y", "Z"),
+                      help="override the centre of mass (metres, mesh frame)")
     plan.add_argument("--scale", type=float, help="multiply the mesh coordinates by this")
     plan.add_argument("--mass", type=float, help="object mass in kg (default: from density)")
     plan.add_argument("--largest-body", action="store_true", help=LARGEST_BODY_HELP)
@@ -245,7 +247,7 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
         from .viz.meshcat_cli import add_arguments as add_meshcat_arguments
 
         add_meshcat_arguments(plan)  # --meshcat, --html PATH, --meshcat-host/-port, ...
-        from .simulate import add_verify_arguments
+        from .cli_verify import add_verify_arguments
 
         plan.add_argument("--verify", action="store_true",
                           help="verify every returned grasp in a Drake simulation (see 'verify')")
@@ -253,7 +255,7 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
     _add_debug_argument(plan, top_level=False)
     plan.set_defaults(handler=_plan)
     if full or command == "verify":
-        from .simulate import add_verify_command
+        from .cli_verify import add_verify_command
 
         verify = add_verify_command(sub)  # drake-grasp verify RESULT.json [--hand H] ...
         verify.epilog, verify.formatter_class = exit_status_epilog(), _HelpFormatter
@@ -458,14 +460,14 @@ def _plan(args: argparse.Namespace) -> int:
     """``drake-grasp plan``: OK when grasps were found (and, with ``--verify``, at least one
     passed), NO_GRASP when none, NOT_VERIFIED when every returned grasp failed."""
     from .objects import load_object
-    from .planner import GraspPlanner, PlannerConfig
+    from .planner import GraspPlanner, PlannerParameters
 
-    obj = load_object(args.object, scale=args.scale, mass=args.mass, cog=args.cog,
+    obj = load_object(args.object, scale=args.scale, mass=args.mass, com=args.com,
                       cloud=_cloud_parameters(args), largest_body=args.largest_body)
     scene = _scene(args, obj)
     if scene is not None:
         scene.check_resting(obj)  # a clear error before any planning
-    config = PlannerConfig(pipeline=PipelineParameters(friction=args.friction),
+    config = PlannerParameters(pipeline=PipelineParameters(friction=args.friction),
                            max_finger_force=args.max_finger_force, time_budget=args.time_budget,
                            aperture_fraction=args.aperture_fraction)
     planner = GraspPlanner(args.hand, config)
@@ -498,7 +500,7 @@ def _plan(args: argparse.Namespace) -> int:
               file=sys.stderr)
     verifications: list | None = None
     if args.verify and result.grasps:
-        from .simulate import parameters_from_args, verify_and_report
+        from .cli_verify import parameters_from_args, verify_and_report
 
         verifications = []
         # OK when at least one grasp passed, else NOT_VERIFIED; --mode, or by default the
@@ -524,7 +526,7 @@ def _contacts(args: argparse.Namespace) -> int:
     from .pipeline import ContactPlanner
 
     obj = load_object(args.object, scale=args.scale, density=args.density, mass=args.mass,
-                      cog=args.cog, cloud=_cloud_parameters(args),
+                      com=args.com, cloud=_cloud_parameters(args),
                       largest_body=args.largest_body)
     hand = HandParameters(fingertip_radius=args.fingertip_radius,
                           max_aperture=args.max_aperture)

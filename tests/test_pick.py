@@ -14,7 +14,7 @@ import pytest
 from conftest import SHARED, require, rotation_taking, sphere_mesh
 
 import drake_grasp as dg
-from drake_grasp import simulate
+from drake_grasp import cli_verify, simulate
 from drake_grasp.scene import Scene
 from drake_grasp.simulate import VerificationParameters, verify_grasp
 
@@ -124,7 +124,7 @@ def test_a_grasp_without_pregrasp_and_approach_gets_the_defaults(allegro, light_
 
 
 def test_pick_result_json_round_trip(picked):
-    back = simulate.load_verifications(simulate.verifications_to_json([picked]))[0]
+    back = simulate.verifications_from_json(simulate.verifications_to_json([picked]))[0]
     assert back.mode == "pick" and back.passed == picked.passed
     assert back.pick == dataclasses.replace(back.pick)  # a PickReport, not a dict
     np.testing.assert_array_equal(back.pick.X_WO, picked.pick.X_WO)
@@ -178,7 +178,7 @@ def test_mode_defaults_to_pick_with_a_scene(allegro, light_sphere, grasp, tmp_pa
     path = tmp_path / "plan.json"
     result.to_json(path)
     parser = argparse.ArgumentParser(prog="drake-grasp")
-    simulate.add_verify_command(parser.add_subparsers(dest="command"))
+    cli_verify.add_verify_command(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["verify", str(path), "--no-progress"])
     status = args.handler(args)
     text = capsys.readouterr().out

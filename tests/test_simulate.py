@@ -22,7 +22,8 @@ from conftest import (
 )
 
 import drake_grasp as dg
-from drake_grasp import baselines, simulate
+from drake_grasp import baselines, cli_verify, simulate
+from drake_grasp.errors import ResultFileError
 from drake_grasp.simulate import (
     SimulationDivergedError,
     VerificationParameters,
@@ -135,24 +136,24 @@ def test_two_finger_pinch_needs_the_hydroelastic_patch_to_resist_torsion(allegro
     assert "hydroelastic" in patch.contact_model
 
 
-def test_cog_override_reaches_the_simulated_body(planner, tmp_path):
+def test_com_override_reaches_the_simulated_body(planner, tmp_path):
     """A plan made with a CoG override is verified with that CoG (and the plan's mass), also
     when the object is reloaded from the plan's JSON; the simulated free body carries it."""
     mesh_path = tmp_path / "ball.obj"
     sphere_mesh(0.04).export(mesh_path)
-    cog = np.array([0.01, 0.0, -0.005])
-    obj = dg.load_object(mesh_path, cog=cog, mass=0.2)
+    com = np.array([0.01, 0.0, -0.005])
+    obj = dg.load_object(mesh_path, com=com, mass=0.2)
     result = planner.plan(obj, n_fingers=3, num_grasps=1)
     assert result.grasps, result.refinement.message
     plan_path = tmp_path / "plan.json"
     result.to_json(plan_path)
     hand, again = simulate.hand_and_object_for(dg.PlanResult.load(plan_path))
-    np.testing.assert_allclose(again.com, cog)
+    np.testing.assert_allclose(again.com, com)
     assert again.mass == pytest.approx(0.2) and again.com_is_override
     params = VerificationParameters(directions=("-z",))
     v = verify_grasp(hand, again, result.best, params)
     system = simulate._system(hand, again, params, v.friction, "point")
-    np.testing.assert_allclose(system.object_body.default_com(), cog)
+    np.testing.assert_allclose(system.object_body.default_com(), com)
     assert system.object_body.default_mass() == pytest.approx(0.2)
 
 
@@ -182,13 +183,30 @@ def test_trajectories_and_json_round_trip(held):
     d = held.directions[0]
     assert d.times is d.trajectory.times and d.object_poses.shape[1] == 7
     assert d.hand_q.shape == d.trajectory.hand_joints.shape
-    back = simulate.load_verifications(simulate.verifications_to_json([held]))[0]
+    back = simulate.verifications_from_json(simulate.verifications_to_json([held]))[0]
     assert back.passed == held.passed and back.reason == held.reason
     for a, b in zip(back.directions, held.directions, strict=True):
         assert a.translation == b.translation and a.lost_contact == b.lost_contact
         np.testing.assert_array_equal(a.trajectory.object_pose, b.trajectory.object_pose)
         np.testing.assert_array_equal(a.trajectory.contacts, b.trajectory.contacts)
     np.testing.assert_array_equal(back.X_W_root, held.X_W_root)
+
+
+def test_verifications_load_a_file_and_from_json_parses_text(held, tmp_path):
+    """load_verifications reads a file only, verifications_from_json text only: JSON text
+    given as a path is a clear error, not a file-not-found about a strange path."""
+    path = tmp_path / "v.json"
+    text = simulate.verifications_to_json([held], path)
+    assert [v.reason for v in simulate.load_verifications(path)] == [held.reason]
+    assert [v.reason for v in simulate.load_verifications(str(path))] == [held.reason]
+    assert [v.reason for v in simulate.verifications_from_json(text)] == [held.reason]
+    with pytest.raises(ResultFileError, match="looks like JSON text; use "
+                       r"verifications_from_json\(text\)"):
+        simulate.load_verifications(text)
+    with pytest.raises(ResultFileError, match="not valid JSON"):
+        simulate.verifications_from_json(str(path))
+    with pytest.raises(ResultFileError, match="file not found"):
+        simulate.load_verifications(tmp_path / "none.json")
 
 
 def test_deterministic(planner, sphere, sphere_plan, held):
@@ -341,7 +359,7 @@ def test_verify_options_fit_the_plan_command():
                               "--dexgraspbench", "--verify-out", "v.json"])
     assert args.command == "plan" and args.grasps == 2 and args.verify
     assert args.verify_out is not None and args.verify_out.name == "v.json"
-    params = simulate.parameters_from_args(args)
+    params = cli_verify.parameters_from_args(args)
     assert params.time_step == 0.001 and params.force_mode == "mass"
     assert not parser.parse_args(["plan", "x.obj"]).verify
 

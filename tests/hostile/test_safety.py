@@ -276,11 +276,11 @@ def test_a_hollow_or_nested_body_is_one_body():
     assert dg.load_object(shell).mass > 0
 
 
-def test_cog_must_lie_in_the_convex_hull():
+def test_com_must_lie_in_the_convex_hull():
     with pytest.raises(dg.InvalidParameterError, match="convex hull"):
-        dg.load_object(BALL, cog=(0.035, 0.035, 0.0))  # inside the bounding box
+        dg.load_object(BALL, com=(0.035, 0.035, 0.0))  # inside the bounding box
     ring = trimesh.creation.annulus(r_min=0.02, r_max=0.04, height=0.02)
-    assert np.allclose(dg.load_object(ring, cog=(0.0, 0.0, 0.0)).com, 0.0)  # in the hole
+    assert np.allclose(dg.load_object(ring, com=(0.0, 0.0, 0.0)).com, 0.0)  # in the hole
 
 
 def test_the_units_hint_makes_the_object_hand_sized():
@@ -304,7 +304,7 @@ def test_seeds_and_counts_must_be_integers():
 
 
 def test_an_empty_config_is_an_error_not_the_defaults():
-    with pytest.raises(dg.InvalidParameterError, match="config must be a PlannerConfig"):
+    with pytest.raises(dg.InvalidParameterError, match="config must be a PlannerParameters"):
         dg.GraspPlanner(THREE_FINGER, config={})
 
 
@@ -319,7 +319,7 @@ def test_plan_result_load_names_the_field(mug_result, tmp_path):
     data = mug_result.to_dict()
     data["grasps"][0]["joint_positions"][0] = math.nan
     with pytest.raises(ResultFileError, match=r"grasps\.0\.joint_positions\.0"):
-        dg.PlanResult.load(json.dumps(data))
+        dg.PlanResult.from_json(json.dumps(data))
     with pytest.raises(ResultFileError, match="is a directory"):
         dg.PlanResult.load(tmp_path)
     binary = tmp_path / "binary.json"
@@ -328,7 +328,7 @@ def test_plan_result_load_names_the_field(mug_result, tmp_path):
         dg.PlanResult.load(binary)
     with pytest.raises(ResultFileError, match="null"):
         dg.PlanResult.from_dict(None)
-    assert dg.PlanResult.load(mug_result.to_json()).to_json() == mug_result.to_json()
+    assert dg.PlanResult.from_json(mug_result.to_json()).to_json() == mug_result.to_json()
 
 
 def test_nan_joint_positions_never_reach_drake(mug_result):
