@@ -55,23 +55,41 @@ def ycb_paths(prefixes: list[str]) -> list[Path]:
     return [next(YCB.glob(f"{p}*.obj")) for p in prefixes]
 
 
-def throughput(objects: list[Path], hands: list[str], fingers: list[int], k: int,
-               workers: list[int]) -> list[dict]:
+def throughput(
+    objects: list[Path], hands: list[str], fingers: list[int], k: int, workers: list[int]
+) -> list[dict]:
     rows = []
     for count in workers:
         out = Path(tempfile.mkdtemp(prefix=f"dg-batch-{count}w-"))
         load = _load()
         start = time.perf_counter()
         summary = batch.BatchSummary()
-        result = batch.plan_many(objects, hands, fingers=fingers, grasps=k, out=out,
-                                 workers=count, masses=MASSES, progress=False, summary=summary)
+        result = batch.plan_many(
+            objects,
+            hands,
+            fingers=fingers,
+            grasps=k,
+            out=out,
+            workers=count,
+            masses=MASSES,
+            progress=False,
+            summary=summary,
+        )
         wall = time.perf_counter() - start
         grasps = sum(r["grasps"] for r in result)
-        rows.append({"workers": count, "tasks": len(result), "grasps": grasps, "wall_s": wall,
-                     "task_s": sum(r["seconds"].get("total", 0) for r in result),
-                     "grasps_per_hour": 3600 * grasps / wall, "load_before": load,
-                     "load_after": _load(),
-                     "errors": sum(r["error"] is not None for r in result)})
+        rows.append(
+            {
+                "workers": count,
+                "tasks": len(result),
+                "grasps": grasps,
+                "wall_s": wall,
+                "task_s": sum(r["seconds"].get("total", 0) for r in result),
+                "grasps_per_hour": 3600 * grasps / wall,
+                "load_before": load,
+                "load_after": _load(),
+                "errors": sum(r["error"] is not None for r in result),
+            }
+        )
         print(json.dumps(rows[-1]), flush=True)
         shutil.rmtree(out, ignore_errors=True)
     return rows
@@ -102,8 +120,10 @@ def time_to_no(hand: str, fingers: list[int]) -> list[dict]:
     import trimesh
 
     rows = []
-    cases = {"wood block 0.1 m, 0.73 kg": ((0.1, 0.1, 0.1), 0.73),
-             "box 0.4 m, 0.3 kg": ((0.4, 0.4, 0.4), 0.3)}
+    cases = {
+        "wood block 0.1 m, 0.73 kg": ((0.1, 0.1, 0.1), 0.73),
+        "box 0.4 m, 0.3 kg": ((0.4, 0.4, 0.4), 0.3),
+    }
     planner = dg.GraspPlanner(dg.bundled_hand(hand))
     off = dg.GraspPlanner(planner.hand, dg.PlannerParameters(fast_no=False))
     for name, (extents, mass) in cases.items():
@@ -138,9 +158,13 @@ def replay(dataset: Path) -> list[dict]:
     for entry in dg.load_dataset(dataset):
         r = entry.result.refinement
         outcome: dict[int, str] = {}
-        for kind, failures in (("ik", r.ik_failures), ("wrench", r.wrench_failures),
-                               ("torque", r.torque_failures), ("approach", r.approach_failures),
-                               ("screened", r.screen_failures)):
+        for kind, failures in (
+            ("ik", r.ik_failures),
+            ("wrench", r.wrench_failures),
+            ("torque", r.torque_failures),
+            ("approach", r.approach_failures),
+            ("screened", r.screen_failures),
+        ):
             for text in failures:
                 match = _RANK.match(text)
                 if match:
@@ -174,11 +198,18 @@ def replay(dataset: Path) -> list[dict]:
             if screen.should_stop(report, 0):
                 fires = index
                 break
-        rows.append({"task": entry.row["task"], "grasps": entry.row["grasps"],
-                     "refined": r.refined, "stopped": bool(r.stopped),
-                     "first_accept": first_accept, "rule_fires_at": fires,
-                     "would_lose_grasp": bool(fires and entry.row["grasps"]),
-                     "seconds": entry.row["seconds"].get("total")})
+        rows.append(
+            {
+                "task": entry.row["task"],
+                "grasps": entry.row["grasps"],
+                "refined": r.refined,
+                "stopped": bool(r.stopped),
+                "first_accept": first_accept,
+                "rule_fires_at": fires,
+                "would_lose_grasp": bool(fires and entry.row["grasps"]),
+                "seconds": entry.row["seconds"].get("total"),
+            }
+        )
         print(json.dumps(rows[-1]), flush=True)
     return rows
 
@@ -186,9 +217,11 @@ def replay(dataset: Path) -> list[dict]:
 def _table(rows: list[dict], keys: list[str]) -> str:
     def cell(v):
         return f"{v:.1f}" if isinstance(v, float) else str(v)
-    return "\n".join(["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-                     + ["| " + " | ".join(cell(r.get(k, "")) for k in keys) + " |"
-                        for r in rows])
+
+    return "\n".join(
+        ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+        + ["| " + " | ".join(cell(r.get(k, "")) for k in keys) + " |" for r in rows]
+    )
 
 
 def main() -> None:
@@ -198,8 +231,12 @@ def main() -> None:
     parser.add_argument("--fingers", type=int, nargs="+", default=[3, 4])
     parser.add_argument("-k", type=int, default=1)
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
-    parser.add_argument("--parts", nargs="+", default=["throughput", "latency", "no"],
-                        choices=["throughput", "latency", "no"])
+    parser.add_argument(
+        "--parts",
+        nargs="+",
+        default=["throughput", "latency", "no"],
+        choices=["throughput", "latency", "no"],
+    )
     parser.add_argument("--replay", type=Path, help="replay the stop rule on a dataset")
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
@@ -209,30 +246,56 @@ def main() -> None:
     else:
         objects = ycb_paths(args.objects)
         if "throughput" in args.parts:
-            report["throughput"] = throughput(objects, args.hands, args.fingers, args.k,
-                                              args.workers)
+            report["throughput"] = throughput(
+                objects, args.hands, args.fingers, args.k, args.workers
+            )
         if "latency" in args.parts:
-            report["latency"] = first_plan_latency(objects, args.hands[0], args.fingers[-1],
-                                                   args.k)
+            report["latency"] = first_plan_latency(objects, args.hands[0], args.fingers[-1], args.k)
         if "no" in args.parts:
             report["no"] = time_to_no(args.hands[0], args.fingers)
-    keys = {"throughput": ["workers", "tasks", "grasps", "wall_s", "task_s", "grasps_per_hour",
-                           "errors", "load_before", "load_after"],
-            "latency": ["object", "hand", "n", "cold", "warm", "cold_plant", "warm_plant",
-                        "load"],
-            "no": ["object", "hand", "n", "fast_no_s", "fast_no_refined", "without_s",
-                   "without_refined", "without_grasps", "load"],
-            "replay": ["task", "grasps", "refined", "first_accept", "rule_fires_at",
-                       "would_lose_grasp", "seconds"]}
-    text = "\n\n".join(f"## {part}\n\n{_table(rows, keys[part])}"
-                       for part, rows in report.items())
+    keys = {
+        "throughput": [
+            "workers",
+            "tasks",
+            "grasps",
+            "wall_s",
+            "task_s",
+            "grasps_per_hour",
+            "errors",
+            "load_before",
+            "load_after",
+        ],
+        "latency": ["object", "hand", "n", "cold", "warm", "cold_plant", "warm_plant", "load"],
+        "no": [
+            "object",
+            "hand",
+            "n",
+            "fast_no_s",
+            "fast_no_refined",
+            "without_s",
+            "without_refined",
+            "without_grasps",
+            "load",
+        ],
+        "replay": [
+            "task",
+            "grasps",
+            "refined",
+            "first_accept",
+            "rule_fires_at",
+            "would_lose_grasp",
+            "seconds",
+        ],
+    }
+    text = "\n\n".join(f"## {part}\n\n{_table(rows, keys[part])}" for part, rows in report.items())
     print(text)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.with_suffix(".json").write_text(json.dumps(report, indent=1))
         args.out.with_suffix(".md").write_text(
             "# Batch benchmark (benchmarks/batch.py)\n\nWall times on a shared 2-core machine "
-            f"loaded by other jobs (the load average is in each row).\n\n{text}\n")
+            f"loaded by other jobs (the load average is in each row).\n\n{text}\n"
+        )
 
 
 if __name__ == "__main__":

@@ -60,7 +60,8 @@ def object_table(paths: list[Path], runs: int) -> list[str]:
                 for stage in PER_N:
                     timings[n].setdefault(stage, []).append(report.seconds.get(stage, 0.0))
                 timings[n].setdefault("per_n", []).append(
-                    sum(report.seconds.get(stage, 0.0) for stage in PER_N))
+                    sum(report.seconds.get(stage, 0.0) for stage in PER_N)
+                )
         object_all.append(_median(load) + _median(regions))
         for n in (2, 3, 4, 5):
             r = last[n]
@@ -78,10 +79,15 @@ def object_table(paths: list[Path], runs: int) -> list[str]:
             )
         print(f"  {path.stem} done", file=sys.stderr)
     rows.append("")
-    rows.append("Medians over the objects: load + regions (once per object) "
-                f"{1000 * _median(object_all):.0f} ms; per n: "
-                + ", ".join(f"n = {n}: {1000 * _median(v):.0f} ms (max {1000 * max(v):.0f})"
-                            for n, v in per_n_all.items()) + ".")
+    rows.append(
+        "Medians over the objects: load + regions (once per object) "
+        f"{1000 * _median(object_all):.0f} ms; per n: "
+        + ", ".join(
+            f"n = {n}: {1000 * _median(v):.0f} ms (max {1000 * max(v):.0f})"
+            for n, v in per_n_all.items()
+        )
+        + "."
+    )
     return rows
 
 
@@ -94,8 +100,10 @@ def _resized(mesh: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:
 
         reduction = 1.0 - faces / len(current.faces)
         vertices, triangles = fast_simplification.simplify(
-            np.asarray(current.vertices, dtype=np.float32), np.asarray(current.faces),
-            target_reduction=reduction)
+            np.asarray(current.vertices, dtype=np.float32),
+            np.asarray(current.faces),
+            target_reduction=reduction,
+        )
         current = trimesh.Trimesh(vertices, triangles)
     return current
 
@@ -103,9 +111,12 @@ def _resized(mesh: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:
 def scaling_table(path: Path, runs: int) -> list[str]:
     source = trimesh.load(path, force="mesh")
     source = trimesh.Trimesh(source.vertices, source.faces)  # merges the scan's vertices
-    rows = [f"Time against mesh size ({path.stem}; medians of {runs} runs):", "",
-            "| faces | load ms | regions ms | n=2 ms | n=3 ms | n=4 ms | n=5 ms | |R_C| | |R_G| |",
-            "|---|---|---|---|---|---|---|---|---|"]
+    rows = [
+        f"Time against mesh size ({path.stem}; medians of {runs} runs):",
+        "",
+        "| faces | load ms | regions ms | n=2 ms | n=3 ms | n=4 ms | n=5 ms | |R_C| | |R_G| |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for target in (1000, 4000, 16000, 64000):
         mesh = _resized(source, target)
         load, regions = [], []
@@ -140,11 +151,15 @@ def main() -> int:
     if not paths:
         print(f"no YCB objects found in {YCB}", file=sys.stderr)
         return 1
-    scaling_path = next(p for p in sorted(YCB.glob("*.obj"))
-                        if p.name.startswith(args.scaling_object))
-    lines = [f"Contact pipeline, drake_grasp {dg.__version__}, ray backend "
-             f"{ContactPlanner(dg.bundled_object('mug')).caster.backend}, "
-             f"medians of {args.runs} runs", ""]
+    scaling_path = next(
+        p for p in sorted(YCB.glob("*.obj")) if p.name.startswith(args.scaling_object)
+    )
+    lines = [
+        f"Contact pipeline, drake_grasp {dg.__version__}, ray backend "
+        f"{ContactPlanner(dg.bundled_object('mug')).caster.backend}, "
+        f"medians of {args.runs} runs",
+        "",
+    ]
     lines += object_table(paths, args.runs)
     lines += ["", *scaling_table(scaling_path, args.runs)]
     text = "\n".join(lines)

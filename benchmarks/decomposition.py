@@ -47,8 +47,14 @@ from drake_grasp import decomposition as dec  # noqa: E402
 
 YCB = REPO.parent / "shared" / "objects" / "ycb"
 MASSES = json.loads((REPO / "benchmarks" / "ycb_masses.json").read_text())["masses"]
-FAST = dec.DecompositionParameters(threshold=0.1, mcts_iterations=30, mcts_nodes=10,
-                                   mcts_max_depth=2, resolution=500, preprocess_resolution=30)
+FAST = dec.DecompositionParameters(
+    threshold=0.1,
+    mcts_iterations=30,
+    mcts_nodes=10,
+    mcts_max_depth=2,
+    resolution=500,
+    preprocess_resolution=30,
+)
 
 
 def _coacd(mesh: trimesh.Trimesh, obj: dg.GraspObject) -> tuple[np.ndarray, ...]:
@@ -63,18 +69,27 @@ def _coacd_decimated(mesh: trimesh.Trimesh, obj: dg.GraspObject) -> tuple[np.nda
     import fast_simplification
 
     ratio = max(0.0, 1.0 - 3000 / len(mesh.faces))
-    v, f = fast_simplification.simplify(np.asarray(mesh.vertices, np.float32),
-                                        np.asarray(mesh.faces, np.int32), target_reduction=ratio)
+    v, f = fast_simplification.simplify(
+        np.asarray(mesh.vertices, np.float32),
+        np.asarray(mesh.faces, np.int32),
+        target_reduction=ratio,
+    )
     return dec._run_coacd(trimesh.Trimesh(v, f, process=False), dec.DecompositionParameters())
 
 
-def _vhacd(mesh: trimesh.Trimesh, obj: dg.GraspObject, resolution: int = 100_000
-           ) -> tuple[np.ndarray, ...]:
+def _vhacd(
+    mesh: trimesh.Trimesh, obj: dg.GraspObject, resolution: int = 100_000
+) -> tuple[np.ndarray, ...]:
     import vhacdx
 
-    parts = vhacdx.compute_vhacd(np.asarray(mesh.vertices, float),
-                                 np.asarray(mesh.faces, np.uint32), maxConvexHulls=32,
-                                 resolution=resolution, maxNumVerticesPerCH=64, asyncACD=False)
+    parts = vhacdx.compute_vhacd(
+        np.asarray(mesh.vertices, float),
+        np.asarray(mesh.faces, np.uint32),
+        maxConvexHulls=32,
+        resolution=resolution,
+        maxNumVerticesPerCH=64,
+        asyncACD=False,
+    )
     return tuple(np.asarray(v, float) for v, _ in parts if len(v) >= 4)
 
 
@@ -86,15 +101,17 @@ def _hull(mesh: trimesh.Trimesh, obj: dg.GraspObject) -> tuple[np.ndarray, ...]:
     return (np.asarray(mesh.convex_hull.vertices, float),)
 
 
-def hull_error_at_candidates(obj: dg.GraspObject, hand_planner: dg.GraspPlanner,
-                             n_fingers: int, count: int = 30) -> float:
+def hull_error_at_candidates(
+    obj: dg.GraspObject, hand_planner: dg.GraspPlanner, n_fingers: int, count: int = 30
+) -> float:
     """Largest signed distance of the hull at the contact pipeline's first ``count``
     candidates' contact points (on the true surface: 0 where the hull is right), m."""
     from drake_grasp.pipeline import ContactPlanner
 
     params = hand_planner.hand_parameters(n_fingers)
-    plan = ContactPlanner(obj, params, hand_planner.config.pipeline.replace(
-        max_grasps_per_thumb_region=2)).plan(n_fingers, num_grasps=count)
+    plan = ContactPlanner(
+        obj, params, hand_planner.config.pipeline.replace(max_grasps_per_thumb_region=2)
+    ).plan(n_fingers, num_grasps=count)
     if not plan.grasps:
         return 0.0
     points = np.vstack([g.points for g in plan.grasps])
@@ -110,8 +127,7 @@ def _union_signed_distance(pieces: tuple[np.ndarray, ...], points: np.ndarray) -
     return values
 
 
-def measure(prefix: str, options: list[str], hand: str, n: int, k: int, verify: bool
-            ) -> list[dict]:
+def measure(prefix: str, options: list[str], hand: str, n: int, k: int, verify: bool) -> list[dict]:
     path = next(YCB.glob(f"{prefix}*.obj"))
     obj = dg.load_object(path, mass=MASSES.get(path.stem))
     planner = dg.GraspPlanner(dg.bundled_hand(hand))
@@ -147,12 +163,18 @@ def measure(prefix: str, options: list[str], hand: str, n: int, k: int, verify: 
         plan_seconds = time.perf_counter() - plan_start
         gaps = [_union_signed_distance(pieces, g.contact_points) for g in result.grasps]
         gap = max((float(np.max(np.abs(g))) for g in gaps), default=float("nan"))
-        row = {"object": path.stem, "option": option, "seconds": seconds,
-               "pieces": len(pieces), "grasps": len(result.grasps), "plan_seconds": plan_seconds,
-               "gap_mm": 1000 * gap,
-               "ik_penetration_mm": 1000 * max((g.max_penetration for g in result.grasps),
-                                               default=float("nan")),
-               "note": note}
+        row = {
+            "object": path.stem,
+            "option": option,
+            "seconds": seconds,
+            "pieces": len(pieces),
+            "grasps": len(result.grasps),
+            "plan_seconds": plan_seconds,
+            "gap_mm": 1000 * gap,
+            "ik_penetration_mm": 1000
+            * max((g.max_penetration for g in result.grasps), default=float("nan")),
+            "note": note,
+        }
         if verify and result.grasps:
             verdicts = dg.verify(result, obj=obj)
             row["passed"] = sum(v.passed for v in verdicts)
@@ -162,34 +184,50 @@ def measure(prefix: str, options: list[str], hand: str, n: int, k: int, verify: 
     return rows
 
 
-FUNCTIONS = {"coacd": _coacd, "coacd-fast": _coacd_fast, "coacd-decimated": _coacd_decimated,
-             "vhacd": _vhacd, "vhacd-fine": _vhacd_fine, "hull": _hull}
+FUNCTIONS = {
+    "coacd": _coacd,
+    "coacd-fast": _coacd_fast,
+    "coacd-decimated": _coacd_decimated,
+    "vhacd": _vhacd,
+    "vhacd-fine": _vhacd_fine,
+    "hull": _hull,
+}
 
 
 def table(rows: list[dict]) -> str:
-    lines = ["| object | option | seconds | pieces | grasps | passed | max gap at contacts mm "
-             "| IK pen mm | note |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| object | option | seconds | pieces | grasps | passed | max gap at contacts mm "
+        "| IK pen mm | note |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['object']} | {r['option']} | {r['seconds']:.1f} | {r['pieces']} | "
-                     f"{r['grasps']} | {r.get('passed', '-')} | {r['gap_mm']:.2f} | "
-                     f"{r['ik_penetration_mm']:.2f} | {r['note']} |")
+        lines.append(
+            f"| {r['object']} | {r['option']} | {r['seconds']:.1f} | {r['pieces']} | "
+            f"{r['grasps']} | {r.get('passed', '-')} | {r['gap_mm']:.2f} | "
+            f"{r['ik_penetration_mm']:.2f} | {r['note']} |"
+        )
     return "\n".join(lines)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", nargs="+", default=["005", "065-a", "011", "006"])
-    parser.add_argument("--options", nargs="+",
-                        default=["coacd", "coacd-fast", "coacd-decimated", "vhacd", "hull",
-                                 "hull-if-right"])
+    parser.add_argument(
+        "--options",
+        nargs="+",
+        default=["coacd", "coacd-fast", "coacd-decimated", "vhacd", "hull", "hull-if-right"],
+    )
     parser.add_argument("--hand", default="four_finger_hand")
     parser.add_argument("-n", type=int, default=4)
     parser.add_argument("-k", type=int, default=2)
     parser.add_argument("--verify", action="store_true")
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
-    rows = [r for prefix in args.objects
-            for r in measure(prefix, args.options, args.hand, args.n, args.k, args.verify)]
+    rows = [
+        r
+        for prefix in args.objects
+        for r in measure(prefix, args.options, args.hand, args.n, args.k, args.verify)
+    ]
     text = table(rows)
     print(text)
     if args.out:
@@ -198,7 +236,8 @@ def main() -> None:
         args.out.with_suffix(".md").write_text(
             "# Convex decomposition options (benchmarks/decomposition.py)\n\n"
             f"hand {args.hand}, n = {args.n}, K = {args.k}; wall times on a shared, loaded "
-            "2-core machine\n\n" + text + "\n")
+            "2-core machine\n\n" + text + "\n"
+        )
 
 
 if __name__ == "__main__":

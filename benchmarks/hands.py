@@ -56,14 +56,17 @@ PUBLISHED_HANDS = (
 TARGET_OBJECT_FRACTION = 0.75
 #: ... and at least this fraction of the returned grasps passing.
 TARGET_PASS_RATE = 0.85
-TARGET_TEXT = ("every hand gets verified grasps on at least 15 of the 20 objects, and >= 85 % "
-               "of the returned grasps of every hand pass")
+TARGET_TEXT = (
+    "every hand gets verified grasps on at least 15 of the 20 objects, and >= 85 % "
+    "of the returned grasps of every hand pass"
+)
 
 
 def default_hands() -> list[Path]:
     """The shipped hands (models/sdf/*.sdf), then the published ones (PUBLISHED_HANDS)."""
-    return sorted((ROOT / "models" / "sdf").glob("*.sdf")) + \
-        [SHARED / "hands" / name for name in PUBLISHED_HANDS]
+    return sorted((ROOT / "models" / "sdf").glob("*.sdf")) + [
+        SHARED / "hands" / name for name in PUBLISHED_HANDS
+    ]
 
 
 def hand_label(path: Path) -> str:
@@ -100,20 +103,40 @@ def write_json_atomically(path: Path, data: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
-def run_plan(planner: dg.GraspPlanner, obj: dg.GraspObject, n: int, k: int, seed: int,
-             params: simulate.VerificationParameters) -> dict[str, Any]:
+def run_plan(
+    planner: dg.GraspPlanner,
+    obj: dg.GraspObject,
+    n: int,
+    k: int,
+    seed: int,
+    params: simulate.VerificationParameters,
+) -> dict[str, Any]:
     """Plan ``k`` grasps with ``n`` fingers and verify each returned one: counts, the plan's
     wall and CPU seconds, and per grasp the verdict, reason and verification seconds."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
     result = planner.plan(obj, n_fingers=n, num_grasps=k, seed=seed)
     plan_seconds, plan_cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     verifications = simulate.verify_result(result, planner.hand, obj, params)
-    verdicts = [{"rank": v.grasp_rank, "passed": bool(v.passed), "reason": v.reason,
-                 "seconds": v.seconds, "cpu_seconds": v.cpu_seconds,
-                 "contact_model": v.contact_model} for v in verifications]
-    return {"returned": len(result.grasps), "passed": sum(v["passed"] for v in verdicts),
-            "plan_seconds": plan_seconds, "plan_cpu": plan_cpu, "verdicts": verdicts,
-            "message": "" if result.grasps else result.refinement.message, "error": None}
+    verdicts = [
+        {
+            "rank": v.grasp_rank,
+            "passed": bool(v.passed),
+            "reason": v.reason,
+            "seconds": v.seconds,
+            "cpu_seconds": v.cpu_seconds,
+            "contact_model": v.contact_model,
+        }
+        for v in verifications
+    ]
+    return {
+        "returned": len(result.grasps),
+        "passed": sum(v["passed"] for v in verdicts),
+        "plan_seconds": plan_seconds,
+        "plan_cpu": plan_cpu,
+        "verdicts": verdicts,
+        "message": "" if result.grasps else result.refinement.message,
+        "error": None,
+    }
 
 
 def _median(values: list[float]) -> float:
@@ -121,8 +144,9 @@ def _median(values: list[float]) -> float:
     return statistics.median(values) if values else math.nan
 
 
-def summarize(hand: dict[str, Any], runs: list[dict[str, Any]],
-              objects: list[str]) -> dict[str, Any]:
+def summarize(
+    hand: dict[str, Any], runs: list[dict[str, Any]], objects: list[str]
+) -> dict[str, Any]:
     """One hand's row: objects with >= 1 verified grasp (of ``objects``), returned, passed,
     pass rate, median plan seconds per returned grasp and verification seconds per grasp,
     plans that errored, and whether it meets the target."""
@@ -132,18 +156,29 @@ def summarize(hand: dict[str, Any], runs: list[dict[str, Any]],
     verified_objects = sorted({r["object"] for r in mine if r["passed"] > 0})
     need = math.ceil(TARGET_OBJECT_FRACTION * len(objects))
     rate = passed / returned if returned else math.nan
-    met = (hand.get("error") is None and len(verified_objects) >= need
-           and returned > 0 and rate >= TARGET_PASS_RATE)
+    met = (
+        hand.get("error") is None
+        and len(verified_objects) >= need
+        and returned > 0
+        and rate >= TARGET_PASS_RATE
+    )
     return {
-        "hand": hand["label"], "fingers": hand.get("fingers"), "error": hand.get("error"),
-        "plans": len(mine), "objects_verified": len(verified_objects),
-        "objects": len(objects), "objects_needed": need, "returned": returned,
-        "passed": passed, "pass_rate": rate,
-        "plan_seconds_per_grasp": _median([r["plan_seconds"] / r["returned"]
-                                           for r in mine if r["returned"]]),
-        "verify_seconds_per_grasp": _median([v["seconds"] for r in mine
-                                             for v in r["verdicts"]]),
-        "plan_errors": sum(r["error"] is not None for r in mine), "target_met": met,
+        "hand": hand["label"],
+        "fingers": hand.get("fingers"),
+        "error": hand.get("error"),
+        "plans": len(mine),
+        "objects_verified": len(verified_objects),
+        "objects": len(objects),
+        "objects_needed": need,
+        "returned": returned,
+        "passed": passed,
+        "pass_rate": rate,
+        "plan_seconds_per_grasp": _median(
+            [r["plan_seconds"] / r["returned"] for r in mine if r["returned"]]
+        ),
+        "verify_seconds_per_grasp": _median([v["seconds"] for r in mine for v in r["verdicts"]]),
+        "plan_errors": sum(r["error"] is not None for r in mine),
+        "target_met": met,
     }
 
 
@@ -151,9 +186,11 @@ def table(data: dict[str, Any]) -> str:
     """The markdown table (one row per hand) and the target check."""
     objects = data["objects"]
     rows = [summarize(h, data["runs"], objects) for h in data["hands"]]
-    lines = ["| hand | fingers | objects with a verified grasp | returned | passed | pass rate "
-             "| plan s/grasp | verify s/grasp | plans with an error | note |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| hand | fingers | objects with a verified grasp | returned | passed | pass rate "
+        "| plan s/grasp | verify s/grasp | plans with an error | note |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         rate = f"{100 * r['pass_rate']:.0f} %" if r["returned"] else "-"
 
@@ -161,22 +198,29 @@ def table(data: dict[str, Any]) -> str:
             return f"{x:.1f}" if math.isfinite(x) else "-"
 
         note = f"load error: {r['error']}" if r["error"] else ""
-        lines.append(f"| {r['hand']} | {r['fingers'] if r['fingers'] is not None else '-'} | "
-                     f"{r['objects_verified']}/{r['objects']} | {r['returned']} | "
-                     f"{r['passed']} | {rate} | {sec(r['plan_seconds_per_grasp'])} | "
-                     f"{sec(r['verify_seconds_per_grasp'])} | {r['plan_errors']} | {note} |")
+        lines.append(
+            f"| {r['hand']} | {r['fingers'] if r['fingers'] is not None else '-'} | "
+            f"{r['objects_verified']}/{r['objects']} | {r['returned']} | "
+            f"{r['passed']} | {rate} | {sec(r['plan_seconds_per_grasp'])} | "
+            f"{sec(r['verify_seconds_per_grasp'])} | {r['plan_errors']} | {note} |"
+        )
     need = math.ceil(TARGET_OBJECT_FRACTION * len(objects))
-    scaled = "" if len(objects) == 20 else \
-        f" (run on {len(objects)} objects: at least {need} of {len(objects)})"
+    scaled = (
+        ""
+        if len(objects) == 20
+        else f" (run on {len(objects)} objects: at least {need} of {len(objects)})"
+    )
     lines += ["", f"Target: {TARGET_TEXT}{scaled}."]
     for r in rows:
         if r["error"]:
             why = "the hand did not load"
         else:
             rate = f"{100 * r['pass_rate']:.0f} %" if r["returned"] else "no grasp"
-            why = (f"verified grasps on {r['objects_verified']}/{r['objects']} objects "
-                   f"(need {r['objects_needed']}), {rate} of {r['returned']} returned grasps "
-                   "pass (need 85 %)")
+            why = (
+                f"verified grasps on {r['objects_verified']}/{r['objects']} objects "
+                f"(need {r['objects_needed']}), {rate} of {r['returned']} returned grasps "
+                "pass (need 85 %)"
+            )
         lines.append(f"- {r['hand']}: {'met' if r['target_met'] else 'not met'}: {why}")
     return "\n".join(lines)
 
@@ -184,10 +228,12 @@ def table(data: dict[str, Any]) -> str:
 def _header(data: dict[str, Any]) -> str:
     parts = data.get("merged_from")
     origin = f", merged from {len(parts)} runs" if parts else ""
-    return (f"# Hands benchmark\n\n{len(data['objects'])} objects, {len(data['hands'])} hands, "
-            f"K = {data['k']}, n = {data['fingers'] or '2..fingers'}, "
-            f"{data['params'].get('contact', 'auto')} contact{origin}, "
-            f"{sum(data.get('elapsed', [0.0])):.0f} s wall, drake_grasp {dg.__version__}\n")
+    return (
+        f"# Hands benchmark\n\n{len(data['objects'])} objects, {len(data['hands'])} hands, "
+        f"K = {data['k']}, n = {data['fingers'] or '2..fingers'}, "
+        f"{data['params'].get('contact', 'auto')} contact{origin}, "
+        f"{sum(data.get('elapsed', [0.0])):.0f} s wall, drake_grasp {dg.__version__}\n"
+    )
 
 
 def write_outputs(data: dict[str, Any], out: Path) -> str:
@@ -214,11 +260,15 @@ def merge(paths: list[Path], out: Path) -> int:
             runs[(r["hand"], r["object"], r["n"])] = r
         for h in d["hands"]:
             hands[h["label"]] = h
-    data = {**datas[0], "hands": list(hands.values()), "runs": list(runs.values()),
-            "objects": sorted({o for d in datas for o in d["objects"]}),
-            "elapsed": [e for d in datas for e in d.get("elapsed", [])],
-            "merged_from": [str(p) for p in paths],
-            "complete": all(d.get("complete", False) for d in datas)}
+    data = {
+        **datas[0],
+        "hands": list(hands.values()),
+        "runs": list(runs.values()),
+        "objects": sorted({o for d in datas for o in d["objects"]}),
+        "elapsed": [e for d in datas for e in d.get("elapsed", [])],
+        "merged_from": [str(p) for p in paths],
+        "complete": all(d.get("complete", False) for d in datas),
+    }
     write_outputs(data, out)
     return 0
 
@@ -230,15 +280,17 @@ def load_hands(paths: list[Path]) -> tuple[list[dict[str, Any]], dict[str, dg.Gr
         label = hand_label(path)
         while any(h["label"] == label for h in hands):  # two files with the same name
             label += "'"
-        entry: dict[str, Any] = {"label": label, "path": str(path), "fingers": None,
-                                 "error": None}
+        entry: dict[str, Any] = {"label": label, "path": str(path), "fingers": None, "error": None}
         try:
             planner = dg.GraspPlanner(path)
             planners[label] = planner
             entry["fingers"] = len(planner.hand.fingers)
         except Exception as error:  # a hand that fails to load is a row, not a crash
-            entry["error"] = f"{type(error).__name__}: {str(error).strip().splitlines()[0]}" \
-                if str(error).strip() else type(error).__name__
+            entry["error"] = (
+                f"{type(error).__name__}: {str(error).strip().splitlines()[0]}"
+                if str(error).strip()
+                else type(error).__name__
+            )
             print(f"hand {label}: {entry['error']}", file=sys.stderr)
         hands.append(entry)
     return hands, planners
@@ -246,22 +298,43 @@ def load_hands(paths: list[Path]) -> tuple[list[dict[str, Any]], dict[str, dg.Gr
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--hands", nargs="+", type=Path,
-                        help="hand model files (default: models/sdf/*.sdf and the published "
-                        "hands in ../shared/hands)")
-    parser.add_argument("--objects", nargs="+", help="YCB name prefixes, e.g. 013 061 "
-                        "(default: all 20)")
+    parser.add_argument(
+        "--hands",
+        nargs="+",
+        type=Path,
+        help="hand model files (default: models/sdf/*.sdf and the published "
+        "hands in ../shared/hands)",
+    )
+    parser.add_argument(
+        "--objects", nargs="+", help="YCB name prefixes, e.g. 013 061 (default: all 20)"
+    )
     parser.add_argument("--quick", action="store_true", help=f"objects {' '.join(QUICK)} only")
-    parser.add_argument("--fingers", nargs="+", type=int,
-                        help="finger counts (default: 2 to each hand's finger count)")
+    parser.add_argument(
+        "--fingers",
+        nargs="+",
+        type=int,
+        help="finger counts (default: 2 to each hand's finger count)",
+    )
     parser.add_argument("-k", "--grasps", type=int, default=3, help="grasps per plan (3)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "hands",
-                        help="OUT.json and OUT.md (default benchmarks/results/hands)")
-    parser.add_argument("--resume", action="store_true",
-                        help="keep OUT.json's runs and skip their (hand, object, n)")
-    parser.add_argument("--merge", nargs="+", type=Path, metavar="JSON",
-                        help="only combine the JSON of runs made in parallel into OUT")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=ROOT / "benchmarks" / "results" / "hands",
+        help="OUT.json and OUT.md (default benchmarks/results/hands)",
+    )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep OUT.json's runs and skip their (hand, object, n)",
+    )
+    parser.add_argument(
+        "--merge",
+        nargs="+",
+        type=Path,
+        metavar="JSON",
+        help="only combine the JSON of runs made in parallel into OUT",
+    )
     args = parser.parse_args(argv)
     if args.merge:
         return merge(args.merge, args.out)
@@ -279,28 +352,39 @@ def main(argv: list[str] | None = None) -> int:
     done = {(r["hand"], r["object"], r["n"]) for r in runs}
     hands, planners = load_hands(args.hands or default_hands())
     # Hands of the interrupted run that are not given again keep their rows.
-    hands += [h for h in previous.get("hands", [])
-              if h["label"] not in {g["label"] for g in hands}]
+    hands += [h for h in previous.get("hands", []) if h["label"] not in {g["label"] for g in hands}]
     elapsed_before = list(previous.get("elapsed", []))
     params = simulate.VerificationParameters()
     data: dict[str, Any] = {
-        "format": FORMAT, "hands": hands,
+        "format": FORMAT,
+        "hands": hands,
         "objects": sorted({p.stem for p in paths} | set(previous.get("objects", []))),
-        "k": args.grasps, "fingers": args.fingers, "seed": args.seed,
-        "params": params.to_dict(), "target": TARGET_TEXT, "runs": runs, "elapsed": [],
-        "complete": False}
-    jobs = [(label, obj_path, n) for label, planner in planners.items() for obj_path in paths
-            for n in range(2, len(planner.hand.fingers) + 1)
-            if (not args.fingers or n in args.fingers)
-            and (label, obj_path.stem, n) not in done]
+        "k": args.grasps,
+        "fingers": args.fingers,
+        "seed": args.seed,
+        "params": params.to_dict(),
+        "target": TARGET_TEXT,
+        "runs": runs,
+        "elapsed": [],
+        "complete": False,
+    }
+    jobs = [
+        (label, obj_path, n)
+        for label, planner in planners.items()
+        for obj_path in paths
+        for n in range(2, len(planner.hand.fingers) + 1)
+        if (not args.fingers or n in args.fingers) and (label, obj_path.stem, n) not in done
+    ]
     start = time.perf_counter()
     objects: dict[Path, dg.GraspObject] = {}
     write_json_atomically(out_json, data)
     try:
         _run_jobs(jobs, planners, objects, params, args, data, out_json, start, elapsed_before)
     except KeyboardInterrupt:
-        print(f"interrupted: {len(runs)} plans in {out_json}; rerun with --resume to go on",
-              file=sys.stderr)
+        print(
+            f"interrupted: {len(runs)} plans in {out_json}; rerun with --resume to go on",
+            file=sys.stderr,
+        )
         return 130
     data["elapsed"] = [*elapsed_before, time.perf_counter() - start]
     data["complete"] = True
@@ -308,10 +392,17 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _run_jobs(jobs: list[tuple[str, Path, int]], planners: dict[str, dg.GraspPlanner],
-              objects: dict[Path, dg.GraspObject], params: simulate.VerificationParameters,
-              args: argparse.Namespace, data: dict[str, Any], out_json: Path, start: float,
-              elapsed_before: list[float]) -> None:
+def _run_jobs(
+    jobs: list[tuple[str, Path, int]],
+    planners: dict[str, dg.GraspPlanner],
+    objects: dict[Path, dg.GraspObject],
+    params: simulate.VerificationParameters,
+    args: argparse.Namespace,
+    data: dict[str, Any],
+    out_json: Path,
+    start: float,
+    elapsed_before: list[float],
+) -> None:
     """Plan and verify every (hand, object, n) of ``jobs``, appending to ``data["runs"]`` and
     rewriting ``out_json`` after each."""
     runs = data["runs"]
@@ -320,20 +411,35 @@ def _run_jobs(jobs: list[tuple[str, Path, int]], planners: dict[str, dg.GraspPla
         try:
             if obj_path not in objects:
                 objects[obj_path] = dg.load_object(obj_path, mass=YCB_MASSES.get(obj_path.stem))
-            run.update(run_plan(planners[label], objects[obj_path], n, args.grasps, args.seed,
-                                params))
+            run.update(
+                run_plan(planners[label], objects[obj_path], n, args.grasps, args.seed, params)
+            )
         except Exception as error:  # one failing plan must not stop the benchmark
-            run.update({"returned": 0, "passed": 0, "plan_seconds": math.nan,
-                        "plan_cpu": math.nan, "verdicts": [], "message": "",
-                        "error": f"{type(error).__name__}: {error}",
-                        "traceback": traceback.format_exc(limit=4)})
+            run.update(
+                {
+                    "returned": 0,
+                    "passed": 0,
+                    "plan_seconds": math.nan,
+                    "plan_cpu": math.nan,
+                    "verdicts": [],
+                    "message": "",
+                    "error": f"{type(error).__name__}: {error}",
+                    "traceback": traceback.format_exc(limit=4),
+                }
+            )
         runs.append(run)
         data["elapsed"] = [*elapsed_before, time.perf_counter() - start]
         write_json_atomically(out_json, data)  # partial results after every plan
-        status = f"error: {run['error']}" if run["error"] else \
-            f"{run['passed']}/{run['returned']} passed"
-        print(f"[{i}/{len(jobs)}] {label} {obj_path.stem} n={n}: {status} "
-              f"({time.perf_counter() - start:.0f} s)", flush=True)
+        status = (
+            f"error: {run['error']}"
+            if run["error"]
+            else f"{run['passed']}/{run['returned']} passed"
+        )
+        print(
+            f"[{i}/{len(jobs)}] {label} {obj_path.stem} n={n}: {status} "
+            f"({time.perf_counter() - start:.0f} s)",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

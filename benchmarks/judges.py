@@ -69,36 +69,50 @@ SETTING_TEXT = {
 }
 
 
-def judge_plan(planner: dg.GraspPlanner, obj: dg.GraspObject, n: int, k: int,
-               seed: int) -> dict[str, Any]:
+def judge_plan(
+    planner: dg.GraspPlanner, obj: dg.GraspObject, n: int, k: int, seed: int
+) -> dict[str, Any]:
     """Plan, then judge every returned grasp under drake_grasp's test and each MuJoCo
     setting: per grasp the verdicts, reasons, seconds and the MuJoCo closing motion."""
     wall0 = time.perf_counter()
     result = planner.plan(obj, n_fingers=n, num_grasps=k, seed=seed)
     plan_seconds = time.perf_counter() - wall0
     drake = simulate.verify_result(result, planner.hand, obj)
-    judged = {name: verify_mujoco(result, planner.hand, obj, params)
-              for name, params in SETTINGS.items()}
+    judged = {
+        name: verify_mujoco(result, planner.hand, obj, params) for name, params in SETTINGS.items()
+    }
     grasps = []
     for i, g in enumerate(result.grasps):
         entry: dict[str, Any] = {
             "rank": g.rank,
-            "drake": {"passed": bool(drake[i].passed), "reason": drake[i].reason,
-                      "seconds": drake[i].seconds},
+            "drake": {
+                "passed": bool(drake[i].passed),
+                "reason": drake[i].reason,
+                "seconds": drake[i].seconds,
+            },
             "closing_offsets": g.closing_offsets,
         }
         for name, vs in judged.items():
             v = vs[i]
-            entry[name] = {"passed": bool(v.passed), "reason": v.reason, "seconds": v.seconds,
-                           "start_rejected": v.reason.startswith("start check"),
-                           "close_translation": v.settle.translation,
-                           "close_rotation_deg": v.settle.rotation_deg,
-                           "close_within_thresholds": bool(v.settle.passed),
-                           "hold_translation": max(d.translation for d in v.directions),
-                           "hold_rotation_deg": max(d.rotation_deg for d in v.directions)}
+            entry[name] = {
+                "passed": bool(v.passed),
+                "reason": v.reason,
+                "seconds": v.seconds,
+                "start_rejected": v.reason.startswith("start check"),
+                "close_translation": v.settle.translation,
+                "close_rotation_deg": v.settle.rotation_deg,
+                "close_within_thresholds": bool(v.settle.passed),
+                "hold_translation": max(d.translation for d in v.directions),
+                "hold_rotation_deg": max(d.rotation_deg for d in v.directions),
+            }
         grasps.append(entry)
-    return {"returned": len(result.grasps), "plan_seconds": plan_seconds, "grasps": grasps,
-            "message": "" if result.grasps else result.refinement.message, "error": None}
+    return {
+        "returned": len(result.grasps),
+        "plan_seconds": plan_seconds,
+        "grasps": grasps,
+        "message": "" if result.grasps else result.refinement.message,
+        "error": None,
+    }
 
 
 def _grasps(runs: list[dict[str, Any]], hand: str | None = None) -> list[dict[str, Any]]:
@@ -127,36 +141,58 @@ def tables(data: dict[str, Any]) -> str:
     """The markdown tables: pass rates per hand, agreement, closing motion."""
     runs = data["runs"]
     labels = [h["label"] for h in data["hands"] if h.get("error") is None]
-    lines = ["## Pass rates", "",
-             "| hand | n | grasps | drake_grasp (Drake) | " + " | ".join(
-                 SETTING_TEXT[s] for s in SETTINGS) + " |",
-             "|---|---|---|---|" + "---|" * len(SETTINGS)]
+    lines = [
+        "## Pass rates",
+        "",
+        "| hand | n | grasps | drake_grasp (Drake) | "
+        + " | ".join(SETTING_TEXT[s] for s in SETTINGS)
+        + " |",
+        "|---|---|---|---|" + "---|" * len(SETTINGS),
+    ]
     for label in [*labels, None]:
         gs = _grasps(runs, label)
         ns = sorted({r["n"] for r in runs if label is None or r["hand"] == label})
-        row = [label or "**all**", ",".join(map(str, ns)), str(len(gs)),
-               _rate(sum(g["drake"]["passed"] for g in gs), len(gs))]
+        row = [
+            label or "**all**",
+            ",".join(map(str, ns)),
+            str(len(gs)),
+            _rate(sum(g["drake"]["passed"] for g in gs), len(gs)),
+        ]
         row += [_rate(sum(g[s]["passed"] for g in gs), len(gs)) for s in SETTINGS]
         lines.append("| " + " | ".join(row) + " |")
-    lines += ["", "## Agreement of drake_grasp's test with each MuJoCo setting (all hands)", "",
-              "| MuJoCo setting | both pass | only Drake | only MuJoCo | neither | agree |",
-              "|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "## Agreement of drake_grasp's test with each MuJoCo setting (all hands)",
+        "",
+        "| MuJoCo setting | both pass | only Drake | only MuJoCo | neither | agree |",
+        "|---|---|---|---|---|---|",
+    ]
     every = _grasps(runs)
     for s in SETTINGS:
         a = agreement(every, s)
         agree = a["both"] + a["neither"]
-        lines.append(f"| {SETTING_TEXT[s]} | {a['both']} | {a['only_drake']} | "
-                     f"{a['only_mujoco']} | {a['neither']} | {_rate(agree, len(every))} |")
-    lines += ["", "Per hand, main settings (planned closing): both / only Drake / only MuJoCo "
-              "/ neither", ""]
+        lines.append(
+            f"| {SETTING_TEXT[s]} | {a['both']} | {a['only_drake']} | "
+            f"{a['only_mujoco']} | {a['neither']} | {_rate(agree, len(every))} |"
+        )
+    lines += [
+        "",
+        "Per hand, main settings (planned closing): both / only Drake / only MuJoCo / neither",
+        "",
+    ]
     for label in labels:
         a = agreement(_grasps(runs, label), "main")
-        lines.append(f"- {label}: {a['both']} / {a['only_drake']} / {a['only_mujoco']} / "
-                     f"{a['neither']}")
-    lines += ["", "## The object's motion during the closing (MuJoCo, before any disturbance)",
-              "", "| setting | hand | median displacement | median rotation | closing past a "
-              "threshold | of the failures: closing past a threshold | start check rejected |",
-              "|---|---|---|---|---|---|---|"]
+        lines.append(
+            f"- {label}: {a['both']} / {a['only_drake']} / {a['only_mujoco']} / {a['neither']}"
+        )
+    lines += [
+        "",
+        "## The object's motion during the closing (MuJoCo, before any disturbance)",
+        "",
+        "| setting | hand | median displacement | median rotation | closing past a "
+        "threshold | of the failures: closing past a threshold | start check rejected |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for s in ("main", "main_scaled"):
         for label in [*labels, None]:
             gs = [g for g in _grasps(runs, label) if not g[s]["start_rejected"]]
@@ -168,16 +204,19 @@ def tables(data: dict[str, Any]) -> str:
                 f"| {SETTING_TEXT[s]} | {label or '**all**'} | "
                 f"{1000 * _median([g[s]['close_translation'] for g in gs]):.1f} mm | "
                 f"{_median([g[s]['close_rotation_deg'] for g in gs]):.1f} deg | "
-                f"{past}/{len(gs)} | {past_failed}/{len(failed)} | {rejected} |")
+                f"{past}/{len(gs)} | {past_failed}/{len(failed)} | {rejected} |"
+            )
     return "\n".join(lines)
 
 
 def _header(data: dict[str, Any]) -> str:
-    return (f"# Two judges: drake_grasp's Drake test and the DexGraspBench protocol in MuJoCo\n\n"
-            f"{len(data['objects'])} YCB objects ({', '.join(data['objects'])}), "
-            f"{len(data['hands'])} hands, K = {data['k']}, n = {data['fingers']} (or the hand's "
-            f"count), seed {data['seed']}, {sum(data.get('elapsed', [0.0])):.0f} s wall, "
-            f"drake_grasp {dg.__version__}; command: `{data['command']}`\n")
+    return (
+        f"# Two judges: drake_grasp's Drake test and the DexGraspBench protocol in MuJoCo\n\n"
+        f"{len(data['objects'])} YCB objects ({', '.join(data['objects'])}), "
+        f"{len(data['hands'])} hands, K = {data['k']}, n = {data['fingers']} (or the hand's "
+        f"count), seed {data['seed']}, {sum(data.get('elapsed', [0.0])):.0f} s wall, "
+        f"drake_grasp {dg.__version__}; command: `{data['command']}`\n"
+    )
 
 
 def write_outputs(data: dict[str, Any], out: Path) -> str:
@@ -195,19 +234,31 @@ def write_outputs(data: dict[str, Any], out: Path) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--hands", nargs="+", type=Path,
-                        help="hand model files (default: the Allegro and the published hands "
-                        "MuJoCo loads)")
+    parser.add_argument(
+        "--hands",
+        nargs="+",
+        type=Path,
+        help="hand model files (default: the Allegro and the published hands MuJoCo loads)",
+    )
     parser.add_argument("--objects", nargs="+", help="YCB name prefixes (default: all 20)")
     parser.add_argument("--quick", action="store_true", help=f"objects {' '.join(QUICK)} only")
-    parser.add_argument("--fingers", type=int, default=4,
-                        help="finger count, or the hand's when it has fewer (default 4)")
+    parser.add_argument(
+        "--fingers",
+        type=int,
+        default=4,
+        help="finger count, or the hand's when it has fewer (default 4)",
+    )
     parser.add_argument("-k", "--grasps", type=int, default=3, help="grasps per plan (3)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "judges",
-                        help="OUT.json and OUT.md (default benchmarks/results/judges)")
-    parser.add_argument("--resume", action="store_true",
-                        help="keep OUT.json's runs and skip their (hand, object)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=ROOT / "benchmarks" / "results" / "judges",
+        help="OUT.json and OUT.md (default benchmarks/results/judges)",
+    )
+    parser.add_argument(
+        "--resume", action="store_true", help="keep OUT.json's runs and skip their (hand, object)"
+    )
     args = parser.parse_args(argv)
     paths = ycb_paths(list(QUICK) if args.quick and not args.objects else args.objects)
     if not paths:
@@ -220,17 +271,22 @@ def main(argv: list[str] | None = None) -> int:
     runs: list[dict[str, Any]] = previous.get("runs", [])
     done = {(r["hand"], r["object"]) for r in runs}
     hands, planners = load_hands(args.hands or [SHARED / "hands" / h for h in DEFAULT_HANDS])
-    hands += [h for h in previous.get("hands", [])
-              if h["label"] not in {g["label"] for g in hands}]
+    hands += [h for h in previous.get("hands", []) if h["label"] not in {g["label"] for g in hands}]
     data: dict[str, Any] = {
-        "format": FORMAT, "hands": hands, "k": args.grasps, "fingers": args.fingers,
+        "format": FORMAT,
+        "hands": hands,
+        "k": args.grasps,
+        "fingers": args.fingers,
         "seed": args.seed,
         "objects": sorted({p.stem for p in paths} | set(previous.get("objects", []))),
-        "command": "python benchmarks/judges.py " + " ".join(argv if argv is not None
-                                                             else sys.argv[1:]),
+        "command": "python benchmarks/judges.py "
+        + " ".join(argv if argv is not None else sys.argv[1:]),
         "drake_params": simulate.VerificationParameters().to_dict(),
         "mujoco_params": {name: p.to_dict() for name, p in SETTINGS.items()},
-        "runs": runs, "elapsed": list(previous.get("elapsed", [])), "complete": False}
+        "runs": runs,
+        "elapsed": list(previous.get("elapsed", [])),
+        "complete": False,
+    }
     elapsed_before = list(data["elapsed"])
     jobs = [(label, p) for label in planners for p in paths if (label, p.stem) not in done]
     start = time.perf_counter()
@@ -244,22 +300,39 @@ def main(argv: list[str] | None = None) -> int:
                 objects[obj_path] = dg.load_object(obj_path, mass=YCB_MASSES.get(obj_path.stem))
             run.update(judge_plan(planner, objects[obj_path], n, args.grasps, args.seed))
         except KeyboardInterrupt:
-            print(f"interrupted: {len(runs)} plans in {out_json}; rerun with --resume",
-                  file=sys.stderr)
+            print(
+                f"interrupted: {len(runs)} plans in {out_json}; rerun with --resume",
+                file=sys.stderr,
+            )
             return 130
         except Exception as error:  # one failing plan must not stop the benchmark
-            run.update({"returned": 0, "plan_seconds": math.nan, "grasps": [], "message": "",
-                        "error": f"{type(error).__name__}: {error}",
-                        "traceback": traceback.format_exc(limit=4)})
+            run.update(
+                {
+                    "returned": 0,
+                    "plan_seconds": math.nan,
+                    "grasps": [],
+                    "message": "",
+                    "error": f"{type(error).__name__}: {error}",
+                    "traceback": traceback.format_exc(limit=4),
+                }
+            )
         runs.append(run)
         data["elapsed"] = [*elapsed_before, time.perf_counter() - start]
         write_json_atomically(out_json, data)
         gs = run["grasps"]
-        status = f"error: {run['error']}" if run["error"] else (
-            f"Drake {sum(g['drake']['passed'] for g in gs)}/{len(gs)}, " + ", ".join(
-                f"{s} {sum(g[s]['passed'] for g in gs)}" for s in SETTINGS))
-        print(f"[{i}/{len(jobs)}] {label} {obj_path.stem} n={n}: {status} "
-              f"({time.perf_counter() - start:.0f} s)", flush=True)
+        status = (
+            f"error: {run['error']}"
+            if run["error"]
+            else (
+                f"Drake {sum(g['drake']['passed'] for g in gs)}/{len(gs)}, "
+                + ", ".join(f"{s} {sum(g[s]['passed'] for g in gs)}" for s in SETTINGS)
+            )
+        )
+        print(
+            f"[{i}/{len(jobs)}] {label} {obj_path.stem} n={n}: {status} "
+            f"({time.perf_counter() - start:.0f} s)",
+            flush=True,
+        )
     data["complete"] = True
     write_outputs(data, args.out)
     return 0

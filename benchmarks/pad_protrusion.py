@@ -47,8 +47,12 @@ def protrusion_table(model: str) -> list[str]:
     lines = []
     for finger in hand.fingers:
         body = plant.GetBodyByName(finger.tip_body, instance)
-        points = np.vstack([shape_points(inspector.GetShape(g), inspector.GetPoseInFrame(g))[1]
-                            for g in plant.GetCollisionGeometriesForBody(body)])
+        points = np.vstack(
+            [
+                shape_points(inspector.GetShape(g), inspector.GetPoseInFrame(g))[1]
+                for g in plant.GetCollisionGeometriesForBody(body)
+            ]
+        )
         c, r, n = finger.sphere_center, finger.radius, finger.pad_normal
 
         def beyond(d: np.ndarray, points=points, c=c, r=r) -> float:
@@ -57,12 +61,16 @@ def protrusion_table(model: str) -> list[str]:
         rings = []
         for angle in RINGS_DEG:
             cos = dirs @ n
-            ring = dirs[(cos > np.cos(np.radians(angle + 5)))
-                        & (cos <= np.cos(np.radians(max(angle - 5, 0))))]
+            ring = dirs[
+                (cos > np.cos(np.radians(angle + 5)))
+                & (cos <= np.cos(np.radians(max(angle - 5, 0))))
+            ]
             values = np.array([beyond(d) for d in ring])
             rings.append(f"{angle}:{np.median(values):.1f}/{values.max():.1f}")
-        lines.append(f"{finger.name:8s} {finger.tip_geometry:8s} r {1000 * r:.1f} mm, along the "
-                     f"normal {beyond(n):.1f} mm; deg:median/max mm " + " ".join(rings))
+        lines.append(
+            f"{finger.name:8s} {finger.tip_geometry:8s} r {1000 * r:.1f} mm, along the "
+            f"normal {beyond(n):.1f} mm; deg:median/max mm " + " ".join(rings)
+        )
     return lines
 
 

@@ -39,14 +39,18 @@ FORMAT = "drake_grasp.PickVsFree/1"
 TARGET_TIME_RATIO = 1.5
 
 
-def plan_free(planner: dg.GraspPlanner, obj: dg.GraspObject, n: int, k: int, seed: int
-              ) -> dict[str, Any]:
+def plan_free(
+    planner: dg.GraspPlanner, obj: dg.GraspObject, n: int, k: int, seed: int
+) -> dict[str, Any]:
     """Plan free-floating: returned count, wall and CPU seconds, the no-grasp message."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
     result = planner.plan(obj, n_fingers=n, num_grasps=k, seed=seed)
-    return {"returned": len(result.grasps), "plan_seconds": time.perf_counter() - wall0,
-            "plan_cpu": time.process_time() - cpu0,
-            "message": "" if result.grasps else result.refinement.message}
+    return {
+        "returned": len(result.grasps),
+        "plan_seconds": time.perf_counter() - wall0,
+        "plan_cpu": time.process_time() - cpu0,
+        "message": "" if result.grasps else result.refinement.message,
+    }
 
 
 def compare(pick: dict[str, Any], free: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -61,21 +65,43 @@ def compare(pick: dict[str, Any], free: list[dict[str, Any]]) -> list[dict[str, 
         lost = sorted(free_objects - table_objects)
 
         def per_grasp(runs: dict, key: str) -> float:
-            return _median([r[key] / r["returned"] for r in runs.values()
-                            if r["returned"] and math.isfinite(r.get(key, math.nan))])
+            return _median(
+                [
+                    r[key] / r["returned"]
+                    for r in runs.values()
+                    if r["returned"] and math.isfinite(r.get(key, math.nan))
+                ]
+            )
 
-        t_free, t_table = per_grasp(free_runs, "plan_seconds"), per_grasp(table_runs,
-                                                                           "plan_seconds")
-        rows.append({
-            "hand": label, "free_objects": len(free_objects), "table_objects": len(table_objects),
-            "objects": len(pick["objects"]),
-            "lost": {o: next((r["message"] for (obj, _), r in table_runs.items()
-                              if obj == o and r.get("message")), "") for o in lost},
-            "gained": sorted(table_objects - free_objects),
-            "free_seconds": t_free, "table_seconds": t_table,
-            "free_cpu": per_grasp(free_runs, "plan_cpu"),
-            "table_cpu": per_grasp(table_runs, "plan_cpu"),
-            "ratio": t_table / t_free if t_free and math.isfinite(t_free) else math.nan})
+        t_free, t_table = (
+            per_grasp(free_runs, "plan_seconds"),
+            per_grasp(table_runs, "plan_seconds"),
+        )
+        rows.append(
+            {
+                "hand": label,
+                "free_objects": len(free_objects),
+                "table_objects": len(table_objects),
+                "objects": len(pick["objects"]),
+                "lost": {
+                    o: next(
+                        (
+                            r["message"]
+                            for (obj, _), r in table_runs.items()
+                            if obj == o and r.get("message")
+                        ),
+                        "",
+                    )
+                    for o in lost
+                },
+                "gained": sorted(table_objects - free_objects),
+                "free_seconds": t_free,
+                "table_seconds": t_table,
+                "free_cpu": per_grasp(free_runs, "plan_cpu"),
+                "table_cpu": per_grasp(table_runs, "plan_cpu"),
+                "ratio": t_table / t_free if t_free and math.isfinite(t_free) else math.nan,
+            }
+        )
     return rows
 
 
@@ -83,25 +109,32 @@ def markdown(rows: list[dict[str, Any]], pick_path: Path) -> str:
     def sec(x: float) -> str:
         return f"{x:.1f}" if math.isfinite(x) else "-"
 
-    lines = [f"# Table vs free-floating planning\n\nPick run: `{pick_path}`; the same (hand, "
-             "object, n), K and seed planned without the table.\n",
-             "| hand | objects with a grasp: free | on the table | lost on the table | plan "
-             "s/grasp free (CPU) | on the table (CPU) | ratio |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"# Table vs free-floating planning\n\nPick run: `{pick_path}`; the same (hand, "
+        "object, n), K and seed planned without the table.\n",
+        "| hand | objects with a grasp: free | on the table | lost on the table | plan "
+        "s/grasp free (CPU) | on the table (CPU) | ratio |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['hand']} | {r['free_objects']}/{r['objects']} | "
-                     f"{r['table_objects']}/{r['objects']} | {len(r['lost'])} | "
-                     f"{sec(r['free_seconds'])} ({sec(r['free_cpu'])}) | "
-                     f"{sec(r['table_seconds'])} ({sec(r['table_cpu'])}) | {sec(r['ratio'])} |")
-    lines.append("\nObjects grasped free-floating but not on the table, with the table "
-                 "planner's reason:")
+        lines.append(
+            f"| {r['hand']} | {r['free_objects']}/{r['objects']} | "
+            f"{r['table_objects']}/{r['objects']} | {len(r['lost'])} | "
+            f"{sec(r['free_seconds'])} ({sec(r['free_cpu'])}) | "
+            f"{sec(r['table_seconds'])} ({sec(r['table_cpu'])}) | {sec(r['ratio'])} |"
+        )
+    lines.append(
+        "\nObjects grasped free-floating but not on the table, with the table planner's reason:"
+    )
     for r in rows:
         for obj, message in r["lost"].items():
             first = message.strip().splitlines()[0] if message.strip() else "?"
             lines.append(f"- {r['hand']} {obj}: {first}")
         if r["gained"]:
             lines.append(f"- {r['hand']}: grasped on the table only: {', '.join(r['gained'])}")
-    lines.append(f"\nTarget: planning time per grasp on the table <= {TARGET_TIME_RATIO}x "
-                 "free-floating.")
+    lines.append(
+        f"\nTarget: planning time per grasp on the table <= {TARGET_TIME_RATIO}x free-floating."
+    )
     for r in rows:
         ok = math.isfinite(r["ratio"]) and r["ratio"] <= TARGET_TIME_RATIO
         lines.append(f"- {r['hand']}: {'met' if ok else 'not met'}: {sec(r['ratio'])}x")
@@ -111,17 +144,18 @@ def markdown(rows: list[dict[str, Any]], pick_path: Path) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("pick", type=Path, help="a benchmarks/pick.py OUT.json")
-    parser.add_argument("--out", type=Path,
-                        default=ROOT / "benchmarks" / "results" / "pick_vs_free")
+    parser.add_argument(
+        "--out", type=Path, default=ROOT / "benchmarks" / "results" / "pick_vs_free"
+    )
     args = parser.parse_args(argv)
     pick = json.loads(args.pick.read_text())
-    planners = {h["label"]: dg.GraspPlanner(h["path"]) for h in pick["hands"]
-                if h.get("error") is None}
+    planners = {
+        h["label"]: dg.GraspPlanner(h["path"]) for h in pick["hands"] if h.get("error") is None
+    }
     objects: dict[str, dg.GraspObject] = {}
     free: list[dict[str, Any]] = []
     warmed: set[str] = set()
-    jobs = sorted({(r["hand"], r["object"], r["n"]) for r in pick["runs"]
-                   if r["hand"] in planners})
+    jobs = sorted({(r["hand"], r["object"], r["n"]) for r in pick["runs"] if r["hand"] in planners})
     for i, (label, name, n) in enumerate(jobs, start=1):
         path = YCB / f"{name}.obj"
         if name not in objects:
@@ -129,18 +163,28 @@ def main(argv: list[str] | None = None) -> int:
         if label not in warmed:  # the plant build and the hand analysis, outside the timing
             plan_free(planners[label], objects[name], n, pick["k"], pick["seed"])
             warmed.add(label)
-        run = {"hand": label, "object": name, "n": n,
-               **plan_free(planners[label], objects[name], n, pick["k"], pick["seed"])}
+        run = {
+            "hand": label,
+            "object": name,
+            "n": n,
+            **plan_free(planners[label], objects[name], n, pick["k"], pick["seed"]),
+        }
         free.append(run)
-        print(f"[{i}/{len(jobs)}] {label} {name} n={n}: {run['returned']} free-floating "
-              f"({run['plan_seconds']:.0f} s)", flush=True)
-        write_json_atomically(Path(f"{args.out}.json"),
-                              {"format": FORMAT, "pick": str(args.pick), "free": free})
+        print(
+            f"[{i}/{len(jobs)}] {label} {name} n={n}: {run['returned']} free-floating "
+            f"({run['plan_seconds']:.0f} s)",
+            flush=True,
+        )
+        write_json_atomically(
+            Path(f"{args.out}.json"), {"format": FORMAT, "pick": str(args.pick), "free": free}
+        )
     rows = compare(pick, free)
     text = markdown(rows, args.pick)
     print(text)
-    write_json_atomically(Path(f"{args.out}.json"),
-                          {"format": FORMAT, "pick": str(args.pick), "free": free, "rows": rows})
+    write_json_atomically(
+        Path(f"{args.out}.json"),
+        {"format": FORMAT, "pick": str(args.pick), "free": free, "rows": rows},
+    )
     Path(f"{args.out}.md").write_text(text)
     return 0
 

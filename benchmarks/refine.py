@@ -37,8 +37,9 @@ HANDS = {
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--objects", nargs="*", help="YCB file-name prefixes (default: all)")
-    parser.add_argument("--hands", nargs="*", default=["four_finger_hand", "allegro"],
-                        choices=sorted(HANDS))
+    parser.add_argument(
+        "--hands", nargs="*", default=["four_finger_hand", "allegro"], choices=sorted(HANDS)
+    )
     parser.add_argument("--fingers", nargs="*", type=int, default=[3, 4])
     parser.add_argument("--grasps", type=int, default=5)
     parser.add_argument("--runs", type=int, default=3)
@@ -47,9 +48,11 @@ def main() -> int:
     paths = sorted(YCB.glob("*.obj"))
     if args.objects:
         paths = [p for p in paths if any(p.name.startswith(o) for o in args.objects)]
-    rows = ["| hand | object | n | s / grasp | grasps | IK success | max pen. mm | "
-            "epsilon | margin | contacts s | IK s |",
-            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = [
+        "| hand | object | n | s / grasp | grasps | IK success | max pen. mm | "
+        "epsilon | margin | contacts s | IK s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     per_hand: dict[str, list[float]] = {}
     for hand_name in args.hands:
         planner = dg.GraspPlanner(HANDS[hand_name])
@@ -81,12 +84,17 @@ def main() -> int:
                     f"{1000 * max((g.max_penetration for g in grasps), default=0):.2f} | "
                     f"{epsilon:.4f} | {margin:.2f} | "
                     f"{last.refinement.seconds.get('contacts', 0):.2f} | "
-                    f"{last.refinement.seconds.get('refinement', 0):.2f} |")
+                    f"{last.refinement.seconds.get('refinement', 0):.2f} |"
+                )
                 print(rows[-1], file=sys.stderr)
     rows.append("")
     for hand_name, values in per_hand.items():
-        rows.append(f"{hand_name}: median {statistics.median(values):.3f} s per refined grasp "
-                    f"over {len(values)} plans" if values else f"{hand_name}: no grasps")
+        rows.append(
+            f"{hand_name}: median {statistics.median(values):.3f} s per refined grasp "
+            f"over {len(values)} plans"
+            if values
+            else f"{hand_name}: no grasps"
+        )
     text = "\n".join(rows)
     print(text)
     if args.out:

@@ -49,8 +49,9 @@ MUSTARD = SHARED / "objects" / "ycb" / "006_mustard_bottle.obj"
 Row = tuple[str, list[float], list[float] | None, float | None]  # label, wall, CPU, bound
 
 
-def timed(run: Callable[[], object], runs: int, prepare: Callable[[], object] | None = None
-          ) -> tuple[list[float], list[float]]:
+def timed(
+    run: Callable[[], object], runs: int, prepare: Callable[[], object] | None = None
+) -> tuple[list[float], list[float]]:
     """Wall and CPU seconds of ``run()`` over ``runs`` runs, ``prepare()`` (untimed) before
     each."""
     wall, cpu = [], []
@@ -68,12 +69,17 @@ def hand_rows(runs: int) -> list[Row]:
     path = dg.bundled_hand("four_finger_hand")
     load_hand(path)  # written to the disk cache
     return [
-        ("hand description, analysed afresh (four-finger hand)",
-         *timed(lambda: load_hand(path, use_cache=False), runs), None),
-        ("hand description, from the disk cache",
-         *timed(lambda: load_hand(path), runs, hand_cache._memory_cache.clear), 0.5),
-        ("hand description, from the memory cache", *timed(lambda: load_hand(path), runs),
-         None),
+        (
+            "hand description, analysed afresh (four-finger hand)",
+            *timed(lambda: load_hand(path, use_cache=False), runs),
+            None,
+        ),
+        (
+            "hand description, from the disk cache",
+            *timed(lambda: load_hand(path), runs, hand_cache._memory_cache.clear),
+            0.5,
+        ),
+        ("hand description, from the memory cache", *timed(lambda: load_hand(path), runs), None),
     ]
 
 
@@ -82,10 +88,14 @@ def plant_rows(runs: int) -> list[Row]:
     objects = [("bundled mug", dg.load_object(dg.bundled_object("mug")))]
     if MUSTARD.exists():
         objects.append(("YCB 006 mustard bottle", dg.load_object(MUSTARD)))
-    return [(f"plant build without the decomposition cache, {name} (human hand)",
-             *timed(lambda obj=obj: build_plant(hand, obj, use_cache=False), runs),
-             15.0 if name.startswith("YCB") else None)
-            for name, obj in objects]
+    return [
+        (
+            f"plant build without the decomposition cache, {name} (human hand)",
+            *timed(lambda obj=obj: build_plant(hand, obj, use_cache=False), runs),
+            15.0 if name.startswith("YCB") else None,
+        )
+        for name, obj in objects
+    ]
 
 
 def ik_rows(runs: int) -> list[Row]:
@@ -95,13 +105,22 @@ def ik_rows(runs: int) -> list[Row]:
         box = box.subdivide()
     obj = dg.load_object(box, name="box")
     planner = dg.GraspPlanner(hand)
-    contacts = ContactPlanner(obj, planner.hand_parameters(4),
-                                 planner.config.pipeline.replace(num_grasps=1)).plan(4)
-    ik = HandIK(build_plant(hand, obj), obj,
-                IKParameters(solver="ipopt", time_limit=0.02, max_iterations=100000, attempts=1))
+    contacts = ContactPlanner(
+        obj, planner.hand_parameters(4), planner.config.pipeline.replace(num_grasps=1)
+    ).plan(4)
+    ik = HandIK(
+        build_plant(hand, obj),
+        obj,
+        IKParameters(solver="ipopt", time_limit=0.02, max_iterations=100000, attempts=1),
+    )
     grasp = contacts.grasps[0]
-    return [("IK solve, IPOPT capped at 20 ms per stage (human hand, n = 4, box)",
-             *timed(lambda: ik.solve(grasp), runs), 0.5)]
+    return [
+        (
+            "IK solve, IPOPT capped at 20 ms per stage (human hand, n = 4, box)",
+            *timed(lambda: ik.solve(grasp), runs),
+            0.5,
+        )
+    ]
 
 
 def wrench_rows(runs: int) -> list[Row]:
@@ -114,16 +133,32 @@ def wrench_rows(runs: int) -> list[Row]:
     small_normals = np.stack([np.cos(a), np.sin(a), np.zeros(4)], axis=1)
     small_points = radius * small_normals
     optimize_contact_forces(small_points, small_normals, mass, origin, 0.5)  # warm-up
-    small = [optimize_contact_forces(small_points, small_normals, mass, origin, 0.5)
-             for _ in range(runs)]
+    small = [
+        optimize_contact_forces(small_points, small_normals, mass, origin, 0.5) for _ in range(runs)
+    ]
     return [
-        ("wrench program, 40 contacts x 12 cases, time_limit 1e-4 s: returns",
-         *timed(lambda: optimize_contact_forces(radius * normals, normals, mass, origin, 0.5,
-                                                loads=loads, time_limit=1e-4), runs), 0.5),
-        ("wrench program, 4 contacts x 6 cases: solver time (its own clock)",
-         [r.solve_time for r in small], None, 0.05),
-        ("wrench program, 4 contacts x 6 cases: whole call (its own clock)",
-         [r.total_time for r in small], None, 0.1),
+        (
+            "wrench program, 40 contacts x 12 cases, time_limit 1e-4 s: returns",
+            *timed(
+                lambda: optimize_contact_forces(
+                    radius * normals, normals, mass, origin, 0.5, loads=loads, time_limit=1e-4
+                ),
+                runs,
+            ),
+            0.5,
+        ),
+        (
+            "wrench program, 4 contacts x 6 cases: solver time (its own clock)",
+            [r.solve_time for r in small],
+            None,
+            0.05,
+        ),
+        (
+            "wrench program, 4 contacts x 6 cases: whole call (its own clock)",
+            [r.total_time for r in small],
+            None,
+            0.1,
+        ),
     ]
 
 
@@ -132,16 +167,20 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
-    rows = ["| timed | runs | median s | fastest s | slowest s | median CPU s | former test "
-            "bound s |", "|---|---|---|---|---|---|---|"]
+    rows = [
+        "| timed | runs | median s | fastest s | slowest s | median CPU s | former test bound s |",
+        "|---|---|---|---|---|---|---|",
+    ]
     with tempfile.TemporaryDirectory() as cache:
         os.environ["DRAKE_GRASP_CACHE"] = cache  # this process only: cold caches
         for measure in (hand_rows, plant_rows, ik_rows, wrench_rows):
             for label, wall, cpu, bound in measure(args.runs):
-                rows.append(f"| {label} | {len(wall)} | {statistics.median(wall):.4f} | "
-                            f"{min(wall):.4f} | {max(wall):.4f} | "
-                            f"{'' if cpu is None else f'{statistics.median(cpu):.4f}'} | "
-                            f"{'' if bound is None else f'{bound:g}'} |")
+                rows.append(
+                    f"| {label} | {len(wall)} | {statistics.median(wall):.4f} | "
+                    f"{min(wall):.4f} | {max(wall):.4f} | "
+                    f"{'' if cpu is None else f'{statistics.median(cpu):.4f}'} | "
+                    f"{'' if bound is None else f'{bound:g}'} |"
+                )
                 print(rows[-1], file=sys.stderr)
     text = "\n".join(rows)
     print(text)

@@ -54,8 +54,9 @@ METHODS = ("cone", "random", "surface", "antipodal")
 #: Measured masses (kg) published with the YCB set (benchmarks/ycb_masses.json). The meshes'
 #: volume times the loader's default density is off by up to 2.6x for these (hollow boxes,
 #: liquid-filled bottles), and the physics test is only as honest as the mass.
-YCB_MASSES: dict[str, float] = json.loads(
-    (ROOT / "benchmarks" / "ycb_masses.json").read_text())["masses"]
+YCB_MASSES: dict[str, float] = json.loads((ROOT / "benchmarks" / "ycb_masses.json").read_text())[
+    "masses"
+]
 
 
 def _median(values: list[float]) -> float:
@@ -67,8 +68,15 @@ def _default_hands() -> list[Path]:
     return sorted((ROOT / "models" / "sdf").glob("*.sdf")) + sorted(SHARED.glob("hands/*/*.sdf"))
 
 
-def run_method(method: str, planner: dg.GraspPlanner, obj: dg.GraspObject, n: int, k: int,
-               seed: int, params: simulate.VerificationParameters) -> dict[str, Any]:
+def run_method(
+    method: str,
+    planner: dg.GraspPlanner,
+    obj: dg.GraspObject,
+    n: int,
+    k: int,
+    seed: int,
+    params: simulate.VerificationParameters,
+) -> dict[str, Any]:
     """Plan with ``method``, verify every returned grasp; timings and verdicts."""
     planner.inverse_kinematics(obj)  # the same warm cache for every method (built once)
     cpu0, wall0 = time.process_time(), time.perf_counter()
@@ -81,13 +89,13 @@ def run_method(method: str, planner: dg.GraspPlanner, obj: dg.GraspObject, n: in
         if method == "random":
             candidates = baselines.random_pose_candidates(planner, obj, n, budget, seed=seed)
         elif method == "surface":
-            candidates = baselines.surface_approach_candidates(planner, obj, n, budget,
-                                                               seed=seed)
+            candidates = baselines.surface_approach_candidates(planner, obj, n, budget, seed=seed)
         else:
             candidates = baselines.antipodal_candidates(planner, obj, budget, seed=seed)
         candidate_cpu = time.process_time() - c0
-        result = baselines.refine_candidates(planner, obj, candidates, n, k, seed=seed,
-                                             method=method)
+        result = baselines.refine_candidates(
+            planner, obj, candidates, n, k, seed=seed, method=method
+        )
     plan_cpu, plan_wall = time.process_time() - cpu0, time.perf_counter() - wall0
     seconds = dict(result.refinement.seconds)
     if method == "cone":
@@ -98,30 +106,50 @@ def run_method(method: str, planner: dg.GraspPlanner, obj: dg.GraspObject, n: in
     v_cpu = 0.0
     for grasp in result.grasps:
         try:
-            v = simulate.verify_grasp(planner.hand, obj, grasp, params,
-                                      friction=planner.config.pipeline.friction)
+            v = simulate.verify_grasp(
+                planner.hand, obj, grasp, params, friction=planner.config.pipeline.friction
+            )
             v_cpu += v.cpu_seconds
-            verdicts.append({"passed": v.passed, "reason": v.reason,
-                             "directions_passed": v.passed_directions,
-                             "initial_penetration": v.initial_penetration,
-                             "sim_max_penetration": v.max_penetration,
-                             "seconds": v.seconds, "cpu_seconds": v.cpu_seconds,
-                             "settle_translation": v.settle.translation,
-                             "contact_model": v.contact_model})
+            verdicts.append(
+                {
+                    "passed": v.passed,
+                    "reason": v.reason,
+                    "directions_passed": v.passed_directions,
+                    "initial_penetration": v.initial_penetration,
+                    "sim_max_penetration": v.max_penetration,
+                    "seconds": v.seconds,
+                    "cpu_seconds": v.cpu_seconds,
+                    "settle_translation": v.settle.translation,
+                    "contact_model": v.contact_model,
+                }
+            )
         except simulate.SimulationDivergedError as error:
-            verdicts.append({"passed": False, "reason": f"diverged: {error}",
-                             "directions_passed": 0, "initial_penetration": float("nan"),
-                             "sim_max_penetration": float("nan"), "seconds": float("nan"),
-                             "cpu_seconds": float("nan"), "settle_translation": float("nan"),
-                             "contact_model": "none"})
+            verdicts.append(
+                {
+                    "passed": False,
+                    "reason": f"diverged: {error}",
+                    "directions_passed": 0,
+                    "initial_penetration": float("nan"),
+                    "sim_max_penetration": float("nan"),
+                    "seconds": float("nan"),
+                    "cpu_seconds": float("nan"),
+                    "settle_translation": float("nan"),
+                    "contact_model": "none",
+                }
+            )
     return {
-        "method": method, "returned": len(result.grasps),
+        "method": method,
+        "returned": len(result.grasps),
         "refined": int(result.refinement.refined),
-        "passed": sum(v["passed"] for v in verdicts), "plan_cpu": plan_cpu,
-        "plan_wall": plan_wall, "verify_cpu": v_cpu, "seconds": seconds,
+        "passed": sum(v["passed"] for v in verdicts),
+        "plan_cpu": plan_cpu,
+        "plan_wall": plan_wall,
+        "verify_cpu": v_cpu,
+        "seconds": seconds,
         "epsilon": [g.epsilon for g in result.grasps],
         "ik_penetration": [g.max_penetration for g in result.grasps],
-        "verdicts": verdicts, "message": result.refinement.message,
+        "verdicts": verdicts,
+        "message": result.refinement.message,
     }
 
 
@@ -132,21 +160,25 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
     plan_cpu = sum(r["plan_cpu"] for r in runs)
     cpu = plan_cpu + sum(r["verify_cpu"] for r in runs)
     verdicts = [v for r in runs for v in r["verdicts"]]
-    pen = [p for r in runs for p in r["ik_penetration"]] + \
-        [v["initial_penetration"] for v in verdicts]
+    pen = [p for r in runs for p in r["ik_penetration"]] + [
+        v["initial_penetration"] for v in verdicts
+    ]
     pen = [p for p in pen if p == p]
     stages = {}
     for stage in ("contacts", "ik", "wrench", "indices"):
         stages[stage] = _median([r["seconds"].get(stage, float("nan")) for r in runs])
     stages["verify_per_grasp"] = _median([v["seconds"] for v in verdicts])
     return {
-        "runs": len(runs), "returned": returned, "passed": passed,
+        "runs": len(runs),
+        "returned": returned,
+        "passed": passed,
         "success_rate": passed / returned if returned else float("nan"),
         "per_cpu_second": passed / cpu if cpu > 0 else float("nan"),
         "refined": sum(r.get("refined", 0) for r in runs),
         "per_refined_candidate": passed / max(sum(r.get("refined", 0) for r in runs), 1),
         "per_planning_cpu_second": passed / plan_cpu if plan_cpu > 0 else float("nan"),
-        "cpu": cpu, "plan_cpu": plan_cpu,
+        "cpu": cpu,
+        "plan_cpu": plan_cpu,
         "stages": stages,
         "epsilon_median": _median([e for r in runs for e in r["epsilon"]]),
         "max_penetration": max(pen) if pen else float("nan"),
@@ -160,18 +192,22 @@ def _row(label: str, method: str, a: dict[str, Any]) -> str:
         return f"{1000 * x:.0f}" if x == x else "-"
 
     rate = f"{100 * a['success_rate']:.0f}%" if a["returned"] else "-"
-    return (f"| {label} | {method} | {a['passed']}/{a['returned']} | {rate} | "
-            f"{a['per_cpu_second']:.3f} | {a['per_planning_cpu_second']:.3f} | "
-            f"{a['passed']}/{a['refined']} | "
-            f"{ms(s['contacts'])} | {ms(s['ik'])} | {ms(s['wrench'])} | "
-            f"{ms(s['verify_per_grasp'])} | {a['epsilon_median']:.4f} | "
-            f"{1000 * a['max_penetration']:.2f} |")
+    return (
+        f"| {label} | {method} | {a['passed']}/{a['returned']} | {rate} | "
+        f"{a['per_cpu_second']:.3f} | {a['per_planning_cpu_second']:.3f} | "
+        f"{a['passed']}/{a['refined']} | "
+        f"{ms(s['contacts'])} | {ms(s['ik'])} | {ms(s['wrench'])} | "
+        f"{ms(s['verify_per_grasp'])} | {a['epsilon_median']:.4f} | "
+        f"{1000 * a['max_penetration']:.2f} |"
+    )
 
 
-HEADER = ("| group | method | passed/returned | success | verified/CPU-s | verified/plan-CPU-s "
-          "| verified/refined candidates "
-          "| contacts ms | IK ms | wrench ms | verify ms/grasp | eps median | max pen mm |\n"
-          "|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+HEADER = (
+    "| group | method | passed/returned | success | verified/CPU-s | verified/plan-CPU-s "
+    "| verified/refined candidates "
+    "| contacts ms | IK ms | wrench ms | verify ms/grasp | eps median | max pen mm |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+)
 
 
 def tables(runs: list[dict[str, Any]]) -> str:
@@ -204,10 +240,12 @@ def tables(runs: list[dict[str, Any]]) -> str:
             return c[key] / r[key] if r[key] else float("inf")
 
         lines.append("")
-        lines.append(f"cone / {baseline}: verified grasps per CPU-second "
-                     f"{ratio('per_cpu_second'):.2f}x (planning + verification), "
-                     f"{ratio('per_planning_cpu_second'):.2f}x (planning only); per refined "
-                     f"candidate {ratio('per_refined_candidate'):.2f}x")
+        lines.append(
+            f"cone / {baseline}: verified grasps per CPU-second "
+            f"{ratio('per_cpu_second'):.2f}x (planning + verification), "
+            f"{ratio('per_planning_cpu_second'):.2f}x (planning only); per refined "
+            f"candidate {ratio('per_refined_candidate'):.2f}x"
+        )
     return "\n".join(lines)
 
 
@@ -218,19 +256,31 @@ def merge(paths: list[Path], out: Path) -> int:
     objects = sorted({o for d in datas for o in d["objects"]})
     hands = [h for d in datas for h in d["hands"]]
     walls = ", ".join(f"{d['elapsed']:.0f}" for d in datas)
-    header = (f"# Verification benchmark\n\n{len(objects)} objects, {len(hands)} hands, "
-              f"K = {datas[0]['k']}, k = 1, merged from {len(paths)} runs made in parallel "
-              f"({walls} s wall), "
-              f"{datas[0]['params'].get('contact', 'point')} contact, "
-              f"drake_grasp {dg.__version__}\n")
+    header = (
+        f"# Verification benchmark\n\n{len(objects)} objects, {len(hands)} hands, "
+        f"K = {datas[0]['k']}, k = 1, merged from {len(paths)} runs made in parallel "
+        f"({walls} s wall), "
+        f"{datas[0]['params'].get('contact', 'point')} contact, "
+        f"drake_grasp {dg.__version__}\n"
+    )
     text = tables(runs)
     print(header)
     print(text)
     out.parent.mkdir(parents=True, exist_ok=True)
     Path(f"{out}.md").write_text(header + "\n" + text + "\n")
-    Path(f"{out}.json").write_text(json.dumps(
-        {"objects": objects, "hands": hands, "k": datas[0]["k"], "params": datas[0]["params"],
-         "runs": runs, "elapsed": [d["elapsed"] for d in datas]}, indent=1))
+    Path(f"{out}.json").write_text(
+        json.dumps(
+            {
+                "objects": objects,
+                "hands": hands,
+                "k": datas[0]["k"],
+                "params": datas[0]["params"],
+                "runs": runs,
+                "elapsed": [d["elapsed"] for d in datas],
+            },
+            indent=1,
+        )
+    )
     print(f"\nwrote {out}.md and {out}.json")
     return 0
 
@@ -245,13 +295,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--methods", nargs="*", default=list(METHODS), choices=METHODS)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--time-step", type=float, default=0.002)
-    parser.add_argument("--contact", choices=("auto", "point", "hydroelastic"), default="auto",
-                        help="fingertip contact model of the simulation")
+    parser.add_argument(
+        "--contact",
+        choices=("auto", "point", "hydroelastic"),
+        default="auto",
+        help="fingertip contact model of the simulation",
+    )
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "verify")
     parser.add_argument("--no-progress", action="store_true")
-    parser.add_argument("--merge", nargs="+", type=Path, metavar="JSON",
-                        help="only combine the JSON of runs made in parallel (e.g. one process "
-                        "per hand on a 2-core machine) into OUT.md and OUT.json")
+    parser.add_argument(
+        "--merge",
+        nargs="+",
+        type=Path,
+        metavar="JSON",
+        help="only combine the JSON of runs made in parallel (e.g. one process "
+        "per hand on a 2-core machine) into OUT.md and OUT.json",
+    )
     args = parser.parse_args(argv)
     if args.merge:
         return merge(args.merge, args.out)
@@ -291,22 +350,39 @@ def main(argv: list[str] | None = None) -> int:
         if obj_path not in objects:
             objects[obj_path] = dg.load_object(obj_path, mass=YCB_MASSES.get(Path(obj_path).stem))
         planner = planners[hand_path]
-        label = {"object": obj_path.stem, "hand": hand_path.stem, "n": n, "method": method,
-                 "hand_fingers": len(planner.hand.fingers)}
+        label = {
+            "object": obj_path.stem,
+            "hand": hand_path.stem,
+            "n": n,
+            "method": method,
+            "hand_fingers": len(planner.hand.fingers),
+        }
         try:
-            run = run_method(method, planner, objects[obj_path], n, args.grasps, args.seed,
-                             params)
+            run = run_method(method, planner, objects[obj_path], n, args.grasps, args.seed, params)
         except Exception as error:  # a failing hand or object must not stop the benchmark
-            run = {"method": method, "returned": 0, "passed": 0, "plan_cpu": 0.0,
-                   "plan_wall": 0.0, "verify_cpu": 0.0, "seconds": {}, "epsilon": [],
-                   "ik_penetration": [], "verdicts": [],
-                   "message": f"error: {type(error).__name__}: {error}",
-                   "traceback": traceback.format_exc(limit=3)}
+            run = {
+                "method": method,
+                "returned": 0,
+                "passed": 0,
+                "plan_cpu": 0.0,
+                "plan_wall": 0.0,
+                "verify_cpu": 0.0,
+                "seconds": {},
+                "epsilon": [],
+                "ik_penetration": [],
+                "verdicts": [],
+                "message": f"error: {type(error).__name__}: {error}",
+                "traceback": traceback.format_exc(limit=3),
+            }
         runs.append({**label, **run})
         # Partial results after every plan: a long run that is stopped still leaves its data.
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        Path(f"{args.out}.partial.json").write_text(json.dumps(
-            {"runs": runs}, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o)))
+        Path(f"{args.out}.partial.json").write_text(
+            json.dumps(
+                {"runs": runs},
+                default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o),
+            )
+        )
         if bar is not None:
             bar.update(1)
             bar.set_postfix_str(f"{obj_path.stem[:12]} {hand_path.stem[:10]} n={n} {method}")
@@ -314,17 +390,29 @@ def main(argv: list[str] | None = None) -> int:
         bar.close()
     text = tables(runs)
     elapsed = time.perf_counter() - start
-    header = (f"# Verification benchmark\n\n{len(paths)} objects, {len(planners)} hands, "
-              f"K = {args.grasps}, k = 1, time step {args.time_step} s, {args.contact} contact, "
-              f"{elapsed:.0f} s wall, drake_grasp {dg.__version__}\n")
+    header = (
+        f"# Verification benchmark\n\n{len(paths)} objects, {len(planners)} hands, "
+        f"K = {args.grasps}, k = 1, time step {args.time_step} s, {args.contact} contact, "
+        f"{elapsed:.0f} s wall, drake_grasp {dg.__version__}\n"
+    )
     print(header)
     print(text)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     Path(f"{args.out}.md").write_text(header + "\n" + text + "\n")
-    Path(f"{args.out}.json").write_text(json.dumps(
-        {"objects": [p.stem for p in paths], "hands": [str(h) for h in planners],
-         "k": args.grasps, "params": params.to_dict(), "runs": runs, "elapsed": elapsed},
-        indent=1, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o)))
+    Path(f"{args.out}.json").write_text(
+        json.dumps(
+            {
+                "objects": [p.stem for p in paths],
+                "hands": [str(h) for h in planners],
+                "k": args.grasps,
+                "params": params.to_dict(),
+                "runs": runs,
+                "elapsed": elapsed,
+            },
+            indent=1,
+            default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o),
+        )
+    )
     print(f"\nwrote {args.out}.md and {args.out}.json")
     return 0
 

@@ -53,34 +53,58 @@ if TYPE_CHECKING:
 
 #: The public API: name -> the module that defines it (imported on first use).
 _API = {
-    "load_object": "objects", "GraspObject": "objects",
-    "load_hand": "hands", "HandDescription": "hands",
-    "GraspPlanner": "planner", "PlannerParameters": "planner", "PlanResult": "planner",
+    "load_object": "objects",
+    "GraspObject": "objects",
+    "load_hand": "hands",
+    "HandDescription": "hands",
+    "GraspPlanner": "planner",
+    "PlannerParameters": "planner",
+    "PlanResult": "planner",
     "RefinedGrasp": "planner",
     # PlannerParameters' old name (before issue 11): the same class, resolved without a
     # warning but left out of __all__ so the API lists one name.
     "PlannerConfig": "planner",
-    "PipelineParameters": "parameters", "IKParameters": "ik",
-    "plan_contacts": "pipeline", "ContactPlan": "pipeline",
-    "verify": "simulate", "VerificationParameters": "simulate",
+    "PipelineParameters": "parameters",
+    "IKParameters": "ik",
+    "plan_contacts": "pipeline",
+    "ContactPlan": "pipeline",
+    "verify": "simulate",
+    "VerificationParameters": "simulate",
     "VerificationResult": "simulate",
-    "show": "viz.viewer", "write_html": "viz.viewer", "GraspViewer": "viz.viewer",
+    "show": "viz.viewer",
+    "write_html": "viz.viewer",
+    "GraspViewer": "viz.viewer",
     "load_dataset": "batch",
 }
 
 #: Names the package exported before the API was narrowed: still resolved, with a
 #: DeprecationWarning that says where they live.
 _MOVED = {
-    "FINGER_NAMES": "parameters", "HandParameters": "parameters",
-    "ContactPlanner": "pipeline", "PlanReport": "pipeline",
-    "ContactGrasp": "ranking", "CurvatureClass": "regions", "RegionSet": "regions",
-    "Finger": "hands", "HandObjectPlant": "plant", "build_plant": "plant",
-    "HandIK": "ik", "IKResult": "ik",
-    "DisturbanceSet": "wrench", "WrenchResult": "wrench", "disturbance_set": "wrench",
-    "gravity_load_cases": "wrench", "held_load_set": "wrench", "joint_torques": "wrench",
-    "optimize_contact_forces": "wrench", "wrench_margin": "wrench",
-    "DegenerateMeshError": "errors", "EmptyMeshError": "errors", "MeshUnitsError": "errors",
-    "NonFiniteMeshError": "errors", "ObjectFileNotFoundError": "errors",
+    "FINGER_NAMES": "parameters",
+    "HandParameters": "parameters",
+    "ContactPlanner": "pipeline",
+    "PlanReport": "pipeline",
+    "ContactGrasp": "ranking",
+    "CurvatureClass": "regions",
+    "RegionSet": "regions",
+    "Finger": "hands",
+    "HandObjectPlant": "plant",
+    "build_plant": "plant",
+    "HandIK": "ik",
+    "IKResult": "ik",
+    "DisturbanceSet": "wrench",
+    "WrenchResult": "wrench",
+    "disturbance_set": "wrench",
+    "gravity_load_cases": "wrench",
+    "held_load_set": "wrench",
+    "joint_torques": "wrench",
+    "optimize_contact_forces": "wrench",
+    "wrench_margin": "wrench",
+    "DegenerateMeshError": "errors",
+    "EmptyMeshError": "errors",
+    "MeshUnitsError": "errors",
+    "NonFiniteMeshError": "errors",
+    "ObjectFileNotFoundError": "errors",
 }
 
 _DATA = Path(__file__).resolve().parent / "data"
@@ -93,8 +117,12 @@ def __getattr__(name: str) -> Any:
         return value
     if name in _MOVED:
         module = f"{__name__}.{_MOVED[name]}"
-        warnings.warn(f"drake_grasp.{name} is not part of the top-level API any more: import "
-                      f"it from {module}", DeprecationWarning, stacklevel=2)
+        warnings.warn(
+            f"drake_grasp.{name} is not part of the top-level API any more: import "
+            f"it from {module}",
+            DeprecationWarning,
+            stacklevel=2,
+        )
         return getattr(importlib.import_module(module), name)
     if name in {"viewer", "meshcat_cli", "hand", "batch"}:  # batch: dg.batch.plan_many
         return importlib.import_module(f".{name}", __name__)

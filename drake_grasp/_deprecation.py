@@ -15,8 +15,11 @@ def renamed(old: str, new: str) -> property:
     """A property ``old`` that returns the attribute ``new`` with a DeprecationWarning."""
 
     def get(self: Any) -> Any:
-        warnings.warn(f"{type(self).__name__}.{old} is deprecated: use {new}",
-                      DeprecationWarning, stacklevel=2)
+        warnings.warn(
+            f"{type(self).__name__}.{old} is deprecated: use {new}",
+            DeprecationWarning,
+            stacklevel=2,
+        )
         return getattr(self, new)
 
     return property(get, doc=f"The old name of ``{new}`` (deprecated).")

@@ -31,16 +31,16 @@ def _umask() -> int:
 
 
 @contextlib.contextmanager
-def atomic_open(path: str | os.PathLike, mode: str = "w", *,
-                encoding: str | None = "utf-8") -> Iterator[IO]:
+def atomic_open(
+    path: str | os.PathLike, mode: str = "w", *, encoding: str | None = "utf-8"
+) -> Iterator[IO]:
     """A file object on a temporary file beside ``path`` that replaces ``path`` when the
     ``with`` block ends without an exception (and is deleted when it raises). ``mode`` is
     "w" (text, ``encoding``) or "wb"."""
     if mode not in ("w", "wb"):
         raise ValueError(f"atomic_open mode must be 'w' or 'wb', got {mode!r}")
     target = Path(path)
-    fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.",
-                                    suffix=".tmp")
+    fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
     tmp = Path(tmp_name)
     try:
         # mkstemp creates the file 0600; give it the mode an ordinary write would (the old
@@ -61,12 +61,10 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", *,
         raise
 
 
-def atomic_write(path: str | os.PathLike, data: str | bytes, *,
-                 encoding: str = "utf-8") -> Path:
+def atomic_write(path: str | os.PathLike, data: str | bytes, *, encoding: str = "utf-8") -> Path:
     """Write ``data`` (text or bytes) to ``path`` atomically (module docstring); returns the
     path. The parent directory must exist."""
-    with atomic_open(path, "wb" if isinstance(data, bytes) else "w",
-                     encoding=encoding) as stream:
+    with atomic_open(path, "wb" if isinstance(data, bytes) else "w", encoding=encoding) as stream:
         stream.write(data)
     return Path(path)
 
@@ -82,25 +80,30 @@ def check_output_path(path: str | os.PathLike, option: str = "output") -> Path:
         raise OutputPathError(f"{option}: the output path is empty")
     parent = target.parent
     if not parent.exists():
-        raise OutputPathError(f"{option} {target}: the directory {parent} does not exist "
-                              "(create it first)")
+        raise OutputPathError(
+            f"{option} {target}: the directory {parent} does not exist (create it first)"
+        )
     if not parent.is_dir():
         raise OutputPathError(f"{option} {target}: {parent} is not a directory")
     if target.is_dir():
         raise OutputPathError(f"{option} {target} is a directory; give a file name")
     if target.exists():
         if not target.is_file():
-            raise OutputPathError(f"{option} {target} is not a regular file (a device, FIFO or "
-                                  "socket); give a file path")
+            raise OutputPathError(
+                f"{option} {target} is not a regular file (a device, FIFO or "
+                "socket); give a file path"
+            )
         if not os.access(target, os.W_OK):
-            raise OutputPathError(f"{option} {target} is read-only; give another path or "
-                                  "make it writable")
+            raise OutputPathError(
+                f"{option} {target} is read-only; give another path or make it writable"
+            )
     try:
         fd, probe = tempfile.mkstemp(dir=parent, prefix=f".{target.name}.", suffix=".probe")
     except OSError as error:
         reason = error.strerror or type(error).__name__
-        raise OutputPathError(f"{option} {target}: cannot create a file in {parent} "
-                              f"({reason})") from error
+        raise OutputPathError(
+            f"{option} {target}: cannot create a file in {parent} ({reason})"
+        ) from error
     os.close(fd)
     with contextlib.suppress(OSError):
         os.unlink(probe)

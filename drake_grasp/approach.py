@@ -58,8 +58,7 @@ class ApproachParameters:
         for name in ("standoff", "step", "open_distance", "tolerance"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise InvalidParameterError(f"ApproachParameters.{name} must be > 0, got "
-                                            f"{value!r}")
+                raise InvalidParameterError(f"ApproachParameters.{name} must be > 0, got {value!r}")
         if not isinstance(self.closing_steps, int) or self.closing_steps < 1:
             raise InvalidParameterError("ApproachParameters.closing_steps must be an int >= 1")
 
@@ -91,10 +90,16 @@ class Approach:
         return not self.reason
 
 
-def plan_approach(system: HandObjectPlant, joint_positions: np.ndarray, X_W_root: np.ndarray,
-                  X_W_palm: np.ndarray, fingers: tuple[str, ...], contact_points: np.ndarray,
-                  contact_normals: np.ndarray,
-                  params: ApproachParameters | None = None) -> Approach:
+def plan_approach(
+    system: HandObjectPlant,
+    joint_positions: np.ndarray,
+    X_W_root: np.ndarray,
+    X_W_palm: np.ndarray,
+    fingers: tuple[str, ...],
+    contact_points: np.ndarray,
+    contact_normals: np.ndarray,
+    params: ApproachParameters | None = None,
+) -> Approach:
     """The pre-grasp, approach and closing of one grasp (module docstring), checked with
     SceneGraph signed distances on ``system`` (a planning plant: the object welded at the
     origin, the scene in it)."""
@@ -137,12 +142,15 @@ def plan_approach(system: HandObjectPlant, joint_positions: np.ndarray, X_W_root
             if pair.distance < worst:
                 (blocker,) = other
                 worst = float(pair.distance)
-                what = (f"{name_of(hand_geometry)} and "
-                        f"{'the table or an obstacle' if blocker in scene_ids else 'the object'}")
+                what = (
+                    f"{name_of(hand_geometry)} and "
+                    f"{'the table or an obstacle' if blocker in scene_ids else 'the object'}"
+                )
         return worst, what
 
-    pregrasp, opened = _open_fingers(system, q_grasp, X_W_root, fingers, contact_points, normals,
-                                     p, plant_context)
+    pregrasp, opened = _open_fingers(
+        system, q_grasp, X_W_root, fingers, contact_points, normals, p, plant_context
+    )
     axis = np.asarray(X_W_palm, float)[:3, 2]
     count = max(1, math.ceil(p.standoff / p.step))
     waypoints = []
@@ -151,29 +159,44 @@ def plan_approach(system: HandObjectPlant, joint_positions: np.ndarray, X_W_root
         X[:3, 3] -= axis * p.standoff * (1.0 - k / count)
         waypoints.append(X)
     waypoints = np.array(waypoints)
-    closing = np.array([pregrasp + (q_grasp - pregrasp) * (k / p.closing_steps)
-                        for k in range(1, p.closing_steps + 1)])
+    closing = np.array(
+        [
+            pregrasp + (q_grasp - pregrasp) * (k / p.closing_steps)
+            for k in range(1, p.closing_steps + 1)
+        ]
+    )
     clearance, reason = math.inf, ""
     for k, X in enumerate(waypoints):
         distance, what = deepest(pregrasp, X, tips_may_touch=False)
         clearance = min(clearance, distance)
         if distance < -p.tolerance:
-            reason = (f"the approach is blocked {1000 * p.standoff * (1 - k / count):.0f} mm "
-                      f"before the grasp: {what} overlap by {-1000 * distance:.1f} mm")
+            reason = (
+                f"the approach is blocked {1000 * p.standoff * (1 - k / count):.0f} mm "
+                f"before the grasp: {what} overlap by {-1000 * distance:.1f} mm"
+            )
             break
     if not reason:
         for k, q in enumerate(closing[:-1], start=1):  # the last one is the checked grasp
             distance, what = deepest(q, X_W_root, tips_may_touch=True)
             if distance < -p.tolerance:
-                reason = (f"the fingers collide while closing ({k}/{p.closing_steps} of the "
-                          f"way): {what} overlap by {-1000 * distance:.1f} mm")
+                reason = (
+                    f"the fingers collide while closing ({k}/{p.closing_steps} of the "
+                    f"way): {what} overlap by {-1000 * distance:.1f} mm"
+                )
                 break
     return Approach(pregrasp, waypoints, closing, opened, float(clearance), reason)
 
 
-def _open_fingers(system: HandObjectPlant, q_grasp: np.ndarray, X_W_root: np.ndarray,
-                  fingers: tuple[str, ...], points: np.ndarray, normals: np.ndarray,
-                  p: ApproachParameters, plant_context: object) -> tuple[np.ndarray, np.ndarray]:
+def _open_fingers(
+    system: HandObjectPlant,
+    q_grasp: np.ndarray,
+    X_W_root: np.ndarray,
+    fingers: tuple[str, ...],
+    points: np.ndarray,
+    normals: np.ndarray,
+    p: ApproachParameters,
+    plant_context: object,
+) -> tuple[np.ndarray, np.ndarray]:
     """The pre-grasp joints and how far each contacting fingertip backed off (module
     docstring)."""
     from pydrake.multibody.tree import JacobianWrtVariable
@@ -186,8 +209,9 @@ def _open_fingers(system: HandObjectPlant, q_grasp: np.ndarray, X_W_root: np.nda
     q_ind = q_grasp[independent]
     system.set_hand_posture(plant_context, q_grasp, X_W_root)
     world = plant.world_frame()
-    velocity = np.array([plant.GetJointByName(n, instance).velocity_start()
-                         for n in hand.joint_names])
+    velocity = np.array(
+        [plant.GetJointByName(n, instance).velocity_start() for n in hand.joint_names]
+    )
     lower, upper = hand.joint_lower[independent], hand.joint_upper[independent]
     target = q_ind.copy()
     tips = []
@@ -197,7 +221,8 @@ def _open_fingers(system: HandObjectPlant, q_grasp: np.ndarray, X_W_root: np.nda
         X_WT = plant.EvalBodyPoseInWorld(plant_context, body)
         p_T = X_WT.inverse().multiply(point)
         J = plant.CalcJacobianTranslationalVelocity(
-            plant_context, JacobianWrtVariable.kV, body.body_frame(), p_T, world, world)
+            plant_context, JacobianWrtVariable.kV, body.body_frame(), p_T, world, world
+        )
         J_ind = J[:, velocity] @ B
         chain = {hand.joint_names.index(j) for j in finger.joint_names}
         for k, joint in enumerate(independent):
@@ -211,8 +236,14 @@ def _open_fingers(system: HandObjectPlant, q_grasp: np.ndarray, X_W_root: np.nda
     def backed_off(q_ind_now: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         q = _solve_linkages(system, B @ q_ind_now + b, X_W_root, plant_context)
         system.set_hand_posture(plant_context, q, X_W_root)
-        return q, np.array([float((plant.EvalBodyPoseInWorld(plant_context, body).multiply(p_T)
-                                   - point) @ normal) for body, p_T, point, normal in tips])
+        return q, np.array(
+            [
+                float(
+                    (plant.EvalBodyPoseInWorld(plant_context, body).multiply(p_T) - point) @ normal
+                )
+                for body, p_T, point, normal in tips
+            ]
+        )
 
     q, opened = backed_off(target)
     for fraction in np.linspace(0.1, 1.0, 10):
@@ -223,8 +254,9 @@ def _open_fingers(system: HandObjectPlant, q_grasp: np.ndarray, X_W_root: np.nda
     return q, opened
 
 
-def _solve_linkages(system: HandObjectPlant, q: np.ndarray, X_W_root: np.ndarray,
-                    plant_context: object) -> np.ndarray:
+def _solve_linkages(
+    system: HandObjectPlant, q: np.ndarray, X_W_root: np.ndarray, plant_context: object
+) -> np.ndarray:
     """``q`` with a closed linkage's passive joints solved again (unchanged without one)."""
     hand = system.hand
     if not hand.model_facts.closures:
@@ -234,8 +266,9 @@ def _solve_linkages(system: HandObjectPlant, q: np.ndarray, X_W_root: np.ndarray
     plant = system.plant
     passive = passive_linkage_joints(plant, system.hand_instance, hand)
     system.set_hand_posture(plant_context, q, X_W_root)
-    solver = LinkageSolver(plant, plant_context, system.hand_instance,
-                           hand.model_facts.closures, passive)
+    solver = LinkageSolver(
+        plant, plant_context, system.hand_instance, hand.model_facts.closures, passive
+    )
     if not solver.active:
         return q
     full = solver.solve(plant.GetPositions(plant_context).copy())

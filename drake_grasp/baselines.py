@@ -44,16 +44,31 @@ from .ranking import ContactGrasp
 from .raycast import RayCaster
 
 
-def _contact_grasp(rank: int, fingers: Sequence[str], points: np.ndarray, normals: np.ndarray,
-                   palm_direction: np.ndarray) -> ContactGrasp:
+def _contact_grasp(
+    rank: int,
+    fingers: Sequence[str],
+    points: np.ndarray,
+    normals: np.ndarray,
+    palm_direction: np.ndarray,
+) -> ContactGrasp:
     n = len(fingers)
     return ContactGrasp(
-        rank=rank, fingers=tuple(fingers), points=np.asarray(points, float),
-        normals=np.asarray(normals, float), region_ids=np.full(n, -1, dtype=int),
-        curvature_classes=("unknown",) * n, distribution=math.nan, extension=math.nan,
-        curvature=math.nan, isotropy=math.nan, epsilon=math.nan,
-        palm_direction=np.asarray(palm_direction, float), com_distance=math.nan,
-        candidate_index=rank, through_com=False)
+        rank=rank,
+        fingers=tuple(fingers),
+        points=np.asarray(points, float),
+        normals=np.asarray(normals, float),
+        region_ids=np.full(n, -1, dtype=int),
+        curvature_classes=("unknown",) * n,
+        distribution=math.nan,
+        extension=math.nan,
+        curvature=math.nan,
+        isotropy=math.nan,
+        epsilon=math.nan,
+        palm_direction=np.asarray(palm_direction, float),
+        com_distance=math.nan,
+        candidate_index=rank,
+        through_com=False,
+    )
 
 
 def _random_rotation_about(d: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -68,8 +83,14 @@ def _random_rotation_about(d: np.ndarray, rng: np.random.Generator) -> np.ndarra
     return np.column_stack([xr, np.cross(z, xr), z])
 
 
-def random_pose_candidates(planner: Any, obj: GraspObject, n_fingers: int, count: int,
-                           seed: int = 0, offset_sigma: float = 0.01) -> list[ContactGrasp]:
+def random_pose_candidates(
+    planner: Any,
+    obj: GraspObject,
+    n_fingers: int,
+    count: int,
+    seed: int = 0,
+    offset_sigma: float = 0.01,
+) -> list[ContactGrasp]:
     """``count`` contact sets from random palm poses around ``obj`` (module docstring).
 
     Args:
@@ -100,9 +121,15 @@ def random_pose_candidates(planner: Any, obj: GraspObject, n_fingers: int, count
     return out
 
 
-def surface_approach_candidates(planner: Any, obj: GraspObject, n_fingers: int, count: int,
-                                seed: int = 0, standoff: float = 0.0,
-                                max_tilt_deg: float = 30.0) -> list[ContactGrasp]:
+def surface_approach_candidates(
+    planner: Any,
+    obj: GraspObject,
+    n_fingers: int,
+    count: int,
+    seed: int = 0,
+    standoff: float = 0.0,
+    max_tilt_deg: float = 30.0,
+) -> list[ContactGrasp]:
     """``count`` contact sets from palm poses on the object's convex hull, facing it (module
     docstring; the DexGraspNet-style initialisation), deterministic in ``seed``."""
     if count < 1:
@@ -139,9 +166,14 @@ def surface_approach_candidates(planner: Any, obj: GraspObject, n_fingers: int, 
     return out
 
 
-def antipodal_candidates(planner: Any, obj: GraspObject, count: int, seed: int = 0,
-                         friction: float | None = None, max_samples: int = 4000
-                         ) -> list[ContactGrasp]:
+def antipodal_candidates(
+    planner: Any,
+    obj: GraspObject,
+    count: int,
+    seed: int = 0,
+    friction: float | None = None,
+    max_samples: int = 4000,
+) -> list[ContactGrasp]:
     """Up to ``count`` antipodal two-finger contact pairs on ``obj`` (module docstring), from at
     most ``max_samples`` surface samples; the jaw width limit is the planner's aperture for
     n = 2 and ``friction`` defaults to the planner's."""
@@ -172,15 +204,15 @@ def antipodal_candidates(planner: Any, obj: GraspObject, count: int, seed: int =
         helper = rng.normal(size=3)
         perp = helper - (helper @ axis) * axis
         perp /= np.linalg.norm(perp)
-        out.append(_contact_grasp(len(out), fingers, np.array([p1, p2]), np.array([n1, n2]),
-                                  perp))
+        out.append(_contact_grasp(len(out), fingers, np.array([p1, p2]), np.array([n1, n2]), perp))
         if len(out) >= count:
             break
     return out
 
 
-def _sample_surface(obj: GraspObject, count: int, rng: np.random.Generator
-                    ) -> tuple[np.ndarray, np.ndarray]:
+def _sample_surface(
+    obj: GraspObject, count: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
     """Area-uniform surface samples (points and face indices), deterministic in ``rng``."""
     mesh = obj.mesh
     areas = mesh.area_faces
@@ -193,10 +225,16 @@ def _sample_surface(obj: GraspObject, count: int, rng: np.random.Generator
     return points, faces
 
 
-def refine_candidates(planner: Any, obj: GraspObject, candidates: Sequence[ContactGrasp],
-                      n_fingers: int, num_grasps: int, seed: int = 0,
-                      progress: Callable[[int, int], None] | None = None,
-                      method: str = "baseline") -> Any:
+def refine_candidates(
+    planner: Any,
+    obj: GraspObject,
+    candidates: Sequence[ContactGrasp],
+    n_fingers: int,
+    num_grasps: int,
+    seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
+    method: str = "baseline",
+) -> Any:
     """Refine ``candidates`` in order with ``planner`` until ``num_grasps`` are accepted (the
     same IK, wrench program, indices and final ranking as
     :meth:`~drake_grasp.planner.GraspPlanner.plan`) and return a
@@ -204,9 +242,20 @@ def refine_candidates(planner: Any, obj: GraspObject, candidates: Sequence[Conta
     from .pipeline import PlanReport
 
     contact_report = PlanReport.for_given_candidates(obj, n_fingers, len(candidates), method)
-    return planner.refine(obj, list(candidates), n_fingers, num_grasps, seed=seed,
-                          progress=progress, contact_report=contact_report)
+    return planner.refine(
+        obj,
+        list(candidates),
+        n_fingers,
+        num_grasps,
+        seed=seed,
+        progress=progress,
+        contact_report=contact_report,
+    )
 
 
-__all__ = ["antipodal_candidates", "random_pose_candidates", "refine_candidates",
-           "surface_approach_candidates"]
+__all__ = [
+    "antipodal_candidates",
+    "random_pose_candidates",
+    "refine_candidates",
+    "surface_approach_candidates",
+]

@@ -49,10 +49,29 @@ from ._files import atomic_write
 from .errors import InvalidParameterError
 
 #: The index row's fields, in order.
-INDEX_FIELDS = ("task", "object", "object_path", "file_sha1", "mesh_hash", "mass", "hand",
-                "hand_path", "n_fingers", "grasps_wanted", "seed", "grasps", "verify",
-                "verified", "seconds", "error", "error_kind", "message", "result", "worker",
-                "finished")
+INDEX_FIELDS = (
+    "task",
+    "object",
+    "object_path",
+    "file_sha1",
+    "mesh_hash",
+    "mass",
+    "hand",
+    "hand_path",
+    "n_fingers",
+    "grasps_wanted",
+    "seed",
+    "grasps",
+    "verify",
+    "verified",
+    "seconds",
+    "error",
+    "error_kind",
+    "message",
+    "result",
+    "worker",
+    "finished",
+)
 
 #: Mesh file suffixes a directory given as OBJECTS is searched for.
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
@@ -73,7 +92,8 @@ def _distributed() -> Any:
     except ImportError as error:
         raise MissingBatchDependencyError(
             "batch planning needs Dask distributed, the optional extra 'batch': pip install "
-            "'drake_grasp[batch]' (or pip install 'dask[distributed]')") from error
+            "'drake_grasp[batch]' (or pip install 'dask[distributed]')"
+        ) from error
     return distributed
 
 
@@ -123,9 +143,9 @@ def _sha1_file(path: Path) -> str:
     return digest.hexdigest()
 
 
-def collect_objects(sources: Iterable[str | Path | tuple[str | Path, float]],
-                    masses: dict[str, float] | None = None
-                    ) -> list[tuple[Path, float | None]]:
+def collect_objects(
+    sources: Iterable[str | Path | tuple[str | Path, float]], masses: dict[str, float] | None = None
+) -> list[tuple[Path, float | None]]:
     """The object files named by ``sources`` with their masses (kg, None: from the density).
 
     A source is a mesh file, a directory (its mesh files, :data:`MESH_SUFFIXES`, sorted, not
@@ -164,9 +184,10 @@ def collect_objects(sources: Iterable[str | Path | tuple[str | Path, float]],
             found.append((path, mass if mass is not None else masses.get(path.stem)))
     missing = [str(p) for p, _ in found if not p.is_file()]
     if missing:
-        raise InvalidParameterError(f"object file(s) not found: {', '.join(missing[:5])}"
-                                    + (f" and {len(missing) - 5} more" if len(missing) > 5
-                                       else ""))
+        raise InvalidParameterError(
+            f"object file(s) not found: {', '.join(missing[:5])}"
+            + (f" and {len(missing) - 5} more" if len(missing) > 5 else "")
+        )
     return found
 
 
@@ -182,9 +203,16 @@ def _hand_path(hand: str | Path) -> Path:
     raise InvalidParameterError(f"hand model not found: {hand}")
 
 
-def make_tasks(objects: Sequence[tuple[Path, float | None]], hands: Sequence[str | Path],
-               fingers: Sequence[int], grasps: int, *, seed: int = 0, verify: bool = False,
-               config: Any = None) -> tuple[list[BatchTask], list[str]]:
+def make_tasks(
+    objects: Sequence[tuple[Path, float | None]],
+    hands: Sequence[str | Path],
+    fingers: Sequence[int],
+    grasps: int,
+    *,
+    seed: int = 0,
+    verify: bool = False,
+    config: Any = None,
+) -> tuple[list[BatchTask], list[str]]:
     """Every (object, hand, n) task, and a note per (hand, n) skipped because the hand has
     fewer than n fingers. A task's name carries a hash of everything it depends on: the
     object and hand files' content, n, the grasps wanted, the seed, verify, the mass and the
@@ -212,15 +240,28 @@ def make_tasks(objects: Sequence[tuple[Path, float | None]], hands: Sequence[str
                 notes.append(f"{hand_path.stem} has {count} fingers: no {n}-finger tasks")
                 continue
             for path, mass in objects:
-                identity = json.dumps([object_hashes[path], hand_sha1, n, grasps, seed,
-                                       bool(verify), mass] + ([settings] if settings else []))
+                identity = json.dumps(
+                    [object_hashes[path], hand_sha1, n, grasps, seed, bool(verify), mass]
+                    + ([settings] if settings else [])
+                )
                 digest = hashlib.sha1(identity.encode()).hexdigest()[:10]
                 name = f"{path.stem}__{hand_path.stem}__n{n}__{digest}"
-                tasks.append(BatchTask(
-                    task=name, object_path=str(path.resolve()), object_name=path.stem,
-                    file_sha1=object_hashes[path], mass=mass, hand_path=str(hand_path),
-                    hand_name=hand_path.stem, n_fingers=n, grasps_wanted=grasps, seed=seed,
-                    verify=bool(verify), config=config))
+                tasks.append(
+                    BatchTask(
+                        task=name,
+                        object_path=str(path.resolve()),
+                        object_name=path.stem,
+                        file_sha1=object_hashes[path],
+                        mass=mass,
+                        hand_path=str(hand_path),
+                        hand_name=hand_path.stem,
+                        n_fingers=n,
+                        grasps_wanted=grasps,
+                        seed=seed,
+                        verify=bool(verify),
+                        config=config,
+                    )
+                )
     names = [t.task for t in tasks]
     if len(set(names)) != len(names):  # the same file listed twice
         seen: set[str] = set()
@@ -229,6 +270,7 @@ def make_tasks(objects: Sequence[tuple[Path, float | None]], hands: Sequence[str
 
 
 # ---- the index ----------------------------------------------------------------------------
+
 
 def read_index(out: str | Path) -> tuple[dict[str, dict], bool]:
     """The index's rows by task (the last row of a task wins) and whether the file needs a
@@ -297,13 +339,29 @@ def _now() -> str:
 
 def base_row(task: BatchTask) -> dict:
     """An index row for ``task`` with nothing planned yet."""
-    return {"task": task.task, "object": task.object_name, "object_path": task.object_path,
-            "file_sha1": task.file_sha1, "mesh_hash": None, "mass": task.mass,
-            "hand": task.hand_name, "hand_path": task.hand_path, "n_fingers": task.n_fingers,
-            "grasps_wanted": task.grasps_wanted, "seed": task.seed, "grasps": 0,
-            "verify": task.verify, "verified": None, "seconds": {}, "error": None,
-            "error_kind": None, "message": "", "result": None, "worker": None,
-            "finished": None}
+    return {
+        "task": task.task,
+        "object": task.object_name,
+        "object_path": task.object_path,
+        "file_sha1": task.file_sha1,
+        "mesh_hash": None,
+        "mass": task.mass,
+        "hand": task.hand_name,
+        "hand_path": task.hand_path,
+        "n_fingers": task.n_fingers,
+        "grasps_wanted": task.grasps_wanted,
+        "seed": task.seed,
+        "grasps": 0,
+        "verify": task.verify,
+        "verified": None,
+        "seconds": {},
+        "error": None,
+        "error_kind": None,
+        "message": "",
+        "result": None,
+        "worker": None,
+        "finished": None,
+    }
 
 
 def run_task(task: BatchTask, out: str) -> dict:
@@ -324,12 +382,16 @@ def run_task(task: BatchTask, out: str) -> dict:
         row["mesh_hash"], row["mass"] = obj.mesh_hash, obj.mass
         planner = _planner(task.hand_path, task.config)
         try:
-            result = planner.plan(obj, n_fingers=task.n_fingers, num_grasps=task.grasps_wanted,
-                                  seed=task.seed)
+            result = planner.plan(
+                obj, n_fingers=task.n_fingers, num_grasps=task.grasps_wanted, seed=task.seed
+            )
         finally:
             planner._systems.clear()  # one object per task: do not keep its plant
-        seconds = {k: float(v) for k, v in result.refinement.seconds.items()
-                   if k in ("load", "contacts", "plant", "refinement")}
+        seconds = {
+            k: float(v)
+            for k, v in result.refinement.seconds.items()
+            if k in ("load", "contacts", "plant", "refinement")
+        }
         if task.verify and result.grasps:
             from .simulate import verify
 
@@ -341,8 +403,12 @@ def run_task(task: BatchTask, out: str) -> dict:
             row["verified"] = 0
         (Path(out) / RESULTS_DIR).mkdir(parents=True, exist_ok=True)
         atomic_write(Path(out) / task.result, result.to_json(indent=None))
-        row.update(grasps=len(result.grasps), message=result.refinement.message,
-                   result=task.result, seconds=seconds)
+        row.update(
+            grasps=len(result.grasps),
+            message=result.refinement.message,
+            result=task.result,
+            seconds=seconds,
+        )
     except Exception as error:  # recorded; the batch goes on
         row["error"] = str(error).strip().splitlines()[0] if str(error).strip() else ""
         row["error_kind"] = type(error).__name__
@@ -365,6 +431,7 @@ def _worker_address() -> str | None:
 
 # ---- the caller side ----------------------------------------------------------------------
 
+
 def _worker_env() -> dict[str, str]:
     """The environment LocalCluster workers get: this process's drake_grasp first on the
     path (a worktree's code, not an installed copy) and the same cache directory."""
@@ -386,18 +453,35 @@ def local_cluster(workers: int | None = None) -> Any:
     if not isinstance(workers, int) or workers < 1:
         raise InvalidParameterError(f"workers must be an integer >= 1, got {workers!r}")
     return distributed.LocalCluster(
-        n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-        silence_logs=logging.ERROR, env=_worker_env())
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=":0",
+        silence_logs=logging.ERROR,
+        env=_worker_env(),
+    )
 
 
-def plan_many(objects: Iterable[str | Path | tuple[str | Path, float]],
-              hands: Sequence[str | Path], fingers: Sequence[int] = (3,), grasps: int = 5,
-              verify: bool = False, out: str | Path = "dataset", client: Any = None, *,
-              workers: int | None = None, seed: int = 0, masses: dict[str, float] | None = None,
-              timeout: float | None = None, time_budget: float | None = None,
-              config: Any = None, retry_errors: bool = False, progress: bool = True,
-              on_row: Callable[[dict], None] | None = None,
-              summary: BatchSummary | None = None) -> list[dict]:
+def plan_many(
+    objects: Iterable[str | Path | tuple[str | Path, float]],
+    hands: Sequence[str | Path],
+    fingers: Sequence[int] = (3,),
+    grasps: int = 5,
+    verify: bool = False,
+    out: str | Path = "dataset",
+    client: Any = None,
+    *,
+    workers: int | None = None,
+    seed: int = 0,
+    masses: dict[str, float] | None = None,
+    timeout: float | None = None,
+    time_budget: float | None = None,
+    config: Any = None,
+    retry_errors: bool = False,
+    progress: bool = True,
+    on_row: Callable[[dict], None] | None = None,
+    summary: BatchSummary | None = None,
+) -> list[dict]:
     """Plan every (object, hand, n) on Dask and write the dataset ``out`` (module docstring).
 
     Args:
@@ -441,14 +525,25 @@ def plan_many(objects: Iterable[str | Path | tuple[str | Path, float]],
         from .planner import PlannerParameters
 
         config = replace(config or PlannerParameters(), time_budget=time_budget)
-    tasks, notes = make_tasks(collect_objects(objects, masses), hands, list(fingers), grasps,
-                              seed=seed, verify=verify, config=config)
+    tasks, notes = make_tasks(
+        collect_objects(objects, masses),
+        hands,
+        list(fingers),
+        grasps,
+        seed=seed,
+        verify=verify,
+        config=config,
+    )
     out = Path(out)
     (out / RESULTS_DIR).mkdir(parents=True, exist_ok=True)
     (out / RUNNING_DIR).mkdir(exist_ok=True)
     rows, dirty = read_index(out)
-    stale = [t for t, r in rows.items() if (retry_errors and r.get("error") is not None)
-             or (r.get("error") is None and not (out / str(r.get("result"))).is_file())]
+    stale = [
+        t
+        for t, r in rows.items()
+        if (retry_errors and r.get("error") is not None)
+        or (r.get("error") is None and not (out / str(r.get("result"))).is_file())
+    ]
     for task in stale:
         del rows[task]
     if dirty or stale:
@@ -468,8 +563,14 @@ def plan_many(objects: Iterable[str | Path | tuple[str | Path, float]],
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=len(tasks), initial=summary.skipped, desc="planning", unit="task",
-                       file=sys.stderr, dynamic_ncols=True)
+            bar = tqdm(
+                total=len(tasks),
+                initial=summary.skipped,
+                desc="planning",
+                unit="task",
+                file=sys.stderr,
+                dynamic_ncols=True,
+            )
         if todo:
             _run(client, todo, out, writer, summary, timeout, bar, on_row)
     except KeyboardInterrupt:
@@ -491,15 +592,26 @@ def plan_many(objects: Iterable[str | Path | tuple[str | Path, float]],
     return [final[t.task] for t in tasks if t.task in final]
 
 
-def _run(client: Any, todo: list[BatchTask], out: Path, writer: _IndexWriter,
-         summary: BatchSummary, timeout: float | None, bar: Any,
-         on_row: Callable[[dict], None] | None) -> None:
+def _run(
+    client: Any,
+    todo: list[BatchTask],
+    out: Path,
+    writer: _IndexWriter,
+    summary: BatchSummary,
+    timeout: float | None,
+    bar: Any,
+    on_row: Callable[[dict], None] | None,
+) -> None:
     """Submit ``todo``, write each row as its task ends, cancel the ones over ``timeout``."""
     # pure=False: a rerun of the same task in this client is a new computation, not the
     # cached old future; retries=0: a task error is a recorded row, and a dead worker's
     # tasks are rescheduled by the scheduler anyway.
-    futures = {client.submit(run_task, task, str(out), key=f"dg-{task.task}-{time.time_ns()}",
-                             pure=False): task for task in todo}
+    futures = {
+        client.submit(
+            run_task, task, str(out), key=f"dg-{task.task}-{time.time_ns()}", pure=False
+        ): task
+        for task in todo
+    }
     pending = set(futures)
     finished = threading.Event()  # set from the client's thread as each future ends
     for future in futures:
@@ -522,14 +634,16 @@ def _run(client: Any, todo: list[BatchTask], out: Path, writer: _IndexWriter,
                 grasps += row["grasps"]
                 if bar is not None:
                     hours = (time.perf_counter() - started) / 3600
-                    bar.set_postfix_str(f"{grasps / hours:.0f} grasps/h, "
-                                        f"{summary.failed} failed", refresh=False)
+                    bar.set_postfix_str(
+                        f"{grasps / hours:.0f} grasps/h, {summary.failed} failed", refresh=False
+                    )
                     bar.update(1)
                 if on_row is not None:
                     on_row(row)
             if timeout is not None:
-                _cancel_overdue(client, futures, pending, out, timeout, writer, summary, bar,
-                                on_row)
+                _cancel_overdue(
+                    client, futures, pending, out, timeout, writer, summary, bar, on_row
+                )
     except BaseException:
         client.cancel(list(pending), force=True)
         raise
@@ -548,9 +662,17 @@ def _row_of(future: Any, task: BatchTask) -> dict:
         return row
 
 
-def _cancel_overdue(client: Any, futures: dict, pending: set, out: Path, timeout: float,
-                    writer: _IndexWriter, summary: BatchSummary, bar: Any,
-                    on_row: Callable[[dict], None] | None) -> None:
+def _cancel_overdue(
+    client: Any,
+    futures: dict,
+    pending: set,
+    out: Path,
+    timeout: float,
+    writer: _IndexWriter,
+    summary: BatchSummary,
+    bar: Any,
+    on_row: Callable[[dict], None] | None,
+) -> None:
     """Cancel the pending tasks whose start marker is older than ``timeout``, record them as
     timed out and restart their workers (a running Python task cannot be stopped otherwise)."""
     now = time.time()
@@ -570,8 +692,7 @@ def _cancel_overdue(client: Any, futures: dict, pending: set, out: Path, timeout
                 client.restart_workers([info["worker"]], raise_for_error=False)
         marker.unlink(missing_ok=True)
         row = base_row(task)
-        row.update(error=f"timed out after {timeout:g} s", error_kind="Timeout",
-                   finished=_now())
+        row.update(error=f"timed out after {timeout:g} s", error_kind="Timeout", finished=_now())
         row["seconds"]["total"] = now - float(info["start"])
         writer.append(row)
         summary.ran += 1
@@ -596,6 +717,7 @@ def _remove_temporaries(out: Path) -> None:
 
 # ---- reading a dataset back ---------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class DatasetEntry:
     """One task of a dataset: its index row, its PlanResult, and the grasps kept by the
@@ -609,9 +731,15 @@ class DatasetEntry:
         return asdict(self)
 
 
-def load_dataset(path: str | Path, *, object: str | None = None, hand: str | None = None,
-                 n_fingers: int | None = None, verified: bool | None = None,
-                 with_errors: bool = False) -> list[DatasetEntry]:
+def load_dataset(
+    path: str | Path,
+    *,
+    object: str | None = None,
+    hand: str | None = None,
+    n_fingers: int | None = None,
+    verified: bool | None = None,
+    with_errors: bool = False,
+) -> list[DatasetEntry]:
     """The tasks of the dataset at ``path`` (:func:`plan_many`'s folder) with their results.
 
     Filters: ``object`` (file stem), ``hand`` (model stem, e.g. "three_finger_hand"),
@@ -627,9 +755,11 @@ def load_dataset(path: str | Path, *, object: str | None = None, hand: str | Non
     rows, _ = read_index(folder)
     entries = []
     for row in rows.values():
-        if ((object is not None and row.get("object") != object)
-                or (hand is not None and row.get("hand") != hand)
-                or (n_fingers is not None and row.get("n_fingers") != n_fingers)):
+        if (
+            (object is not None and row.get("object") != object)
+            or (hand is not None and row.get("hand") != hand)
+            or (n_fingers is not None and row.get("n_fingers") != n_fingers)
+        ):
             continue
         if row.get("error") is not None or not row.get("result"):
             if with_errors:
@@ -639,7 +769,10 @@ def load_dataset(path: str | Path, *, object: str | None = None, hand: str | Non
         grasps = list(result.grasps)
         if verified is not None:
             verdicts = result.verifications or [None] * len(grasps)
-            grasps = [g for g, v in zip(grasps, verdicts, strict=True)
-                      if v is not None and bool(v["passed"]) == verified]
+            grasps = [
+                g
+                for g, v in zip(grasps, verdicts, strict=True)
+                if v is not None and bool(v["passed"]) == verified
+            ]
         entries.append(DatasetEntry(row, result, grasps))
     return entries

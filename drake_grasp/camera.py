@@ -52,8 +52,9 @@ class DepthView:
     depth: np.ndarray
 
 
-def look_at(eye: np.ndarray, target: np.ndarray, up: tuple[float, float, float] = (0.0, 0.0, 1.0)
-            ) -> np.ndarray:
+def look_at(
+    eye: np.ndarray, target: np.ndarray, up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+) -> np.ndarray:
     """X_WC (4x4) of a camera at ``eye`` whose +z axis points at ``target`` and whose image
     +y (down) is the world's -``up`` seen from there."""
     eye, target = np.asarray(eye, float), np.asarray(target, float)
@@ -69,20 +70,29 @@ def look_at(eye: np.ndarray, target: np.ndarray, up: tuple[float, float, float] 
     return X
 
 
-def orbit_eyes(target: np.ndarray, distance: float, elevation_deg: float, count: int,
-               azimuth0_deg: float = 0.0) -> list[np.ndarray]:
+def orbit_eyes(
+    target: np.ndarray, distance: float, elevation_deg: float, count: int, azimuth0_deg: float = 0.0
+) -> list[np.ndarray]:
     """``count`` camera positions on a circle around ``target`` at ``elevation_deg`` above
     the horizontal, ``distance`` away."""
     target = np.asarray(target, float)
     el = math.radians(elevation_deg)
-    return [target + distance * np.array([math.cos(el) * math.cos(az),
-                                          math.cos(el) * math.sin(az), math.sin(el)])
-            for az in np.radians(azimuth0_deg + 360.0 * np.arange(count) / count)]
+    return [
+        target
+        + distance
+        * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+        for az in np.radians(azimuth0_deg + 360.0 * np.arange(count) / count)
+    ]
 
 
-def render_views(mesh: str | Path | trimesh.Trimesh, X_WO: np.ndarray, eyes: list[np.ndarray],
-                 params: CameraParameters | None = None, target: np.ndarray | None = None,
-                 table: bool = True) -> list[DepthView]:
+def render_views(
+    mesh: str | Path | trimesh.Trimesh,
+    X_WO: np.ndarray,
+    eyes: list[np.ndarray],
+    params: CameraParameters | None = None,
+    target: np.ndarray | None = None,
+    table: bool = True,
+) -> list[DepthView]:
     """Render the object (an .obj path or a mesh) at ``X_WO`` on a table from each eye, looking
     at ``target`` (default: the object's centre), and turn each depth image into a noisy,
     cropped world-frame cloud (module docstring)."""
@@ -110,8 +120,9 @@ def render_views(mesh: str | Path | trimesh.Trimesh, X_WO: np.ndarray, eyes: lis
             mesh = trimesh.load(str(mesh), force="mesh", process=False, skip_materials=True)
         # Drake's VTK reader needs vertex normals in the OBJ: write one that has them.
         path = os.path.join(folder, "object.obj")
-        Path(path).write_text(trimesh.exchange.obj.export_obj(mesh, include_normals=True,
-                                                              include_texture=False))
+        Path(path).write_text(
+            trimesh.exchange.obj.export_obj(mesh, include_normals=True, include_texture=False)
+        )
         world_mesh = mesh.copy().apply_transform(X_WO)
         scene_graph = SceneGraph()
         scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
@@ -119,7 +130,8 @@ def render_views(mesh: str | Path | trimesh.Trimesh, X_WO: np.ndarray, eyes: lis
 
         def add(shape: object, X: np.ndarray, label: int, name: str) -> None:
             geometry = scene_graph.RegisterAnchoredGeometry(
-                source, GeometryInstance(RigidTransform(X), shape, name))
+                source, GeometryInstance(RigidTransform(X), shape, name)
+            )
             props = PerceptionProperties()
             props.AddProperty("label", "id", RenderLabel(label))
             scene_graph.AssignRole(source, geometry, props)
@@ -131,27 +143,41 @@ def render_views(mesh: str | Path | trimesh.Trimesh, X_WO: np.ndarray, eyes: lis
             add(Box(2.0, 2.0, 0.1), X_table, 2, "table")
         context = scene_graph.CreateDefaultContext()
         query = scene_graph.get_query_output_port().Eval(context)
-        info = CameraInfo(width=params.width, height=params.height,
-                          fov_y=math.radians(params.fov_y_deg))
-        core = RenderCameraCore("vtk", info, ClippingRange(0.01, 2.0 * params.far),
-                                RigidTransform())
+        info = CameraInfo(
+            width=params.width, height=params.height, fov_y=math.radians(params.fov_y_deg)
+        )
+        core = RenderCameraCore(
+            "vtk", info, ClippingRange(0.01, 2.0 * params.far), RigidTransform()
+        )
         camera = DepthRenderCamera(core, DepthRange(params.near, params.far))
         target = world_mesh.bounds.mean(axis=0) if target is None else np.asarray(target)
         rng = np.random.default_rng(params.seed)
         views = []
         for eye in eyes:
             X_WC = look_at(eye, target)
-            image = query.RenderDepthImage(camera, scene_graph.world_frame_id(),
-                                           RigidTransform(X_WC))
+            image = query.RenderDepthImage(
+                camera, scene_graph.world_frame_id(), RigidTransform(X_WC)
+            )
             depth = np.array(image.data, dtype=float).reshape(params.height, params.width)
             points = depth_to_points(depth, info, X_WC, params, rng)
-            views.append(DepthView(_crop(points, world_mesh, params.crop_margin), X_WC,
-                                   np.asarray(eye, float), depth))
+            views.append(
+                DepthView(
+                    _crop(points, world_mesh, params.crop_margin),
+                    X_WC,
+                    np.asarray(eye, float),
+                    depth,
+                )
+            )
     return views
 
 
-def depth_to_points(depth: np.ndarray, info: object, X_WC: np.ndarray,
-                    params: CameraParameters, rng: np.random.Generator) -> np.ndarray:
+def depth_to_points(
+    depth: np.ndarray,
+    info: object,
+    X_WC: np.ndarray,
+    params: CameraParameters,
+    rng: np.random.Generator,
+) -> np.ndarray:
     """World-frame points of a depth image (metres; 0 or inf where nothing was seen), with
     the sensor effects of ``params``."""
     h, w = depth.shape
@@ -168,15 +194,17 @@ def depth_to_points(depth: np.ndarray, info: object, X_WC: np.ndarray,
     normal = np.cross(du, dv)
     ray = P / np.linalg.norm(P, axis=-1, keepdims=True)
     cos = np.abs(np.einsum("hwk,hwk->hw", normal, ray)) / np.maximum(
-        np.linalg.norm(normal, axis=-1), 1e-300)
+        np.linalg.norm(normal, axis=-1), 1e-300
+    )
     keep = np.isfinite(cos) & (cos >= math.cos(math.radians(params.grazing_angle_deg)))
     if params.dropout > 0:
         keep &= rng.random(keep.shape) >= params.dropout
     points = P[keep]
     if params.noise_std > 0:
         # Depth noise moves a pixel's point along its ray.
-        points = points * (1.0 + rng.normal(0.0, params.noise_std, len(points))
-                           / points[:, 2])[:, None]
+        points = (
+            points * (1.0 + rng.normal(0.0, params.noise_std, len(points)) / points[:, 2])[:, None]
+        )
     return points @ X_WC[:3, :3].T + X_WC[:3, 3]
 
 
@@ -186,8 +214,11 @@ def _crop(points: np.ndarray, world_mesh: trimesh.Trimesh, margin: float) -> np.
     lower, upper = world_mesh.bounds
     centre = 0.5 * (lower[:2] + upper[:2])
     radius = 0.5 * float(np.linalg.norm(upper[:2] - lower[:2])) + margin
-    keep = (np.linalg.norm(points[:, :2] - centre, axis=1) <= radius) & \
-        (points[:, 2] <= upper[2] + margin) & (points[:, 2] >= -0.01)
+    keep = (
+        (np.linalg.norm(points[:, :2] - centre, axis=1) <= radius)
+        & (points[:, 2] <= upper[2] + margin)
+        & (points[:, 2] >= -0.01)
+    )
     return points[keep]
 
 
@@ -202,5 +233,12 @@ def resting_pose(mesh: trimesh.Trimesh, xy: tuple[float, float] = (0.0, 0.0)) ->
     return X
 
 
-__all__ = ["CameraParameters", "DepthView", "depth_to_points", "look_at", "orbit_eyes",
-           "render_views", "resting_pose"]
+__all__ = [
+    "CameraParameters",
+    "DepthView",
+    "depth_to_points",
+    "look_at",
+    "orbit_eyes",
+    "render_views",
+    "resting_pose",
+]

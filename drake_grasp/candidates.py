@@ -156,20 +156,35 @@ def generate_candidates(
     def cone(half_angle: np.ndarray, angles: np.ndarray) -> _Contacts:
         # (T, S, 3) ray directions on the cone of each thumb.
         cos_h, sin_h = np.cos(half_angle)[:, None, None], np.sin(half_angle)[:, None, None]
-        direction = (cos_h * axis[:, None, :]
-                     + sin_h * (np.cos(angles)[None, :, None] * e1[:, None, :]
-                                + np.sin(angles)[None, :, None] * e2[:, None, :]))
+        direction = cos_h * axis[:, None, :] + sin_h * (
+            np.cos(angles)[None, :, None] * e1[:, None, :]
+            + np.sin(angles)[None, :, None] * e2[:, None, :]
+        )
         origin = np.broadcast_to(p_c[:, None, :], direction.shape)
         owner = np.broadcast_to(thumb_ids[:, None], direction.shape[:2])
         leaves_at_thumb = np.einsum("tsk,tk->ts", direction, n_c) >= 0.0
-        depth = np.broadcast_to(com_depth[:, None] / np.maximum(cos_h[:, :, 0], 1e-6),
-                                direction.shape[:2])
-        flat = _cast(obj, regions, caster, snapper, origin.reshape(-1, 3),
-                     direction.reshape(-1, 3), owner.reshape(-1), depth.reshape(-1),
-                     leaves_at_thumb.reshape(-1), stats)
+        depth = np.broadcast_to(
+            com_depth[:, None] / np.maximum(cos_h[:, :, 0], 1e-6), direction.shape[:2]
+        )
+        flat = _cast(
+            obj,
+            regions,
+            caster,
+            snapper,
+            origin.reshape(-1, 3),
+            direction.reshape(-1, 3),
+            owner.reshape(-1),
+            depth.reshape(-1),
+            leaves_at_thumb.reshape(-1),
+            stats,
+        )
         shape = direction.shape[:2]
-        return _Contacts(flat.point.reshape(*shape, 3), flat.normal.reshape(*shape, 3),
-                         flat.region.reshape(shape), flat.valid.reshape(shape))
+        return _Contacts(
+            flat.point.reshape(*shape, 3),
+            flat.normal.reshape(*shape, 3),
+            flat.region.reshape(shape),
+            flat.valid.reshape(shape),
+        )
 
     thumb = _Contacts(p_c, n_c, thumb_ids, np.ones(len(thumb_ids), dtype=bool))
     if n_fingers == 2:
@@ -198,8 +213,9 @@ def generate_candidates(
                 _concat(side_b, side_a),
                 _concat(little_b, little_a),
             ]
-            angle = np.concatenate([np.broadcast_to(theta, (len(thumb_ids), n_samples))] * 2,
-                                   axis=1)
+            angle = np.concatenate(
+                [np.broadcast_to(theta, (len(thumb_ids), n_samples))] * 2, axis=1
+            )
 
     valid = np.ones(fingers[0].valid.shape, dtype=bool)
     for contact in fingers:

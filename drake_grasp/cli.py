@@ -82,24 +82,26 @@ EXIT_STATUS_MEANING: dict[ExitStatus, str] = {
     ExitStatus.OK: "grasps found; with --verify or 'verify': at least one passed",
     ExitStatus.NO_GRASP: "no grasp found (the report says why); 'verify': the plan has none",
     ExitStatus.BAD_INPUT: "bad input or environment (missing file, mm mesh, invalid option, "
-                          "unwritable output, missing dependency): one line on stderr",
+    "unwritable output, missing dependency): one line on stderr",
     ExitStatus.NOT_VERIFIED: "grasps found, but none passed the physics verification",
     ExitStatus.INTERNAL_ERROR: "internal error (an unexpected exception): one line; rerun "
-                               "with --debug for the traceback",
+    "with --debug for the traceback",
     ExitStatus.INTERRUPTED: "interrupted (Ctrl-C)",
 }
 
 EPILOG_TITLE = "exit status:"
-LARGEST_BODY_HELP = ("when the mesh holds several separate bodies, plan on the largest "
-                     "(default: refuse such a mesh)")
+LARGEST_BODY_HELP = (
+    "when the mesh holds several separate bodies, plan on the largest (default: refuse such a mesh)"
+)
 
 
 def exit_status_epilog() -> str:
     """The ``--help`` epilog: the exit-status table, one entry per code, wrapped at 79."""
     lines = [EPILOG_TITLE]
     for code, text in EXIT_STATUS_MEANING.items():
-        lines += textwrap.wrap(text, 79, initial_indent=f"  {int(code):>3}  ",
-                               subsequent_indent=" " * 7)
+        lines += textwrap.wrap(
+            text, 79, initial_indent=f"  {int(code):>3}  ", subsequent_indent=" " * 7
+        )
     return "\n".join(lines)
 
 
@@ -118,16 +120,21 @@ class _ArgumentParser(argparse.ArgumentParser):
     every other bad input, instead of the usage text and the error."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(ExitStatus.BAD_INPUT,
-                  f"drake-grasp: error: {self.prog}: {message} (see {self.prog} --help)\n")
+        self.exit(
+            ExitStatus.BAD_INPUT,
+            f"drake-grasp: error: {self.prog}: {message} (see {self.prog} --help)\n",
+        )
 
 
 def _add_debug_argument(parser: argparse.ArgumentParser, *, top_level: bool) -> None:
     """``--debug`` on the top-level parser (default False) and on each command (no default,
     so the command's parser does not reset a ``--debug`` given before the command)."""
-    parser.add_argument("--debug", action="store_true",
-                        default=False if top_level else argparse.SUPPRESS,
-                        help="print the traceback of an error (exit status 2 and 4)")
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        default=False if top_level else argparse.SUPPRESS,
+        help="print the traceback of an error (exit status 2 and 4)",
+    )
 
 
 def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -140,7 +147,8 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
         prog="drake-grasp",
         description="Grasp planning for multi-fingered hands (grasping regions, cone-sampled "
         "candidates, hierarchical ranking, force closure).",
-        epilog=exit_status_epilog(), formatter_class=_HelpFormatter,
+        epilog=exit_status_epilog(),
+        formatter_class=_HelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"drake-grasp {__version__}")
     _add_debug_argument(parser, top_level=True)
@@ -152,38 +160,74 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
         description="Load an object mesh, split it into grasping regions, sample candidates "
         "with cones from every thumb region, test feasibility, rank them and keep the best "
         "force-closure grasps. Prints the report and the grasps; --json writes them.",
-        epilog=exit_status_epilog(), formatter_class=_HelpFormatter,
+        epilog=exit_status_epilog(),
+        formatter_class=_HelpFormatter,
     )
-    contacts.add_argument("object", type=Path, help="object mesh (STL, OBJ, PLY) or point cloud "
-                          "(PLY, PCD, .npy, .npz) in metres")
-    contacts.add_argument("--fingers", "-n", type=int, default=3,
-                          help="number of fingers, thumb included, 2..5 (default 3)")
-    contacts.add_argument("--grasps", "-k", type=int, default=5,
-                          help="force-closure grasps wanted (default 5)")
-    contacts.add_argument("--cog", "--com", dest="com", type=float, nargs=3,
-                          metavar=("X", "Y", "Z"),
-                          help="override the centre of mass (metres, mesh frame)")
-    contacts.add_argument("--scale", type=float,
-                          help="multiply the mesh coordinates by this (0.001 for millimetres)")
-    contacts.add_argument("--density", type=float, default=DEFAULT_DENSITY,
-                          help=f"density in kg/m^3 (default {DEFAULT_DENSITY:g})")
+    contacts.add_argument(
+        "object",
+        type=Path,
+        help="object mesh (STL, OBJ, PLY) or point cloud (PLY, PCD, .npy, .npz) in metres",
+    )
+    contacts.add_argument(
+        "--fingers",
+        "-n",
+        type=int,
+        default=3,
+        help="number of fingers, thumb included, 2..5 (default 3)",
+    )
+    contacts.add_argument(
+        "--grasps", "-k", type=int, default=5, help="force-closure grasps wanted (default 5)"
+    )
+    contacts.add_argument(
+        "--cog",
+        "--com",
+        dest="com",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        help="override the centre of mass (metres, mesh frame)",
+    )
+    contacts.add_argument(
+        "--scale", type=float, help="multiply the mesh coordinates by this (0.001 for millimetres)"
+    )
+    contacts.add_argument(
+        "--density",
+        type=float,
+        default=DEFAULT_DENSITY,
+        help=f"density in kg/m^3 (default {DEFAULT_DENSITY:g})",
+    )
     contacts.add_argument("--mass", type=float, help="total mass in kg (overrides --density)")
     contacts.add_argument("--largest-body", action="store_true", help=LARGEST_BODY_HELP)
-    contacts.add_argument("--friction", type=float, default=PipelineParameters.friction,
-                          help=f"friction coefficient mu (default {PipelineParameters.friction})")
-    contacts.add_argument("--fingertip-radius", type=float,
-                          default=HandParameters.fingertip_radius,
-                          help="fingertip radius in metres "
-                          f"(default {HandParameters.fingertip_radius})")
-    contacts.add_argument("--max-aperture", type=float, default=HandParameters.max_aperture,
-                          help="largest thumb-to-finger distance in metres "
-                          f"(default {HandParameters.max_aperture})")
-    contacts.add_argument("--seed", type=int, default=0,
-                          help="seed of the directrix phase (default 0)")
-    contacts.add_argument("--ray-backend", choices=("auto", "embree", "python"), default="auto",
-                          help="ray casting engine (default: embree when installed)")
-    contacts.add_argument("--json", type=Path, metavar="OUT",
-                          help="write the grasps and the report as JSON")
+    contacts.add_argument(
+        "--friction",
+        type=float,
+        default=PipelineParameters.friction,
+        help=f"friction coefficient mu (default {PipelineParameters.friction})",
+    )
+    contacts.add_argument(
+        "--fingertip-radius",
+        type=float,
+        default=HandParameters.fingertip_radius,
+        help=f"fingertip radius in metres (default {HandParameters.fingertip_radius})",
+    )
+    contacts.add_argument(
+        "--max-aperture",
+        type=float,
+        default=HandParameters.max_aperture,
+        help=f"largest thumb-to-finger distance in metres (default {HandParameters.max_aperture})",
+    )
+    contacts.add_argument(
+        "--seed", type=int, default=0, help="seed of the directrix phase (default 0)"
+    )
+    contacts.add_argument(
+        "--ray-backend",
+        choices=("auto", "embree", "python"),
+        default="auto",
+        help="ray casting engine (default: embree when installed)",
+    )
+    contacts.add_argument(
+        "--json", type=Path, metavar="OUT", help="write the grasps and the report as JSON"
+    )
     _add_cloud_arguments(contacts)
     _add_debug_argument(contacts, top_level=False)
     contacts.set_defaults(handler=_contacts)
@@ -195,52 +239,100 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
         "best candidates on a Drake hand-plus-object plant: inverse kinematics for a "
         "collision-free hand posture, a friction-cone program for the contact forces, joint "
         "torques, kinematic indices. Writes the PlanResult as JSON (see the README).",
-        epilog=exit_status_epilog(), formatter_class=_HelpFormatter,
+        epilog=exit_status_epilog(),
+        formatter_class=_HelpFormatter,
     )
-    plan.add_argument("object", type=Path, help="object mesh (STL, OBJ, PLY) or point cloud "
-                      "(PLY, PCD, .npy, .npz) in metres")
-    plan.add_argument("--hand", type=Path, default=_default_hand(),
-                      help="hand model (SDFormat, URDF or MJCF); default: the shipped human "
-                      "hand, models/sdf/human_hand.sdf")
-    plan.add_argument("--fingers", "-n", type=int, default=3,
-                      help="number of fingers, thumb included (default 3)")
-    plan.add_argument("--grasps", "-k", type=int, default=5,
-                      help="refined grasps wanted (default 5)")
+    plan.add_argument(
+        "object",
+        type=Path,
+        help="object mesh (STL, OBJ, PLY) or point cloud (PLY, PCD, .npy, .npz) in metres",
+    )
+    plan.add_argument(
+        "--hand",
+        type=Path,
+        default=_default_hand(),
+        help="hand model (SDFormat, URDF or MJCF); default: the shipped human "
+        "hand, models/sdf/human_hand.sdf",
+    )
+    plan.add_argument(
+        "--fingers", "-n", type=int, default=3, help="number of fingers, thumb included (default 3)"
+    )
+    plan.add_argument(
+        "--grasps", "-k", type=int, default=5, help="refined grasps wanted (default 5)"
+    )
     plan.add_argument("--out", "-o", type=Path, help="write the PlanResult JSON here")
-    plan.add_argument("--cog", "--com", dest="com", type=float, nargs=3,
-                      metavar=("X", "Y", "Z"),
-                      help="override the centre of mass (metres, mesh frame)")
+    plan.add_argument(
+        "--cog",
+        "--com",
+        dest="com",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        help="override the centre of mass (metres, mesh frame)",
+    )
     plan.add_argument("--scale", type=float, help="multiply the mesh coordinates by this")
     plan.add_argument("--mass", type=float, help="object mass in kg (default: from density)")
     plan.add_argument("--largest-body", action="store_true", help=LARGEST_BODY_HELP)
-    plan.add_argument("--friction", type=float, default=PipelineParameters.friction,
-                      help=f"friction coefficient (default {PipelineParameters.friction})")
-    plan.add_argument("--max-finger-force", type=float, default=10.0,
-                      help="per-finger normal-force limit for the wrench margin, N (default 10)")
-    plan.add_argument("--time-budget", type=float,
-                      help="seconds allowed for the whole plan: contact pipeline, convex "
-                      "decomposition and refinement (default: no limit)")
-    plan.add_argument("--aperture-fraction", type=float, default=None,
-                      help="fraction of the hand's derived maximum aperture the contact "
-                      "pipeline uses (default: 1.0 for a gripper, whose derived aperture is its "
-                      "jaws' stroke; 0.6 for other hands, whose is the span with the fingers "
-                      "spread flat)")
+    plan.add_argument(
+        "--friction",
+        type=float,
+        default=PipelineParameters.friction,
+        help=f"friction coefficient (default {PipelineParameters.friction})",
+    )
+    plan.add_argument(
+        "--max-finger-force",
+        type=float,
+        default=10.0,
+        help="per-finger normal-force limit for the wrench margin, N (default 10)",
+    )
+    plan.add_argument(
+        "--time-budget",
+        type=float,
+        help="seconds allowed for the whole plan: contact pipeline, convex "
+        "decomposition and refinement (default: no limit)",
+    )
+    plan.add_argument(
+        "--aperture-fraction",
+        type=float,
+        default=None,
+        help="fraction of the hand's derived maximum aperture the contact "
+        "pipeline uses (default: 1.0 for a gripper, whose derived aperture is its "
+        "jaws' stroke; 0.6 for other hands, whose is the span with the fingers "
+        "spread flat)",
+    )
     plan.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     table = plan.add_mutually_exclusive_group()
-    table.add_argument("--table", dest="table", action="store_true", default=True,
-                       help="plan with the object resting on a table, the plane z = 0 "
-                       "(the default): no fingertip, link or approach through the table")
-    table.add_argument("--no-table", dest="table", action="store_false",
-                       help="plan with the object floating free (the earlier behaviour)")
-    plan.add_argument("--object-pose", type=float, nargs=6,
-                      metavar=("X", "Y", "Z", "ROLL", "PITCH", "YAW"),
-                      help="the object's pose on the table (metres; degrees, roll-pitch-yaw "
-                      "about fixed x, y, z); checked to rest on it. Default: its most stable "
-                      "resting pose")
-    plan.add_argument("--obstacle", action="append", default=[], type=_obstacle,
-                      metavar="box:SX,SY,SZ@X,Y,Z",
-                      help="a box obstacle (full sizes, then its centre, metres, world "
-                      "frame); repeat for more")
+    table.add_argument(
+        "--table",
+        dest="table",
+        action="store_true",
+        default=True,
+        help="plan with the object resting on a table, the plane z = 0 "
+        "(the default): no fingertip, link or approach through the table",
+    )
+    table.add_argument(
+        "--no-table",
+        dest="table",
+        action="store_false",
+        help="plan with the object floating free (the earlier behaviour)",
+    )
+    plan.add_argument(
+        "--object-pose",
+        type=float,
+        nargs=6,
+        metavar=("X", "Y", "Z", "ROLL", "PITCH", "YAW"),
+        help="the object's pose on the table (metres; degrees, roll-pitch-yaw "
+        "about fixed x, y, z); checked to rest on it. Default: its most stable "
+        "resting pose",
+    )
+    plan.add_argument(
+        "--obstacle",
+        action="append",
+        default=[],
+        type=_obstacle,
+        metavar="box:SX,SY,SZ@X,Y,Z",
+        help="a box obstacle (full sizes, then its centre, metres, world frame); repeat for more",
+    )
     _add_cloud_arguments(plan)
     plan.add_argument("--no-progress", action="store_true", help="no progress bar")
     if full or command == "plan":
@@ -249,8 +341,11 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
         add_meshcat_arguments(plan)  # --meshcat, --html PATH, --meshcat-host/-port, ...
         from .cli_verify import add_verify_arguments
 
-        plan.add_argument("--verify", action="store_true",
-                          help="verify every returned grasp in a Drake simulation (see 'verify')")
+        plan.add_argument(
+            "--verify",
+            action="store_true",
+            help="verify every returned grasp in a Drake simulation (see 'verify')",
+        )
         add_verify_arguments(plan, standalone=False)  # --time-step, --sim-friction, ...
     _add_debug_argument(plan, top_level=False)
     plan.set_defaults(handler=_plan)
@@ -277,25 +372,44 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
 def _add_cloud_arguments(parser: argparse.ArgumentParser) -> None:
     """Options for an object given as a point cloud (PLY/PCD without faces, .npy, .npz)."""
     group = parser.add_argument_group("point-cloud objects (drake_grasp.pointclouds)")
-    group.add_argument("--view", choices=("auto", "full", "partial"), default="auto",
-                       help="a fused cloud from all around (full) or one camera view (partial); "
-                       "default: decided from the cloud")
-    group.add_argument("--viewpoint", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                       help="the camera position in the cloud's frame (a single view)")
-    group.add_argument("--reconstruction", default="surface_nets",
-                       choices=("surface_nets", "convex_hull", "poisson", "ball_pivoting"),
-                       help="surface reconstruction (poisson, ball_pivoting: pip install "
-                       "drake_grasp[pointcloud]); default surface_nets")
-    group.add_argument("--cloud-table", choices=("auto", "remove", "keep"), default="auto",
-                       help="remove a table plane under the object (auto: when one is found)")
+    group.add_argument(
+        "--view",
+        choices=("auto", "full", "partial"),
+        default="auto",
+        help="a fused cloud from all around (full) or one camera view (partial); "
+        "default: decided from the cloud",
+    )
+    group.add_argument(
+        "--viewpoint",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        help="the camera position in the cloud's frame (a single view)",
+    )
+    group.add_argument(
+        "--reconstruction",
+        default="surface_nets",
+        choices=("surface_nets", "convex_hull", "poisson", "ball_pivoting"),
+        help="surface reconstruction (poisson, ball_pivoting: pip install "
+        "drake_grasp[pointcloud]); default surface_nets",
+    )
+    group.add_argument(
+        "--cloud-table",
+        choices=("auto", "remove", "keep"),
+        default="auto",
+        help="remove a table plane under the object (auto: when one is found)",
+    )
 
 
 def _cloud_parameters(args: argparse.Namespace) -> object:
     from .pointclouds import CloudParameters
 
-    return CloudParameters(view=args.view, table=args.cloud_table,
-                           viewpoint=tuple(args.viewpoint) if args.viewpoint else None,
-                           reconstruction=args.reconstruction)
+    return CloudParameters(
+        view=args.view,
+        table=args.cloud_table,
+        viewpoint=tuple(args.viewpoint) if args.viewpoint else None,
+        reconstruction=args.reconstruction,
+    )
 
 
 def _print_assumed_geometry(obj: GraspObject, contact_points: list, radius: float) -> None:
@@ -323,37 +437,77 @@ def _add_batch_command(sub: Any) -> None:
         "JSON Lines row per task in DATASET/index.jsonl. A rerun skips the tasks already "
         "done; a task that fails or times out is recorded and the batch goes on; Ctrl-C "
         "stops with the index consistent. Needs the extra: pip install 'drake_grasp[batch]'.",
-        epilog=exit_status_epilog(), formatter_class=_HelpFormatter,
+        epilog=exit_status_epilog(),
+        formatter_class=_HelpFormatter,
     )
-    batch.add_argument("objects", type=Path, nargs="+", metavar="OBJECTS",
-                       help="mesh files, directories of meshes, or text lists (.txt: one mesh "
-                       "path per line, optionally followed by its mass in kg)")
-    batch.add_argument("--hand", action="append", required=True, metavar="HAND",
-                       help="hand model file or bundled hand name (repeat for more hands)")
-    batch.add_argument("--fingers", "-n", type=int, nargs="+", default=[3],
-                       help="finger counts, thumb included (default 3); a hand with fewer "
-                       "fingers gets no such task")
-    batch.add_argument("--grasps", "-k", type=int, default=5,
-                       help="refined grasps wanted per task (default 5)")
-    batch.add_argument("--verify", action="store_true",
-                       help="verify every grasp in the Drake simulation")
-    batch.add_argument("--out", "-o", type=Path, required=True, metavar="DATASET",
-                       help="the dataset folder (shared with the workers)")
+    batch.add_argument(
+        "objects",
+        type=Path,
+        nargs="+",
+        metavar="OBJECTS",
+        help="mesh files, directories of meshes, or text lists (.txt: one mesh "
+        "path per line, optionally followed by its mass in kg)",
+    )
+    batch.add_argument(
+        "--hand",
+        action="append",
+        required=True,
+        metavar="HAND",
+        help="hand model file or bundled hand name (repeat for more hands)",
+    )
+    batch.add_argument(
+        "--fingers",
+        "-n",
+        type=int,
+        nargs="+",
+        default=[3],
+        help="finger counts, thumb included (default 3); a hand with fewer "
+        "fingers gets no such task",
+    )
+    batch.add_argument(
+        "--grasps", "-k", type=int, default=5, help="refined grasps wanted per task (default 5)"
+    )
+    batch.add_argument(
+        "--verify", action="store_true", help="verify every grasp in the Drake simulation"
+    )
+    batch.add_argument(
+        "--out",
+        "-o",
+        type=Path,
+        required=True,
+        metavar="DATASET",
+        help="the dataset folder (shared with the workers)",
+    )
     where = batch.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int,
-                       help="worker processes of the local cluster (default: the core count)")
-    where.add_argument("--scheduler", metavar="ADDRESS",
-                       help="the scheduler of an existing Dask cluster (tcp://host:8786)")
-    batch.add_argument("--masses", type=Path, metavar="JSON",
-                       help="object masses in kg by file stem ({stem: kg} or "
-                       "{\"masses\": {stem: kg}}); default: from the density")
+    where.add_argument(
+        "--workers",
+        type=int,
+        help="worker processes of the local cluster (default: the core count)",
+    )
+    where.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="the scheduler of an existing Dask cluster (tcp://host:8786)",
+    )
+    batch.add_argument(
+        "--masses",
+        type=Path,
+        metavar="JSON",
+        help="object masses in kg by file stem ({stem: kg} or "
+        '{"masses": {stem: kg}}); default: from the density',
+    )
     batch.add_argument("--seed", type=int, default=0, help="planner seed (default 0)")
-    batch.add_argument("--timeout", type=float,
-                       help="seconds a task may run before it is recorded as timed out")
-    batch.add_argument("--time-budget", type=float,
-                       help="seconds allowed for each task's refinement (default: no limit)")
-    batch.add_argument("--retry-errors", action="store_true",
-                       help="run again the tasks whose row has an error")
+    batch.add_argument(
+        "--timeout", type=float, help="seconds a task may run before it is recorded as timed out"
+    )
+    batch.add_argument(
+        "--time-budget",
+        type=float,
+        help="seconds allowed for each task's refinement (default: no limit)",
+    )
+    batch.add_argument(
+        "--retry-errors", action="store_true", help="run again the tasks whose row has an error"
+    )
     batch.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_debug_argument(batch, top_level=False)
     batch.set_defaults(handler=_batch, dataset_out=True)  # --out is a folder (check_outputs)
@@ -372,7 +526,8 @@ def _batch(args: argparse.Namespace) -> int:
             raise InvalidParameterError(f"--masses {args.masses}: {error}") from error
         data = data.get("masses", data) if isinstance(data, dict) else None
         if not isinstance(data, dict) or not all(
-                isinstance(v, (int, float)) and v > 0 for v in data.values()):
+            isinstance(v, (int, float)) and v > 0 for v in data.values()
+        ):
             raise InvalidParameterError(f"--masses {args.masses}: expected {{stem: kg > 0}}")
         masses = {str(k): float(v) for k, v in data.items()}
     client = None
@@ -380,24 +535,40 @@ def _batch(args: argparse.Namespace) -> int:
         client = batch._distributed().Client(args.scheduler)
     summary = batch.BatchSummary()
     try:
-        rows = batch.plan_many(args.objects, args.hand, fingers=args.fingers,
-                               grasps=args.grasps, verify=args.verify, out=args.out,
-                               client=client, workers=args.workers, seed=args.seed,
-                               masses=masses, timeout=args.timeout,
-                               time_budget=args.time_budget, retry_errors=args.retry_errors,
-                               progress=not args.no_progress, summary=summary)
+        rows = batch.plan_many(
+            args.objects,
+            args.hand,
+            fingers=args.fingers,
+            grasps=args.grasps,
+            verify=args.verify,
+            out=args.out,
+            client=client,
+            workers=args.workers,
+            seed=args.seed,
+            masses=masses,
+            timeout=args.timeout,
+            time_budget=args.time_budget,
+            retry_errors=args.retry_errors,
+            progress=not args.no_progress,
+            summary=summary,
+        )
     except KeyboardInterrupt:
-        print(f"drake-grasp batch: interrupted after {summary.ran} new tasks; the index "
-              f"{args.out / batch.INDEX_NAME} is consistent: rerun to resume", file=sys.stderr)
+        print(
+            f"drake-grasp batch: interrupted after {summary.ran} new tasks; the index "
+            f"{args.out / batch.INDEX_NAME} is consistent: rerun to resume",
+            file=sys.stderr,
+        )
         raise
     finally:
         if client is not None:
             client.close()
     errors = [r for r in rows if r["error"] is not None]
     grasps = sum(r["grasps"] for r in rows)
-    print(f"{len(rows)} tasks ({summary.skipped} done before, {summary.ran} now, "
-          f"{len(errors)} with an error), {grasps} grasps in {summary.seconds:.1f} s; index "
-          f"{args.out / batch.INDEX_NAME}")
+    print(
+        f"{len(rows)} tasks ({summary.skipped} done before, {summary.ran} now, "
+        f"{len(errors)} with an error), {grasps} grasps in {summary.seconds:.1f} s; index "
+        f"{args.out / batch.INDEX_NAME}"
+    )
     for row in errors[:10]:
         print(f"  {row['task']}: {row['error_kind']}: {row['error']}", file=sys.stderr)
     if errors:
@@ -410,6 +581,7 @@ def _obstacle(text: str) -> BoxObstacle:
     import numpy as np
 
     from .scene import BoxObstacle
+
     kind, _, rest = text.partition(":")
     sizes, _, centre = rest.partition("@")
     try:
@@ -436,8 +608,9 @@ def _scene(args: argparse.Namespace, obj: GraspObject) -> Scene | None:
 
     if not args.table:
         if args.object_pose is not None or args.obstacle:
-            raise InvalidParameterError("--object-pose and --obstacle need the table (drop "
-                                        "--no-table)")
+            raise InvalidParameterError(
+                "--object-pose and --obstacle need the table (drop --no-table)"
+            )
         return None
     if args.object_pose is None:
         if getattr(obj, "support_plane", None) is not None:  # a point cloud's detected table
@@ -462,14 +635,23 @@ def _plan(args: argparse.Namespace) -> int:
     from .objects import load_object
     from .planner import GraspPlanner, PlannerParameters
 
-    obj = load_object(args.object, scale=args.scale, mass=args.mass, com=args.com,
-                      cloud=_cloud_parameters(args), largest_body=args.largest_body)
+    obj = load_object(
+        args.object,
+        scale=args.scale,
+        mass=args.mass,
+        com=args.com,
+        cloud=_cloud_parameters(args),
+        largest_body=args.largest_body,
+    )
     scene = _scene(args, obj)
     if scene is not None:
         scene.check_resting(obj)  # a clear error before any planning
-    config = PlannerParameters(pipeline=PipelineParameters(friction=args.friction),
-                           max_finger_force=args.max_finger_force, time_budget=args.time_budget,
-                           aperture_fraction=args.aperture_fraction)
+    config = PlannerParameters(
+        pipeline=PipelineParameters(friction=args.friction),
+        max_finger_force=args.max_finger_force,
+        time_budget=args.time_budget,
+        aperture_fraction=args.aperture_fraction,
+    )
     planner = GraspPlanner(args.hand, config)
     bar = None
     if not args.no_progress:
@@ -483,21 +665,32 @@ def _plan(args: argparse.Namespace) -> int:
             bar.update(done - bar.n)
 
     try:
-        result = planner.plan(obj, n_fingers=args.fingers, num_grasps=args.grasps,
-                              seed=args.seed, progress=progress, scene=scene)
+        result = planner.plan(
+            obj,
+            n_fingers=args.fingers,
+            num_grasps=args.grasps,
+            seed=args.seed,
+            progress=progress,
+            scene=scene,
+        )
     finally:
         if bar is not None:
             bar.close()
     print(result.summary())
-    _print_assumed_geometry(obj, [g.contact_points for g in result.grasps],
-                            planner.hand_parameters(args.fingers).fingertip_radius)
+    _print_assumed_geometry(
+        obj,
+        [g.contact_points for g in result.grasps],
+        planner.hand_parameters(args.fingers).fingertip_radius,
+    )
     if args.out:
         result.to_json(args.out)
         print(f"wrote {args.out}")
     status = ExitStatus.OK if result.grasps else ExitStatus.NO_GRASP
     if not result.grasps:
-        print(f"drake-grasp: no {args.fingers}-finger grasp found (the report above says why)",
-              file=sys.stderr)
+        print(
+            f"drake-grasp: no {args.fingers}-finger grasp found (the report above says why)",
+            file=sys.stderr,
+        )
     verifications: list | None = None
     if args.verify and result.grasps:
         from .cli_verify import parameters_from_args, verify_and_report
@@ -506,8 +699,15 @@ def _plan(args: argparse.Namespace) -> int:
         # OK when at least one grasp passed, else NOT_VERIFIED; --mode, or by default the
         # pick test when the plan has a scene (a table), else the hold test.
         status = verify_and_report(
-            result, planner.hand, obj, parameters_from_args(args), out=args.verify_out,
-            progress=not args.no_progress, collect=verifications, mode=args.mode)
+            result,
+            planner.hand,
+            obj,
+            parameters_from_args(args),
+            out=args.verify_out,
+            progress=not args.no_progress,
+            collect=verifications,
+            mode=args.mode,
+        )
         if args.out:  # the verdicts next to their grasps
             result = result.with_verifications(verifications)
             result.to_json(args.out)
@@ -525,11 +725,16 @@ def _contacts(args: argparse.Namespace) -> int:
     from .objects import load_object
     from .pipeline import ContactPlanner
 
-    obj = load_object(args.object, scale=args.scale, density=args.density, mass=args.mass,
-                      com=args.com, cloud=_cloud_parameters(args),
-                      largest_body=args.largest_body)
-    hand = HandParameters(fingertip_radius=args.fingertip_radius,
-                          max_aperture=args.max_aperture)
+    obj = load_object(
+        args.object,
+        scale=args.scale,
+        density=args.density,
+        mass=args.mass,
+        com=args.com,
+        cloud=_cloud_parameters(args),
+        largest_body=args.largest_body,
+    )
+    hand = HandParameters(fingertip_radius=args.fingertip_radius, max_aperture=args.max_aperture)
     params = PipelineParameters(friction=args.friction, num_grasps=args.grasps)
     planner = ContactPlanner(obj, hand, params, ray_backend=args.ray_backend)
     plan = planner.plan(args.fingers, seed=args.seed)
@@ -538,21 +743,24 @@ def _contacts(args: argparse.Namespace) -> int:
     if plan.grasps:
         print(f"{'rank':>4} {'I_D':>6} {'I_E':>10} {'I_C':>4} {'I_G':>6} {'epsilon':>8}  classes")
         for g in plan.grasps:
-            print(f"{g.rank:>4} {g.distribution:6.3f} {g.extension:10.3g} {g.curvature:4.0f} "
-                  f"{g.isotropy:6.3f} {g.epsilon:8.4f}  {', '.join(g.curvature_classes)}")
+            print(
+                f"{g.rank:>4} {g.distribution:6.3f} {g.extension:10.3g} {g.curvature:4.0f} "
+                f"{g.isotropy:6.3f} {g.epsilon:8.4f}  {', '.join(g.curvature_classes)}"
+            )
     if args.json:
         atomic_write(args.json, json.dumps(plan.to_dict(hand, params), indent=1))
         print(f"wrote {args.json}")
     if not plan.grasps:
-        print(f"drake-grasp: no {args.fingers}-finger grasp found (the report above says why)",
-              file=sys.stderr)
+        print(
+            f"drake-grasp: no {args.fingers}-finger grasp found (the report above says why)",
+            file=sys.stderr,
+        )
     return ExitStatus.OK if plan.grasps else ExitStatus.NO_GRASP
 
 
 #: The output options of every command (argparse destination -> option), and the inputs an
 #: output must not overwrite.
-_OUTPUT_OPTIONS = {"out": "--out", "json": "--json", "html": "--html",
-                   "verify_out": "--verify-out"}
+_OUTPUT_OPTIONS = {"out": "--out", "json": "--json", "html": "--html", "verify_out": "--verify-out"}
 _INPUT_OPTIONS = {"object": "the object file", "result": "the plan result", "hand": "--hand"}
 
 
@@ -566,22 +774,29 @@ def check_outputs(args: argparse.Namespace) -> None:
     if getattr(args, "dataset_out", False):  # batch: --out is the dataset folder
         _check_dataset_folder(args.out)
         return
-    outputs = [(flag, getattr(args, name)) for name, flag in _OUTPUT_OPTIONS.items()
-               if getattr(args, name, None) is not None]
+    outputs = [
+        (flag, getattr(args, name))
+        for name, flag in _OUTPUT_OPTIONS.items()
+        if getattr(args, name, None) is not None
+    ]
     if getattr(args, "verify_out", None) is not None and not getattr(args, "verify", True):
         raise OutputPathError("--verify-out needs --verify (nothing would be written)")
     for flag, path in outputs:
         check_output_path(path, flag)
     for k, (flag, path) in enumerate(outputs):
-        for other_flag, other in outputs[k + 1:]:
+        for other_flag, other in outputs[k + 1 :]:
             if same_file(path, other):
-                raise OutputPathError(f"{flag} and {other_flag} are the same file {path}: "
-                                      "one would overwrite the other")
+                raise OutputPathError(
+                    f"{flag} and {other_flag} are the same file {path}: "
+                    "one would overwrite the other"
+                )
         for name, what in _INPUT_OPTIONS.items():
             source = getattr(args, name, None)
             if source is not None and Path(source).exists() and same_file(source, path):
-                raise OutputPathError(f"{flag} {path} is {what}: writing it would destroy "
-                                      "the input; give another path")
+                raise OutputPathError(
+                    f"{flag} {path} is {what}: writing it would destroy "
+                    "the input; give another path"
+                )
 
 
 def _check_dataset_folder(folder: Path) -> None:
@@ -594,8 +809,9 @@ def _check_dataset_folder(folder: Path) -> None:
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as error:
-        raise OutputPathError(f"--out {folder}: cannot make the dataset folder ({error})"
-                              ) from error
+        raise OutputPathError(
+            f"--out {folder}: cannot make the dataset folder ({error})"
+        ) from error
     check_output_path(folder / "index.jsonl", "--out")
 
 
@@ -626,8 +842,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _run(args, debug)
 
 
-def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
-                  file: Any = None, line: str | None = None) -> None:
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: Any = None,
+    line: str | None = None,
+) -> None:
     print(f"drake-grasp: warning: {message}", file=sys.stderr)
 
 
@@ -640,8 +862,9 @@ def _run(args: argparse.Namespace, debug: bool) -> int:
         print("drake-grasp: interrupted", file=sys.stderr)
         return ExitStatus.INTERRUPTED
     except Exception as error:  # the exit-status table: nothing escapes as a traceback
-        missing_dependency = (isinstance(error, ModuleNotFoundError)
-                              and not (error.name or "").startswith(__package__ or "drake_grasp"))
+        missing_dependency = isinstance(error, ModuleNotFoundError) and not (
+            error.name or ""
+        ).startswith(__package__ or "drake_grasp")
         if debug:
             traceback.print_exc()
         if isinstance(error, DrakeGraspError) and not _simulation_failure(error):
@@ -651,12 +874,17 @@ def _run(args: argparse.Namespace, debug: bool) -> int:
             print(f"drake-grasp: error: {error}", file=sys.stderr)
             return ExitStatus.BAD_INPUT
         if missing_dependency:
-            print(f"drake-grasp: error: {error} (install the package with its dependencies: "
-                  "pip install drake_grasp)", file=sys.stderr)
+            print(
+                f"drake-grasp: error: {error} (install the package with its dependencies: "
+                "pip install drake_grasp)",
+                file=sys.stderr,
+            )
             return ExitStatus.BAD_INPUT
         hint = "" if debug else "; rerun with --debug for the traceback"
-        print(f"drake-grasp: internal error: {type(error).__name__}: {_first_line(error)}"
-              f"{hint}", file=sys.stderr)
+        print(
+            f"drake-grasp: internal error: {type(error).__name__}: {_first_line(error)}{hint}",
+            file=sys.stderr,
+        )
         return ExitStatus.INTERNAL_ERROR
 
 

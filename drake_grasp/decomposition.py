@@ -95,9 +95,14 @@ def mesh_hash(mesh: trimesh.Trimesh) -> str:
     return digest.hexdigest()
 
 
-def convex_pieces(mesh: trimesh.Trimesh, key: str | None = None,
-                  params: DecompositionParameters | None = None, *, use_cache: bool = True,
-                  timeout: float | None = None) -> ConvexDecomposition:
+def convex_pieces(
+    mesh: trimesh.Trimesh,
+    key: str | None = None,
+    params: DecompositionParameters | None = None,
+    *,
+    use_cache: bool = True,
+    timeout: float | None = None,
+) -> ConvexDecomposition:
     """Approximately convex pieces covering ``mesh`` (see the module docstring).
 
     Args:
@@ -110,8 +115,9 @@ def convex_pieces(mesh: trimesh.Trimesh, key: str | None = None,
     """
     params = params or DecompositionParameters()
     if params.threshold <= 0 or params.threshold >= 1:
-        raise InvalidParameterError(f"decomposition threshold must be in (0, 1), got "
-                                    f"{params.threshold}")
+        raise InvalidParameterError(
+            f"decomposition threshold must be in (0, 1), got {params.threshold}"
+        )
     key = key or mesh_hash(mesh)
     name = cache_name(key, params)
     file = _cache_root() / "convex" / f"{name}.npz"
@@ -148,17 +154,30 @@ def _read_pieces(file: Path) -> tuple[np.ndarray, ...] | None:
     try:
         with np.load(file, allow_pickle=False) as data:
             vertices, offsets = data["vertices"], data["offsets"]
-        if vertices.dtype.kind != "f" or vertices.ndim != 2 or vertices.shape[1] != 3 \
-                or not np.isfinite(vertices).all():
+        if (
+            vertices.dtype.kind != "f"
+            or vertices.ndim != 2
+            or vertices.shape[1] != 3
+            or not np.isfinite(vertices).all()
+        ):
             raise ValueError("vertices are not finite (N, 3) floats")
-        if offsets.dtype.kind not in "iu" or offsets.ndim != 1 or len(offsets) < 2 \
-                or offsets[0] != 0 or offsets[-1] != len(vertices) \
-                or np.any(np.diff(offsets) < 4):
+        if (
+            offsets.dtype.kind not in "iu"
+            or offsets.ndim != 1
+            or len(offsets) < 2
+            or offsets[0] != 0
+            or offsets[-1] != len(vertices)
+            or np.any(np.diff(offsets) < 4)
+        ):
             raise ValueError("offsets do not split the vertices into pieces of >= 4")
         return tuple(np.split(vertices, offsets[1:-1]))
     except Exception as exc:  # any failure to read is a bad entry
-        logger.warning("discarding the unreadable decomposition cache %s (%s: %s); it is "
-                       "recomputed", file, type(exc).__name__, exc)
+        logger.warning(
+            "discarding the unreadable decomposition cache %s (%s: %s); it is recomputed",
+            file,
+            type(exc).__name__,
+            exc,
+        )
         with contextlib.suppress(OSError):
             file.unlink()
         return None
@@ -182,8 +201,11 @@ def write_pieces(file: Path, pieces: tuple[np.ndarray, ...]) -> None:
     (a unique temporary file beside it, then a rename)."""
     file.parent.mkdir(parents=True, exist_ok=True)
     buffer = io.BytesIO()
-    np.savez(buffer, vertices=np.vstack(pieces).astype(float),
-             offsets=np.cumsum([0] + [len(p) for p in pieces]).astype(np.int64))
+    np.savez(
+        buffer,
+        vertices=np.vstack(pieces).astype(float),
+        offsets=np.cumsum([0] + [len(p) for p in pieces]).astype(np.int64),
+    )
     atomic_write(file, buffer.getvalue())
 
 
@@ -200,9 +222,12 @@ class DecompositionTimeoutError(DrakeGraspError, TimeoutError):
     nothing was cached)."""
 
 
-def _run_coacd(mesh: trimesh.Trimesh, params: DecompositionParameters,
-               timeout: float | None = None, work_dir: Path | None = None
-               ) -> tuple[np.ndarray, ...]:
+def _run_coacd(
+    mesh: trimesh.Trimesh,
+    params: DecompositionParameters,
+    timeout: float | None = None,
+    work_dir: Path | None = None,
+) -> tuple[np.ndarray, ...]:
     """CoACD's pieces of ``mesh``, computed in a child process (:mod:`._coacd_worker`) that
     is killed on Ctrl-C or after ``timeout`` seconds (DecompositionTimeoutError); its files live
     in ``work_dir`` (a temporary directory by default) and are removed in every case."""
@@ -218,20 +243,27 @@ def _run_coacd(mesh: trimesh.Trimesh, params: DecompositionParameters,
     with tempfile.TemporaryDirectory(prefix=".coacd-", dir=work_dir) as folder:
         source, target = Path(folder) / "in.npz", Path(folder) / "out.npz"
         log = Path(folder) / "stderr.txt"
-        np.savez(source, vertices=np.asarray(mesh.vertices, float),
-                 faces=np.asarray(mesh.faces, np.int64),
-                 params=np.frombuffer(json.dumps(asdict(params)).encode("utf-8"), np.uint8))
+        np.savez(
+            source,
+            vertices=np.asarray(mesh.vertices, float),
+            faces=np.asarray(mesh.faces, np.int64),
+            params=np.frombuffer(json.dumps(asdict(params)).encode("utf-8"), np.uint8),
+        )
         deadline = None if timeout is None else time.monotonic() + max(timeout, 0.0)
         with log.open("wb") as errors:
-            child = subprocess.Popen([sys.executable, str(worker), str(source), str(target)],
-                                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                     stderr=errors)
+            child = subprocess.Popen(
+                [sys.executable, str(worker), str(source), str(target)],
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL,
+                stderr=errors,
+            )
             try:
                 # Poll rather than wait() so that Ctrl-C and the deadline are seen at once.
                 while child.poll() is None:
                     if deadline is not None and time.monotonic() > deadline:
                         raise DecompositionTimeoutError(
-                            f"CoACD did not finish within {timeout:.3g} s")
+                            f"CoACD did not finish within {timeout:.3g} s"
+                        )
                     with contextlib.suppress(subprocess.TimeoutExpired):
                         child.wait(timeout=0.05)
             finally:
@@ -240,12 +272,15 @@ def _run_coacd(mesh: trimesh.Trimesh, params: DecompositionParameters,
                     child.wait()
         if child.returncode != 0:
             tail = log.read_text(errors="replace").strip().splitlines()[-1:] or ["no output"]
-            raise RuntimeError(f"the convex decomposition (CoACD) failed with exit status "
-                               f"{child.returncode}: {tail[0]}")
+            raise RuntimeError(
+                f"the convex decomposition (CoACD) failed with exit status "
+                f"{child.returncode}: {tail[0]}"
+            )
         with np.load(target, allow_pickle=False) as data:
             vertices, offsets = data["vertices"], data["offsets"]
-    pieces = [p for p in np.split(vertices, offsets[1:-1]) if len(p) >= 4] if len(offsets) > 1 \
-        else []
+    pieces = (
+        [p for p in np.split(vertices, offsets[1:-1]) if len(p) >= 4] if len(offsets) > 1 else []
+    )
     if not pieces:
         pieces = [np.asarray(mesh.convex_hull.vertices, float)]
     return tuple(pieces)

@@ -73,8 +73,11 @@ def concatenate_feasibility(
     :func:`drake_grasp.candidates.concatenate_candidates`; rejections add up."""
     return FeasibilityResult(
         feasible=np.concatenate([first.feasible, second.feasible]),
-        rejected={k: first.rejected.get(k, 0) + second.rejected.get(k, 0)
-                  for k in FEASIBILITY_TESTS if k in first.rejected or k in second.rejected},
+        rejected={
+            k: first.rejected.get(k, 0) + second.rejected.get(k, 0)
+            for k in FEASIBILITY_TESTS
+            if k in first.rejected or k in second.rejected
+        },
         palm_direction=np.concatenate([first.palm_direction, second.palm_direction]),
     )
 
@@ -108,16 +111,21 @@ def check_feasibility(
 
     scene_ok = np.ones(n_candidates, dtype=bool)
     if scene is not None and not scene.empty:
-        scene_ok = scene_test(points, candidates.normals, hand.fingertip_radius,
-                              params.scene_clearance, scene)
+        scene_ok = scene_test(
+            points, candidates.normals, hand.fingertip_radius, params.scene_clearance, scene
+        )
     rejected["scene"] = int((alive & ~scene_ok).sum())
     alive &= scene_ok
 
     palm_direction = np.full((n_candidates, 3), np.nan)
     idx = np.flatnonzero(alive)
     palm_ok_sub, direction_sub = palm_test(
-        obj, points[idx], hand.palm_clearance, hand.fingertip_radius,
-        params.palm_rotation_step_deg, scene=scene,
+        obj,
+        points[idx],
+        hand.palm_clearance,
+        hand.fingertip_radius,
+        params.palm_rotation_step_deg,
+        scene=scene,
     )
     palm_ok = np.zeros(n_candidates, dtype=bool)
     palm_ok[idx] = palm_ok_sub
@@ -127,8 +135,7 @@ def check_feasibility(
     return FeasibilityResult(feasible=alive, rejected=rejected, palm_direction=palm_direction)
 
 
-def observed_surface_test(obj: GraspObject, points: np.ndarray, normals: np.ndarray
-                          ) -> np.ndarray:
+def observed_surface_test(obj: GraspObject, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
     """(N,) True where every contact lies on observed surface with a reliable normal (a point
     cloud's :meth:`~drake_grasp.pointclouds.CloudObject.observed_contacts`); True for a mesh."""
     observed = getattr(obj, "observed_contacts", None)
@@ -151,8 +158,13 @@ def spacing_test(points: np.ndarray, min_spacing: float, max_spacing: float) -> 
     return np.all((gap >= min_spacing) & (gap <= max_spacing), axis=1)
 
 
-def scene_test(points: np.ndarray, normals: np.ndarray, fingertip_radius: float,
-               clearance: float, scene: SceneGeometry) -> np.ndarray:
+def scene_test(
+    points: np.ndarray,
+    normals: np.ndarray,
+    fingertip_radius: float,
+    clearance: float,
+    scene: SceneGeometry,
+) -> np.ndarray:
     """(N,) True where every fingertip sphere (radius r_f on its contact, centre r_f out
     along the outward normal) keeps ``clearance`` from the scene's table and obstacles."""
     normals = np.asarray(normals, float)
@@ -195,8 +207,7 @@ def palm_test(
     middle = thumb[:, None, :] + 0.5 * chord
     pitch = obj.occupancy.pitch
     longest = float(max(half_length.max(), palm_clearance))
-    n_samples = int(min(_MAX_CURVE_SAMPLES,
-                        max(8, math.ceil(math.pi * longest / (2.0 * pitch)))))
+    n_samples = int(min(_MAX_CURVE_SAMPLES, max(8, math.ceil(math.pi * longest / (2.0 * pitch)))))
     theta = np.linspace(0.0, math.pi, n_samples + 2)[1:-1]
     cos_t, sin_t = np.cos(theta), np.sin(theta)
     # The distance of a curve sample from the nearer chord end does not depend on the rotation.
@@ -216,10 +227,12 @@ def palm_test(
     coarse = np.arange(len(theta)) % 4 == 2  # a cheap first look at every 4th sample
 
     def clear(todo: np.ndarray, w: np.ndarray, samples: np.ndarray) -> np.ndarray:
-        curve = (middle[todo][:, :, None, :]
-                 + (half_length[todo][:, :, None, None] * cos_t[samples][None, None, :, None])
-                 * u[todo][:, :, None, :]
-                 + palm_clearance * sin_t[samples][None, None, :, None] * w[:, :, None, :])
+        curve = (
+            middle[todo][:, :, None, :]
+            + (half_length[todo][:, :, None, None] * cos_t[samples][None, None, :, None])
+            * u[todo][:, :, None, :]
+            + palm_clearance * sin_t[samples][None, None, :, None] * w[:, :, None, :]
+        )
         blocked = obj.occupancy.contains(curve, deep=True)
         if scene is not None and not scene.empty:
             blocked |= scene.signed_distance(curve) < 0.0

@@ -105,26 +105,33 @@ class IKParameters:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise InvalidParameterError(f"IKParameters.{name} must be >= 0, got {value!r}")
-        for name in ("position_tolerance", "pad_angle_deg", "influence_distance", "time_limit",
-                     "contact_tolerance", "penetration_tolerance"):
+        for name in (
+            "position_tolerance",
+            "pad_angle_deg",
+            "influence_distance",
+            "time_limit",
+            "contact_tolerance",
+            "penetration_tolerance",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InvalidParameterError(f"IKParameters.{name} must be > 0, got {value!r}")
         if not (math.isfinite(self.min_distance) and self.min_distance >= 0):
             raise InvalidParameterError("IKParameters.min_distance must be >= 0")
         if self.min_distance >= self.influence_distance:
-            raise InvalidParameterError(
-                "IKParameters.influence_distance must exceed min_distance")
+            raise InvalidParameterError("IKParameters.influence_distance must exceed min_distance")
         if not (isinstance(self.attempts, int) and self.attempts >= 1):
             raise InvalidParameterError("IKParameters.attempts must be an integer >= 1")
         if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
             raise InvalidParameterError("IKParameters.max_iterations must be an integer >= 1")
         if self.idle_posture not in ("rest", "relaxed", "curled"):
             raise InvalidParameterError(
-                "IKParameters.idle_posture must be 'rest', 'relaxed' or 'curled'")
+                "IKParameters.idle_posture must be 'rest', 'relaxed' or 'curled'"
+            )
         if self.solver not in ("auto", "snopt", "ipopt"):
             raise InvalidParameterError(
-                f"IKParameters.solver must be 'auto', 'snopt' or 'ipopt', got {self.solver!r}")
+                f"IKParameters.solver must be 'auto', 'snopt' or 'ipopt', got {self.solver!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -173,8 +180,9 @@ class HandIK:
     contact sets: the plant, the relaxed-posture fingertip geometry and the solvers are set up
     once."""
 
-    def __init__(self, system: HandObjectPlant, obj: GraspObject,
-                 params: IKParameters | None = None) -> None:
+    def __init__(
+        self, system: HandObjectPlant, obj: GraspObject, params: IKParameters | None = None
+    ) -> None:
         from pydrake.geometry import Sphere
         from pydrake.math import RigidTransform
         from pydrake.solvers import IpoptSolver, SnoptSolver
@@ -201,8 +209,9 @@ class HandIK:
         instance = system.hand_instance
         self._root = plant.GetBodyByName(self.hand.root_body, instance)
         self._palm = plant.GetBodyByName(self.hand.palm_body, instance)
-        self._tip_body = {f.name: plant.GetBodyByName(f.tip_body, instance)
-                          for f in self.hand.fingers}
+        self._tip_body = {
+            f.name: plant.GetBodyByName(f.tip_body, instance) for f in self.hand.fingers
+        }
         # The relaxed posture with the root at the origin: where the fingertips sit in the palm
         # frame H, used to place the palm for a seed.
         self._q_relaxed = plant.GetPositions(self._plant_context).copy()
@@ -210,35 +219,41 @@ class HandIK:
         plant.SetPositions(self._plant_context, self._q_relaxed)
         X_W_root = plant.EvalBodyPoseInWorld(self._plant_context, self._root)
         X_W_H = plant.EvalBodyPoseInWorld(self._plant_context, self._palm).multiply(
-            RigidTransform(self.hand.X_palm_frame))
+            RigidTransform(self.hand.X_palm_frame)
+        )
         self._X_H_root = X_W_H.inverse().multiply(X_W_root)
         self._X_root_H = self._X_H_root.inverse()
         self._relaxed_tips_H = {}
         for finger in self.hand.fingers:
             X_W_tip = plant.EvalBodyPoseInWorld(self._plant_context, self._tip_body[finger.name])
             self._relaxed_tips_H[finger.name] = X_W_H.inverse().multiply(
-                X_W_tip.multiply(finger.sphere_center))
+                X_W_tip.multiply(finger.sphere_center)
+            )
         # The fingertip spheres touch the object by design; the tip bodies' other geometry
         # (distal phalanx capsules, boxes) must keep clear like every other link.
         inspector = system.scene_graph.model_inspector()
         self._contact_geometries = {
             name: tuple(g for g in geometries if isinstance(inspector.GetShape(g), Sphere))
             or geometries
-            for name, geometries in system.fingertip_geometries.items()}
+            for name, geometries in system.fingertip_geometries.items()
+        }
         self._posture_weights = np.zeros(plant.num_positions())
         self._posture_weights[system.hand_position_indices] = self.params.posture_weight
         self._spring_rest = self._spring_loaded_passive_joints()
         for position, rest in self._spring_rest.items():
             self._posture_weights[position] = self.params.spring_weight
             self._q_relaxed[position] = rest
-        self._piece_hulls = [trimesh.convex.convex_hull(np.asarray(v, float))
-                             for v in system.decomposition.pieces]
+        self._piece_hulls = [
+            trimesh.convex.convex_hull(np.asarray(v, float)) for v in system.decomposition.pieces
+        ]
         # Couplings (mimic joints, coupled finger joints) and loop closures are constraints of
         # the plant that inverse kinematics does not see: they become constraints of the
         # program (q_follower = m q_leader + b; the closure points coincide).
         index = dict(zip(self.hand.joint_names, system.hand_position_indices, strict=True))
-        self._couplings = [(int(index[c.follower]), int(index[c.leader]), c.multiplier,
-                            c.offset) for c in self.hand.couplings]
+        self._couplings = [
+            (int(index[c.follower]), int(index[c.leader]), c.multiplier, c.offset)
+            for c in self.hand.couplings
+        ]
         self._closures = closure_points(plant, instance, self.hand.model_facts.closures)
 
     def _spring_loaded_passive_joints(self) -> dict[int, float]:
@@ -255,9 +270,13 @@ class HandIK:
             if spring.joint not in passive:
                 continue
             joint = plant.GetJointByName(spring.joint, instance)
-            rest[joint.position_start()] = float(np.clip(
-                spring.reference, joint.position_lower_limits()[0],
-                joint.position_upper_limits()[0]))
+            rest[joint.position_start()] = float(
+                np.clip(
+                    spring.reference,
+                    joint.position_lower_limits()[0],
+                    joint.position_upper_limits()[0],
+                )
+            )
         return rest
 
     @property
@@ -271,8 +290,11 @@ class HandIK:
         contacting fingers, ``idle_posture`` for the others."""
         q = self._q_relaxed.copy()
         used = {j for f in fingers for j in f.joint_names}
-        idle = {"rest": self.hand.rest_posture, "relaxed": self.hand.relaxed_posture,
-                "curled": self.hand.joint_upper}[self.params.idle_posture]
+        idle = {
+            "rest": self.hand.rest_posture,
+            "relaxed": self.hand.relaxed_posture,
+            "curled": self.hand.joint_upper,
+        }[self.params.idle_posture]
         for k, name in enumerate(self.hand.joint_names):
             if name not in used:
                 q[self.system.hand_position_indices[k]] = idle[k]
@@ -280,8 +302,9 @@ class HandIK:
 
     # Seeds -------------------------------------------------------------------------------
 
-    def _assign(self, grasp: ContactGrasp, fingers: tuple[Finger, ...], R_WH: np.ndarray
-                ) -> list[int]:
+    def _assign(
+        self, grasp: ContactGrasp, fingers: tuple[Finger, ...], R_WH: np.ndarray
+    ) -> list[int]:
         """Contact index for each finger: thumb to contact 0; the others by their position
         across the palm, matched to the opposed contacts' positions along the same direction."""
         thumb = self._relaxed_tips_H[fingers[0].name]
@@ -294,8 +317,9 @@ class HandIK:
             assignment[1 + finger_rank] = 1 + int(contact_rank)
         return assignment
 
-    def _seed(self, grasp: ContactGrasp, fingers: tuple[Finger, ...], palm_direction: np.ndarray
-              ) -> tuple[np.ndarray, list[int], np.ndarray]:
+    def _seed(
+        self, grasp: ContactGrasp, fingers: tuple[Finger, ...], palm_direction: np.ndarray
+    ) -> tuple[np.ndarray, list[int], np.ndarray]:
         """Positions that put the palm on ``palm_direction``'s side facing the grasp, the relaxed
         fingertips' centroid on the targets' centroid; and the finger-to-contact assignment."""
         from pydrake.math import RigidTransform, RotationMatrix
@@ -312,19 +336,22 @@ class HandIK:
         R_WH = B_W @ B_H.T
         assignment = self._assign(grasp, fingers, R_WH)
         radii = np.array([f.radius for f in fingers])
-        targets = self._touching_centres(grasp.points[assignment], grasp.normals[assignment],
-                                         radii)
+        targets = self._touching_centres(grasp.points[assignment], grasp.normals[assignment], radii)
         relaxed = np.array([self._relaxed_tips_H[f.name] for f in fingers])
-        X_W_H = RigidTransform(RotationMatrix(_orthonormalize(R_WH)),
-                               targets.mean(axis=0) - R_WH @ relaxed.mean(axis=0))
+        X_W_H = RigidTransform(
+            RotationMatrix(_orthonormalize(R_WH)),
+            targets.mean(axis=0) - R_WH @ relaxed.mean(axis=0),
+        )
         q = self._posture_target(fingers)
         self.system.plant.SetPositions(self._plant_context, q)
-        self.system.plant.SetFreeBodyPose(self._plant_context, self._root,
-                                          X_W_H.multiply(self._X_H_root))
+        self.system.plant.SetFreeBodyPose(
+            self._plant_context, self._root, X_W_H.multiply(self._X_H_root)
+        )
         return self.system.plant.GetPositions(self._plant_context).copy(), assignment, targets
 
-    def _touching_centres(self, points: np.ndarray, normals: np.ndarray, radii: np.ndarray
-                          ) -> np.ndarray:
+    def _touching_centres(
+        self, points: np.ndarray, normals: np.ndarray, radii: np.ndarray
+    ) -> np.ndarray:
         """Sphere centres that touch the object near each contact: start one radius out along
         the normal, then push out of every nearer surface, the true one (a contact near a
         convex edge would otherwise put the sphere through the neighbouring face) and the
@@ -354,8 +381,11 @@ class HandIK:
         best, gradient = math.inf, np.zeros(3)
         for hull in self._piece_hulls:
             closest, distance, _ = hull.nearest.on_surface(point[None])
-            inside = bool(np.all(np.einsum("ij,ij->i", hull.face_normals,
-                                           point - hull.triangles[:, 0]) <= 0.0))
+            inside = bool(
+                np.all(
+                    np.einsum("ij,ij->i", hull.face_normals, point - hull.triangles[:, 0]) <= 0.0
+                )
+            )
             signed = -float(distance[0]) if inside else float(distance[0])
             if signed < best:
                 away = point - closest[0]
@@ -390,19 +420,29 @@ class HandIK:
                 return result
             log.append(f"seed {attempt}: {result.reason}")
             if best is None or result.max_penetration + result.contact_residuals.max() < (
-                    best.max_penetration + best.contact_residuals.max()):
+                best.max_penetration + best.contact_residuals.max()
+            ):
                 best = result
         reason = "no seed converged: " + "; ".join(log) if best is None else best.reason
         if best is not None:
-            return _replace_result(best, reason=f"best of {len(directions)} seeds: {reason}",
-                                   seconds=time.perf_counter() - start, attempt_log=tuple(log))
+            return _replace_result(
+                best,
+                reason=f"best of {len(directions)} seeds: {reason}",
+                seconds=time.perf_counter() - start,
+                attempt_log=tuple(log),
+            )
         return self._failed(fingers, reason, len(directions), start, log)
 
     def _out_of_time(self) -> bool:
         return self.deadline is not None and time.perf_counter() > self.deadline
 
-    def _two_stage(self, fingers: tuple[Finger, ...], targets: np.ndarray, normals: np.ndarray,
-                   q_seed: np.ndarray) -> tuple[np.ndarray | None, str, str]:
+    def _two_stage(
+        self,
+        fingers: tuple[Finger, ...],
+        targets: np.ndarray,
+        normals: np.ndarray,
+        q_seed: np.ndarray,
+    ) -> tuple[np.ndarray | None, str, str]:
         q1, solver, message = self._solve_program(fingers, targets, normals, q_seed, False)
         if q1 is None:
             return None, solver, f"without collision constraints: {message}"
@@ -413,9 +453,14 @@ class HandIK:
             return None, solver, f"with collision constraints: {message}"
         return q2, solver, ""
 
-    def _solve_program(self, fingers: tuple[Finger, ...], targets: np.ndarray,
-                       normals: np.ndarray, q_seed: np.ndarray, collisions: bool
-                       ) -> tuple[np.ndarray | None, str, str]:
+    def _solve_program(
+        self,
+        fingers: tuple[Finger, ...],
+        targets: np.ndarray,
+        normals: np.ndarray,
+        q_seed: np.ndarray,
+        collisions: bool,
+    ) -> tuple[np.ndarray | None, str, str]:
         from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
         from pydrake.multibody.inverse_kinematics import InverseKinematics
 
@@ -425,45 +470,63 @@ class HandIK:
         # touch by design, and their other geometry (the distal phalanx) only has to stay out
         # of the object (distance >= -tolerance, pair by pair), not 2 mm away from it.
         tips = [g for f in fingers for g in self.system.fingertip_geometries[f.name]]
-        distal = [g for f in fingers for g in self.system.fingertip_geometries[f.name]
-                  if g not in self._contact_geometries[f.name]]
+        distal = [
+            g
+            for f in fingers
+            for g in self.system.fingertip_geometries[f.name]
+            if g not in self._contact_geometries[f.name]
+        ]
         if collisions:
             self.system.scene_graph.collision_filter_manager(self._sg_context).Apply(
-                CollisionFilterDeclaration().ExcludeBetween(GeometrySet(tips),
-                                                            GeometrySet(pieces)))
+                CollisionFilterDeclaration().ExcludeBetween(GeometrySet(tips), GeometrySet(pieces))
+            )
         try:
             ik = InverseKinematics(plant, self._plant_context, with_joint_limits=True)
             tolerance = np.full(3, p.position_tolerance)
             for finger, target, normal in zip(fingers, targets, normals, strict=True):
                 frame = self._tip_body[finger.name].body_frame()
-                ik.AddPositionConstraint(frame, finger.sphere_center, plant.world_frame(),
-                                         target - tolerance, target + tolerance)
-                ik.AddAngleBetweenVectorsConstraint(plant.world_frame(), -normal, frame,
-                                                    finger.pad_normal, 0.0,
-                                                    math.radians(p.pad_angle_deg))
+                ik.AddPositionConstraint(
+                    frame,
+                    finger.sphere_center,
+                    plant.world_frame(),
+                    target - tolerance,
+                    target + tolerance,
+                )
+                ik.AddAngleBetweenVectorsConstraint(
+                    plant.world_frame(),
+                    -normal,
+                    frame,
+                    finger.pad_normal,
+                    0.0,
+                    math.radians(p.pad_angle_deg),
+                )
             q = ik.q()
             for follower, leader, multiplier, offset in self._couplings:
                 ik.get_mutable_prog().AddLinearEqualityConstraint(
-                    np.array([[1.0, -multiplier]]), np.array([offset]),
-                    [q[follower], q[leader]])
+                    np.array([[1.0, -multiplier]]), np.array([offset]), [q[follower], q[leader]]
+                )
             for frame_a, p_AP, frame_b, p_BQ in self._closures:
                 ik.AddPositionConstraint(frame_b, p_BQ, frame_a, p_AP - 1e-4, p_AP + 1e-4)
             if collisions:
                 ik.AddMinimumDistanceLowerBoundConstraint(p.min_distance, p.influence_distance)
                 for geometry in distal:
                     for piece in pieces:
-                        ik.AddDistanceConstraint((geometry, piece), -0.5 * p.penetration_tolerance,
-                                                 math.inf)
+                        ik.AddDistanceConstraint(
+                            (geometry, piece), -0.5 * p.penetration_tolerance, math.inf
+                        )
             program = ik.get_mutable_prog()
-            program.AddQuadraticErrorCost(np.diag(self._posture_weights),
-                                          self._posture_target(fingers), ik.q())
+            program.AddQuadraticErrorCost(
+                np.diag(self._posture_weights), self._posture_target(fingers), ik.q()
+            )
             program.SetInitialGuess(ik.q(), q_seed)
             return self._run(program, ik.q())
         finally:
             if collisions:
                 self.system.scene_graph.collision_filter_manager(self._sg_context).Apply(
-                    CollisionFilterDeclaration().AllowBetween(GeometrySet(tips),
-                                                              GeometrySet(pieces)))
+                    CollisionFilterDeclaration().AllowBetween(
+                        GeometrySet(tips), GeometrySet(pieces)
+                    )
+                )
 
     def _run(self, program: Any, variables: Any) -> tuple[np.ndarray | None, str, str]:
         from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
@@ -472,8 +535,9 @@ class HandIK:
         order = []
         if p.solver in ("auto", "snopt") and self._snopt is not None:
             order.append(self._snopt)
-        if self._ipopt is not None and (p.solver == "ipopt" or p.solver == "auto"
-                                        or self._snopt is None or p.solver == "snopt"):
+        if self._ipopt is not None and (
+            p.solver == "ipopt" or p.solver == "auto" or self._snopt is None or p.solver == "snopt"
+        ):
             order.append(self._ipopt)
         messages = []
         for solver in order:
@@ -499,9 +563,17 @@ class HandIK:
 
     # Measuring ---------------------------------------------------------------------------
 
-    def _measure(self, grasp: ContactGrasp, fingers: tuple[Finger, ...], assignment: list[int],
-                 q: np.ndarray, solver: str, attempt: int, start: float, log: list[str]
-                 ) -> IKResult:
+    def _measure(
+        self,
+        grasp: ContactGrasp,
+        fingers: tuple[Finger, ...],
+        assignment: list[int],
+        q: np.ndarray,
+        solver: str,
+        attempt: int,
+        start: float,
+        log: list[str],
+    ) -> IKResult:
         plant, system, p = self.system.plant, self.system, self.params
         plant.SetPositions(self._plant_context, q)
         query = system.scene_graph.get_query_output_port().Eval(self._sg_context)
@@ -541,8 +613,9 @@ class HandIK:
         problems = []
         if residuals_array.max() > p.contact_tolerance:
             worst = int(np.argmax(residuals_array))
-            problems.append(f"{fingers[worst].name} is {residuals_array[worst] * 1000:.1f} mm off "
-                            "its contact")
+            problems.append(
+                f"{fingers[worst].name} is {residuals_array[worst] * 1000:.1f} mm off its contact"
+            )
         if penetration > p.penetration_tolerance:
             problems.append(f"the hand penetrates the object by {penetration * 1000:.1f} mm")
         X_W_root = plant.EvalBodyPoseInWorld(self._plant_context, self._root)
@@ -569,8 +642,9 @@ class HandIK:
             attempt_log=tuple(log),
         )
 
-    def _surface_distance(self, query: Any, center: np.ndarray
-                          ) -> tuple[float, np.ndarray, np.ndarray]:
+    def _surface_distance(
+        self, query: Any, center: np.ndarray
+    ) -> tuple[float, np.ndarray, np.ndarray]:
         """Signed distance from ``center`` to the true object surface, its nearest point and
         the outward normal there (SceneGraph point query on the true mesh; trimesh where Drake
         cannot answer, e.g. an open mesh)."""
@@ -588,16 +662,31 @@ class HandIK:
         sign = 1.0 if (center - closest[0]) @ normal >= 0 else -1.0
         return sign * float(distance[0]), closest[0], normal
 
-    def _failed(self, fingers: tuple[Finger, ...], reason: str, attempts: int, start: float,
-                log: list[str]) -> IKResult:
+    def _failed(
+        self, fingers: tuple[Finger, ...], reason: str, attempts: int, start: float, log: list[str]
+    ) -> IKResult:
         n = len(fingers)
         nan3 = np.full((n, 3), np.nan)
-        return IKResult(False, reason, tuple(f.name for f in fingers),
-                        np.full(self.system.plant.num_positions(), np.nan),
-                        np.full(len(self.hand.joint_names), np.nan), np.full((4, 4), np.nan),
-                        np.full((4, 4), np.nan), nan3, nan3, nan3, np.full(n, np.nan),
-                        np.full(n, np.nan), math.nan, math.nan, "", attempts,
-                        time.perf_counter() - start, tuple(log))
+        return IKResult(
+            False,
+            reason,
+            tuple(f.name for f in fingers),
+            np.full(self.system.plant.num_positions(), np.nan),
+            np.full(len(self.hand.joint_names), np.nan),
+            np.full((4, 4), np.nan),
+            np.full((4, 4), np.nan),
+            nan3,
+            nan3,
+            nan3,
+            np.full(n, np.nan),
+            np.full(n, np.nan),
+            math.nan,
+            math.nan,
+            "",
+            attempts,
+            time.perf_counter() - start,
+            tuple(log),
+        )
 
 
 def _replace_result(result: IKResult, **changes: Any) -> IKResult:
@@ -655,8 +744,9 @@ def kinematic_indices(ik: HandIK, result: IKResult) -> KinematicIndices:
     plant, context = system.plant, ik._plant_context
     plant.SetPositions(context, result.q)
     instance = system.hand_instance
-    velocity_index = np.array([plant.GetJointByName(name, instance).velocity_start()
-                               for name in hand.joint_names])
+    velocity_index = np.array(
+        [plant.GetJointByName(name, instance).velocity_start() for name in hand.joint_names]
+    )
     column = {name: k for k, name in enumerate(hand.joint_names)}
     jacobians, volumes, limit_index = [], [], []
     for name, point in zip(result.fingers, result.contact_points, strict=True):
@@ -664,8 +754,8 @@ def kinematic_indices(ik: HandIK, result: IKResult) -> KinematicIndices:
         frame = plant.GetBodyByName(finger.tip_body, instance).body_frame()
         p_B = plant.EvalBodyPoseInWorld(context, frame.body()).inverse().multiply(point)
         J = plant.CalcJacobianTranslationalVelocity(
-            context, JacobianWrtVariable.kV, frame, p_B, plant.world_frame(),
-            plant.world_frame())[:, velocity_index]
+            context, JacobianWrtVariable.kV, frame, p_B, plant.world_frame(), plant.world_frame()
+        )[:, velocity_index]
         jacobians.append(J)
         chain = [column[j] for j in finger.joint_names if j in column]
         J_chain = J[:, chain]
@@ -675,8 +765,9 @@ def kinematic_indices(ik: HandIK, result: IKResult) -> KinematicIndices:
         half = np.maximum((upper - lower) / 2.0, 1e-9)
         limit_index.append(float(np.min(1.0 - np.abs(q - (lower + upper) / 2.0) / half)))
     manipulability = float(np.exp(np.mean(np.log(np.maximum(volumes, 1e-300)))))
-    return KinematicIndices(np.array(jacobians), manipulability,
-                            float(np.clip(min(limit_index), 0.0, 1.0)))
+    return KinematicIndices(
+        np.array(jacobians), manipulability, float(np.clip(min(limit_index), 0.0, 1.0))
+    )
 
 
 @dataclass(frozen=True)
@@ -717,8 +808,9 @@ def closing_postures(ik: HandIK, grasp: Any) -> ClosingPostures:
     root = plant.GetBodyByName(hand.root_body, system.hand_instance)
     from pydrake.math import RigidTransform
 
-    plant.SetFreeBodyPose(ik._plant_context, root, RigidTransform(np.asarray(grasp.X_W_root,
-                                                                             float)))
+    plant.SetFreeBodyPose(
+        ik._plant_context, root, RigidTransform(np.asarray(grasp.X_W_root, float))
+    )
     q0 = plant.GetPositions(ik._plant_context).copy()
     fingers = [hand.finger(name) for name in grasp.fingers]
     free = np.zeros(len(q0), bool)
@@ -742,15 +834,21 @@ def closing_postures(ik: HandIK, grasp: Any) -> ClosingPostures:
             target = center + distance * normal
             if exact:
                 tolerance = np.full(3, p.position_tolerance)
-                program_ik.AddPositionConstraint(frame, finger.sphere_center,
-                                                 plant.world_frame(), target - tolerance,
-                                                 target + tolerance)
+                program_ik.AddPositionConstraint(
+                    frame,
+                    finger.sphere_center,
+                    plant.world_frame(),
+                    target - tolerance,
+                    target + tolerance,
+                )
             else:
-                program_ik.AddPositionCost(plant.world_frame(), target, frame,
-                                           finger.sphere_center, np.eye(3) * 1.0e4)
+                program_ik.AddPositionCost(
+                    plant.world_frame(), target, frame, finger.sphere_center, np.eye(3) * 1.0e4
+                )
         for follower, leader, multiplier, offset in ik._couplings:
-            prog.AddLinearEqualityConstraint(np.array([[1.0, -multiplier]]),
-                                             np.array([offset]), [q[follower], q[leader]])
+            prog.AddLinearEqualityConstraint(
+                np.array([[1.0, -multiplier]]), np.array([offset]), [q[follower], q[leader]]
+            )
         for frame_a, p_AP, frame_b, p_BQ in ik._closures:
             program_ik.AddPositionConstraint(frame_b, p_BQ, frame_a, p_AP - 1e-4, p_AP + 1e-4)
         weights = np.where(free, 1.0 if exact else p.posture_weight, 0.0)
@@ -774,5 +872,8 @@ def closing_postures(ik: HandIK, grasp: Any) -> ClosingPostures:
             moved.append(float((X.multiply(finger.sphere_center) - center) @ normal))
         postures.append(q[system.hand_position_indices].copy())
         offsets.append(moved)
-    return ClosingPostures(pregrasp=postures[0], squeeze=postures[1],
-                           offsets=np.array(offsets).T.reshape(len(fingers), 2))
+    return ClosingPostures(
+        pregrasp=postures[0],
+        squeeze=postures[1],
+        offsets=np.array(offsets).T.reshape(len(fingers), 2),
+    )

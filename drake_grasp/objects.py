@@ -157,13 +157,21 @@ class GraspObject:
         bottle); the inertia is shifted with the parallel-axis theorem."""
         new_com = _validate_com(com, self.mesh)
         inertia = _shift_inertia(self.inertia, self.mass, self.com, new_com)
-        return _replace(self, com=new_com, inertia=inertia, com_is_override=True,
-                        characteristic_length=_characteristic_length(self.mesh, new_com))
+        return _replace(
+            self,
+            com=new_com,
+            inertia=inertia,
+            com_is_override=True,
+            characteristic_length=_characteristic_length(self.mesh, new_com),
+        )
 
     def with_cog(self, cog: np.ndarray | list[float] | tuple[float, ...]) -> GraspObject:
         """The old name of :meth:`with_com` (deprecated)."""
-        warnings.warn("GraspObject.with_cog is deprecated: use with_com (the centre of mass)",
-                      DeprecationWarning, stacklevel=2)
+        warnings.warn(
+            "GraspObject.with_cog is deprecated: use with_com (the centre of mass)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
         return self.with_com(cog)
 
 
@@ -172,8 +180,11 @@ def _com_argument(com: Any, cog: Any, where: str) -> Any:
     DeprecationWarning); InvalidParameterError when both are given."""
     if cog is None:
         return com
-    warnings.warn(f"{where}(cog=...) is deprecated: use com= (the centre of mass)",
-                  DeprecationWarning, stacklevel=3)
+    warnings.warn(
+        f"{where}(cog=...) is deprecated: use com= (the centre of mass)",
+        DeprecationWarning,
+        stacklevel=3,
+    )
     if com is not None:
         raise InvalidParameterError(f"{where}: give com= or cog= (its old name), not both")
     return cog
@@ -227,9 +238,16 @@ def load_object(
 
     com_override = _com_argument(com, cog, "load_object")
     if is_point_cloud(source):
-        return load_point_cloud(source, scale=scale, density=density, mass=mass,
-                                com=com_override, name=name,
-                                voxel_resolution=voxel_resolution, params=cloud)
+        return load_point_cloud(
+            source,
+            scale=scale,
+            density=density,
+            mass=mass,
+            com=com_override,
+            name=name,
+            voxel_resolution=voxel_resolution,
+            params=cloud,
+        )
     path: str | None = None
     if isinstance(source, trimesh.Trimesh):
         vertices = np.asarray(source.vertices, dtype=float)
@@ -244,8 +262,7 @@ def load_object(
             f"load_object expects a file path or a trimesh.Trimesh, got {type(source).__name__}"
         )
     label = path or "the mesh"
-    voxel_resolution = require_int("voxel_resolution", voxel_resolution,
-                                   *VOXEL_RESOLUTION_RANGE)
+    voxel_resolution = require_int("voxel_resolution", voxel_resolution, *VOXEL_RESOLUTION_RANGE)
     _check_positive("density", density)
     if mass is not None:
         _check_positive("mass", mass)
@@ -285,11 +302,13 @@ def load_object(
                 f"{label} holds {len(bodies)} separate bodies (volume shares {fractions}), "
                 "more than a voxel apart: drake_grasp plans on one rigid object; give a file "
                 "with one body, or plan on the largest with largest_body=True (CLI: "
-                "--largest-body)")
+                "--largest-body)"
+            )
         mesh, repair = _repair(mesh.vertices, mesh.faces[bodies[0][0]], label)
         occupancy = _occupancy(mesh, voxel_resolution)
-        notes.append(f"planned on the largest of {len(bodies)} separate bodies "
-                     f"(volume shares {fractions})")
+        notes.append(
+            f"planned on the largest of {len(bodies)} separate bodies (volume shares {fractions})"
+        )
     if repair.merged_vertices:
         notes.append(f"merged {repair.merged_vertices} duplicate vertices")
     if repair.removed_degenerate_faces or repair.removed_duplicate_faces:
@@ -317,8 +336,10 @@ def load_object(
             "from its convex hull (overestimates the volume); pass com= and mass= if known"
         )
     if not (math.isfinite(mass_value) and mass_value > 0):
-        raise DegenerateMeshError(f"{label} encloses no volume (a flat or inside-out surface): "
-                                  "a rigid object to grasp needs a solid")
+        raise DegenerateMeshError(
+            f"{label} encloses no volume (a flat or inside-out surface): "
+            "a rigid object to grasp needs a solid"
+        )
     volume = mass_value / density
     if mass is not None:
         inertia = inertia * (float(mass) / mass_value)
@@ -403,13 +424,19 @@ def _explain_no_faces(path: Path, n_vertices: int) -> None:
     if text_format and b"\0" in head:
         raise ObjectLoadError(
             f"{path} is not a {path.suffix.lower()} mesh: it holds binary data ({size} bytes), "
-            "not text; check that it is the right file")
+            "not text; check that it is the right file"
+        )
     vertices_only = path.suffix.lower() == ".obj" and re.search(rb"^v\s", head, re.M)
-    if size > 0 and n_vertices == 0 and not vertices_only \
-            and not head.strip().startswith((b"#", b"solid")):
+    if (
+        size > 0
+        and n_vertices == 0
+        and not vertices_only
+        and not head.strip().startswith((b"#", b"solid"))
+    ):
         raise ObjectLoadError(
             f"no triangle could be read from {path} ({size} bytes): it is corrupt or not a "
-            f"{path.suffix.lower()} file")
+            f"{path.suffix.lower()} file"
+        )
 
 
 def _check_units(vertices: np.ndarray, label: str, scale: float | None) -> None:
@@ -417,13 +444,19 @@ def _check_units(vertices: np.ndarray, label: str, scale: float | None) -> None:
     if extent > MAX_PLAUSIBLE_EXTENT_M:
         # The unit that makes the object closest to hand-sized (in ratio), among those that
         # give a plausible size at all.
-        plausible = [(unit, factor) for unit, factor in _UNIT_SCALES
-                     if MIN_PLAUSIBLE_EXTENT_M <= extent * factor <= MAX_PLAUSIBLE_EXTENT_M]
+        plausible = [
+            (unit, factor)
+            for unit, factor in _UNIT_SCALES
+            if MIN_PLAUSIBLE_EXTENT_M <= extent * factor <= MAX_PLAUSIBLE_EXTENT_M
+        ]
         if plausible:
-            unit, factor = min(plausible, key=lambda u: abs(math.log(
-                extent * u[1] / HAND_SIZED_EXTENT_M)))
-            hint = (f"it looks like {unit} ({extent * factor:.3g} m across): pass "
-                    f"scale={factor:g} (CLI: --scale {factor:g})")
+            unit, factor = min(
+                plausible, key=lambda u: abs(math.log(extent * u[1] / HAND_SIZED_EXTENT_M))
+            )
+            hint = (
+                f"it looks like {unit} ({extent * factor:.3g} m across): pass "
+                f"scale={factor:g} (CLI: --scale {factor:g})"
+            )
         else:
             hint = "pass scale= to convert it to metres"
         given = f" after scale={scale}" if scale is not None else ""
@@ -502,21 +535,25 @@ def _check_solid(mesh: trimesh.Trimesh, label: str) -> None:
     thickness = 0.0
     if len(points) >= 4:
         # The smallest singular value of the centred points: their spread off the best plane.
-        thickness = float(np.linalg.svd(points - points.mean(axis=0), compute_uv=False)[-1]
-                          / math.sqrt(len(points)))
+        thickness = float(
+            np.linalg.svd(points - points.mean(axis=0), compute_uv=False)[-1]
+            / math.sqrt(len(points))
+        )
     if thickness <= 1e-6 * size:
         raise DegenerateMeshError(
             f"{label} is flat ({len(mesh.faces)} faces in one plane): it has no volume, so it "
-            "is not a solid object to grasp; export the object's closed surface")
+            "is not a solid object to grasp; export the object's closed surface"
+        )
     try:
         ConvexHull(points)
     except QhullError as error:
-        raise DegenerateMeshError(f"{label} spans no volume (its convex hull cannot be "
-                                  f"built: {str(error).splitlines()[0]})") from error
+        raise DegenerateMeshError(
+            f"{label} spans no volume (its convex hull cannot be "
+            f"built: {str(error).splitlines()[0]})"
+        ) from error
 
 
-def _separate_bodies(mesh: trimesh.Trimesh, occupancy: Occupancy
-                     ) -> list[tuple[np.ndarray, float]]:
+def _separate_bodies(mesh: trimesh.Trimesh, occupancy: Occupancy) -> list[tuple[np.ndarray, float]]:
     """The separate bodies of the mesh, largest first: (face mask, share of the occupied
     volume) for each group of faces whose occupied voxels touch (26-connected), ignoring
     groups below MIN_BODY_FRACTION. One entry for one body (nested shells, such as a hollow
@@ -531,8 +568,11 @@ def _separate_bodies(mesh: trimesh.Trimesh, occupancy: Occupancy
     index = np.rint((mesh.triangles_center - occupancy.origin) / occupancy.pitch).astype(int)
     index = np.clip(index, 0, np.array(grid.shape) - 1)
     face_label = labels[index[:, 0], index[:, 1], index[:, 2]]
-    bodies = [(face_label == k + 1, float(share[k])) for k in np.argsort(-share)
-              if share[k] >= MIN_BODY_FRACTION]
+    bodies = [
+        (face_label == k + 1, float(share[k]))
+        for k in np.argsort(-share)
+        if share[k] >= MIN_BODY_FRACTION
+    ]
     bodies = [(mask, fraction) for mask, fraction in bodies if mask.any()]
     return bodies or [(np.ones(len(mesh.faces), bool), 1.0)]
 
@@ -576,8 +616,7 @@ def _occupancy(mesh: trimesh.Trimesh, resolution: int) -> Occupancy:
                 solid, filled = candidate, True
                 break
     core = ndimage.binary_erosion(solid, iterations=2) if filled else shell
-    return Occupancy(origin=origin, pitch=pitch, solid=solid, filled=filled, core=core,
-                     shell=shell)
+    return Occupancy(origin=origin, pitch=pitch, solid=solid, filled=filled, core=core, shell=shell)
 
 
 def _surface_samples(mesh: trimesh.Trimesh, spacing: float) -> np.ndarray:
@@ -587,8 +626,9 @@ def _surface_samples(mesh: trimesh.Trimesh, spacing: float) -> np.ndarray:
     triangles = mesh.triangles
     # Grid along the longest and shortest edges: start at the vertex opposite the middle one,
     # so a thin wedge gets few points across it.
-    opposite = np.linalg.norm(np.roll(triangles, -1, axis=1) - np.roll(triangles, -2, axis=1),
-                              axis=2)
+    opposite = np.linalg.norm(
+        np.roll(triangles, -1, axis=1) - np.roll(triangles, -2, axis=1), axis=2
+    )
     start = np.argsort(opposite, axis=1)[:, 1]
     order = (start[:, None] + np.arange(3)[None, :]) % 3
     triangles = np.take_along_axis(triangles, order[:, :, None], axis=1)
@@ -605,8 +645,11 @@ def _surface_samples(mesh: trimesh.Trimesh, spacing: float) -> np.ndarray:
         keep = i + j <= 1.0 + 1e-12
         u, v = i[keep], j[keep]
         base = a[members]
-        grid = (base[:, None, :] + u[None, :, None] * (b[members] - base)[:, None, :]
-                + v[None, :, None] * (c[members] - base)[:, None, :])
+        grid = (
+            base[:, None, :]
+            + u[None, :, None] * (b[members] - base)[:, None, :]
+            + v[None, :, None] * (c[members] - base)[:, None, :]
+        )
         points.append(grid.reshape(-1, 3))
     for n3 in np.unique(k3):
         members = k3 == n3
@@ -653,11 +696,9 @@ def _validate_com(com: object, mesh: trimesh.Trimesh) -> np.ndarray:
     try:
         value = np.asarray(com, dtype=float).reshape(-1)
     except (TypeError, ValueError) as exc:
-        raise InvalidParameterError(f"{what} must be three numbers (x, y, z), got {com!r}"
-                                    ) from exc
+        raise InvalidParameterError(f"{what} must be three numbers (x, y, z), got {com!r}") from exc
     if value.shape != (3,) or not np.isfinite(value).all():
-        raise InvalidParameterError(f"{what} must be three finite numbers (x, y, z), got "
-                                    f"{com!r}")
+        raise InvalidParameterError(f"{what} must be three finite numbers (x, y, z), got {com!r}")
     lower, upper = mesh.bounds
     tolerance = 1e-3
     if np.any(value < lower - tolerance) or np.any(value > upper + tolerance):
@@ -675,7 +716,8 @@ def _validate_com(com: object, mesh: trimesh.Trimesh) -> np.ndarray:
         raise InvalidParameterError(
             f"{what} {value.tolist()} lies {1000 * distance:.1f} mm outside the object's "
             "convex hull: no distribution of the object's mass has its centre there (same "
-            "frame and units as the mesh, metres)")
+            "frame and units as the mesh, metres)"
+        )
     return value
 
 

@@ -67,8 +67,14 @@ class HandParameters:
         )
         _require_finite_positive(
             self,
-            ("fingertip_radius", "max_aperture", "min_spacing", "max_spacing",
-             "palm_clearance", "finger_angle_deg"),
+            (
+                "fingertip_radius",
+                "max_aperture",
+                "min_spacing",
+                "max_spacing",
+                "palm_clearance",
+                "finger_angle_deg",
+            ),
         )
         _require(
             self.min_spacing <= self.max_spacing,
@@ -163,33 +169,59 @@ class PipelineParameters:
     def __post_init__(self) -> None:
         _require_finite_positive(
             self,
-            ("patch_diameter_factor", "sharp_edge_angle_deg", "planar_curvature",
-             "directrix_step_deg", "palm_rotation_step_deg", "friction"),
+            (
+                "patch_diameter_factor",
+                "sharp_edge_angle_deg",
+                "planar_curvature",
+                "directrix_step_deg",
+                "palm_rotation_step_deg",
+                "friction",
+            ),
         )
-        for name in ("min_sharp_length_factor", "min_region_area_factor", "snap_distance_factor",
-                     "torsional_friction", "band_distribution", "band_extension",
-                     "band_curvature", "min_epsilon", "min_grasp_separation_factor",
-                     "scene_clearance"):
+        for name in (
+            "min_sharp_length_factor",
+            "min_region_area_factor",
+            "snap_distance_factor",
+            "torsional_friction",
+            "band_distribution",
+            "band_extension",
+            "band_curvature",
+            "min_epsilon",
+            "min_grasp_separation_factor",
+            "scene_clearance",
+        ):
             value = getattr(self, name)
             _require(
                 isinstance(value, (int, float)) and math.isfinite(value) and value >= 0,
                 f"PipelineParameters.{name} must be a finite number >= 0, got {value!r}",
             )
-        _require(self.opposite_mode in ("cog", "normal"),
-                 f"PipelineParameters.opposite_mode must be 'cog' or 'normal', got "
-                 f"{self.opposite_mode!r}")
-        _require(isinstance(self.cone_edges, int) and self.cone_edges >= 3,
-                 f"PipelineParameters.cone_edges must be an integer >= 3, got {self.cone_edges!r}")
-        _require(isinstance(self.num_grasps, int) and self.num_grasps >= 1,
-                 f"PipelineParameters.num_grasps must be an integer >= 1, got {self.num_grasps!r}")
-        _require(isinstance(self.max_force_closure_evaluations, int)
-                 and self.max_force_closure_evaluations >= 1,
-                 "PipelineParameters.max_force_closure_evaluations must be an integer >= 1")
-        _require(isinstance(self.max_grasps_per_thumb_region, int)
-                 and self.max_grasps_per_thumb_region >= 0,
-                 "PipelineParameters.max_grasps_per_thumb_region must be an integer >= 0")
-        _require(self.directrix_step_deg <= 90.0,
-                 "PipelineParameters.directrix_step_deg must be at most 90 degrees")
+        _require(
+            self.opposite_mode in ("cog", "normal"),
+            f"PipelineParameters.opposite_mode must be 'cog' or 'normal', got "
+            f"{self.opposite_mode!r}",
+        )
+        _require(
+            isinstance(self.cone_edges, int) and self.cone_edges >= 3,
+            f"PipelineParameters.cone_edges must be an integer >= 3, got {self.cone_edges!r}",
+        )
+        _require(
+            isinstance(self.num_grasps, int) and self.num_grasps >= 1,
+            f"PipelineParameters.num_grasps must be an integer >= 1, got {self.num_grasps!r}",
+        )
+        _require(
+            isinstance(self.max_force_closure_evaluations, int)
+            and self.max_force_closure_evaluations >= 1,
+            "PipelineParameters.max_force_closure_evaluations must be an integer >= 1",
+        )
+        _require(
+            isinstance(self.max_grasps_per_thumb_region, int)
+            and self.max_grasps_per_thumb_region >= 0,
+            "PipelineParameters.max_grasps_per_thumb_region must be an integer >= 0",
+        )
+        _require(
+            self.directrix_step_deg <= 90.0,
+            "PipelineParameters.directrix_step_deg must be at most 90 degrees",
+        )
 
     def replace(self, **changes: object) -> PipelineParameters:
         known = {f.name for f in fields(self)}

@@ -87,15 +87,27 @@ class PlanReport:
         return cls(**{field_of.get(k, k): v for k, v in data.items()})
 
     @classmethod
-    def for_given_candidates(cls, obj: GraspObject, n_fingers: int, count: int,
-                             source: str = "given") -> PlanReport:
+    def for_given_candidates(
+        cls, obj: GraspObject, n_fingers: int, count: int, source: str = "given"
+    ) -> PlanReport:
         """The report of candidates that did not come from this pipeline (a baseline's, or a
         caller's own): no regions, every candidate counted as a grasp."""
-        return cls(object_name=obj.name, n_fingers=n_fingers, num_elements=0, num_patches=0,
-                   num_grasping_regions=0, class_counts={}, regions_too_small=0,
-                   regions_not_minimal_inertia=0, mass_method=obj.mass_method,
-                   object_notes=list(obj.notes), ray_backend="", candidates=count,
-                   grasps=count, message=f"{count} {source} candidates")
+        return cls(
+            object_name=obj.name,
+            n_fingers=n_fingers,
+            num_elements=0,
+            num_patches=0,
+            num_grasping_regions=0,
+            class_counts={},
+            regions_too_small=0,
+            regions_not_minimal_inertia=0,
+            mass_method=obj.mass_method,
+            object_notes=list(obj.notes),
+            ray_backend="",
+            candidates=count,
+            grasps=count,
+            message=f"{count} {source} candidates",
+        )
 
     def summary(self) -> str:
         """A few human-readable lines."""
@@ -126,8 +138,9 @@ class ContactPlan:
     def best(self) -> ContactGrasp | None:
         return self.grasps[0] if self.grasps else None
 
-    def to_dict(self, hand: HandParameters | None = None,
-                params: PipelineParameters | None = None) -> dict:
+    def to_dict(
+        self, hand: HandParameters | None = None, params: PipelineParameters | None = None
+    ) -> dict:
         """JSON-ready summary: the object's mass properties, the grasps and the report."""
         obj = self.object
         data = {
@@ -202,8 +215,11 @@ class ContactPlanner:
 
     def plan(self, n_fingers: int = 3, seed: int = 0, num_grasps: int | None = None) -> ContactPlan:
         """Ranked force-closure contact sets for ``n_fingers`` fingers (METHOD A3-A6)."""
-        if isinstance(n_fingers, bool) or not isinstance(n_fingers, (int, np.integer)) \
-                or not 2 <= n_fingers <= 5:
+        if (
+            isinstance(n_fingers, bool)
+            or not isinstance(n_fingers, (int, np.integer))
+            or not 2 <= n_fingers <= 5
+        ):
             raise InvalidParameterError(
                 f"n_fingers must be an integer from 2 to 5 (a thumb and 1 to 4 opposed fingers), "
                 f"got {n_fingers!r}"
@@ -239,15 +255,27 @@ class ContactPlanner:
 
         seconds = report.seconds
         candidates, feasibility, grasps, stats = self._run(
-            params.opposite_mode, n_fingers, int(seed), params,
-            seconds, None, [],
+            params.opposite_mode,
+            n_fingers,
+            int(seed),
+            params,
+            seconds,
+            None,
+            [],
         )
-        if params.opposite_mode == "cog" and params.normal_fallback and (
-            len(grasps) < params.num_grasps
+        if (
+            params.opposite_mode == "cog"
+            and params.normal_fallback
+            and (len(grasps) < params.num_grasps)
         ):
             candidates, feasibility, grasps, fallback_stats = self._run(
-                "normal", n_fingers, int(seed), params, seconds,
-                (candidates, feasibility), grasps,
+                "normal",
+                n_fingers,
+                int(seed),
+                params,
+                seconds,
+                (candidates, feasibility),
+                grasps,
             )
             report.fallback_used = True
             stats = stats.merged(fallback_stats)
@@ -286,13 +314,18 @@ class ContactPlanner:
 
         start = time.perf_counter()
         candidates = generate_candidates(
-            self.object, self.regions, n_fingers, self.hand, params, self.caster, seed=seed,
+            self.object,
+            self.regions,
+            n_fingers,
+            self.hand,
+            params,
+            self.caster,
+            seed=seed,
             mode=mode,
         )
         timed("candidates", start)
         start = time.perf_counter()
-        feasibility = check_feasibility(self.object, candidates, self.hand, params,
-                                        self.scene)
+        feasibility = check_feasibility(self.object, candidates, self.hand, params, self.scene)
         timed("feasibility", start)
         offset = 0
         if earlier is not None:
@@ -305,8 +338,14 @@ class ContactPlanner:
         timed("quality", start)
         start = time.perf_counter()
         grasps, stats = select_force_closure(
-            self.object, candidates, feasibility.palm_direction, feasible, table, self.hand,
-            params, accepted,
+            self.object,
+            candidates,
+            feasibility.palm_direction,
+            feasible,
+            table,
+            self.hand,
+            params,
+            accepted,
         )
         timed("ranking", start)
         return candidates, feasibility, grasps, stats
@@ -333,8 +372,10 @@ def _explain(
 ) -> str:
     n = report.n_fingers
     if report.grasps:
-        text = (f"Found {report.grasps} force-closure {n}-finger grasp(s) after evaluating "
-                f"{stats.evaluated} ranked candidate(s).")
+        text = (
+            f"Found {report.grasps} force-closure {n}-finger grasp(s) after evaluating "
+            f"{stats.evaluated} ranked candidate(s)."
+        )
         if report.grasps < params.num_grasps:
             text += f" Fewer than the {params.num_grasps} asked for: " + _shortfall(report, stats)
         return text
@@ -366,12 +407,19 @@ def _explain(
 
 def _shortfall(report: PlanReport, stats: ForceClosureStats) -> str:
     if stats.budget_exhausted:
-        return (f"the force-closure budget of {stats.evaluated} evaluations ran out "
-                f"({stats.failed} failed); raise max_force_closure_evaluations.")
-    best = "" if stats.best_failed_epsilon == float("-inf") else (
-        f", best epsilon {stats.best_failed_epsilon:.2g}")
-    return (f"of {report.feasible} feasible candidates, {stats.failed} failed force closure"
-            f"{best} and {stats.duplicates_skipped} were near-duplicates of accepted grasps.")
+        return (
+            f"the force-closure budget of {stats.evaluated} evaluations ran out "
+            f"({stats.failed} failed); raise max_force_closure_evaluations."
+        )
+    best = (
+        ""
+        if stats.best_failed_epsilon == float("-inf")
+        else (f", best epsilon {stats.best_failed_epsilon:.2g}")
+    )
+    return (
+        f"of {report.feasible} feasible candidates, {stats.failed} failed force closure"
+        f"{best} and {stats.duplicates_skipped} were near-duplicates of accepted grasps."
+    )
 
 
 def _rejections(report: PlanReport) -> str:
@@ -381,17 +429,17 @@ def _rejections(report: PlanReport) -> str:
 def _advice(test: str, hand: HandParameters) -> str:
     return {
         "observed": "Every candidate puts a fingertip on surface the camera did not see (or "
-                    "saw at a grazing angle): a point cloud from more viewpoints, or a view of "
-                    "two opposite sides, gives the fingers observed surface.",
+        "saw at a grazing angle): a point cloud from more viewpoints, or a view of "
+        "two opposite sides, gives the fingers observed surface.",
         "aperture": f"The object is wider than the hand's maximum aperture "
-                    f"({hand.max_aperture * 100:.1f} cm) along every candidate line.",
+        f"({hand.max_aperture * 100:.1f} cm) along every candidate line.",
         "spacing": f"Adjacent fingers land closer than {hand.min_spacing * 100:.1f} cm or farther "
-                   f"than {hand.max_spacing * 100:.1f} cm apart: the object is too small or too "
-                   "large for this many fingers.",
+        f"than {hand.max_spacing * 100:.1f} cm apart: the object is too small or too "
+        "large for this many fingers.",
         "scene": "The table or an obstacle blocks the fingertips: every candidate puts a "
-                 "fingertip into it (an object lying flat offers only its top and sides; "
-                 "move the object or the obstacle, or plan without the table).",
+        "fingertip into it (an object lying flat offers only its top and sides; "
+        "move the object or the obstacle, or plan without the table).",
         "palm": f"The palm cannot clear the object: it bulges more than the palm clearance "
-                f"({hand.palm_clearance * 100:.1f} cm) beyond every contact chord, or the "
-                "table or an obstacle is in the palm's way on every side.",
+        f"({hand.palm_clearance * 100:.1f} cm) beyond every contact chord, or the "
+        "table or an obstacle is in the palm's way on every side.",
     }[test]

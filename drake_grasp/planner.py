@@ -135,13 +135,17 @@ class PlannerParameters:
             raise InvalidParameterError("PlannerParameters.max_candidates must be an int >= 1")
         if not isinstance(self.candidates_per_grasp, int) or self.candidates_per_grasp < 1:
             raise InvalidParameterError(
-                "PlannerParameters.candidates_per_grasp must be an int >= 1")
+                "PlannerParameters.candidates_per_grasp must be an int >= 1"
+            )
         for name in ("max_finger_force", "torque_arm", "squeeze_safety"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InvalidParameterError(f"PlannerParameters.{name} must be > 0, got {value!r}")
-        if not (isinstance(self.push_factor, (int, float)) and math.isfinite(self.push_factor)
-                and self.push_factor >= 0):
+        if not (
+            isinstance(self.push_factor, (int, float))
+            and math.isfinite(self.push_factor)
+            and self.push_factor >= 0
+        ):
             raise InvalidParameterError("PlannerParameters.push_factor must be >= 0")
         if self.max_torque_ratio is not None and not self.max_torque_ratio > 0:
             raise InvalidParameterError("PlannerParameters.max_torque_ratio must be > 0 or None")
@@ -293,8 +297,9 @@ class RefinedGrasp:
             if f.name in _OPTIONAL_FIELDS and data.get(f.name) is None:  # older files
                 continue
             if f.name == "approach":
-                kwargs[f.name] = np.asarray(data.get(f.name, np.zeros((0, 4, 4))),
-                                            float).reshape(-1, 4, 4)
+                kwargs[f.name] = np.asarray(data.get(f.name, np.zeros((0, 4, 4))), float).reshape(
+                    -1, 4, 4
+                )
                 continue
             value = data[f.name]
             if f.name == "contact":
@@ -309,11 +314,26 @@ class RefinedGrasp:
         return cls(**kwargs)
 
 
-_ARRAY_FIELDS = {"joint_positions", "X_W_root", "X_W_palm", "q", "contact_points",
-                 "contact_normals", "sphere_centers", "contact_residuals", "pad_angles_deg",
-                 "forces", "load_forces", "squeeze_forces", "finger_max_normal_force",
-                 "joint_torques", "pregrasp_joint_positions", "ik_pregrasp_joint_positions",
-                 "squeeze_joint_positions", "closing_offsets"}
+_ARRAY_FIELDS = {
+    "joint_positions",
+    "X_W_root",
+    "X_W_palm",
+    "q",
+    "contact_points",
+    "contact_normals",
+    "sphere_centers",
+    "contact_residuals",
+    "pad_angles_deg",
+    "forces",
+    "load_forces",
+    "squeeze_forces",
+    "finger_max_normal_force",
+    "joint_torques",
+    "pregrasp_joint_positions",
+    "ik_pregrasp_joint_positions",
+    "squeeze_joint_positions",
+    "closing_offsets",
+}
 #: Fields that older plan files do not have (None then).
 _OPTIONAL_FIELDS = {"ik_pregrasp_joint_positions", "squeeze_joint_positions", "closing_offsets"}
 
@@ -393,7 +413,8 @@ class PlanResult:
         :func:`drake_grasp.verify` results, one per grasp, in order)."""
         if len(verifications) != len(self.grasps):
             raise InvalidParameterError(
-                f"{len(verifications)} verifications for {len(self.grasps)} grasps")
+                f"{len(verifications)} verifications for {len(self.grasps)} grasps"
+            )
         return replace(self, verifications=[v.verdict() for v in verifications])
 
     def summary(self) -> str:
@@ -403,7 +424,8 @@ class PlanResult:
                 f"  #{g.rank}: score {g.score:.3f}, epsilon {g.epsilon:.4f}, margin "
                 f"{g.wrench_margin:.2f}, max force {g.max_normal_force:.2f} N, torque ratio "
                 f"{g.torque_ratio:.2f}, residual {1000 * g.contact_residuals.max():.2f} mm, "
-                f"penetration {1000 * g.max_penetration:.2f} mm")
+                f"penetration {1000 * g.max_penetration:.2f} mm"
+            )
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
@@ -418,8 +440,11 @@ class PlanResult:
             "grasps": [g.to_dict() for g in self.grasps],
             "contact_report": jsonable(self.contact_report.to_dict()),
             "refinement": jsonable(self.refinement.to_dict()),
-            **({"verifications": jsonable(self.verifications)}
-               if self.verifications is not None else {}),
+            **(
+                {"verifications": jsonable(self.verifications)}
+                if self.verifications is not None
+                else {}
+            ),
             **({"scene": jsonable(self.scene.to_dict())} if self.scene is not None else {}),
         }
 
@@ -447,15 +472,17 @@ class PlanResult:
         # The report and configuration sections are the dataclasses' own fields: their
         # constructors check them; name the section when they refuse.
         for section, build in (
-                ("contact_report", PlanReport.from_dict),
-                ("refinement", RefinementReport.from_dict),
-                ("config", PlannerParameters.from_dict),
-                ("scene", lambda d: Scene.from_dict(d) if d else None)):
+            ("contact_report", PlanReport.from_dict),
+            ("refinement", RefinementReport.from_dict),
+            ("config", PlannerParameters.from_dict),
+            ("scene", lambda d: Scene.from_dict(d) if d else None),
+        ):
             try:
                 parts[section] = build(data.get(section))
             except (KeyError, TypeError, ValueError, AttributeError) as error:
-                raise ResultFileError(f"{label} is not a valid {what}: {section}: "
-                                      f"{type(error).__name__}: {error}") from None
+                raise ResultFileError(
+                    f"{label} is not a valid {what}: {section}: {type(error).__name__}: {error}"
+                ) from None
         return cls(
             grasps=[RefinedGrasp.from_dict(g) for g in data["grasps"]],
             contact_report=parts["contact_report"],
@@ -527,14 +554,16 @@ class GraspPlanner:
     Plants are built once per object (by mesh hash) and reused across calls.
     """
 
-    def __init__(self, hand: HandDescription | str | Path,
-                 config: PlannerParameters | None = None) -> None:
+    def __init__(
+        self, hand: HandDescription | str | Path, config: PlannerParameters | None = None
+    ) -> None:
         self.hand = hand if isinstance(hand, HandDescription) else load_hand(hand)
         # ``config or PlannerParameters()`` would turn a wrong but empty config ({}) into defaults.
         self.config = PlannerParameters() if config is None else config
         if not isinstance(self.config, PlannerParameters):
             raise InvalidParameterError(
-                f"config must be a PlannerParameters, got {type(self.config).__name__}")
+                f"config must be a PlannerParameters, got {type(self.config).__name__}"
+            )
         self._systems: dict[str, tuple[HandObjectPlant, HandIK]] = {}
         self._hand_parameters: dict[tuple[int, float, float], HandParameters] = {}
 
@@ -557,33 +586,39 @@ class GraspPlanner:
             return self._hand_parameters[key]
         params = self.hand.parameters_for(n_fingers)
         params = replace(params, max_aperture=params.max_aperture * self.aperture_fraction)
-        min_spacing = max(params.min_spacing,
-                          2.0 * params.fingertip_radius + self.config.spacing_clearance)
-        params = replace(params, min_spacing=min_spacing,
-                         max_spacing=max(params.max_spacing, min_spacing))
+        min_spacing = max(
+            params.min_spacing, 2.0 * params.fingertip_radius + self.config.spacing_clearance
+        )
+        params = replace(
+            params, min_spacing=min_spacing, max_spacing=max(params.max_spacing, min_spacing)
+        )
         self._hand_parameters[key] = params
         return params
 
-    def _system(self, obj: GraspObject, scene: Scene | None = None,
-                deadline: float | None = None) -> tuple[HandObjectPlant, HandIK, float]:
+    def _system(
+        self, obj: GraspObject, scene: Scene | None = None, deadline: float | None = None
+    ) -> tuple[HandObjectPlant, HandIK, float]:
         """The plant and IK of ``obj`` in ``scene`` (built once per object and scene). The
         convex decomposition is stopped at ``deadline`` (perf_counter time;
         DecompositionTimeoutError)."""
         geometry = scene.in_object_frame() if scene is not None else None
         key = f"{obj.mesh_hash}:{obj.com.tobytes().hex()}:{obj.mass}"
         if geometry is not None:
-            key += ":" + geometry.planes.tobytes().hex() + "".join(
-                size.tobytes().hex() + X.tobytes().hex() for size, X in geometry.boxes)
+            key += (
+                ":"
+                + geometry.planes.tobytes().hex()
+                + "".join(size.tobytes().hex() + X.tobytes().hex() for size, X in geometry.boxes)
+            )
         if key in self._systems:
             system, ik = self._systems[key]
             return system, ik, 0.0
         start = time.perf_counter()
         if deadline is not None:
             # Decomposed first, within the budget; build_plant then finds it in the cache.
-            convex_pieces(obj.mesh, obj.mesh_hash or None,
-                          timeout=max(deadline - time.perf_counter(), 0.0))
-        system = build_plant(self.hand, obj, friction=self.config.pipeline.friction,
-                             scene=geometry)
+            convex_pieces(
+                obj.mesh, obj.mesh_hash or None, timeout=max(deadline - time.perf_counter(), 0.0)
+            )
+        system = build_plant(self.hand, obj, friction=self.config.pipeline.friction, scene=geometry)
         ik = HandIK(system, obj, self.config.ik)
         self._systems[key] = (system, ik)
         return system, ik, time.perf_counter() - start
@@ -618,7 +653,8 @@ class GraspPlanner:
         """
         if scene is not None and not isinstance(scene, Scene):
             raise InvalidParameterError(
-                f"scene must be a drake_grasp.scene.Scene or None, got {type(scene).__name__}")
+                f"scene must be a drake_grasp.scene.Scene or None, got {type(scene).__name__}"
+            )
         plan_start = time.perf_counter()
         budget = self.config.time_budget
         deadline = None if budget is None else plan_start + budget
@@ -639,22 +675,42 @@ class GraspPlanner:
         if refusal is not None:
             return self._refused(obj, n_fingers, num_grasps, seed, seconds, refusal, scene)
         start = time.perf_counter()
-        contacts = ContactPlanner(obj, hand_params, config.pipeline.replace(
-            max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2),
-            scene=geometry)
+        contacts = ContactPlanner(
+            obj,
+            hand_params,
+            config.pipeline.replace(
+                max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2
+            ),
+            scene=geometry,
+        )
         seconds["contacts"] = time.perf_counter() - start
         if _past(deadline):
-            return self._out_of_time_result(obj, n_fingers, num_grasps, seed, seconds,
-                                            plan_start, "the contact pipeline's regions")
+            return self._out_of_time_result(
+                obj,
+                n_fingers,
+                num_grasps,
+                seed,
+                seconds,
+                plan_start,
+                "the contact pipeline's regions",
+            )
         try:
             _, ik, plant_seconds = self._system(obj, scene, deadline)
         except DecompositionTimeoutError:
-            return self._out_of_time_result(obj, n_fingers, num_grasps, seed, seconds,
-                                            plan_start, "the object's convex decomposition")
+            return self._out_of_time_result(
+                obj,
+                n_fingers,
+                num_grasps,
+                seed,
+                seconds,
+                plan_start,
+                "the object's convex decomposition",
+            )
         seconds["plant"] = plant_seconds
         if _past(deadline):
-            return self._out_of_time_result(obj, n_fingers, num_grasps, seed, seconds,
-                                            plan_start, "the plant's construction")
+            return self._out_of_time_result(
+                obj, n_fingers, num_grasps, seed, seconds, plan_start, "the plant's construction"
+            )
 
         loads = self._loads(obj, scene)
         report = RefinementReport(coupled=bool(self.hand.couplings))
@@ -670,27 +726,72 @@ class GraspPlanner:
             contact_plan = contacts.plan(n_fingers, seed=seed, num_grasps=batch)
             seconds["contacts"] += time.perf_counter() - start
             report.candidates = len(contact_plan.grasps)
-            self._refine_in_order(obj, ik, loads, contact_plan.grasps[tried:], num_grasps,
-                                  report, accepted, refine_start, progress,
-                                  len(contact_plan.grasps), screen, deadline=deadline)
+            self._refine_in_order(
+                obj,
+                ik,
+                loads,
+                contact_plan.grasps[tried:],
+                num_grasps,
+                report,
+                accepted,
+                refine_start,
+                progress,
+                len(contact_plan.grasps),
+                screen,
+                deadline=deadline,
+            )
             tried = report.refined
-            if (len(accepted) >= num_grasps or report.budget_exhausted or report.stopped
-                    or len(contact_plan.grasps) < batch or batch >= config.max_candidates):
+            if (
+                len(accepted) >= num_grasps
+                or report.budget_exhausted
+                or report.stopped
+                or len(contact_plan.grasps) < batch
+                or batch >= config.max_candidates
+            ):
                 break
             batch = min(config.max_candidates, 4 * batch)
-        return self._result(obj, n_fingers, num_grasps, seed, report, accepted, seconds,
-                            refine_start, contact_plan.report, scene)
+        return self._result(
+            obj,
+            n_fingers,
+            num_grasps,
+            seed,
+            report,
+            accepted,
+            seconds,
+            refine_start,
+            contact_plan.report,
+            scene,
+        )
 
-    def _refused(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
-                 seconds: dict[str, float], reason: str, scene: Scene | None) -> PlanResult:
+    def _refused(
+        self,
+        obj: GraspObject,
+        n_fingers: int,
+        num_grasps: int,
+        seed: int,
+        seconds: dict[str, float],
+        reason: str,
+        scene: Scene | None,
+    ) -> PlanResult:
         """The answer for an object the fast "no" refused: no grasp, ``reason`` as the
         message."""
         report = RefinementReport(coupled=bool(self.hand.couplings), stopped=reason)
-        contacts = replace(PlanReport.for_given_candidates(obj, n_fingers, 0),
-                           message="The contact pipeline did not run: the object was "
-                           "refused before it (below).")
-        result = self._result(obj, n_fingers, num_grasps, seed, report, [], seconds,
-                              time.perf_counter(), contacts, scene)
+        contacts = replace(
+            PlanReport.for_given_candidates(obj, n_fingers, 0),
+            message="The contact pipeline did not run: the object was refused before it (below).",
+        )
+        result = self._result(
+            obj,
+            n_fingers,
+            num_grasps,
+            seed,
+            report,
+            [],
+            seconds,
+            time.perf_counter(),
+            contacts,
+            scene,
+        )
         result.refinement.message = f"No refined {n_fingers}-finger grasp: {reason}"
         return result
 
@@ -701,15 +802,30 @@ class GraspPlanner:
         if scene is None:
             return held_load_set(obj.mass, config.push_factor, torque_arm=config.torque_arm)
         down = scene.X_WO[:3, :3].T @ scene.gravity
-        return held_load_set(obj.mass, config.push_factor, g=float(np.linalg.norm(down)),
-                             torque_arm=config.torque_arm, down=down)
+        return held_load_set(
+            obj.mass,
+            config.push_factor,
+            g=float(np.linalg.norm(down)),
+            torque_arm=config.torque_arm,
+            down=down,
+        )
 
-    def _refine_in_order(self, obj: GraspObject, ik: HandIK, loads: Any,
-                         candidates: list[ContactGrasp], num_grasps: int,
-                         report: RefinementReport, accepted: list[_Refined],
-                         refine_start: float, progress: Callable[[int, int], None] | None,
-                         total: int, screen: Screen | None = None, *,
-                         deadline: float | None = None) -> None:
+    def _refine_in_order(
+        self,
+        obj: GraspObject,
+        ik: HandIK,
+        loads: Any,
+        candidates: list[ContactGrasp],
+        num_grasps: int,
+        report: RefinementReport,
+        accepted: list[_Refined],
+        refine_start: float,
+        progress: Callable[[int, int], None] | None,
+        total: int,
+        screen: Screen | None = None,
+        *,
+        deadline: float | None = None,
+    ) -> None:
         """Refine ``candidates`` in order into ``accepted`` until ``num_grasps`` are there or
         the time budget is spent (counted in ``report``): at ``deadline`` (perf_counter
         time), or ``time_budget`` after ``refine_start`` when no deadline is given.
@@ -740,44 +856,89 @@ class GraspPlanner:
                 if screen is not None and (stop := screen.should_stop(report, len(accepted))):
                     report.stopped = stop
                     break
-            if deadline is not None and time.perf_counter() > deadline and \
-                    len(accepted) < num_grasps:
+            if (
+                deadline is not None
+                and time.perf_counter() > deadline
+                and len(accepted) < num_grasps
+            ):
                 report.budget_exhausted = True
         finally:
             ik.deadline = None
 
-    def _early_result(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
-                      seconds: dict[str, float], message: str, stage: str, *,
-                      budget: bool = False) -> PlanResult:
+    def _early_result(
+        self,
+        obj: GraspObject,
+        n_fingers: int,
+        num_grasps: int,
+        seed: int,
+        seconds: dict[str, float],
+        message: str,
+        stage: str,
+        *,
+        budget: bool = False,
+    ) -> PlanResult:
         """The result of a plan that stopped in ``stage`` before refinement, ``message``
         saying why (``budget``: the time budget stopped it)."""
         report = RefinementReport(coupled=bool(self.hand.couplings), budget_exhausted=budget)
         contact_report = PlanReport.for_given_candidates(obj, n_fingers, 0, "refined")
         contact_report.message = f"not reached: the plan stopped at {stage}"
-        result = self._result(obj, n_fingers, num_grasps, seed, report, [], seconds,
-                              time.perf_counter(), contact_report)
+        result = self._result(
+            obj,
+            n_fingers,
+            num_grasps,
+            seed,
+            report,
+            [],
+            seconds,
+            time.perf_counter(),
+            contact_report,
+        )
         result.refinement.message = message
         return result
 
-    def _out_of_time_result(self, obj: GraspObject, n_fingers: int, num_grasps: int,
-                            seed: int, seconds: dict[str, float], plan_start: float,
-                            stage: str) -> PlanResult:
+    def _out_of_time_result(
+        self,
+        obj: GraspObject,
+        n_fingers: int,
+        num_grasps: int,
+        seed: int,
+        seconds: dict[str, float],
+        plan_start: float,
+        stage: str,
+    ) -> PlanResult:
         """The result of a plan whose time budget ran out in ``stage``, before refinement."""
         return self._early_result(
-            obj, n_fingers, num_grasps, seed, seconds,
+            obj,
+            n_fingers,
+            num_grasps,
+            seed,
+            seconds,
             f"No refined {n_fingers}-finger grasp: the time budget ran out during {stage} "
             f"({self.config.time_budget:g} s; stopped after "
             f"{time.perf_counter() - plan_start:.1f} s); give a larger time budget, or plan once "
-            "without one: the decomposition is cached when it finishes.", stage, budget=True)
+            "without one: the decomposition is cached when it finishes.",
+            stage,
+            budget=True,
+        )
 
-    def _result(self, obj: GraspObject, n_fingers: int, num_grasps: int, seed: int,
-                report: RefinementReport, accepted: list[_Refined],
-                seconds: dict[str, float], refine_start: float,
-                contact_report: PlanReport, scene: Scene | None = None) -> PlanResult:
+    def _result(
+        self,
+        obj: GraspObject,
+        n_fingers: int,
+        num_grasps: int,
+        seed: int,
+        report: RefinementReport,
+        accepted: list[_Refined],
+        seconds: dict[str, float],
+        refine_start: float,
+        contact_report: PlanReport,
+        scene: Scene | None = None,
+    ) -> PlanResult:
         """Rank the accepted grasps, finish the report and assemble the PlanResult."""
         for stage in ("ik", "wrench", "indices"):
-            seconds[stage] = sum(e.seconds.get(stage, 0.0) for e in accepted) + \
-                report.seconds.get(f"{stage}_failed", 0.0)
+            seconds[stage] = sum(e.seconds.get(stage, 0.0) for e in accepted) + report.seconds.get(
+                f"{stage}_failed", 0.0
+            )
         seconds["refinement"] = time.perf_counter() - refine_start
         report.seconds.update(seconds)
         grasps = _rank(accepted, self.hand)
@@ -798,27 +959,57 @@ class GraspPlanner:
             scene=scene,
         )
 
-    def refine(self, obj: GraspObject, candidates: list[ContactGrasp], n_fingers: int,
-               num_grasps: int, seed: int = 0,
-               progress: Callable[[int, int], None] | None = None,
-               contact_report: PlanReport | None = None) -> PlanResult:
+    def refine(
+        self,
+        obj: GraspObject,
+        candidates: list[ContactGrasp],
+        n_fingers: int,
+        num_grasps: int,
+        seed: int = 0,
+        progress: Callable[[int, int], None] | None = None,
+        contact_report: PlanReport | None = None,
+    ) -> PlanResult:
         """Refine given contact candidates (e.g. a baseline's) in order, with the same IK,
         wrench program, indices and final ranking as :meth:`plan`."""
         _, ik, plant_seconds = self._system(obj)
         loads = self._loads(obj, None)
-        report = RefinementReport(candidates=len(candidates),
-                                  coupled=bool(self.hand.couplings))
+        report = RefinementReport(candidates=len(candidates), coupled=bool(self.hand.couplings))
         accepted: list[_Refined] = []
         start = time.perf_counter()
-        self._refine_in_order(obj, ik, loads, list(candidates), num_grasps, report, accepted,
-                              start, progress, len(candidates))
+        self._refine_in_order(
+            obj,
+            ik,
+            loads,
+            list(candidates),
+            num_grasps,
+            report,
+            accepted,
+            start,
+            progress,
+            len(candidates),
+        )
         if contact_report is None:
             contact_report = PlanReport.for_given_candidates(obj, n_fingers, len(candidates))
-        return self._result(obj, n_fingers, num_grasps, seed, report, accepted,
-                            {"plant": plant_seconds}, start, contact_report)
+        return self._result(
+            obj,
+            n_fingers,
+            num_grasps,
+            seed,
+            report,
+            accepted,
+            {"plant": plant_seconds},
+            start,
+            contact_report,
+        )
 
-    def _refine(self, obj: GraspObject, ik: HandIK, candidate: ContactGrasp, loads: Any,
-                report: RefinementReport) -> _Refined | None:
+    def _refine(
+        self,
+        obj: GraspObject,
+        ik: HandIK,
+        candidate: ContactGrasp,
+        loads: Any,
+        report: RefinementReport,
+    ) -> _Refined | None:
         config = self.config
         start = time.perf_counter()
         solution: IKResult = ik.solve(candidate)
@@ -830,8 +1021,12 @@ class GraspPlanner:
             return None
         start = time.perf_counter()
         wrench = optimize_contact_forces(
-            solution.contact_points, solution.contact_normals, obj.mass, obj.com,
-            config.pipeline.friction, loads=loads,
+            solution.contact_points,
+            solution.contact_normals,
+            obj.mass,
+            obj.com,
+            config.pipeline.friction,
+            loads=loads,
             torsional_friction=config.pipeline.torsional_friction,
             max_normal_force=config.max_finger_force,
         )
@@ -839,8 +1034,9 @@ class GraspPlanner:
         if not wrench.feasible:
             report.wrench_failed += 1
             report.wrench_failures.append(f"candidate {candidate.rank}: {wrench.reason}")
-            report.seconds["wrench_failed"] = report.seconds.get("wrench_failed", 0.0) + \
-                wrench_seconds
+            report.seconds["wrench_failed"] = (
+                report.seconds.get("wrench_failed", 0.0) + wrench_seconds
+            )
             report.seconds["ik_failed"] = report.seconds.get("ik_failed", 0.0) + ik_seconds
             return None
         start = time.perf_counter()
@@ -854,20 +1050,37 @@ class GraspPlanner:
         worst = np.max(np.abs(torques), axis=0)
         limits = self.hand.effort_limits[independent]
         effort = np.where(np.isfinite(limits) & (limits > 0), limits, np.inf)
-        actuated_names = [n for n, free in zip(self.hand.joint_names, independent, strict=True)
-                          if free]
+        actuated_names = [
+            n for n, free in zip(self.hand.joint_names, independent, strict=True) if free
+        ]
         epsilon = force_closure_epsilon(
-            solution.contact_points, solution.contact_normals, obj.com,
-            obj.characteristic_length, config.pipeline.friction, config.pipeline.cone_edges,
-            config.pipeline.torsional_friction)
+            solution.contact_points,
+            solution.contact_normals,
+            obj.com,
+            obj.characteristic_length,
+            config.pipeline.friction,
+            config.pipeline.cone_edges,
+            config.pipeline.torsional_friction,
+        )
         squeeze = balanced_squeeze(
-            solution.contact_points, solution.contact_normals, obj.com,
-            squeeze_to_hold(obj.mass, len(solution.fingers), config.pipeline.friction,
-                            config.push_factor, config.squeeze_safety,
-                            wrench.finger_max_normal_force),
-            config.pipeline.friction)
-        squeeze_torques = (np.abs(B.T @ joint_torques(indices.jacobians, squeeze))
-                           if squeeze is not None else np.zeros_like(worst))
+            solution.contact_points,
+            solution.contact_normals,
+            obj.com,
+            squeeze_to_hold(
+                obj.mass,
+                len(solution.fingers),
+                config.pipeline.friction,
+                config.push_factor,
+                config.squeeze_safety,
+                wrench.finger_max_normal_force,
+            ),
+            config.pipeline.friction,
+        )
+        squeeze_torques = (
+            np.abs(B.T @ joint_torques(indices.jacobians, squeeze))
+            if squeeze is not None
+            else np.zeros_like(worst)
+        )
         ratio = float(max(np.max(worst / effort), np.max(squeeze_torques / effort)))
         if config.max_torque_ratio is not None and ratio > config.max_torque_ratio:
             if np.max(squeeze_torques / effort) >= np.max(worst / effort):
@@ -881,35 +1094,55 @@ class GraspPlanner:
             report.torque_failures.append(
                 f"candidate {candidate.rank}: {actuated_names[joint]} needs "
                 f"{need:.2f} N m {case}, more than {config.max_torque_ratio:.0%} of its "
-                f"{effort[joint]:.2f} N m limit")
+                f"{effort[joint]:.2f} N m limit"
+            )
             for stage, value in (("ik", ik_seconds), ("wrench", wrench_seconds)):
-                report.seconds[f"{stage}_failed"] = report.seconds.get(f"{stage}_failed",
-                                                                       0.0) + value
+                report.seconds[f"{stage}_failed"] = (
+                    report.seconds.get(f"{stage}_failed", 0.0) + value
+                )
             return None
         approach = None
         if config.approach is not None:
             approach_start = time.perf_counter()
-            approach = plan_approach(ik.system, solution.joint_positions, solution.X_W_root,
-                                     solution.X_W_palm, solution.fingers,
-                                     solution.contact_points, solution.contact_normals,
-                                     config.approach)
-            report.seconds["approach"] = report.seconds.get("approach", 0.0) + \
-                time.perf_counter() - approach_start
+            approach = plan_approach(
+                ik.system,
+                solution.joint_positions,
+                solution.X_W_root,
+                solution.X_W_palm,
+                solution.fingers,
+                solution.contact_points,
+                solution.contact_normals,
+                config.approach,
+            )
+            report.seconds["approach"] = (
+                report.seconds.get("approach", 0.0) + time.perf_counter() - approach_start
+            )
             if not approach.ok:
                 report.approach_rejected += 1
                 report.approach_failures.append(f"candidate {candidate.rank}: {approach.reason}")
                 for stage, value in (("ik", ik_seconds), ("wrench", wrench_seconds)):
-                    report.seconds[f"{stage}_failed"] = report.seconds.get(
-                        f"{stage}_failed", 0.0) + value
+                    report.seconds[f"{stage}_failed"] = (
+                        report.seconds.get(f"{stage}_failed", 0.0) + value
+                    )
                 return None
         down = wrench.labels.index("gravity -z") if "gravity -z" in wrench.labels else 0
         return _Refined(
-            solution=solution, wrench=wrench, indices=indices, candidate=candidate,
-            torques=np.max(np.abs(per_joint), axis=0), torque_ratio=ratio,
+            solution=solution,
+            wrench=wrench,
+            indices=indices,
+            candidate=candidate,
+            torques=np.max(np.abs(per_joint), axis=0),
+            torque_ratio=ratio,
             squeeze=squeeze if squeeze is not None else np.zeros((len(solution.fingers), 3)),
-            epsilon=epsilon, gravity_case=down, approach=approach,
-            seconds={"ik": ik_seconds, "wrench": wrench_seconds,
-                     "indices": time.perf_counter() - start})
+            epsilon=epsilon,
+            gravity_case=down,
+            approach=approach,
+            seconds={
+                "ik": ik_seconds,
+                "wrench": wrench_seconds,
+                "indices": time.perf_counter() - start,
+            },
+        )
 
 
 def _past(deadline: float | None) -> bool:
@@ -939,25 +1172,45 @@ def _rank(entries: list[_Refined], hand: HandDescription) -> list[RefinedGrasp]:
     for rank, i in enumerate(order):
         e = entries[i]
         s, w, k = e.solution, e.wrench, e.indices
-        grasps.append(RefinedGrasp(
-            rank=rank, fingers=s.fingers, joint_names=hand.joint_names,
-            joint_positions=s.joint_positions, X_W_root=s.X_W_root, X_W_palm=s.X_W_palm, q=s.q,
-            contact_points=s.contact_points, contact_normals=s.contact_normals,
-            sphere_centers=s.sphere_centers, contact_residuals=s.contact_residuals,
-            pad_angles_deg=s.pad_angles_deg, max_penetration=s.max_penetration,
-            min_clearance=s.min_clearance, forces=w.forces[e.gravity_case],
-            load_labels=w.labels, load_forces=w.forces, squeeze_forces=e.squeeze,
-            max_normal_force=w.max_normal_force,
-            finger_max_normal_force=w.finger_max_normal_force,
-            wrench_margin=float(w.margin or 0.0), joint_torques=e.torques,
-            torque_ratio=e.torque_ratio, epsilon=e.epsilon,
-            manipulability=k.manipulability, joint_limit_index=k.joint_limit_index,
-            score=float(score[i]), contact=e.candidate, ik_solver=s.solver,
-            ik_attempts=s.attempts, seconds=e.seconds,
-            pregrasp_joint_positions=(e.approach.pregrasp_joint_positions if e.approach
-                                      else np.zeros(0)),
-            approach=e.approach.waypoints if e.approach else np.zeros((0, 4, 4)),
-        ))
+        grasps.append(
+            RefinedGrasp(
+                rank=rank,
+                fingers=s.fingers,
+                joint_names=hand.joint_names,
+                joint_positions=s.joint_positions,
+                X_W_root=s.X_W_root,
+                X_W_palm=s.X_W_palm,
+                q=s.q,
+                contact_points=s.contact_points,
+                contact_normals=s.contact_normals,
+                sphere_centers=s.sphere_centers,
+                contact_residuals=s.contact_residuals,
+                pad_angles_deg=s.pad_angles_deg,
+                max_penetration=s.max_penetration,
+                min_clearance=s.min_clearance,
+                forces=w.forces[e.gravity_case],
+                load_labels=w.labels,
+                load_forces=w.forces,
+                squeeze_forces=e.squeeze,
+                max_normal_force=w.max_normal_force,
+                finger_max_normal_force=w.finger_max_normal_force,
+                wrench_margin=float(w.margin or 0.0),
+                joint_torques=e.torques,
+                torque_ratio=e.torque_ratio,
+                epsilon=e.epsilon,
+                manipulability=k.manipulability,
+                joint_limit_index=k.joint_limit_index,
+                score=float(score[i]),
+                contact=e.candidate,
+                ik_solver=s.solver,
+                ik_attempts=s.attempts,
+                seconds=e.seconds,
+                pregrasp_joint_positions=(
+                    e.approach.pregrasp_joint_positions if e.approach else np.zeros(0)
+                ),
+                approach=e.approach.waypoints if e.approach else np.zeros((0, 4, 4)),
+            )
+        )
     return grasps
 
 
@@ -967,38 +1220,56 @@ def _with_closing_postures(ik: HandIK, grasps: list[RefinedGrasp]) -> list[Refin
     out = []
     for g in grasps:
         closing = closing_postures(ik, g)
-        out.append(replace(g, ik_pregrasp_joint_positions=closing.pregrasp,
-                           squeeze_joint_positions=closing.squeeze,
-                           closing_offsets=closing.offsets))
+        out.append(
+            replace(
+                g,
+                ik_pregrasp_joint_positions=closing.pregrasp,
+                squeeze_joint_positions=closing.squeeze,
+                closing_offsets=closing.offsets,
+            )
+        )
     return out
 
 
 def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int) -> str:
     if report.candidates == 0:
         return f"No refined {n}-finger grasp: the contact pipeline found none. {contacts.message}"
-    text = (f"Refined {report.refined} of {report.candidates} candidates: {report.accepted} "
-            f"accepted, {report.ik_failed} failed inverse kinematics, {report.wrench_failed} "
-            "failed the contact-wrench optimization")
+    text = (
+        f"Refined {report.refined} of {report.candidates} candidates: {report.accepted} "
+        f"accepted, {report.ik_failed} failed inverse kinematics, {report.wrench_failed} "
+        "failed the contact-wrench optimization"
+    )
     if report.torque_rejected:
-        text += (f", {report.torque_rejected} need more joint torque than the hand's effort "
-                 "limits to hold the design loads")
+        text += (
+            f", {report.torque_rejected} need more joint torque than the hand's effort "
+            "limits to hold the design loads"
+        )
     if report.torque_limited:
         text += f"; {report.torque_limited} need more joint torque than the hand's limits"
     if report.approach_rejected:
-        text += (f", {report.approach_rejected} have no collision-free approach (pre-grasp, "
-                 "approach along the palm axis, closing)")
+        text += (
+            f", {report.approach_rejected} have no collision-free approach (pre-grasp, "
+            "approach along the palm axis, closing)"
+        )
     if report.screened:
-        text += (f", {report.screened} are out of the fingers' reach (skipped before IK; "
-                 f"first: {report.screen_failures[0]})")
+        text += (
+            f", {report.screened} are out of the fingers' reach (skipped before IK; "
+            f"first: {report.screen_failures[0]})"
+        )
     text += "."
     if report.stopped:
         text += f" {report.stopped}"
-    unreachable = [f for f in report.ik_failures if "with collision constraints" not in f
-                   and "without collision constraints" in f]
+    unreachable = [
+        f
+        for f in report.ik_failures
+        if "with collision constraints" not in f and "without collision constraints" in f
+    ]
     if unreachable:
-        text += (f" {len(unreachable)} of the IK failures are unreachable even with collisions "
-                 "ignored: the fingertips cannot be put on those contacts with the hand's "
-                 "joint limits" + (" and joint couplings" if report.coupled else "") + ".")
+        text += (
+            f" {len(unreachable)} of the IK failures are unreachable even with collisions "
+            "ignored: the fingertips cannot be put on those contacts with the hand's "
+            "joint limits" + (" and joint couplings" if report.coupled else "") + "."
+        )
     if report.accepted < wanted:
         if report.budget_exhausted:
             text += " The time budget ran out."
@@ -1015,17 +1286,28 @@ def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int
 
 def _object_info(obj: GraspObject) -> dict:
     source = str(Path(obj.source).resolve()) if obj.source else None
-    return {"name": obj.name, "source": source, "mass": obj.mass, "com": obj.com.tolist(),
-            "com_is_override": obj.com_is_override, "inertia": obj.inertia.tolist(),
-            "mass_method": obj.mass_method, "watertight": obj.watertight,
-            "extents": obj.extents.tolist(), "mesh_hash": obj.mesh_hash}
+    return {
+        "name": obj.name,
+        "source": source,
+        "mass": obj.mass,
+        "com": obj.com.tolist(),
+        "com_is_override": obj.com_is_override,
+        "inertia": obj.inertia.tolist(),
+        "mass_method": obj.mass_method,
+        "watertight": obj.watertight,
+        "extents": obj.extents.tolist(),
+        "mesh_hash": obj.mesh_hash,
+    }
 
 
 def _hand_info(hand: HandDescription, params: HandParameters) -> dict:
-    return {"model_path": str(Path(hand.model_path).resolve()), "model_name": hand.model_name,
-            "fingers": list(hand.finger_names), "joint_names": list(hand.joint_names),
-            "root_body": hand.root_body, "palm_body": hand.palm_body,
-            "floating_base_joint": hand.floating_base_joint,
-            "parameters": params.to_dict()}
-
-
+    return {
+        "model_path": str(Path(hand.model_path).resolve()),
+        "model_name": hand.model_name,
+        "fingers": list(hand.finger_names),
+        "joint_names": list(hand.joint_names),
+        "root_body": hand.root_body,
+        "palm_body": hand.palm_body,
+        "floating_base_joint": hand.floating_base_joint,
+        "parameters": params.to_dict(),
+    }

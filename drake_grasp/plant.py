@@ -97,8 +97,9 @@ class HandObjectPlant:
         context = self.diagram.CreateDefaultContext()
         return context, self.plant.GetMyMutableContextFromRoot(context)
 
-    def set_hand_posture(self, plant_context: Any, joints: np.ndarray,
-                         X_WPalm: np.ndarray | None = None) -> None:
+    def set_hand_posture(
+        self, plant_context: Any, joints: np.ndarray, X_WPalm: np.ndarray | None = None
+    ) -> None:
         """Set the hand's joints (in ``hand.joint_names`` order) and, if given, the pose of its
         root body in the world (4x4)."""
         from pydrake.math import RigidTransform
@@ -130,20 +131,27 @@ def _resolution_hint(shape: Any) -> float:
     return 0.005
 
 
-def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0.0,
-                friction: float = 0.5, object_free: bool = False,
-                X_WO: np.ndarray | None = None,
-                decomposition: DecompositionParameters | None = None,
-                include_true_mesh: bool = True, gravity: bool = True,
-                use_cache: bool = True,
-                gain_angle: float = DEFAULT_GAIN_ANGLE,
-                override_gains: bool = False,
-                hydroelastic_tips: bool = False,
-                tip_hydroelastic_modulus: float = 1.0e6,
-                tip_dissipation: float = 5.0,
-                scene: SceneGeometry | None = None,
-                driven_base: np.ndarray | None = None,
-                driven_base_bandwidth: float = DRIVEN_BASE_BANDWIDTH) -> HandObjectPlant:
+def build_plant(
+    hand: HandDescription,
+    obj: GraspObject,
+    *,
+    time_step: float = 0.0,
+    friction: float = 0.5,
+    object_free: bool = False,
+    X_WO: np.ndarray | None = None,
+    decomposition: DecompositionParameters | None = None,
+    include_true_mesh: bool = True,
+    gravity: bool = True,
+    use_cache: bool = True,
+    gain_angle: float = DEFAULT_GAIN_ANGLE,
+    override_gains: bool = False,
+    hydroelastic_tips: bool = False,
+    tip_hydroelastic_modulus: float = 1.0e6,
+    tip_dissipation: float = 5.0,
+    scene: SceneGeometry | None = None,
+    driven_base: np.ndarray | None = None,
+    driven_base_bandwidth: float = DRIVEN_BASE_BANDWIDTH,
+) -> HandObjectPlant:
     """Build the MultibodyPlant + SceneGraph diagram of ``hand`` and ``obj``.
 
     Args:
@@ -198,22 +206,33 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, float(time_step))
     if time_step > 0:
         plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)
-    hand_instance = add_hand_to_plant(plant, hand.parse_path, hand.model_facts,
-                                      model_path=hand.model_path)
+    hand_instance = add_hand_to_plant(
+        plant, hand.parse_path, hand.model_facts, model_path=hand.model_path
+    )
     base_instance = None
     if driven_base is not None:
         if not time_step > 0:
             raise InvalidParameterError("a driven base needs a discrete plant (time_step > 0)")
-        base_instance = _add_driven_base(plant, hand, hand_instance, np.asarray(driven_base),
-                                         driven_base_bandwidth)
-    tip_bodies = {hand.finger(f).tip_body for f in hand.finger_names} \
-        if hydroelastic_tips else set()
-    _set_hand_contact_properties(plant, scene_graph, hand_instance, friction, tip_bodies,
-                                 tip_hydroelastic_modulus, tip_dissipation)
+        base_instance = _add_driven_base(
+            plant, hand, hand_instance, np.asarray(driven_base), driven_base_bandwidth
+        )
+    tip_bodies = (
+        {hand.finger(f).tip_body for f in hand.finger_names} if hydroelastic_tips else set()
+    )
+    _set_hand_contact_properties(
+        plant,
+        scene_graph,
+        hand_instance,
+        friction,
+        tip_bodies,
+        tip_hydroelastic_modulus,
+        tip_dissipation,
+    )
     if time_step > 0:  # continuous plants ignore PD gains
         notes += _set_default_gains(plant, hand_instance, gain_angle, override_gains)
-    added = _add_object(plant, obj, friction, decomposition, use_cache, include_true_mesh,
-                        hydroelastic_tips)
+    added = _add_object(
+        plant, obj, friction, decomposition, use_cache, include_true_mesh, hydroelastic_tips
+    )
     scene_ids = _add_scene(plant, scene, friction) if scene is not None else ()
     if object_free:
         plant.SetDefaultFloatingBaseBodyPose(added.body, X)
@@ -227,23 +246,39 @@ def build_plant(hand: HandDescription, obj: GraspObject, *, time_step: float = 0
         _filter_against_everything(scene_graph, added.mesh_geometry)
     diagram = builder.Build()
     return HandObjectPlant(
-        diagram=diagram, plant=plant, scene_graph=scene_graph, hand=hand,
-        hand_instance=hand_instance, object_instance=added.instance, object_body=added.body,
-        piece_geometries=added.piece_geometries, mesh_geometry=added.mesh_geometry,
+        diagram=diagram,
+        plant=plant,
+        scene_graph=scene_graph,
+        hand=hand,
+        hand_instance=hand_instance,
+        object_instance=added.instance,
+        object_body=added.body,
+        piece_geometries=added.piece_geometries,
+        mesh_geometry=added.mesh_geometry,
         fingertip_geometries=_fingertip_geometries(plant, hand, hand_instance),
-        decomposition=added.decomposition, scene_geometries=scene_ids,
+        decomposition=added.decomposition,
+        scene_geometries=scene_ids,
         hand_position_indices=np.array(
             [plant.GetJointByName(n, hand_instance).position_start() for n in hand.joint_names],
-            dtype=int),
+            dtype=int,
+        ),
         floating_base_position_start=_floating_base_start(plant, hand_instance),
-        time_step=float(time_step), object_free=object_free, notes=tuple(notes),
+        time_step=float(time_step),
+        object_free=object_free,
+        notes=tuple(notes),
         base_instance=base_instance,
     )
 
 
-def _set_hand_contact_properties(plant: Any, scene_graph: Any, hand_instance: Any,
-                                 friction: float, tip_bodies: set[str], modulus: float,
-                                 dissipation: float) -> None:
+def _set_hand_contact_properties(
+    plant: Any,
+    scene_graph: Any,
+    hand_instance: Any,
+    friction: float,
+    tip_bodies: set[str],
+    modulus: float,
+    dissipation: float,
+) -> None:
     """Coulomb friction ``friction`` on every hand collision geometry; the bodies named in
     ``tip_bodies`` become compliant hydroelastic (modulus, Hunt-Crossley dissipation)."""
     from pydrake.geometry import AddCompliantHydroelasticProperties, ProximityProperties, RoleAssign
@@ -263,21 +298,25 @@ def _set_hand_contact_properties(plant: Any, scene_graph: Any, hand_instance: An
             if body.name() in tip_bodies:
                 # The whole tip body is compliant: a rigid phalanx next to a soft sphere
                 # would take over the load as soon as the pad compresses.
-                for group, key in (("hydroelastic", "resolution_hint"),
-                                   ("hydroelastic", "hydroelastic_modulus"),
-                                   ("hydroelastic", "compliance_type"),
-                                   ("hydroelastic", "slab_thickness"),
-                                   ("material", "hunt_crossley_dissipation")):
+                for group, key in (
+                    ("hydroelastic", "resolution_hint"),
+                    ("hydroelastic", "hydroelastic_modulus"),
+                    ("hydroelastic", "compliance_type"),
+                    ("hydroelastic", "slab_thickness"),
+                    ("material", "hunt_crossley_dissipation"),
+                ):
                     if props.HasProperty(group, key):
                         props.RemoveProperty(group, key)
-                AddCompliantHydroelasticProperties(_resolution_hint(inspector.GetShape(gid)),
-                                                   float(modulus), props)
+                AddCompliantHydroelasticProperties(
+                    _resolution_hint(inspector.GetShape(gid)), float(modulus), props
+                )
                 props.AddProperty("material", "hunt_crossley_dissipation", float(dissipation))
             scene_graph.AssignRole(source, gid, props, RoleAssign.kReplace)
 
 
-def compliant_contact_depth(inspector: Any, geometry: Any, direction_G: np.ndarray,
-                            force: float, max_depth: float = 0.01) -> float:
+def compliant_contact_depth(
+    inspector: Any, geometry: Any, direction_G: np.ndarray, force: float, max_depth: float = 0.01
+) -> float:
     """How deep (m) a rigid plane must press into the compliant hydroelastic geometry
     ``geometry`` (a GeometryId of ``inspector``'s SceneGraph with compliant hydroelastic
     properties), moving along ``-direction_G`` (the geometry's frame G: the plane's normal points
@@ -315,11 +354,13 @@ def compliant_contact_depth(inspector: Any, geometry: Any, direction_G: np.ndarr
     source = scene_graph.RegisterSource("compliant_contact_depth")
     tip_frame = scene_graph.RegisterFrame(source, GeometryFrame("tip"))
     plane_frame = scene_graph.RegisterFrame(source, GeometryFrame("plane"))
-    tip = scene_graph.RegisterGeometry(source, tip_frame,
-                                       GeometryInstance(RigidTransform(), shape.Clone(), "tip"))
+    tip = scene_graph.RegisterGeometry(
+        source, tip_frame, GeometryInstance(RigidTransform(), shape.Clone(), "tip")
+    )
     scene_graph.AssignRole(source, tip, ProximityProperties(props))
-    plane = scene_graph.RegisterGeometry(source, plane_frame,
-                                         GeometryInstance(RigidTransform(), HalfSpace(), "plane"))
+    plane = scene_graph.RegisterGeometry(
+        source, plane_frame, GeometryInstance(RigidTransform(), HalfSpace(), "plane")
+    )
     rigid = ProximityProperties()
     AddRigidHydroelasticProperties(rigid)
     scene_graph.AssignRole(source, plane, rigid)
@@ -338,7 +379,8 @@ def compliant_contact_depth(inspector: Any, geometry: Any, direction_G: np.ndarr
             mesh, pressure = surface.poly_mesh_W(), surface.poly_e_MN()
             for face in range(mesh.num_faces()):
                 total += mesh.area(face) * pressure.EvaluateCartesian(
-                    face, mesh.element_centroid(face))
+                    face, mesh.element_centroid(face)
+                )
         return total
 
     if pushed_back(max_depth) < force:
@@ -358,8 +400,7 @@ def _support_vertices(shape: Any) -> np.ndarray:
 
     if isinstance(shape, Box):
         half = 0.5 * np.array([shape.width(), shape.depth(), shape.height()])
-        return np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
-                        ) * half
+        return np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
     sphere = trimesh.creation.icosphere(subdivisions=4).vertices
     if isinstance(shape, Sphere):
         return sphere * shape.radius()
@@ -378,8 +419,9 @@ def _support_vertices(shape: Any) -> np.ndarray:
     return np.array([hull.vertex(i) for i in range(hull.num_vertices())])
 
 
-def _set_default_gains(plant: Any, hand_instance: Any, gain_angle: float,
-                       override_gains: bool) -> list[str]:
+def _set_default_gains(
+    plant: Any, hand_instance: Any, gain_angle: float, override_gains: bool
+) -> list[str]:
     """PD gains p = effort / error, d = 0.01 p for the hand's actuators that have none (all of
     them with ``override_gains``); the error is ``gain_angle`` (rad), or a tenth of it read as
     metres for a prismatic joint. Returns one note per actuator set."""
@@ -390,8 +432,9 @@ def _set_default_gains(plant: Any, hand_instance: Any, gain_angle: float,
     # filter the full list.
     for index in plant.GetJointActuatorIndices():
         actuator = plant.get_joint_actuator(index)
-        if actuator.model_instance() != hand_instance or (actuator.has_controller()
-                                                           and not override_gains):
+        if actuator.model_instance() != hand_instance or (
+            actuator.has_controller() and not override_gains
+        ):
             continue
         effort = actuator.effort_limit()
         # A prismatic joint (a gripper's jaw) reaches full effort at a tenth of the angle
@@ -413,9 +456,15 @@ class _AddedObject:
     decomposition: ConvexDecomposition
 
 
-def _add_object(plant: Any, obj: GraspObject, friction: float,
-                decomposition: DecompositionParameters | None, use_cache: bool,
-                include_true_mesh: bool, hydroelastic: bool) -> _AddedObject:
+def _add_object(
+    plant: Any,
+    obj: GraspObject,
+    friction: float,
+    decomposition: DecompositionParameters | None,
+    use_cache: bool,
+    include_true_mesh: bool,
+    hydroelastic: bool,
+) -> _AddedObject:
     """The object as one rigid body with its mass properties: its convex pieces as collision
     geometry (rigid hydroelastic when ``hydroelastic``), the true mesh as visual geometry
     and, with ``include_true_mesh``, as a proximity geometry for point queries."""
@@ -436,9 +485,12 @@ def _add_object(plant: Any, obj: GraspObject, friction: float,
     instance = plant.AddModelInstance(f"object_{name}")
     inertia = np.asarray(obj.inertia, float)
     spatial = SpatialInertia.MakeFromCentralInertia(
-        float(obj.mass), np.asarray(obj.com, float),
-        RotationalInertia(inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1],
-                          inertia[0, 2], inertia[1, 2]))
+        float(obj.mass),
+        np.asarray(obj.com, float),
+        RotationalInertia(
+            inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]
+        ),
+    )
     body = plant.AddRigidBody(name, instance, spatial)
     pieces = convex_pieces(obj.mesh, obj.mesh_hash or None, decomposition, use_cache=use_cache)
     piece_ids = []
@@ -448,17 +500,23 @@ def _add_object(plant: Any, obj: GraspObject, friction: float,
         props.AddProperty("material", "coulomb_friction", coulomb)
         if hydroelastic:
             AddRigidHydroelasticProperties(props)
-        piece_ids.append(plant.RegisterCollisionGeometry(body, RigidTransform(), shape,
-                                                         f"{name}_piece_{k}", props))
-    obj_text = trimesh.exchange.obj.export_obj(obj.mesh, include_normals=False,
-                                               include_color=False, include_texture=False)
+        piece_ids.append(
+            plant.RegisterCollisionGeometry(
+                body, RigidTransform(), shape, f"{name}_piece_{k}", props
+            )
+        )
+    obj_text = trimesh.exchange.obj.export_obj(
+        obj.mesh, include_normals=False, include_color=False, include_texture=False
+    )
     in_memory = InMemoryMesh(mesh_file=MemoryFile(obj_text, ".obj", f"{name}.obj"))
-    plant.RegisterVisualGeometry(body, RigidTransform(), Mesh(in_memory), f"{name}_visual",
-                                 np.array([0.55, 0.62, 0.75, 1.0]))
+    plant.RegisterVisualGeometry(
+        body, RigidTransform(), Mesh(in_memory), f"{name}_visual", np.array([0.55, 0.62, 0.75, 1.0])
+    )
     mesh_id = None
     if include_true_mesh:
-        mesh_id = plant.RegisterCollisionGeometry(body, RigidTransform(), Mesh(in_memory),
-                                                  f"{name}_mesh", coulomb)
+        mesh_id = plant.RegisterCollisionGeometry(
+            body, RigidTransform(), Mesh(in_memory), f"{name}_mesh", coulomb
+        )
     return _AddedObject(instance, body, tuple(piece_ids), mesh_id, pieces)
 
 
@@ -472,13 +530,17 @@ def _add_scene(plant: Any, scene: SceneGeometry, friction: float) -> tuple[Any, 
     world = plant.world_body()
     coulomb = CoulombFriction(float(friction), float(friction))
     shapes = []
-    for k, (normal, offset) in enumerate(zip(scene.planes[:, :3], scene.planes[:, 3],
-                                             strict=True)):
+    for k, (normal, offset) in enumerate(zip(scene.planes[:, :3], scene.planes[:, 3], strict=True)):
         n = normal / np.linalg.norm(normal)
         size = np.array(TABLE_BOX_SIZE, float)
         centre = n * offset - n * size[2] / 2.0
-        shapes.append((f"scene_plane_{k}", size,
-                       RigidTransform(RotationMatrix.MakeFromOneVector(n, 2), centre)))
+        shapes.append(
+            (
+                f"scene_plane_{k}",
+                size,
+                RigidTransform(RotationMatrix.MakeFromOneVector(n, 2), centre),
+            )
+        )
     for k, (size, X_FB) in enumerate(scene.boxes):
         shapes.append((f"scene_box_{k}", np.asarray(size, float), RigidTransform(X_FB)))
     ids = []
@@ -487,13 +549,15 @@ def _add_scene(plant: Any, scene: SceneGeometry, friction: float) -> tuple[Any, 
         props = ProximityProperties()
         props.AddProperty("material", "coulomb_friction", coulomb)
         ids.append(plant.RegisterCollisionGeometry(world, X, box, name, props))
-        plant.RegisterVisualGeometry(world, X, box, f"{name}_visual",
-                                     np.array([0.6, 0.5, 0.4, 0.6]))
+        plant.RegisterVisualGeometry(
+            world, X, box, f"{name}_visual", np.array([0.6, 0.5, 0.4, 0.6])
+        )
     return tuple(ids)
 
 
-def _add_driven_base(plant: Any, hand: HandDescription, hand_instance: Any, X_WF: np.ndarray,
-                     bandwidth: float) -> Any:
+def _add_driven_base(
+    plant: Any, hand: HandDescription, hand_instance: Any, X_WF: np.ndarray, bandwidth: float
+) -> Any:
     """Replace the hand's free floating joint by a driven base (``build_plant``'s
     ``driven_base``) and return its model instance. Why joints and not a force on the root:
     Drake's discrete SAP solver treats a PD-controlled actuator implicitly (stable at any
@@ -514,13 +578,14 @@ def _add_driven_base(plant: Any, hand: HandDescription, hand_instance: Any, X_WF
     mass = sum(plant.get_body(i).default_mass() for i in plant.GetBodyIndices(hand_instance))
     instance = plant.AddModelInstance(DRIVEN_BASE_INSTANCE)
     # Light links between the joints (the hand outboard carries the inertia).
-    tiny = SpatialInertia.MakeFromCentralInertia(1e-3, np.zeros(3),
-                                                 RotationalInertia(1e-7, 1e-7, 1e-7))
+    tiny = SpatialInertia.MakeFromCentralInertia(
+        1e-3, np.zeros(3), RotationalInertia(1e-7, 1e-7, 1e-7)
+    )
     X_WF = RigidTransform(np.asarray(X_WF, float))
     parent = plant.world_frame()
     X_PF = RigidTransform(X_WF.translation())  # the translations start at F's origin
     omega = 2.0 * np.pi * float(bandwidth)
-    kp, kd = mass * omega ** 2, 2.0 * mass * omega
+    kp, kd = mass * omega**2, 2.0 * mass * omega
     axes = np.eye(3)
     for k, name in enumerate(DRIVEN_BASE_JOINTS):
         body = plant.AddRigidBody(f"{name}_link", instance, tiny)
@@ -529,9 +594,10 @@ def _add_driven_base(plant: Any, hand: HandDescription, hand_instance: Any, X_WF
             joint = plant.AddJoint(PrismaticJoint(name, frame, body.body_frame(), axes[k]))
             gains = PdControllerGains(p=kp, d=kd)
         else:
-            joint = plant.AddJoint(RevoluteJoint(name, frame, body.body_frame(),
-                                                 axes[5 - k]))  # z, y, x
-            scale = DRIVEN_BASE_LENGTH ** 2
+            joint = plant.AddJoint(
+                RevoluteJoint(name, frame, body.body_frame(), axes[5 - k])
+            )  # z, y, x
+            scale = DRIVEN_BASE_LENGTH**2
             gains = PdControllerGains(p=kp * scale, d=kd * scale)
         plant.AddJointActuator(f"{name}_actuator", joint).set_controller_gains(gains)
         parent = body.body_frame()
@@ -554,17 +620,24 @@ def _filter_against_everything(scene_graph: Any, geometry: Any) -> None:
     from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, Role
 
     inspector = scene_graph.model_inspector()
-    everything = GeometrySet(list(inspector.GetGeometryIds(GeometrySet(
-        inspector.GetAllGeometryIds()), Role.kProximity)))
+    everything = GeometrySet(
+        list(inspector.GetGeometryIds(GeometrySet(inspector.GetAllGeometryIds()), Role.kProximity))
+    )
     scene_graph.collision_filter_manager().Apply(
-        CollisionFilterDeclaration().ExcludeBetween(GeometrySet(geometry), everything))
+        CollisionFilterDeclaration().ExcludeBetween(GeometrySet(geometry), everything)
+    )
 
 
-def _fingertip_geometries(plant: Any, hand: HandDescription, hand_instance: Any
-                          ) -> dict[str, tuple[Any, ...]]:
+def _fingertip_geometries(
+    plant: Any, hand: HandDescription, hand_instance: Any
+) -> dict[str, tuple[Any, ...]]:
     """Per finger name, the collision geometries of its tip body."""
-    return {f.name: tuple(plant.GetCollisionGeometriesForBody(
-        plant.GetBodyByName(f.tip_body, hand_instance))) for f in hand.fingers}
+    return {
+        f.name: tuple(
+            plant.GetCollisionGeometriesForBody(plant.GetBodyByName(f.tip_body, hand_instance))
+        )
+        for f in hand.fingers
+    }
 
 
 def _floating_base_start(plant: Any, hand_instance: Any) -> int:

@@ -121,16 +121,17 @@ class CloudParameters:
         if self.view not in _VIEWS:
             raise InvalidParameterError(f"view must be one of {_VIEWS}, got {self.view!r}")
         if self.table not in _TABLE_MODES:
-            raise InvalidParameterError(f"table must be one of {_TABLE_MODES}, got "
-                                        f"{self.table!r}")
+            raise InvalidParameterError(f"table must be one of {_TABLE_MODES}, got {self.table!r}")
         if self.reconstruction not in _METHODS:
             raise InvalidParameterError(
-                f"reconstruction must be one of {_METHODS}, got {self.reconstruction!r}")
+                f"reconstruction must be one of {_METHODS}, got {self.reconstruction!r}"
+            )
         if self.viewpoint is not None:
             v = np.asarray(self.viewpoint, float).reshape(-1)
             if v.shape != (3,) or not np.isfinite(v).all():
-                raise InvalidParameterError(f"viewpoint must be three finite numbers, got "
-                                            f"{self.viewpoint!r}")
+                raise InvalidParameterError(
+                    f"viewpoint must be three finite numbers, got {self.viewpoint!r}"
+                )
         if not isinstance(self.normal_neighbours, int) or self.normal_neighbours < 5:
             raise InvalidParameterError("normal_neighbours must be an integer >= 5")
         if not 0.0 < self.grazing_angle_deg <= 90.0:
@@ -174,15 +175,18 @@ class CloudObject(GraspObject):
         from .scene import Scene
 
         if self.support_plane is None:
-            raise InvalidParameterError(f"{self.name}: no table plane was detected in the cloud "
-                                        "(plan without a table, or give a Scene)")
+            raise InvalidParameterError(
+                f"{self.name}: no table plane was detected in the cloud "
+                "(plan without a table, or give a Scene)"
+            )
         X_WO = table_frame(self.support_plane)
         lowest = float((self.mesh.vertices @ X_WO[:3, :3].T + X_WO[:3, 3])[:, 2].min())
         X_WO[2, 3] -= lowest
         return Scene(X_WO=X_WO, table_height=0.0, obstacles=tuple(obstacles))
 
-    def observed_contacts(self, points: np.ndarray, normals: np.ndarray,
-                          tolerance: float | None = None) -> np.ndarray:
+    def observed_contacts(
+        self, points: np.ndarray, normals: np.ndarray, tolerance: float | None = None
+    ) -> np.ndarray:
         """(...) True where a contact (points, normals (..., 3)) lies on observed surface with
         a reliable normal: within ``tolerance`` (default 4 mm or two occupancy voxels) of a
         reliable point whose normal is within 20 degrees of the contact's [ours]."""
@@ -193,8 +197,11 @@ class CloudObject(GraspObject):
         tree = _tree(self, "reliable", self.points[good])
         flat = np.asarray(points, float).reshape(-1, 3)
         distance, index = tree.query(flat, k=1)
-        agree = np.einsum("ij,ij->i", self.normals[good][np.minimum(index, len(good) - 1)],
-                          np.asarray(normals, float).reshape(-1, 3)) >= math.cos(math.radians(20))
+        agree = np.einsum(
+            "ij,ij->i",
+            self.normals[good][np.minimum(index, len(good) - 1)],
+            np.asarray(normals, float).reshape(-1, 3),
+        ) >= math.cos(math.radians(20))
         return ((distance <= tol) & agree).reshape(np.shape(points)[:-1])
 
     def assumed_distance(self, points: np.ndarray) -> np.ndarray:
@@ -255,8 +262,7 @@ def is_point_cloud(source: object) -> bool:
             return True
         if suffix == ".ply" and path.is_file():
             header = _ply_header(path)
-            return header is not None and "element face" not in header.replace(
-                "element face 0", "")
+            return header is not None and "element face" not in header.replace("element face 0", "")
     return False
 
 
@@ -274,8 +280,11 @@ def read_point_cloud(source: object) -> tuple[np.ndarray, np.ndarray | None, str
     :class:`~drake_grasp.errors.ObjectLoadError` for what cannot be read."""
     if hasattr(source, "xyzs") and callable(source.xyzs):
         points = np.asarray(source.xyzs(), float).T
-        normals = (np.asarray(source.normals(), float).T
-                   if getattr(source, "has_normals", lambda: False)() else None)
+        normals = (
+            np.asarray(source.normals(), float).T
+            if getattr(source, "has_normals", lambda: False)()
+            else None
+        )
         return points, normals, "the Drake PointCloud"
     if isinstance(source, trimesh.PointCloud):
         return np.asarray(source.vertices, float), None, "the point cloud"
@@ -293,8 +302,10 @@ def read_point_cloud(source: object) -> tuple[np.ndarray, np.ndarray | None, str
         if suffix == ".npz":
             with np.load(path, allow_pickle=False) as data:
                 if "points" not in data:
-                    raise ObjectLoadError(f"{path}: an .npz cloud needs an array 'points' (N x 3)"
-                                          f" and optionally 'normals'; found {list(data)}")
+                    raise ObjectLoadError(
+                        f"{path}: an .npz cloud needs an array 'points' (N x 3)"
+                        f" and optionally 'normals'; found {list(data)}"
+                    )
                 points = np.asarray(data["points"], float)
                 normals = np.asarray(data["normals"], float) if "normals" in data else None
             _check_shape(points, str(path), "points")
@@ -308,10 +319,12 @@ def read_point_cloud(source: object) -> tuple[np.ndarray, np.ndarray | None, str
     except DrakeGraspError:
         raise
     except Exception as exc:  # numpy and trimesh raise many types on corrupt files
-        raise ObjectLoadError(f"could not read {path} as a point cloud ({type(exc).__name__}: "
-                              f"{exc})") from exc
-    raise ObjectLoadError(f"{path}: unsupported point cloud format {suffix!r}; use .ply, .pcd, "
-                          ".npy or .npz")
+        raise ObjectLoadError(
+            f"could not read {path} as a point cloud ({type(exc).__name__}: {exc})"
+        ) from exc
+    raise ObjectLoadError(
+        f"{path}: unsupported point cloud format {suffix!r}; use .ply, .pcd, .npy or .npz"
+    )
 
 
 def _check_shape(array: np.ndarray, label: str, what: str, count: int | None = None) -> None:
@@ -323,8 +336,10 @@ def _check_shape(array: np.ndarray, label: str, what: str, count: int | None = N
 def _split_columns(array: np.ndarray, label: str) -> tuple[np.ndarray, np.ndarray | None, str]:
     array = np.asarray(array, float)
     if array.ndim != 2 or array.shape[1] not in (3, 6):
-        raise ObjectLoadError(f"{label}: a point array must be N x 3 (points) or N x 6 (points "
-                              f"and normals), got shape {array.shape}")
+        raise ObjectLoadError(
+            f"{label}: a point array must be N x 3 (points) or N x 6 (points "
+            f"and normals), got shape {array.shape}"
+        )
     return array[:, :3], (array[:, 3:] if array.shape[1] == 6 else None), label
 
 
@@ -336,8 +351,9 @@ def _read_ply(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     normals = None
     raw = loaded.metadata.get("_ply_raw", {}).get("vertex", {}).get("data")
     if raw is not None and raw.dtype.names and {"nx", "ny", "nz"} <= set(raw.dtype.names):
-        normals = np.column_stack([np.asarray(raw[k], float).reshape(-1)
-                                   for k in ("nx", "ny", "nz")])
+        normals = np.column_stack(
+            [np.asarray(raw[k], float).reshape(-1) for k in ("nx", "ny", "nz")]
+        )
     return points, normals
 
 
@@ -373,14 +389,19 @@ def _read_pcd(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
         get = {name: table[:, columns[i]] for i, name in enumerate(names)}
     elif mode == "binary":
         kinds = {"F": "f", "I": "i", "U": "u"}
-        dtype = np.dtype([(name, f"<{kinds[t]}{s}", (c,)) if c > 1 else
-                          (name, f"<{kinds[t]}{s}") for name, s, t, c in
-                          zip(names, sizes, types, counts, strict=True)])
+        dtype = np.dtype(
+            [
+                (name, f"<{kinds[t]}{s}", (c,)) if c > 1 else (name, f"<{kinds[t]}{s}")
+                for name, s, t, c in zip(names, sizes, types, counts, strict=True)
+            ]
+        )
         data = np.frombuffer(raw, dtype=dtype, count=n_points, offset=offset)
         get = {name: np.asarray(data[name], float).reshape(n_points, -1)[:, 0] for name in names}
     else:
-        raise ObjectLoadError(f"{path}: PCD DATA {mode} is not supported; save it as ascii or "
-                              "binary (e.g. pcl_convert_pcd_ascii_binary IN OUT 1)")
+        raise ObjectLoadError(
+            f"{path}: PCD DATA {mode} is not supported; save it as ascii or "
+            "binary (e.g. pcl_convert_pcd_ascii_binary IN OUT 1)"
+        )
     points = np.column_stack([get["x"], get["y"], get["z"]])
     normals = None
     if {"normal_x", "normal_y", "normal_z"} <= set(names):
@@ -388,8 +409,9 @@ def _read_pcd(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     return points, normals
 
 
-def write_point_cloud(path: str | Path, points: np.ndarray,
-                      normals: np.ndarray | None = None) -> Path:
+def write_point_cloud(
+    path: str | Path, points: np.ndarray, normals: np.ndarray | None = None
+) -> Path:
     """Write a cloud as binary PLY (x y z [nx ny nz] as float32), PCD (ascii), .npy (N x 3 or
     N x 6) or .npz (``points``, ``normals``), atomically (a temporary file renamed)."""
     path = Path(path)
@@ -402,19 +424,32 @@ def write_point_cloud(path: str | Path, points: np.ndarray,
         with os.fdopen(handle, "wb") as out:
             if suffix == ".ply":
                 names = ["x", "y", "z"] + ([] if normals is None else ["nx", "ny", "nz"])
-                head = ["ply", "format binary_little_endian 1.0",
-                        f"element vertex {len(points)}",
-                        *(f"property float {n}" for n in names), "end_header"]
+                head = [
+                    "ply",
+                    "format binary_little_endian 1.0",
+                    f"element vertex {len(points)}",
+                    *(f"property float {n}" for n in names),
+                    "end_header",
+                ]
                 out.write(("\n".join(head) + "\n").encode("ascii"))
                 out.write(np.ascontiguousarray(data, "<f4").tobytes())
             elif suffix == ".pcd":
-                names = ["x", "y", "z"] + ([] if normals is None else
-                                           ["normal_x", "normal_y", "normal_z"])
+                names = ["x", "y", "z"] + (
+                    [] if normals is None else ["normal_x", "normal_y", "normal_z"]
+                )
                 k = len(names)
-                head = ["VERSION 0.7", f"FIELDS {' '.join(names)}", f"SIZE {' '.join(['4'] * k)}",
-                        f"TYPE {' '.join(['F'] * k)}", f"COUNT {' '.join(['1'] * k)}",
-                        f"WIDTH {len(points)}", "HEIGHT 1", "VIEWPOINT 0 0 0 1 0 0 0",
-                        f"POINTS {len(points)}", "DATA ascii"]
+                head = [
+                    "VERSION 0.7",
+                    f"FIELDS {' '.join(names)}",
+                    f"SIZE {' '.join(['4'] * k)}",
+                    f"TYPE {' '.join(['F'] * k)}",
+                    f"COUNT {' '.join(['1'] * k)}",
+                    f"WIDTH {len(points)}",
+                    "HEIGHT 1",
+                    "VIEWPOINT 0 0 0 1 0 0 0",
+                    f"POINTS {len(points)}",
+                    "DATA ascii",
+                ]
                 out.write(("\n".join(head) + "\n").encode("ascii"))
                 np.savetxt(out, data, fmt="%.7g")
             elif suffix == ".npy":
@@ -470,8 +505,10 @@ def load_point_cloud(
     if params.table != "keep":
         plane, on_plane = detect_support_plane(points, params.plane_threshold, params.seed)
         if plane is None and params.table == "remove":
-            raise PointCloudError(f"{label}: no table plane under the object was found "
-                                  "(table='auto' or 'keep' plans without one)")
+            raise PointCloudError(
+                f"{label}: no table plane under the object was found "
+                "(table='auto' or 'keep' plans without one)"
+            )
         if plane is not None:
             # Noisy table points reach a few thresholds above the plane; the object's lowest
             # part lost with them comes back as the footprint.
@@ -479,7 +516,8 @@ def load_point_cloud(
             if keep.sum() < max(MIN_POINTS, 0.02 * len(points)):
                 raise PointCloudError(
                     f"{label} is mostly a table plane ({on_plane.sum()} of {len(points)} points "
-                    f"on it, {int(keep.sum())} above it): segment the object or crop the cloud")
+                    f"on it, {int(keep.sum())} above it): segment the object or crop the cloud"
+                )
             points = points[keep]
             normals = None if normals is None else normals[keep]
     viewpoint = None if params.viewpoint is None else np.asarray(params.viewpoint, float)
@@ -524,24 +562,36 @@ def load_point_cloud(
         facing = np.einsum("ij,ij->i", normals_T, to_camera)
         reliable &= facing >= math.cos(math.radians(params.grazing_angle_deg))
 
-    notes = [f"point cloud: {len(points)} object points, {view} view, reconstructed by "
-             f"{params.reconstruction}"]
+    notes = [
+        f"point cloud: {len(points)} object points, {view} view, reconstructed by "
+        f"{params.reconstruction}"
+    ]
     if floor:
-        notes.append("a table plane was detected and removed; the space under the object down "
-                     "to it is assumed filled")
+        notes.append(
+            "a table plane was detected and removed; the space under the object down "
+            "to it is assumed filled"
+        )
     if view == "partial":
-        shape_points, shape_normals = complete_partial_view(points_T, normals_T, viewpoint_T,
-                                                            floor)
-        notes.append("partial view: the unseen back is a mirror completion; mass and CoG are "
-                     "estimates (uncertain); contacts only on observed surface")
+        shape_points, shape_normals = complete_partial_view(points_T, normals_T, viewpoint_T, floor)
+        notes.append(
+            "partial view: the unseen back is a mirror completion; mass and CoG are "
+            "estimates (uncertain); contacts only on observed surface"
+        )
     else:
         shape_points, shape_normals = points_T, normals_T
-    mesh_T = reconstruct_surface(shape_points, shape_normals, params.reconstruction, pitch,
-                                 floor=floor)
+    mesh_T = reconstruct_surface(
+        shape_points, shape_normals, params.reconstruction, pitch, floor=floor
+    )
     mesh = mesh_T.apply_transform(np.linalg.inv(X_TO))
     normals = normals_T @ R
-    obj = load_object(mesh, density=density, mass=mass, com=com,
-                      name=name or _default_name(source), voxel_resolution=voxel_resolution)
+    obj = load_object(
+        mesh,
+        density=density,
+        mass=mass,
+        com=com,
+        name=name or _default_name(source),
+        voxel_resolution=voxel_resolution,
+    )
     fields_of = {f.name: getattr(obj, f.name) for f in fields(GraspObject)}
     fields_of["notes"] = tuple(notes) + tuple(obj.notes)
     fields_of["source"] = str(source) if isinstance(source, str | Path) else None
@@ -551,18 +601,27 @@ def load_point_cloud(
     if view == "partial":
         fields_of["occupancy"] = _with_unseen_volume(obj.occupancy, points, viewpoint)
         fields_of["mass_method"] = f"{obj.mass_method} of the mirror-completed view"
-    return CloudObject(**fields_of, points=points, normals=normals, reliable=reliable,
-                       view=view, reconstruction=params.reconstruction, support_plane=plane,
-                       viewpoint=viewpoint, assumed_faces=assumed,
-                       mass_uncertain=view == "partial")
+    return CloudObject(
+        **fields_of,
+        points=points,
+        normals=normals,
+        reliable=reliable,
+        view=view,
+        reconstruction=params.reconstruction,
+        support_plane=plane,
+        viewpoint=viewpoint,
+        assumed_faces=assumed,
+        mass_uncertain=view == "partial",
+    )
 
 
 def _default_name(source: object) -> str:
     return Path(source).stem if isinstance(source, str | Path) else "cloud"
 
 
-def _check_points(points: np.ndarray, normals: np.ndarray | None, label: str,
-                  scale: float | None) -> tuple[np.ndarray, np.ndarray | None]:
+def _check_points(
+    points: np.ndarray, normals: np.ndarray | None, label: str, scale: float | None
+) -> tuple[np.ndarray, np.ndarray | None]:
     if points.ndim != 2 or points.shape[1] != 3:
         raise ObjectLoadError(f"{label}: points must be N x 3, got shape {points.shape}")
     bad = ~np.isfinite(points).all(axis=1)
@@ -570,27 +629,33 @@ def _check_points(points: np.ndarray, normals: np.ndarray | None, label: str,
         raise NonFiniteMeshError(
             f"{label} has {int(bad.sum())} points with NaN or infinite coordinates (first at "
             f"index {int(np.flatnonzero(bad)[0])}): drop them (e.g. a depth camera's missing "
-            "pixels) before planning")
+            "pixels) before planning"
+        )
     unique = len(np.unique(np.round(points, 9), axis=0))
     if unique < MIN_POINTS:
-        raise PointCloudError(f"{label} has only {unique} distinct points: a cloud needs at "
-                              f"least {MIN_POINTS} on the object to be planned on")
+        raise PointCloudError(
+            f"{label} has only {unique} distinct points: a cloud needs at "
+            f"least {MIN_POINTS} on the object to be planned on"
+        )
     _check_units(points, label, scale)
     if normals is not None:
         if normals.shape != points.shape:
-            raise ObjectLoadError(f"{label}: normals must be {points.shape}, got "
-                                  f"{normals.shape}")
+            raise ObjectLoadError(f"{label}: normals must be {points.shape}, got {normals.shape}")
         if not np.isfinite(normals).all():
-            raise NonFiniteMeshError(f"{label} has NaN or infinite normals: drop them or leave "
-                                     "the normals out (they are then estimated)")
+            raise NonFiniteMeshError(
+                f"{label} has NaN or infinite normals: drop them or leave "
+                "the normals out (they are then estimated)"
+            )
     return points, normals
 
 
 def _unit(normals: np.ndarray, label: str) -> np.ndarray:
     length = np.linalg.norm(normals, axis=1, keepdims=True)
     if (length < 1e-9).any():
-        raise ObjectLoadError(f"{label} has {int((length < 1e-9).sum())} zero-length normals: "
-                              "leave the normals out (they are then estimated)")
+        raise ObjectLoadError(
+            f"{label} has {int((length < 1e-9).sum())} zero-length normals: "
+            "leave the normals out (they are then estimated)"
+        )
     return normals / length
 
 
@@ -607,7 +672,8 @@ def _require_open3d(method: str) -> Any:
     except ImportError as exc:
         raise InvalidParameterError(
             f"reconstruction={method!r} needs Open3D: pip install 'drake_grasp[pointcloud]' "
-            "(or use the default 'surface_nets')") from exc
+            "(or use the default 'surface_nets')"
+        ) from exc
     return open3d
 
 
@@ -615,8 +681,9 @@ def _require_open3d(method: str) -> Any:
 # The table
 
 
-def detect_support_plane(points: np.ndarray, threshold: float = 0.003, seed: int = 0,
-                         iterations: int = 300) -> tuple[np.ndarray | None, np.ndarray]:
+def detect_support_plane(
+    points: np.ndarray, threshold: float = 0.003, seed: int = 0, iterations: int = 300
+) -> tuple[np.ndarray | None, np.ndarray]:
     """RANSAC for a table under the object: the plane (n, d), n . p = d, with the most inliers
     (within ``threshold``) among planes that have at least 5 % of the points, at most 1 % of
     the others more than 2 thresholds below them, and at least a fifth of their inliers
@@ -639,8 +706,10 @@ def detect_support_plane(points: np.ndarray, threshold: float = 0.003, seed: int
         count = int(inliers.sum())
         if count < 0.05 * n or (best is not None and count <= best[0]):
             continue
-        if any(abs(abs(t[:3] @ normal) - 1) < 1e-3 and abs(abs(t[3]) - abs(normal @ a)) <
-               threshold for t in tried):
+        if any(
+            abs(abs(t[:3] @ normal) - 1) < 1e-3 and abs(abs(t[3]) - abs(normal @ a)) < threshold
+            for t in tried
+        ):
             continue
         plane = _refit(points[inliers], normal)
         distance = points @ plane[:3] - plane[3]
@@ -668,8 +737,9 @@ def _refit(points: np.ndarray, normal: np.ndarray) -> np.ndarray:
     return np.r_[fitted, fitted @ centre]
 
 
-def _reaches_beyond(points: np.ndarray, plane: np.ndarray, inliers: np.ndarray,
-                    above: np.ndarray) -> bool:
+def _reaches_beyond(
+    points: np.ndarray, plane: np.ndarray, inliers: np.ndarray, above: np.ndarray
+) -> bool:
     """Whether a fifth of the plane's inliers lie outside the footprint of the points
     ``above`` it (their projection's convex hull grown by 5 mm; noisy table points just above
     the threshold are left out of ``above``)."""
@@ -721,8 +791,9 @@ def footprint_points(points: np.ndarray, pitch: float) -> np.ndarray:
 # Normals and the views
 
 
-def estimate_normals(points: np.ndarray, k: int = 20, viewpoint: np.ndarray | None = None
-                     ) -> tuple[np.ndarray, np.ndarray]:
+def estimate_normals(
+    points: np.ndarray, k: int = 20, viewpoint: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """PCA normals over the ``k`` nearest points, oriented towards ``viewpoint`` (else away
     from the centroid), and a flatness in [0, 1] per point (1 - 3 lambda_min / sum lambda:
     1 on a plane, 0 for an isotropic blob)."""
@@ -738,13 +809,11 @@ def estimate_normals(points: np.ndarray, k: int = 20, viewpoint: np.ndarray | No
         normals = _orient_towards(points, normals, viewpoint)
     else:
         away = points - points.mean(axis=0)
-        normals = np.where((np.einsum("ij,ij->i", normals, away) < 0)[:, None], -normals,
-                           normals)
+        normals = np.where((np.einsum("ij,ij->i", normals, away) < 0)[:, None], -normals, normals)
     return normals, flatness
 
 
-def _orient_towards(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray
-                    ) -> np.ndarray:
+def _orient_towards(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray) -> np.ndarray:
     flip = np.einsum("ij,ij->i", normals, viewpoint - points) < 0
     return np.where(flip[:, None], -normals, normals)
 
@@ -777,8 +846,7 @@ class _PointSolid:
         return np.where(flip[:, None], -normals, normals)
 
 
-def _lookup(grid: np.ndarray, origin: np.ndarray, pitch: float, points: np.ndarray
-            ) -> np.ndarray:
+def _lookup(grid: np.ndarray, origin: np.ndarray, pitch: float, points: np.ndarray) -> np.ndarray:
     index = np.floor((points - origin) / pitch).astype(int)
     inside = np.all((index >= 0) & (index < grid.shape), axis=1)
     out = np.zeros(len(points), bool)
@@ -794,8 +862,12 @@ def _seen_all_around(normals: np.ndarray, bins: int = 12, needed: int = 10) -> b
     horizontal = normals[np.linalg.norm(normals[:, :2], axis=1) > 0.5]
     if len(horizontal) < 20:
         return False
-    sector = np.floor((np.arctan2(horizontal[:, 1], horizontal[:, 0]) + math.pi)
-                      / (2 * math.pi) * bins).astype(int) % bins
+    sector = (
+        np.floor(
+            (np.arctan2(horizontal[:, 1], horizontal[:, 0]) + math.pi) / (2 * math.pi) * bins
+        ).astype(int)
+        % bins
+    )
     counts = np.bincount(sector, minlength=bins)
     return int((counts >= 0.002 * len(horizontal)).sum()) >= needed
 
@@ -808,8 +880,9 @@ def _points_solid(points: np.ndarray, floor: bool, pitch: float) -> _PointSolid:
     return _PointSolid(origin, pitch, solid, encloses)
 
 
-def _voxel_shell(points: np.ndarray, pitch: float, floor: bool, margin: int = 4
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def _voxel_shell(
+    points: np.ndarray, pitch: float, floor: bool, margin: int = 4
+) -> tuple[np.ndarray, np.ndarray]:
     """A voxel grid (origin, cells of side ``pitch``) marking the cells that hold a point and,
     with a ``floor`` (the table z = 0), every cell below a marked one down to the table: the
     object stands there, and the space under it is never seen [ours]."""
@@ -842,8 +915,9 @@ def _fill(shell: np.ndarray) -> tuple[np.ndarray, bool]:
     return shell, False
 
 
-def complete_partial_view(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray,
-                          floor: bool) -> tuple[np.ndarray, np.ndarray]:
+def complete_partial_view(
+    points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray, floor: bool
+) -> tuple[np.ndarray, np.ndarray]:
     """The observed points plus their mirror image about the plane through the farthest
     observed point, perpendicular to the view direction (made horizontal on a table, the
     frame's z = 0, so the mirror stands on it) [ours]: a symmetric completion of the unseen
@@ -859,8 +933,9 @@ def complete_partial_view(points: np.ndarray, normals: np.ndarray, viewpoint: np
     return np.concatenate([points, mirrored]), np.concatenate([normals, mirrored_normals])
 
 
-def _assumed_faces(mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray,
-                   tolerance: float) -> np.ndarray:
+def _assumed_faces(
+    mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray, tolerance: float
+) -> np.ndarray:
     """Faces whose centroid is farther than ``tolerance`` from every observed point, or whose
     normal disagrees (> 45 degrees) with the nearest point's."""
     distance, index = cKDTree(points).query(mesh.triangles_center, k=1)
@@ -868,8 +943,9 @@ def _assumed_faces(mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarra
     return (distance > tolerance) | ~agree
 
 
-def _with_unseen_volume(occupancy: Occupancy, points: np.ndarray, viewpoint: np.ndarray
-                        ) -> Occupancy:
+def _with_unseen_volume(
+    occupancy: Occupancy, points: np.ndarray, viewpoint: np.ndarray
+) -> Occupancy:
     """The occupancy grid with everything behind the observed points, as seen from the
     viewpoint, marked solid (and core): the unseen volume may be occupied (conservative)."""
     solid = occupancy.solid.copy()
@@ -898,8 +974,13 @@ def _with_unseen_volume(occupancy: Occupancy, points: np.ndarray, viewpoint: np.
 # Reconstruction
 
 
-def reconstruct_surface(points: np.ndarray, normals: np.ndarray, method: str = "surface_nets",
-                        pitch: float | None = None, floor: bool = False) -> trimesh.Trimesh:
+def reconstruct_surface(
+    points: np.ndarray,
+    normals: np.ndarray,
+    method: str = "surface_nets",
+    pitch: float | None = None,
+    floor: bool = False,
+) -> trimesh.Trimesh:
     """A closed surface through oriented points (module docstring, step 5). With ``floor``
     the points stand on the table z = 0: the space under them down to it is filled and the
     surface kept above it."""
@@ -925,13 +1006,16 @@ def reconstruct_surface(points: np.ndarray, normals: np.ndarray, method: str = "
         vertices[vertices[:, 2] < 0.5 * pitch, 2] = 0.0
         mesh = trimesh.Trimesh(vertices, mesh.faces, process=False)
     if len(mesh.faces) == 0:
-        raise PointCloudError("the reconstruction produced no surface: the cloud is too sparse "
-                              "or too thin for the voxel size")
+        raise PointCloudError(
+            "the reconstruction produced no surface: the cloud is too sparse "
+            "or too thin for the voxel size"
+        )
     return mesh
 
 
-def _surface_nets_reconstruction(points: np.ndarray, normals: np.ndarray, pitch: float,
-                                 floor: bool) -> trimesh.Trimesh:
+def _surface_nets_reconstruction(
+    points: np.ndarray, normals: np.ndarray, pitch: float, floor: bool
+) -> trimesh.Trimesh:
     """Hoppe's signed distance (Gaussian-weighted over 8 neighbours) near the points, the sign
     of the points' voxel fill (:func:`_voxel_shell`, :func:`_fill`) away from them, contoured by
     naive surface nets [ours]."""
@@ -952,7 +1036,7 @@ def _surface_nets_reconstruction(points: np.ndarray, normals: np.ndarray, pitch:
     d, nn = distance[idx], nearest[idx]
     valid = np.isfinite(d)
     nn = np.where(valid, nn, 0)
-    weight = np.where(valid, np.exp(-(d / pitch) ** 2), 0.0)
+    weight = np.where(valid, np.exp(-((d / pitch) ** 2)), 0.0)
     offset = np.einsum("nkj,nkj->nk", nodes[idx][:, None, :] - points[nn], normals[nn])
     value[idx] = (weight * offset).sum(axis=1) / np.maximum(weight.sum(axis=1), 1e-300)
     if floor:
@@ -968,8 +1052,9 @@ def _surface_nets_reconstruction(points: np.ndarray, normals: np.ndarray, pitch:
     return mesh
 
 
-def surface_nets(field: np.ndarray, origin: np.ndarray, pitch: float
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def surface_nets(
+    field: np.ndarray, origin: np.ndarray, pitch: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Naive surface nets on a scalar grid (negative inside): one vertex per cell that the
     zero level crosses, at the mean of its edge crossings; two triangles per grid edge with a
     sign change, joining the four cells around it, wound so the normals point outwards. The
@@ -978,8 +1063,10 @@ def surface_nets(field: np.ndarray, origin: np.ndarray, pitch: float
     nx, ny, nz = field.shape
     corners = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
     cell_shape = (nx - 1, ny - 1, nz - 1)
-    count_inside = sum(inside[i:nx - 1 + i, j:ny - 1 + j, k:nz - 1 + k].astype(np.int8)
-                       for i, j, k in corners)
+    count_inside = sum(
+        inside[i : nx - 1 + i, j : ny - 1 + j, k : nz - 1 + k].astype(np.int8)
+        for i, j, k in corners
+    )
     active = np.argwhere((count_inside > 0) & (count_inside < 8))
     cell_vertex = -np.ones(cell_shape, np.int64)
     cell_vertex[tuple(active.T)] = np.arange(len(active))
@@ -1000,19 +1087,30 @@ def surface_nets(field: np.ndarray, origin: np.ndarray, pitch: float
     faces = []
     for a in range(3):
         u, v = (a + 1) % 3, (a + 2) % 3
-        lower = inside[tuple(slice(0, s - 1) if d == a else slice(None)
-                             for d, s in enumerate(field.shape))]
-        upper = inside[tuple(slice(1, None) if d == a else slice(None)
-                             for d, s in enumerate(field.shape))]
+        lower = inside[
+            tuple(slice(0, s - 1) if d == a else slice(None) for d, s in enumerate(field.shape))
+        ]
+        upper = inside[
+            tuple(slice(1, None) if d == a else slice(None) for d, s in enumerate(field.shape))
+        ]
         edges = np.argwhere(lower != upper)
         eu, ev = np.eye(3, dtype=int)[u], np.eye(3, dtype=int)[v]
-        ok = (edges[:, u] >= 1) & (edges[:, v] >= 1) & (edges[:, u] < field.shape[u] - 1) & \
-            (edges[:, v] < field.shape[v] - 1)
+        ok = (
+            (edges[:, u] >= 1)
+            & (edges[:, v] >= 1)
+            & (edges[:, u] < field.shape[u] - 1)
+            & (edges[:, v] < field.shape[v] - 1)
+        )
         edges = edges[ok]
-        quad = np.stack([cell_vertex[tuple((edges - eu - ev).T)],
-                         cell_vertex[tuple((edges - ev).T)],
-                         cell_vertex[tuple(edges.T)],
-                         cell_vertex[tuple((edges - eu).T)]], axis=1)
+        quad = np.stack(
+            [
+                cell_vertex[tuple((edges - eu - ev).T)],
+                cell_vertex[tuple((edges - ev).T)],
+                cell_vertex[tuple(edges.T)],
+                cell_vertex[tuple((edges - eu).T)],
+            ],
+            axis=1,
+        )
         outward_positive = lower[tuple(edges.T)]  # inside below: the normal points along +a
         quad = np.where(outward_positive[:, None], quad, quad[:, ::-1])
         faces.append(np.concatenate([quad[:, [0, 1, 2]], quad[:, [0, 2, 3]]]))
@@ -1021,8 +1119,9 @@ def surface_nets(field: np.ndarray, origin: np.ndarray, pitch: float
     return vertices, faces
 
 
-def _open3d_reconstruction(points: np.ndarray, normals: np.ndarray, method: str, pitch: float
-                           ) -> trimesh.Trimesh:
+def _open3d_reconstruction(
+    points: np.ndarray, normals: np.ndarray, method: str, pitch: float
+) -> trimesh.Trimesh:
     o3d = _require_open3d(method)
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     cloud.normals = o3d.utility.Vector3dVector(normals)
@@ -1030,12 +1129,12 @@ def _open3d_reconstruction(points: np.ndarray, normals: np.ndarray, method: str,
         extent = float(np.ptp(points, axis=0).max())
         depth = int(np.clip(math.ceil(math.log2(extent / pitch * 1.1)), 5, 9))
         mesh, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
-            cloud, depth=depth, scale=1.1, linear_fit=False)
+            cloud, depth=depth, scale=1.1, linear_fit=False
+        )
     else:
         radii = o3d.utility.DoubleVector([1.0 * pitch, 2.0 * pitch, 4.0 * pitch])
         mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(cloud, radii)
-    result = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.triangles),
-                             process=True)
+    result = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.triangles), process=True)
     pieces = result.split(only_watertight=False)
     if len(pieces) > 1:
         result = max(pieces, key=lambda m: m.area)
@@ -1046,8 +1145,9 @@ def _open3d_reconstruction(points: np.ndarray, normals: np.ndarray, method: str,
 # Fidelity and the grasps' reliance on assumed geometry
 
 
-def surface_distances(mesh: trimesh.Trimesh, reference: trimesh.Trimesh, samples: int = 20000,
-                      seed: int = 0) -> dict[str, float]:
+def surface_distances(
+    mesh: trimesh.Trimesh, reference: trimesh.Trimesh, samples: int = 20000, seed: int = 0
+) -> dict[str, float]:
     """Symmetric Chamfer (the mean of both directions' mean nearest-point distances) and
     Hausdorff (the largest) distances between two surfaces, from ``samples`` area-uniform
     points on each, in metres."""
@@ -1055,13 +1155,16 @@ def surface_distances(mesh: trimesh.Trimesh, reference: trimesh.Trimesh, samples
     b = trimesh.sample.sample_surface(reference, samples, seed=seed + 1)[0]
     ab, _ = cKDTree(b).query(a, k=1)
     ba, _ = cKDTree(a).query(b, k=1)
-    return {"chamfer": float(0.5 * (ab.mean() + ba.mean())),
-            "hausdorff": float(max(ab.max(), ba.max())),
-            "p95": float(max(np.percentile(ab, 95), np.percentile(ba, 95)))}
+    return {
+        "chamfer": float(0.5 * (ab.mean() + ba.mean())),
+        "hausdorff": float(max(ab.max(), ba.max())),
+        "p95": float(max(np.percentile(ab, 95), np.percentile(ba, 95))),
+    }
 
 
-def assumed_geometry(obj: GraspObject, contact_points: np.ndarray, fingertip_radius: float
-                     ) -> list[str]:
+def assumed_geometry(
+    obj: GraspObject, contact_points: np.ndarray, fingertip_radius: float
+) -> list[str]:
     """For each contact set (G, n, 3) on ``obj``, "" when nothing it relies on is assumed,
     else why: fingertips within their radius of assumed (unobserved) surface, or a mass and
     CoG from a completed partial view."""

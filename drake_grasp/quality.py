@@ -187,9 +187,9 @@ def primitive_wrenches(
     normals = np.asarray(normals, dtype=float)
     t1, t2 = tangent_basis(normals)
     beta = 2.0 * math.pi * np.arange(cone_edges) / cone_edges
-    forces = (-normals[:, None, :]
-              + friction * (np.cos(beta)[None, :, None] * t1[:, None, :]
-                            + np.sin(beta)[None, :, None] * t2[:, None, :]))
+    forces = -normals[:, None, :] + friction * (
+        np.cos(beta)[None, :, None] * t1[:, None, :] + np.sin(beta)[None, :, None] * t2[:, None, :]
+    )
     arm = (points - com)[:, None, :]
     wrenches = [np.concatenate([forces, np.cross(arm, forces) / length], axis=-1)]
     if torsional_friction > 0:

@@ -221,8 +221,10 @@ def select_force_closure(
             stats.duplicates_skipped += 1
             continue
         thumb = candidates.region_ids[index, 0]
-        if params.max_grasps_per_thumb_region and sum(
-                g.region_ids[0] == thumb for g in grasps) >= params.max_grasps_per_thumb_region:
+        if (
+            params.max_grasps_per_thumb_region
+            and sum(g.region_ids[0] == thumb for g in grasps) >= params.max_grasps_per_thumb_region
+        ):
             stats.duplicates_skipped += 1
             continue
         if stats.evaluated >= params.max_force_closure_evaluations:
@@ -230,8 +232,13 @@ def select_force_closure(
             break
         normals = candidates.normals[index]
         epsilon = force_closure_epsilon(
-            points, normals, obj.com, obj.characteristic_length, params.friction,
-            params.cone_edges, params.torsional_friction,
+            points,
+            normals,
+            obj.com,
+            obj.characteristic_length,
+            params.friction,
+            params.cone_edges,
+            params.torsional_friction,
         )
         stats.evaluated += 1
         stats.epsilons.append(epsilon)
@@ -241,25 +248,27 @@ def select_force_closure(
             continue
         stats.passed += 1
         regions = candidates.region_ids[index]
-        grasps.append(ContactGrasp(
-            rank=len(grasps),
-            fingers=names,
-            points=points.copy(),
-            normals=normals.copy(),
-            region_ids=regions.copy(),
-            curvature_classes=tuple(
-                CurvatureClass(int(c)).label for c in candidates.curvature_class[index]
-            ),
-            distribution=float(table.distribution[position]),
-            extension=float(table.extension[position]),
-            curvature=float(table.curvature[position]),
-            isotropy=float(table.isotropy[position]),
-            epsilon=epsilon,
-            palm_direction=palm_direction[index].copy(),
-            com_distance=line_distance(obj.com, *force_line(points)),
-            candidate_index=index,
-            through_com=bool(candidates.through_com[index]),
-        ))
+        grasps.append(
+            ContactGrasp(
+                rank=len(grasps),
+                fingers=names,
+                points=points.copy(),
+                normals=normals.copy(),
+                region_ids=regions.copy(),
+                curvature_classes=tuple(
+                    CurvatureClass(int(c)).label for c in candidates.curvature_class[index]
+                ),
+                distribution=float(table.distribution[position]),
+                extension=float(table.extension[position]),
+                curvature=float(table.curvature[position]),
+                isotropy=float(table.isotropy[position]),
+                epsilon=epsilon,
+                palm_direction=palm_direction[index].copy(),
+                com_distance=line_distance(obj.com, *force_line(points)),
+                candidate_index=index,
+                through_com=bool(candidates.through_com[index]),
+            )
+        )
     return grasps, stats
 
 

@@ -101,7 +101,6 @@ class RayCaster:
             point[hit] = origins[hit] + distance[hit, None] * directions[hit]
         return RayHits(face, distance, point)
 
-
     def first_exits(
         self,
         origins: np.ndarray,
@@ -128,9 +127,12 @@ class RayCaster:
             hit = hits.hit
             total = travelled[todo] + np.where(hit, hits.distance, 0.0)
             leaving = np.zeros(len(todo), dtype=bool)
-            leaving[hit] = np.einsum(
-                "ij,ij->i", self._mesh.face_normals[hits.face[hit]], directions[todo][hit]
-            ) > 0.0
+            leaving[hit] = (
+                np.einsum(
+                    "ij,ij->i", self._mesh.face_normals[hits.face[hit]], directions[todo][hit]
+                )
+                > 0.0
+            )
             done = hit & leaving & (total >= minimum[todo])
             face[todo[done]] = hits.face[done]
             distance[todo[done]] = total[done]

@@ -85,19 +85,20 @@ def finger_pair_reach(hand: HandDescription) -> dict[tuple[str, str], float]:
     names = list(hand.finger_names)
     reach: dict[tuple[str, str], float] = {}
     for i, a in enumerate(names):
-        for b in names[i + 1:]:
+        for b in names[i + 1 :]:
             A = hand.workspaces[a].centers
             B = hand.workspaces[b].centers
             # max |a - b| over the two clouds: the farthest point of B from each point of A
             # lies on B's hull; the clouds are 1-2 thousand points, so the direct way is fine.
-            d2 = (np.sum(A * A, 1)[:, None] + np.sum(B * B, 1)[None, :] - 2.0 * A @ B.T)
+            d2 = np.sum(A * A, 1)[:, None] + np.sum(B * B, 1)[None, :] - 2.0 * A @ B.T
             reach[(a, b)] = reach[(b, a)] = float(math.sqrt(max(d2.max(), 0.0)))
     _PAIR_CACHE[key] = reach
     return reach
 
 
-def narrowest_width(points: np.ndarray, directions: int = 4000,
-                    extra: np.ndarray | None = None) -> tuple[float, float]:
+def narrowest_width(
+    points: np.ndarray, directions: int = 4000, extra: np.ndarray | None = None
+) -> tuple[float, float]:
     """A lower bound of the narrowest width of a point set's convex hull, and the smallest
     width found (m): widths along ``directions`` near-uniform unit vectors (a Fibonacci
     sphere, half of it: w(u) = w(-u)), less the diameter times the largest angle from any
@@ -128,8 +129,9 @@ class Screen:
     """The fast "no" for one plan: the object checks (:meth:`refusal`), the candidate reach
     check (:meth:`rejects`) and the stop rule (:meth:`should_stop`); module docstring."""
 
-    def __init__(self, planner: Any, obj: GraspObject, n_fingers: int,
-                 config: ReachParameters | None = None) -> None:
+    def __init__(
+        self, planner: Any, obj: GraspObject, n_fingers: int, config: ReachParameters | None = None
+    ) -> None:
         self.config = config or ReachParameters()
         self.hand: HandDescription = planner.hand
         self.obj = obj
@@ -140,7 +142,7 @@ class Screen:
         self._reach = finger_pair_reach(self.hand) if self.config.enabled else {}
         thumb, others = self.fingers[0], self.fingers[1:]
         self.thumb_reach = max((self._reach[(thumb, o)] for o in others), default=0.0)
-        pairs = [self._reach[(a, b)] for i, a in enumerate(others) for b in others[i + 1:]]
+        pairs = [self._reach[(a, b)] for i, a in enumerate(others) for b in others[i + 1 :]]
         self.finger_reach = max(pairs, default=0.0)
 
     # ---- 1. the object --------------------------------------------------------------------
@@ -152,18 +154,23 @@ class Screen:
             return None
         mesh = self.obj.mesh
         hull = mesh.convex_hull
-        convex = (mesh.is_watertight and hull.volume > 0
-                  and mesh.volume >= self.config.convex_fraction * hull.volume)
+        convex = (
+            mesh.is_watertight
+            and hull.volume > 0
+            and mesh.volume >= self.config.convex_fraction * hull.volume
+        )
         if not convex:
             return None
         lower, _ = narrowest_width(np.asarray(hull.vertices), extra=hull.face_normals)
         aperture = self.params.max_aperture
         if lower > aperture:
-            return (f"The object is too big for a {self.n_fingers}-finger fingertip grasp of "
-                    f"this hand: its narrowest width is at least {100 * lower:.1f} cm, more "
-                    f"than the hand's maximum aperture ({100 * aperture:.1f} cm, the span "
-                    "from thumb to fingers the contact pipeline allows), so no contact set "
-                    "can go around it.")
+            return (
+                f"The object is too big for a {self.n_fingers}-finger fingertip grasp of "
+                f"this hand: its narrowest width is at least {100 * lower:.1f} cm, more "
+                f"than the hand's maximum aperture ({100 * aperture:.1f} cm, the span "
+                "from thumb to fingers the contact pipeline allows), so no contact set "
+                "can go around it."
+            )
         return None
 
     # ---- 2. one candidate -----------------------------------------------------------------
@@ -175,8 +182,9 @@ class Screen:
             return None
         points = np.asarray(candidate.points, float)
         normals = np.asarray(candidate.normals, float)
-        radius = np.array([self.radius.get(f, self.params.fingertip_radius)
-                           for f in candidate.fingers])
+        radius = np.array(
+            [self.radius.get(f, self.params.fingertip_radius) for f in candidate.fingers]
+        )
         centers = points + radius[:, None] * normals
         cfg = self.config
         for i in range(len(centers)):
@@ -185,9 +193,11 @@ class Screen:
                 distance = float(np.linalg.norm(centers[i] - centers[j]))
                 if distance > limit * (1.0 + cfg.margin_fraction) + cfg.margin:
                     who = "thumb" if i == 0 else "finger"
-                    return (f"out of reach: fingertip centres {i} and {j} would be "
-                            f"{1000 * distance:.0f} mm apart, more than the {1000 * limit:.0f} "
-                            f"mm the hand's {who} and finger can span")
+                    return (
+                        f"out of reach: fingertip centres {i} and {j} would be "
+                        f"{1000 * distance:.0f} mm apart, more than the {1000 * limit:.0f} "
+                        f"mm the hand's {who} and finger can span"
+                    )
         return None
 
     # ---- 3. the stop rule -----------------------------------------------------------------
@@ -204,25 +214,37 @@ class Screen:
         if not factors:
             return None
         least = min(factors)
-        if (refined >= cfg.min_evidence and load >= cfg.dominant_fraction * refined
-                and least >= cfg.torque_factor):
-            why = (f"{load} of them failed on the loads ({report.torque_rejected} need at least "
-                   f"{least:.1f} times a joint's effort limit, {report.wrench_failed} cannot "
-                   "hold the design loads with the contact forces)")
-        elif (cfg.patience is not None and refined >= cfg.patience
-              and report.torque_rejected >= cfg.min_torque_rejections
-              and load >= cfg.dominant_fraction * (refined - report.ik_failed)):
-            why = (f"the hand could not reach {report.ik_failed} of them (inverse kinematics) "
-                   f"and {load} of the {refined - report.ik_failed} it reached failed on the "
-                   f"loads ({report.torque_rejected} need {least:.2f} times a joint's effort "
-                   f"limit or more, {report.wrench_failed} cannot hold the design loads with "
-                   "the contact forces)")
+        if (
+            refined >= cfg.min_evidence
+            and load >= cfg.dominant_fraction * refined
+            and least >= cfg.torque_factor
+        ):
+            why = (
+                f"{load} of them failed on the loads ({report.torque_rejected} need at least "
+                f"{least:.1f} times a joint's effort limit, {report.wrench_failed} cannot "
+                "hold the design loads with the contact forces)"
+            )
+        elif (
+            cfg.patience is not None
+            and refined >= cfg.patience
+            and report.torque_rejected >= cfg.min_torque_rejections
+            and load >= cfg.dominant_fraction * (refined - report.ik_failed)
+        ):
+            why = (
+                f"the hand could not reach {report.ik_failed} of them (inverse kinematics) "
+                f"and {load} of the {refined - report.ik_failed} it reached failed on the "
+                f"loads ({report.torque_rejected} need {least:.2f} times a joint's effort "
+                f"limit or more, {report.wrench_failed} cannot hold the design loads with "
+                "the contact forces)"
+            )
         else:
             return None
-        return (f"Stopped after {refined} refined candidates, none accepted: {why}, so the rest "
-                f"would fail the same way: the object ({self.obj.mass:.3g} kg) is too heavy "
-                f"for {self.n_fingers}-finger fingertip grasps of this hand. First torque "
-                f"rejection: {report.torque_failures[0]}")
+        return (
+            f"Stopped after {refined} refined candidates, none accepted: {why}, so the rest "
+            f"would fail the same way: the object ({self.obj.mass:.3g} kg) is too heavy "
+            f"for {self.n_fingers}-finger fingertip grasps of this hand. First torque "
+            f"rejection: {report.torque_failures[0]}"
+        )
 
 
 _NEEDS = re.compile(r"needs ([0-9.]+) N m .*? of its ([0-9.]+) N m limit")

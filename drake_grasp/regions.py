@@ -153,12 +153,23 @@ def compute_regions(
 
     area = np.bincount(patch_of_face, weights=areas, minlength=n_patches)
     weighted_normal = np.stack(
-        [np.bincount(patch_of_face, weights=areas * normals[:, k], minlength=n_patches)
-         for k in range(3)], axis=1)
+        [
+            np.bincount(patch_of_face, weights=areas * normals[:, k], minlength=n_patches)
+            for k in range(3)
+        ],
+        axis=1,
+    )
     normal = weighted_normal / np.maximum(np.linalg.norm(weighted_normal, axis=1), 1e-300)[:, None]
-    area_centroid = np.stack(
-        [np.bincount(patch_of_face, weights=areas * centroids[:, k], minlength=n_patches)
-         for k in range(3)], axis=1) / area[:, None]
+    area_centroid = (
+        np.stack(
+            [
+                np.bincount(patch_of_face, weights=areas * centroids[:, k], minlength=n_patches)
+                for k in range(3)
+            ],
+            axis=1,
+        )
+        / area[:, None]
+    )
     offset = np.linalg.norm(centroids - area_centroid[patch_of_face], axis=1)
     order = np.lexsort((offset, patch_of_face))
     first = np.r_[True, patch_of_face[order][1:] != patch_of_face[order][:-1]]
@@ -171,15 +182,18 @@ def compute_regions(
     label_b = patch_of_face[adjacency[:, 1]]
     half_length = 0.5 * edge_length
     turning = half_length * signed_angle
-    total_turning = (np.bincount(label_a, weights=turning, minlength=n_patches)
-                     + np.bincount(label_b, weights=turning, minlength=n_patches))
+    total_turning = np.bincount(label_a, weights=turning, minlength=n_patches) + np.bincount(
+        label_b, weights=turning, minlength=n_patches
+    )
     mean_curvature = total_turning / (2.0 * area)
     sharp_weight = np.where(sharp, half_length, 0.0)
     sharp_turning = np.where(sharp, turning, 0.0)
-    sharp_length = (np.bincount(label_a, weights=sharp_weight, minlength=n_patches)
-                    + np.bincount(label_b, weights=sharp_weight, minlength=n_patches))
-    sharp_sign = (np.bincount(label_a, weights=sharp_turning, minlength=n_patches)
-                  + np.bincount(label_b, weights=sharp_turning, minlength=n_patches))
+    sharp_length = np.bincount(label_a, weights=sharp_weight, minlength=n_patches) + np.bincount(
+        label_b, weights=sharp_weight, minlength=n_patches
+    )
+    sharp_sign = np.bincount(label_a, weights=sharp_turning, minlength=n_patches) + np.bincount(
+        label_b, weights=sharp_turning, minlength=n_patches
+    )
 
     angular = sharp_length >= params.min_sharp_length_factor * r_f
     curvature_class = np.where(
@@ -196,16 +210,27 @@ def compute_regions(
     to_com = obj.com - point
     com_distance = np.linalg.norm(to_com, axis=1)
     minimal_inertia, opposite_point, opposite_face = _squeeze_line(
-        point, normal, to_com / np.maximum(com_distance, 1e-12)[:, None], com_distance,
-        patch_of_face, params.friction, caster,
+        point,
+        normal,
+        to_com / np.maximum(com_distance, 1e-12)[:, None],
+        com_distance,
+        patch_of_face,
+        params.friction,
+        caster,
     )
     antipodal, normal_opposite_point, normal_opposite_face = _squeeze_line(
-        point, normal, -normal, np.maximum(0.0, np.einsum("ij,ij->i", to_com, -normal)),
-        patch_of_face, params.friction, caster,
+        point,
+        normal,
+        -normal,
+        np.maximum(0.0, np.einsum("ij,ij->i", to_com, -normal)),
+        patch_of_face,
+        params.friction,
+        caster,
     )
     observed = observed_patches(obj, point, normal)
-    partners = observed_partners(obj, point, normal, representative_face, big_enough & observed,
-                                 params.friction)
+    partners = observed_partners(
+        obj, point, normal, representative_face, big_enough & observed, params.friction
+    )
     if partners is not None:  # a single view: the CoG line's far end is never observed
         minimal_inertia, opposite_point, opposite_face = partners
     is_grasping = big_enough & minimal_inertia & observed
@@ -237,9 +262,14 @@ def observed_patches(obj: GraspObject, point: np.ndarray, normal: np.ndarray) ->
     return np.ones(len(point), dtype=bool) if observed is None else observed(point, normal)
 
 
-def observed_partners(obj: GraspObject, point: np.ndarray, normal: np.ndarray,
-                      representative_face: np.ndarray, eligible: np.ndarray, friction: float
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def observed_partners(
+    obj: GraspObject,
+    point: np.ndarray,
+    normal: np.ndarray,
+    representative_face: np.ndarray,
+    eligible: np.ndarray,
+    friction: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """For a partial view (:class:`~drake_grasp.pointclouds.CloudObject` with ``view ==
     "partial"``; None otherwise), the minimal-inertia test among observed patches only: each
     eligible patch's partner is the eligible patch whose connecting line lies inside the
@@ -260,8 +290,11 @@ def observed_partners(obj: GraspObject, point: np.ndarray, normal: np.ndarray,
     length = np.linalg.norm(chord, axis=2)
     unit = chord / np.maximum(length, 1e-12)[..., None]
     cos_cone = math.cos(math.atan(friction))
-    holds = (np.einsum("ijk,ik->ij", unit, -nrm) >= cos_cone) & \
-        (np.einsum("ijk,jk->ij", unit, nrm) >= cos_cone) & (length > 1e-6)
+    holds = (
+        (np.einsum("ijk,ik->ij", unit, -nrm) >= cos_cone)
+        & (np.einsum("ijk,jk->ij", unit, nrm) >= cos_cone)
+        & (length > 1e-6)
+    )
     to_com = obj.com - p
     along = np.einsum("ijk,ik->ij", unit, to_com)
     offset = np.linalg.norm(to_com[:, None, :] - along[..., None] * unit, axis=2)
@@ -314,8 +347,12 @@ def _one_per_key(keys: np.ndarray, points: np.ndarray) -> np.ndarray:
     group = group.reshape(-1)
     n_groups = int(group.max()) + 1
     counts = np.bincount(group, minlength=n_groups)
-    mean = np.stack([np.bincount(group, weights=points[:, k], minlength=n_groups)
-                     for k in range(3)], axis=1) / counts[:, None]
+    mean = (
+        np.stack(
+            [np.bincount(group, weights=points[:, k], minlength=n_groups) for k in range(3)], axis=1
+        )
+        / counts[:, None]
+    )
     offset = np.linalg.norm(points - mean[group], axis=1)
     order = np.lexsort((offset, group))
     first = np.r_[True, group[order][1:] != group[order][:-1]]
@@ -331,8 +368,10 @@ def _geodesic_voronoi(
     weight = np.linalg.norm(centroids[adjacency[:, 0]] - centroids[adjacency[:, 1]], axis=1)
     weight = np.maximum(weight, 1e-12)  # csgraph drops explicit zeros
     graph = sparse.coo_matrix(
-        (np.r_[weight, weight], (np.r_[adjacency[:, 0], adjacency[:, 1]],
-                                 np.r_[adjacency[:, 1], adjacency[:, 0]])),
+        (
+            np.r_[weight, weight],
+            (np.r_[adjacency[:, 0], adjacency[:, 1]], np.r_[adjacency[:, 1], adjacency[:, 0]]),
+        ),
         shape=(n_faces, n_faces),
     ).tocsr()
     source = np.full(n_faces, -1, dtype=np.int64)

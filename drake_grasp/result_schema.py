@@ -106,16 +106,21 @@ class GraspSchema(_Model):
     # The DexGraspBench closing postures (issue 12); older files have none.
     ik_pregrasp_joint_positions: list[FiniteFloat] | None = None
     squeeze_joint_positions: list[FiniteFloat] | None = None
-    closing_offsets: list[Annotated[list[Number], Field(min_length=2, max_length=2)]] | None \
-        = None
+    closing_offsets: list[Annotated[list[Number], Field(min_length=2, max_length=2)]] | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> GraspSchema:
         n, nj = len(self.fingers), len(self.joint_names)
         _same_length("joint_positions", self.joint_positions, nj, "joint_names")
-        for name in ("contact_points", "contact_normals", "sphere_centers",
-                     "contact_residuals", "pad_angles_deg", "forces",
-                     "finger_max_normal_force"):
+        for name in (
+            "contact_points",
+            "contact_normals",
+            "sphere_centers",
+            "contact_residuals",
+            "pad_angles_deg",
+            "forces",
+            "finger_max_normal_force",
+        ):
             _same_length(name, getattr(self, name), n, "fingers")
         if self.squeeze_forces is not None:
             _same_length("squeeze_forces", self.squeeze_forces, n, "fingers")
@@ -126,11 +131,11 @@ class GraspSchema(_Model):
         _same_length("contact.normals", self.contact.normals, n, "fingers")
         for name in ("X_W_root", "X_W_palm"):
             _check_rigid(name, np.asarray(getattr(self, name)))
-        _check_q(np.asarray(self.q), np.asarray(self.joint_positions),
-                 np.asarray(self.X_W_root))
+        _check_q(np.asarray(self.q), np.asarray(self.joint_positions), np.asarray(self.X_W_root))
         if self.pregrasp_joint_positions:  # empty: not computed
-            _same_length("pregrasp_joint_positions", self.pregrasp_joint_positions, nj,
-                         "joint_names")
+            _same_length(
+                "pregrasp_joint_positions", self.pregrasp_joint_positions, nj, "joint_names"
+            )
         for k, X in enumerate(self.approach or []):
             _check_rigid(f"approach.{k}", np.asarray(X))
         for name in ("ik_pregrasp_joint_positions", "squeeze_joint_positions"):
@@ -157,17 +162,22 @@ def _check_rigid(name: str, X: np.ndarray) -> None:
 def _rotation(quaternion: np.ndarray) -> np.ndarray:
     """The rotation matrix of a unit quaternion (w, x, y, z)."""
     w, x, y, z = quaternion
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _check_q(q: np.ndarray, joints: np.ndarray, X_W_root: np.ndarray) -> None:
     """``q`` is (w, x, y, z, p, joints) with the quaternion and p those of ``X_W_root``."""
     if len(q) != 7 + len(joints):
-        raise ValueError(f"q has {len(q)} entries; a floating hand with {len(joints)} joints "
-                         f"has {7 + len(joints)} (quaternion, position, joints)")
+        raise ValueError(
+            f"q has {len(q)} entries; a floating hand with {len(joints)} joints "
+            f"has {7 + len(joints)} (quaternion, position, joints)"
+        )
     if not np.allclose(q[7:], joints, rtol=0, atol=Q_TOLERANCE):
         raise ValueError("q disagrees with joint_positions (its entries after the first 7)")
     quaternion = q[:4]
@@ -227,13 +237,16 @@ class PlanResultSchema(_Model):
     def _consistent(self) -> PlanResultSchema:
         for k, grasp in enumerate(self.grasps):
             if len(grasp.fingers) != self.n_fingers:
-                raise ValueError(f"grasps.{k} has {len(grasp.fingers)} fingers, the plan "
-                                 f"n_fingers = {self.n_fingers}")
+                raise ValueError(
+                    f"grasps.{k} has {len(grasp.fingers)} fingers, the plan "
+                    f"n_fingers = {self.n_fingers}"
+                )
             if grasp.joint_names != self.hand.joint_names:
                 raise ValueError(f"grasps.{k}.joint_names differ from hand.joint_names")
         if self.verifications is not None and len(self.verifications) != len(self.grasps):
-            raise ValueError(f"{len(self.verifications)} verifications for "
-                             f"{len(self.grasps)} grasps")
+            raise ValueError(
+                f"{len(self.verifications)} verifications for {len(self.grasps)} grasps"
+            )
         return self
 
 
@@ -270,17 +283,20 @@ def read_document(path: str | Path, what: str, text_reader: str) -> tuple[Any, s
     if not exists:
         if label.lstrip().startswith("{"):
             shown = label if len(label) <= 40 else label[:37] + "..."
-            raise ResultFileError(f"{what} file not found: {shown!r} looks like JSON text; use "
-                                  f"{text_reader}(text) to read text, this function reads a "
-                                  "file")
+            raise ResultFileError(
+                f"{what} file not found: {shown!r} looks like JSON text; use "
+                f"{text_reader}(text) to read text, this function reads a "
+                "file"
+            )
         raise ResultFileError(f"{what} file not found: {path}")
     if path.is_dir():
         raise ResultFileError(f"{path} is a directory, not a {what} file")
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as error:
-        raise ResultFileError(f"{path} is not a {what} file: it is not UTF-8 text "
-                              "(binary data?)") from error
+        raise ResultFileError(
+            f"{path} is not a {what} file: it is not UTF-8 text (binary data?)"
+        ) from error
     except OSError as error:
         raise ResultFileError(f"cannot read {path}: {error.strerror or error}") from error
     return parse_document(text, what, label), label
@@ -290,13 +306,15 @@ def parse_document(text: str | bytes, what: str, label: str = "the JSON text") -
     """The JSON document of ``text``. Raises ResultFileError when it is not JSON (``label``
     names the text in the message)."""
     if not isinstance(text, (str, bytes, bytearray)):
-        raise ResultFileError(f"{label} is not JSON text: got a {type(text).__name__} (a file "
-                              "is read by load)")
+        raise ResultFileError(
+            f"{label} is not JSON text: got a {type(text).__name__} (a file is read by load)"
+        )
     try:
         return json.loads(text)
     except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as error:
-        raise ResultFileError(f"{label} is not valid JSON ({error}); a {what} file is the "
-                              "JSON drake-grasp wrote") from error
+        raise ResultFileError(
+            f"{label} is not valid JSON ({error}); a {what} file is the JSON drake-grasp wrote"
+        ) from error
 
 
 def check_format(data: Any, expected: str, label: str, what: str) -> None:
@@ -304,18 +322,19 @@ def check_format(data: Any, expected: str, label: str, what: str) -> None:
     ``expected``."""
     if not isinstance(data, dict):
         kind = "null" if data is None else f"a {type(data).__name__}"
-        raise ResultFileError(f"{label} is not a {what}: the document is {kind}, not a JSON "
-                              "object")
+        raise ResultFileError(f"{label} is not a {what}: the document is {kind}, not a JSON object")
     if data.get("format") != expected:
-        raise ResultFileError(f"{label} is not a {what} (format {data.get('format')!r}, "
-                              f"expected {expected!r})")
+        raise ResultFileError(
+            f"{label} is not a {what} (format {data.get('format')!r}, expected {expected!r})"
+        )
 
 
 def validate(schema: type[BaseModel], data: Any, label: str, what: str) -> BaseModel:
     """``data`` validated by ``schema``; ResultFileError naming the field otherwise."""
     if not isinstance(data, dict):
-        raise ResultFileError(f"{label} is not a {what}: the document is a "
-                              f"{type(data).__name__}, not a JSON object")
+        raise ResultFileError(
+            f"{label} is not a {what}: the document is a {type(data).__name__}, not a JSON object"
+        )
     try:
         return schema.model_validate(data)
     except ValidationError as error:

@@ -136,9 +136,11 @@ class Scene:
     def in_world_frame(self) -> SceneGeometry:
         """The table and the obstacles in the world frame."""
         planes = [[0.0, 0.0, 1.0, self.table_height]] if self.table_height is not None else []
-        return SceneGeometry(np.array(planes, float).reshape(-1, 4),
-                             tuple((b.size, b.X_WB) for b in self.obstacles),
-                             np.array([0.0, 0.0, 1.0]))
+        return SceneGeometry(
+            np.array(planes, float).reshape(-1, 4),
+            tuple((b.size, b.X_WB) for b in self.obstacles),
+            np.array([0.0, 0.0, 1.0]),
+        )
 
     def check_resting(self, obj: GraspObject, tolerance: float = REST_TOLERANCE) -> None:
         """Raise :class:`InvalidParameterError` unless the object rests on the table at
@@ -151,22 +153,28 @@ class Scene:
         if low > tolerance:
             raise InvalidParameterError(
                 f"the object floats {1000 * low:.1f} mm above the table at the given pose; "
-                "lower it (or leave the pose out for its most stable resting pose)")
+                "lower it (or leave the pose out for its most stable resting pose)"
+            )
         if low < -tolerance:
             raise InvalidParameterError(
                 f"the object sinks {-1000 * low:.1f} mm into the table at the given pose; "
-                "raise it (or leave the pose out for its most stable resting pose)")
+                "raise it (or leave the pose out for its most stable resting pose)"
+            )
         touching = vertices[vertices[:, 2] <= self.table_height + low + tolerance, :2]
         com = self.X_WO[:3, :3] @ np.asarray(obj.com, float) + self.X_WO[:3, 3]
         if not _over_patch(com[:2], touching):
             raise InvalidParameterError(
                 "the object would tip over at the given pose: its centre of mass is not over "
-                "the part that touches the table")
+                "the part that touches the table"
+            )
 
     def to_dict(self) -> dict:
-        return {"X_WO": self.X_WO.tolist(), "table_height": self.table_height,
-                "obstacles": [b.to_dict() for b in self.obstacles],
-                "gravity": self.gravity.tolist()}
+        return {
+            "X_WO": self.X_WO.tolist(),
+            "table_height": self.table_height,
+            "obstacles": [b.to_dict() for b in self.obstacles],
+            "gravity": self.gravity.tolist(),
+        }
 
     @classmethod
     def from_dict(cls, data: dict) -> Scene:
@@ -175,9 +183,12 @@ class Scene:
             if o.get("kind") != "box":
                 raise InvalidParameterError(f"unknown obstacle kind {o.get('kind')!r}")
             obstacles.append(BoxObstacle(o["size"], o["X_WB"]))
-        return cls(X_WO=np.asarray(data["X_WO"], float), table_height=data.get("table_height"),
-                   obstacles=tuple(obstacles),
-                   gravity=np.asarray(data.get("gravity", [0.0, 0.0, -9.81]), float))
+        return cls(
+            X_WO=np.asarray(data["X_WO"], float),
+            table_height=data.get("table_height"),
+            obstacles=tuple(obstacles),
+            gravity=np.asarray(data.get("gravity", [0.0, 0.0, -9.81]), float),
+        )
 
 
 def _over_patch(point: np.ndarray, patch: np.ndarray, tolerance: float = 1e-4) -> bool:
@@ -190,8 +201,7 @@ def _over_patch(point: np.ndarray, patch: np.ndarray, tolerance: float = 1e-4) -
             from scipy.spatial import ConvexHull
 
             hull = ConvexHull(patch)
-            return bool(np.all(hull.equations[:, :2] @ point + hull.equations[:, 2]
-                               <= tolerance))
+            return bool(np.all(hull.equations[:, :2] @ point + hull.equations[:, 2] <= tolerance))
         except Exception:  # collinear or coincident points: fall through to the segment
             pass
     a, b = patch.min(axis=0), patch.max(axis=0)
@@ -201,26 +211,32 @@ def _over_patch(point: np.ndarray, patch: np.ndarray, tolerance: float = 1e-4) -
     return bool(np.linalg.norm(a + t * (b - a) - point) <= tolerance)
 
 
-def resting_scene(obj: GraspObject, table_height: float = 0.0,
-                  obstacles: tuple[BoxObstacle, ...] = (), xy: tuple[float, float] = (0.0, 0.0),
-                  pose_index: int = 0) -> Scene:
+def resting_scene(
+    obj: GraspObject,
+    table_height: float = 0.0,
+    obstacles: tuple[BoxObstacle, ...] = (),
+    xy: tuple[float, float] = (0.0, 0.0),
+    pose_index: int = 0,
+) -> Scene:
     """The object resting on the table in its ``pose_index``-th most probable stable pose
     (trimesh's quasi-static stable poses with the object's centre of mass), its centre of
     mass above ``xy``; checked with :meth:`Scene.check_resting`."""
     transforms, probabilities = trimesh.poses.compute_stable_poses(
-        obj.mesh, center_mass=np.asarray(obj.com, float), n_samples=1)
+        obj.mesh, center_mass=np.asarray(obj.com, float), n_samples=1
+    )
     if not len(transforms):
         raise InvalidParameterError(f"{obj.name}: no stable resting pose found")
     if not 0 <= pose_index < len(transforms):
         raise InvalidParameterError(
-            f"pose_index {pose_index} out of range: {obj.name} has {len(transforms)} stable "
-            "poses")
+            f"pose_index {pose_index} out of range: {obj.name} has {len(transforms)} stable poses"
+        )
     order = np.argsort(-np.asarray(probabilities), kind="stable")
     X = np.array(transforms[order[pose_index]], float)
     vertices = obj.mesh.vertices @ X[:3, :3].T + X[:3, 3]
     com = X[:3, :3] @ np.asarray(obj.com, float) + X[:3, 3]
-    X[:3, 3] += np.array([xy[0] - com[0], xy[1] - com[1],
-                          table_height - float(vertices[:, 2].min())])
+    X[:3, 3] += np.array(
+        [xy[0] - com[0], xy[1] - com[1], table_height - float(vertices[:, 2].min())]
+    )
     scene = Scene(X_WO=X, table_height=table_height, obstacles=tuple(obstacles))
     scene.check_resting(obj)
     return scene

@@ -165,8 +165,12 @@ from .wrench import balanced_squeeze, squeeze_to_hold
 
 VERIFICATION_FORMAT = "drake_grasp.Verification/1"
 DIRECTIONS: dict[str, tuple[float, float, float]] = {
-    "+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0),
-    "-y": (0.0, -1.0, 0.0), "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0),
+    "+x": (1.0, 0.0, 0.0),
+    "-x": (-1.0, 0.0, 0.0),
+    "+y": (0.0, 1.0, 0.0),
+    "-y": (0.0, -1.0, 0.0),
+    "+z": (0.0, 0.0, 1.0),
+    "-z": (0.0, 0.0, -1.0),
 }
 GRAVITY = 9.81
 #: The verification time step (s): the default; above WARN_TIME_STEP a warning, above
@@ -182,7 +186,8 @@ DISTURBANCE_CONVENTION = (
     "-x, +y, -y, +z, -z: gravity turned to each axis (the DexGraspNet validation convention); "
     "the push applied at the CoG is F d - m g_vec, F = k m g (force_mode 'weight') or k m "
     "(force_mode 'mass'); with k = 1 and gravity on: -z is gravity alone, +z a 2 m g push up, "
-    "+-x and +-y a push of m g sideways plus m g up")
+    "+-x and +-y a push of m g sideways plus m g up"
+)
 #: The convention of results written before issue 13 (their JSON has no ``disturbance``).
 OLD_DISTURBANCE_CONVENTION = "push F d applied on top of gravity (before issue 13)"
 
@@ -310,36 +315,62 @@ class VerificationParameters:
     base_bandwidth: float = DRIVEN_BASE_BANDWIDTH
 
     def __post_init__(self) -> None:
-        positive = ("time_step", "force_factor", "max_translation", "max_rotation_deg",
-                    "settle_time", "disturb_time", "squeeze_safety", "design_friction",
-                    "max_squeeze_travel", "min_squeeze_travel", "squeeze_effort_fraction",
-                    "record_rate",
-                    "max_speed", "gain_angle", "standoff", "approach_step", "approach_speed",
-                    "close_time", "squeeze_time", "lift_height", "lift_speed", "shake_period",
-                    "base_bandwidth")
+        positive = (
+            "time_step",
+            "force_factor",
+            "max_translation",
+            "max_rotation_deg",
+            "settle_time",
+            "disturb_time",
+            "squeeze_safety",
+            "design_friction",
+            "max_squeeze_travel",
+            "min_squeeze_travel",
+            "squeeze_effort_fraction",
+            "record_rate",
+            "max_speed",
+            "gain_angle",
+            "standoff",
+            "approach_step",
+            "approach_speed",
+            "close_time",
+            "squeeze_time",
+            "lift_height",
+            "lift_speed",
+            "shake_period",
+            "base_bandwidth",
+        )
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0 and not math.isnan(value)):
                 raise InvalidParameterError(
-                    f"VerificationParameters.{name} must be > 0, got {value!r}")
+                    f"VerificationParameters.{name} must be > 0, got {value!r}"
+                )
         if not 0 <= self.ramp_time <= self.disturb_time:
-            raise InvalidParameterError("VerificationParameters.ramp_time must be in "
-                                        "[0, disturb_time]")
+            raise InvalidParameterError(
+                "VerificationParameters.ramp_time must be in [0, disturb_time]"
+            )
         if self.controller_gains not in ("effort", "model"):
-            raise InvalidParameterError("VerificationParameters.controller_gains must be "
-                                        f"'effort' or 'model', got {self.controller_gains!r}")
+            raise InvalidParameterError(
+                "VerificationParameters.controller_gains must be "
+                f"'effort' or 'model', got {self.controller_gains!r}"
+            )
         if self.contact not in ("auto", "point", "hydroelastic"):
-            raise InvalidParameterError("VerificationParameters.contact must be 'auto', "
-                                        f"'point' or 'hydroelastic', got {self.contact!r}")
+            raise InvalidParameterError(
+                "VerificationParameters.contact must be 'auto', "
+                f"'point' or 'hydroelastic', got {self.contact!r}"
+            )
         if self.force_mode not in ("weight", "mass"):
-            raise InvalidParameterError("VerificationParameters.force_mode must be 'weight' or "
-                                        f"'mass', got {self.force_mode!r}")
+            raise InvalidParameterError(
+                "VerificationParameters.force_mode must be 'weight' or "
+                f"'mass', got {self.force_mode!r}"
+            )
         bad = [d for d in self.directions if d not in DIRECTIONS]
         if bad or not self.directions:
-            raise InvalidParameterError(f"unknown disturbance directions {bad}; use "
-                                        f"{list(DIRECTIONS)}")
-        if self.friction is not None and not (math.isfinite(self.friction)
-                                              and self.friction >= 0):
+            raise InvalidParameterError(
+                f"unknown disturbance directions {bad}; use {list(DIRECTIONS)}"
+            )
+        if self.friction is not None and not (math.isfinite(self.friction) and self.friction >= 0):
             raise InvalidParameterError("VerificationParameters.friction must be >= 0")
         if self.squeeze_force is not None and not self.squeeze_force >= 0:
             raise InvalidParameterError("VerificationParameters.squeeze_force must be >= 0")
@@ -349,11 +380,15 @@ class VerificationParameters:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise InvalidParameterError(
-                    f"VerificationParameters.{name} must be >= 0, got {value!r}")
-        if any(a not in ("x", "y", "z") for a in self.shake_axes) or \
-                len(set(self.shake_axes)) != len(self.shake_axes):
-            raise InvalidParameterError("VerificationParameters.shake_axes: distinct axes among "
-                                        f"'x', 'y', 'z', got {self.shake_axes!r}")
+                    f"VerificationParameters.{name} must be >= 0, got {value!r}"
+                )
+        if any(a not in ("x", "y", "z") for a in self.shake_axes) or len(
+            set(self.shake_axes)
+        ) != len(self.shake_axes):
+            raise InvalidParameterError(
+                "VerificationParameters.shake_axes: distinct axes among "
+                f"'x', 'y', 'z', got {self.shake_axes!r}"
+            )
         self._check_time_step()
 
     def _check_time_step(self) -> None:
@@ -362,26 +397,41 @@ class VerificationParameters:
         disturbance; warn above WARN_TIME_STEP."""
         step = self.time_step
         phases = {"settle_time": self.settle_time, "disturb_time": self.disturb_time}
-        short = [f"{name} {value:g} s" for name, value in phases.items()
-                 if value < MIN_STEPS_PER_PHASE * step]
+        short = [
+            f"{name} {value:g} s"
+            for name, value in phases.items()
+            if value < MIN_STEPS_PER_PHASE * step
+        ]
         if step > MAX_TIME_STEP or short:
-            why = (f"more than {MAX_TIME_STEP:g} s" if step > MAX_TIME_STEP else
-                   f"fewer than {MIN_STEPS_PER_PHASE} steps in {', '.join(short)}")
+            why = (
+                f"more than {MAX_TIME_STEP:g} s"
+                if step > MAX_TIME_STEP
+                else f"fewer than {MIN_STEPS_PER_PHASE} steps in {', '.join(short)}"
+            )
             raise InvalidParameterError(
                 f"VerificationParameters.time_step {step:g} s is {why}: the contact "
                 "simulation would not resolve the grasp and its verdict would mean nothing "
-                f"(default {DEFAULT_TIME_STEP:g} s)")
+                f"(default {DEFAULT_TIME_STEP:g} s)"
+            )
         if step > WARN_TIME_STEP:
-            warnings.warn(f"verification time step {step:g} s is {step / DEFAULT_TIME_STEP:.0f}x "
-                          f"the default {DEFAULT_TIME_STEP:g} s: a failure may be the "
-                          "integrator's, not the grasp's", stacklevel=3)
+            warnings.warn(
+                f"verification time step {step:g} s is {step / DEFAULT_TIME_STEP:.0f}x "
+                f"the default {DEFAULT_TIME_STEP:g} s: a failure may be the "
+                "integrator's, not the grasp's",
+                stacklevel=3,
+            )
 
     @classmethod
     def dexgraspbench(cls, **changes: Any) -> VerificationParameters:
         """The DexGraspBench-like mode: 10 x mass newtons, 10 cm, no gravity, rotation not
         bounded (module docstring)."""
-        base = dict(force_factor=10.0, force_mode="mass", max_translation=0.10,
-                    max_rotation_deg=math.inf, gravity=False)
+        base = dict(
+            force_factor=10.0,
+            force_mode="mass",
+            max_translation=0.10,
+            max_rotation_deg=math.inf,
+            gravity=False,
+        )
         base.update(changes)
         return cls(**base)
 
@@ -426,9 +476,12 @@ class Trajectory:
     root_pose: np.ndarray | None = None
 
     def to_dict(self) -> dict:
-        data = {"times": self.times.tolist(), "object_pose": self.object_pose.tolist(),
-                "hand_joints": self.hand_joints.tolist(),
-                "contacts": self.contacts.astype(bool).tolist()}
+        data = {
+            "times": self.times.tolist(),
+            "object_pose": self.object_pose.tolist(),
+            "hand_joints": self.hand_joints.tolist(),
+            "contacts": self.contacts.astype(bool).tolist(),
+        }
         if self.root_pose is not None:
             data["root_pose"] = self.root_pose.tolist()
         return data
@@ -437,12 +490,13 @@ class Trajectory:
     def from_dict(cls, data: dict) -> Trajectory:
         times = np.asarray(data["times"], float)
         root = data.get("root_pose")
-        return cls(times=times,
-                   object_pose=np.asarray(data["object_pose"], float).reshape(len(times), 7),
-                   hand_joints=np.asarray(data["hand_joints"], float).reshape(len(times), -1),
-                   contacts=np.asarray(data["contacts"], bool).reshape(len(times), -1),
-                   root_pose=None if root is None else
-                   np.asarray(root, float).reshape(len(times), 7))
+        return cls(
+            times=times,
+            object_pose=np.asarray(data["object_pose"], float).reshape(len(times), 7),
+            hand_joints=np.asarray(data["hand_joints"], float).reshape(len(times), -1),
+            contacts=np.asarray(data["contacts"], bool).reshape(len(times), -1),
+            root_pose=None if root is None else np.asarray(root, float).reshape(len(times), 7),
+        )
 
 
 @dataclass(frozen=True)
@@ -662,16 +716,20 @@ class VerificationResult:
         limited = f" ({self.squeeze_limit}-limited)" if self.squeeze_limit else ""
         if self.mode == "pick" and self.pick is not None:
             return self._pick_summary(limited)
-        head = (f"grasp #{self.grasp_rank}: {'PASS' if self.passed else 'FAIL'} "
-                f"({self.passed_directions}/{len(self.directions)} directions; settle "
-                f"{1000 * self.settle.translation:.1f} mm, {self.settle.rotation_deg:.1f} deg; "
-                f"penetration {1000 * self.initial_penetration:.2f} mm; squeeze "
-                f"{self.squeeze_force:.2f} N{limited}; force {self.force_magnitude:.2f} N)")
+        head = (
+            f"grasp #{self.grasp_rank}: {'PASS' if self.passed else 'FAIL'} "
+            f"({self.passed_directions}/{len(self.directions)} directions; settle "
+            f"{1000 * self.settle.translation:.1f} mm, {self.settle.rotation_deg:.1f} deg; "
+            f"penetration {1000 * self.initial_penetration:.2f} mm; squeeze "
+            f"{self.squeeze_force:.2f} N{limited}; force {self.force_magnitude:.2f} N)"
+        )
         lines = [head + (f": {self.reason}" if self.reason else "")]
         for d in self.directions:
             lost = f", lost {','.join(d.lost_contact)}" if d.lost_contact else ""
-            lines.append(f"  {d.direction}: {'pass' if d.passed else 'FAIL'} "
-                         f"{1000 * d.translation:6.1f} mm {d.rotation_deg:5.1f} deg{lost}")
+            lines.append(
+                f"  {d.direction}: {'pass' if d.passed else 'FAIL'} "
+                f"{1000 * d.translation:6.1f} mm {d.rotation_deg:5.1f} deg{lost}"
+            )
         return "\n".join(lines)
 
     def _pick_summary(self, limited: str) -> str:
@@ -683,37 +741,52 @@ class VerificationResult:
         def deg(x: float) -> str:
             return f"{x:.1f} deg" if math.isfinite(x) else "-"
 
-        head = (f"grasp #{self.grasp_rank}: pick {'PASS' if self.passed else 'FAIL'} (approach "
-                f"{mm(r.approach_translation)} {deg(r.approach_rotation_deg)}, closing "
-                f"{mm(r.closing_translation)} {deg(r.closing_rotation_deg)}; in the palm: lift "
-                f"{mm(r.lift_translation)} {deg(r.lift_rotation_deg)}, shake "
-                f"{mm(r.shake_translation)} {deg(r.shake_rotation_deg)}; squeeze "
-                f"{self.squeeze_force:.2f} N{limited})")
+        head = (
+            f"grasp #{self.grasp_rank}: pick {'PASS' if self.passed else 'FAIL'} (approach "
+            f"{mm(r.approach_translation)} {deg(r.approach_rotation_deg)}, closing "
+            f"{mm(r.closing_translation)} {deg(r.closing_rotation_deg)}; in the palm: lift "
+            f"{mm(r.lift_translation)} {deg(r.lift_rotation_deg)}, shake "
+            f"{mm(r.shake_translation)} {deg(r.shake_rotation_deg)}; squeeze "
+            f"{self.squeeze_force:.2f} N{limited})"
+        )
         lines = [head + (f": {self.reason}" if self.reason else "")]
         for d in (self.settle, *self.directions):
             lost = f", lost {','.join(d.lost_contact)}" if d.lost_contact else ""
-            lines.append(f"  {d.direction}: {'pass' if d.passed else 'FAIL'} "
-                         f"{1000 * d.translation:6.1f} mm {d.rotation_deg:5.1f} deg{lost}")
+            lines.append(
+                f"  {d.direction}: {'pass' if d.passed else 'FAIL'} "
+                f"{1000 * d.translation:6.1f} mm {d.rotation_deg:5.1f} deg{lost}"
+            )
         return "\n".join(lines)
 
     def verdict(self) -> dict:
         """The verdict without the trajectories (what a plan result stores next to its
         grasp): passed, reason, the settle and per-direction motion, the squeeze, the
         penetration, the contact model and the protocol's parameters."""
-        def motion(d: DirectionResult) -> dict:
-            return {"direction": d.direction, "passed": bool(d.passed),
-                    "translation": float(d.translation), "rotation_deg": float(d.rotation_deg),
-                    "lost_contact": list(d.lost_contact)}
 
-        return {"passed": bool(self.passed), "reason": self.reason,
-                "passed_directions": self.passed_directions,
-                "settle": motion(self.settle), "directions": [motion(d) for d in self.directions],
-                "squeeze_force": float(self.squeeze_force), "squeeze_limit": self.squeeze_limit,
-                "initial_penetration": float(self.initial_penetration),
-                "contact_model": self.contact_model, "mode": self.mode,
-                **({"disturbance": self.disturbance} if self.mode == "hold" else {}),
-                **({"pick": self.pick.to_dict()} if self.pick is not None else {}),
-                "params": dict(self.params)}
+        def motion(d: DirectionResult) -> dict:
+            return {
+                "direction": d.direction,
+                "passed": bool(d.passed),
+                "translation": float(d.translation),
+                "rotation_deg": float(d.rotation_deg),
+                "lost_contact": list(d.lost_contact),
+            }
+
+        return {
+            "passed": bool(self.passed),
+            "reason": self.reason,
+            "passed_directions": self.passed_directions,
+            "settle": motion(self.settle),
+            "directions": [motion(d) for d in self.directions],
+            "squeeze_force": float(self.squeeze_force),
+            "squeeze_limit": self.squeeze_limit,
+            "initial_penetration": float(self.initial_penetration),
+            "contact_model": self.contact_model,
+            "mode": self.mode,
+            **({"disturbance": self.disturbance} if self.mode == "hold" else {}),
+            **({"pick": self.pick.to_dict()} if self.pick is not None else {}),
+            "params": dict(self.params),
+        }
 
     def to_dict(self) -> dict:
         data = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -733,8 +806,9 @@ class VerificationResult:
         data.pop("format", None)
         data.setdefault("squeeze_limit", "")
         data.setdefault("disturbance", OLD_DISTURBANCE_CONVENTION)
-        data["squeeze_forces"] = np.asarray(data.get("squeeze_forces", np.zeros((0, 3))),
-                                            float).reshape(-1, 3)
+        data["squeeze_forces"] = np.asarray(
+            data.get("squeeze_forces", np.zeros((0, 3))), float
+        ).reshape(-1, 3)
         data["settle"] = DirectionResult.from_dict(data["settle"])
         data["directions"] = tuple(DirectionResult.from_dict(d) for d in data["directions"])
         data["fingers"] = tuple(data["fingers"])
@@ -760,24 +834,48 @@ def contact_for(params: VerificationParameters, n_fingers: int) -> str:
     return "hydroelastic" if n_fingers == 2 else "point"
 
 
-def _system(hand: HandDescription, obj: GraspObject, params: VerificationParameters,
-            friction: float, contact: str) -> HandObjectPlant:
-    key = (str(hand.model_path), hand.cache_key, obj.mesh_hash, obj.com.tobytes(),
-           float(obj.mass), obj.inertia.tobytes(), friction, params.time_step, params.gravity,
-           params.gain_angle, params.controller_gains, contact,
-           params.tip_hydroelastic_modulus)
+def _system(
+    hand: HandDescription,
+    obj: GraspObject,
+    params: VerificationParameters,
+    friction: float,
+    contact: str,
+) -> HandObjectPlant:
+    key = (
+        str(hand.model_path),
+        hand.cache_key,
+        obj.mesh_hash,
+        obj.com.tobytes(),
+        float(obj.mass),
+        obj.inertia.tobytes(),
+        friction,
+        params.time_step,
+        params.gravity,
+        params.gain_angle,
+        params.controller_gains,
+        contact,
+        params.tip_hydroelastic_modulus,
+    )
     if key not in _SYSTEMS:
         if len(_SYSTEMS) > 8:
             _SYSTEMS.pop(next(iter(_SYSTEMS)))
-        system = build_plant(hand, obj, time_step=params.time_step, friction=friction,
-                             object_free=True, gravity=params.gravity,
-                             gain_angle=params.gain_angle,
-                             override_gains=params.controller_gains == "effort",
-                             hydroelastic_tips=contact == "hydroelastic",
-                             tip_hydroelastic_modulus=params.tip_hydroelastic_modulus)
-        missing = [system.plant.get_joint_actuator(i).name()
-                   for i in system.plant.GetJointActuatorIndices(system.hand_instance)
-                   if not system.plant.get_joint_actuator(i).has_controller()]
+        system = build_plant(
+            hand,
+            obj,
+            time_step=params.time_step,
+            friction=friction,
+            object_free=True,
+            gravity=params.gravity,
+            gain_angle=params.gain_angle,
+            override_gains=params.controller_gains == "effort",
+            hydroelastic_tips=contact == "hydroelastic",
+            tip_hydroelastic_modulus=params.tip_hydroelastic_modulus,
+        )
+        missing = [
+            system.plant.get_joint_actuator(i).name()
+            for i in system.plant.GetJointActuatorIndices(system.hand_instance)
+            if not system.plant.get_joint_actuator(i).has_controller()
+        ]
         if missing:
             raise InvalidParameterError(f"hand actuators without PD control: {missing}")
         _SYSTEMS[key] = system
@@ -803,8 +901,13 @@ class SqueezeCommand:
     limit: str
 
 
-def squeeze_command(jacobians: np.ndarray, forces: np.ndarray, kp: np.ndarray,
-                    effort: np.ndarray, params: VerificationParameters) -> SqueezeCommand:
+def squeeze_command(
+    jacobians: np.ndarray,
+    forces: np.ndarray,
+    kp: np.ndarray,
+    effort: np.ndarray,
+    params: VerificationParameters,
+) -> SqueezeCommand:
     """Scale a balanced squeeze ``forces`` (n, 3) to what the hand's position servos can
     command **[ours]** (module docstring, "Squeeze"): with fingertip Jacobians ``jacobians``
     (n, 3, na) over the actuators, torques tau = sum J_i^T f_i, offsets dq = tau / Kp. One
@@ -847,8 +950,14 @@ class _Run:
     mode's plant has a driven base (:func:`drake_grasp.plant.build_plant`'s
     ``driven_base``, its reference the grasp pose, so all zero is the grasp)."""
 
-    def __init__(self, system: HandObjectPlant, obj: GraspObject, grasp: Any,
-                 params: VerificationParameters, X_WO: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        system: HandObjectPlant,
+        obj: GraspObject,
+        grasp: Any,
+        params: VerificationParameters,
+        X_WO: np.ndarray | None = None,
+    ) -> None:
         from pydrake.multibody.tree import JacobianWrtVariable
 
         self.system, self.obj, self.params = system, obj, params
@@ -858,13 +967,20 @@ class _Run:
         self.fingers = tuple(grasp.fingers)
         self.X_WO = np.eye(4) if X_WO is None else np.asarray(X_WO, float)
         self.context, self.plant_context = system.create_context()
-        self.system.set_hand_posture(self.plant_context, np.asarray(grasp.joint_positions, float),
-                                     None if system.base_instance is not None else
-                                     self.X_WO @ np.asarray(grasp.X_W_root, float))
+        self.system.set_hand_posture(
+            self.plant_context,
+            np.asarray(grasp.joint_positions, float),
+            None
+            if system.base_instance is not None
+            else self.X_WO @ np.asarray(grasp.X_W_root, float),
+        )
         plant.SetFreeBodyPose(self.plant_context, system.object_body, _rigid(self.X_WO))
         if system.base_instance is None:
-            joint = plant.GetJointByName(hand.floating_base_joint or "", system.hand_instance) \
-                if hand.floating_base_joint else None
+            joint = (
+                plant.GetJointByName(hand.floating_base_joint or "", system.hand_instance)
+                if hand.floating_base_joint
+                else None
+            )
             if joint is None:
                 raise InvalidParameterError("the hand has no floating base joint to hold it")
             joint.Lock(self.plant_context)
@@ -874,19 +990,25 @@ class _Run:
         self.finger_bodies = []
         for name in self.fingers:
             finger = by_name[name]
-            self.finger_bodies.append({int(plant.GetBodyByName(b, system.hand_instance).index())
-                                       for b in finger.chain_bodies})
+            self.finger_bodies.append(
+                {
+                    int(plant.GetBodyByName(b, system.hand_instance).index())
+                    for b in finger.chain_bodies
+                }
+            )
         self.object_index = int(system.object_body.index())
         hand_bodies = {int(i) for i in plant.GetBodyIndices(system.hand_instance)}
         self.hand_bodies = hand_bodies
 
         # Actuators: desired-state order and gains.
-        actuators = [plant.get_joint_actuator(i)
-                     for i in plant.GetJointActuatorIndices(system.hand_instance)]
+        actuators = [
+            plant.get_joint_actuator(i) for i in plant.GetJointActuatorIndices(system.hand_instance)
+        ]
         self.actuator_q = np.array([a.joint().position_start() for a in actuators], int)
         self.actuator_v = np.array([a.joint().velocity_start() for a in actuators], int)
-        self.kp = np.array([a.get_controller_gains().p if a.has_controller() else 0.0
-                            for a in actuators])
+        self.kp = np.array(
+            [a.get_controller_gains().p if a.has_controller() else 0.0 for a in actuators]
+        )
         self.effort = np.array([a.effort_limit() for a in actuators])
         q0 = plant.GetPositions(self.plant_context).copy()
         self.q0 = q0
@@ -899,12 +1021,17 @@ class _Run:
             squeeze = float(params.squeeze_force)
         else:
             squeeze = squeeze_to_hold(
-                obj.mass, max(n, 1), params.design_friction,
+                obj.mass,
+                max(n, 1),
+                params.design_friction,
                 push_factor=params.force_magnitude(obj.mass) / (obj.mass * GRAVITY),
                 safety=params.squeeze_safety,
                 design_normal_forces=getattr(grasp, "finger_max_normal_force", None)
-                if params.squeeze_covers_design_loads else None,
-                g=GRAVITY, weight=params.gravity)
+                if params.squeeze_covers_design_loads
+                else None,
+                g=GRAVITY,
+                weight=params.gravity,
+            )
         world = plant.world_frame()
         # The grasp's contacts are in the object frame; the simulation's world has the object
         # at X_WO.
@@ -917,10 +1044,16 @@ class _Run:
         # leader, so the leader's column is J B (B: hand.coupling_matrix), and each finger only
         # through its own chain's joints.
         B, _ = hand.coupling_matrix()
-        independent = [n for n, free in zip(hand.joint_names, hand.independent_joints,
-                                            strict=True) if free]
-        hand_v = np.array([plant.GetJointByName(j, system.hand_instance).velocity_start()
-                           for j in hand.joint_names], int)
+        independent = [
+            n for n, free in zip(hand.joint_names, hand.independent_joints, strict=True) if free
+        ]
+        hand_v = np.array(
+            [
+                plant.GetJointByName(j, system.hand_instance).velocity_start()
+                for j in hand.joint_names
+            ],
+            int,
+        )
         column = {n: k for k, n in enumerate(independent)}
         actuator_columns = [column.get(a.joint().name()) for a in actuators]
         jacobians = []
@@ -930,13 +1063,21 @@ class _Run:
             X_WT = plant.EvalBodyPoseInWorld(self.plant_context, tip)
             p_T = X_WT.inverse().multiply(points[len(jacobians)])
             J = plant.CalcJacobianTranslationalVelocity(
-                self.plant_context, JacobianWrtVariable.kV, tip.body_frame(), p_T, world, world)
+                self.plant_context, JacobianWrtVariable.kV, tip.body_frame(), p_T, world, world
+            )
             chain = set(finger.joint_names)
             J_hand = J[:, hand_v] * np.array([n in chain for n in hand.joint_names])[None, :]
             J_independent = J_hand @ B
-            jacobians.append(np.column_stack(
-                [J_independent[:, c] if c is not None else np.zeros(3)
-                 for c in actuator_columns]) if actuators else np.zeros((3, 0)))
+            jacobians.append(
+                np.column_stack(
+                    [
+                        J_independent[:, c] if c is not None else np.zeros(3)
+                        for c in actuator_columns
+                    ]
+                )
+                if actuators
+                else np.zeros((3, 0))
+            )
         jacobians = np.array(jacobians).reshape(n, 3, len(actuators))
         if hand.model_facts.closures:
             jacobians = self._linkage_jacobians(hand, by_name, actuators, points, q0)
@@ -973,25 +1114,36 @@ class _Run:
         q_desired = np.clip(q_desired, self.lower, self.upper)
         self.q_desired = q_desired
         self.hand_desired = plant.get_desired_state_input_port(system.hand_instance).FixValue(
-            self.plant_context, np.concatenate([q_desired, np.zeros(len(actuators))]))
+            self.plant_context, np.concatenate([q_desired, np.zeros(len(actuators))])
+        )
         plant.get_actuation_input_port(system.hand_instance).FixValue(self.plant_context, tau_ff)
         if system.base_instance is not None:
             # The driven base carries the hand's weight by feed-forward, as an arm's
             # controller does (its PD then only tracks the motion and the object's load).
-            base = [plant.get_joint_actuator(i)
-                    for i in plant.GetJointActuatorIndices(system.base_instance)]
+            base = [
+                plant.get_joint_actuator(i)
+                for i in plant.GetJointActuatorIndices(system.base_instance)
+            ]
             base_v = np.array([a.joint().velocity_start() for a in base], int)
             plant.get_actuation_input_port(system.base_instance).FixValue(
-                self.plant_context, -tau_g[base_v] if params.gravity else np.zeros(len(base)))
-            self.base_desired = plant.get_desired_state_input_port(
-                system.base_instance).FixValue(self.plant_context, np.zeros(2 * len(base)))
+                self.plant_context, -tau_g[base_v] if params.gravity else np.zeros(len(base))
+            )
+            self.base_desired = plant.get_desired_state_input_port(system.base_instance).FixValue(
+                self.plant_context, np.zeros(2 * len(base))
+            )
         self._set_force(self.plant_context, np.zeros(3))
         self.hand_q_index = system.hand_position_indices
         self.initial_penetration = self.penetration(self.context)
 
-    def _linkage_jacobians(self, hand: HandDescription, by_name: dict, actuators: list,
-                           points: np.ndarray, q0: np.ndarray, eps: float = 1e-5
-                           ) -> np.ndarray:
+    def _linkage_jacobians(
+        self,
+        hand: HandDescription,
+        by_name: dict,
+        actuators: list,
+        points: np.ndarray,
+        q0: np.ndarray,
+        eps: float = 1e-5,
+    ) -> np.ndarray:
         """(n, 3, na): how each grasp finger's contact point moves per actuated joint when the
         hand has closed linkages (a four-bar gripper): each actuated joint is moved by
         ``eps``, its followers with it, the linkages' passive joints solved to keep the loop
@@ -1011,13 +1163,19 @@ class _Run:
         independent = hand.independent_joints
         tips = [plant.GetBodyByName(by_name[f].tip_body, instance) for f in self.fingers]
         plant.SetPositions(scratch, q0)
-        p_T = [plant.EvalBodyPoseInWorld(scratch, tip).inverse().multiply(points[i])
-               for i, tip in enumerate(tips)]
+        p_T = [
+            plant.EvalBodyPoseInWorld(scratch, tip).inverse().multiply(points[i])
+            for i, tip in enumerate(tips)
+        ]
 
         def contact_points(q: np.ndarray) -> np.ndarray:
             plant.SetPositions(scratch, q)
-            return np.array([plant.EvalBodyPoseInWorld(scratch, tip).multiply(p_T[i])
-                             for i, tip in enumerate(tips)])
+            return np.array(
+                [
+                    plant.EvalBodyPoseInWorld(scratch, tip).multiply(p_T[i])
+                    for i, tip in enumerate(tips)
+                ]
+            )
 
         base = contact_points(solver.solve(q0))
         J = np.zeros((len(self.fingers), 3, len(actuators)))
@@ -1040,8 +1198,9 @@ class _Run:
         # The object starts at X_WO: its pieces' facet planes (outward unit normals, object
         # frame) give a point's distance outside each piece (exact off the faces, less at
         # edges).
-        self._piece_planes = [ConvexHull(np.asarray(v, float)).equations
-                              for v in self.system.decomposition.pieces]
+        self._piece_planes = [
+            ConvexHull(np.asarray(v, float)).equations for v in self.system.decomposition.pieces
+        ]
         X_OW = np.linalg.inv(self.X_WO)
         gaps = []
         for name in self.fingers:
@@ -1052,9 +1211,11 @@ class _Run:
                 for piece in self.system.piece_geometries:
                     with contextlib.suppress(RuntimeError):  # a shape pair Drake cannot do
                         distances.append(
-                            query.ComputeSignedDistancePairClosestPoints(g, piece).distance)
+                            query.ComputeSignedDistancePairClosestPoints(g, piece).distance
+                        )
             center = self.plant.EvalBodyPoseInWorld(self.plant_context, tip).multiply(
-                finger.sphere_center)
+                finger.sphere_center
+            )
             center = X_OW[:3, :3] @ center + X_OW[:3, 3]
             sphere = [float(np.max(eq[:, :3] @ center + eq[:, 3])) for eq in self._piece_planes]
             if not distances or not sphere:
@@ -1064,8 +1225,9 @@ class _Run:
             gaps.append(max(0.0, min(distances) - sphere_gap))
         return np.array(gaps)
 
-    def _compliant_depths(self, by_name: dict, points: np.ndarray, normals: np.ndarray
-                          ) -> np.ndarray:
+    def _compliant_depths(
+        self, by_name: dict, points: np.ndarray, normals: np.ndarray
+    ) -> np.ndarray:
         """Per grasp finger, how deep (m) its compliant tip geometry nearest the contact must
         be pressed to carry the commanded squeeze normal force
         (:func:`drake_grasp.plant.compliant_contact_depth`); 0 for a rigid (point-contact) tip."""
@@ -1077,9 +1239,13 @@ class _Run:
         depths = np.zeros(len(self.fingers))
         for i, name in enumerate(self.fingers):
             tip = self.plant.GetBodyByName(by_name[name].tip_body, self.system.hand_instance)
-            compliant = [g for g in self.plant.GetCollisionGeometriesForBody(tip)
-                         if inspector.GetProximityProperties(g).HasProperty(
-                             "hydroelastic", "compliance_type")]
+            compliant = [
+                g
+                for g in self.plant.GetCollisionGeometriesForBody(tip)
+                if inspector.GetProximityProperties(g).HasProperty(
+                    "hydroelastic", "compliance_type"
+                )
+            ]
             force = float(-self.squeeze_forces[i] @ normals[i])
             if not compliant or force <= 0:
                 continue
@@ -1093,9 +1259,13 @@ class _Run:
                         distances[g] = min(distances.get(g, np.inf), d)
             geometry = min(compliant, key=lambda g: distances.get(g, np.inf))
             R_GW = query.GetPoseInWorld(geometry).rotation().inverse()
-            depths[i] = compliant_contact_depth(inspector, geometry,
-                                                R_GW.multiply(-normals[i]), force,
-                                                max_depth=self.params.max_squeeze_travel)
+            depths[i] = compliant_contact_depth(
+                inspector,
+                geometry,
+                R_GW.multiply(-normals[i]),
+                force,
+                max_depth=self.params.max_squeeze_travel,
+            )
         return depths
 
     # Inputs and measurements ------------------------------------------------------------
@@ -1173,15 +1343,19 @@ class _Run:
         scene = set(self.system.scene_geometries)
         depth = 0.0
         for pair in query.ComputePointPairPenetration():
-            if (pair.id_A in pieces) != (pair.id_B in pieces) and \
-                    pair.id_A not in scene and pair.id_B not in scene:
+            if (
+                (pair.id_A in pieces) != (pair.id_B in pieces)
+                and pair.id_A not in scene
+                and pair.id_B not in scene
+            ):
                 depth = max(depth, float(pair.depth))
         return depth
 
     # Phases -----------------------------------------------------------------------------
 
-    def simulate(self, context: Any, duration: float, force: np.ndarray, label: str,
-                 deadline: float | None) -> tuple[Trajectory, float, bool, set[str]]:
+    def simulate(
+        self, context: Any, duration: float, force: np.ndarray, label: str, deadline: float | None
+    ) -> tuple[Trajectory, float, bool, set[str]]:
         """Advance ``context`` by ``duration`` s with the disturbance ``force`` ramped in over
         ``ramp_time`` (no ramp when zero); record samples. Returns the trajectory, the deepest
         penetration, whether the deadline stopped it, and the contact models seen."""
@@ -1228,8 +1402,12 @@ class _Run:
             if deadline is not None and time.perf_counter() > deadline:
                 stopped = True
                 break
-        trajectory = Trajectory(np.array(times), np.array(poses), np.array(joints),
-                                np.array(touch, bool).reshape(len(times), len(self.fingers)))
+        trajectory = Trajectory(
+            np.array(times),
+            np.array(poses),
+            np.array(joints),
+            np.array(touch, bool).reshape(len(times), len(self.fingers)),
+        )
         return trajectory, max_depth, stopped, kinds
 
     def _advance(self, simulator: Any, t: float, label: str) -> None:
@@ -1250,14 +1428,16 @@ class _Run:
         if not np.all(np.isfinite(x)):
             raise SimulationDivergedError(
                 f"the verification simulation diverged during {label} at t = {t:.3f} s "
-                "(non-finite state); try a smaller time_step")
+                "(non-finite state); try a smaller time_step"
+            )
         v = self.plant.EvalBodySpatialVelocityInWorld(plant_context, self.system.object_body)
         speed = float(np.linalg.norm(v.translational()))
         if speed > self.params.max_speed:
             raise SimulationDivergedError(
                 f"the verification simulation diverged during {label} at t = {t:.3f} s: the "
                 f"object moves at {speed:.1f} m/s (> max_speed {self.params.max_speed} m/s); "
-                "try a smaller time_step")
+                "try a smaller time_step"
+            )
 
 
 def _rigid(X: np.ndarray) -> Any:
@@ -1272,10 +1452,18 @@ def _quat_angle_deg(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
     return np.degrees(2.0 * np.arccos(dots))
 
 
-def _phase_result(run: _Run, label: str, force: np.ndarray, trajectory: Trajectory,
-                  start_pose: np.ndarray, start_contacts: np.ndarray, start_depth: float,
-                  max_depth: float, stopped: bool, params: VerificationParameters
-                  ) -> DirectionResult:
+def _phase_result(
+    run: _Run,
+    label: str,
+    force: np.ndarray,
+    trajectory: Trajectory,
+    start_pose: np.ndarray,
+    start_contacts: np.ndarray,
+    start_depth: float,
+    max_depth: float,
+    stopped: bool,
+    params: VerificationParameters,
+) -> DirectionResult:
     com = np.asarray(run.obj.com, float)
 
     def com_world(pose: np.ndarray) -> np.ndarray:
@@ -1312,21 +1500,33 @@ def _phase_result(run: _Run, label: str, force: np.ndarray, trajectory: Trajecto
         if moved:
             parts.append(f"slipped {where}: moved {1000 * translation:.0f} mm")
         if turned:
-            parts.append(("turned" if not moved else "and turned") +
-                         (f" {where}" if not moved else "") + f" {rotation_deg:.0f} deg")
-        reason = (", ".join(parts[:1]) + (" " + " ".join(parts[1:]) if parts[1:] else ""))
+            parts.append(
+                ("turned" if not moved else "and turned")
+                + (f" {where}" if not moved else "")
+                + f" {rotation_deg:.0f} deg"
+            )
+        reason = ", ".join(parts[:1]) + (" " + " ".join(parts[1:]) if parts[1:] else "")
         if lost:
-            reason += (f"; {_names(lost)} lost contact after {min(lost_times):.2f} s")
+            reason += f"; {_names(lost)} lost contact after {min(lost_times):.2f} s"
         if no_contact:
             reason += f"; no contact: {_names(list(no_contact))} never touched the object"
         if moved and not lost and not no_contact:
             reason += "; every finger kept contact"
     return DirectionResult(
-        direction=label, force=np.asarray(force, float), passed=passed, translation=translation,
-        rotation_deg=rotation_deg, final_translation=float(displacement[-1]),
-        lost_contact=tuple(lost), lost_contact_times=tuple(lost_times), no_contact=no_contact,
-        initial_penetration=float(start_depth), max_penetration=float(max_depth), reason=reason,
-        trajectory=trajectory)
+        direction=label,
+        force=np.asarray(force, float),
+        passed=passed,
+        translation=translation,
+        rotation_deg=rotation_deg,
+        final_translation=float(displacement[-1]),
+        lost_contact=tuple(lost),
+        lost_contact_times=tuple(lost_times),
+        no_contact=no_contact,
+        initial_penetration=float(start_depth),
+        max_penetration=float(max_depth),
+        reason=reason,
+        trajectory=trajectory,
+    )
 
 
 def _names(names: list[str]) -> str:
@@ -1338,19 +1538,26 @@ def _check_grasp(grasp: Any, hand: HandDescription) -> None:
     root pose (4x4) and contacts ((n, 3)) are finite: a NaN there would reach Drake's C++
     checks, which end the process rather than raise."""
     n = len(getattr(grasp, "fingers", ()))
-    expected = {"joint_positions": (len(hand.joint_names),), "X_W_root": (4, 4),
-                "contact_points": (n, 3), "contact_normals": (n, 3)}
+    expected = {
+        "joint_positions": (len(hand.joint_names),),
+        "X_W_root": (4, 4),
+        "contact_points": (n, 3),
+        "contact_normals": (n, 3),
+    }
     for name, shape in expected.items():
         try:
             value = np.asarray(getattr(grasp, name), dtype=float)
         except (AttributeError, TypeError, ValueError) as error:
             raise InvalidParameterError(f"the grasp has no numeric {name}: {error}") from error
         if value.shape != shape:
-            raise InvalidParameterError(f"the grasp's {name} has shape {value.shape}, "
-                                        f"expected {shape} for this hand and grasp")
+            raise InvalidParameterError(
+                f"the grasp's {name} has shape {value.shape}, "
+                f"expected {shape} for this hand and grasp"
+            )
         if not np.isfinite(value).all():
-            raise InvalidParameterError(f"the grasp's {name} is not finite (NaN or inf): "
-                                        "it cannot be simulated")
+            raise InvalidParameterError(
+                f"the grasp's {name} is not finite (NaN or inf): it cannot be simulated"
+            )
 
 
 MODES = ("hold", "pick")
@@ -1367,10 +1574,16 @@ def resolve_mode(mode: str | None, scene: Any) -> str:
     return mode
 
 
-def verify_grasp(hand: HandDescription | str | Path, obj: GraspObject | str | Path, grasp: Any,
-                 params: VerificationParameters | None = None, *,
-                 friction: float | None = None, mode: str | None = None,
-                 scene: Scene | None = None) -> VerificationResult:
+def verify_grasp(
+    hand: HandDescription | str | Path,
+    obj: GraspObject | str | Path,
+    grasp: Any,
+    params: VerificationParameters | None = None,
+    *,
+    friction: float | None = None,
+    mode: str | None = None,
+    scene: Scene | None = None,
+) -> VerificationResult:
     """Simulate ``grasp`` (a :class:`~drake_grasp.planner.RefinedGrasp`, or anything with
     ``fingers``, ``joint_positions``, ``X_W_root``, ``X_W_palm``, ``contact_points``,
     ``contact_normals``) on ``obj`` with ``hand`` (module docstring, METHOD part B):
@@ -1385,8 +1598,11 @@ def verify_grasp(hand: HandDescription | str | Path, obj: GraspObject | str | Pa
     hand = hand if isinstance(hand, HandDescription) else load_hand(hand)
     obj = obj if isinstance(obj, GraspObject) else load_object(obj)
     _check_grasp(grasp, hand)
-    mu = params.friction if params.friction is not None else (
-        friction if friction is not None else 0.5)
+    mu = (
+        params.friction
+        if params.friction is not None
+        else (friction if friction is not None else 0.5)
+    )
     if resolve_mode(mode, scene) == "pick":
         return _verify_pick(hand, obj, grasp, params, float(mu), scene)
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -1397,10 +1613,21 @@ def verify_grasp(hand: HandDescription | str | Path, obj: GraspObject | str | Pa
 
     planned_pose = run.object_pose(run.plant_context)
     start_contacts, _ = run.contacts(run.plant_context)
-    traj, depth, stopped, kinds = run.simulate(run.context, params.settle_time, np.zeros(3),
-                                               "settle", deadline)
-    settle = _phase_result(run, "settle", np.zeros(3), traj, planned_pose, start_contacts,
-                           run.initial_penetration, depth, stopped, params)
+    traj, depth, stopped, kinds = run.simulate(
+        run.context, params.settle_time, np.zeros(3), "settle", deadline
+    )
+    settle = _phase_result(
+        run,
+        "settle",
+        np.zeros(3),
+        traj,
+        planned_pose,
+        start_contacts,
+        run.initial_penetration,
+        depth,
+        stopped,
+        params,
+    )
     settled = run.context.Clone()
     settled_plant = run.plant.GetMyContextFromRoot(settled)
     settled_pose = run.object_pose(settled_plant)
@@ -1411,23 +1638,52 @@ def verify_grasp(hand: HandDescription | str | Path, obj: GraspObject | str | Pa
     for label in params.directions:
         force, net = params.disturbance(obj.mass, label)
         if timed_out:
-            directions.append(DirectionResult(
-                direction=label, force=force, passed=False, translation=math.nan,
-                rotation_deg=math.nan, final_translation=math.nan, lost_contact=(),
-                lost_contact_times=(), no_contact=(), initial_penetration=settled_depth,
-                max_penetration=math.nan, reason=f"time cap: {label} not simulated",
-                trajectory=Trajectory(np.zeros(0), np.zeros((0, 7)),
-                                      np.zeros((0, len(hand.joint_names))),
-                                      np.zeros((0, len(run.fingers)), bool)),
-                net_force=net))
+            directions.append(
+                DirectionResult(
+                    direction=label,
+                    force=force,
+                    passed=False,
+                    translation=math.nan,
+                    rotation_deg=math.nan,
+                    final_translation=math.nan,
+                    lost_contact=(),
+                    lost_contact_times=(),
+                    no_contact=(),
+                    initial_penetration=settled_depth,
+                    max_penetration=math.nan,
+                    reason=f"time cap: {label} not simulated",
+                    trajectory=Trajectory(
+                        np.zeros(0),
+                        np.zeros((0, 7)),
+                        np.zeros((0, len(hand.joint_names))),
+                        np.zeros((0, len(run.fingers)), bool),
+                    ),
+                    net_force=net,
+                )
+            )
             continue
         context = settled.Clone()
-        traj, depth, stopped, seen = run.simulate(context, params.disturb_time, force, label,
-                                                  deadline)
+        traj, depth, stopped, seen = run.simulate(
+            context, params.disturb_time, force, label, deadline
+        )
         kinds |= seen
-        directions.append(dataclasses.replace(
-            _phase_result(run, label, force, traj, settled_pose, settled_contacts,
-                          settled_depth, depth, stopped, params), net_force=net))
+        directions.append(
+            dataclasses.replace(
+                _phase_result(
+                    run,
+                    label,
+                    force,
+                    traj,
+                    settled_pose,
+                    settled_contacts,
+                    settled_depth,
+                    depth,
+                    stopped,
+                    params,
+                ),
+                net_force=net,
+            )
+        )
         timed_out = timed_out or stopped
     failed = [d for d in directions if not d.passed]
     passed = settle.passed and not failed
@@ -1442,33 +1698,51 @@ def verify_grasp(hand: HandDescription | str | Path, obj: GraspObject | str | Pa
     else:
         reason = ""
     if reason and run.squeeze_limit:
-        cap = {"effort": "the joint effort limits",
-               "travel": "max_squeeze_travel with the hand's PD gains"}[run.squeeze_limit]
-        reason += (f"; {cap} capped the squeeze at {run.squeeze:.1f} N per finger "
-                   f"({run.squeeze_wanted:.1f} N wanted)")
-    depths = [settle.max_penetration, *(d.max_penetration for d in directions
-                                        if math.isfinite(d.max_penetration))]
+        cap = {
+            "effort": "the joint effort limits",
+            "travel": "max_squeeze_travel with the hand's PD gains",
+        }[run.squeeze_limit]
+        reason += (
+            f"; {cap} capped the squeeze at {run.squeeze:.1f} N per finger "
+            f"({run.squeeze_wanted:.1f} N wanted)"
+        )
+    depths = [
+        settle.max_penetration,
+        *(d.max_penetration for d in directions if math.isfinite(d.max_penetration)),
+    ]
     return VerificationResult(
-        passed=passed, reason=reason, settle=settle, directions=tuple(directions),
-        fingers=run.fingers, joint_names=tuple(hand.joint_names),
-        X_W_root=np.asarray(grasp.X_W_root, float), initial_penetration=run.initial_penetration,
-        max_penetration=float(max(depths)), squeeze_force=run.squeeze,
-        force_magnitude=force_mag, squeeze_forces=np.asarray(run.squeeze_forces, float),
-        squeeze_limit=run.squeeze_limit, friction=float(mu),
+        passed=passed,
+        reason=reason,
+        settle=settle,
+        directions=tuple(directions),
+        fingers=run.fingers,
+        joint_names=tuple(hand.joint_names),
+        X_W_root=np.asarray(grasp.X_W_root, float),
+        initial_penetration=run.initial_penetration,
+        max_penetration=float(max(depths)),
+        squeeze_force=run.squeeze,
+        force_magnitude=force_mag,
+        squeeze_forces=np.asarray(run.squeeze_forces, float),
+        squeeze_limit=run.squeeze_limit,
+        friction=float(mu),
         contact_model="+".join(sorted(kinds)) if kinds else "none",
-        grasp_rank=int(getattr(grasp, "rank", -1)), timed_out=timed_out,
-        seconds=time.perf_counter() - wall0, cpu_seconds=time.process_time() - cpu0,
-        params=params.to_dict())
+        grasp_rank=int(getattr(grasp, "rank", -1)),
+        timed_out=timed_out,
+        seconds=time.perf_counter() - wall0,
+        cpu_seconds=time.process_time() - cpu0,
+        params=params.to_dict(),
+    )
 
 
 # ------------------------------------------------------------------------------------------
 # The pick test (module docstring, "Pick and lift").
 
+
 def _smoothstep(u: float) -> tuple[float, float]:
     """sigma(u) = 3 u^2 - 2 u^3 for u clamped to [0, 1], and d sigma / du: a move that starts
     and ends at rest."""
     u = min(max(float(u), 0.0), 1.0)
-    return 3.0 * u * u - 2.0 * u ** 3, 6.0 * u - 6.0 * u * u
+    return 3.0 * u * u - 2.0 * u**3, 6.0 * u - 6.0 * u * u
 
 
 def default_approach(grasp: Any, standoff: float = 0.10, step: float = 0.005) -> np.ndarray:
@@ -1509,15 +1783,23 @@ class _PickMotion:
     params: VerificationParameters
 
     @classmethod
-    def make(cls, path: np.ndarray, q_pre: np.ndarray, q_grasp: np.ndarray,
-             q_squeeze: np.ndarray, params: VerificationParameters) -> _PickMotion:
+    def make(
+        cls,
+        path: np.ndarray,
+        q_pre: np.ndarray,
+        q_grasp: np.ndarray,
+        q_squeeze: np.ndarray,
+        params: VerificationParameters,
+    ) -> _PickMotion:
         weights = np.array([1.0, 1.0, 1.0, *[DRIVEN_BASE_LENGTH] * 3])
         steps = np.linalg.norm(np.diff(path, axis=0) * weights, axis=1)
         arc = np.concatenate([[0.0], np.cumsum(steps)])
-        durations = [("settle", params.settle_time),
-                     ("approach", max(arc[-1] / params.approach_speed, 10 * params.time_step)),
-                     ("close", params.close_time + params.squeeze_time),
-                     ("lift", params.lift_height / params.lift_speed + params.hold_time)]
+        durations = [
+            ("settle", params.settle_time),
+            ("approach", max(arc[-1] / params.approach_speed, 10 * params.time_step)),
+            ("close", params.close_time + params.squeeze_time),
+            ("lift", params.lift_height / params.lift_speed + params.hold_time),
+        ]
         if params.shake_axes:
             durations.append(("shake", len(params.shake_axes) * params.shake_period))
         phases, t = [], 0.0
@@ -1526,8 +1808,15 @@ class _PickMotion:
             end = round((t + duration) / params.time_step) * params.time_step
             phases.append((name, t, end))
             t = end
-        return cls(tuple(phases), np.asarray(path, float), arc, np.asarray(q_pre, float),
-                   np.asarray(q_grasp, float), np.asarray(q_squeeze, float), params)
+        return cls(
+            tuple(phases),
+            np.asarray(path, float),
+            arc,
+            np.asarray(q_pre, float),
+            np.asarray(q_grasp, float),
+            np.asarray(q_squeeze, float),
+            params,
+        )
 
     def span(self, name: str) -> tuple[float, float]:
         for phase, t0, t1 in self.phases:
@@ -1548,8 +1837,7 @@ class _PickMotion:
         if t < a1 and self.arc[-1] > 0:
             s, ds = _smoothstep((t - a0) / (a1 - a0))
             x = s * self.arc[-1]
-            k = int(np.clip(np.searchsorted(self.arc, x, side="right") - 1, 0,
-                            len(self.arc) - 2))
+            k = int(np.clip(np.searchsorted(self.arc, x, side="right") - 1, 0, len(self.arc) - 2))
             length = self.arc[k + 1] - self.arc[k]
             slope = (self.path[k + 1] - self.path[k]) / length if length > 0 else np.zeros(6)
             q = self.path[k] + slope * (x - self.arc[k])
@@ -1566,7 +1854,7 @@ class _PickMotion:
             k = min(int((t - s0) // p.shake_period), len(p.shake_axes) - 1)
             tau = min(t - s0 - k * p.shake_period, p.shake_period)
             w = 2.0 * math.pi / p.shake_period
-            amplitude = p.shake_acceleration / w ** 2
+            amplitude = p.shake_acceleration / w**2
             axis = "xyz".index(p.shake_axes[k])
             q[axis] += amplitude * (1.0 - math.cos(w * tau))
             v[axis] += amplitude * w * math.sin(w * tau)
@@ -1635,8 +1923,7 @@ class _PickSimulation:
     def _sample(self) -> None:
         run, pc, r = self.run, self.run.plant_context, self.record
         r.times.append(self.step * self.dt)
-        r.X_object.append(run.plant.EvalBodyPoseInWorld(pc, run.system.object_body)
-                          .GetAsMatrix4())
+        r.X_object.append(run.plant.EvalBodyPoseInWorld(pc, run.system.object_body).GetAsMatrix4())
         r.X_root.append(run.plant.EvalBodyPoseInWorld(pc, self.root).GetAsMatrix4())
         r.joints.append(run.plant.GetPositions(pc)[run.hand_q_index].copy())
         touching, kind = run.contacts(pc)
@@ -1660,18 +1947,22 @@ class _PickSimulation:
             q_base, v_base = self.motion.base(t)
             q_hand, v_hand = self.motion.fingers(t)
             plant.get_desired_state_input_port(system.base_instance).FixValue(
-                pc, np.concatenate([q_base, v_base]))
+                pc, np.concatenate([q_base, v_base])
+            )
             plant.get_desired_state_input_port(system.hand_instance).FixValue(
-                pc, np.concatenate([q_hand, v_hand]))
+                pc, np.concatenate([q_hand, v_hand])
+            )
             try:
                 self.simulator.AdvanceTo(t)
             except RuntimeError as error:
                 raise SimulationDivergedError(
                     f"the pick simulation failed during the {label} at t = {t:.3f} s: "
-                    f"{str(error).splitlines()[0]}") from error
+                    f"{str(error).splitlines()[0]}"
+                ) from error
             if label == "shake":
-                self.shake_velocities.append((t, plant.EvalBodySpatialVelocityInWorld(
-                    pc, self.root).translational().copy()))
+                self.shake_velocities.append(
+                    (t, plant.EvalBodySpatialVelocityInWorld(pc, self.root).translational().copy())
+                )
             if self.step % self.every == 0 or self.step == last:
                 run.check_state(run.context, t, f"the {label}")
                 self._sample()
@@ -1721,17 +2012,25 @@ class _PickTest:
 
     def arrays(self, index: np.ndarray) -> tuple[np.ndarray, ...]:
         r = self.sim.record
-        return (np.asarray(r.times)[index], np.asarray(r.X_object)[index],
-                np.asarray(r.X_root)[index], np.asarray(r.fingers, bool)[index])
+        return (
+            np.asarray(r.times)[index],
+            np.asarray(r.X_object)[index],
+            np.asarray(r.X_root)[index],
+            np.asarray(r.fingers, bool)[index],
+        )
 
     def trajectory(self, index: np.ndarray, t0: float) -> Trajectory:
         """The samples ``index`` in the planned object frame (the object's initial pose is
         the identity), times from ``t0``."""
         times, X_obj, X_root, fingers = self.arrays(index)
         X_OW = np.linalg.inv(self.X_WO)
-        return Trajectory(times - t0, _pose7(X_OW @ X_obj),
-                          np.asarray(self.sim.record.joints)[index], fingers,
-                          root_pose=_pose7(X_OW @ X_root))
+        return Trajectory(
+            times - t0,
+            _pose7(X_OW @ X_obj),
+            np.asarray(self.sim.record.joints)[index],
+            fingers,
+            root_pose=_pose7(X_OW @ X_root),
+        )
 
     def phase(self, name: str, deadline: float | None) -> tuple[DirectionResult, dict]:
         """Simulate phase ``name`` and judge it; its result and the numbers for the report."""
@@ -1760,37 +2059,49 @@ class _PickTest:
         no_contact = tuple(n for k, n in enumerate(self.run.fingers) if not start_contacts[k])
         what = f"{1000 * translation.max():.0f} mm and turned {rotation.max():.0f} deg"
         if name in ("settle", "approach"):
-            reason = f"the object did not rest on the table: moved {what} while settling" \
-                if name == "settle" else f"knocked the object during the approach: moved {what}"
+            reason = (
+                f"the object did not rest on the table: moved {what} while settling"
+                if name == "settle"
+                else f"knocked the object during the approach: moved {what}"
+            )
             touched = [k for k in index if r.on_object[k]]
             if touched:
                 first = touched[0]
                 labels = sorted(self.body_label[b] for b in r.on_object[first])
-                reason += (f"; first touched by {_names(labels)} after "
-                           f"{r.times[first] - t0:.2f} s")
+                reason += f"; first touched by {_names(labels)} after {r.times[first] - t0:.2f} s"
         elif name == "close":
             reason = f"the closing moved the object {what}"
         else:
-            lifted = not r.on_support[index[-1]] and \
-                (r.X_object[index[-1]] @ [*self.com, 1.0])[2] - \
-                (self.X_WO @ [*self.com, 1.0])[2] > p.lift_height / 2.0
+            lifted = (
+                not r.on_support[index[-1]]
+                and (r.X_object[index[-1]] @ [*self.com, 1.0])[2]
+                - (self.X_WO @ [*self.com, 1.0])[2]
+                > p.lift_height / 2.0
+            )
             extra["lifted"] = lifted
             passed = passed and lifted
             relative = f"moved {what} relative to the palm"
             if name == "lift":
                 reason = "slipped during the lift: " + (
-                    relative if lifted else f"the object stayed on the table ({relative})")
+                    relative if lifted else f"the object stayed on the table ({relative})"
+                )
             else:
-                over = np.nonzero((translation >= p.max_translation) |
-                                  (rotation >= p.max_rotation_deg))[0]
+                over = np.nonzero(
+                    (translation >= p.max_translation) | (rotation >= p.max_rotation_deg)
+                )[0]
                 when = times[over[0]] - t0 if len(over) else times[-1] - t0
-                reason = (f"dropped in the shake along {self._shaken_axis(when)} after "
-                          f"{when:.2f} s: " + (relative if lifted else
-                                               f"the object fell on the table ({relative})"))
+                reason = (
+                    f"dropped in the shake along {self._shaken_axis(when)} after "
+                    f"{when:.2f} s: "
+                    + (relative if lifted else f"the object fell on the table ({relative})")
+                )
         if lost:
             first = int(np.argmin(lost_times))
-            into = f" into the shake (along {self._shaken_axis(lost_times[first])})" \
-                if name == "shake" else f" into the {name}"
+            into = (
+                f" into the shake (along {self._shaken_axis(lost_times[first])})"
+                if name == "shake"
+                else f" into the {name}"
+            )
             reason += f"; {lost[first]} lost contact {lost_times[first]:.2f} s{into}"
             if len(lost) > 1:
                 reason += f" (then {_names([n for n in lost if n != lost[first]])})"
@@ -1803,12 +2114,20 @@ class _PickTest:
             extra["acceleration"] = self._shake_acceleration()
         depth = np.asarray(r.depth)[index]
         return DirectionResult(
-            direction=name, force=np.zeros(3), passed=passed,
-            translation=float(translation.max()), rotation_deg=float(rotation.max()),
-            final_translation=float(translation[-1]), lost_contact=tuple(lost),
-            lost_contact_times=tuple(lost_times), no_contact=no_contact,
-            initial_penetration=float(depth[0]), max_penetration=float(depth.max()),
-            reason="" if passed else reason, trajectory=self.trajectory(index, t0)), extra
+            direction=name,
+            force=np.zeros(3),
+            passed=passed,
+            translation=float(translation.max()),
+            rotation_deg=float(rotation.max()),
+            final_translation=float(translation[-1]),
+            lost_contact=tuple(lost),
+            lost_contact_times=tuple(lost_times),
+            no_contact=no_contact,
+            initial_penetration=float(depth[0]),
+            max_penetration=float(depth.max()),
+            reason="" if passed else reason,
+            trajectory=self.trajectory(index, t0),
+        ), extra
 
     def _shaken_axis(self, tau: float) -> str:
         """The axis shaken ``tau`` seconds into the shake."""
@@ -1840,8 +2159,9 @@ def _body_index(i: int) -> Any:
     return BodyIndex(int(i))
 
 
-def _lost_contacts(names: Sequence[str], start: np.ndarray, contacts: np.ndarray,
-                   times: np.ndarray) -> tuple[list[str], list[float]]:
+def _lost_contacts(
+    names: Sequence[str], start: np.ndarray, contacts: np.ndarray, times: np.ndarray
+) -> tuple[list[str], list[float]]:
     """The fingers touching at the start (``start``) and not at the end of ``contacts``
     (T, n), with the time each lost contact for good."""
     lost, lost_times = [], []
@@ -1855,13 +2175,28 @@ def _lost_contacts(names: Sequence[str], start: np.ndarray, contacts: np.ndarray
 
 
 def _not_simulated(name: str, reason: str, nj: int, n: int) -> DirectionResult:
-    empty = Trajectory(np.zeros(0), np.zeros((0, 7)), np.zeros((0, nj)),
-                       np.zeros((0, n), bool), root_pose=np.zeros((0, 7)))
+    empty = Trajectory(
+        np.zeros(0),
+        np.zeros((0, 7)),
+        np.zeros((0, nj)),
+        np.zeros((0, n), bool),
+        root_pose=np.zeros((0, 7)),
+    )
     return DirectionResult(
-        direction=name, force=np.zeros(3), passed=False, translation=math.nan,
-        rotation_deg=math.nan, final_translation=math.nan, lost_contact=(),
-        lost_contact_times=(), no_contact=(), initial_penetration=math.nan,
-        max_penetration=math.nan, reason=reason, trajectory=empty)
+        direction=name,
+        force=np.zeros(3),
+        passed=False,
+        translation=math.nan,
+        rotation_deg=math.nan,
+        final_translation=math.nan,
+        lost_contact=(),
+        lost_contact_times=(),
+        no_contact=(),
+        initial_penetration=math.nan,
+        max_penetration=math.nan,
+        reason=reason,
+        trajectory=empty,
+    )
 
 
 def _resting_on_pieces(obj: GraspObject, scene: Scene) -> np.ndarray:
@@ -1872,33 +2207,62 @@ def _resting_on_pieces(obj: GraspObject, scene: Scene) -> np.ndarray:
 
     X = np.array(scene.X_WO, float)
     pieces = convex_pieces(obj.mesh, obj.mesh_hash or None, None, use_cache=True).pieces
-    low = min(float((np.asarray(v, float) @ X[:3, :3].T + X[:3, 3])[:, 2].min())
-              for v in pieces)
+    low = min(float((np.asarray(v, float) @ X[:3, :3].T + X[:3, 3])[:, 2].min()) for v in pieces)
     X[2, 3] += scene.table_height - low
     return X
 
 
-def _pick_system(hand: HandDescription, obj: GraspObject, params: VerificationParameters,
-                 friction: float, contact: str, scene: Scene, X_WO: np.ndarray,
-                 X_ref: np.ndarray) -> HandObjectPlant:
+def _pick_system(
+    hand: HandDescription,
+    obj: GraspObject,
+    params: VerificationParameters,
+    friction: float,
+    contact: str,
+    scene: Scene,
+    X_WO: np.ndarray,
+    X_ref: np.ndarray,
+) -> HandObjectPlant:
     """The pick test's plant (cached like :func:`_system`): the object free at ``X_WO``, the
     scene's table and obstacles welded, the hand on a driven base whose zero is ``X_ref``."""
-    key = ("pick", str(hand.model_path), hand.cache_key, obj.mesh_hash, obj.com.tobytes(),
-           float(obj.mass), obj.inertia.tobytes(), friction, params.time_step, params.gravity,
-           params.gain_angle, params.controller_gains, contact,
-           params.tip_hydroelastic_modulus, params.base_bandwidth, X_WO.tobytes(),
-           X_ref.tobytes(), json.dumps(jsonable(scene.to_dict())))
+    key = (
+        "pick",
+        str(hand.model_path),
+        hand.cache_key,
+        obj.mesh_hash,
+        obj.com.tobytes(),
+        float(obj.mass),
+        obj.inertia.tobytes(),
+        friction,
+        params.time_step,
+        params.gravity,
+        params.gain_angle,
+        params.controller_gains,
+        contact,
+        params.tip_hydroelastic_modulus,
+        params.base_bandwidth,
+        X_WO.tobytes(),
+        X_ref.tobytes(),
+        json.dumps(jsonable(scene.to_dict())),
+    )
     if key not in _SYSTEMS:
         if len(_SYSTEMS) > 8:
             _SYSTEMS.pop(next(iter(_SYSTEMS)))
         _SYSTEMS[key] = build_plant(
-            hand, obj, time_step=params.time_step, friction=friction, object_free=True,
-            X_WO=X_WO, gravity=params.gravity, gain_angle=params.gain_angle,
+            hand,
+            obj,
+            time_step=params.time_step,
+            friction=friction,
+            object_free=True,
+            X_WO=X_WO,
+            gravity=params.gravity,
+            gain_angle=params.gain_angle,
             override_gains=params.controller_gains == "effort",
             hydroelastic_tips=contact == "hydroelastic",
             tip_hydroelastic_modulus=params.tip_hydroelastic_modulus,
-            scene=scene.in_world_frame(), driven_base=X_ref,
-            driven_base_bandwidth=params.base_bandwidth)
+            scene=scene.in_world_frame(),
+            driven_base=X_ref,
+            driven_base_bandwidth=params.base_bandwidth,
+        )
     return _SYSTEMS[key]
 
 
@@ -1938,14 +2302,20 @@ def _set_hand_from_actuators(run: _Run, q_actuators: np.ndarray) -> None:
 
         passive = passive_linkage_joints(plant, run.system.hand_instance, hand)
         scratch = plant.CreateDefaultContext()
-        q = LinkageSolver(plant, scratch, run.system.hand_instance, hand.model_facts.closures,
-                          passive).solve(q)
+        q = LinkageSolver(
+            plant, scratch, run.system.hand_instance, hand.model_facts.closures, passive
+        ).solve(q)
     plant.SetPositions(run.plant_context, q)
 
 
-def _verify_pick(hand: HandDescription, obj: GraspObject, grasp: Any,
-                 params: VerificationParameters, mu: float, scene: Scene | None
-                 ) -> VerificationResult:
+def _verify_pick(
+    hand: HandDescription,
+    obj: GraspObject,
+    grasp: Any,
+    params: VerificationParameters,
+    mu: float,
+    scene: Scene | None,
+) -> VerificationResult:
     """The pick test of ``grasp`` (module docstring, "Pick and lift")."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
     deadline = wall0 + params.wall_time_limit if params.wall_time_limit else None
@@ -1966,15 +2336,20 @@ def _verify_pick(hand: HandDescription, obj: GraspObject, grasp: Any,
         approach = default_approach(grasp, params.standoff, params.approach_step)
     pregrasp = np.asarray(getattr(grasp, "pregrasp_joint_positions", np.zeros(0)), float)
     pregrasp_source = "plan" if len(pregrasp) else "default"
-    q_pre = _actuator_positions(run, pregrasp) if len(pregrasp) else \
-        _default_pregrasp(run, params.pregrasp_opening)
+    q_pre = (
+        _actuator_positions(run, pregrasp)
+        if len(pregrasp)
+        else _default_pregrasp(run, params.pregrasp_opening)
+    )
     path = np.array([_base_coordinates(X_ref, X_WO @ X) for X in approach])
     motion = _PickMotion.make(path, q_pre, run.q0[run.actuator_q], run.q_desired, params)
 
     # The start: the hand at the stand-off in its pre-grasp, the object resting.
     plant = run.plant
-    base = [plant.get_joint_actuator(i).joint()
-            for i in plant.GetJointActuatorIndices(system.base_instance)]
+    base = [
+        plant.get_joint_actuator(i).joint()
+        for i in plant.GetJointActuatorIndices(system.base_instance)
+    ]
     q = plant.GetPositions(run.plant_context).copy()
     for joint, value in zip(base, path[0], strict=True):
         q[joint.position_start()] = value
@@ -2003,25 +2378,35 @@ def _verify_pick(hand: HandDescription, obj: GraspObject, grasp: Any,
     # A finger that never touched the object from the closing on is named in the reason.
     record = test.sim.record
     closing = record.between(motion.span("close")[0], math.inf)
-    never = [f for k, f in enumerate(run.fingers)
-             if closing.size and not np.asarray(record.fingers, bool)[closing, k].any()]
+    never = [
+        f
+        for k, f in enumerate(run.fingers)
+        if closing.size and not np.asarray(record.fingers, bool)[closing, k].any()
+    ]
     reason = next((d.reason for d in phases if not d.passed), "")
     if reason and never and failed in ("lift", "shake"):
         reason += f"; no contact: {_names(never)} never touched the object"
     if reason and test.touched_table:
         reason += f"; the hand touched the table ({_names(sorted(test.touched_table))})"
     if reason and run.squeeze_limit:
-        cap = {"effort": "the joint effort limits",
-               "travel": "max_squeeze_travel with the hand's PD gains"}[run.squeeze_limit]
-        reason += (f"; {cap} capped the squeeze at {run.squeeze:.1f} N per finger "
-                   f"({run.squeeze_wanted:.1f} N wanted)")
+        cap = {
+            "effort": "the joint effort limits",
+            "travel": "max_squeeze_travel with the hand's PD gains",
+        }[run.squeeze_limit]
+        reason += (
+            f"; {cap} capped the squeeze at {run.squeeze:.1f} N per finger "
+            f"({run.squeeze_wanted:.1f} N wanted)"
+        )
 
     def number(phase: str, key: str) -> float:
         return float(numbers.get(phase, {}).get(key, math.nan))
 
     lifted = [numbers[p]["lifted"] for p in ("lift", "shake") if p in numbers]
     report = PickReport(
-        X_WO=X_WO, scene=scene_source, pregrasp=pregrasp_source, approach=approach_source,
+        X_WO=X_WO,
+        scene=scene_source,
+        pregrasp=pregrasp_source,
+        approach=approach_source,
         approach_translation=number("approach", "translation"),
         approach_rotation_deg=number("approach", "rotation"),
         closing_translation=number("close", "translation"),
@@ -2031,23 +2416,38 @@ def _verify_pick(hand: HandDescription, obj: GraspObject, grasp: Any,
         lift_rotation_deg=number("lift", "rotation"),
         shake_translation=number("shake", "translation"),
         shake_rotation_deg=number("shake", "rotation"),
-        shake_acceleration=number("shake", "acceleration"), failed_phase=failed,
+        shake_acceleration=number("shake", "acceleration"),
+        failed_phase=failed,
         hand_touched_table=tuple(sorted(test.touched_table)),
-        phase_times={name: [t0, t1] for name, t0, t1 in motion.phases})
+        phase_times={name: [t0, t1] for name, t0, t1 in motion.phases},
+    )
     depths = [d.max_penetration for d in phases if math.isfinite(d.max_penetration)]
     kinds = record.kinds
     return VerificationResult(
-        passed=not failed, reason=reason, settle=phases[0], directions=tuple(phases[1:]),
-        fingers=run.fingers, joint_names=tuple(hand.joint_names),
-        X_W_root=np.asarray(grasp.X_W_root, float), initial_penetration=run.initial_penetration,
+        passed=not failed,
+        reason=reason,
+        settle=phases[0],
+        directions=tuple(phases[1:]),
+        fingers=run.fingers,
+        joint_names=tuple(hand.joint_names),
+        X_W_root=np.asarray(grasp.X_W_root, float),
+        initial_penetration=run.initial_penetration,
         max_penetration=float(max(depths)) if depths else math.nan,
-        squeeze_force=run.squeeze, force_magnitude=0.0,
-        squeeze_forces=np.asarray(run.squeeze_forces, float), squeeze_limit=run.squeeze_limit,
-        friction=float(mu), contact_model="+".join(sorted(kinds)) if kinds else "none",
+        squeeze_force=run.squeeze,
+        force_magnitude=0.0,
+        squeeze_forces=np.asarray(run.squeeze_forces, float),
+        squeeze_limit=run.squeeze_limit,
+        friction=float(mu),
+        contact_model="+".join(sorted(kinds)) if kinds else "none",
         grasp_rank=int(getattr(grasp, "rank", -1)),
         timed_out=any(d.reason.startswith("time cap") for d in phases),
-        seconds=time.perf_counter() - wall0, cpu_seconds=time.process_time() - cpu0,
-        params=params.to_dict(), disturbance="", mode="pick", pick=report)
+        seconds=time.perf_counter() - wall0,
+        cpu_seconds=time.process_time() - cpu0,
+        params=params.to_dict(),
+        disturbance="",
+        mode="pick",
+        pick=report,
+    )
 
 
 def contact_model_in_use(results: Sequence[VerificationResult]) -> str:
@@ -2062,9 +2462,12 @@ def contact_model_in_use(results: Sequence[VerificationResult]) -> str:
 # ------------------------------------------------------------------------------------------
 # Plans.
 
-def hand_and_object_for(result: Any, hand: HandDescription | str | Path | None = None,
-                        obj: GraspObject | str | Path | None = None
-                        ) -> tuple[HandDescription, GraspObject]:
+
+def hand_and_object_for(
+    result: Any,
+    hand: HandDescription | str | Path | None = None,
+    obj: GraspObject | str | Path | None = None,
+) -> tuple[HandDescription, GraspObject]:
     """The hand and object of a :class:`~drake_grasp.planner.PlanResult`: the given ones, or
     reloaded from ``hand_info["model_path"]`` and ``object_info["source"]`` with the stored
     mass and (overridden) CoG. Raises InvalidParameterError when they cannot be found or the
@@ -2073,32 +2476,39 @@ def hand_and_object_for(result: Any, hand: HandDescription | str | Path | None =
     if hand is None:
         path = result.hand_info.get("model_path")
         if not path or not Path(path).exists():
-            raise InvalidParameterError(f"the plan's hand model {path!r} is not available; give "
-                                        "--hand")
+            raise InvalidParameterError(
+                f"the plan's hand model {path!r} is not available; give --hand"
+            )
         hand = path
     hand = hand if isinstance(hand, HandDescription) else load_hand(hand)
     if not isinstance(obj, GraspObject):
         source = obj if obj is not None else info.get("source")
         if not source or not Path(source).exists():
-            raise InvalidParameterError(f"the plan's object {source!r} is not available; give "
-                                        "--object")
+            raise InvalidParameterError(
+                f"the plan's object {source!r} is not available; give --object"
+            )
         com = info.get("com") if info.get("com_is_override") else None
         obj = load_object(source, mass=info.get("mass"), com=com)
         expected = info.get("mesh_hash")
         if expected and obj.mesh_hash and expected != obj.mesh_hash:
             raise InvalidParameterError(
                 f"the object {source} is not the planned one (mesh hash {obj.mesh_hash[:10]} "
-                f"differs from {expected[:10]}); pass the same mesh and --scale")
+                f"differs from {expected[:10]}); pass the same mesh and --scale"
+            )
     return hand, obj
 
 
-def verify_result(result: Any, hand: HandDescription | str | Path | None = None,
-                  obj: GraspObject | str | Path | None = None,
-                  params: VerificationParameters | None = None, *,
-                  grasps: Sequence[Any] | None = None,
-                  progress: Callable[[int, int], None] | None = None,
-                  mode: str | None = None, scene: Scene | None = None
-                  ) -> list[VerificationResult]:
+def verify_result(
+    result: Any,
+    hand: HandDescription | str | Path | None = None,
+    obj: GraspObject | str | Path | None = None,
+    params: VerificationParameters | None = None,
+    *,
+    grasps: Sequence[Any] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    mode: str | None = None,
+    scene: Scene | None = None,
+) -> list[VerificationResult]:
     """Verify every grasp of a :class:`~drake_grasp.planner.PlanResult` (or ``grasps``, e.g.
     a baseline's), in order: one :class:`VerificationResult` per grasp. A grasp whose
     simulation raises (:data:`SIMULATION_FAILURES`: :class:`SimulationDivergedError`, Drake's
@@ -2128,16 +2538,25 @@ def verify_result(result: Any, hand: HandDescription | str | Path | None = None,
     for k, grasp in enumerate(todo, start=1):
         wall0, cpu0 = time.perf_counter(), time.process_time()
         try:
-            verification = verify_grasp(hand, obj, grasp, params, friction=friction,
-                                        mode=mode, scene=scene)
+            verification = verify_grasp(
+                hand, obj, grasp, params, friction=friction, mode=mode, scene=scene
+            )
         except SIMULATION_FAILURES as error:
-            if isinstance(error, DrakeGraspError) and \
-                    not isinstance(error, SimulationDivergedError):
+            if isinstance(error, DrakeGraspError) and not isinstance(
+                error, SimulationDivergedError
+            ):
                 raise  # bad input (the hand, the parameters), the same for every grasp
             verification = failed_verification(
-                hand, obj, grasp, params, f"simulation failed: {_first_line(error)}",
-                friction=friction, seconds=time.perf_counter() - wall0,
-                cpu_seconds=time.process_time() - cpu0, mode=mode)
+                hand,
+                obj,
+                grasp,
+                params,
+                f"simulation failed: {_first_line(error)}",
+                friction=friction,
+                seconds=time.perf_counter() - wall0,
+                cpu_seconds=time.process_time() - cpu0,
+                mode=mode,
+            )
         out.append(verification)
         if progress is not None:
             progress(k, len(todo))
@@ -2152,11 +2571,15 @@ def verify_result(result: Any, hand: HandDescription | str | Path | None = None,
 SIMULATION_FAILURES: tuple[type[Exception], ...] = (RuntimeError, ValueError, ArithmeticError)
 
 
-def verify(result: Any, params: VerificationParameters | None = None, *,
-           hand: HandDescription | str | Path | None = None,
-           obj: GraspObject | str | Path | None = None,
-           progress: Callable[[int, int], None] | None = None,
-           mode: str | None = None) -> list[VerificationResult]:
+def verify(
+    result: Any,
+    params: VerificationParameters | None = None,
+    *,
+    hand: HandDescription | str | Path | None = None,
+    obj: GraspObject | str | Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    mode: str | None = None,
+) -> list[VerificationResult]:
     """Verify every grasp of a plan result in the Drake simulation (module docstring: the
     protocol): one :class:`VerificationResult` per grasp, in order (:func:`verify_result`).
     The hand and the object default to the ones the result names (its model path and object
@@ -2175,10 +2598,18 @@ def _first_line(error: BaseException) -> str:
     return f"{type(error).__name__}: {line}" if line else type(error).__name__
 
 
-def failed_verification(hand: HandDescription, obj: GraspObject, grasp: Any,
-                        params: VerificationParameters | None, reason: str, *,
-                        friction: float | None = None, seconds: float = 0.0,
-                        cpu_seconds: float = 0.0, mode: str = "hold") -> VerificationResult:
+def failed_verification(
+    hand: HandDescription,
+    obj: GraspObject,
+    grasp: Any,
+    params: VerificationParameters | None,
+    reason: str,
+    *,
+    friction: float | None = None,
+    seconds: float = 0.0,
+    cpu_seconds: float = 0.0,
+    mode: str = "hold",
+) -> VerificationResult:
     """A failed :class:`VerificationResult` for ``grasp`` of ``hand`` on ``obj`` whose
     simulation could not run (``reason``, e.g. "simulation failed: RuntimeError: ..."): the
     settling and every direction of ``params`` failed with that reason, not simulated (NaN
@@ -2187,60 +2618,122 @@ def failed_verification(hand: HandDescription, obj: GraspObject, grasp: Any,
     would have used; ``mode="pick"``: every pick phase failed so (NaN motion in the
     :class:`PickReport`)."""
     params = params or VerificationParameters()
-    mu = params.friction if params.friction is not None else (
-        friction if friction is not None else 0.5)
+    mu = (
+        params.friction
+        if params.friction is not None
+        else (friction if friction is not None else 0.5)
+    )
     fingers = tuple(getattr(grasp, "fingers", ()))
     nj = len(hand.joint_names)
 
     def not_simulated(label: str, force: np.ndarray) -> DirectionResult:
-        empty = Trajectory(np.zeros(0), np.zeros((0, 7)), np.zeros((0, nj)),
-                           np.zeros((0, len(fingers)), bool))
+        empty = Trajectory(
+            np.zeros(0), np.zeros((0, 7)), np.zeros((0, nj)), np.zeros((0, len(fingers)), bool)
+        )
         return DirectionResult(
-            direction=label, force=force, passed=False, translation=math.nan,
-            rotation_deg=math.nan, final_translation=math.nan, lost_contact=(),
-            lost_contact_times=(), no_contact=(), initial_penetration=math.nan,
-            max_penetration=math.nan, reason=reason, trajectory=empty)
+            direction=label,
+            force=force,
+            passed=False,
+            translation=math.nan,
+            rotation_deg=math.nan,
+            final_translation=math.nan,
+            lost_contact=(),
+            lost_contact_times=(),
+            no_contact=(),
+            initial_penetration=math.nan,
+            max_penetration=math.nan,
+            reason=reason,
+            trajectory=empty,
+        )
 
     magnitude = params.force_magnitude(obj.mass)
     if mode == "pick":
         phases = [_not_simulated(name, reason, nj, len(fingers)) for name in PICK_PHASES]
         nan = math.nan
         report = PickReport(
-            X_WO=np.eye(4), scene="", pregrasp="", approach="", approach_translation=nan,
-            approach_rotation_deg=nan, closing_translation=nan, closing_rotation_deg=nan,
-            lifted=False, lift_translation=nan, lift_rotation_deg=nan, shake_translation=nan,
-            shake_rotation_deg=nan, shake_acceleration=nan, failed_phase="simulation",
-            hand_touched_table=(), phase_times={})
+            X_WO=np.eye(4),
+            scene="",
+            pregrasp="",
+            approach="",
+            approach_translation=nan,
+            approach_rotation_deg=nan,
+            closing_translation=nan,
+            closing_rotation_deg=nan,
+            lifted=False,
+            lift_translation=nan,
+            lift_rotation_deg=nan,
+            shake_translation=nan,
+            shake_rotation_deg=nan,
+            shake_acceleration=nan,
+            failed_phase="simulation",
+            hand_touched_table=(),
+            phase_times={},
+        )
         return VerificationResult(
-            passed=False, reason=reason, settle=phases[0], directions=tuple(phases[1:]),
-            fingers=fingers, joint_names=tuple(hand.joint_names),
+            passed=False,
+            reason=reason,
+            settle=phases[0],
+            directions=tuple(phases[1:]),
+            fingers=fingers,
+            joint_names=tuple(hand.joint_names),
             X_W_root=np.asarray(getattr(grasp, "X_W_root", np.eye(4)), float),
-            initial_penetration=math.nan, max_penetration=math.nan, squeeze_force=0.0,
-            force_magnitude=0.0, squeeze_forces=np.zeros((len(fingers), 3)),
-            squeeze_limit="", friction=float(mu), contact_model="none",
-            grasp_rank=int(getattr(grasp, "rank", -1)), timed_out=False,
-            seconds=float(seconds), cpu_seconds=float(cpu_seconds), params=params.to_dict(),
-            disturbance="", mode="pick", pick=report)
+            initial_penetration=math.nan,
+            max_penetration=math.nan,
+            squeeze_force=0.0,
+            force_magnitude=0.0,
+            squeeze_forces=np.zeros((len(fingers), 3)),
+            squeeze_limit="",
+            friction=float(mu),
+            contact_model="none",
+            grasp_rank=int(getattr(grasp, "rank", -1)),
+            timed_out=False,
+            seconds=float(seconds),
+            cpu_seconds=float(cpu_seconds),
+            params=params.to_dict(),
+            disturbance="",
+            mode="pick",
+            pick=report,
+        )
     return VerificationResult(
-        passed=False, reason=reason, settle=not_simulated("settle", np.zeros(3)),
-        directions=tuple(dataclasses.replace(not_simulated(label, push), net_force=net)
-                         for label in params.directions
-                         for push, net in [params.disturbance(obj.mass, label)]),
-        fingers=fingers, joint_names=tuple(hand.joint_names),
+        passed=False,
+        reason=reason,
+        settle=not_simulated("settle", np.zeros(3)),
+        directions=tuple(
+            dataclasses.replace(not_simulated(label, push), net_force=net)
+            for label in params.directions
+            for push, net in [params.disturbance(obj.mass, label)]
+        ),
+        fingers=fingers,
+        joint_names=tuple(hand.joint_names),
         X_W_root=np.asarray(getattr(grasp, "X_W_root", np.eye(4)), float),
-        initial_penetration=math.nan, max_penetration=math.nan, squeeze_force=0.0,
-        force_magnitude=magnitude, squeeze_forces=np.zeros((len(fingers), 3)),
-        squeeze_limit="", friction=float(mu), contact_model="none",
-        grasp_rank=int(getattr(grasp, "rank", -1)), timed_out=False, seconds=float(seconds),
-        cpu_seconds=float(cpu_seconds), params=params.to_dict())
+        initial_penetration=math.nan,
+        max_penetration=math.nan,
+        squeeze_force=0.0,
+        force_magnitude=magnitude,
+        squeeze_forces=np.zeros((len(fingers), 3)),
+        squeeze_limit="",
+        friction=float(mu),
+        contact_model="none",
+        grasp_rank=int(getattr(grasp, "rank", -1)),
+        timed_out=False,
+        seconds=float(seconds),
+        cpu_seconds=float(cpu_seconds),
+        params=params.to_dict(),
+    )
 
 
-def verifications_to_json(results: Sequence[VerificationResult], path: str | Path | None = None,
-                          **extra: Any) -> str:
+def verifications_to_json(
+    results: Sequence[VerificationResult], path: str | Path | None = None, **extra: Any
+) -> str:
     """JSON of a list of verifications (``{"format", "verifications": [...], **extra}``)."""
-    text = json.dumps({"format": VERIFICATION_FORMAT, **extra,
-                       "verifications": [jsonable(r.to_dict()) for r in results]},
-                      allow_nan=True)
+    text = json.dumps(
+        {
+            "format": VERIFICATION_FORMAT,
+            **extra,
+            "verifications": [jsonable(r.to_dict()) for r in results],
+        },
+        allow_nan=True,
+    )
     if path is not None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         atomic_write(path, text)  # a failed write keeps the previous file
@@ -2277,21 +2770,30 @@ def _verifications_from_dict(data: Any, label: str) -> list[VerificationResult]:
         try:
             results.append(VerificationResult.from_dict(entry))
         except (KeyError, TypeError, ValueError, AttributeError) as error:
-            raise ResultFileError(f"{label} is not a valid {what}: verifications.{k}: "
-                                  f"{type(error).__name__}: {error}") from None
+            raise ResultFileError(
+                f"{label} is not a valid {what}: verifications.{k}: {type(error).__name__}: {error}"
+            ) from None
     return results
 
 
 #: The command-line functions that lived here before the CLI layer took them
 #: (:mod:`drake_grasp.cli_verify`): still resolved, with a DeprecationWarning.
-_MOVED_TO_CLI = ("add_verify_arguments", "add_verify_command", "parameters_from_args",
-                 "run_verify_command", "verify_and_report")
+_MOVED_TO_CLI = (
+    "add_verify_arguments",
+    "add_verify_command",
+    "parameters_from_args",
+    "run_verify_command",
+    "verify_and_report",
+)
 
 
 def __getattr__(name: str) -> Any:
     if name in _MOVED_TO_CLI:
-        warnings.warn(f"drake_grasp.simulate.{name} moved to drake_grasp.cli_verify (the "
-                      "command line)", DeprecationWarning, stacklevel=2)
+        warnings.warn(
+            f"drake_grasp.simulate.{name} moved to drake_grasp.cli_verify (the command line)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
         from . import cli_verify
 
         return getattr(cli_verify, name)
@@ -2322,5 +2824,7 @@ __all__ = [
 
 
 if __name__ == "__main__":  # a library module: say where the command is
-    sys.exit("drake_grasp.simulate is the simulation library; the command is "
-             "'drake-grasp verify RESULT.json' (drake_grasp.cli_verify)")
+    sys.exit(
+        "drake_grasp.simulate is the simulation library; the command is "
+        "'drake-grasp verify RESULT.json' (drake_grasp.cli_verify)"
+    )

@@ -989,17 +989,24 @@ def internal_forces(
     c = _prepare(points, normals, com, friction, 0.0)
     prog, z, _ = _build(c, np.zeros((1, 6)), mode="min_force")
     prog.AddBoundingBoxConstraint(1.0, np.inf, z.reshape(c.n, c.nz)[:, 0])
-    outcome = _solve(prog, _check_solver(solver),
-                     time.perf_counter() + _check_positive("time_limit", time_limit))
+    outcome = _solve(
+        prog, _check_solver(solver), time.perf_counter() + _check_positive("time_limit", time_limit)
+    )
     if outcome.kind != "optimal":
         return None
     forces, _, _ = _forces(c, _values(outcome.result, z, c), minimum)
     return forces[0]
 
 
-def squeeze_force_needed(mass: float, n_fingers: int, friction: float,
-                         push_factor: float = 1.0, safety: float = 1.0,
-                         g: float = STANDARD_GRAVITY, weight: bool = True) -> float:
+def squeeze_force_needed(
+    mass: float,
+    n_fingers: int,
+    friction: float,
+    push_factor: float = 1.0,
+    safety: float = 1.0,
+    g: float = STANDARD_GRAVITY,
+    weight: bool = True,
+) -> float:
     """Mean normal force per finger (N) for friction ``friction`` to carry the weight (unless
     ``weight`` is False: gravity off) plus a ``push_factor`` m g push:
     ``safety (1 + k) m g / (mu n)`` **[ours]**."""
@@ -1010,9 +1017,16 @@ def squeeze_force_needed(mass: float, n_fingers: int, friction: float,
     return safety * ((1.0 if weight else 0.0) + push_factor) * mass * g / (mu * n_fingers)
 
 
-def squeeze_to_hold(mass: float, n_fingers: int, friction: float, push_factor: float = 1.0,
-                    safety: float = 1.0, design_normal_forces: Sequence[float] | None = None,
-                    g: float = STANDARD_GRAVITY, weight: bool = True) -> float:
+def squeeze_to_hold(
+    mass: float,
+    n_fingers: int,
+    friction: float,
+    push_factor: float = 1.0,
+    safety: float = 1.0,
+    design_normal_forces: Sequence[float] | None = None,
+    g: float = STANDARD_GRAVITY,
+    weight: bool = True,
+) -> float:
     """Mean normal force per finger (N) a squeeze needs to hold the object **[ours]**: the
     friction formula :func:`squeeze_force_needed`, and at least the mean of
     ``design_normal_forces`` (the per-finger largest normal forces the contact-force program
@@ -1029,8 +1043,13 @@ def squeeze_to_hold(mass: float, n_fingers: int, friction: float, push_factor: f
     return needed
 
 
-def balanced_squeeze(points: np.ndarray, normals: np.ndarray, com: np.ndarray,
-                     mean_normal_force: float, friction: float) -> np.ndarray | None:
+def balanced_squeeze(
+    points: np.ndarray,
+    normals: np.ndarray,
+    com: np.ndarray,
+    mean_normal_force: float,
+    friction: float,
+) -> np.ndarray | None:
     """Squeeze forces (n, 3) the fingertips apply to the object, in balance (zero net wrench),
     mostly along the normals, scaled to ``mean_normal_force`` on average **[ours]**:
     :func:`internal_forces` with half of ``friction``, then all of it. None when the contacts

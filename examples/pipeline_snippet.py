@@ -17,10 +17,14 @@ if grasp is None:
 
 # The object's pose in the robot's world frame, e.g. from perception (here: 60 cm ahead, turned).
 angle = np.radians(30.0)
-X_world_object = np.array([[np.cos(angle), -np.sin(angle), 0.0, 0.6],
-                           [np.sin(angle), np.cos(angle), 0.0, 0.0],
-                           [0.0, 0.0, 1.0, 0.75],
-                           [0.0, 0.0, 0.0, 1.0]])
+X_world_object = np.array(
+    [
+        [np.cos(angle), -np.sin(angle), 0.0, 0.6],
+        [np.sin(angle), np.cos(angle), 0.0, 0.0],
+        [0.0, 0.0, 1.0, 0.75],
+        [0.0, 0.0, 0.0, 1.0],
+    ]
+)
 # Grasp poses are in the object's frame: compose to get the hand root's target in the world.
 X_world_root = X_world_object @ grasp.X_W_root
 X_world_palm = X_world_object @ grasp.X_W_palm

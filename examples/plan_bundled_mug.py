@@ -1,6 +1,6 @@
 """Plan refined 3-finger grasps on the bundled mug with the shipped human hand.
 
-    python examples/plan_bundled_mug.py [out.json]
+python examples/plan_bundled_mug.py [out.json]
 """
 
 import sys

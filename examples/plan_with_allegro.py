@@ -10,8 +10,11 @@ from pathlib import Path
 import drake_grasp as dg
 
 ROOT = Path(__file__).resolve().parents[1]
-hand_path = Path(sys.argv[1]) if len(sys.argv) > 1 else (
-    ROOT.parent / "shared" / "hands" / "allegro_right" / "allegro_rh.sdf")
+hand_path = (
+    Path(sys.argv[1])
+    if len(sys.argv) > 1
+    else (ROOT.parent / "shared" / "hands" / "allegro_right" / "allegro_rh.sdf")
+)
 object_path = sys.argv[2] if len(sys.argv) > 2 else dg.bundled_object("mug")
 
 hand = dg.load_hand(hand_path)

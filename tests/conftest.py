@@ -27,8 +27,10 @@ YCB_DIR = SHARED / "objects" / "ycb"
 YCB_OBJECTS = sorted(YCB_DIR.glob("*.obj"))
 HANDS_DIR = SHARED / "hands"
 ALLEGRO = HANDS_DIR / "allegro_right" / "allegro_rh.sdf"
-_ABSENT = (f"not found: the shared test data (YCB scans, published hands) is not at {SHARED} "
-           "(put ../shared beside the clone, or set DRAKE_GRASP_SHARED, to run this test)")
+_ABSENT = (
+    f"not found: the shared test data (YCB scans, published hands) is not at {SHARED} "
+    "(put ../shared beside the clone, or set DRAKE_GRASP_SHARED, to run this test)"
+)
 
 
 def require(path: Path) -> Path:
@@ -61,8 +63,9 @@ def ycb(prefix: str) -> Path:
     return matches[0]
 
 
-YCB_MASSES: dict[str, float] = json.loads(
-    (REPO / "benchmarks" / "ycb_masses.json").read_text())["masses"]
+YCB_MASSES: dict[str, float] = json.loads((REPO / "benchmarks" / "ycb_masses.json").read_text())[
+    "masses"
+]
 
 
 def ycb_object(prefix: str, **kwargs) -> dg.GraspObject:
@@ -92,9 +95,11 @@ def box_mesh(extents=(0.06, 0.08, 0.10), subdivisions: int = 4) -> trimesh.Trime
 
 def cylinder_mesh(radius: float = 0.03, height: float = 0.10) -> trimesh.Trimesh:
     """A closed cylinder whose side is split into rings, so side patches stay small."""
-    profile = np.array([[0.0, -height / 2]]
-                       + [[radius, z] for z in np.linspace(-height / 2, height / 2, 21)]
-                       + [[0.0, height / 2]])
+    profile = np.array(
+        [[0.0, -height / 2]]
+        + [[radius, z] for z in np.linspace(-height / 2, height / 2, 21)]
+        + [[0.0, height / 2]]
+    )
     mesh = trimesh.creation.revolve(profile, sections=64)
     # Fan triangles on the caps: subdivide so cap patches are fingertip-sized too.
     return mesh.subdivide_to_size(0.006)
@@ -133,8 +138,9 @@ def _environment_is_restored(request):
     """Fails a module (an error at its last teardown) that leaves a DRAKE_GRASP_* variable
     changed for the modules after it, also through a session-scoped fixture of its own."""
     yield
-    assert _our_environment() == _ENVIRONMENT_AT_START, \
+    assert _our_environment() == _ENVIRONMENT_AT_START, (
         f"{request.module.__name__} leaked its environment to the modules after it"
+    )
 
 
 @pytest.fixture(scope="module")

@@ -30,8 +30,13 @@ def straight_pads(finger: FingerSpec, n: int = 41) -> tuple[np.ndarray, np.ndarr
     """Pad points and normals (palm frame) of the straight finger (all flexion joints at zero)
     over its base joints: a finger's abduction about the palm normal; the thumb's palmar
     abduction and its flexion across the palm (or the axial rotation of its metacarpal)."""
-    reach = (finger.knuckle_length + finger.lengths[0] + finger.lengths[1] + finger.lengths[2]
-             - finger.tip_radius)
+    reach = (
+        finger.knuckle_length
+        + finger.lengths[0]
+        + finger.lengths[1]
+        + finger.lengths[2]
+        - finger.tip_radius
+    )
     rotations = []
     if finger.is_thumb:
         second = _rot_z if finger.thumb_twist else _rot_x
@@ -61,6 +66,7 @@ def aperture_from_link_lengths(spec: HandSpec, finger_name: str) -> float:
     d = pf[None, :, :] - pt[:, None, :]
     dist = np.linalg.norm(d, axis=2)
     u = d / dist[..., None]
-    ok = (np.einsum("ik,ijk->ij", nt, u) >= FACING_LIMIT) & \
-         (np.einsum("jk,ijk->ij", nf, -u) >= FACING_LIMIT)
+    ok = (np.einsum("ik,ijk->ij", nt, u) >= FACING_LIMIT) & (
+        np.einsum("jk,ijk->ij", nf, -u) >= FACING_LIMIT
+    )
     return float(dist[ok].max())

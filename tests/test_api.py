@@ -37,8 +37,11 @@ def test_every_settings_class_ends_in_parameters_and_the_old_names_still_work():
     from drake_grasp import reach
 
     package = Path(dg.__file__).parent
-    configs = [f"{path.relative_to(package)}: {name}" for path in package.rglob("*.py")
-               for name in re.findall(r"^class (\w+Config)\b", path.read_text(), re.M)]
+    configs = [
+        f"{path.relative_to(package)}: {name}"
+        for path in package.rglob("*.py")
+        for name in re.findall(r"^class (\w+Config)\b", path.read_text(), re.M)
+    ]
     assert configs == []
     assert dg.PlannerConfig is dg.PlannerParameters and "PlannerParameters" in dg.__all__
     from drake_grasp import PlannerConfig
@@ -61,8 +64,9 @@ def test_the_two_planners_say_which_is_which_first():
 
 def test_import_does_not_load_drake():
     code = "import sys, drake_grasp; print('pydrake' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout.strip()
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.strip()
     assert out == "False"
 
 
@@ -87,8 +91,9 @@ def test_verdicts_are_stored_next_to_their_grasps_and_json_keeps_them(pinch_plan
     verified = pinch_plan.with_verifications(verdicts)
     stored = verified.verifications
     assert [v["passed"] for v in stored] == [v.passed for v in verdicts]
-    assert [d["direction"] for d in stored[0]["directions"]] == \
-        [d.direction for d in verdicts[0].directions]
+    assert [d["direction"] for d in stored[0]["directions"]] == [
+        d.direction for d in verdicts[0].directions
+    ]
     assert stored[0]["reason"] == verdicts[0].reason
     path = tmp_path / "plan.json"
     verified.to_json(path)

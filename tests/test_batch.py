@@ -52,8 +52,12 @@ def _broken(folder: Path) -> Path:
 def _same_grasps(row: dict, out: Path) -> None:
     """The batch's result for ``row`` equals the single-process planner's with the same seed."""
     planner = dg.GraspPlanner(dg.bundled_hand(row["hand"]))
-    direct = planner.plan(dg.load_object(row["object_path"]), n_fingers=row["n_fingers"],
-                          num_grasps=row["grasps_wanted"], seed=row["seed"])
+    direct = planner.plan(
+        dg.load_object(row["object_path"]),
+        n_fingers=row["n_fingers"],
+        num_grasps=row["grasps_wanted"],
+        seed=row["seed"],
+    )
     stored = PlanResult.load(out / row["result"])
     assert len(stored.grasps) == len(direct.grasps) == row["grasps"] >= 1, row["task"]
     for a, b in zip(stored.grasps, direct.grasps, strict=True):
@@ -67,14 +71,19 @@ def _index_lines(out: Path) -> list[dict]:
 
 # ---- without a cluster ---------------------------------------------------------------------
 
+
 def test_objects_from_files_folders_and_lists(tmp_path):
     paths = _write_objects(tmp_path / "objs")
     listing = tmp_path / "list.txt"
     listing.write_text("# name  mass\nobjs/sphere.obj 0.2\n\nobjs/box.obj\n")
     found = batch.collect_objects([listing, tmp_path / "objs", paths[0]], masses={"box": 0.3})
     assert [(p.name, m) for p, m in found] == [
-        ("sphere.obj", 0.2), ("box.obj", 0.3), ("box.obj", 0.3), ("sphere.obj", None),
-        ("sphere.obj", None)]
+        ("sphere.obj", 0.2),
+        ("box.obj", 0.3),
+        ("box.obj", 0.3),
+        ("sphere.obj", None),
+        ("sphere.obj", None),
+    ]
     with pytest.raises(dg.InvalidParameterError, match="not found"):
         batch.collect_objects([tmp_path / "nope.obj"])
     listing.write_text("objs/box.obj heavy\n")
@@ -94,8 +103,9 @@ def test_tasks_skip_hands_with_too_few_fingers_and_identify_the_content(tmp_path
 
 
 def test_a_broken_mesh_is_an_error_row_not_an_exception(tmp_path):
-    (task,), _ = batch.make_tasks(batch.collect_objects([_broken(tmp_path)]),
-                                  ["two_finger_pinch"], [2], 1)
+    (task,), _ = batch.make_tasks(
+        batch.collect_objects([_broken(tmp_path)]), ["two_finger_pinch"], [2], 1
+    )
     row = batch.run_task(task, str(tmp_path / "ds"))
     assert row["error_kind"] == "ObjectLoadError" and "broken.obj" in row["error"]
     assert row["result"] is None and row["grasps"] == 0
@@ -107,13 +117,29 @@ def test_index_drops_torn_lines_and_repeats_and_load_dataset_filters(tmp_path):
     (out / "results").mkdir(parents=True)
     plan = dg.GraspPlanner(dg.bundled_hand("two_finger_pinch")).plan(
         dg.load_object(trimesh.creation.box(extents=(0.04, 0.05, 0.06)), name="box"),
-        n_fingers=2, num_grasps=1)
+        n_fingers=2,
+        num_grasps=1,
+    )
     plan.to_json(out / "results" / "a.json")
-    good = {**{k: None for k in batch.INDEX_FIELDS}, "task": "a", "object": "box",
-            "hand": "two_finger_pinch", "n_fingers": 2, "result": "results/a.json", "grasps": 1}
+    good = {
+        **{k: None for k in batch.INDEX_FIELDS},
+        "task": "a",
+        "object": "box",
+        "hand": "two_finger_pinch",
+        "n_fingers": 2,
+        "result": "results/a.json",
+        "grasps": 1,
+    }
     bad = {**good, "task": "b", "error": "boom", "result": None, "grasps": 0}
-    (out / "index.jsonl").write_text(json.dumps(bad) + "\n" + json.dumps(good) + "\n"
-                                     + json.dumps(good) + "\n" + '{"task": "c", "obj')
+    (out / "index.jsonl").write_text(
+        json.dumps(bad)
+        + "\n"
+        + json.dumps(good)
+        + "\n"
+        + json.dumps(good)
+        + "\n"
+        + '{"task": "c", "obj'
+    )
     rows, dirty = batch.read_index(out)
     assert set(rows) == {"a", "b"} and dirty
     entries = dg.load_dataset(out)
@@ -132,13 +158,22 @@ def test_cli_batch_checks_its_dataset_folder_before_planning(tmp_path, capsys):
     from drake_grasp import cli
 
     parser = cli._build_parser("batch")
-    args = parser.parse_args(["batch", "x.obj", "--hand", "a", "--hand", "b", "--out",
-                              str(tmp_path / "new" / "ds")])
+    args = parser.parse_args(
+        ["batch", "x.obj", "--hand", "a", "--hand", "b", "--out", str(tmp_path / "new" / "ds")]
+    )
     cli.check_outputs(args)
     assert (tmp_path / "new" / "ds").is_dir()
     (tmp_path / "file").write_text("")
-    status = cli.main(["batch", str(tmp_path / "file"), "--hand", "two_finger_pinch", "--out",
-                       str(tmp_path / "file")])
+    status = cli.main(
+        [
+            "batch",
+            str(tmp_path / "file"),
+            "--hand",
+            "two_finger_pinch",
+            "--out",
+            str(tmp_path / "file"),
+        ]
+    )
     assert status == 2 and "a dataset is a folder" in capsys.readouterr().err
 
 
@@ -182,14 +217,16 @@ def test_concurrent_cache_writers_never_collide(tmp_path, monkeypatch, caplog):
 
 # ---- on a Dask LocalCluster ----------------------------------------------------------------
 
+
 def test_batch_on_two_workers_matches_the_planner_records_errors_and_resumes(tmp_path):
     """The one real batch of the default run: 2 objects and a broken mesh, the pinch gripper,
     2 worker processes; then a rerun that does nothing."""
     pytest.importorskip("distributed")
     objects = [*_write_objects(tmp_path / "objs"), _broken(tmp_path / "objs")]
     out = tmp_path / "ds"
-    rows = batch.plan_many(objects, ["two_finger_pinch"], fingers=[2], grasps=1, out=out,
-                           workers=2, progress=False)
+    rows = batch.plan_many(
+        objects, ["two_finger_pinch"], fingers=[2], grasps=1, out=out, workers=2, progress=False
+    )
     assert len(rows) == 3 and len(_index_lines(out)) == 3
     failed = [r for r in rows if r["error"] is not None]
     assert [r["object"] for r in failed] == ["broken"]
@@ -201,8 +238,15 @@ def test_batch_on_two_workers_matches_the_planner_records_errors_and_resumes(tmp
             _same_grasps(row, out)
     before = (out / batch.INDEX_NAME).read_bytes()
     summary = batch.BatchSummary()
-    again = batch.plan_many(objects, ["two_finger_pinch"], fingers=[2], grasps=1, out=out,
-                            progress=False, summary=summary)
+    again = batch.plan_many(
+        objects,
+        ["two_finger_pinch"],
+        fingers=[2],
+        grasps=1,
+        out=out,
+        progress=False,
+        summary=summary,
+    )
     assert (summary.skipped, summary.ran) == (3, 0) and again == rows
     assert (out / batch.INDEX_NAME).read_bytes() == before
     assert not list((out / "results").glob(".*tmp*"))
@@ -220,14 +264,16 @@ def test_full_batch_4_objects_2_hands_2_finger_counts(tmp_path):
     pytest.importorskip("distributed")
     objects = _write_objects(tmp_path / "objs", ("sphere", "box", "cylinder", "mug"))
     out = tmp_path / "ds"
-    rows = batch.plan_many(objects, HANDS, fingers=[2, 3], grasps=1, out=out, workers=2,
-                           progress=False)
+    rows = batch.plan_many(
+        objects, HANDS, fingers=[2, 3], grasps=1, out=out, workers=2, progress=False
+    )
     assert len(rows) == 4 * 3 and all(r["error"] is None for r in rows)
     for row in rows:
         _same_grasps(row, out)
     summary = batch.BatchSummary()
-    batch.plan_many(objects, HANDS, fingers=[2, 3], grasps=1, out=out, progress=False,
-                    summary=summary)
+    batch.plan_many(
+        objects, HANDS, fingers=[2, 3], grasps=1, out=out, progress=False, summary=summary
+    )
     assert summary.ran == 0 and len(_index_lines(out)) == 12
 
 
@@ -238,6 +284,7 @@ def test_killing_a_worker_mid_batch_loses_and_duplicates_no_row(tmp_path):
     out = tmp_path / "ds"
     killed: list[int] = []
     with batch.local_cluster(2) as cluster, distributed.Client(cluster) as client:
+
         def kill_one(row: dict) -> None:
             if not killed:  # after the first row, kill the worker busy with another task
                 busy = [w for w, keys in client.processing().items() if keys]
@@ -246,8 +293,16 @@ def test_killing_a_worker_mid_batch_loses_and_duplicates_no_row(tmp_path):
                 os.kill(pid, signal.SIGKILL)
                 killed.append(pid)
 
-        rows = batch.plan_many(objects, HANDS, fingers=[2, 3], grasps=1, out=out,
-                               client=client, progress=False, on_row=kill_one)
+        rows = batch.plan_many(
+            objects,
+            HANDS,
+            fingers=[2, 3],
+            grasps=1,
+            out=out,
+            client=client,
+            progress=False,
+            on_row=kill_one,
+        )
     assert killed
     lines = _index_lines(out)
     assert len(lines) == len(rows) == 3 * 3
@@ -261,9 +316,24 @@ def test_cli_batch_exit_status_and_rerun(tmp_path):
     objects = tmp_path / "objs"
     _write_objects(objects, ("box",))
     _broken(objects)
-    command = [sys.executable, "-m", "drake_grasp.cli", "batch", str(objects), "--hand",
-               "two_finger_pinch", "--fingers", "2", "--grasps", "1", "--out",
-               str(tmp_path / "ds"), "--workers", "1", "--no-progress"]
+    command = [
+        sys.executable,
+        "-m",
+        "drake_grasp.cli",
+        "batch",
+        str(objects),
+        "--hand",
+        "two_finger_pinch",
+        "--fingers",
+        "2",
+        "--grasps",
+        "1",
+        "--out",
+        str(tmp_path / "ds"),
+        "--workers",
+        "1",
+        "--no-progress",
+    ]
     first = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert first.returncode == 2, first.stderr
     assert "broken" in first.stderr and "1 with an error" in first.stdout
@@ -277,13 +347,30 @@ def test_a_task_over_the_timeout_is_recorded_and_the_batch_goes_on(tmp_path):
     objects = _write_objects(tmp_path / "objs", ("sphere", "box"))
     out = tmp_path / "ds"
     summary = batch.BatchSummary()
-    rows = batch.plan_many(objects, ["three_finger_hand"], fingers=[3], grasps=3, out=out,
-                           workers=1, timeout=0.3, progress=False, summary=summary)
+    rows = batch.plan_many(
+        objects,
+        ["three_finger_hand"],
+        fingers=[3],
+        grasps=3,
+        out=out,
+        workers=1,
+        timeout=0.3,
+        progress=False,
+        summary=summary,
+    )
     assert len(rows) == 2 and summary.timed_out == 2
     assert all(r["error_kind"] == "Timeout" and "0.3 s" in r["error"] for r in rows)
     assert len(_index_lines(out)) == 2
-    again = batch.plan_many(objects, ["three_finger_hand"], fingers=[3], grasps=3, out=out,
-                            workers=1, progress=False, retry_errors=True)
+    again = batch.plan_many(
+        objects,
+        ["three_finger_hand"],
+        fingers=[3],
+        grasps=3,
+        out=out,
+        workers=1,
+        progress=False,
+        retry_errors=True,
+    )
     assert all(r["error"] is None and r["grasps"] == 3 for r in again)
     assert len(_index_lines(out)) == 2  # the error rows were replaced, not repeated
 
@@ -296,9 +383,23 @@ def test_cli_batch_on_an_existing_scheduler(tmp_path, capsys):
 
     objects = _write_objects(tmp_path / "objs", ("box",))
     with batch.local_cluster(1) as cluster:
-        status = main(["batch", *map(str, objects), "--hand", "two_finger_pinch", "--fingers",
-                       "2", "--grasps", "1", "--out", str(tmp_path / "ds"), "--scheduler",
-                       cluster.scheduler_address, "--no-progress"])
+        status = main(
+            [
+                "batch",
+                *map(str, objects),
+                "--hand",
+                "two_finger_pinch",
+                "--fingers",
+                "2",
+                "--grasps",
+                "1",
+                "--out",
+                str(tmp_path / "ds"),
+                "--scheduler",
+                cluster.scheduler_address,
+                "--no-progress",
+            ]
+        )
         with distributed.Client(cluster) as client:  # the cluster is still up: not ours to close
             assert len(client.scheduler_info()["workers"]) == 1
     assert status == 0, capsys.readouterr().err

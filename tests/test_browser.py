@@ -19,10 +19,18 @@ from conftest import REPO
 import drake_grasp as dg
 from drake_grasp import viewer as vw
 
-CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-                  "--disable-background-networking", "--disable-component-update",
-                  "--disable-sync", "--no-first-run", "--window-size=1280,800",
-                  "--virtual-time-budget=10000")
+CHROMIUM_FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--window-size=1280,800",
+    "--virtual-time-budget=10000",
+)
 
 
 def find_chromium() -> tuple[str | None, str]:
@@ -34,8 +42,9 @@ def find_chromium() -> tuple[str | None, str]:
     script = REPO / ".ci" / "install_chromium.sh"
     log = ""
     if script.exists():
-        run = subprocess.run(["bash", str(script)], capture_output=True, text=True,
-                             timeout=600, check=False)
+        run = subprocess.run(
+            ["bash", str(script)], capture_output=True, text=True, timeout=600, check=False
+        )
         log = (run.stdout + run.stderr).strip()
         for name in ("chromium", "chromium-browser"):
             if shutil.which(name):
@@ -46,10 +55,19 @@ def find_chromium() -> tuple[str | None, str]:
 def screenshot(chromium: str, page: Path, png: Path) -> subprocess.CompletedProcess:
     with tempfile.TemporaryDirectory() as profile:
         return subprocess.run(
-            [chromium, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", f"--screenshot={png}",
-             page.resolve().as_uri()],
-            capture_output=True, text=True, timeout=120, check=False,
-            env={**os.environ, "HOME": profile})
+            [
+                chromium,
+                *CHROMIUM_FLAGS,
+                f"--user-data-dir={profile}",
+                f"--screenshot={png}",
+                page.resolve().as_uri(),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+            env={**os.environ, "HOME": profile},
+        )
 
 
 def colour_masks(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -68,7 +86,8 @@ def test_static_page_renders_object_and_hand(tmp_path: Path) -> None:
     from PIL import Image
 
     result = dg.GraspPlanner(dg.bundled_hand("three_finger_hand")).plan(
-        dg.bundled_object("mug"), n_fingers=3, num_grasps=1)
+        dg.bundled_object("mug"), n_fingers=3, num_grasps=1
+    )
     assert result.grasps, result.refinement.message
     page = vw.write_html(result, tmp_path / "view.html")
     png = tmp_path / "view.png"

@@ -43,8 +43,9 @@ def test_two_finger_candidates_on_a_sphere_are_antipodal(sphere_setup):
     assert np.all(cos < -0.97)
 
 
-@pytest.mark.parametrize(("n", "half_angles"), [(3, [0.5, 0.5]), (4, [1.0, 0.0, 1.0]),
-                                                (5, [1.0, 0.0, 1.0, 2.0])])
+@pytest.mark.parametrize(
+    ("n", "half_angles"), [(3, [0.5, 0.5]), (4, [1.0, 0.0, 1.0]), (5, [1.0, 0.0, 1.0, 2.0])]
+)
 def test_cone_contacts_lie_on_their_cones(sphere_setup, n, half_angles):
     """On a sphere, the angle at the thumb between the axis and each opposed contact is the
     cone half-angle (phi_F/2 for n = 3; phi_F, 0, phi_F and 2 phi_F for n = 4, 5)."""
@@ -123,8 +124,9 @@ def test_adaptive_finger_angle_spreads_fingers_on_thin_objects():
     regions = compute_regions(obj, hand, params, caster)
     across = regions.antipodal_ids[np.abs(regions.normal[regions.antipodal_ids, 0]) > 0.99]
     assert len(across) > 0
-    fixed = generate_candidates(obj, regions, 3, hand,
-                                params.replace(adaptive_finger_angle=False), caster)
+    fixed = generate_candidates(
+        obj, regions, 3, hand, params.replace(adaptive_finger_angle=False), caster
+    )
     adaptive = generate_candidates(obj, regions, 3, hand, params, caster)
     for candidates, expect_wide in ((fixed, False), (adaptive, True)):
         pinch = np.isin(candidates.thumb_region, across)

@@ -33,14 +33,29 @@ def test_contacts_writes_json(tmp_path, capsys):
 
 def test_cog_override_reaches_the_object(tmp_path):
     out = tmp_path / "result.json"
-    main(["contacts", str(dg.bundled_object("mug")), "-n", "2", "--cog", "0", "0", "0.03",
-          "--json", str(out)])
+    main(
+        [
+            "contacts",
+            str(dg.bundled_object("mug")),
+            "-n",
+            "2",
+            "--cog",
+            "0",
+            "0",
+            "0.03",
+            "--json",
+            str(out),
+        ]
+    )
     data = json.loads(out.read_text())
     assert data["object"]["com"] == [0.0, 0.0, 0.03]
     assert data["object"]["com_is_override"] is True
     # --com is the same option (the code's name for the centre of mass).
-    assert cli._build_parser("plan").parse_args(["plan", "x.obj", "--com", "0", "0", "1"]
-                                                ).com == [0.0, 0.0, 1.0]
+    assert cli._build_parser("plan").parse_args(["plan", "x.obj", "--com", "0", "0", "1"]).com == [
+        0.0,
+        0.0,
+        1.0,
+    ]
 
 
 def test_input_errors_are_one_line_with_status_2(tmp_path, capsys):
@@ -55,8 +70,12 @@ def test_input_errors_are_one_line_with_status_2(tmp_path, capsys):
 
 
 def test_console_script_help_lists_every_option():
-    result = subprocess.run([sys.executable, "-m", "drake_grasp.cli", "contacts", "--help"],
-                            capture_output=True, text=True, check=True)
+    result = subprocess.run(
+        [sys.executable, "-m", "drake_grasp.cli", "contacts", "--help"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     for option in ("--fingers", "--cog", "--json", "--scale", "--grasps", "--friction"):
         assert option in result.stdout
 
@@ -71,14 +90,17 @@ def test_no_grasp_gives_status_1(tmp_path, capsys):
 def test_help_is_light_and_the_same_as_the_full_parsers():
     """``--help`` and the light commands' help import neither numpy, trimesh nor Drake,
     and the light top-level help says what the full parser says."""
-    code = ("import sys, contextlib, io\nfrom drake_grasp.cli import main\n"
-            "for argv in (['--help'], ['contacts', '--help'], ['batch', '--help']):\n"
-            "    with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()):"
-            "\n        main(argv)\n"
-            "print(sorted(m for m in ('numpy', 'trimesh', 'pydrake', 'scipy', 'dask')"
-            " if m in sys.modules))")
-    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                            check=True).stdout.strip()
+    code = (
+        "import sys, contextlib, io\nfrom drake_grasp.cli import main\n"
+        "for argv in (['--help'], ['contacts', '--help'], ['batch', '--help']):\n"
+        "    with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()):"
+        "\n        main(argv)\n"
+        "print(sorted(m for m in ('numpy', 'trimesh', 'pydrake', 'scipy', 'dask')"
+        " if m in sys.modules))"
+    )
+    loaded = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.strip()
     assert loaded == "[]"
     assert cli._build_parser("").format_help() == cli._build_parser().format_help()
 
@@ -101,8 +123,7 @@ THREE_FINGER = MODELS / "three_finger_hand.sdf"
 @pytest.fixture(scope="module")
 def mug_plan(tmp_path_factory) -> Path:
     """A one-grasp plan of the bundled mug with the shipped three-finger hand, as JSON."""
-    result = dg.GraspPlanner(THREE_FINGER).plan(dg.load_object(MUG), n_fingers=3,
-                                                num_grasps=1)
+    result = dg.GraspPlanner(THREE_FINGER).plan(dg.load_object(MUG), n_fingers=3, num_grasps=1)
     assert result.grasps, result.refinement.message
     path = tmp_path_factory.mktemp("plan") / "mug.json"
     result.to_json(path)
@@ -114,8 +135,12 @@ def test_exit_status_table_is_in_every_help():
     assert {int(c) for c in ExitStatus} == codes
     assert set(EXIT_STATUS_MEANING) == set(ExitStatus)
     for command in ([], ["plan"], ["verify"], ["contacts"], ["batch"]):
-        text = subprocess.run([sys.executable, "-m", "drake_grasp.cli", *command, "--help"],
-                              capture_output=True, text=True, check=True).stdout
+        text = subprocess.run(
+            [sys.executable, "-m", "drake_grasp.cli", *command, "--help"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
         assert "exit status:" in text
         for code in codes:
             assert f"  {code:>3}  " in text, (command, code)
@@ -124,8 +149,25 @@ def test_exit_status_table_is_in_every_help():
 
 def test_plan_found_is_0(tmp_path, capsys):
     out = tmp_path / "plan.json"
-    assert main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "3", "-k", "1",
-                 "--no-progress", "--out", str(out)]) == ExitStatus.OK == 0
+    assert (
+        main(
+            [
+                "plan",
+                str(MUG),
+                "--hand",
+                str(THREE_FINGER),
+                "-n",
+                "3",
+                "-k",
+                "1",
+                "--no-progress",
+                "--out",
+                str(out),
+            ]
+        )
+        == ExitStatus.OK
+        == 0
+    )
     assert dg.PlanResult.load(out).grasps
 
 
@@ -133,8 +175,9 @@ def test_plan_with_a_hand_too_small_is_1(tmp_path, capsys):
     """A 30 cm ball and a hand that opens 11 cm: no grasp, and the report says why."""
     ball = tmp_path / "ball.stl"
     trimesh.creation.icosphere(3, radius=0.15).export(ball)
-    status = main(["plan", str(ball), "--hand", str(THREE_FINGER), "-n", "3", "-k", "1",
-                   "--no-progress"])
+    status = main(
+        ["plan", str(ball), "--hand", str(THREE_FINGER), "-n", "3", "-k", "1", "--no-progress"]
+    )
     captured = capsys.readouterr()
     assert status == ExitStatus.NO_GRASP == 1
     assert "maximum aperture" in captured.out
@@ -145,14 +188,46 @@ def test_plan_with_a_hand_too_small_is_1(tmp_path, capsys):
 def test_plan_out_of_time_is_1(tmp_path, capsys):
     """No time to refine: no grasp (1), also for 'verify' of that plan and for --verify."""
     out = tmp_path / "empty.json"
-    status = main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "3", "-k", "1",
-                   "--time-budget", "1e-6", "--no-progress", "--out", str(out)])
+    status = main(
+        [
+            "plan",
+            str(MUG),
+            "--hand",
+            str(THREE_FINGER),
+            "-n",
+            "3",
+            "-k",
+            "1",
+            "--time-budget",
+            "1e-6",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
     assert status == ExitStatus.NO_GRASP
     assert "time budget ran out" in capsys.readouterr().out
     assert main(["verify", str(out), "--no-progress"]) == ExitStatus.NO_GRASP
     assert "no grasp to verify" in capsys.readouterr().out
-    assert main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "3", "-k", "1",
-                 "--time-budget", "1e-6", "--no-progress", "--verify"]) == ExitStatus.NO_GRASP
+    assert (
+        main(
+            [
+                "plan",
+                str(MUG),
+                "--hand",
+                str(THREE_FINGER),
+                "-n",
+                "3",
+                "-k",
+                "1",
+                "--time-budget",
+                "1e-6",
+                "--no-progress",
+                "--verify",
+            ]
+        )
+        == ExitStatus.NO_GRASP
+    )
 
 
 def _one_error_line(capsys) -> str:
@@ -165,17 +240,34 @@ def _one_error_line(capsys) -> str:
 def test_bad_input_and_environment_is_2(tmp_path, capsys, mug_plan):
     assert main(["plan", str(tmp_path / "missing.obj"), "--no-progress"]) == 2
     assert "object file not found" in _one_error_line(capsys)
-    assert main(["plan", str(MUG), "--hand", str(tmp_path / "nohand.sdf"),
-                 "--no-progress"]) == ExitStatus.BAD_INPUT
+    assert (
+        main(["plan", str(MUG), "--hand", str(tmp_path / "nohand.sdf"), "--no-progress"])
+        == ExitStatus.BAD_INPUT
+    )
     _one_error_line(capsys)
-    assert main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "9",
-                 "--no-progress"]) == 2
+    assert main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "9", "--no-progress"]) == 2
     _one_error_line(capsys)
     # An output that cannot be written (its directory is a file): the environment, 2.
     blocker = tmp_path / "file"
     blocker.write_text("")
-    assert main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "3", "-k", "1",
-                 "--no-progress", "--out", str(blocker / "plan.json")]) == 2
+    assert (
+        main(
+            [
+                "plan",
+                str(MUG),
+                "--hand",
+                str(THREE_FINGER),
+                "-n",
+                "3",
+                "-k",
+                "1",
+                "--no-progress",
+                "--out",
+                str(blocker / "plan.json"),
+            ]
+        )
+        == 2
+    )
     _one_error_line(capsys)
     # 'verify' on what is not a plan, on a missing plan, and on a grasp index out of range.
     bogus = tmp_path / "bogus.json"
@@ -184,8 +276,7 @@ def test_bad_input_and_environment_is_2(tmp_path, capsys, mug_plan):
     assert "not a drake_grasp plan result" in _one_error_line(capsys)
     bogus.write_text('{"format": "drake_grasp.PlanResult/1", "grasps": []}')  # truncated
     assert main(["verify", str(bogus), "--no-progress"]) == 2
-    assert "not a valid drake_grasp PlanResult: version: Field required" in \
-        _one_error_line(capsys)
+    assert "not a valid drake_grasp PlanResult: version: Field required" in _one_error_line(capsys)
     assert main(["verify", str(tmp_path / "none.json"), "--no-progress"]) == 2
     _one_error_line(capsys)
     assert main(["verify", str(mug_plan), "--grasp", "7", "--no-progress"]) == 2
@@ -201,16 +292,45 @@ def test_verify_passed_is_0_and_all_failed_is_3(mug_plan, tmp_path, capsys):
     assert "verified: 1/1 grasps passed" in capsys.readouterr().out
     # Without friction nothing can hold the mug: every grasp fails the verification.
     out = tmp_path / "verify.json"
-    assert main(["verify", str(mug_plan), "--sim-friction", "0", "--no-progress",
-                 "--verify-out", str(out)]) == ExitStatus.NOT_VERIFIED == 3
+    assert (
+        main(
+            [
+                "verify",
+                str(mug_plan),
+                "--sim-friction",
+                "0",
+                "--no-progress",
+                "--verify-out",
+                str(out),
+            ]
+        )
+        == ExitStatus.NOT_VERIFIED
+        == 3
+    )
     assert "verified: 0/1 grasps passed" in capsys.readouterr().out
     assert not simulate.load_verifications(out)[0].passed
 
 
 def test_plan_verify_all_failed_is_3_and_out_keeps_the_verdicts(tmp_path, capsys):
     out = tmp_path / "plan.json"
-    status = main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "3", "-k", "1",
-                   "--verify", "--sim-friction", "0", "--no-progress", "--out", str(out)])
+    status = main(
+        [
+            "plan",
+            str(MUG),
+            "--hand",
+            str(THREE_FINGER),
+            "-n",
+            "3",
+            "-k",
+            "1",
+            "--verify",
+            "--sim-friction",
+            "0",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
     assert status == ExitStatus.NOT_VERIFIED
     assert "verified: 0/1 grasps passed" in capsys.readouterr().out
     stored = PlanResult.load(out).verifications
@@ -221,6 +341,7 @@ def test_plan_verify_all_failed_is_3_and_out_keeps_the_verdicts(tmp_path, capsys
 def test_an_unexpected_exception_is_4_in_one_line(monkeypatch, capsys):
     """A bug (here: the object loader raising ZeroDivisionError) is neither a traceback nor
     status 1; --debug, before or after the command, prints the traceback."""
+
     def broken(*args, **kwargs):
         raise ZeroDivisionError("float division by zero")
 
@@ -251,6 +372,7 @@ def test_keyboard_interrupt_is_130(monkeypatch, capsys):
 # The verification's command line lives in drake_grasp.cli_verify, the simulation in
 # drake_grasp.simulate (issue 11).
 
+
 def test_the_simulation_module_has_no_command_line():
     """simulate.py holds the simulation only: no argparse, and the functions the command line
     took are still reachable there, with a DeprecationWarning naming their new module."""
@@ -259,10 +381,16 @@ def test_the_simulation_module_has_no_command_line():
     from drake_grasp import cli_verify
 
     assert "argparse" not in inspect.getsource(simulate)
-    for name in ("add_verify_arguments", "add_verify_command", "parameters_from_args",
-                 "run_verify_command", "verify_and_report"):
-        with pytest.warns(DeprecationWarning, match=f"simulate.{name} moved to "
-                          "drake_grasp.cli_verify"):
+    for name in (
+        "add_verify_arguments",
+        "add_verify_command",
+        "parameters_from_args",
+        "run_verify_command",
+        "verify_and_report",
+    ):
+        with pytest.warns(
+            DeprecationWarning, match=f"simulate.{name} moved to drake_grasp.cli_verify"
+        ):
             assert getattr(simulate, name) is getattr(cli_verify, name)
     with pytest.raises(AttributeError):
         simulate.no_such_name  # noqa: B018
@@ -272,8 +400,9 @@ def test_the_simulation_module_has_no_command_line():
 
 
 def test_python_m_simulate_says_where_the_command_is():
-    run = subprocess.run([sys.executable, "-m", "drake_grasp.simulate"], capture_output=True,
-                         text=True)
+    run = subprocess.run(
+        [sys.executable, "-m", "drake_grasp.simulate"], capture_output=True, text=True
+    )
     assert run.returncode != 0
     assert "drake-grasp verify" in run.stderr
 
@@ -284,12 +413,14 @@ def test_mujoco_options_make_the_mujoco_parameters():
     from drake_grasp import cli_verify, mujoco
 
     parser = cli._build_parser("verify")
-    args = parser.parse_args(["verify", "x.json", "--engine", "mujoco", "--closing", "scaled",
-                              "--sim-friction", "0.4"])
+    args = parser.parse_args(
+        ["verify", "x.json", "--engine", "mujoco", "--closing", "scaled", "--sim-friction", "0.4"]
+    )
     params = cli_verify.mujoco_parameters_from_args(args)
     assert params == mujoco.MujocoParameters(closing="scaled", friction=0.4)
     paper = cli_verify.mujoco_parameters_from_args(
-        parser.parse_args(["verify", "x.json", "--engine", "mujoco", "--bodex-paper"]))
+        parser.parse_args(["verify", "x.json", "--engine", "mujoco", "--bodex-paper"])
+    )
     assert paper == mujoco.MujocoParameters.bodex_paper(closing="planned")
     with pytest.warns(DeprecationWarning, match="moved to drake_grasp.cli_verify"):
         assert mujoco.mujoco_parameters_from_args is cli_verify.mujoco_parameters_from_args

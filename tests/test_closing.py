@@ -36,8 +36,7 @@ def _tips(planner, sphere, grasp, joints):
     for name in grasp.fingers:
         finger = planner.hand.finger(name)
         body = system.plant.GetBodyByName(finger.tip_body, system.hand_instance)
-        out.append(system.plant.EvalBodyPoseInWorld(context, body).multiply(
-            finger.sphere_center))
+        out.append(system.plant.EvalBodyPoseInWorld(context, body).multiply(finger.sphere_center))
     return np.array(out)
 
 
@@ -46,16 +45,21 @@ def test_fingertips_back_off_and_push_in_along_their_normals(planned):
     g = plan.best
     hand = planner.hand
     n = g.contact_normals / np.linalg.norm(g.contact_normals, axis=1, keepdims=True)
-    for joints, distance in ((g.ik_pregrasp_joint_positions, 0.01),
-                             (g.squeeze_joint_positions, -0.01)):
+    for joints, distance in (
+        (g.ik_pregrasp_joint_positions, 0.01),
+        (g.squeeze_joint_positions, -0.01),
+    ):
         moved = _tips(planner, sphere, g, joints) - g.sphere_centers
         # On a ball the targets are reachable: each centre moved 1 cm along its normal.
         np.testing.assert_allclose(moved, distance * n, atol=5e-4)
         assert np.all(joints >= hand.joint_lower - 1e-9)
         assert np.all(joints <= hand.joint_upper + 1e-9)
         # The finger the two-finger grasp does not use stays where it was.
-        unused = [k for k, name in enumerate(hand.joint_names)
-                  if not any(name in hand.finger(f).joint_names for f in g.fingers)]
+        unused = [
+            k
+            for k, name in enumerate(hand.joint_names)
+            if not any(name in hand.finger(f).joint_names for f in g.fingers)
+        ]
         assert unused
         np.testing.assert_allclose(joints[unused], g.joint_positions[unused])
     np.testing.assert_allclose(g.closing_offsets, [[0.01, -0.01]] * 2, atol=5e-4)
@@ -66,8 +70,11 @@ def test_unreachable_targets_stop_at_the_joint_limits(planned):
     further, and the offsets say how far that is."""
     planner, sphere, plan = planned
     ik = planner.inverse_kinematics(sphere)
-    far = HandIK(ik.system, sphere, dataclasses.replace(
-        ik.params, pregrasp_distance=0.3, squeeze_distance=0.0))
+    far = HandIK(
+        ik.system,
+        sphere,
+        dataclasses.replace(ik.params, pregrasp_distance=0.3, squeeze_distance=0.0),
+    )
     closing = closing_postures(far, plan.best)
     assert np.all(closing.offsets[:, 0] < 0.3 - 0.05) and np.all(closing.offsets[:, 0] > 0.01)
     assert np.all(closing.pregrasp >= planner.hand.joint_lower - 1e-9)
@@ -81,14 +88,12 @@ def test_postures_survive_the_json_and_older_files_load(planned):
     _, _, plan = planned
     again = dg.PlanResult.from_json(plan.to_json())
     for a, b in zip(again.grasps, plan.grasps, strict=True):
-        np.testing.assert_array_equal(a.ik_pregrasp_joint_positions,
-                                      b.ik_pregrasp_joint_positions)
+        np.testing.assert_array_equal(a.ik_pregrasp_joint_positions, b.ik_pregrasp_joint_positions)
         np.testing.assert_array_equal(a.squeeze_joint_positions, b.squeeze_joint_positions)
         np.testing.assert_array_equal(a.closing_offsets, b.closing_offsets)
     data = json.loads(plan.to_json())
     for g in data["grasps"]:
-        for key in ("ik_pregrasp_joint_positions", "squeeze_joint_positions",
-                    "closing_offsets"):
+        for key in ("ik_pregrasp_joint_positions", "squeeze_joint_positions", "closing_offsets"):
             del g[key]
     old = dg.PlanResult.from_dict(data)
     assert old.best.ik_pregrasp_joint_positions is None and old.best.closing_offsets is None

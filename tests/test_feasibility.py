@@ -13,18 +13,22 @@ from drake_grasp.pipeline import ContactPlanner
 
 
 def test_aperture_limits_every_thumb_to_finger_distance():
-    points = np.array([[[0, 0, 0], [0.05, 0, 0], [0.09, 0, 0]],
-                       [[0, 0, 0], [0.05, 0, 0], [0.11, 0, 0]]], dtype=float)
+    points = np.array(
+        [[[0, 0, 0], [0.05, 0, 0], [0.09, 0, 0]], [[0, 0, 0], [0.05, 0, 0], [0.11, 0, 0]]],
+        dtype=float,
+    )
     np.testing.assert_array_equal(aperture_test(points, 0.10), [True, False])
 
 
 def test_spacing_limits_adjacent_opposed_fingers():
     thumb = [0.0, 0.0, 0.0]
-    points = np.array([
-        [thumb, [0.08, 0.00, 0], [0.08, 0.02, 0], [0.08, 0.04, 0]],   # 2 cm apart: ok
-        [thumb, [0.08, 0.00, 0], [0.08, 0.01, 0], [0.08, 0.04, 0]],   # 1 cm: too close
-        [thumb, [0.08, 0.00, 0], [0.08, 0.02, 0], [0.08, 0.12, 0]],   # 10 cm: too far
-    ])
+    points = np.array(
+        [
+            [thumb, [0.08, 0.00, 0], [0.08, 0.02, 0], [0.08, 0.04, 0]],  # 2 cm apart: ok
+            [thumb, [0.08, 0.00, 0], [0.08, 0.01, 0], [0.08, 0.04, 0]],  # 1 cm: too close
+            [thumb, [0.08, 0.00, 0], [0.08, 0.02, 0], [0.08, 0.12, 0]],  # 10 cm: too far
+        ]
+    )
     np.testing.assert_array_equal(spacing_test(points, 0.015, 0.07), [True, False, False])
     # The thumb-to-finger distance is not a spacing.
     np.testing.assert_array_equal(spacing_test(points[:, :2], 0.015, 0.07), [True] * 3)
@@ -35,10 +39,12 @@ def test_palm_curves_clear_a_sphere_only_when_the_clearance_exceeds_its_radius()
     stays outside iff b >= R (it touches the sphere only at the contacts)."""
     obj = dg.load_object(sphere_mesh(radius=0.04))
     points = np.array([[[0.04, 0.0, 0.0], [-0.04, 0.0, 0.0]]])
-    wide, _ = palm_test(obj, points, palm_clearance=0.05, fingertip_radius=0.005,
-                        rotation_step_deg=30.0)
-    narrow, _ = palm_test(obj, points, palm_clearance=0.03, fingertip_radius=0.005,
-                          rotation_step_deg=30.0)
+    wide, _ = palm_test(
+        obj, points, palm_clearance=0.05, fingertip_radius=0.005, rotation_step_deg=30.0
+    )
+    narrow, _ = palm_test(
+        obj, points, palm_clearance=0.03, fingertip_radius=0.005, rotation_step_deg=30.0
+    )
     assert wide[0] and not narrow[0]
 
 
@@ -46,10 +52,12 @@ def test_palm_finds_the_free_side_of_a_box_edge_grasp():
     """A pinch across a 4 cm thick box, 1 cm from its top edge: the palm fits above the box
     (palm direction +z), not on any other side."""
     obj = dg.load_object(box_mesh(extents=(0.04, 0.2, 0.2)))
-    points = np.array([[[0.02, 0.0, 0.09], [-0.02, 0.0, 0.09]],
-                       [[0.02, 0.0, 0.0], [-0.02, 0.0, 0.0]]])
-    passed, direction = palm_test(obj, points, palm_clearance=0.06, fingertip_radius=0.008,
-                                  rotation_step_deg=30.0)
+    points = np.array(
+        [[[0.02, 0.0, 0.09], [-0.02, 0.0, 0.09]], [[0.02, 0.0, 0.0], [-0.02, 0.0, 0.0]]]
+    )
+    passed, direction = palm_test(
+        obj, points, palm_clearance=0.06, fingertip_radius=0.008, rotation_step_deg=30.0
+    )
     np.testing.assert_array_equal(passed, [True, False])
     assert direction[0] @ np.array([0.0, 0.0, 1.0]) > 0.8
     assert np.isnan(direction[1]).all()
@@ -59,8 +67,12 @@ def test_check_feasibility_counts_each_rejection_once_in_order(sphere_object):
     planner = ContactPlanner(sphere_object, HandParameters(max_aperture=0.05))
     plan = planner.plan(2)
     # The sphere is 8 cm across: every 2-finger candidate is wider than the aperture.
-    assert plan.report.rejected == {"aperture": plan.report.candidates, "spacing": 0, "scene": 0,
-                                    "palm": 0}
+    assert plan.report.rejected == {
+        "aperture": plan.report.candidates,
+        "spacing": 0,
+        "scene": 0,
+        "palm": 0,
+    }
     assert plan.grasps == []
     assert "aperture" in plan.report.message
 

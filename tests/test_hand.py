@@ -37,8 +37,9 @@ def test_shipped_hand_description(name):
     np.testing.assert_allclose(hand.forward_axis, [0, 0, 1], atol=1e-6)
     for finger, fspec in zip(hand.fingers, spec.fingers, strict=True):
         assert finger.radius == pytest.approx(fspec.tip_radius, abs=1e-9)
-        np.testing.assert_allclose(finger.sphere_center,
-                                   [0, 0, fspec.lengths[2] - fspec.tip_radius], atol=1e-9)
+        np.testing.assert_allclose(
+            finger.sphere_center, [0, 0, fspec.lengths[2] - fspec.tip_radius], atol=1e-9
+        )
         expected_pad = [0, -1, 0] if fspec.is_thumb else [1, 0, 0]
         np.testing.assert_allclose(finger.pad_normal, expected_pad, atol=1e-9)
         if not fspec.is_thumb:
@@ -59,8 +60,12 @@ def test_allegro_without_override():
     assert hand.detection["thumb"] == "opposition"
     assert hand.palm_body == "algr_rh_palm"
     names = {f.name: f.tip_body for f in hand.fingers}
-    assert names == {"thumb": "algr_rh_th_ds", "index": "algr_rh_if_ds",
-                     "middle": "algr_rh_mf_ds", "ring": "algr_rh_rf_ds"}
+    assert names == {
+        "thumb": "algr_rh_th_ds",
+        "index": "algr_rh_if_ds",
+        "middle": "algr_rh_mf_ds",
+        "ring": "algr_rh_rf_ds",
+    }
     for f in hand.fingers:
         assert abs(f.radius - 0.012) <= 0.002
         assert f.tip_geometry == "sphere"
@@ -82,10 +87,8 @@ def _compare(a, b):
     assert a.palm_body == b.palm_body
     np.testing.assert_allclose(a.palm_normal, b.palm_normal, atol=1e-6)
     np.testing.assert_allclose(a.palm_center, b.palm_center, atol=1e-6)
-    limits_a = dict(zip(a.joint_names, zip(a.joint_lower, a.joint_upper, strict=True),
-                        strict=True))
-    limits_b = dict(zip(b.joint_names, zip(b.joint_lower, b.joint_upper, strict=True),
-                        strict=True))
+    limits_a = dict(zip(a.joint_names, zip(a.joint_lower, a.joint_upper, strict=True), strict=True))
+    limits_b = dict(zip(b.joint_names, zip(b.joint_lower, b.joint_upper, strict=True), strict=True))
     assert limits_a.keys() == limits_b.keys()
     for k in limits_a:
         np.testing.assert_allclose(limits_a[k], limits_b[k], atol=1e-6)
@@ -116,8 +119,9 @@ def test_subset_parameters_and_too_many_fingers():
     hand = load_hand(MODEL_DIR / "human_hand.sdf")
     three = hand.parameters_for(3)
     assert three.num_fingers == 3
-    assert three.max_aperture == pytest.approx(max(hand.apertures["index"],
-                                                   hand.apertures["middle"]), abs=1e-6)
+    assert three.max_aperture == pytest.approx(
+        max(hand.apertures["index"], hand.apertures["middle"]), abs=1e-6
+    )
     assert load_hand(MODEL_DIR / "human_hand.sdf", num_fingers=2).parameters.num_fingers == 2
     with pytest.raises(HandModelError, match="fewer than the 5"):
         load_hand(MODEL_DIR / "four_finger_hand.sdf", num_fingers=5)
@@ -157,9 +161,10 @@ def test_override_and_its_template(tmp_path):
     hand = load_hand(MODEL_DIR / "two_finger_pinch.sdf")
     text = hand.overrides_toml()
     assert 'thumb = "thumb_distal"' in text
-    swapped = load_hand(MODEL_DIR / "two_finger_pinch.sdf",
-                        {"thumb": "index_distal", "names": {"thumb_distal": "pointer",
-                                                            "index_distal": "thumb"}})
+    swapped = load_hand(
+        MODEL_DIR / "two_finger_pinch.sdf",
+        {"thumb": "index_distal", "names": {"thumb_distal": "pointer", "index_distal": "thumb"}},
+    )
     assert swapped.thumb.tip_body == "index_distal"
     assert swapped.detection["thumb"] == "override"
     assert swapped.finger_names == ("thumb", "pointer")
@@ -188,9 +193,11 @@ def test_missing_and_unsupported_files(tmp_path):
     with pytest.raises(HandModelError, match="not a URDF"):
         load_hand(wrong_root)
     invalid = tmp_path / "invalid.sdf"
-    invalid.write_text("<sdf version='1.9'><model name='m'><link name='a'/>"
-                       "<joint name='j' type='revolute'><parent>a</parent><child>zz</child>"
-                       "</joint></model></sdf>")
+    invalid.write_text(
+        "<sdf version='1.9'><model name='m'><link name='a'/>"
+        "<joint name='j' type='revolute'><parent>a</parent><child>zz</child>"
+        "</joint></model></sdf>"
+    )
     with pytest.raises(HandModelError, match="Drake could not parse"):
         load_hand(invalid)
 
@@ -231,12 +238,15 @@ def test_unreadable_mesh_format(tmp_path):
 
 def test_zero_mass_mjcf_is_patched(tmp_path):
     # In a subprocess: without the patch Drake aborts the whole process.
-    code = ("from drake_grasp.hands import load_hand; "
-            f"h = load_hand({str(DATA / 'zero_mass.xml')!r}); "
-            "print(h.num_fingers, any('zero-mass' in n for n in h.notes))")
+    code = (
+        "from drake_grasp.hands import load_hand; "
+        f"h = load_hand({str(DATA / 'zero_mass.xml')!r}); "
+        "print(h.num_fingers, any('zero-mass' in n for n in h.notes))"
+    )
     env = {**os.environ, "DRAKE_GRASP_CACHE": str(tmp_path)}
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                            env=env, cwd=REPO, timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=REPO, timeout=120
+    )
     assert result.returncode == 0, result.stderr[-2000:]
     assert result.stdout.split() == ["2", "True"]
 

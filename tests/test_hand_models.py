@@ -11,8 +11,9 @@ from drake_grasp.hands import shipped_models as hand_models
 def test_committed_file_matches_generator(path):
     expected = hand_models.generated_files()[path]
     assert path.exists(), f"{path} missing: run python -m drake_grasp.hands.shipped_models"
-    assert path.read_text() == expected, \
+    assert path.read_text() == expected, (
         f"{path} is stale: run python -m drake_grasp.hands.shipped_models"
+    )
 
 
 def test_every_finger_count_has_a_shipped_hand():

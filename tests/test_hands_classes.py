@@ -52,8 +52,7 @@ def write(tmp_path: Path, name: str, text: str) -> Path:
     return path
 
 
-def test_urdf_without_transmissions_gets_actuators_with_its_effort_limits(tmp_path,
-                                                                           private_cache):
+def test_urdf_without_transmissions_gets_actuators_with_its_effort_limits(tmp_path, private_cache):
     hand = load_hand(write(tmp_path, "g.urdf", gripper_urdf(mimic=False, efforts=("40", "0"))))
     # Both jaws actuated: the URDF's 40 N for the left, the documented default for a zero.
     by_name = dict(zip(hand.joint_names, hand.effort_limits, strict=True))
@@ -61,17 +60,21 @@ def test_urdf_without_transmissions_gets_actuators_with_its_effort_limits(tmp_pa
     assert any("no <transmission>" in n for n in hand.notes)
     assert any("default" in n and "right_joint" in n for n in hand.notes)
     system = build_plant(hand, dg.load_object(dg.bundled_object("mug")), time_step=0.002)
-    actuators = [system.plant.get_joint_actuator(i)
-                 for i in system.plant.GetJointActuatorIndices(system.hand_instance)]
+    actuators = [
+        system.plant.get_joint_actuator(i)
+        for i in system.plant.GetJointActuatorIndices(system.hand_instance)
+    ]
     assert sorted(a.name() for a in actuators) == sorted(
-        ADDED_ACTUATOR_PREFIX + j for j in ("left_joint", "right_joint"))
+        ADDED_ACTUATOR_PREFIX + j for j in ("left_joint", "right_joint")
+    )
     assert all(a.has_controller() and a.get_controller_gains().p > 0 for a in actuators)
 
 
 def test_mimic_joint_follows_and_has_no_actuator(tmp_path, private_cache):
     hand = load_hand(write(tmp_path, "g.urdf", gripper_urdf()))
-    assert [(c.follower, c.leader, c.multiplier) for c in hand.couplings] == \
-        [("right_joint", "left_joint", 1.0)]
+    assert [(c.follower, c.leader, c.multiplier) for c in hand.couplings] == [
+        ("right_joint", "left_joint", 1.0)
+    ]
     assert list(hand.independent_joints) == [True, False]
     B, b = hand.coupling_matrix()
     np.testing.assert_allclose(B, [[1.0], [1.0]])
@@ -80,8 +83,10 @@ def test_mimic_joint_follows_and_has_no_actuator(tmp_path, private_cache):
     left, right = hand.workspaces["thumb"], hand.workspaces["index"]
     np.testing.assert_allclose(left.centers[:, 1] + right.centers[:, 1], 0.0, atol=1e-9)
     system = build_plant(hand, dg.load_object(dg.bundled_object("mug")), time_step=0.002)
-    actuated = [system.plant.get_joint_actuator(i).joint().name()
-                for i in system.plant.GetJointActuatorIndices(system.hand_instance)]
+    actuated = [
+        system.plant.get_joint_actuator(i).joint().name()
+        for i in system.plant.GetJointActuatorIndices(system.hand_instance)
+    ]
     assert actuated == ["left_joint"]
     assert system.plant.num_constraints() == 1  # the coupler, added once
 
@@ -139,9 +144,10 @@ _JAW = """      <body name="{side}_link1" pos="0 {y} 0.01">
 
 
 def test_closed_chain_gripper_loads(tmp_path, private_cache):
-    jaws = "\n".join(_JAW.format(side=side, y=y, y2=y2, pad=pad)
-                     for side, y, y2, pad in (("left", 0.03, 0.02, -0.005),
-                                              ("right", -0.03, -0.02, 0.005)))
+    jaws = "\n".join(
+        _JAW.format(side=side, y=y, y2=y2, pad=pad)
+        for side, y, y2, pad in (("left", 0.03, 0.02, -0.005), ("right", -0.03, -0.02, 0.005))
+    )
     text = _CLOSED_CHAIN_MJCF.format(jaws=jaws)
     hand = load_hand(write(tmp_path, "linkage.xml", text))
     assert hand.num_fingers == 2
@@ -166,4 +172,5 @@ def test_gripper_keeps_its_whole_stroke_in_the_contact_pipeline(tmp_path, privat
     assert shipped.aperture_fraction == 0.6
     forced = dg.GraspPlanner(hand, dg.PlannerParameters(aperture_fraction=0.5))
     assert forced.hand_parameters(2).max_aperture == pytest.approx(
-        0.5 * hand.parameters.max_aperture)
+        0.5 * hand.parameters.max_aperture
+    )

@@ -84,8 +84,11 @@ def test_resolve_defaults_rejects_bad_classes():
     with pytest.raises(HandModelError, match="no class"):
         _resolve_defaults(ET.fromstring("<mujoco><default><default/></default></mujoco>"))
     with pytest.raises(HandModelError, match="twice"):
-        _resolve_defaults(ET.fromstring(
-            '<mujoco><default><default class="a"/><default class="a"/></default></mujoco>'))
+        _resolve_defaults(
+            ET.fromstring(
+                '<mujoco><default><default class="a"/><default class="a"/></default></mujoco>'
+            )
+        )
 
 
 def test_inherited_axis_written_explicitly_and_drake_reads_it():
@@ -120,8 +123,10 @@ def test_childclass_and_explicit_attributes():
 
 def test_unknown_class_is_an_error():
     with pytest.raises(HandModelError, match="'nope'"):
-        patched('<mujoco><worldbody><body name="a"><joint name="j" class="nope"/></body>'
-                "</worldbody></mujoco>")
+        patched(
+            '<mujoco><worldbody><body name="a"><joint name="j" class="nope"/></body>'
+            "</worldbody></mujoco>"
+        )
 
 
 def test_unchanged_file_and_drake_namespace_survive(tmp_path):
@@ -181,8 +186,12 @@ def test_actuator_effort_limits_and_gains():
     # Drake reads the ctrlrange as the effort limit: what the facts are there to correct.
     plant = drake_plant(ACTUATED)
     actuator = plant.GetJointActuatorByName(
-        next(plant.get_joint_actuator(i).name() for i in plant.GetJointActuatorIndices()
-             if plant.get_joint_actuator(i).joint().name() == "j1"))
+        next(
+            plant.get_joint_actuator(i).name()
+            for i in plant.GetJointActuatorIndices()
+            if plant.get_joint_actuator(i).joint().name() == "j1"
+        )
+    )
     assert actuator.effort_limit() == pytest.approx(1.57)
 
 
@@ -199,29 +208,41 @@ def test_forcelimited_false_and_autolimits_off_mean_no_limit():
 
 def test_actuator_on_unknown_joint_is_an_error():
     with pytest.raises(HandModelError, match="'nope'"):
-        patched('<mujoco><worldbody><body name="a"><joint name="j"/></body></worldbody>'
-                '<actuator><motor joint="nope"/></actuator></mujoco>')
+        patched(
+            '<mujoco><worldbody><body name="a"><joint name="j"/></body></worldbody>'
+            '<actuator><motor joint="nope"/></actuator></mujoco>'
+        )
 
 
 # ---------------------------------------------------------------------------------------------
 # Tendons and equalities
 # ---------------------------------------------------------------------------------------------
 
+
 def chain(n: int, extra: str = "") -> str:
     """An MJCF chain of n hinge joints j0..j{n-1} on bodies b0..b{n-1}, plus ``extra``."""
     body = ""
     for i in reversed(range(n)):
-        body = f'<body name="b{i}" pos="0 0 0.1"><joint name="j{i}" axis="1 0 0"/>' \
-               f'<geom size="0.01" mass="0.1"/>{body}</body>'
-    return (f'<mujoco model="m"><compiler angle="radian"/><worldbody><body name="base">'
-            f'<geom size="0.01" mass="1"/>{body}</body></worldbody>{extra}</mujoco>')
+        body = (
+            f'<body name="b{i}" pos="0 0 0.1"><joint name="j{i}" axis="1 0 0"/>'
+            f'<geom size="0.01" mass="0.1"/>{body}</body>'
+        )
+    return (
+        f'<mujoco model="m"><compiler angle="radian"/><worldbody><body name="base">'
+        f'<geom size="0.01" mass="1"/>{body}</body></worldbody>{extra}</mujoco>'
+    )
 
 
 def test_two_joint_tendon_is_an_equal_share_coupling():
-    root, _, facts = patched(chain(2, """
+    root, _, facts = patched(
+        chain(
+            2,
+            """
       <tendon><fixed name="t"><joint joint="j0" coef="2"/><joint joint="j1" coef="1"/></fixed>
       </tendon>
-      <actuator><position tendon="t" kp="3" kv="0.1" forcerange="-4 4"/></actuator>"""))
+      <actuator><position tendon="t" kp="3" kv="0.1" forcerange="-4 4"/></actuator>""",
+        )
+    )
     assert facts.couplings == (JointCoupling("j1", "j0", 2.0, 0.0, "mjcf tendon t"),)
     assert facts.tendon_actuated == ("j0",)
     assert facts.actuated_joints == ()
@@ -232,28 +253,45 @@ def test_two_joint_tendon_is_an_equal_share_coupling():
 
 
 def test_unactuated_tendon_and_long_tendon_are_not_couplings():
-    _, _, facts = patched(chain(3, """
+    _, _, facts = patched(
+        chain(
+            3,
+            """
       <tendon><fixed name="t"><joint joint="j0" coef="1"/><joint joint="j1" coef="1"/></fixed>
         <fixed name="u"><joint joint="j0" coef="1"/><joint joint="j1" coef="1"/>
           <joint joint="j2" coef="1"/></fixed></tendon>
-      <actuator><motor tendon="u"/></actuator>"""))
+      <actuator><motor tendon="u"/></actuator>""",
+        )
+    )
     assert facts.couplings == () and facts.tendon_actuated == ()
     assert any("tendon 'u'" in n for n in facts.notes)
 
 
 def test_joint_equality_linear_and_removed():
-    root, changed, facts = patched(chain(2, """
-      <equality><joint joint1="j1" joint2="j0" polycoef="0.1 -0.5 0 0 0"/></equality>"""))
+    root, changed, facts = patched(
+        chain(
+            2,
+            """
+      <equality><joint joint1="j1" joint2="j0" polycoef="0.1 -0.5 0 0 0"/></equality>""",
+        )
+    )
     assert changed and root.find("equality/joint") is None
     assert facts.couplings == (JointCoupling("j1", "j0", -0.5, 0.1, "mjcf equality"),)
 
 
 def test_joint_equality_nonlinear_fixed_and_refs():
-    _, _, facts = patched(chain(3, """
+    _, _, facts = patched(
+        chain(
+            3,
+            """
       <equality><joint joint1="j1" joint2="j0" polycoef="0 2 0.5 0 0"/>
-        <joint joint1="j2" polycoef="0.3"/></equality>"""))
-    assert facts.couplings == (JointCoupling("j1", "j0", 2.0, 0.0, "mjcf equality"),
-                               JointCoupling("j2", "", 0.0, 0.3, "mjcf equality"))
+        <joint joint1="j2" polycoef="0.3"/></equality>""",
+        )
+    )
+    assert facts.couplings == (
+        JointCoupling("j1", "j0", 2.0, 0.0, "mjcf equality"),
+        JointCoupling("j2", "", 0.0, 0.3, "mjcf equality"),
+    )
     assert any("nonlinear" in n for n in facts.notes)
     # q1 - ref1 = c1 (q0 - ref0) with refs in degrees (MuJoCo's default angle unit).
     _, _, facts = patched("""<mujoco><worldbody><body name="a"><joint name="j0" ref="90"/>
@@ -263,9 +301,14 @@ def test_joint_equality_nonlinear_fixed_and_refs():
 
 
 def test_joint_equality_inverted_when_joint1_is_actuated():
-    _, _, facts = patched(chain(2, """
+    _, _, facts = patched(
+        chain(
+            2,
+            """
       <equality><joint joint1="j0" joint2="j1" polycoef="0.2 2"/></equality>
-      <actuator><motor joint="j0" forcerange="-1 1"/></actuator>"""))
+      <actuator><motor joint="j0" forcerange="-1 1"/></actuator>""",
+        )
+    )
     # q0 = 2 q1 + 0.2, and j0 has the actuator: j1 = 0.5 q0 - 0.1 follows it.
     (coupling,) = facts.couplings
     assert (coupling.follower, coupling.leader) == ("j1", "j0")
@@ -273,12 +316,17 @@ def test_joint_equality_inverted_when_joint1_is_actuated():
 
 
 def test_equality_wins_over_tendon_for_the_same_joints():
-    _, _, facts = patched(chain(2, """
+    _, _, facts = patched(
+        chain(
+            2,
+            """
       <tendon><fixed name="split"><joint joint="j0" coef="0.5"/><joint joint="j1" coef="0.5"/>
       </fixed></tendon>
       <equality><joint joint1="j0" joint2="j1" polycoef="0 1 0 0 0"/></equality>
       <actuator><general tendon="split" forcerange="-5 5" biastype="affine"
-        biasprm="0 -100 -10"/></actuator>"""))
+        biasprm="0 -100 -10"/></actuator>""",
+        )
+    )
     assert facts.couplings == (JointCoupling("j1", "j0", 1.0, 0.0, "mjcf equality"),)
     assert facts.tendon_actuated == ("j0",)
     assert facts.effort_limits == {"j0": pytest.approx(5.0)}
@@ -286,21 +334,26 @@ def test_equality_wins_over_tendon_for_the_same_joints():
 
 
 def test_connect_weld_and_inactive():
-    root, _, facts = patched(chain(2, """
+    root, _, facts = patched(
+        chain(
+            2,
+            """
       <equality><connect body1="b1" body2="base" anchor="0 0.1 0.2"/>
         <connect body1="b0" body2="b1" anchor="0 0 0" active="false"/>
-        <weld body1="b0" body2="b1"/></equality>"""))
+        <weld body1="b0" body2="b1"/></equality>""",
+        )
+    )
     assert facts.closures == (LoopClosure("b1", "base", (0.0, 0.1, 0.2), "mjcf connect"),)
     assert [e.tag for e in root.find("equality")] == ["weld"]
     assert any("weld" in n for n in facts.notes) and any("inactive" in n for n in facts.notes)
     with pytest.raises(HandModelError, match="'nope'"):
-        patched(chain(1, '<equality><connect body1="nope" body2="b0" anchor="0 0 0"/>'
-                         "</equality>"))
+        patched(chain(1, '<equality><connect body1="nope" body2="b0" anchor="0 0 0"/></equality>'))
 
 
 # ---------------------------------------------------------------------------------------------
 # Meshes and masses
 # ---------------------------------------------------------------------------------------------
+
 
 def test_meshes_named_after_their_files():
     root, changed, _ = patched("""<mujoco><asset>
@@ -354,8 +407,10 @@ SPRINGS = """<mujoco model="m"><compiler angle="{angle}"/>
 def test_joint_springs_read_through_classes_in_radians(angle, ref):
     _, _, facts = patched(SPRINGS.format(angle=angle, ref=ref))
     expected = 1.5 if angle == "radian" else np.pi / 2
-    assert facts.springs == (JointSpring("hinge", 0.5, pytest.approx(expected), "mjcf stiffness"),
-                             JointSpring("slide", 20.0, 0.01, "mjcf stiffness"))
+    assert facts.springs == (
+        JointSpring("hinge", 0.5, pytest.approx(expected), "mjcf stiffness"),
+        JointSpring("slide", 20.0, 0.01, "mjcf stiffness"),
+    )
 
 
 def test_joint_springs_become_drake_force_elements():
@@ -380,8 +435,9 @@ def test_joint_springs_become_drake_force_elements():
     notes = apply_model_facts(plant, instance, facts)
     plant.Finalize()
     assert any("joint springs" in n and "hinge" in n for n in notes)
-    elements = [plant.get_force_element(ForceElementIndex(k))
-                for k in range(plant.num_force_elements())]
+    elements = [
+        plant.get_force_element(ForceElementIndex(k)) for k in range(plant.num_force_elements())
+    ]
     kinds = {type(e).__name__: e for e in elements}
     assert isinstance(kinds["RevoluteSpring"], RevoluteSpring)
     assert isinstance(kinds["PrismaticSpring"], PrismaticSpring)
@@ -400,13 +456,15 @@ def test_joint_springs_become_drake_force_elements():
 # The real hands
 # ---------------------------------------------------------------------------------------------
 
+
 def test_shadow_hand():
     root = real_file(SHADOW)
     changed, facts = patch_mjcf(root, SHADOW)
     assert changed
     fingers = ("FF", "MF", "RF", "LF")
     assert {(c.follower, c.leader, c.multiplier) for c in facts.couplings} == {
-        (f"rh_{f}J1", f"rh_{f}J2", 1.0) for f in fingers}
+        (f"rh_{f}J1", f"rh_{f}J2", 1.0) for f in fingers
+    }
     assert set(facts.tendon_actuated) == {f"rh_{f}J2" for f in fingers}
     for f in fingers:
         # forcerange -1 1 from class right_hand on each joint of the tendon: 1 + 1 on J2.
@@ -443,16 +501,21 @@ def test_robotiq_2f85():
     root = real_file(ROBOTIQ)
     changed, facts = patch_mjcf(root, ROBOTIQ)
     assert changed
-    assert facts.couplings == (JointCoupling("left_driver_joint", "right_driver_joint", 1.0,
-                                             0.0, "mjcf equality"),)
+    assert facts.couplings == (
+        JointCoupling("left_driver_joint", "right_driver_joint", 1.0, 0.0, "mjcf equality"),
+    )
     assert {(c.body_a, c.body_b) for c in facts.closures} == {
-        ("right_follower", "right_coupler"), ("left_follower", "left_coupler")}
+        ("right_follower", "right_coupler"),
+        ("left_follower", "left_coupler"),
+    }
     assert facts.tendon_actuated == ("right_driver_joint",)
     assert facts.effort_limits == {"right_driver_joint": pytest.approx(5.0)}
     assert facts.controller_gains["right_driver_joint"] == pytest.approx((100.0, 10.0))
     assert facts.actuated_joints == ()
     assert {(s.joint, s.stiffness, s.reference) for s in facts.springs} == {
-        ("right_spring_link_joint", 0.05, 2.62), ("left_spring_link_joint", 0.05, 2.62)}
+        ("right_spring_link_joint", 0.05, 2.62),
+        ("left_spring_link_joint", 0.05, 2.62),
+    }
     assert root.find("equality/joint") is None and root.find("equality/connect") is None
     assert {m.get("name") for m in root.iter("mesh") if m.get("file")} >= {"base", "pad"}
     # The pads' geoms are massless by class, but the pad body has an inertial of its own.

@@ -20,17 +20,22 @@ PUBLISHED = {
 }
 #: Finger joints without an actuator on purpose: the 2F-85's linkage, driven through its two
 #: loop closures by the one actuated joint.
-PASSIVE = {"robotiq": {f"{side}_{joint}_joint" for side in ("left", "right")
-                       for joint in ("coupler", "follower", "spring_link")}}
+PASSIVE = {
+    "robotiq": {
+        f"{side}_{joint}_joint"
+        for side in ("left", "right")
+        for joint in ("coupler", "follower", "spring_link")
+    }
+}
 #: Known to fail the verification, with the reason (see the README's hands section): hand
 #: name, or (hand name, n).
 WEAK = {
     "robotiq": "on the bundled hollow mug (65 g) the 2F-85's compliant pads let the object drop "
-               "15-22 mm in the first 0.06 s of the hold test, before the squeeze builds up "
-               "(point contact holds 2/3); on the YCB objects it passes (benchmarks/hands.py)",
+    "15-22 mm in the first 0.06 s of the hold test, before the squeeze builds up "
+    "(point contact holds 2/3); on the YCB objects it passes (benchmarks/hands.py)",
     ("leap", 4): "LEAP's fingertips are long flat mesh pads, modelled by the planner as a "
-                 "sphere: tilted pads start up to 14 mm inside the object and the object turns "
-                 "16-17 deg while settling",
+    "sphere: tilted pads start up to 14 mm inside the object and the object turns "
+    "16-17 deg while settling",
 }
 
 
@@ -56,10 +61,14 @@ def test_loads_with_the_right_fingers_and_thumb(name, published_hand):
     # Every hand can act: each independent joint of a finger has a finite effort limit, but
     # for the passive joints of a closed linkage, which its loop closures move.
     used = {j for f in hand.fingers for j in f.joint_names}
-    free = {j for j, independent in zip(hand.joint_names, hand.independent_joints, strict=True)
-            if independent}
-    actuated = {j for j, e in zip(hand.joint_names, hand.effort_limits, strict=True)
-                if np.isfinite(e)}
+    free = {
+        j
+        for j, independent in zip(hand.joint_names, hand.independent_joints, strict=True)
+        if independent
+    }
+    actuated = {
+        j for j, e in zip(hand.joint_names, hand.effort_limits, strict=True) if np.isfinite(e)
+    }
     assert used & free & actuated
     assert (used & free) - actuated == PASSIVE.get(name, set())
 
@@ -77,7 +86,8 @@ def test_shadow_mjcf_as_mujoco_reads_it(published_hand):
     assert limits["rh_WRJ2"] == pytest.approx(10.0)
     # The J1/J2 tendons: J1 follows J2 in every finger.
     assert {(c.follower, c.leader) for c in hand.couplings} == {
-        (f"rh_{f}J1", f"rh_{f}J2") for f in ("FF", "MF", "RF", "LF")}
+        (f"rh_{f}J1", f"rh_{f}J2") for f in ("FF", "MF", "RF", "LF")
+    }
     # The thumb's THJ4 axis is inherited through a class without <joint> defaults.
     from drake_grasp.hands.parsing import parse_for_analysis
 
@@ -108,8 +118,7 @@ def test_plans_on_the_mug_and_two_of_three_pass(name, n, published_hand):
         assert grasp.torque_ratio <= 1.0
         q = dict(zip(grasp.joint_names, grasp.joint_positions, strict=True))
         for c in hand.couplings:  # the IK keeps every coupling
-            assert q[c.follower] == pytest.approx(c.multiplier * q[c.leader] + c.offset,
-                                                  abs=1e-6)
+            assert q[c.follower] == pytest.approx(c.multiplier * q[c.leader] + c.offset, abs=1e-6)
     _check_spring_loaded_linkages(hand, result)
     # No wall-time cap: the verdict must not depend on the machine's load. (LEAP's pads take
     # about 60 s of CPU per grasp at n = 2; on a busy two-core machine the default 120 s of
@@ -125,8 +134,9 @@ def _check_spring_loaded_linkages(hand: dg.HandDescription, result: dg.PlanResul
     linkage is against a stop (a passive joint of the hand at a limit), as the 2F-85's
     coupler is when its spring link pulls it closed. Drake's parser drops MJCF springs; without
     them the IK posed the linkage mid-range and the pads swung under the squeeze."""
-    actuated = {j for j, e in zip(hand.joint_names, hand.effort_limits, strict=True)
-                if np.isfinite(e)}
+    actuated = {
+        j for j, e in zip(hand.joint_names, hand.effort_limits, strict=True) if np.isfinite(e)
+    }
     followers = {c.follower for c in hand.couplings}
     lower = dict(zip(hand.joint_names, hand.joint_lower, strict=True))
     upper = dict(zip(hand.joint_names, hand.joint_upper, strict=True))
@@ -137,6 +147,5 @@ def _check_spring_loaded_linkages(hand: dg.HandDescription, result: dg.PlanResul
         rest = float(np.clip(spring.reference, lower[spring.joint], upper[spring.joint]))
         for grasp in result.grasps:
             q = dict(zip(grasp.joint_names, grasp.joint_positions, strict=True))
-            at_stop = [j for j in passive
-                       if min(abs(q[j] - lower[j]), abs(q[j] - upper[j])) < 2e-3]
+            at_stop = [j for j in passive if min(abs(q[j] - lower[j]), abs(q[j] - upper[j])) < 2e-3]
             assert abs(q[spring.joint] - rest) < 2e-3 or at_stop, (spring.joint, q)

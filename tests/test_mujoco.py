@@ -20,8 +20,9 @@ from conftest import REPO, SHARED, require, sphere_mesh
 import drake_grasp as dg
 from drake_grasp.errors import HandModelError, InvalidParameterError
 
-mujoco = pytest.importorskip("mujoco", reason="the MuJoCo judge needs pip install "
-                             "'drake_grasp[mujoco]'")
+mujoco = pytest.importorskip(
+    "mujoco", reason="the MuJoCo judge needs pip install 'drake_grasp[mujoco]'"
+)
 
 from drake_grasp.mujoco import (  # noqa: E402 (after the skip)
     MissingDependencyError,
@@ -99,16 +100,27 @@ def test_published_hands_have_the_same_kinematics_in_both_engines(name, sphere):
     """MuJoCo reads the MJCF and URDF files itself (an independent reading of the file);
     Drake's Allegro SDFormat goes through the twin."""
     hand = dg.load_hand(require(SHARED / "hands" / DEV_HANDS[name]))
-    expected = {"leap": "urdf", "panda": "urdf", "shadow": "mjcf", "robotiq": "mjcf",
-                "allegro": "twin"}[name]
+    expected = {
+        "leap": "urdf",
+        "panda": "urdf",
+        "shadow": "mjcf",
+        "robotiq": "mjcf",
+        "allegro": "twin",
+    }[name]
     assert hand_source(hand).kind == expected
     assert _fk_error(hand, sphere) < 1e-4
 
 
 def test_parameters_are_the_benchmarks():
     p = MujocoParameters()
-    assert (p.time_step, p.friction, p.torsional_friction, p.noslip_iterations, p.impratio,
-            p.gravity) == (0.004, 0.6, 0.02, 2, 10.0, False)
+    assert (
+        p.time_step,
+        p.friction,
+        p.torsional_friction,
+        p.noslip_iterations,
+        p.impratio,
+        p.gravity,
+    ) == (0.004, 0.6, 0.02, 2, 10.0, False)
     assert (p.object_mass, p.hand_kp, p.force_factor) == (0.1, 5.0, 10.0)
     assert (p.hold_time, p.check_interval, p.checks, p.steps_per_check) == (2.0, 0.2, 10, 50)
     assert (p.interpolation_steps, p.steps_per_set_point) == (10, 10)
@@ -118,8 +130,14 @@ def test_parameters_are_the_benchmarks():
     assert (paper.object_mass, paper.hand_kp) == (0.03, 2.0)
     assert dataclasses.replace(paper, object_mass=0.1, hand_kp=5.0) == p
     assert MujocoParameters.from_dict({"engine": "mujoco", **paper.to_dict()}) == paper
-    for bad in ({"friction": -1}, {"time_step": 0}, {"closing": "x"}, {"directions": ("up",)},
-                {"object_mass": 0.0}, {"check_interval": 3.0}):
+    for bad in (
+        {"friction": -1},
+        {"time_step": 0},
+        {"closing": "x"},
+        {"directions": ("up",)},
+        {"object_mass": 0.0},
+        {"check_interval": 3.0},
+    ):
         with pytest.raises(InvalidParameterError):
             MujocoParameters(**bad)
 
@@ -136,8 +154,7 @@ def test_scene_follows_the_protocol(sphere):
     np.testing.assert_allclose(m.geom_friction[:, :2], [[0.6, 0.02]] * m.ngeom)
     assert m.body_mass[scene.object_body] == pytest.approx(0.1)
     # A uniform sphere: its inertia is 2/5 m r^2 (the 642-vertex icosphere a little less).
-    np.testing.assert_allclose(m.body_inertia[scene.object_body], 0.4 * 0.1 * 0.04**2,
-                               rtol=0.02)
+    np.testing.assert_allclose(m.body_inertia[scene.object_body], 0.4 * 0.1 * 0.04**2, rtol=0.02)
     hand_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] in scene.hand_bodies]
     np.testing.assert_allclose(m.geom_solref[hand_geoms], [[0.005, 1.0]] * len(hand_geoms))
     assert m.nu == 16 and np.all(m.actuator_gainprm[:, 0] == 5.0)
@@ -230,8 +247,7 @@ def test_planned_and_scaled_closing(allegro_plan, sphere):
         pre, _, squeeze = closing_configurations(g, MujocoParameters(closing="approach"))
         np.testing.assert_array_equal(pre, g.pregrasp_joint_positions)
         np.testing.assert_array_equal(squeeze, g.squeeze_joint_positions)
-    old = dataclasses.replace(g, ik_pregrasp_joint_positions=None,
-                              squeeze_joint_positions=None)
+    old = dataclasses.replace(g, ik_pregrasp_joint_positions=None, squeeze_joint_positions=None)
     with pytest.raises(InvalidParameterError, match="scaled"):
         verify_mujoco_grasp(planner.hand, sphere, old, MujocoParameters())
     # Deterministic: the same grasp gives the same motion.
@@ -272,22 +288,60 @@ def test_cli_verify_with_the_mujoco_engine(allegro_plan, sphere, tmp_path):
     plan.to_json(plan_file)
     out = tmp_path / "mujoco.json"
     run = subprocess.run(
-        [sys.executable, "-m", "drake_grasp.cli", "verify", str(plan_file), "--object",
-         str(mesh), "--hand", str(ALLEGRO), "--engine", "mujoco", "--closing", "scaled",
-         "--no-progress", "--verify-out", str(out)], capture_output=True, text=True,
-        timeout=600)
+        [
+            sys.executable,
+            "-m",
+            "drake_grasp.cli",
+            "verify",
+            str(plan_file),
+            "--object",
+            str(mesh),
+            "--hand",
+            str(ALLEGRO),
+            "--engine",
+            "mujoco",
+            "--closing",
+            "scaled",
+            "--no-progress",
+            "--verify-out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr
-    assert ("verified: 1/1 grasps passed the dexgraspbench test (mujoco contact, friction "
-            "0.60)") in run.stdout
+    assert (
+        "verified: 1/1 grasps passed the dexgraspbench test (mujoco contact, friction 0.60)"
+    ) in run.stdout
     (v,) = load_verifications(out)
     assert v.passed and v.params["closing"] == "scaled"
     assert json.loads(out.read_text())["params"]["object_mass"] == 0.1
     # --bodex-paper and --sim-friction reach the parameters.
     run = subprocess.run(
-        [sys.executable, "-m", "drake_grasp.cli", "verify", str(plan_file), "--object",
-         str(mesh), "--hand", str(ALLEGRO), "--engine", "mujoco", "--closing", "scaled",
-         "--sim-friction", "0.01", "--bodex-paper", "--no-progress"],
-        capture_output=True, text=True, timeout=600)
+        [
+            sys.executable,
+            "-m",
+            "drake_grasp.cli",
+            "verify",
+            str(plan_file),
+            "--object",
+            str(mesh),
+            "--hand",
+            str(ALLEGRO),
+            "--engine",
+            "mujoco",
+            "--closing",
+            "scaled",
+            "--sim-friction",
+            "0.01",
+            "--bodex-paper",
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 3, run.stdout + run.stderr  # NOT_VERIFIED
     assert "friction 0.01" in run.stdout
 
@@ -308,9 +362,11 @@ def test_free_object_under_the_disturbance_moves_as_newton_says(allegro_plan, sp
         assert v.initial_penetration == 0.0
         for d in v.directions:
             assert not d.passed
-            np.testing.assert_allclose(d.trajectory.object_pose[0, 4:],
-                                       0.204 * np.asarray(dg.simulate.DIRECTIONS[d.direction]),
-                                       atol=1e-6)
+            np.testing.assert_allclose(
+                d.trajectory.object_pose[0, 4:],
+                0.204 * np.asarray(dg.simulate.DIRECTIONS[d.direction]),
+                atol=1e-6,
+            )
             assert d.trajectory.contacts.sum() == 0
 
 
@@ -335,16 +391,33 @@ def test_dexgraspbench_export_round_trip(allegro_plan, sphere, tmp_path):
     plan.to_json(plan_file)
     out = tmp_path / "bench"
     run = subprocess.run(
-        [sys.executable, "-m", "drake_grasp.cli", "export", str(plan_file), "--format",
-         "dexgraspbench", str(out), "--hand", str(ALLEGRO),
-         "--object", str(sphere.source)], capture_output=True, text=True, timeout=600)
+        [
+            sys.executable,
+            "-m",
+            "drake_grasp.cli",
+            "export",
+            str(plan_file),
+            "--format",
+            "dexgraspbench",
+            str(out),
+            "--hand",
+            str(ALLEGRO),
+            "--object",
+            str(sphere.source),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr
     files = sorted(out.glob("graspdata/*/*/*.npy"))  # the benchmark's three levels
     assert len(files) == len(plan.grasps)
     record = load_dexgraspbench(files[0])
-    for stage, joints in (("pregrasp", g.ik_pregrasp_joint_positions),
-                          ("grasp", g.joint_positions),
-                          ("squeeze", g.squeeze_joint_positions)):
+    for stage, joints in (
+        ("pregrasp", g.ik_pregrasp_joint_positions),
+        ("grasp", g.joint_positions),
+        ("squeeze", g.squeeze_joint_positions),
+    ):
         qpos = record[f"{stage}_qpos"]
         assert qpos.shape == (23,)
         assert np.linalg.norm(qpos[3:7]) == pytest.approx(1.0)
@@ -353,16 +426,20 @@ def test_dexgraspbench_export_round_trip(allegro_plan, sphere, tmp_path):
         np.testing.assert_allclose(X, g.X_W_root, atol=1e-12)
     # The benchmark's joint order: index (ff), middle, ring, then the thumb.
     by_name = dict(zip(hand.joint_names, g.joint_positions, strict=True))
-    np.testing.assert_allclose(record["grasp_qpos"][7:11],
-                               [by_name[f"algr_rh_if_{j}"] for j in ("axl", "mcp", "pip", "dip")])
-    np.testing.assert_allclose(record["grasp_qpos"][-4:],
-                               [by_name[n] for n in BENCHMARK_ALLEGRO.joints[-4:]])
+    np.testing.assert_allclose(
+        record["grasp_qpos"][7:11],
+        [by_name[f"algr_rh_if_{j}"] for j in ("axl", "mcp", "pip", "dip")],
+    )
+    np.testing.assert_allclose(
+        record["grasp_qpos"][-4:], [by_name[n] for n in BENCHMARK_ALLEGRO.joints[-4:]]
+    )
     # The root frame (at Menagerie's palm origin) is 9.5 cm up Drake's palm z, turned half
     # about (x + z).
     qpos = drake_to_benchmark(hand, g.joint_positions, np.eye(4))
     np.testing.assert_allclose(qpos[:3], [0.0, 0.0, 0.095], atol=1e-12)
-    np.testing.assert_allclose(np.abs(qpos[3:7]), [0, 1 / np.sqrt(2), 0, 1 / np.sqrt(2)],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        np.abs(qpos[3:7]), [0, 1 / np.sqrt(2), 0, 1 / np.sqrt(2)], atol=1e-12
+    )
     np.testing.assert_allclose(record["obj_pose"], [0, 0, 0, 1, 0, 0, 0])
     folder = Path(record["obj_path"])
     assert folder.is_absolute() and record["obj_scale"] == 1.0

@@ -91,8 +91,11 @@ def test_inconsistent_winding_is_fixed():
 def test_the_old_cog_keyword_and_method_still_work_with_a_warning():
     """``load_object(cog=...)`` and ``GraspObject.with_cog``, the names before issue 11: the
     same override, a DeprecationWarning that points at the caller's line."""
-    with pytest.warns(DeprecationWarning, match=r"load_object\(cog=\.\.\.\) is deprecated: "
-                      "use com=") as record:
+    with pytest.warns(
+        DeprecationWarning,
+        match=r"load_object\(cog=\.\.\.\) is deprecated: "
+        "use com=",
+    ) as record:
         obj = dg.load_object(sphere_mesh(), cog=(0.0, 0.0, -0.02))
     assert record[0].filename == __file__
     assert obj.com_is_override
@@ -100,8 +103,10 @@ def test_the_old_cog_keyword_and_method_still_work_with_a_warning():
     with pytest.warns(DeprecationWarning, match="with_cog is deprecated: use with_com"):
         moved = obj.with_cog((0.0, 0.0, 0.01))
     np.testing.assert_allclose(moved.com, [0.0, 0.0, 0.01])
-    with pytest.warns(DeprecationWarning), pytest.raises(dg.InvalidParameterError,
-                                                         match="not both"):
+    with (
+        pytest.warns(DeprecationWarning),
+        pytest.raises(dg.InvalidParameterError, match="not both"),
+    ):
         dg.load_object(sphere_mesh(), com=(0.0, 0.0, 0.0), cog=(0.0, 0.0, 0.0))
 
 

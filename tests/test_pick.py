@@ -59,8 +59,9 @@ def grasp(allegro, light_sphere) -> dg.RefinedGrasp:
 
 @pytest.fixture(scope="module")
 def picked(allegro, light_sphere, grasp) -> simulate.VerificationResult:
-    return verify_grasp(allegro.hand, light_sphere, grasp,
-                        scene=_top_down_scene(grasp, light_sphere))
+    return verify_grasp(
+        allegro.hand, light_sphere, grasp, scene=_top_down_scene(grasp, light_sphere)
+    )
 
 
 def test_light_sphere_pick_passes(picked, grasp):
@@ -92,10 +93,10 @@ def test_light_sphere_pick_passes(picked, grasp):
         p_O0 = R @ point + pose7[4:]
         return float((X_WO[:3, :3] @ p_O0 + X_WO[:3, 3])[2])
 
-    rise_object = world_z(lift.object_pose[-1], np.zeros(3)) - \
-        world_z(lift.object_pose[0], np.zeros(3))
-    rise_root = world_z(lift.root_pose[-1], np.zeros(3)) - \
-        world_z(lift.root_pose[0], np.zeros(3))
+    rise_object = world_z(lift.object_pose[-1], np.zeros(3)) - world_z(
+        lift.object_pose[0], np.zeros(3)
+    )
+    rise_root = world_z(lift.root_pose[-1], np.zeros(3)) - world_z(lift.root_pose[0], np.zeros(3))
     assert rise_root == pytest.approx(0.10, abs=2e-3)
     assert rise_object == pytest.approx(rise_root, abs=0.02)
     # The approach ends at the grasp pose: the root's last approach sample is X_W_root.
@@ -103,8 +104,12 @@ def test_light_sphere_pick_passes(picked, grasp):
     np.testing.assert_allclose(approach.root_pose[-1, 4:], grasp.X_W_root[:3, 3], atol=2e-3)
     # The approach and closing motion are reported (the issue's aim is < 5 mm, 5 deg; not
     # asserted: a sphere rolls on a table).
-    for x in (r.approach_translation, r.approach_rotation_deg, r.closing_translation,
-              r.closing_rotation_deg):
+    for x in (
+        r.approach_translation,
+        r.approach_rotation_deg,
+        r.closing_translation,
+        r.closing_rotation_deg,
+    ):
         assert math.isfinite(x)
 
 
@@ -112,15 +117,17 @@ def test_a_grasp_without_pregrasp_and_approach_gets_the_defaults(allegro, light_
     """A plan written before issue 13 has no pre-grasp and no approach: the pick test opens
     the fingers along their contact normals and backs the root off along the palm axis, says
     so, and the good grasp is still picked."""
-    older = dataclasses.replace(grasp, pregrasp_joint_positions=np.zeros(0),
-                                approach=np.zeros((0, 4, 4)))
+    older = dataclasses.replace(
+        grasp, pregrasp_joint_positions=np.zeros(0), approach=np.zeros((0, 4, 4))
+    )
     v = verify_grasp(allegro.hand, light_sphere, older, scene=_top_down_scene(grasp, light_sphere))
     assert v.passed, v.summary()
     assert v.pick.pregrasp == "default" and v.pick.approach == "default"
     # The default stand-off: the root starts 10 cm back along the palm's approach axis.
     start = v.directions[0].trajectory.root_pose[0, 4:]
-    np.testing.assert_allclose(start, grasp.X_W_root[:3, 3] - 0.10 * grasp.X_W_palm[:3, 2],
-                               atol=2e-3)
+    np.testing.assert_allclose(
+        start, grasp.X_W_root[:3, 3] - 0.10 * grasp.X_W_palm[:3, 2], atol=2e-3
+    )
 
 
 def test_pick_result_json_round_trip(picked):
@@ -193,9 +200,16 @@ def test_pick_without_a_scene_rests_the_object_on_a_table(allegro, grasp):
     """``mode="pick"`` on a grasp planned in free space (no scene): the object's most stable
     resting pose on the table z = 0, said in the report (whatever the verdict). A coarse
     ball: trimesh's stable poses of the fine one take about 20 s."""
-    short = VerificationParameters(settle_time=0.05, approach_speed=1.0, close_time=0.1,
-                                   squeeze_time=0.1, lift_height=0.02, lift_speed=0.2,
-                                   hold_time=0.0, shake_axes=())
+    short = VerificationParameters(
+        settle_time=0.05,
+        approach_speed=1.0,
+        close_time=0.1,
+        squeeze_time=0.1,
+        lift_height=0.02,
+        lift_speed=0.2,
+        hold_time=0.0,
+        shake_axes=(),
+    )
     coarse = dg.load_object(sphere_mesh(RADIUS, subdivisions=2), name="ball", mass=LIGHT)
     v = verify_grasp(allegro.hand, coarse, grasp, short, mode="pick")
     assert v.mode == "pick" and v.pick.scene == "resting"
@@ -211,8 +225,9 @@ def test_default_approach_backs_off_along_the_palm_axis(grasp):
     np.testing.assert_allclose(waypoints[0][:3, 3], grasp.X_W_root[:3, 3] - 0.10 * axis)
     steps = np.linalg.norm(np.diff(waypoints[:, :3, 3], axis=0), axis=1)
     assert np.all(steps <= 0.005 + 1e-12)
-    np.testing.assert_allclose(waypoints[:, :3, :3], np.repeat(grasp.X_W_root[None, :3, :3],
-                                                               21, axis=0))
+    np.testing.assert_allclose(
+        waypoints[:, :3, :3], np.repeat(grasp.X_W_root[None, :3, :3], 21, axis=0)
+    )
 
 
 def test_commanded_motion_known_answers():
@@ -245,8 +260,9 @@ def test_commanded_motion_known_answers():
         inside = (t > s0 + k * p.shake_period + 0.01) & (t < s0 + (k + 1) * p.shake_period - 0.01)
         assert np.abs(acc[inside, k]).max() == pytest.approx(p.shake_acceleration, rel=0.02)
         rest = p.lift_height if k == 2 else 0.0
-        assert q[np.searchsorted(t, s0 + (k + 1) * p.shake_period), k] == \
-            pytest.approx(rest, abs=1e-4)
+        assert q[np.searchsorted(t, s0 + (k + 1) * p.shake_period), k] == pytest.approx(
+            rest, abs=1e-4
+        )
     np.testing.assert_allclose(q[t < s0 + 2 * p.shake_period, 2], p.lift_height, atol=1e-12)
     c0, c1 = m.span("close")
     np.testing.assert_allclose(m.fingers(c0)[0], q_pre)
@@ -260,32 +276,37 @@ def test_driven_base_puts_the_root_where_its_coordinates_say(allegro, light_sphe
 
     hand = allegro.hand
     X_ref = np.eye(4)
-    X_ref[:3, :3] = rotation_taking(np.array([0.0, 0.0, 1.0]),
-                                     np.array([0.6, 0.0, 0.8]))
+    X_ref[:3, :3] = rotation_taking(np.array([0.0, 0.0, 1.0]), np.array([0.6, 0.0, 0.8]))
     X_ref[:3, 3] = [0.1, -0.2, 0.3]
-    system = build_plant(hand, light_sphere, time_step=0.002, object_free=True,
-                         driven_base=X_ref)
+    system = build_plant(hand, light_sphere, time_step=0.002, object_free=True, driven_base=X_ref)
     plant = system.plant
     assert system.floating_base_position_start == -1
-    joints = [plant.get_joint_actuator(i).joint()
-              for i in plant.GetJointActuatorIndices(system.base_instance)]
+    joints = [
+        plant.get_joint_actuator(i).joint()
+        for i in plant.GetJointActuatorIndices(system.base_instance)
+    ]
     assert [j.name() for j in joints] == list(DRIVEN_BASE_JOINTS)
-    assert all(plant.get_joint_actuator(i).has_controller()
-               for i in plant.GetJointActuatorIndices(system.base_instance))
+    assert all(
+        plant.get_joint_actuator(i).has_controller()
+        for i in plant.GetJointActuatorIndices(system.base_instance)
+    )
     context = plant.CreateDefaultContext()
     root = plant.GetBodyByName(hand.root_body, system.hand_instance)
-    np.testing.assert_allclose(plant.EvalBodyPoseInWorld(context, root).GetAsMatrix4(), X_ref,
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        plant.EvalBodyPoseInWorld(context, root).GetAsMatrix4(), X_ref, atol=1e-12
+    )
     target = X_ref.copy()
-    target[:3, :3] = rotation_taking(np.array([0.0, 0.0, 1.0]),
-                                      np.array([0.0, 0.6, 0.8])) @ X_ref[:3, :3]
+    target[:3, :3] = (
+        rotation_taking(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.6, 0.8])) @ X_ref[:3, :3]
+    )
     target[:3, 3] += [0.05, 0.02, -0.1]
     q = plant.GetPositions(context).copy()
     for joint, value in zip(joints, simulate._base_coordinates(X_ref, target), strict=True):
         q[joint.position_start()] = value
     plant.SetPositions(context, q)
-    np.testing.assert_allclose(plant.EvalBodyPoseInWorld(context, root).GetAsMatrix4(), target,
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        plant.EvalBodyPoseInWorld(context, root).GetAsMatrix4(), target, atol=1e-9
+    )
     with pytest.raises(dg.InvalidParameterError, match="discrete"):
         build_plant(hand, light_sphere, driven_base=X_ref)
 

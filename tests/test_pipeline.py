@@ -36,8 +36,9 @@ def test_the_old_cog_field_names_warn_and_the_json_keys_stay(sphere_object):
     JSON keys are the ones files have always had, so old and new files read the same."""
     plan = dg.plan_contacts(sphere_object, n_fingers=2)
     grasp = plan.best
-    with pytest.warns(DeprecationWarning, match="ContactGrasp.cog_distance is deprecated: use "
-                      "com_distance"):
+    with pytest.warns(
+        DeprecationWarning, match="ContactGrasp.cog_distance is deprecated: use com_distance"
+    ):
         assert grasp.cog_distance == grasp.com_distance
     with pytest.warns(DeprecationWarning, match="use through_com"):
         assert grasp.through_cog is grasp.through_com
@@ -90,7 +91,8 @@ def test_same_seed_same_result_different_seed_other_candidates(mug_object):
     b = dg.plan_contacts(mug_object, n_fingers=4, seed=3)
     c = dg.plan_contacts(mug_object, n_fingers=4, seed=4)
     assert json.dumps([g.to_dict() for g in a.grasps]) == json.dumps(
-        [g.to_dict() for g in b.grasps])
+        [g.to_dict() for g in b.grasps]
+    )
     np.testing.assert_array_equal(a.candidates.points, b.candidates.points)
     assert not np.array_equal(a.candidates.directrix_angle, c.candidates.directrix_angle)
 
@@ -135,9 +137,11 @@ def test_a_hand_too_small_for_the_object_is_explained():
 
 
 def test_no_grasping_region_is_explained(sphere_object):
-    plan = dg.plan_contacts(sphere_object, n_fingers=2,
-                            hand=HandParameters(fingertip_radius=0.2, min_spacing=0.2,
-                                                   max_spacing=0.3))
+    plan = dg.plan_contacts(
+        sphere_object,
+        n_fingers=2,
+        hand=HandParameters(fingertip_radius=0.2, min_spacing=0.2, max_spacing=0.3),
+    )
     assert plan.grasps == []
     assert "smaller than a fingertip" in plan.report.message
 

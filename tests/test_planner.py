@@ -41,8 +41,11 @@ def _check(result: dg.PlanResult, n: int) -> None:
         # The squeeze it was checked with is balanced and presses on every contact.
         f = grasp.squeeze_forces
         np.testing.assert_allclose(f.sum(axis=0), 0.0, atol=1e-4 * np.abs(f).max())
-        np.testing.assert_allclose(np.cross(grasp.contact_points - result.object_info["com"],
-                                            f).sum(axis=0), 0.0, atol=1e-4 * np.abs(f).max())
+        np.testing.assert_allclose(
+            np.cross(grasp.contact_points - result.object_info["com"], f).sum(axis=0),
+            0.0,
+            atol=1e-4 * np.abs(f).max(),
+        )
         assert np.all(-np.sum(f * grasp.contact_normals, axis=1) > 0)
         # The forces hold the object against gravity along -z: they sum to m g up.
         mass = result.object_info["mass"]
@@ -66,10 +69,15 @@ def test_allegro_from_a_file_on_ycb(allegro, prefix):
 @pytest.mark.parametrize("prefix", END_TO_END)
 def test_other_shipped_hands_on_ycb(hand, prefix, request):
     if (hand, prefix) == ("four_finger_hand", "006"):
-        request.applymarker(pytest.mark.xfail(
-            reason="measured (benchmarks/results/hands): with the 90th-percentile palm "
-                   "clearance every 4-finger candidate on the mustard bottle fails IK or needs "
-                   "more than the 0.7 N m joints give", strict=True, raises=AssertionError))
+        request.applymarker(
+            pytest.mark.xfail(
+                reason="measured (benchmarks/results/hands): with the 90th-percentile palm "
+                "clearance every 4-finger candidate on the mustard bottle fails IK or needs "
+                "more than the 0.7 N m joints give",
+                strict=True,
+                raises=AssertionError,
+            )
+        )
     planner = dg.GraspPlanner(MODELS / f"{hand}.sdf")
     n = min(4, planner.hand.num_fingers)
     _check(planner.plan(ycb_object(prefix), n_fingers=n, num_grasps=1), n)
@@ -84,8 +92,11 @@ def test_result_json_round_trip_is_exact(human, tmp_path):
     # load reads a file only, from_json text only (issue 11: no guessing from a leading "{").
     assert dg.PlanResult.load(str(path)).to_json() == text
     assert dg.PlanResult.from_json(text).to_json() == text
-    with pytest.raises(ResultFileError, match=r"looks like JSON text; use "
-                       r"PlanResult\.from_json\(text\)"):
+    with pytest.raises(
+        ResultFileError,
+        match=r"looks like JSON text; use "
+        r"PlanResult\.from_json\(text\)",
+    ):
         dg.PlanResult.load(text)
     with pytest.raises(ResultFileError, match="the JSON text is not valid JSON"):
         dg.PlanResult.from_json(str(path))
@@ -128,8 +139,11 @@ def test_bad_result_file(tmp_path):
     (tmp_path / "other.json").write_text('{"format": "something else"}')
     with pytest.raises(dg.InvalidParameterError, match="not a drake_grasp plan result"):
         dg.PlanResult.load(tmp_path / "other.json")
-    with pytest.raises(ResultFileError, match="looks like JSON text; use "
-                       r"PlanResult\.from_json"):
+    with pytest.raises(
+        ResultFileError,
+        match="looks like JSON text; use "
+        r"PlanResult\.from_json",
+    ):
         dg.PlanResult.load('{"format": "something else"}')
     with pytest.raises(ResultFileError, match="not a drake_grasp plan result"):
         dg.PlanResult.from_json('{"format": "something else"}')
@@ -137,8 +151,21 @@ def test_bad_result_file(tmp_path):
 
 def test_cli_plan_writes_a_loadable_result(tmp_path, capsys):
     out = tmp_path / "plan.json"
-    status = main(["plan", str(dg.bundled_object("mug")), "--hand", str(require(ALLEGRO)),
-                   "--fingers", "3", "--grasps", "1", "--out", str(out), "--no-progress"])
+    status = main(
+        [
+            "plan",
+            str(dg.bundled_object("mug")),
+            "--hand",
+            str(require(ALLEGRO)),
+            "--fingers",
+            "3",
+            "--grasps",
+            "1",
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+    )
     assert status == 0, capsys.readouterr()
     result = dg.PlanResult.load(out)
     assert result.hand_info["model_name"] and result.n_fingers == 3
@@ -158,12 +185,16 @@ def test_too_heavy_object_gets_no_grasp_and_the_joint_that_is_too_weak(allegro):
     heavy = dg.load_object(sphere_mesh(0.04), name="heavy sphere", mass=3.0)
     result = allegro.plan(heavy, n_fingers=3, num_grasps=1)
     assert not result.grasps
-    assert result.refinement.torque_rejected == result.refinement.refined - \
-        result.refinement.ik_failed - result.refinement.wrench_failed > 0
+    assert (
+        result.refinement.torque_rejected
+        == result.refinement.refined - result.refinement.ik_failed - result.refinement.wrench_failed
+        > 0
+    )
     message = result.refinement.message
     assert "need more joint torque than the hand's effort limits" in message
     assert "N m" in message and "algr_rh_" in message, message
     kept = dg.GraspPlanner(allegro.hand, dg.PlannerParameters(max_torque_ratio=None)).plan(
-        heavy, n_fingers=3, num_grasps=1)
+        heavy, n_fingers=3, num_grasps=1
+    )
     assert kept.grasps and not kept.grasps[0].torques_within_limits
     assert kept.grasps[0].torque_ratio > 1.0

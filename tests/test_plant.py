@@ -24,8 +24,9 @@ def hand():
 
 @pytest.fixture(scope="module")
 def torus():
-    mesh = trimesh.creation.torus(major_radius=0.05, minor_radius=0.015, major_sections=48,
-                                  minor_sections=24)
+    mesh = trimesh.creation.torus(
+        major_radius=0.05, minor_radius=0.015, major_sections=48, minor_sections=24
+    )
     return load_object(mesh, name="torus")
 
 
@@ -40,17 +41,21 @@ def _tip_in_hole_distance(hp, hand):
     finger = hand.finger("index")
     tip = plant.GetBodyByName(finger.tip_body, hp.hand_instance)
     root = plant.GetBodyByName(hand.root_body, hp.hand_instance)
-    X_RT = plant.EvalBodyPoseInWorld(pc, root).inverse().multiply(
-        plant.EvalBodyPoseInWorld(pc, tip))
-    plant.SetFreeBodyPose(pc, root, RigidTransform(-finger.sphere_center).multiply(
-        X_RT.inverse()))
+    X_RT = (
+        plant.EvalBodyPoseInWorld(pc, root).inverse().multiply(plant.EvalBodyPoseInWorld(pc, tip))
+    )
+    plant.SetFreeBodyPose(pc, root, RigidTransform(-finger.sphere_center).multiply(X_RT.inverse()))
     centre = plant.EvalBodyPoseInWorld(pc, tip).multiply(finger.sphere_center)
     np.testing.assert_allclose(centre, 0.0, atol=1e-12)
     query = hp.scene_graph.get_query_output_port().Eval(
-        hp.scene_graph.GetMyContextFromRoot(context))
+        hp.scene_graph.GetMyContextFromRoot(context)
+    )
     tip_ids = hp.fingertip_geometries["index"]
-    return min(query.ComputeSignedDistancePairClosestPoints(a, b).distance
-               for a in tip_ids for b in hp.piece_geometries), query
+    return min(
+        query.ComputeSignedDistancePairClosestPoints(a, b).distance
+        for a in tip_ids
+        for b in hp.piece_geometries
+    ), query
 
 
 def test_torus_hole_is_free_with_decomposition_not_with_hull(hand, torus, monkeypatch):
@@ -59,12 +64,14 @@ def test_torus_hole_is_free_with_decomposition_not_with_hull(hand, torus, monkey
     distance, query = _tip_in_hole_distance(hp, hand)
     assert distance > 0.01  # hole radius 35 mm, fingertip radius 9 mm
     # The true mesh is there for point queries: the hole centre is 35 mm from the surface.
-    point = [r.distance for r in query.ComputeSignedDistanceToPoint([0.0, 0.0, 0.0])
-             if r.id_G == hp.mesh_geometry]
+    point = [
+        r.distance
+        for r in query.ComputeSignedDistanceToPoint([0.0, 0.0, 0.0])
+        if r.id_G == hp.mesh_geometry
+    ]
     assert point == [pytest.approx(0.035, abs=1e-3)]
 
-    hull = ConvexDecomposition((np.asarray(torus.mesh.convex_hull.vertices),), False, 0.0,
-                               "hull")
+    hull = ConvexDecomposition((np.asarray(torus.mesh.convex_hull.vertices),), False, 0.0, "hull")
     monkeypatch.setattr(plant_module, "convex_pieces", lambda *a, **k: hull)
     hp_hull = build_plant(hand, torus)
     assert len(hp_hull.piece_geometries) == 1
@@ -138,13 +145,15 @@ def test_free_discrete_plant_with_mass_properties(hand, torus):
         actuator = plant.get_joint_actuator(index)
         assert actuator.has_controller() and actuator.get_controller_gains().p > 0
     context, pc = hp.create_context()
-    np.testing.assert_allclose(plant.EvalBodyPoseInWorld(pc, hp.object_body).translation(),
-                               [0.3, 0.0, 0.1])
+    np.testing.assert_allclose(
+        plant.EvalBodyPoseInWorld(pc, hp.object_body).translation(), [0.3, 0.0, 0.1]
+    )
     # A short simulation step runs (PD actuators need the SAP family of solvers).
     from pydrake.systems.analysis import Simulator
 
     plant.get_desired_state_input_port(hp.hand_instance).FixValue(
-        pc, np.zeros(2 * len(hand.joint_names)))
+        pc, np.zeros(2 * len(hand.joint_names))
+    )
     simulator = Simulator(hp.diagram, context)
     simulator.AdvanceTo(0.005)
 
@@ -152,8 +161,14 @@ def test_free_discrete_plant_with_mass_properties(hand, torus):
 def test_hydroelastic_tips_are_compliant_spheres_on_rigid_pieces(hand, torus):
     from pydrake.geometry import Role, Sphere
 
-    hp = build_plant(hand, torus, time_step=0.002, object_free=True, hydroelastic_tips=True,
-                     tip_hydroelastic_modulus=2.0e6)
+    hp = build_plant(
+        hand,
+        torus,
+        time_step=0.002,
+        object_free=True,
+        hydroelastic_tips=True,
+        tip_hydroelastic_modulus=2.0e6,
+    )
     inspector = hp.scene_graph.model_inspector()
 
     def compliance(gid, inspector=inspector):
@@ -161,23 +176,26 @@ def test_hydroelastic_tips_are_compliant_spheres_on_rigid_pieces(hand, torus):
         props = inspector.GetProximityProperties(gid)
         if not props.HasProperty("hydroelastic", "compliance_type"):
             return None
-        return "compliant" if props.HasProperty("hydroelastic", "hydroelastic_modulus") \
-            else "rigid"
+        return "compliant" if props.HasProperty("hydroelastic", "hydroelastic_modulus") else "rigid"
 
     for gid in hp.piece_geometries:
         assert "rigid" in compliance(gid)
     for name in hand.finger_names:
-        spheres = [g for g in hp.fingertip_geometries[name]
-                   if isinstance(inspector.GetShape(g), Sphere)]
+        spheres = [
+            g for g in hp.fingertip_geometries[name] if isinstance(inspector.GetShape(g), Sphere)
+        ]
         assert spheres
         for gid in spheres:
             props = inspector.GetProximityProperties(gid)
             assert "compliant" in compliance(gid)
             assert props.GetProperty("hydroelastic", "hydroelastic_modulus") == 2.0e6
     # Nothing else of the hand is hydroelastic: those pairs fall back to point contact.
-    others = [g for b in hp.plant.GetBodyIndices(hp.hand_instance)
-              for g in hp.plant.GetCollisionGeometriesForBody(hp.plant.get_body(b))
-              if not any(g in ids for ids in hp.fingertip_geometries.values())]
+    others = [
+        g
+        for b in hp.plant.GetBodyIndices(hp.hand_instance)
+        for g in hp.plant.GetCollisionGeometriesForBody(hp.plant.get_body(b))
+        if not any(g in ids for ids in hp.fingertip_geometries.values())
+    ]
     assert others and all(compliance(g) is None for g in others)
     assert inspector.NumGeometriesWithRole(Role.kProximity) > len(others)
     # Without the option no geometry is hydroelastic.
@@ -195,7 +213,8 @@ def test_hand_is_collision_free_at_rest(model, torus):
     context, pc = hp.create_context()
     hp.set_hand_posture(pc, hand.rest_posture)
     query = hp.scene_graph.get_query_output_port().Eval(
-        hp.scene_graph.GetMyContextFromRoot(context))
+        hp.scene_graph.GetMyContextFromRoot(context)
+    )
     pairs = query.ComputeSignedDistancePairwiseClosestPoints(0.002)
     assert all(p.distance > 0.001 for p in pairs), [p.distance for p in pairs]
 
@@ -214,8 +233,9 @@ def _compliant(shape, hint: float, modulus: float = 1e6):
     scene_graph = SceneGraph()
     source = scene_graph.RegisterSource("test")
     frame = scene_graph.RegisterFrame(source, GeometryFrame("f"))
-    geometry = scene_graph.RegisterGeometry(source, frame,
-                                            GeometryInstance(RigidTransform(), shape, "tip"))
+    geometry = scene_graph.RegisterGeometry(
+        source, frame, GeometryInstance(RigidTransform(), shape, "tip")
+    )
     props = ProximityProperties()
     AddCompliantHydroelasticProperties(hint, modulus, props)
     scene_graph.AssignRole(source, geometry, props)
@@ -248,8 +268,7 @@ def test_compliant_contact_depth_of_a_box_face_and_of_a_rigid_geometry():
 
     size, modulus = np.array([0.022, 0.008, 0.019]), 1e6
     inspector, geometry = _compliant(Box(*size), 0.004, modulus)
-    depth = plant_module.compliant_contact_depth(inspector, geometry, np.array([0, 1.0, 0]),
-                                                 10.0)
+    depth = plant_module.compliant_contact_depth(inspector, geometry, np.array([0, 1.0, 0]), 10.0)
     expected = 10.0 * (0.5 * size[1]) / (modulus * size[0] * size[2])
     assert depth == pytest.approx(expected, rel=0.05)
 
@@ -265,8 +284,13 @@ def test_compliant_contact_depth_of_a_box_face_and_of_a_rigid_geometry():
     scene_graph = SceneGraph()
     source = scene_graph.RegisterSource("rigid")
     frame = scene_graph.RegisterFrame(source, GeometryFrame("f"))
-    rigid = scene_graph.RegisterGeometry(source, frame,
-                                         GeometryInstance(RigidTransform(), Sphere(0.01), "s"))
+    rigid = scene_graph.RegisterGeometry(
+        source, frame, GeometryInstance(RigidTransform(), Sphere(0.01), "s")
+    )
     scene_graph.AssignRole(source, rigid, ProximityProperties())
-    assert plant_module.compliant_contact_depth(scene_graph.model_inspector(), rigid,
-                                                np.array([0, 0, 1.0]), 10.0) == 0.0
+    assert (
+        plant_module.compliant_contact_depth(
+            scene_graph.model_inspector(), rigid, np.array([0, 0, 1.0]), 10.0
+        )
+        == 0.0
+    )

@@ -45,8 +45,7 @@ def sphere_plan() -> dg.ContactPlan:
 
 @pytest.fixture(scope="module")
 def box_plan() -> dg.ContactPlan:
-    return ContactPlanner(dg.load_object(box_mesh(tuple(BOX)), name="box")).plan(
-        3, num_grasps=20)
+    return ContactPlanner(dg.load_object(box_mesh(tuple(BOX)), name="box")).plan(3, num_grasps=20)
 
 
 # --- reading --------------------------------------------------------------------------------
@@ -56,8 +55,7 @@ def box_plan() -> dg.ContactPlan:
 @pytest.mark.parametrize("with_normals", [True, False])
 def test_formats_round_trip(tmp_path, suffix, with_normals):
     points, normals = sampled(sphere_mesh(RADIUS), 500)
-    path = write_point_cloud(tmp_path / f"cloud{suffix}", points,
-                             normals if with_normals else None)
+    path = write_point_cloud(tmp_path / f"cloud{suffix}", points, normals if with_normals else None)
     read, read_normals, _ = read_point_cloud(path)
     np.testing.assert_allclose(read, points, atol=1e-6)  # float32 in PLY and PCD
     if with_normals:
@@ -128,8 +126,9 @@ def test_table_plane_found_and_a_box_face_is_not_a_table():
     plane, inliers = detect_support_plane(cloud)
     assert plane is not None
     assert math.degrees(math.acos(min(1.0, plane[:3] @ R[:, 2]))) < 1.0
-    assert plane[3] == pytest.approx(R[:, 2] @ ([0.1, 0.0, 0.5] + R @ [0, 0, -BOX[2] / 2]),
-                                     abs=1e-3)
+    assert plane[3] == pytest.approx(
+        R[:, 2] @ ([0.1, 0.0, 0.5] + R @ [0, 0, -BOX[2] / 2]), abs=1e-3
+    )
     assert inliers.sum() == pytest.approx(len(table), rel=0.05)
     assert detect_support_plane(box)[0] is None
 
@@ -151,8 +150,9 @@ def test_sphere_cloud_grasps_equal_the_mesh_ones(sphere_plan, with_normals):
     normals, and force closure as good as the mesh plan's (the sphere's grasps are all alike
     up to a rotation, so positions are not compared)."""
     points, normals = sampled(sphere_mesh(RADIUS))
-    obj = dg.load_object(points if not with_normals else np.column_stack([points, normals]),
-                         cloud=FULL)
+    obj = dg.load_object(
+        points if not with_normals else np.column_stack([points, normals]), cloud=FULL
+    )
     assert obj.view == "full" and not obj.mass_uncertain
     assert surface_distances(obj.mesh, sphere_mesh(RADIUS))["chamfer"] < 0.001
     plan = ContactPlanner(obj).plan(3)
@@ -169,8 +169,9 @@ def test_sphere_cloud_grasps_equal_the_mesh_ones(sphere_plan, with_normals):
 def _box_normals(points: np.ndarray) -> np.ndarray:
     k = np.argmax(np.abs(points) / (BOX / 2), axis=-1)
     normals = np.zeros_like(points)
-    np.put_along_axis(normals, k[..., None],
-                      np.sign(np.take_along_axis(points, k[..., None], axis=-1)), axis=-1)
+    np.put_along_axis(
+        normals, k[..., None], np.sign(np.take_along_axis(points, k[..., None], axis=-1)), axis=-1
+    )
     return normals
 
 
@@ -180,8 +181,9 @@ def test_box_cloud_grasps_match_mesh_candidates(box_plan, with_normals):
     feasible candidates (the same box faces, the thumb within a patch, 2.5 cm, of such a
     candidate's thumb), lies on the true box, and is in force closure with the true normals."""
     points, normals = sampled(box_mesh(tuple(BOX)))
-    obj = dg.load_object(points if not with_normals else np.column_stack([points, normals]),
-                         cloud=FULL)
+    obj = dg.load_object(
+        points if not with_normals else np.column_stack([points, normals]), cloud=FULL
+    )
     plan = ContactPlanner(obj).plan(3, num_grasps=5)
     assert len(plan.grasps) == 5
     feasible = box_plan.candidates.points[box_plan.feasibility.feasible]
@@ -196,8 +198,13 @@ def test_box_cloud_grasps_match_mesh_candidates(box_plan, with_normals):
         assert same.any(), f"no mesh candidate on the faces {mine}"
         nearest = np.linalg.norm(feasible[same][:, 0] - grasp.points[0], axis=1).min()
         assert nearest < 0.025, f"nearest mesh thumb {1000 * nearest:.1f} mm"
-        epsilon = force_closure_epsilon(grasp.points, _box_normals(grasp.points), np.zeros(3),
-                                        float(np.linalg.norm(BOX / 2)), 0.5)
+        epsilon = force_closure_epsilon(
+            grasp.points,
+            _box_normals(grasp.points),
+            np.zeros(3),
+            float(np.linalg.norm(BOX / 2)),
+            0.5,
+        )
         assert epsilon > 0
 
 
@@ -236,8 +243,9 @@ def test_single_view_contacts_lie_on_the_observed_side(mug_view):
         to_eye = view.eye - grasp.points
         assert np.all(np.einsum("ij,ij->i", world.face_normals[face], to_eye) > 0)
         direction = -to_eye / np.linalg.norm(to_eye, axis=1, keepdims=True)
-        hits, rays, _ = caster.intersects_location(np.tile(view.eye, (len(grasp.points), 1)),
-                                                  direction, multiple_hits=False)
+        hits, rays, _ = caster.intersects_location(
+            np.tile(view.eye, (len(grasp.points), 1)), direction, multiple_hits=False
+        )
         first = np.full(len(grasp.points), np.inf)
         first[rays] = np.linalg.norm(hits - view.eye, axis=1)
         assert np.all(first >= np.linalg.norm(to_eye, axis=1) - 0.006)
@@ -261,9 +269,13 @@ def test_unseen_volume_blocks_the_palm(mug_view):
 
 
 def _run_plan(path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "drake_grasp.cli", "plan", str(path),
-                           "--no-progress"], capture_output=True, text=True, cwd=REPO,
-                          timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "drake_grasp.cli", "plan", str(path), "--no-progress"],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=300,
+    )
 
 
 def _table_only() -> np.ndarray:
@@ -273,13 +285,19 @@ def _table_only() -> np.ndarray:
     return np.concatenate([table, blob])
 
 
-@pytest.mark.parametrize(("make", "message", "error"), [
-    (lambda p: np.where(np.arange(len(p))[:, None] == 7, np.nan, p), "NaN or infinite",
-     NonFiniteMeshError),
-    (lambda p: p[:50], "at least 200", PointCloudError),
-    (lambda p: 1000 * p, "scale=0.001", MeshUnitsError),
-    (lambda p: _table_only(), "mostly a table plane", PointCloudError),
-])
+@pytest.mark.parametrize(
+    ("make", "message", "error"),
+    [
+        (
+            lambda p: np.where(np.arange(len(p))[:, None] == 7, np.nan, p),
+            "NaN or infinite",
+            NonFiniteMeshError,
+        ),
+        (lambda p: p[:50], "at least 200", PointCloudError),
+        (lambda p: 1000 * p, "scale=0.001", MeshUnitsError),
+        (lambda p: _table_only(), "mostly a table plane", PointCloudError),
+    ],
+)
 def test_bad_clouds_exit_2_with_one_line(tmp_path, make, message, error):
     points, _ = sampled(sphere_mesh(RADIUS), 2000)
     path = write_point_cloud(tmp_path / "bad.ply", make(points))
@@ -295,9 +313,13 @@ def test_cli_plans_on_a_cloud(tmp_path):
     """``drake-grasp contacts CLOUD.npz`` finds grasps on a sampled box cloud (exit 0)."""
     points, normals = sampled(box_mesh(tuple(BOX)), 6000)
     path = write_point_cloud(tmp_path / "box.npz", points, normals)
-    result = subprocess.run([sys.executable, "-m", "drake_grasp.cli", "contacts", str(path),
-                             "--cloud-table", "keep"], capture_output=True, text=True,
-                            cwd=REPO, timeout=300)
+    result = subprocess.run(
+        [sys.executable, "-m", "drake_grasp.cli", "contacts", str(path), "--cloud-table", "keep"],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
     assert "point cloud (full view)" in result.stdout
 
@@ -308,6 +330,8 @@ def test_cli_plans_on_a_cloud(tmp_path):
 def test_open3d_poisson_reconstruction():
     pytest.importorskip("open3d")
     points, normals = sampled(sphere_mesh(RADIUS))
-    obj = dg.load_object(np.column_stack([points, normals]),
-                         cloud=CloudParameters(table="keep", reconstruction="poisson"))
+    obj = dg.load_object(
+        np.column_stack([points, normals]),
+        cloud=CloudParameters(table="keep", reconstruction="poisson"),
+    )
     assert surface_distances(obj.mesh, sphere_mesh(RADIUS))["chamfer"] < 0.001

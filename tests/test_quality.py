@@ -95,9 +95,12 @@ def test_extension_index_is_batched():
 
 
 def test_curvature_index_weights():
-    classes = np.array([[CurvatureClass.PLANAR] * 3,
-                        [CurvatureClass.CONCAVE_ANGULAR, CurvatureClass.CONVEX_ANGULAR,
-                         CurvatureClass.CONCAVE]])
+    classes = np.array(
+        [
+            [CurvatureClass.PLANAR] * 3,
+            [CurvatureClass.CONCAVE_ANGULAR, CurvatureClass.CONVEX_ANGULAR, CurvatureClass.CONCAVE],
+        ]
+    )
     np.testing.assert_array_equal(curvature_index(classes), [3, 15])
     assert curvature_index(np.array([CurvatureClass.CONVEX] * 4)) == 8
 

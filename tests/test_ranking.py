@@ -19,10 +19,12 @@ PARAMS = dg.PipelineParameters(band_distribution=0.05, band_extension=0.2, band_
 def test_serial_rule_with_bands():
     # 0 and 1 tie on I_D (within 0.05) and I_E (within 20 %): the lower I_C (1) wins even
     # though 0 has the better isotropy; 2 has the best I_E but is outside the I_D band.
-    t = table(d=[0.10, 0.12, 0.30, 0.11],
-              e=[1.00, 0.95, 5.00, 0.50],
-              c=[6, 3, 3, 3],
-              g=[0.9, 0.2, 0.9, 0.9])
+    t = table(
+        d=[0.10, 0.12, 0.30, 0.11],
+        e=[1.00, 0.95, 5.00, 0.50],
+        c=[6, 3, 3, 3],
+        g=[0.9, 0.2, 0.9, 0.9],
+    )
     assert list(hierarchical_order(t, PARAMS)) == [1, 0, 3, 2]
 
 
@@ -56,8 +58,9 @@ def test_force_closure_stops_at_k_and_skips_near_duplicates(sphere_object):
     report = plan.report
     assert len(plan.grasps) == 4
     assert report.force_closure_passed == 4
-    assert report.force_closure_evaluated == (report.force_closure_passed
-                                              + report.force_closure_failed)
+    assert report.force_closure_evaluated == (
+        report.force_closure_passed + report.force_closure_failed
+    )
     assert all(g.epsilon > 0 for g in plan.grasps)
     # Returned grasps differ by at least r_f in some contact.
     r_f = planner.hand.fingertip_radius
@@ -68,8 +71,9 @@ def test_force_closure_stops_at_k_and_skips_near_duplicates(sphere_object):
 
 
 def test_force_closure_budget_is_honoured_and_reported(box_object):
-    params = dg.PipelineParameters(max_force_closure_evaluations=1, num_grasps=5,
-                                   min_epsilon=10.0)  # nothing can pass
+    params = dg.PipelineParameters(
+        max_force_closure_evaluations=1, num_grasps=5, min_epsilon=10.0
+    )  # nothing can pass
     plan = ContactPlanner(box_object, params=params).plan(3)
     assert plan.grasps == []
     assert plan.report.force_closure_evaluated <= 2  # once per opposite-point mode

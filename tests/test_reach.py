@@ -55,27 +55,37 @@ class _Candidate:
 def test_contacts_farther_apart_than_the_fingers_span_are_out_of_reach(four_finger):
     obj = _box((0.05, 0.06, 0.07), 0.1, subdivisions=0)
     screen = reach.Screen(four_finger, obj, 3)
-    near = _Candidate(np.array([[0.025, 0, 0], [-0.025, 0.01, 0], [-0.025, -0.01, 0]]),
-                      np.array([[1.0, 0, 0], [-1, 0, 0], [-1, 0, 0]]),
-                      ("thumb", "index", "middle"))
+    near = _Candidate(
+        np.array([[0.025, 0, 0], [-0.025, 0.01, 0], [-0.025, -0.01, 0]]),
+        np.array([[1.0, 0, 0], [-1, 0, 0], [-1, 0, 0]]),
+        ("thumb", "index", "middle"),
+    )
     assert screen.unreachable(near) is None
     far = _Candidate(near.points * [20, 1, 1], near.normals, near.fingers)
     assert "out of reach" in screen.unreachable(far)
     # two fingers far apart, the thumb between them
-    spread = _Candidate(np.array([[0.0, 0, 0], [0, 0.15, 0], [0, -0.15, 0]]), near.normals,
-                        near.fingers)
+    spread = _Candidate(
+        np.array([[0.0, 0, 0], [0, 0.15, 0], [0, -0.15, 0]]), near.normals, near.fingers
+    )
     assert "centres 1 and 2" in screen.unreachable(spread)
 
 
-def _report(refined: int, needs: tuple[float, ...] = (), wrench_failed: int = 0,
-            ik_failed: int = 0) -> RefinementReport:
+def _report(
+    refined: int, needs: tuple[float, ...] = (), wrench_failed: int = 0, ik_failed: int = 0
+) -> RefinementReport:
     """A report of ``refined`` candidates: one torque rejection per ``needs`` (N m, against a
     0.70 N m limit, in the planner's sentence), and the other failures."""
     return RefinementReport(
-        refined=refined, torque_rejected=len(needs), wrench_failed=wrench_failed,
+        refined=refined,
+        torque_rejected=len(needs),
+        wrench_failed=wrench_failed,
         ik_failed=ik_failed,
-        torque_failures=[f"candidate {i}: thumb_mcp needs {need:.2f} N m for gravity -z, more "
-                         "than 100% of its 0.70 N m limit" for i, need in enumerate(needs)])
+        torque_failures=[
+            f"candidate {i}: thumb_mcp needs {need:.2f} N m for gravity -z, more "
+            "than 100% of its 0.70 N m limit"
+            for i, need in enumerate(needs)
+        ],
+    )
 
 
 def test_the_stop_rule_waits_for_evidence_and_a_clear_margin(four_finger):

@@ -20,8 +20,9 @@ def human_hand():
 
 def _refine(hand, obj, n, count=4, params=None):
     planner = dg.GraspPlanner(hand)
-    contacts = ContactPlanner(obj, planner.hand_parameters(n),
-                                 planner.config.pipeline.replace(num_grasps=count)).plan(n)
+    contacts = ContactPlanner(
+        obj, planner.hand_parameters(n), planner.config.pipeline.replace(num_grasps=count)
+    ).plan(n)
     system = build_plant(hand, obj)
     ik = HandIK(system, obj, params or IKParameters())
     return contacts, ik, [ik.solve(g) for g in contacts.grasps]
@@ -79,7 +80,7 @@ def test_contact_spheres_touch_the_convex_pieces_the_simulation_collides_with():
         for hull in hulls:
             # trimesh: positive inside. The sphere may not overlap any piece by > 0.5 mm.
             depth = trimesh.proximity.signed_distance(hull, result.sphere_centers)
-            assert np.all(-depth >= radii - 5e-4), (-depth - radii)
+            assert np.all(-depth >= radii - 5e-4), -depth - radii
         assert result.contact_residuals.max() < 1e-3
 
 
@@ -102,8 +103,9 @@ def test_an_unreachable_contact_set_fails_with_a_reason(human_hand):
     contacts, ik, _ = _refine(human_hand, obj, 2, count=1)
     grasp = contacts.grasps[0]
     # Contacts 40 cm apart: no human hand spans that.
-    far = ContactGrasp.from_dict({**grasp.to_dict(),
-                                     "points": (grasp.points * [[1, 1, 1], [5, 5, 5]]).tolist()})
+    far = ContactGrasp.from_dict(
+        {**grasp.to_dict(), "points": (grasp.points * [[1, 1, 1], [5, 5, 5]]).tolist()}
+    )
     result = ik.solve(far)
     assert not result.success
     assert result.reason

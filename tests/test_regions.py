@@ -44,8 +44,10 @@ def test_patches_are_connected(box_object):
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    graph = coo_matrix((np.ones(same.sum()), (adjacency[same, 0], adjacency[same, 1])),
-                       shape=(len(box_object.faces),) * 2)
+    graph = coo_matrix(
+        (np.ones(same.sum()), (adjacency[same, 0], adjacency[same, 1])),
+        shape=(len(box_object.faces),) * 2,
+    )
     _, component = connected_components(graph, directed=False)
     for patch in range(regions.num_patches):
         assert len(np.unique(component[regions.patch_of_face == patch])) == 1, patch
@@ -59,8 +61,11 @@ def test_sphere_is_all_convex_and_every_region_is_minimal_inertia(sphere_object)
     big = regions.area >= PARAMS.min_region_area_factor * math.pi * HAND.fingertip_radius**2
     # Every line through the centre is antipodal: every fingertip-sized patch is in R_G.
     np.testing.assert_array_equal(regions.is_grasping, big)
-    np.testing.assert_allclose(regions.opposite_point[regions.grasping_ids],
-                               -regions.point[regions.grasping_ids], atol=1.5e-3)
+    np.testing.assert_allclose(
+        regions.opposite_point[regions.grasping_ids],
+        -regions.point[regions.grasping_ids],
+        atol=1.5e-3,
+    )
 
 
 def test_box_faces_are_planar_and_edges_convex_angular(box_object):

@@ -42,8 +42,9 @@ def test_a_pose_that_floats_sinks_or_tips_is_refused(box):
 
 
 def test_signed_distance_in_the_object_frame(box):
-    scene = resting_scene(box, obstacles=(BoxObstacle([0.02, 0.2, 0.2],
-                                                      _translation([0.1, 0.0, 0.1])),))
+    scene = resting_scene(
+        box, obstacles=(BoxObstacle([0.02, 0.2, 0.2], _translation([0.1, 0.0, 0.1])),)
+    )
     geometry = scene.in_object_frame()
     X_OW = np.linalg.inv(scene.X_WO)
 
@@ -78,7 +79,8 @@ def test_the_table_is_in_the_plant_and_filtered_against_the_welded_object(box):
     assert len(system.scene_geometries) == 1
     context, _ = system.create_context()
     query = system.scene_graph.get_query_output_port().Eval(
-        system.scene_graph.GetMyContextFromRoot(context))
+        system.scene_graph.GetMyContextFromRoot(context)
+    )
     table, pieces = set(system.scene_geometries), set(system.piece_geometries)
     pairs = [{p.id_A, p.id_B} for p in query.ComputeSignedDistancePairwiseClosestPoints(1.0)]
     assert any(ids & table for ids in pairs)  # the hand sees the table
@@ -107,7 +109,8 @@ def _deepest_overlap(planner, obj, scene, joints, X_W_root, exclude_tips_of=()):
     context, plant_context = system.create_context()
     system.set_hand_posture(plant_context, joints, X_W_root)
     query = system.scene_graph.get_query_output_port().Eval(
-        system.scene_graph.GetMyContextFromRoot(context))
+        system.scene_graph.GetMyContextFromRoot(context)
+    )
     pieces, table = set(system.piece_geometries), set(system.scene_geometries)
     tips = {g for f in exclude_tips_of for g in system.fingertip_geometries[f]}
     deepest = 0.0
@@ -128,15 +131,15 @@ def test_a_box_on_the_table_is_grasped_from_its_sides_and_top_only(box, three_fi
         assert np.all(g.contact_normals @ up > -0.5), "a contact on the bottom face"
         assert g.X_W_palm[:3, 2] @ up < 0.5, "the palm comes from below the table"
         # the grasp and its whole approach stay out of the table and the object
-        assert _deepest_overlap(three_finger, box, scene, g.joint_positions, g.X_W_root,
-                                g.fingers) <= 1.5e-3
-        assert len(g.approach) >= 20 and g.pregrasp_joint_positions.shape == \
-            g.joint_positions.shape
+        assert (
+            _deepest_overlap(three_finger, box, scene, g.joint_positions, g.X_W_root, g.fingers)
+            <= 1.5e-3
+        )
+        assert len(g.approach) >= 20 and g.pregrasp_joint_positions.shape == g.joint_positions.shape
         np.testing.assert_allclose(g.approach[-1], g.X_W_root)
         assert np.linalg.norm(g.approach[0][:3, 3] - g.X_W_root[:3, 3]) == pytest.approx(0.1)
         for X in g.approach[::4]:
-            assert _deepest_overlap(three_finger, box, scene, g.pregrasp_joint_positions,
-                                    X) <= 1e-3
+            assert _deepest_overlap(three_finger, box, scene, g.pregrasp_joint_positions, X) <= 1e-3
 
 
 def test_a_wall_beside_the_box_removes_the_grasps_from_that_side(box, three_finger):
@@ -151,8 +154,10 @@ def test_a_wall_beside_the_box_removes_the_grasps_from_that_side(box, three_fing
     assert result.grasps, result.summary()
     for g in result.grasps:
         assert np.all(g.contact_normals @ toward_wall < 0.5), "a fingertip between box and wall"
-        assert _deepest_overlap(three_finger, box, scene, g.joint_positions, g.X_W_root,
-                                g.fingers) <= 1.5e-3
+        assert (
+            _deepest_overlap(three_finger, box, scene, g.joint_positions, g.X_W_root, g.fingers)
+            <= 1.5e-3
+        )
     assert result.contact_report.rejected["scene"] > 0
 
 
@@ -164,16 +169,18 @@ def test_plan_result_keeps_the_scene_and_the_approach_through_json(box, three_fi
     again = dg.PlanResult.load(path)
     np.testing.assert_allclose(again.scene.X_WO, scene.X_WO)
     np.testing.assert_allclose(again.grasps[0].approach, result.grasps[0].approach)
-    np.testing.assert_allclose(again.grasps[0].pregrasp_joint_positions,
-                               result.grasps[0].pregrasp_joint_positions)
+    np.testing.assert_allclose(
+        again.grasps[0].pregrasp_joint_positions, result.grasps[0].pregrasp_joint_positions
+    )
     world = again.grasps[0].approach_in_world(again.scene.X_WO)
     np.testing.assert_allclose(world[-1], scene.X_WO @ result.grasps[0].X_W_root)
 
 
 def test_a_pose_that_does_not_rest_is_refused_by_the_planner(box, three_finger):
     with pytest.raises(dg.InvalidParameterError, match="floats"):
-        three_finger.plan(box, n_fingers=3, num_grasps=1, scene=Scene(X_WO=_translation(
-            [0.0, 0.0, 0.2])))
+        three_finger.plan(
+            box, n_fingers=3, num_grasps=1, scene=Scene(X_WO=_translation([0.0, 0.0, 0.2]))
+        )
 
 
 def test_cli_plans_on_the_table_by_default_and_says_what_is_wrong(tmp_path, capsys):
@@ -182,22 +189,56 @@ def test_cli_plans_on_the_table_by_default_and_says_what_is_wrong(tmp_path, caps
     mug = str(dg.bundled_object("mug"))
     hand = str(dg.bundled_hand("three_finger_hand"))
     out = tmp_path / "plan.json"
-    assert main(["plan", mug, "--hand", hand, "-n", "3", "-k", "1", "--no-progress",
-                 "--out", str(out)]) == ExitStatus.OK
+    assert (
+        main(
+            ["plan", mug, "--hand", hand, "-n", "3", "-k", "1", "--no-progress", "--out", str(out)]
+        )
+        == ExitStatus.OK
+    )
     result = dg.PlanResult.load(out)
     assert result.scene is not None and result.scene.table_height == 0.0
     assert len(result.grasps[0].approach) > 0
     capsys.readouterr()
     # floating above the table, a malformed obstacle, obstacles without the table: exit 2
-    assert main(["plan", mug, "--hand", hand, "--object-pose", "0", "0", "0.3", "0", "0", "0",
-                 "--no-progress"]) == ExitStatus.BAD_INPUT
+    assert (
+        main(
+            [
+                "plan",
+                mug,
+                "--hand",
+                hand,
+                "--object-pose",
+                "0",
+                "0",
+                "0.3",
+                "0",
+                "0",
+                "0",
+                "--no-progress",
+            ]
+        )
+        == ExitStatus.BAD_INPUT
+    )
     assert "floats" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exit_info:
         main(["plan", mug, "--obstacle", "box:1,2@0,0,0"])
     assert exit_info.value.code == ExitStatus.BAD_INPUT
     assert "box:SX,SY,SZ@X,Y,Z" in capsys.readouterr().err
-    assert main(["plan", mug, "--hand", hand, "--no-table", "--obstacle",
-                 "box:0.1,0.1,0.1@0.3,0,0.05", "--no-progress"]) == ExitStatus.BAD_INPUT
+    assert (
+        main(
+            [
+                "plan",
+                mug,
+                "--hand",
+                hand,
+                "--no-table",
+                "--obstacle",
+                "box:0.1,0.1,0.1@0.3,0,0.05",
+                "--no-progress",
+            ]
+        )
+        == ExitStatus.BAD_INPUT
+    )
     assert "--no-table" in capsys.readouterr().err
 
 
@@ -206,8 +247,7 @@ def test_the_viewer_draws_the_table_and_the_approach(box, three_finger):
 
     scene = resting_scene(box)
     result = three_finger.plan(box, n_fingers=3, num_grasps=1, scene=scene)
-    viewer = vw.build_viewer(result, vw.start_meshcat("localhost"), obj=box,
-                             rerun_contacts=False)
+    viewer = vw.build_viewer(result, vw.start_meshcat("localhost"), obj=box, rerun_contacts=False)
     meshcat = viewer.meshcat
     assert meshcat.HasPath(f"{vw.SCENE_PATH}/table")
     assert meshcat.HasPath(f"{vw.OBJECT_PATH}/grasps/n3/g0/approach")

@@ -81,8 +81,7 @@ def test_sphere_held_by_three_fingers_passes(held, sphere_plan):
     assert held.fingers == sphere_plan.best.fingers
 
 
-def test_squeeze_is_balanced_and_capped_by_the_effort_limits(planner, sphere, sphere_plan,
-                                                             held):
+def test_squeeze_is_balanced_and_capped_by_the_effort_limits(planner, sphere, sphere_plan, held):
     grasp = sphere_plan.best
     f = held.squeeze_forces
     assert f.shape == (3, 3) and held.squeeze_limit == ""
@@ -107,18 +106,29 @@ def test_squeeze_is_balanced_and_capped_by_the_effort_limits(planner, sphere, sp
     wanted = 3 * 2 * 9.81 * 0.005 / (0.5 * 3)
     v = verify_grasp(planner.hand, light, grasp, VerificationParameters(directions=("-z",)))
     assert v.squeeze_force > 2 * wanted and v.squeeze_limit == ""
-    np.testing.assert_allclose(v.squeeze_forces.sum(axis=0), 0.0,
-                               atol=1e-4 * np.abs(v.squeeze_forces).max())
-    exact = verify_grasp(planner.hand, light, grasp,
-                         VerificationParameters(directions=("-z",), min_squeeze_travel=1e-9,
-                                                squeeze_covers_design_loads=False))
+    np.testing.assert_allclose(
+        v.squeeze_forces.sum(axis=0), 0.0, atol=1e-4 * np.abs(v.squeeze_forces).max()
+    )
+    exact = verify_grasp(
+        planner.hand,
+        light,
+        grasp,
+        VerificationParameters(
+            directions=("-z",), min_squeeze_travel=1e-9, squeeze_covers_design_loads=False
+        ),
+    )
     assert exact.squeeze_force == pytest.approx(wanted, rel=1e-6)
     # By default the squeeze also covers the normal forces the planner's contact-force
     # program needs for its design loads (planned here for the heavier sphere).
-    covered = verify_grasp(planner.hand, light, grasp,
-                           VerificationParameters(directions=("-z",), min_squeeze_travel=1e-9))
+    covered = verify_grasp(
+        planner.hand,
+        light,
+        grasp,
+        VerificationParameters(directions=("-z",), min_squeeze_travel=1e-9),
+    )
     assert covered.squeeze_force == pytest.approx(
-        max(wanted, float(np.mean(grasp.finger_max_normal_force))), rel=1e-6)
+        max(wanted, float(np.mean(grasp.finger_max_normal_force))), rel=1e-6
+    )
     assert covered.squeeze_force > wanted
 
 
@@ -177,8 +187,9 @@ def test_trajectories_and_json_round_trip(held):
         assert t.contacts.shape == (len(t.times), len(held.fingers))
         assert np.allclose(np.diff(t.times), 1.0 / rate, atol=1e-9)
         np.testing.assert_allclose(np.linalg.norm(t.object_pose[:, :4], axis=1), 1, atol=1e-9)
-    np.testing.assert_allclose(held.settle.trajectory.object_pose[0], [1, 0, 0, 0, 0, 0, 0],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        held.settle.trajectory.object_pose[0], [1, 0, 0, 0, 0, 0, 0], atol=1e-12
+    )
     # The viewer's duck-typed names.
     d = held.directions[0]
     assert d.times is d.trajectory.times and d.object_poses.shape[1] == 7
@@ -200,8 +211,11 @@ def test_verifications_load_a_file_and_from_json_parses_text(held, tmp_path):
     assert [v.reason for v in simulate.load_verifications(path)] == [held.reason]
     assert [v.reason for v in simulate.load_verifications(str(path))] == [held.reason]
     assert [v.reason for v in simulate.verifications_from_json(text)] == [held.reason]
-    with pytest.raises(ResultFileError, match="looks like JSON text; use "
-                       r"verifications_from_json\(text\)"):
+    with pytest.raises(
+        ResultFileError,
+        match="looks like JSON text; use "
+        r"verifications_from_json\(text\)",
+    ):
         simulate.load_verifications(text)
     with pytest.raises(ResultFileError, match="not valid JSON"):
         simulate.verifications_from_json(str(path))
@@ -211,7 +225,7 @@ def test_verifications_load_a_file_and_from_json_parses_text(held, tmp_path):
 
 def test_deterministic(planner, sphere, sphere_plan, held):
     # Through verify_result with a planner and a grasp list: the same simulation.
-    again, = simulate.verify_result(planner, obj=sphere, grasps=[sphere_plan.best])
+    (again,) = simulate.verify_result(planner, obj=sphere, grasps=[sphere_plan.best])
     for a, b in zip(again.directions, held.directions, strict=True):
         np.testing.assert_array_equal(a.trajectory.object_pose, b.trajectory.object_pose)
 
@@ -222,9 +236,14 @@ def _rotated(grasp, R: np.ndarray):
     T = np.eye(4)
     T[:3, :3] = R
     return dataclasses.replace(
-        grasp, X_W_root=T @ grasp.X_W_root, X_W_palm=T @ grasp.X_W_palm,
-        contact_points=grasp.contact_points @ R.T, contact_normals=grasp.contact_normals @ R.T,
-        sphere_centers=grasp.sphere_centers @ R.T, forces=grasp.forces @ R.T)
+        grasp,
+        X_W_root=T @ grasp.X_W_root,
+        X_W_palm=T @ grasp.X_W_palm,
+        contact_points=grasp.contact_points @ R.T,
+        contact_normals=grasp.contact_normals @ R.T,
+        sphere_centers=grasp.sphere_centers @ R.T,
+        forces=grasp.forces @ R.T,
+    )
 
 
 def test_plus_z_loads_the_grasp_gravity_turned_to_each_axis(allegro, sphere):
@@ -236,11 +255,15 @@ def test_plus_z_loads_the_grasp_gravity_turned_to_each_axis(allegro, sphere):
     this case passed."""
     grasp = allegro.plan(sphere, n_fingers=3, num_grasps=1).best  # measured on this hand
     down = grasp.contact_normals.sum(axis=0)
-    cradle = _rotated(grasp, rotation_taking(down / np.linalg.norm(down),
-                                              np.array([0.0, 0.0, -1.0])))
-    v = verify_grasp(allegro.hand, sphere, cradle,
-                     VerificationParameters(friction=0.01, squeeze_force=0.0,
-                                            directions=("-z", "+z")))
+    cradle = _rotated(
+        grasp, rotation_taking(down / np.linalg.norm(down), np.array([0.0, 0.0, -1.0]))
+    )
+    v = verify_grasp(
+        allegro.hand,
+        sphere,
+        cradle,
+        VerificationParameters(friction=0.01, squeeze_force=0.0, directions=("-z", "+z")),
+    )
     minus, plus = v.directions
     assert v.settle.passed, v.summary()  # held under gravity, friction 0.01
     assert minus.passed, v.summary()  # -z is gravity alone
@@ -253,13 +276,15 @@ def test_plus_z_loads_the_grasp_gravity_turned_to_each_axis(allegro, sphere):
 
 
 def test_low_friction_slips(planner, sphere, sphere_plan):
-    slippery = verify_grasp(planner.hand, sphere, sphere_plan.best,
-                            VerificationParameters(friction=0.05))
+    slippery = verify_grasp(
+        planner.hand, sphere, sphere_plan.best, VerificationParameters(friction=0.05)
+    )
     assert not slippery.passed
     assert slippery.friction == 0.05
     assert "slipped" in slippery.reason, slippery.summary()
-    assert any(not d.passed and "slipped" in d.reason for d in (slippery.settle,
-                                                                *slippery.directions))
+    assert any(
+        not d.passed and "slipped" in d.reason for d in (slippery.settle, *slippery.directions)
+    )
 
 
 def test_fingers_off_the_object_lose_contact(planner, sphere_plan):
@@ -286,10 +311,15 @@ def test_empty_hand_drops_the_object_in_every_direction(planner, sphere, sphere_
 
 def test_divergence_and_time_cap_are_reported(planner, sphere, sphere_plan):
     with pytest.raises(SimulationDivergedError, match="diverged during settle"):
-        verify_grasp(planner.hand, sphere, sphere_plan.best,
-                     VerificationParameters(max_speed=1e-9, settle_time=0.02))
-    capped = verify_grasp(planner.hand, sphere, sphere_plan.best,
-                          VerificationParameters(wall_time_limit=1e-6))
+        verify_grasp(
+            planner.hand,
+            sphere,
+            sphere_plan.best,
+            VerificationParameters(max_speed=1e-9, settle_time=0.02),
+        )
+    capped = verify_grasp(
+        planner.hand, sphere, sphere_plan.best, VerificationParameters(wall_time_limit=1e-6)
+    )
     assert capped.timed_out and not capped.passed
     assert all("time cap" in d.reason for d in capped.directions)
 
@@ -321,8 +351,9 @@ def test_verify_command(planner, tmp_path, capsys):
     plan_path = tmp_path / "plan.json"
     result.to_json(plan_path)
     out = tmp_path / "verify.json"
-    status = cli.main(["verify", str(plan_path), "--grasp", "0", "--no-progress",
-                       "--verify-out", str(out)])
+    status = cli.main(
+        ["verify", str(plan_path), "--grasp", "0", "--no-progress", "--verify-out", str(out)]
+    )
     text = capsys.readouterr().out
     assert "verified: 1/1 grasps passed" in text, text
     assert status == cli.ExitStatus.OK
@@ -340,8 +371,20 @@ def test_plan_verify_html_end_to_end(tmp_path, capsys):
     from drake_grasp import cli
 
     page = tmp_path / "mug.html"
-    status = cli.main(["plan", str(dg.bundled_object("mug")), "--fingers", "3",
-                       "--grasps", "1", "--verify", "--html", str(page), "--no-progress"])
+    status = cli.main(
+        [
+            "plan",
+            str(dg.bundled_object("mug")),
+            "--fingers",
+            "3",
+            "--grasps",
+            "1",
+            "--verify",
+            "--html",
+            str(page),
+            "--no-progress",
+        ]
+    )
     text = capsys.readouterr().out
     assert "verified: 1/1 grasps passed the pick test" in text, text
     assert status == 0
@@ -355,8 +398,20 @@ def test_verify_options_fit_the_plan_command():
     from drake_grasp import cli
 
     parser = cli._build_parser()
-    args = parser.parse_args(["plan", "x.obj", "-k", "2", "--verify", "--time-step", "0.001",
-                              "--dexgraspbench", "--verify-out", "v.json"])
+    args = parser.parse_args(
+        [
+            "plan",
+            "x.obj",
+            "-k",
+            "2",
+            "--verify",
+            "--time-step",
+            "0.001",
+            "--dexgraspbench",
+            "--verify-out",
+            "v.json",
+        ]
+    )
     assert args.command == "plan" and args.grasps == 2 and args.verify
     assert args.verify_out is not None and args.verify_out.name == "v.json"
     params = cli_verify.parameters_from_args(args)
@@ -386,10 +441,8 @@ def test_baseline_candidates(planner, sphere):
 
 def test_surface_approach_candidates_face_the_object_from_outside(sphere):
     planner = dg.GraspPlanner(dg.bundled_hand("three_finger_hand"))
-    sets = baselines.surface_approach_candidates(planner, sphere, 3, 6, seed=2,
-                                                 max_tilt_deg=0.0)
-    again = baselines.surface_approach_candidates(planner, sphere, 3, 6, seed=2,
-                                                  max_tilt_deg=0.0)
+    sets = baselines.surface_approach_candidates(planner, sphere, 3, 6, seed=2, max_tilt_deg=0.0)
+    again = baselines.surface_approach_candidates(planner, sphere, 3, 6, seed=2, max_tilt_deg=0.0)
     assert len(sets) == 6
     for a, b in zip(sets, again, strict=True):
         np.testing.assert_array_equal(a.points, b.points)  # deterministic in the seed
@@ -412,8 +465,9 @@ def test_sphere_held_by_four_fingers_and_slips_when_slippery(planner, sphere):
     assert result.grasps, result.refinement.message
     verified = simulate.verify_result(result, planner.hand, sphere)
     assert all(v.passed for v in verified), [v.summary() for v in verified]
-    slippery = simulate.verify_result(result, planner.hand, sphere,
-                                      VerificationParameters(friction=0.05))
+    slippery = simulate.verify_result(
+        result, planner.hand, sphere, VerificationParameters(friction=0.05)
+    )
     assert not any(v.passed for v in slippery)
     assert all("slipped" in v.reason for v in slippery)
 
@@ -436,14 +490,14 @@ def test_ycb_initial_penetration_within_1mm(allegro):
     obj = ycb_object("013")
     result = allegro.plan(obj, n_fingers=4, num_grasps=3)
     verified = simulate.verify_result(result, allegro.hand, obj)
-    assert all(v.initial_penetration <= 1e-3 for v in verified), \
-        [v.initial_penetration for v in verified]
+    assert all(v.initial_penetration <= 1e-3 for v in verified), [
+        v.initial_penetration for v in verified
+    ]
 
 
 @pytest.mark.slow
 def test_dexgraspbench_mode(planner, sphere, sphere_plan):
-    v = verify_grasp(planner.hand, sphere, sphere_plan.best,
-                     VerificationParameters.dexgraspbench())
+    v = verify_grasp(planner.hand, sphere, sphere_plan.best, VerificationParameters.dexgraspbench())
     assert v.passed, v.summary()
     assert v.force_magnitude == pytest.approx(10 * sphere.mass)
 
@@ -475,8 +529,13 @@ def test_squeeze_command_as_wanted_when_within_every_limit():
     from drake_grasp.simulate import squeeze_command
 
     forces = np.array([[2.0, 0, 0], [-2.0, 0, 0]])  # 2 N each, in balance
-    command = squeeze_command(_pinch_jacobians(), forces, kp=np.array([500.0, 500.0]),
-                              effort=np.array([10.0, 10.0]), params=VerificationParameters())
+    command = squeeze_command(
+        _pinch_jacobians(),
+        forces,
+        kp=np.array([500.0, 500.0]),
+        effort=np.array([10.0, 10.0]),
+        params=VerificationParameters(),
+    )
     assert command.limit == "" and command.scale == pytest.approx(1.0)
     np.testing.assert_allclose(command.joint_offsets, [2.0 / 500, 2.0 / 500])  # tau / Kp
     np.testing.assert_allclose(command.forces, forces)
@@ -487,13 +546,15 @@ def test_squeeze_command_raised_to_the_minimum_travel_then_capped_by_effort():
 
     params = VerificationParameters()  # min travel 1 mm, 90 % of effort, max travel 2 cm
     forces = np.array([[0.1, 0, 0], [-0.1, 0, 0]])
-    stiff = squeeze_command(_pinch_jacobians(), forces, np.array([1000.0, 1000.0]),
-                            np.array([10.0, 10.0]), params)
+    stiff = squeeze_command(
+        _pinch_jacobians(), forces, np.array([1000.0, 1000.0]), np.array([10.0, 10.0]), params
+    )
     # 0.1 N / 1000 N/m = 0.1 mm of travel: raised ten times, to 1 mm
     assert stiff.limit == "" and stiff.scale == pytest.approx(10.0)
     np.testing.assert_allclose(np.abs(stiff.joint_offsets), [1e-3, 1e-3])
-    weak = squeeze_command(_pinch_jacobians(), forces, np.array([1000.0, 1000.0]),
-                           np.array([0.5, 0.5]), params)
+    weak = squeeze_command(
+        _pinch_jacobians(), forces, np.array([1000.0, 1000.0]), np.array([0.5, 0.5]), params
+    )
     # the raise would need 1 N m of a 0.5 N m joint: capped at 90 % of it, 0.45 N
     assert weak.limit == "effort"
     np.testing.assert_allclose(np.abs(weak.forces[:, 0]), [0.45, 0.45])
@@ -503,8 +564,13 @@ def test_squeeze_command_capped_by_travel_on_a_soft_servo():
     from drake_grasp.simulate import squeeze_command
 
     forces = np.array([[5.0, 0, 0], [-5.0, 0, 0]])
-    command = squeeze_command(_pinch_jacobians(), forces, np.array([50.0, 50.0]),
-                              np.array([100.0, 100.0]), VerificationParameters())
+    command = squeeze_command(
+        _pinch_jacobians(),
+        forces,
+        np.array([50.0, 50.0]),
+        np.array([100.0, 100.0]),
+        VerificationParameters(),
+    )
     # 5 N / 50 N/m = 10 cm of travel > 2 cm: scaled to 2 cm, i.e. 1 N
     assert command.limit == "travel" and command.scale == pytest.approx(0.2)
     np.testing.assert_allclose(np.abs(command.joint_offsets), [0.02, 0.02])
@@ -536,8 +602,10 @@ def test_compliant_fingertips_press_with_the_commanded_squeeze():
         info = contacts.hydroelastic_contact_info(k)
         surface = info.contact_surface()
         inspector = system.scene_graph.model_inspector()
-        bodies = {system.plant.GetBodyFromFrameId(inspector.GetFrameId(g)).index()
-                  for g in (surface.id_M(), surface.id_N())}
+        bodies = {
+            system.plant.GetBodyFromFrameId(inspector.GetFrameId(g)).index()
+            for g in (surface.id_M(), surface.id_N())
+        }
         if object_body not in bodies:
             continue
         force = info.F_Ac_W().translational()

@@ -63,16 +63,28 @@ def _crash_on(monkeypatch, ranks: set[int], error: BaseException) -> list[int]:
     return calls
 
 
-@pytest.mark.parametrize("error, first_line", [
-    (RuntimeError("The mass matrix is not positive-definite.\nDetails: ..."),
-     "RuntimeError: The mass matrix is not positive-definite."),
-    (ValueError("Cannot instantiate plane from normal n = (0, 0, 0)"),
-     "ValueError: Cannot instantiate plane from normal n = (0, 0, 0)"),
-    (SimulationDivergedError("the verification simulation diverged during settle at t = 0.1 s"),
-     "SimulationDivergedError: the verification simulation diverged during settle"),
-])
-def test_a_crashing_grasp_fails_and_the_others_are_verified(monkeypatch, plan, planner, mug,
-                                                            error, first_line):
+@pytest.mark.parametrize(
+    "error, first_line",
+    [
+        (
+            RuntimeError("The mass matrix is not positive-definite.\nDetails: ..."),
+            "RuntimeError: The mass matrix is not positive-definite.",
+        ),
+        (
+            ValueError("Cannot instantiate plane from normal n = (0, 0, 0)"),
+            "ValueError: Cannot instantiate plane from normal n = (0, 0, 0)",
+        ),
+        (
+            SimulationDivergedError(
+                "the verification simulation diverged during settle at t = 0.1 s"
+            ),
+            "SimulationDivergedError: the verification simulation diverged during settle",
+        ),
+    ],
+)
+def test_a_crashing_grasp_fails_and_the_others_are_verified(
+    monkeypatch, plan, planner, mug, error, first_line
+):
     calls = _crash_on(monkeypatch, {0}, error)
     crashed, verified = simulate.verify_result(plan, planner.hand, mug)
     assert calls == [0, 1]
@@ -101,9 +113,12 @@ def test_a_failed_verification_is_written_as_json(monkeypatch, plan, planner, mu
     assert text.count("simulation failed: RuntimeError: boom") >= 2
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError,
-                   reason="Trajectory.from_dict cannot read an empty trajectory (reshape of "
-                   "size 0 with -1); the same for a time-capped direction")
+@pytest.mark.xfail(
+    strict=True,
+    raises=ValueError,
+    reason="Trajectory.from_dict cannot read an empty trajectory (reshape of "
+    "size 0 with -1); the same for a time-capped direction",
+)
 def test_a_failed_verification_round_trips_through_json(monkeypatch, plan, planner, mug):
     _crash_on(monkeypatch, {0, 1}, RuntimeError("boom"))
     results = simulate.verify_result(plan, planner.hand, mug)
@@ -143,8 +158,20 @@ def test_every_grasp_crashing_is_not_verified(monkeypatch, plan_path, capsys):
 
 def test_plan_verify_goes_on_after_a_crash(monkeypatch, capsys):
     _crash_on(monkeypatch, {0}, RuntimeError("Cannot instantiate plane from normal"))
-    status = main(["plan", str(MUG), "--hand", str(THREE_FINGER), "-n", "3", "-k", "2",
-                   "--verify", "--no-progress"])
+    status = main(
+        [
+            "plan",
+            str(MUG),
+            "--hand",
+            str(THREE_FINGER),
+            "-n",
+            "3",
+            "-k",
+            "2",
+            "--verify",
+            "--no-progress",
+        ]
+    )
     out = capsys.readouterr().out
     assert "simulation failed: RuntimeError: Cannot instantiate plane" in out
     assert "verified: 1/2 grasps passed" in out, out

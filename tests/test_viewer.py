@@ -58,8 +58,9 @@ class FakeVerification:
     passed: bool
 
 
-def fake_verification(grasp: dg.RefinedGrasp, *, poses_as_rows: bool = False,
-                      joints_only: bool = False) -> FakeVerification:
+def fake_verification(
+    grasp: dg.RefinedGrasp, *, poses_as_rows: bool = False, joints_only: bool = False
+) -> FakeVerification:
     """Two pushes: +x holds (object still), -z slips (the object drops 2 cm)."""
     times = np.linspace(0.0, 0.5, 26)
     directions = []
@@ -70,8 +71,11 @@ def fake_verification(grasp: dg.RefinedGrasp, *, poses_as_rows: bool = False,
             poses = np.hstack([poses[:, :3, 3], np.tile([1.0, 0.0, 0.0, 0.0], (len(times), 1))])
         q = grasp.joint_positions if joints_only else grasp.q
         hand_q = np.repeat(np.asarray(q)[None], len(times), axis=0)
-        directions.append(FakeDirection(times, poses, hand_q, passed,
-                                        "" if passed else "object slipped 20 mm", name))
+        directions.append(
+            FakeDirection(
+                times, poses, hand_q, passed, "" if passed else "object slipped 20 mm", name
+            )
+        )
     return FakeVerification(directions, passed=False)
 
 
@@ -84,11 +88,20 @@ def test_show_structure_and_controls(planned: dict) -> None:
     viewer = dg.show(result, local_meshcat())
     meshcat = viewer.meshcat
     root = vw.OBJECT_PATH
-    for path in (f"{root}/mesh", f"{root}/cog", f"{root}/regions", f"{root}/convex_pieces",
-                 f"{root}/candidates/n3", f"{root}/grasps/n3/g0/contacts",
-                 f"{root}/grasps/n3/g0/normals", f"{root}/grasps/n3/g0/friction_cones",
-                 f"{root}/grasps/n3/g0/forces", f"{root}/grasps/n3/g0/force_line",
-                 f"{root}/grasps/n3/g1/forces", vw.HAND_PATH):
+    for path in (
+        f"{root}/mesh",
+        f"{root}/cog",
+        f"{root}/regions",
+        f"{root}/convex_pieces",
+        f"{root}/candidates/n3",
+        f"{root}/grasps/n3/g0/contacts",
+        f"{root}/grasps/n3/g0/normals",
+        f"{root}/grasps/n3/g0/friction_cones",
+        f"{root}/grasps/n3/g0/forces",
+        f"{root}/grasps/n3/g0/force_line",
+        f"{root}/grasps/n3/g1/forces",
+        vw.HAND_PATH,
+    ):
         assert meshcat.HasPath(path), path
     # One mesh per curvature class present among the grasping regions, named with its colour.
     plan = viewer.contact_plans[3]
@@ -98,8 +111,9 @@ def test_show_structure_and_controls(planned: dict) -> None:
         name, _ = vw.CLASS_COLORS[CurvatureClass(cls)]
         assert meshcat.HasPath(f"{root}/regions/{CurvatureClass(cls).label} ({name})")
     # The hand's geometry, posed by the MeshcatVisualizer.
-    assert viewer._hand_geometry_paths and all(meshcat.HasPath(p)
-                                               for p in viewer._hand_geometry_paths)
+    assert viewer._hand_geometry_paths and all(
+        meshcat.HasPath(p) for p in viewer._hand_geometry_paths
+    )
     assert set(meshcat.GetSliderNames()) >= {"fingers n", "grasp rank"}
     buttons = set(meshcat.GetButtonNames())
     assert {"previous grasp", "next grasp", "play verification", "toggle convex pieces"} <= buttons
@@ -141,8 +155,10 @@ def test_browse_with_sliders_and_buttons(planned: dict) -> None:
 
 def test_verification_fake_animates(planned: dict) -> None:
     result = planned["results"][3]
-    verification = [fake_verification(result.grasps[0]),
-                    fake_verification(result.grasps[1], poses_as_rows=True, joints_only=True)]
+    verification = [
+        fake_verification(result.grasps[0]),
+        fake_verification(result.grasps[1], poses_as_rows=True, joints_only=True),
+    ]
     viewer = vw.build_viewer(result, local_meshcat(), verification=verification)
     assert "verification failed" in viewer.states[0].label()
     assert "object slipped 20 mm" in viewer.states[0].label()
@@ -162,8 +178,7 @@ def test_verification_fake_animates(planned: dict) -> None:
 def test_verification_length_mismatch_is_an_error(planned: dict) -> None:
     result = planned["results"][3]
     with pytest.raises(dg.InvalidParameterError, match="verification has 1 entries"):
-        vw.build_viewer(result, local_meshcat(),
-                       verification=[fake_verification(result.grasps[0])])
+        vw.build_viewer(result, local_meshcat(), verification=[fake_verification(result.grasps[0])])
 
 
 def test_write_html_standalone(planned: dict, tmp_path: Path) -> None:

@@ -413,8 +413,9 @@ def test_joint_torques_by_hand():
 
 def _thumb_and_three(offset=0.03):
     """A thumb at -y on a slab, three fingers at +y spread along x (normals outward)."""
-    points = np.array([[0.0, -0.02, 0.0], [-offset, 0.02, 0.0], [0.0, 0.02, 0.0],
-                       [offset, 0.02, 0.0]])
+    points = np.array(
+        [[0.0, -0.02, 0.0], [-offset, 0.02, 0.0], [0.0, 0.02, 0.0], [offset, 0.02, 0.0]]
+    )
     normals = np.array([[0.0, -1.0, 0.0]] + [[0.0, 1.0, 0.0]] * 3)
     return points, normals
 
@@ -443,7 +444,8 @@ def test_balanced_squeeze_scales_to_the_mean_normal_force():
 
 def test_squeeze_force_needed_is_safety_times_weight_plus_push_over_mu_n():
     assert squeeze_force_needed(0.5, 4, 0.5, push_factor=1.0, safety=1.5) == pytest.approx(
-        1.5 * 2 * 0.5 * 9.81 / (0.5 * 4), rel=1e-9)
+        1.5 * 2 * 0.5 * 9.81 / (0.5 * 4), rel=1e-9
+    )
     with pytest.raises(InvalidParameterError):
         squeeze_force_needed(0.5, 0, 0.5)
 
@@ -452,14 +454,17 @@ def test_squeeze_to_hold_covers_the_design_loads_normal_forces():
     friction_formula = squeeze_force_needed(0.5, 2, 0.5, safety=1.25)  # 12.26 N
     assert squeeze_to_hold(0.5, 2, 0.5, safety=1.25) == pytest.approx(friction_formula)
     # a pinch whose design loads need 20 and 30 N at its two fingers must preload 25 N ...
-    assert squeeze_to_hold(0.5, 2, 0.5, safety=1.25, design_normal_forces=[20.0, 30.0]) == \
-        pytest.approx(25.0)
+    assert squeeze_to_hold(
+        0.5, 2, 0.5, safety=1.25, design_normal_forces=[20.0, 30.0]
+    ) == pytest.approx(25.0)
     # ... but loads lighter than the friction formula do not lower it, and a missing or
     # non-finite set is ignored
-    assert squeeze_to_hold(0.5, 2, 0.5, safety=1.25, design_normal_forces=[1.0, 2.0]) == \
-        pytest.approx(friction_formula)
-    assert squeeze_to_hold(0.5, 2, 0.5, safety=1.25, design_normal_forces=[np.nan, 40.0]) == \
-        pytest.approx(friction_formula)
+    assert squeeze_to_hold(
+        0.5, 2, 0.5, safety=1.25, design_normal_forces=[1.0, 2.0]
+    ) == pytest.approx(friction_formula)
+    assert squeeze_to_hold(
+        0.5, 2, 0.5, safety=1.25, design_normal_forces=[np.nan, 40.0]
+    ) == pytest.approx(friction_formula)
 
 
 def test_held_load_set_is_the_weight_plus_pushes_and_torques():
@@ -477,9 +482,15 @@ def test_held_load_set_is_the_weight_plus_pushes_and_torques():
     # case is k m g + m g / (2 mu) = 1.5 m g for k = mu = 1 (the -z push only needs
     # (1 + k) m g / (2 mu) = m g).
     points, normals = equator([0.0, 180.0])
-    result = optimize_contact_forces(points, normals, M, ORIGIN, 1.0,
-                                     loads=held_load_set(M, 1.0, torque_arm=0.01),
-                                     torsional_friction=0.02)
+    result = optimize_contact_forces(
+        points,
+        normals,
+        M,
+        ORIGIN,
+        1.0,
+        loads=held_load_set(M, 1.0, torque_arm=0.01),
+        torsional_friction=0.02,
+    )
     assert result.feasible
     assert result.max_normal_force == pytest.approx(1.5 * M * G, rel=1e-3)
     worst = result.labels[int(np.argmax(result.normal_forces.max(axis=1)))]

@@ -27,8 +27,16 @@ HERE = Path(__file__).resolve().parent
 def make_mug() -> trimesh.Trimesh:
     """The bundled mug (see the module docstring)."""
     radius, height, wall, bottom = 0.04, 0.10, 0.004, 0.006
-    profile = np.array([[0.0, 0.0], [radius, 0.0], [radius, height], [radius - wall, height],
-                        [radius - wall, bottom], [0.0, bottom]])
+    profile = np.array(
+        [
+            [0.0, 0.0],
+            [radius, 0.0],
+            [radius, height],
+            [radius - wall, height],
+            [radius - wall, bottom],
+            [0.0, bottom],
+        ]
+    )
     cup = trimesh.creation.revolve(profile, sections=96)
     handle = trimesh.creation.torus(0.026, 0.006, major_sections=48, minor_sections=16)
     handle.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
@@ -63,8 +71,7 @@ def main() -> None:
     if "--convex" not in sys.argv[1:]:
         mesh = make_mug()
         mesh.export(HERE / "mug.obj", include_normals=False, include_texture=False)
-        print(f"wrote {HERE / 'mug.obj'}: {len(mesh.faces)} faces, watertight "
-              f"{mesh.is_watertight}")
+        print(f"wrote {HERE / 'mug.obj'}: {len(mesh.faces)} faces, watertight {mesh.is_watertight}")
     write_convex_pieces()
 
 

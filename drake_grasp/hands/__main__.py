@@ -24,8 +24,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except Exception as exc:  # a crash is reported in one line, not as a traceback
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-        print(f"error: internal error while loading {args.model}: {type(exc).__name__}: "
-              f"{first[:300]} (please report it with the model file)", file=sys.stderr)
+        print(
+            f"error: internal error while loading {args.model}: {type(exc).__name__}: "
+            f"{first[:300]} (please report it with the model file)",
+            file=sys.stderr,
+        )
         return 4
     print(hand.summary())
     for a, b in hand.collision_filter_pairs:

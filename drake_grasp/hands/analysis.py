@@ -26,16 +26,23 @@ from .parsing import (
 logger = logging.getLogger(__name__)
 
 
-def find_chains(tree: KinematicTree, ignore: set[str], model: Path
-                 ) -> tuple[str, dict[str, list[str]]]:
+def find_chains(
+    tree: KinematicTree, ignore: set[str], model: Path
+) -> tuple[str, dict[str, list[str]]]:
     """The palm and the chains (tip body -> bodies palm-excluded to tip)."""
 
     def descendants_with_collision(body: str) -> bool:
-        return any(tree.has_collision[c] or descendants_with_collision(c)
-                   for c in tree.children[body] if c not in ignore)
+        return any(
+            tree.has_collision[c] or descendants_with_collision(c)
+            for c in tree.children[body]
+            if c not in ignore
+        )
 
-    leaves = [b for b, has in tree.has_collision.items()
-              if has and b not in ignore and not descendants_with_collision(b)]
+    leaves = [
+        b
+        for b, has in tree.has_collision.items()
+        if has and b not in ignore and not descendants_with_collision(b)
+    ]
     leaves = [b for b in leaves if any(is_movable(tree, x) for x in path_to_root(tree, b))]
     palm = tree.root
     for _ in range(10):
@@ -46,8 +53,11 @@ def find_chains(tree: KinematicTree, ignore: set[str], model: Path
         while all(len(p) > common and p[common] == paths[0][common] for p in paths):
             common += 1
         palm = paths[0][common - 1]
-        kept = [b for b, p in zip(leaves, paths, strict=True)
-                if any(is_movable(tree, x) for x in p[common:])]
+        kept = [
+            b
+            for b, p in zip(leaves, paths, strict=True)
+            if any(is_movable(tree, x) for x in p[common:])
+        ]
         if kept == leaves:
             break
         leaves = kept
@@ -62,12 +72,13 @@ def find_chains(tree: KinematicTree, ignore: set[str], model: Path
     chains = {}
     for leaf in leaves:
         path = path_to_root(tree, leaf)
-        chains[leaf] = path[path.index(palm) + 1:]
+        chains[leaf] = path[path.index(palm) + 1 :]
     return palm, chains
 
 
-def merge_linkages(chains: dict[str, list[str]], closures: tuple
-                   ) -> tuple[dict[str, list[str]], dict[str, str]]:
+def merge_linkages(
+    chains: dict[str, list[str]], closures: tuple
+) -> tuple[dict[str, list[str]], dict[str, str]]:
     """Two chains joined by a loop closure are one finger's linkage (a four-bar gripper's
     coupler and the link that carries the pad): the shorter chain is a link of the longer
     one's finger, not a finger of its own; drop it. Returns the remaining chains and, per
@@ -136,8 +147,9 @@ def _mesh_vertices(shape: Any) -> np.ndarray:
         return np.zeros((0, 3))
 
 
-def fingertip_sphere(parsed: ParsedHand, tip: str, joint_body: str, tree: KinematicTree
-                      ) -> tuple[np.ndarray, float, np.ndarray, np.ndarray, str]:
+def fingertip_sphere(
+    parsed: ParsedHand, tip: str, joint_body: str, tree: KinematicTree
+) -> tuple[np.ndarray, float, np.ndarray, np.ndarray, str]:
     """Sphere centre, radius, last-joint axis point and axis, and shape kind, in the tip frame."""
     from pydrake.geometry import Capsule, Sphere
 
@@ -164,10 +176,14 @@ def fingertip_sphere(parsed: ParsedHand, tip: str, joint_body: str, tree: Kinema
     if axis_T is not None:
         u = u - np.dot(u, axis_T) * axis_T
     if np.linalg.norm(u) < 1e-6:
-        X_TP = plant.CalcRelativeTransform(ctx, tip_body.body_frame(),
-                                           tree.joint[joint_body].frame_on_parent())
-        u = o - X_TP.translation() if np.linalg.norm(o - X_TP.translation()) > 1e-6 else \
-            np.array([0.0, 0.0, 1.0])
+        X_TP = plant.CalcRelativeTransform(
+            ctx, tip_body.body_frame(), tree.joint[joint_body].frame_on_parent()
+        )
+        u = (
+            o - X_TP.translation()
+            if np.linalg.norm(o - X_TP.translation()) > 1e-6
+            else np.array([0.0, 0.0, 1.0])
+        )
     u = u / np.linalg.norm(u)
     reach = [float(((g[4] - o) @ u).max()) for g in geoms]
     best = int(np.argmax(reach))
@@ -191,8 +207,10 @@ def fingertip_sphere(parsed: ParsedHand, tip: str, joint_body: str, tree: Kinema
         rel = pts - o
         widths = [np.ptp(rel @ e1), np.ptp(rel @ e2)]
         radius = 0.5 * float(min(widths))
-        lateral = (0.5 * ((rel @ e1).max() + (rel @ e1).min()) * e1
-                   + 0.5 * ((rel @ e2).max() + (rel @ e2).min()) * e2)
+        lateral = (
+            0.5 * ((rel @ e1).max() + (rel @ e1).min()) * e1
+            + 0.5 * ((rel @ e2).max() + (rel @ e2).min()) * e2
+        )
         center = o + lateral + (reach[best] - radius) * u
     return np.asarray(center, float), float(radius), o, axis_T, kind
 
@@ -204,8 +222,9 @@ def joint_axis(joint: Any) -> np.ndarray | None:
     return None
 
 
-def pad_normal(joint: Any, center: np.ndarray, o: np.ndarray, axis: np.ndarray | None
-                ) -> tuple[np.ndarray, str]:
+def pad_normal(
+    joint: Any, center: np.ndarray, o: np.ndarray, axis: np.ndarray | None
+) -> tuple[np.ndarray, str]:
     lower = float(joint.position_lower_limits()[0]) if joint.num_positions() == 1 else -1.0
     upper = float(joint.position_upper_limits()[0]) if joint.num_positions() == 1 else 1.0
     lower = max(lower, -math.pi)
@@ -213,8 +232,10 @@ def pad_normal(joint: Any, center: np.ndarray, o: np.ndarray, axis: np.ndarray |
     sign = 1.0 if (lower + upper) >= 0 else -1.0
     note = ""
     if abs(lower + upper) < 1e-9:
-        note = (f"joint {joint.name()}'s range is symmetric: the pad side is the one facing "
-                "the other fingers")
+        note = (
+            f"joint {joint.name()}'s range is symmetric: the pad side is the one facing "
+            "the other fingers"
+        )
     if axis is None:
         return np.array([1.0, 0.0, 0.0]), f"joint {joint.name()} has no axis: pad normal guessed"
     revolute = hasattr(joint, "revolute_axis")
@@ -225,8 +246,9 @@ def pad_normal(joint: Any, center: np.ndarray, o: np.ndarray, axis: np.ndarray |
     return n / norm, note
 
 
-def sample_postures(lower: np.ndarray, upper: np.ndarray, n: int, rng: np.random.Generator
-                     ) -> np.ndarray:
+def sample_postures(
+    lower: np.ndarray, upper: np.ndarray, n: int, rng: np.random.Generator
+) -> np.ndarray:
     """n postures: the grid of {lower, middle, upper} per joint (up to 5 joints), then uniform."""
     k = len(lower)
     levels = np.stack([lower, (lower + upper) / 2, upper], axis=1)
@@ -239,14 +261,9 @@ def sample_postures(lower: np.ndarray, upper: np.ndarray, n: int, rng: np.random
     return np.vstack([grid, uniform])[:n]
 
 
-
-
-
-
-
-
-def opposition_matrix(workspaces: dict[str, FingerWorkspace], radii: dict[str, float]
-                      ) -> np.ndarray:
+def opposition_matrix(
+    workspaces: dict[str, FingerWorkspace], radii: dict[str, float]
+) -> np.ndarray:
     """M[a, b]: the fraction of sample pairs in which the pads of chains a and b (in the order
     of ``workspaces``) face each other (within 45 degrees) without the fingertip spheres
     overlapping. Symmetric, zero diagonal."""
@@ -258,15 +275,17 @@ def opposition_matrix(workspaces: dict[str, FingerWorkspace], radii: dict[str, f
             b = names[b_i]
             wa, wb = workspaces[a], workspaces[b]
             ia, ib = subsample(len(wa.points), 500), subsample(len(wb.points), 500)
-            _, ok = facing_pairs(wa.centers[ia], wa.normals[ia], wb.centers[ib], wb.normals[ib],
-                                 cos_facing)
+            _, ok = facing_pairs(
+                wa.centers[ia], wa.normals[ia], wb.centers[ib], wb.normals[ib], cos_facing
+            )
             ok &= pairwise_distance(wa.centers[ia], wb.centers[ib]) >= radii[a] + radii[b]
             M[a_i, b_i] = M[b_i, a_i] = float(ok.mean())
     return M
 
 
-def opposition_scores(workspaces: dict[str, FingerWorkspace], radii: dict[str, float]
-                      ) -> dict[str, float]:
+def opposition_scores(
+    workspaces: dict[str, FingerWorkspace], radii: dict[str, float]
+) -> dict[str, float]:
     """For each chain, the summed opposition fraction with every other chain
     (:func:`opposition_matrix`)."""
     M = opposition_matrix(workspaces, radii)
@@ -275,12 +294,14 @@ def opposition_scores(workspaces: dict[str, FingerWorkspace], radii: dict[str, f
 
 def flipped(workspace: FingerWorkspace, radius: float) -> FingerWorkspace:
     """The workspace with the pad on the other side of the fingertip sphere."""
-    return FingerWorkspace(workspace.centers, -workspace.normals,
-                           workspace.centers - radius * workspace.normals)
+    return FingerWorkspace(
+        workspace.centers, -workspace.normals, workspace.centers - radius * workspace.normals
+    )
 
 
-def orient_pads(workspaces: dict[str, FingerWorkspace], radii: dict[str, float],
-                ambiguous: set[str]) -> list[str]:
+def orient_pads(
+    workspaces: dict[str, FingerWorkspace], radii: dict[str, float], ambiguous: set[str]
+) -> list[str]:
     """Choose the pad side of the chains whose joint range does not say which way the finger
     flexes (a prismatic jaw, a symmetric range), and of every chain when no two pads face each
     other at all: the side from which the pad faces the other chains' pads more often (a
@@ -295,8 +316,7 @@ def orient_pads(workspaces: dict[str, FingerWorkspace], radii: dict[str, float],
     # Every combination of sides (a pair of jaws only faces when both flip together).
     for size in range(1, len(candidates) + 1):
         for subset in itertools.combinations(candidates, size):
-            trial = {n: flipped(w, radii[n]) if n in subset else w
-                     for n, w in workspaces.items()}
+            trial = {n: flipped(w, radii[n]) if n in subset else w for n, w in workspaces.items()}
             total = opposition_matrix(trial, radii).sum()
             if total > best_total:
                 best_total, best_subset = total, subset
@@ -323,16 +343,23 @@ def common_ancestor(tree: KinematicTree, bodies: list[str]) -> str:
     return paths[0][max(common - 1, 0)]
 
 
-def base_position(plant: Any, ctx: Any, palm_frame: Any, tree: KinematicTree, info: dict,
-                   instance: Any) -> np.ndarray:
+def base_position(
+    plant: Any, ctx: Any, palm_frame: Any, tree: KinematicTree, info: dict, instance: Any
+) -> np.ndarray:
     first = next(b for b in info["bodies"] if is_movable(tree, b))
     frame = tree.joint[first].frame_on_child()
     return plant.CalcRelativeTransform(ctx, palm_frame, frame).translation().copy()
 
 
-def identify_thumb(raw: dict, workspaces: dict[str, FingerWorkspace], radii: dict[str, float],
-                    tree: KinematicTree, parsed: ParsedHand, palm: str, notes: list[str]
-                    ) -> tuple[str, str]:
+def identify_thumb(
+    raw: dict,
+    workspaces: dict[str, FingerWorkspace],
+    radii: dict[str, float],
+    tree: KinematicTree,
+    parsed: ParsedHand,
+    palm: str,
+    notes: list[str],
+) -> tuple[str, str]:
     # The thumb opposes every other finger: rank by the weakest opposition to another finger
     # (a Barrett's fixed finger opposes both others; each of those faces the other one less),
     # then by the summed opposition.
@@ -340,8 +367,11 @@ def identify_thumb(raw: dict, workspaces: dict[str, FingerWorkspace], radii: dic
     names = list(workspaces)
     weakest = {t: float(np.delete(M[k], k).min()) for k, t in enumerate(names)}
     by_weakest = sorted(weakest, key=weakest.get, reverse=True)
-    if len(raw) > 2 and weakest[by_weakest[0]] > 0 and \
-            weakest[by_weakest[0]] >= 1.25 * weakest[by_weakest[1]]:
+    if (
+        len(raw) > 2
+        and weakest[by_weakest[0]] > 0
+        and weakest[by_weakest[0]] >= 1.25 * weakest[by_weakest[1]]
+    ):
         return by_weakest[0], "opposition"
     score = {t: float(M[k].sum()) for k, t in enumerate(names)}
     ranked = sorted(score, key=score.get, reverse=True)
@@ -350,34 +380,44 @@ def identify_thumb(raw: dict, workspaces: dict[str, FingerWorkspace], radii: dic
         return best, "opposition"
     if len(raw) == 2 and score[best] > 0:
         # Two chains that face each other: either can be the thumb (a gripper's jaws).
-        by_name = [t for t in ranked if any(_THUMB_NAME.search(b)
-                                            for b in (t, *raw[t]["bodies"]))]
+        by_name = [t for t in ranked if any(_THUMB_NAME.search(b) for b in (t, *raw[t]["bodies"]))]
         if len(by_name) == 1:
             return by_name[0], "name"
-        notes.append(f"thumb: the two fingers oppose each other symmetrically; {ranked[0]!r} "
-                     "is called the thumb")
+        notes.append(
+            f"thumb: the two fingers oppose each other symmetrically; {ranked[0]!r} "
+            "is called the thumb"
+        )
         return ranked[0], "symmetric"
     tied = [t for t in ranked if score[t] >= score[best] / 1.25]
     by_name = [t for t in tied if any(_THUMB_NAME.search(b) for b in (t, *raw[t]["bodies"]))]
     if len(by_name) == 1:
-        notes.append(f"thumb: pads of {tied} oppose the others equally; chose {by_name[0]!r} by "
-                     "its name")
+        notes.append(
+            f"thumb: pads of {tied} oppose the others equally; chose {by_name[0]!r} by its name"
+        )
         return by_name[0], "name"
     plant, ctx, instance = parsed.plant, parsed.plant_context, parsed.instance
     palm_frame = plant.GetBodyByName(palm, instance).body_frame()
-    dist = {t: float(np.linalg.norm(base_position(plant, ctx, palm_frame, tree, raw[t],
-                                                   instance))) for t in tied}
+    dist = {
+        t: float(np.linalg.norm(base_position(plant, ctx, palm_frame, tree, raw[t], instance)))
+        for t in tied
+    }
     thumb = min(dist, key=dist.get)
-    notes.append(f"thumb: pads of {tied} oppose the others equally and no name says thumb; chose "
-                 f"{thumb!r}, whose base is nearest the palm origin (override thumb = ... if "
-                 "wrong)")
-    logger.warning("thumb of the hand is ambiguous; chose %s. Automatic answer:\n%s", thumb,
-                   "\n".join(f"thumb candidate {t}: opposition {score[t]:.3f}" for t in tied))
+    notes.append(
+        f"thumb: pads of {tied} oppose the others equally and no name says thumb; chose "
+        f"{thumb!r}, whose base is nearest the palm origin (override thumb = ... if "
+        "wrong)"
+    )
+    logger.warning(
+        "thumb of the hand is ambiguous; chose %s. Automatic answer:\n%s",
+        thumb,
+        "\n".join(f"thumb candidate {t}: opposition {score[t]:.3f}" for t in tied),
+    )
     return thumb, "base_nearest_wrist"
 
 
-def palm_face_center(parsed: ParsedHand, palm: str, normal: np.ndarray, notes: list[str]
-                      ) -> np.ndarray:
+def palm_face_center(
+    parsed: ParsedHand, palm: str, normal: np.ndarray, notes: list[str]
+) -> np.ndarray:
     plant, instance = parsed.plant, parsed.instance
     inspector = parsed.scene_graph.model_inspector()
     body = plant.GetBodyByName(palm, instance)
@@ -394,9 +434,15 @@ def palm_face_center(parsed: ParsedHand, palm: str, normal: np.ndarray, notes: l
     return center + height * normal
 
 
-def collision_filters(parsed: ParsedHand, tree: KinematicTree, palm: str,
-                      chains: dict[str, list[str]], joints: list, rest: np.ndarray, margin: float
-                       ) -> tuple[tuple[tuple[str, str], ...], tuple[tuple[str, str], ...]]:
+def collision_filters(
+    parsed: ParsedHand,
+    tree: KinematicTree,
+    palm: str,
+    chains: dict[str, list[str]],
+    joints: list,
+    rest: np.ndarray,
+    margin: float,
+) -> tuple[tuple[tuple[str, str], ...], tuple[tuple[str, str], ...]]:
     """Pairs to filter (palm-finger, same chain) and pairs of different chains that are closer
     than ``margin`` at rest."""
     plant, scene_graph, ctx = parsed.plant, parsed.scene_graph, parsed.plant_context
@@ -431,5 +477,3 @@ def collision_filters(parsed: ParsedHand, tree: KinematicTree, palm: str,
             touching.add(pair)
     apply_collision_filters(plant, scene_graph, parsed.instance, tuple(sorted(filters)))
     return tuple(sorted(filters)), tuple(sorted(touching))
-
-

@@ -35,9 +35,19 @@ _memory_cache: dict[str, Any] = {}
 #: The format tag of a cache entry; bump when the encoding changes.
 CACHE_FORMAT = "drake_grasp.HandCache/1"
 #: The only classes an entry may name (what a HandDescription is made of).
-_CLASSES: dict[str, type] = {cls.__name__: cls for cls in (
-    HandDescription, Finger, FingerWorkspace, HandParameters, ModelFacts, JointCoupling,
-    LoopClosure, JointSpring)}
+_CLASSES: dict[str, type] = {
+    cls.__name__: cls
+    for cls in (
+        HandDescription,
+        Finger,
+        FingerWorkspace,
+        HandParameters,
+        ModelFacts,
+        JointCoupling,
+        LoopClosure,
+        JointSpring,
+    )
+}
 
 
 class CacheEntryError(ValueError):
@@ -76,8 +86,12 @@ def encode(value: Any, arrays: dict[str, np.ndarray]) -> Any:
         name = type(value).__name__
         if _CLASSES.get(name) is not type(value):
             raise TypeError(f"cannot cache a {type(value).__qualname__}")
-        return {"__class__": name, "fields": {f.name: encode(getattr(value, f.name), arrays)
-                                              for f in dataclasses.fields(value)}}
+        return {
+            "__class__": name,
+            "fields": {
+                f.name: encode(getattr(value, f.name), arrays) for f in dataclasses.fields(value)
+            },
+        }
     if isinstance(value, tuple):
         return {"__tuple__": [encode(v, arrays) for v in value]}
     if isinstance(value, list):
@@ -120,8 +134,9 @@ def decode(data: Any, arrays: dict[str, np.ndarray]) -> Any:
             raise CacheEntryError(f"unknown class {data['__class__']!r}")
         names = {f.name for f in dataclasses.fields(cls)}
         if set(data["fields"]) != names:
-            raise CacheEntryError(f"{cls.__name__} fields differ: "
-                                  f"{sorted(set(data['fields']) ^ names)}")
+            raise CacheEntryError(
+                f"{cls.__name__} fields differ: {sorted(set(data['fields']) ^ names)}"
+            )
         try:
             return cls(**{k: decode(v, arrays) for k, v in data["fields"].items()})
         except (TypeError, ValueError) as error:  # the class's own validation
@@ -135,8 +150,14 @@ def _check_consistent(hand: Any) -> None:
     if not isinstance(hand, HandDescription):
         raise CacheEntryError(f"holds a {type(hand).__name__}, not a HandDescription")
     nj = len(hand.joint_names)
-    for name in ("joint_lower", "joint_upper", "effort_limits", "damping", "rest_posture",
-                 "relaxed_posture"):
+    for name in (
+        "joint_lower",
+        "joint_upper",
+        "effort_limits",
+        "damping",
+        "rest_posture",
+        "relaxed_posture",
+    ):
         value = getattr(hand, name)
         if not isinstance(value, np.ndarray) or value.shape != (nj,):
             raise CacheEntryError(f"{name} does not have one value per joint")
@@ -147,8 +168,9 @@ def _check_consistent(hand: Any) -> None:
 
 
 def _discard(file: Path, reason: str) -> None:
-    logger.warning("discarding the unreadable hand cache entry %s (%s); it is recomputed",
-                   file, reason)
+    logger.warning(
+        "discarding the unreadable hand cache entry %s (%s); it is recomputed", file, reason
+    )
     with contextlib.suppress(OSError):
         file.unlink()
 

@@ -135,8 +135,9 @@ class HandDescription:
     def couplings(self) -> tuple:
         """The joint couplings among ``joint_names`` (followers move with their leaders)."""
         names = set(self.joint_names)
-        return tuple(c for c in self.model_facts.couplings
-                     if c.follower in names and c.leader in names)
+        return tuple(
+            c for c in self.model_facts.couplings if c.follower in names and c.leader in names
+        )
 
     @property
     def independent_joints(self) -> np.ndarray:
@@ -149,8 +150,7 @@ class HandDescription:
         (B is nj x ni over ``joint_names`` and the independent joints in order). A joint torque
         vector tau is carried by the independent joints' actuators as B^T tau."""
         names = list(self.joint_names)
-        independent = [n for n, free in zip(names, self.independent_joints, strict=True)
-                       if free]
+        independent = [n for n, free in zip(names, self.independent_joints, strict=True) if free]
         B = np.zeros((len(names), len(independent)))
         b = np.zeros(len(names))
         for k, n in enumerate(independent):
@@ -185,8 +185,10 @@ class HandDescription:
         """The fingers used for an n-finger grasp: the thumb and the first n-1 others (index,
         middle, ...). Raises HandModelError if the hand has fewer fingers."""
         if isinstance(num_fingers, bool) or not isinstance(num_fingers, (int, np.integer)):
-            raise HandModelError(f"the number of fingers must be an integer, got "
-                                 f"{num_fingers!r} ({type(num_fingers).__name__})")
+            raise HandModelError(
+                f"the number of fingers must be an integer, got "
+                f"{num_fingers!r} ({type(num_fingers).__name__})"
+            )
         num_fingers = int(num_fingers)
         if num_fingers < 2:
             raise HandModelError(f"a grasp needs at least 2 fingers, got {num_fingers!r}")
@@ -204,8 +206,9 @@ class HandDescription:
         from .hand_parameters import derive_parameters
 
         fingers = self.select_fingers(num_fingers)
-        params, _ = derive_parameters(fingers, self.workspaces, self.palm_center,
-                                      self.palm_normal, self.forward_axis)
+        params, _ = derive_parameters(
+            fingers, self.workspaces, self.palm_center, self.palm_normal, self.forward_axis
+        )
         return params
 
     def summary(self) -> str:
@@ -239,18 +242,27 @@ class HandDescription:
 
     def overrides_toml(self) -> str:
         """The automatic answer written as an override file (``<model>.hand.toml``)."""
-        lines = ["# drake_grasp hand override: the automatic answer; edit what is wrong.",
-                 f'palm = "{self.palm_body}"', f'thumb = "{self.thumb.tip_body}"',
-                 "fingers = [" + ", ".join(f'"{f.tip_body}"' for f in self.fingers[1:]) + "]",
-                 f"palm_normal = {_toml_vector(self.palm_normal)}",
-                 f"forward_axis = {_toml_vector(self.forward_axis)}", "", "[names]"]
+        lines = [
+            "# drake_grasp hand override: the automatic answer; edit what is wrong.",
+            f'palm = "{self.palm_body}"',
+            f'thumb = "{self.thumb.tip_body}"',
+            "fingers = [" + ", ".join(f'"{f.tip_body}"' for f in self.fingers[1:]) + "]",
+            f"palm_normal = {_toml_vector(self.palm_normal)}",
+            f"forward_axis = {_toml_vector(self.forward_axis)}",
+            "",
+            "[names]",
+        ]
         lines += [f'{f.tip_body} = "{f.name}"' for f in self.fingers]
         for f in self.fingers:
-            lines += ["", f"[tips.{f.tip_body}]", f"center = {_toml_vector(f.sphere_center)}",
-                      f"radius = {f.radius:.6g}", f"normal = {_toml_vector(f.pad_normal)}"]
+            lines += [
+                "",
+                f"[tips.{f.tip_body}]",
+                f"center = {_toml_vector(f.sphere_center)}",
+                f"radius = {f.radius:.6g}",
+                f"normal = {_toml_vector(f.pad_normal)}",
+            ]
         return "\n".join(lines) + "\n"
 
 
 def _toml_vector(v: np.ndarray) -> str:
     return "[" + ", ".join(f"{float(x):.6g}" for x in v) + "]"
-

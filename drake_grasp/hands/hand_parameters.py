@@ -23,14 +23,16 @@ def pairwise_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
 
 
-def facing_pairs(pa: np.ndarray, na: np.ndarray, pb: np.ndarray, nb: np.ndarray, cos_limit: float
-            ) -> tuple[np.ndarray, np.ndarray]:
+def facing_pairs(
+    pa: np.ndarray, na: np.ndarray, pb: np.ndarray, nb: np.ndarray, cos_limit: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Distance matrix and mask of sample pairs whose pads face each other within the limit."""
     d = pb[None, :, :] - pa[:, None, :]
     dist = np.linalg.norm(d, axis=2)
     u = d / np.maximum(dist, 1e-12)[..., None]
-    ok = (np.einsum("ik,ijk->ij", na, u) >= cos_limit) & \
-         (np.einsum("jk,ijk->ij", nb, -u) >= cos_limit)
+    ok = (np.einsum("ik,ijk->ij", na, u) >= cos_limit) & (
+        np.einsum("jk,ijk->ij", nb, -u) >= cos_limit
+    )
     return dist, ok
 
 
@@ -38,9 +40,13 @@ def subsample(n: int, m: int) -> np.ndarray:
     return np.arange(n) if n <= m else np.linspace(0, n - 1, m).astype(int)
 
 
-def derive_parameters(fingers: tuple[Finger, ...], workspaces: dict[str, FingerWorkspace],
-                      palm_center: np.ndarray, palm_normal: np.ndarray,
-                      forward_axis: np.ndarray) -> tuple[HandParameters, dict[str, float]]:
+def derive_parameters(
+    fingers: tuple[Finger, ...],
+    workspaces: dict[str, FingerWorkspace],
+    palm_center: np.ndarray,
+    palm_normal: np.ndarray,
+    forward_axis: np.ndarray,
+) -> tuple[HandParameters, dict[str, float]]:
     """HandParameters of ``fingers`` (thumb first) from their sampled workspaces [ours]:
 
     * fingertip_radius: the mean fingertip sphere radius;
@@ -74,11 +80,13 @@ def derive_parameters(fingers: tuple[Finger, ...], workspaces: dict[str, FingerW
     for f in others:
         wf = workspaces[f.name]
         jf = subsample(len(wf.points), 700)
-        dist, ok = facing_pairs(wt.points[it], wt.normals[it], wf.points[jf], wf.normals[jf],
-                           cos_aperture)
+        dist, ok = facing_pairs(
+            wt.points[it], wt.normals[it], wf.points[jf], wf.normals[jf], cos_aperture
+        )
         apertures[f.name] = float(dist[ok].max()) if ok.any() else float(dist.max())
-        _, strict = facing_pairs(wt.points[it], wt.normals[it], wf.points[jf], wf.normals[jf],
-                            cos_facing)
+        _, strict = facing_pairs(
+            wt.points[it], wt.normals[it], wf.points[jf], wf.normals[jf], cos_facing
+        )
         if strict.any():
             mid = 0.5 * (wt.points[it][:, None, :] + wf.points[jf][None, :, :])
             h = (mid - palm_center) @ palm_normal
@@ -92,8 +100,9 @@ def derive_parameters(fingers: tuple[Finger, ...], workspaces: dict[str, FingerW
     # how far the hand can hold a facing thumb-finger chord from its palm, an upper statistic
     # of that (a median made long-fingered hands, which also grasp with their fingers
     # curled, reject grasps from above they make easily).
-    palm_clearance = float(np.percentile(h_all, PALM_CLEARANCE_PERCENTILE)) if len(h_all) \
-        else 0.5 * max_aperture
+    palm_clearance = (
+        float(np.percentile(h_all, PALM_CLEARANCE_PERCENTILE)) if len(h_all) else 0.5 * max_aperture
+    )
     if len(others) < 2:
         min_spacing, max_spacing = 2 * radius, max(2 * radius, max_aperture)
         phi = HandParameters.finger_angle_deg
@@ -127,8 +136,9 @@ def derive_parameters(fingers: tuple[Finger, ...], workspaces: dict[str, FingerW
     return params, apertures
 
 
-def _finger_angle(wt: FingerWorkspace, wa: FingerWorkspace, wb: FingerWorkspace,
-                  cos_facing: float) -> float | None:
+def _finger_angle(
+    wt: FingerWorkspace, wa: FingerWorkspace, wb: FingerWorkspace, cos_facing: float
+) -> float | None:
     """Median angle (deg) at the thumb contact between two adjacent fingers' contacts, over the
     samples (thumb sample i, finger samples i) where both fingers face the thumb."""
     n = min(len(wt.points), len(wa.points), len(wb.points))
@@ -142,13 +152,13 @@ def _finger_angle(wt: FingerWorkspace, wa: FingerWorkspace, wb: FingerWorkspace,
         va, vb = wa.points[j] - pt, wb.points[k] - pt
         la, lb = np.linalg.norm(va, axis=1), np.linalg.norm(vb, axis=1)
         ua, ub = va / la[:, None], vb / lb[:, None]
-        ok = ((np.einsum("ij,ij->i", nt, ua) >= cos_facing)
-              & (np.einsum("ij,ij->i", nt, ub) >= cos_facing)
-              & (np.einsum("ij,ij->i", wa.normals[j], -ua) >= cos_facing)
-              & (np.einsum("ij,ij->i", wb.normals[k], -ub) >= cos_facing))
+        ok = (
+            (np.einsum("ij,ij->i", nt, ua) >= cos_facing)
+            & (np.einsum("ij,ij->i", nt, ub) >= cos_facing)
+            & (np.einsum("ij,ij->i", wa.normals[j], -ua) >= cos_facing)
+            & (np.einsum("ij,ij->i", wb.normals[k], -ub) >= cos_facing)
+        )
         cosang = np.clip(np.einsum("ij,ij->i", ua, ub), -1, 1)
         angles.append(np.degrees(np.arccos(cosang[ok])))
     all_angles = np.concatenate(angles)
     return float(np.median(all_angles)) if len(all_angles) else None
-
-

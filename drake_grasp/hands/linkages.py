@@ -26,16 +26,23 @@ def closure_points(plant: Any, instance: Any, closures: tuple) -> list[tuple]:
         p_AP = np.asarray(closure.p_AP, float)
         X_WA = plant.EvalBodyPoseInWorld(default, body_a)
         X_WB = plant.EvalBodyPoseInWorld(default, body_b)
-        out.append((body_a.body_frame(), p_AP, body_b.body_frame(),
-                    X_WB.inverse().multiply(X_WA.multiply(p_AP))))
+        out.append(
+            (
+                body_a.body_frame(),
+                p_AP,
+                body_b.body_frame(),
+                X_WB.inverse().multiply(X_WA.multiply(p_AP)),
+            )
+        )
     return out
 
 
 def passive_linkage_joints(plant: Any, instance: Any, hand: Any) -> list[str]:
     """The hand joints a :class:`LinkageSolver` may move: neither actuated in ``plant`` nor a
     coupling's follower (``hand``: its HandDescription)."""
-    actuated = {plant.get_joint_actuator(i).joint().name()
-                for i in plant.GetJointActuatorIndices(instance)}
+    actuated = {
+        plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices(instance)
+    }
     followers = {c.follower for c in hand.couplings}
     return [j for j in hand.joint_names if j not in actuated and j not in followers]
 
@@ -53,8 +60,9 @@ class LinkageSolver:
             joints).
     """
 
-    def __init__(self, plant: Any, context: Any, instance: Any, closures: tuple,
-                 passive_joints: list[str]) -> None:
+    def __init__(
+        self, plant: Any, context: Any, instance: Any, closures: tuple, passive_joints: list[str]
+    ) -> None:
         self.plant, self.context = plant, context
         self._closures = closure_points(plant, instance, closures)
         joints = [plant.GetJointByName(n, instance) for n in passive_joints]
@@ -72,10 +80,12 @@ class LinkageSolver:
         self.plant.SetPositions(self.context, q)
         out = []
         for frame_a, p_AP, frame_b, p_BQ in self._closures:
-            p_WP = self.plant.CalcPointsPositions(self.context, frame_a, p_AP,
-                                                  self.plant.world_frame())[:, 0]
-            p_WQ = self.plant.CalcPointsPositions(self.context, frame_b, p_BQ,
-                                                  self.plant.world_frame())[:, 0]
+            p_WP = self.plant.CalcPointsPositions(
+                self.context, frame_a, p_AP, self.plant.world_frame()
+            )[:, 0]
+            p_WQ = self.plant.CalcPointsPositions(
+                self.context, frame_b, p_BQ, self.plant.world_frame()
+            )[:, 0]
             out.append(p_WP - p_WQ)
         return np.concatenate(out) if out else np.zeros(0)
 
@@ -95,7 +105,8 @@ class LinkageSolver:
             trial[self._index] = x
             return self.residual(trial)
 
-        fit = least_squares(gaps, start, bounds=(self._lower, self._upper), xtol=1e-10,
-                            ftol=1e-10, max_nfev=200)
+        fit = least_squares(
+            gaps, start, bounds=(self._lower, self._upper), xtol=1e-10, ftol=1e-10, max_nfev=200
+        )
         q[self._index] = fit.x
         return q

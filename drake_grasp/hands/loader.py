@@ -51,10 +51,15 @@ DEFAULT_SAMPLES = 1200
 DEFAULT_FILTER_MARGIN = 0.003
 
 
-def load_hand(path: str | os.PathLike, overrides: dict | str | os.PathLike | None = None, *,
-              num_fingers: int | None = None, samples: int = DEFAULT_SAMPLES,
-              filter_margin: float = DEFAULT_FILTER_MARGIN, use_cache: bool = True
-              ) -> HandDescription:
+def load_hand(
+    path: str | os.PathLike,
+    overrides: dict | str | os.PathLike | None = None,
+    *,
+    num_fingers: int | None = None,
+    samples: int = DEFAULT_SAMPLES,
+    filter_margin: float = DEFAULT_FILTER_MARGIN,
+    use_cache: bool = True,
+) -> HandDescription:
     """Load a hand model (.sdf, .urdf or MJCF .xml) and derive its description.
 
     Args:
@@ -77,11 +82,18 @@ def load_hand(path: str | os.PathLike, overrides: dict | str | os.PathLike | Non
     model = Path(path).expanduser()
     prepared = prepare_model(model)
     data, override_source = read_overrides(model, overrides)
-    key_source = json.dumps({
-        "model": hashlib.sha256(model.read_bytes()).hexdigest(),
-        "overrides": data, "samples": samples, "margin": filter_margin,
-        "version": ALGORITHM_VERSION, "drake": drake_version(),
-    }, sort_keys=True, default=str)
+    key_source = json.dumps(
+        {
+            "model": hashlib.sha256(model.read_bytes()).hexdigest(),
+            "overrides": data,
+            "samples": samples,
+            "margin": filter_margin,
+            "version": ALGORITHM_VERSION,
+            "drake": drake_version(),
+        },
+        sort_keys=True,
+        default=str,
+    )
     key = hashlib.sha256(key_source.encode()).hexdigest()[:24]
     hand = _memory_cache.get(key) if use_cache else None
     if hand is None and use_cache:
@@ -100,8 +112,9 @@ def load_hand(path: str | os.PathLike, overrides: dict | str | os.PathLike | Non
     return hand
 
 
-def _with_couplings(q: np.ndarray, couplings: list, index_of: dict[str, int],
-                    lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+def _with_couplings(
+    q: np.ndarray, couplings: list, index_of: dict[str, int], lower: np.ndarray, upper: np.ndarray
+) -> np.ndarray:
     """``q`` (over the hand's joints) with every coupling's follower set from its leader
     (repeated so chains of couplings resolve), clipped into the joint limits."""
     q = np.array(q, float)
@@ -112,8 +125,9 @@ def _with_couplings(q: np.ndarray, couplings: list, index_of: dict[str, int],
     return q
 
 
-def _jaw_line(rest_centers: dict[str, np.ndarray], rest_normals: dict[str, np.ndarray],
-              thumb: str) -> np.ndarray | None:
+def _jaw_line(
+    rest_centers: dict[str, np.ndarray], rest_normals: dict[str, np.ndarray], thumb: str
+) -> np.ndarray | None:
     """The unit thumb-to-finger line of a two-finger hand whose pads face each other along it
     at rest (within 45 degrees: a gripper's jaws), else None."""
     if len(rest_centers) != 2:
@@ -129,8 +143,15 @@ def _jaw_line(rest_centers: dict[str, np.ndarray], rest_normals: dict[str, np.nd
     return None
 
 
-def _describe(model: Path, prepared: PreparedModel, data: dict, override_source: str,
-              samples: int, filter_margin: float, key: str) -> HandDescription:
+def _describe(
+    model: Path,
+    prepared: PreparedModel,
+    data: dict,
+    override_source: str,
+    samples: int,
+    filter_margin: float,
+    key: str,
+) -> HandDescription:
     notes = list(prepared.notes)
     detection: dict[str, str] = {}
     parsed = parse_for_analysis(prepared.path, prepared.facts, model)
@@ -142,12 +163,17 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
     joints = hand_joints(plant, instance)
     multi = [j.name() for j in joints if j.num_positions() != 1]
     if multi:
-        raise HandModelError(f"{model}: joints {multi} have several degrees of freedom; "
-                             "drake_grasp supports revolute and prismatic finger joints")
+        raise HandModelError(
+            f"{model}: joints {multi} have several degrees of freedom; "
+            "drake_grasp supports revolute and prismatic finger joints"
+        )
     lower = np.array([j.position_lower_limits()[0] for j in joints])
     upper = np.array([j.position_upper_limits()[0] for j in joints])
-    unbounded = [j.name() for j, lo, hi in zip(joints, lower, upper, strict=True)
-                 if not (np.isfinite(lo) and np.isfinite(hi))]
+    unbounded = [
+        j.name()
+        for j, lo, hi in zip(joints, lower, upper, strict=True)
+        if not (np.isfinite(lo) and np.isfinite(hi))
+    ]
     if unbounded:
         notes.append(f"joints without limits sampled over [-pi, pi]: {unbounded}")
     lower = np.where(np.isfinite(lower), lower, -math.pi)
@@ -159,8 +185,9 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
         if actuator.joint().name() in index_of:
             effort[index_of[actuator.joint().name()]] = actuator.effort_limit()
     damping = np.array([float(j.default_damping_vector()[0]) for j in joints])
-    couplings = [c for c in prepared.facts.couplings
-                 if c.follower in index_of and c.leader in index_of]
+    couplings = [
+        c for c in prepared.facts.couplings if c.follower in index_of and c.leader in index_of
+    ]
     rest = _with_couplings(np.clip(0.0, lower, upper), couplings, index_of, lower, upper)
     relaxed = _with_couplings(0.5 * (lower + upper), couplings, index_of, lower, upper)
 
@@ -168,16 +195,20 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
     body_names = set(tree.parent) | {tree.root}
     for name in ignore | ({data["palm"]} if "palm" in data else set()):
         if name not in body_names:
-            raise HandModelError(f"override names body {name!r}, which the model does not "
-                                 f"have; its bodies: {sorted(body_names)}")
+            raise HandModelError(
+                f"override names body {name!r}, which the model does not "
+                f"have; its bodies: {sorted(body_names)}"
+            )
     if "fingers" in data or "thumb" in data:
         tips = list(data.get("fingers", []))
         if "thumb" in data and data["thumb"] not in tips:
             tips = [data["thumb"], *tips]
         for t in tips:
             if t not in body_names:
-                raise HandModelError(f"override names fingertip body {t!r}, which the model "
-                                     f"does not have; its bodies: {sorted(body_names)}")
+                raise HandModelError(
+                    f"override names fingertip body {t!r}, which the model "
+                    f"does not have; its bodies: {sorted(body_names)}"
+                )
     linkage: dict[str, str] = {}
     all_chains: dict[str, list[str]] = {}
     if "fingers" in data:
@@ -187,21 +218,28 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
             path = path_to_root(tree, t)
             if palm not in path:
                 raise HandModelError(f"override: fingertip {t!r} is not below palm {palm!r}")
-            chains[t] = path[path.index(palm) + 1:]
+            chains[t] = path[path.index(palm) + 1 :]
         detection["chains"] = "override"
     else:
         palm, found = find_chains(tree, ignore, model)
         all_chains.update(found)
         chains, linkage = merge_linkages(all_chains, prepared.facts.closures)
         if linkage:
-            notes.append("closed linkages: " + ", ".join(
-                f"{leaf!r} is a link of {owner!r}'s linkage, not a finger"
-                for leaf, owner in linkage.items()))
+            notes.append(
+                "closed linkages: "
+                + ", ".join(
+                    f"{leaf!r} is a link of {owner!r}'s linkage, not a finger"
+                    for leaf, owner in linkage.items()
+                )
+            )
         detection["chains"] = "auto"
         if "palm" in data:
             palm = data["palm"]
-            chains = {t: (p := path_to_root(tree, t))[p.index(palm) + 1:]
-                      for t in chains if palm in path_to_root(tree, t)}
+            chains = {
+                t: (p := path_to_root(tree, t))[p.index(palm) + 1 :]
+                for t in chains
+                if palm in path_to_root(tree, t)
+            }
     detection["palm"] = "override" if "palm" in data else "auto"
     if len(chains) > 5:
         notes.append(f"{len(chains)} finger chains found; HandParameters covers at most 5")
@@ -235,12 +273,22 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
                 ambiguous.discard(tip)
             kind = "override"
         # A closed linkage's other links (a gripper's driver and coupler) drive this finger.
-        links = [b for leaf, owner in linkage.items() if owner == tip
-                 for b in all_chains[leaf] if is_movable(tree, b)]
-        raw[tip] = {"bodies": tuple(bodies) + tuple(b for leaf, owner in linkage.items()
-                                                    if owner == tip for b in all_chains[leaf]),
-                    "joints": tuple(tree.joint[b].name() for b in [*links, *movable]),
-                    "center": center, "radius": radius, "normal": normal, "kind": kind}
+        links = [
+            b
+            for leaf, owner in linkage.items()
+            if owner == tip
+            for b in all_chains[leaf]
+            if is_movable(tree, b)
+        ]
+        raw[tip] = {
+            "bodies": tuple(bodies)
+            + tuple(b for leaf, owner in linkage.items() if owner == tip for b in all_chains[leaf]),
+            "joints": tuple(tree.joint[b].name() for b in [*links, *movable]),
+            "center": center,
+            "radius": radius,
+            "normal": normal,
+            "kind": kind,
+        }
 
     # Forward-kinematics sampling of every chain at once (chains are independent).
     palm_frame = plant.GetBodyByName(palm, instance).body_frame()
@@ -254,10 +302,16 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
     tip_frames = {t: plant.GetBodyByName(t, instance).body_frame() for t in raw}
     starts = np.array([j.position_start() for j in joints], dtype=int)
     hand_q = q_full[starts].copy()
-    passive = [j.name() for j, e in zip(joints, effort, strict=True)
-               if not np.isfinite(e) and j.name() not in {c.follower for c in couplings}]
-    closures = tuple(c for c in prepared.facts.closures if plant.HasBodyNamed(c.body_a, instance)
-                     and plant.HasBodyNamed(c.body_b, instance))
+    passive = [
+        j.name()
+        for j, e in zip(joints, effort, strict=True)
+        if not np.isfinite(e) and j.name() not in {c.follower for c in couplings}
+    ]
+    closures = tuple(
+        c
+        for c in prepared.facts.closures
+        if plant.HasBodyNamed(c.body_a, instance) and plant.HasBodyNamed(c.body_b, instance)
+    )
     linkages = LinkageSolver(plant, plant.CreateDefaultContext(), instance, closures, passive)
     for s in range(samples):
         for idx, qs in chain_q.values():
@@ -273,29 +327,38 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
             centers[t][s] = X.translation() + R @ raw[t]["center"]
             normals[t][s] = R @ raw[t]["normal"]
     plant.SetPositions(ctx, q_full)
-    workspaces = {t: FingerWorkspace(centers[t], normals[t],
-                                     centers[t] + raw[t]["radius"] * normals[t]) for t in raw}
+    workspaces = {
+        t: FingerWorkspace(centers[t], normals[t], centers[t] + raw[t]["radius"] * normals[t])
+        for t in raw
+    }
     for tip in orient_pads(workspaces, {t: raw[t]["radius"] for t in raw}, ambiguous):
         raw[tip]["normal"] = -raw[tip]["normal"]
-        notes.append(f"pad of {tip!r} is on the side that faces the other fingers (its joint "
-                     "range does not say which way it flexes)")
+        notes.append(
+            f"pad of {tip!r} is on the side that faces the other fingers (its joint "
+            "range does not say which way it flexes)"
+        )
 
     # The thumb.
     radii = {t: raw[t]["radius"] for t in raw}
     if "thumb" in data:
         thumb = data["thumb"]
         if thumb not in raw:
-            raise HandModelError(f"override thumb {thumb!r} is not a fingertip body; the "
-                                 f"fingertips are {sorted(raw)}")
+            raise HandModelError(
+                f"override thumb {thumb!r} is not a fingertip body; the "
+                f"fingertips are {sorted(raw)}"
+            )
         detection["thumb"] = "override"
     else:
-        thumb, detection["thumb"] = identify_thumb(raw, workspaces, radii, tree, parsed, palm,
-                                                    notes)
+        thumb, detection["thumb"] = identify_thumb(
+            raw, workspaces, radii, tree, parsed, palm, notes
+        )
     others = [t for t in raw if t != thumb]
 
     # Palm axes: forward from the rest-posture fingers, normal from their pads.
-    rest_center = {t: plant.CalcRelativeTransform(ctx, palm_frame, tip_frames[t]).multiply(
-        raw[t]["center"]) for t in raw}
+    rest_center = {
+        t: plant.CalcRelativeTransform(ctx, palm_frame, tip_frames[t]).multiply(raw[t]["center"])
+        for t in raw
+    }
     base = {t: base_position(plant, ctx, palm_frame, tree, raw[t], instance) for t in raw}
     if "forward_axis" in data:
         forward = unit_vector(data["forward_axis"], "forward_axis")
@@ -304,9 +367,15 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
         forward = np.mean([rest_center[t] - base[t] for t in others], axis=0)
         forward /= np.linalg.norm(forward)
         detection["forward_axis"] = "auto"
-    jaw = _jaw_line(rest_center, {t: plant.CalcRelativeTransform(
-        ctx, palm_frame, tip_frames[t]).rotation().matrix() @ raw[t]["normal"] for t in raw},
-        thumb)
+    jaw = _jaw_line(
+        rest_center,
+        {
+            t: plant.CalcRelativeTransform(ctx, palm_frame, tip_frames[t]).rotation().matrix()
+            @ raw[t]["normal"]
+            for t in raw
+        },
+        thumb,
+    )
     if "palm_normal" in data:
         palm_normal = unit_vector(data["palm_normal"], "palm_normal")
         detection["palm_normal"] = "override"
@@ -317,51 +386,70 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
         palm_normal = forward - np.dot(forward, jaw) * jaw
         forward = np.cross(jaw, palm_normal / np.linalg.norm(palm_normal))
         detection["palm_normal"] = "gripper"
-        notes.append("the fingers' pads face each other along the line between them (a "
-                     "gripper): the approach axis is along the fingers")
+        notes.append(
+            "the fingers' pads face each other along the line between them (a "
+            "gripper): the approach axis is along the fingers"
+        )
     else:
-        rest_normals = [plant.CalcRelativeTransform(ctx, palm_frame, tip_frames[t]).rotation()
-                        .matrix() @ raw[t]["normal"] for t in others]
+        rest_normals = [
+            plant.CalcRelativeTransform(ctx, palm_frame, tip_frames[t]).rotation().matrix()
+            @ raw[t]["normal"]
+            for t in others
+        ]
         palm_normal = np.mean(rest_normals, axis=0)
         detection["palm_normal"] = "auto"
     palm_normal = palm_normal - np.dot(palm_normal, forward) * forward
     if np.linalg.norm(palm_normal) < 1e-6:
-        raise HandModelError(f"{model}: the palm normal is undefined (finger pads point along "
-                             "the fingers); give palm_normal in an override")
+        raise HandModelError(
+            f"{model}: the palm normal is undefined (finger pads point along "
+            "the fingers); give palm_normal in an override"
+        )
     palm_normal /= np.linalg.norm(palm_normal)
     lateral = np.cross(palm_normal, forward)
     palm_center = palm_face_center(parsed, palm, palm_normal, notes)
 
     # Finger order across the palm from the thumb side, and names.
-    thumb_side = np.sign(np.dot(base[thumb] - np.mean([base[t] for t in others], axis=0),
-                                lateral)) or 1.0
+    thumb_side = (
+        np.sign(np.dot(base[thumb] - np.mean([base[t] for t in others], axis=0), lateral)) or 1.0
+    )
     others.sort(key=lambda t: -thumb_side * float(np.dot(base[t], lateral)))
     if "fingers" in data:
         others = [t for t in data["fingers"] if t != thumb]
-    default_names = list(FINGER_NAMES[1:]) if len(others) >= 4 else \
-        list(FINGER_NAMES[1:1 + len(others)])
+    default_names = (
+        list(FINGER_NAMES[1:]) if len(others) >= 4 else list(FINGER_NAMES[1 : 1 + len(others)])
+    )
     default_names += [f"finger_{k}" for k in range(len(default_names) + 1, len(others) + 1)]
     names = {thumb: "thumb", **dict(zip(others, default_names, strict=False))}
     names.update(data.get("names", {}))
     if len(set(names.values())) != len(names):
         raise HandModelError(f"finger names must be unique, got {names}")
     fingers = tuple(
-        Finger(name=names[t], tip_body=t, chain_bodies=raw[t]["bodies"],
-               joint_names=raw[t]["joints"], sphere_center=raw[t]["center"],
-               radius=raw[t]["radius"], pad_normal=raw[t]["normal"],
-               contact_point=raw[t]["center"] + raw[t]["radius"] * raw[t]["normal"],
-               is_thumb=t == thumb, base_position=base[t], tip_geometry=raw[t]["kind"])
+        Finger(
+            name=names[t],
+            tip_body=t,
+            chain_bodies=raw[t]["bodies"],
+            joint_names=raw[t]["joints"],
+            sphere_center=raw[t]["center"],
+            radius=raw[t]["radius"],
+            pad_normal=raw[t]["normal"],
+            contact_point=raw[t]["center"] + raw[t]["radius"] * raw[t]["normal"],
+            is_thumb=t == thumb,
+            base_position=base[t],
+            tip_geometry=raw[t]["kind"],
+        )
         for t in [thumb, *others]
     )
     workspaces_by_name = {names[t]: w for t, w in workspaces.items()}
-    params, apertures = derive_parameters(fingers, workspaces_by_name, palm_center, palm_normal,
-                                           forward)
+    params, apertures = derive_parameters(
+        fingers, workspaces_by_name, palm_center, palm_normal, forward
+    )
 
-    filters, touching = collision_filters(parsed, tree, palm, chains, joints, rest,
-                                           filter_margin)
+    filters, touching = collision_filters(parsed, tree, palm, chains, joints, rest, filter_margin)
     if touching:
-        notes.append(f"bodies of different fingers closer than {filter_margin * 1000:.1f} mm at "
-                     f"rest (not filtered): {touching}")
+        notes.append(
+            f"bodies of different fingers closer than {filter_margin * 1000:.1f} mm at "
+            f"rest (not filtered): {touching}"
+        )
     X_palm_frame = np.eye(4)
     X_palm_frame[:3, 0] = forward
     X_palm_frame[:3, 1] = np.cross(palm_normal, forward)
@@ -370,19 +458,40 @@ def _describe(model: Path, prepared: PreparedModel, data: dict, override_source:
     if override_source:
         notes.append(f"overrides from {override_source}")
     return HandDescription(
-        model_path=model, parse_path=prepared.path, model_format=prepared.model_format,
+        model_path=model,
+        parse_path=prepared.path,
+        model_format=prepared.model_format,
         model_name=plant.GetModelInstanceName(instance),
         floating_base_joint=floating_joint_name(plant, tree),
-        root_body=tree.root, fingers=fingers, palm_body=palm, palm_center=palm_center,
-        palm_normal=palm_normal, approach_axis=palm_normal.copy(), forward_axis=forward,
-        X_palm_frame=X_palm_frame, joint_names=tuple(j.name() for j in joints),
-        joint_lower=lower, joint_upper=upper, effort_limits=effort, damping=damping,
-        rest_posture=rest, relaxed_posture=relaxed, collision_filter_pairs=filters,
-        touching_at_rest=touching, parameters=params, workspaces=workspaces_by_name,
-        apertures=apertures, detection=detection, notes=tuple(notes), cache_key=key,
-        model_facts=replace(prepared.facts, closures=tuple(
-            c for c in prepared.facts.closures
-            if plant.HasBodyNamed(c.body_a, instance) and plant.HasBodyNamed(c.body_b, instance))),
+        root_body=tree.root,
+        fingers=fingers,
+        palm_body=palm,
+        palm_center=palm_center,
+        palm_normal=palm_normal,
+        approach_axis=palm_normal.copy(),
+        forward_axis=forward,
+        X_palm_frame=X_palm_frame,
+        joint_names=tuple(j.name() for j in joints),
+        joint_lower=lower,
+        joint_upper=upper,
+        effort_limits=effort,
+        damping=damping,
+        rest_posture=rest,
+        relaxed_posture=relaxed,
+        collision_filter_pairs=filters,
+        touching_at_rest=touching,
+        parameters=params,
+        workspaces=workspaces_by_name,
+        apertures=apertures,
+        detection=detection,
+        notes=tuple(notes),
+        cache_key=key,
+        model_facts=replace(
+            prepared.facts,
+            closures=tuple(
+                c
+                for c in prepared.facts.closures
+                if plant.HasBodyNamed(c.body_a, instance) and plant.HasBodyNamed(c.body_b, instance)
+            ),
+        ),
     )
-
-

@@ -71,8 +71,20 @@ RESOLVED_JOINT_ATTRIBUTES = ("type", "axis", "range", "pos", "damping", "limited
 #: MuJoCo's actuator elements. In MuJoCo all of them write one shared actuator default per
 #: class (``<default><position kp=.../>`` also sets what a ``<general>`` of that class inherits),
 #: so their defaults are merged under the key ``"actuator"`` by :func:`_resolve_defaults`.
-ACTUATOR_TAGS = frozenset({"general", "motor", "position", "velocity", "intvelocity", "damper",
-                           "cylinder", "muscle", "adhesion", "plugin"})
+ACTUATOR_TAGS = frozenset(
+    {
+        "general",
+        "motor",
+        "position",
+        "velocity",
+        "intvelocity",
+        "damper",
+        "cylinder",
+        "muscle",
+        "adhesion",
+        "plugin",
+    }
+)
 #: Actuators whose ``forcerange`` bounds the force they apply (for effort limits).
 _EFFORT_TAGS = frozenset({"general", "motor", "position", "velocity", "intvelocity"})
 #: The actuators Drake 1.51 makes a joint actuator of (it ignores the others with a warning).
@@ -86,6 +98,7 @@ Defaults = dict[str, dict[str, dict[str, str]]]
 # Default classes
 # ----------------------------------------------------------------------------------------------
 
+
 def _floats(text: str | None, n: int = 0, *, what: str = "") -> list[float]:
     """The numbers of a whitespace-separated attribute, padded with zeros to length ``n``."""
     if text is None:
@@ -93,8 +106,9 @@ def _floats(text: str | None, n: int = 0, *, what: str = "") -> list[float]:
     try:
         values = [float(v) for v in text.split()]
     except ValueError as exc:
-        raise HandModelError(f"MJCF {what or 'attribute'} {text!r} is not a list of numbers; "
-                             "fix the file") from exc
+        raise HandModelError(
+            f"MJCF {what or 'attribute'} {text!r} is not a list of numbers; fix the file"
+        ) from exc
     return values + [0.0] * max(0, n - len(values))
 
 
@@ -114,12 +128,20 @@ def _merge_actuator(tag: str, base: dict[str, str], own: dict[str, str]) -> dict
     if tag in ("position", "intvelocity"):
         kp = float(own["kp"]) if "kp" in own else (gain[0] if "gainprm" in base else 1.0)
         kv = float(own["kv"]) if "kv" in own else -bias[2]
-        merged.update(gaintype="fixed", biastype="affine", gainprm=_format([kp]),
-                      biasprm=_format([0.0, -kp, -kv]))
+        merged.update(
+            gaintype="fixed",
+            biastype="affine",
+            gainprm=_format([kp]),
+            biasprm=_format([0.0, -kp, -kv]),
+        )
     elif tag == "velocity":
         kv = float(own["kv"]) if "kv" in own else (gain[0] if "gainprm" in base else 1.0)
-        merged.update(gaintype="fixed", biastype="affine", gainprm=_format([kv]),
-                      biasprm=_format([0.0, 0.0, -kv]))
+        merged.update(
+            gaintype="fixed",
+            biastype="affine",
+            gainprm=_format([kv]),
+            biasprm=_format([0.0, 0.0, -kv]),
+        )
     elif tag == "motor":
         merged.update(gaintype="fixed", biastype="none", gainprm="1", biasprm="0 0 0")
     for key in ("kp", "kv"):
@@ -149,8 +171,9 @@ def _resolve_defaults(root: ET.Element) -> Defaults:
             if child.tag == "default":
                 children.append(child)
             elif child.tag in ACTUATOR_TAGS:
-                own["actuator"] = _merge_actuator(child.tag, own.get("actuator", {}),
-                                                  dict(child.attrib))
+                own["actuator"] = _merge_actuator(
+                    child.tag, own.get("actuator", {}), dict(child.attrib)
+                )
             else:
                 own.setdefault(child.tag, {}).update(child.attrib)
         if name == "main" and "main" in resolved:
@@ -163,8 +186,9 @@ def _resolve_defaults(root: ET.Element) -> Defaults:
         for child in children:
             child_name = child.get("class")
             if not child_name:
-                raise HandModelError("an MJCF nested <default> has no class attribute; "
-                                     "give it class=\"...\"")
+                raise HandModelError(
+                    'an MJCF nested <default> has no class attribute; give it class="..."'
+                )
             visit(child, child_name, own)
 
     for top in root.findall("default"):
@@ -178,8 +202,10 @@ def _attrs(element: ET.Element, cls: str, tag: str, defaults: Defaults) -> dict[
     overridden by the element's own attributes."""
     name = element.get("class", cls)
     if name not in defaults:
-        raise HandModelError(f"MJCF <{element.tag} {_label(element)}> uses default class "
-                             f"{name!r}, which no <default> defines; fix the class name")
+        raise HandModelError(
+            f"MJCF <{element.tag} {_label(element)}> uses default class "
+            f"{name!r}, which no <default> defines; fix the class name"
+        )
     base = defaults[name].get(tag, {})
     if tag == "actuator":
         return _merge_actuator(element.tag, base, dict(element.attrib))
@@ -197,6 +223,7 @@ def _label(element: ET.Element) -> str:
 # The kinematic tree
 # ----------------------------------------------------------------------------------------------
 
+
 @dataclass
 class _Tree:
     """What the worldbody holds, with each element's default class."""
@@ -206,8 +233,9 @@ class _Tree:
     sites: dict[str, tuple[str, tuple[float, float, float]]]  # site -> (body, pos in body)
 
 
-def _walk(element: ET.Element, cls: str, body: ET.Element | None, moving: bool
-          ) -> Iterator[tuple[ET.Element, str, ET.Element | None, bool]]:
+def _walk(
+    element: ET.Element, cls: str, body: ET.Element | None, moving: bool
+) -> Iterator[tuple[ET.Element, str, ET.Element | None, bool]]:
     """(element, default class, enclosing body, whether that body or an ancestor has a joint)
     for every element below ``element``. A body's or frame's ``childclass`` is the class of
     everything inside it that names none (MuJoCo's rule)."""
@@ -217,8 +245,9 @@ def _walk(element: ET.Element, cls: str, body: ET.Element | None, moving: bool
         yield child, cls, body, moving
         if child.tag in ("body", "frame", "replicate"):
             child_body = child if child.tag == "body" else body
-            child_moving = moving or (child.tag == "body" and any(
-                c.tag in ("joint", "freejoint") for c in child))
+            child_moving = moving or (
+                child.tag == "body" and any(c.tag in ("joint", "freejoint") for c in child)
+            )
             yield from _walk(child, child.get("childclass", cls), child_body, child_moving)
 
 
@@ -228,8 +257,9 @@ def _is_true(value: str | None, default: bool) -> bool:
     return value.strip().lower() == "true"
 
 
-def _limit(attrs: dict[str, str], range_key: str, limited_key: str, autolimits: bool
-           ) -> float | None:
+def _limit(
+    attrs: dict[str, str], range_key: str, limited_key: str, autolimits: bool
+) -> float | None:
     """max(|lo|, |hi|) of a MuJoCo range when it is in force (its ``*limited`` flag true, or
     "auto" with compiler ``autolimits`` and the range given); None when unlimited."""
     if range_key not in attrs:
@@ -243,6 +273,7 @@ def _limit(attrs: dict[str, str], range_key: str, limited_key: str, autolimits: 
 # ----------------------------------------------------------------------------------------------
 # The patcher
 # ----------------------------------------------------------------------------------------------
+
 
 def patch_mjcf(root: ET.Element, path: Path) -> tuple[bool, ModelFacts]:
     """Patch the MJCF tree `root` (of file `path`) in place; return (changed, facts).
@@ -258,8 +289,9 @@ def patch_mjcf(root: ET.Element, path: Path) -> tuple[bool, ModelFacts]:
     body, site or tendon it does not define (MuJoCo would reject it too).
     """
     if root.tag != "mujoco":
-        raise HandModelError(f"{path} is not an MJCF file: its root element is <{root.tag}>, "
-                             "not <mujoco>")
+        raise HandModelError(
+            f"{path} is not an MJCF file: its root element is <{root.tag}>, not <mujoco>"
+        )
     notes: list[str] = []
     defaults = _resolve_defaults(root)
     compiler = root.find("compiler")
@@ -267,8 +299,10 @@ def patch_mjcf(root: ET.Element, path: Path) -> tuple[bool, ModelFacts]:
     degrees = (compiler.get("angle", "degree") if compiler is not None else "degree") == "degree"
     inertia_from_geoms = compiler is None or compiler.get("inertiafromgeom", "auto") != "false"
     if root.find(".//include") is not None:
-        notes.append(f"{path.name} uses <include>, which drake_grasp does not follow: defaults, "
-                     "bodies and actuators in included files are not patched")
+        notes.append(
+            f"{path.name} uses <include>, which drake_grasp does not follow: defaults, "
+            "bodies and actuators in included files are not patched"
+        )
 
     worldbody = root.find("worldbody")
     tree = _Tree({}, set(), {})
@@ -287,8 +321,9 @@ def patch_mjcf(root: ET.Element, path: Path) -> tuple[bool, ModelFacts]:
 
     couplings: dict[str, JointCoupling] = {}
     closures: list[LoopClosure] = []
-    changed |= _convert_equalities(root, defaults, tree, degrees, set(direct), driven,
-                                   couplings, closures, notes)
+    changed |= _convert_equalities(
+        root, defaults, tree, degrees, set(direct), driven, couplings, closures, notes
+    )
 
     efforts: dict[str, list[float | None]] = {}
     gains: dict[str, tuple[float, float]] = {}
@@ -298,12 +333,14 @@ def patch_mjcf(root: ET.Element, path: Path) -> tuple[bool, ModelFacts]:
             if a.tag in _EFFORT_TAGS:
                 limit = _limit(a.attrs, "forcerange", "forcelimited", autolimits)
                 efforts.setdefault(a.target, []).append(
-                    None if limit is None else abs(a.gear) * limit)
+                    None if limit is None else abs(a.gear) * limit
+                )
             if a.gains is not None:
                 gains.setdefault(a.target, a.gains)
         else:
-            _tendon_actuator(a, tendons, tree, autolimits, couplings, efforts, gains,
-                             tendon_actuated, notes)
+            _tendon_actuator(
+                a, tendons, tree, autolimits, couplings, efforts, gains, tendon_actuated, notes
+            )
 
     effort_limits: dict[str, float] = {}
     for joint, attrs in tree.joints.items():
@@ -324,12 +361,17 @@ def patch_mjcf(root: ET.Element, path: Path) -> tuple[bool, ModelFacts]:
                 changed |= joint.attrib.pop(key, None) is not None
     for follower in couplings:
         if follower in direct:
-            notes.append(f"MJCF joint {follower!r} is coupled to another joint but also has an "
-                         "actuator of its own; it is treated as a follower")
+            notes.append(
+                f"MJCF joint {follower!r} is coupled to another joint but also has an "
+                "actuator of its own; it is treated as a follower"
+            )
     facts = ModelFacts(
         effort_limits=effort_limits,
-        actuated_joints=tuple(dict.fromkeys(
-            a.target for a in actuators if a.kind == "joint" and a.tag in DRAKE_ACTUATOR_TAGS)),
+        actuated_joints=tuple(
+            dict.fromkeys(
+                a.target for a in actuators if a.kind == "joint" and a.tag in DRAKE_ACTUATOR_TAGS
+            )
+        ),
         tendon_actuated=tuple(dict.fromkeys(tendon_actuated)),
         controller_gains=gains,
         couplings=tuple(couplings.values()),
@@ -358,13 +400,20 @@ def _read_springs(tree: _Tree, degrees: bool, notes: list[str]) -> tuple[JointSp
             reference = math.radians(reference)
         springs.append(JointSpring(joint, stiffness, reference, "mjcf stiffness"))
     if unsupported:
-        notes.append(f"MJCF joints {unsupported} have a stiffness on a free or ball joint: "
-                     "ignored (no scalar spring)")
+        notes.append(
+            f"MJCF joints {unsupported} have a stiffness on a free or ball joint: "
+            "ignored (no scalar spring)"
+        )
     return tuple(springs)
 
 
-def _patch_tree(worldbody: ET.Element, defaults: Defaults, tree: _Tree,
-                inertia_from_geoms: bool, notes: list[str]) -> bool:
+def _patch_tree(
+    worldbody: ET.Element,
+    defaults: Defaults,
+    tree: _Tree,
+    inertia_from_geoms: bool,
+    notes: list[str],
+) -> bool:
     """Write resolved joint attributes, give massless moving bodies a tiny inertia and record
     joints, bodies and sites in ``tree``."""
     changed = False
@@ -375,8 +424,7 @@ def _patch_tree(worldbody: ET.Element, defaults: Defaults, tree: _Tree,
         tag = element.tag
         if tag == "body":
             tree.bodies.add(element.get("name", ""))
-            moving_bodies[element] = moving or any(
-                c.tag in ("joint", "freejoint") for c in element)
+            moving_bodies[element] = moving or any(c.tag in ("joint", "freejoint") for c in element)
             body_geoms.setdefault(element, [])
         elif tag == "joint":
             attrs = _attrs(element, cls, "joint", defaults)
@@ -391,11 +439,12 @@ def _patch_tree(worldbody: ET.Element, defaults: Defaults, tree: _Tree,
             body_geoms.setdefault(body, []).append(_attrs(element, cls, "geom", defaults))
         elif tag == "site" and body is not None and element.get("name"):
             pos = _floats(_attrs(element, cls, "site", defaults).get("pos"), 3, what="site pos")
-            tree.sites[element.get("name", "")] = (body.get("name", ""),
-                                                   (pos[0], pos[1], pos[2]))
+            tree.sites[element.get("name", "")] = (body.get("name", ""), (pos[0], pos[1], pos[2]))
     if explicit_axes:
-        notes.append(f"MJCF: wrote the default-class axis explicitly on {explicit_axes} joint(s) "
-                     "(Drake drops an axis inherited through a class without <joint> defaults)")
+        notes.append(
+            f"MJCF: wrote the default-class axis explicitly on {explicit_axes} joint(s) "
+            "(Drake drops an axis inherited through a class without <joint> defaults)"
+        )
 
     for body, geoms in body_geoms.items():
         name = body.get("name", "<unnamed>")
@@ -407,15 +456,23 @@ def _patch_tree(worldbody: ET.Element, defaults: Defaults, tree: _Tree,
                 inertial.set("mass", repr(TINY_MASS))
                 inertial.attrib.pop("fullinertia", None)
                 inertial.set("diaginertia", " ".join([repr(TINY_INERTIA)] * 3))
-                notes.append(f"MJCF body {name!r} has a zero-mass inertial (Drake would abort): "
-                             f"patched to {TINY_MASS * 1e3:g} g")
+                notes.append(
+                    f"MJCF body {name!r} has a zero-mass inertial (Drake would abort): "
+                    f"patched to {TINY_MASS * 1e3:g} g"
+                )
                 changed = True
             continue
         massless = not inertia_from_geoms or all(_geom_massless(g) for g in geoms)
         if massless and moving_bodies.get(body, False):
-            ET.SubElement(body, "inertial", {
-                "pos": "0 0 0", "mass": repr(TINY_MASS),
-                "diaginertia": " ".join([repr(TINY_INERTIA)] * 3)})
+            ET.SubElement(
+                body,
+                "inertial",
+                {
+                    "pos": "0 0 0",
+                    "mass": repr(TINY_MASS),
+                    "diaginertia": " ".join([repr(TINY_INERTIA)] * 3),
+                },
+            )
             notes.append(f"MJCF body {name!r} moves but has no mass: gave it {TINY_MASS * 1e3:g} g")
             changed = True
     return changed
@@ -440,14 +497,17 @@ def _patch_mesh_names(root: ET.Element, notes: list[str]) -> bool:
                 mesh.set("name", PurePosixPath(file.replace("\\", "/")).stem)
                 named += 1
     if named:
-        notes.append(f"MJCF: named {named} mesh(es) after their files explicitly, so geoms "
-                     "keep finding them when a mesh file is converted")
+        notes.append(
+            f"MJCF: named {named} mesh(es) after their files explicitly, so geoms "
+            "keep finding them when a mesh file is converted"
+        )
     return named > 0
 
 
 # ----------------------------------------------------------------------------------------------
 # Actuators, tendons and equalities
 # ----------------------------------------------------------------------------------------------
+
 
 @dataclass
 class _Actuator:
@@ -470,9 +530,11 @@ def _read_actuators(root: ET.Element, defaults: Defaults, tree: _Tree) -> list[_
             joint = attrs.get("joint") or attrs.get("jointinparent")
             if joint:
                 if joint not in tree.joints:
-                    raise HandModelError(f"MJCF actuator <{element.tag} {_label(element)}> "
-                                         f"drives joint {joint!r}, which the file does not "
-                                         "define; fix the joint name")
+                    raise HandModelError(
+                        f"MJCF actuator <{element.tag} {_label(element)}> "
+                        f"drives joint {joint!r}, which the file does not "
+                        "define; fix the joint name"
+                    )
                 kind, target = "joint", joint
             elif attrs.get("tendon"):
                 kind, target = "tendon", attrs["tendon"]
@@ -481,8 +543,9 @@ def _read_actuators(root: ET.Element, defaults: Defaults, tree: _Tree) -> list[_
             gains = None
             gain = _floats(attrs.get("gainprm"), 3, what="gainprm")
             bias = _floats(attrs.get("biasprm"), 3, what="biasprm")
-            if element.tag == "position" or (element.tag == "general"
-                                             and attrs.get("biastype") == "affine"):
+            if element.tag == "position" or (
+                element.tag == "general" and attrs.get("biastype") == "affine"
+            ):
                 # A general affine actuator is kp*(s*ctrl) - kp*q - kd*qdot: the gain s
                 # only scales the set point, so the servo's gains are the bias terms.
                 gains = (-bias[1], -bias[2]) if element.tag == "general" else (gain[0], -bias[2])
@@ -503,18 +566,26 @@ def _read_tendons(root: ET.Element, tree: _Tree) -> dict[str, list[tuple[str, fl
                 for item in element.findall("joint"):
                     joint = item.get("joint", "")
                     if joint not in tree.joints:
-                        raise HandModelError(f"MJCF tendon {element.get('name')!r} uses joint "
-                                             f"{joint!r}, which the file does not define")
+                        raise HandModelError(
+                            f"MJCF tendon {element.get('name')!r} uses joint "
+                            f"{joint!r}, which the file does not define"
+                        )
                     entries.append((joint, _floats(item.get("coef"), 1, what="coef")[0]))
             tendons[element.get("name", "")] = entries
     return tendons
 
 
-def _tendon_actuator(a: _Actuator, tendons: dict[str, list[tuple[str, float]]], tree: _Tree,
-                     autolimits: bool, couplings: dict[str, JointCoupling],
-                     efforts: dict[str, list[float | None]],
-                     gains: dict[str, tuple[float, float]], tendon_actuated: list[str],
-                     notes: list[str]) -> None:
+def _tendon_actuator(
+    a: _Actuator,
+    tendons: dict[str, list[tuple[str, float]]],
+    tree: _Tree,
+    autolimits: bool,
+    couplings: dict[str, JointCoupling],
+    efforts: dict[str, list[float | None]],
+    gains: dict[str, tuple[float, float]],
+    tendon_actuated: list[str],
+    notes: list[str],
+) -> None:
     """Model an actuated fixed tendon of one or two joints as an actuator on its leader joint
     (and a coupling of the other joint, unless an equality already ties them).
 
@@ -525,12 +596,16 @@ def _tendon_actuator(a: _Actuator, tendons: dict[str, list[tuple[str, float]]], 
     with gains ``(k^2 kp, k^2 kd)``, ``k = c_l + m c_f`` (see the module docstring).
     """
     if a.target not in tendons:
-        raise HandModelError(f"MJCF actuator <{a.tag} tendon=\"{a.target}\"> drives a tendon "
-                             "the file does not define; fix the tendon name")
+        raise HandModelError(
+            f'MJCF actuator <{a.tag} tendon="{a.target}"> drives a tendon '
+            "the file does not define; fix the tendon name"
+        )
     entries = tendons[a.target]
     if not 1 <= len(entries) <= 2:
-        notes.append(f"MJCF actuator on tendon {a.target!r} ignored: only fixed tendons of one "
-                     "or two joints are modelled (their joints stay uncoupled)")
+        notes.append(
+            f"MJCF actuator on tendon {a.target!r} ignored: only fixed tendons of one "
+            "or two joints are modelled (their joints stay uncoupled)"
+        )
         return
     (leader, c_l), *rest = entries
     m, c_f, follower = 0.0, 0.0, None
@@ -543,24 +618,28 @@ def _tendon_actuator(a: _Actuator, tendons: dict[str, list[tuple[str, float]]], 
             follower, c_f, m = leader, c_l, couplings[leader].multiplier
             leader, c_l = other, c_other
         elif other in couplings or c_other == 0.0:
-            notes.append(f"MJCF tendon {a.target!r}: joint {other!r} is already coupled "
-                         "otherwise (or has coef 0); only the leader is actuated")
+            notes.append(
+                f"MJCF tendon {a.target!r}: joint {other!r} is already coupled "
+                "otherwise (or has coef 0); only the leader is actuated"
+            )
         else:
             # Equal shares of the tendon length: c_f q_f = c_l q_l.
             follower, c_f, m = other, c_other, c_l / c_other
-            couplings[follower] = JointCoupling(follower, leader, m, 0.0,
-                                                f"mjcf tendon {a.target}")
+            couplings[follower] = JointCoupling(follower, leader, m, 0.0, f"mjcf tendon {a.target}")
     tendon_actuated.append(leader)
     k = c_l + m * c_f
-    force = _limit(a.attrs, "forcerange", "forcelimited", autolimits) if a.tag in _EFFORT_TAGS \
-        else None
+    force = (
+        _limit(a.attrs, "forcerange", "forcelimited", autolimits) if a.tag in _EFFORT_TAGS else None
+    )
     force = None if force is None else abs(a.gear) * force
 
     def clamped(joint: str, coef: float) -> float | None:
-        joint_limit = _limit(tree.joints[joint], "actuatorfrcrange", "actuatorfrclimited",
-                             autolimits)
-        limits = [v for v in (None if force is None else abs(coef) * force, joint_limit)
-                  if v is not None]
+        joint_limit = _limit(
+            tree.joints[joint], "actuatorfrcrange", "actuatorfrclimited", autolimits
+        )
+        limits = [
+            v for v in (None if force is None else abs(coef) * force, joint_limit) if v is not None
+        ]
         return math.copysign(min(limits), coef) if limits else None
 
     tau_l = clamped(leader, c_l)
@@ -573,9 +652,17 @@ def _tendon_actuator(a: _Actuator, tendons: dict[str, list[tuple[str, float]]], 
         gains.setdefault(leader, (k * k * a.gains[0], k * k * a.gains[1]))
 
 
-def _convert_equalities(root: ET.Element, defaults: Defaults, tree: _Tree, degrees: bool,
-                        direct: set[str], driven: set[str], couplings: dict[str, JointCoupling],
-                        closures: list[LoopClosure], notes: list[str]) -> bool:
+def _convert_equalities(
+    root: ET.Element,
+    defaults: Defaults,
+    tree: _Tree,
+    degrees: bool,
+    direct: set[str],
+    driven: set[str],
+    couplings: dict[str, JointCoupling],
+    closures: list[LoopClosure],
+    notes: list[str],
+) -> bool:
     """Turn ``<equality><joint>`` into couplings and ``<connect>`` into loop closures, and
     remove them (and inactive ones, which Drake would add as active) from the tree."""
     changed = False
@@ -585,8 +672,10 @@ def _convert_equalities(root: ET.Element, defaults: Defaults, tree: _Tree, degre
                 continue
             attrs = _attrs(element, "main", "equality", defaults)
             if element.tag == "weld":
-                notes.append(f"MJCF <weld {_label(element)}> equality is not supported yet; "
-                             "it is left to Drake's parser")
+                notes.append(
+                    f"MJCF <weld {_label(element)}> equality is not supported yet; "
+                    "it is left to Drake's parser"
+                )
                 continue
             if element.tag not in ("joint", "connect"):
                 notes.append(f"MJCF <equality><{element.tag}> is not supported; ignored")
@@ -594,14 +683,18 @@ def _convert_equalities(root: ET.Element, defaults: Defaults, tree: _Tree, degre
             section.remove(element)
             changed = True
             if not _is_true(attrs.get("active"), True):
-                notes.append(f"MJCF inactive <equality><{element.tag} {_label(element)}> "
-                             "removed (drake_grasp has no inactive constraints)")
+                notes.append(
+                    f"MJCF inactive <equality><{element.tag} {_label(element)}> "
+                    "removed (drake_grasp has no inactive constraints)"
+                )
                 continue
             if element.tag == "joint":
                 coupling = _joint_equality(attrs, tree, degrees, direct, driven, notes)
                 if coupling.follower in couplings:
-                    notes.append(f"MJCF joint {coupling.follower!r} is coupled twice; the "
-                                 "second <equality><joint> is ignored")
+                    notes.append(
+                        f"MJCF joint {coupling.follower!r} is coupled twice; the "
+                        "second <equality><joint> is ignored"
+                    )
                 else:
                     couplings[coupling.follower] = coupling
             else:
@@ -609,8 +702,14 @@ def _convert_equalities(root: ET.Element, defaults: Defaults, tree: _Tree, degre
     return changed
 
 
-def _joint_equality(attrs: dict[str, str], tree: _Tree, degrees: bool, direct: set[str],
-                    driven: set[str], notes: list[str]) -> JointCoupling:
+def _joint_equality(
+    attrs: dict[str, str],
+    tree: _Tree,
+    degrees: bool,
+    direct: set[str],
+    driven: set[str],
+    notes: list[str],
+) -> JointCoupling:
     """The coupling of ``<equality><joint>``: MuJoCo's ``q1 - ref1 = poly(q2 - ref2)``,
     linearised at ``q2 = ref2`` (slope ``c1``), so ``q1 = c1 q2 + (ref1 + c0 - c1 ref2)``.
     Without joint2, joint1 is held at ``ref1 + c0``: leader ``""`` with multiplier 0. When
@@ -619,8 +718,10 @@ def _joint_equality(attrs: dict[str, str], tree: _Tree, degrees: bool, direct: s
     joint1, joint2 = attrs.get("joint1", ""), attrs.get("joint2", "")
     for joint in (joint1, joint2):
         if joint and joint not in tree.joints:
-            raise HandModelError(f"MJCF <equality><joint> uses joint {joint!r}, which the file "
-                                 "does not define; fix the joint name")
+            raise HandModelError(
+                f"MJCF <equality><joint> uses joint {joint!r}, which the file "
+                "does not define; fix the joint name"
+            )
     if not joint1:
         raise HandModelError("an MJCF <equality><joint> has no joint1; fix the file")
     c = _floats(attrs.get("polycoef", "0 1 0 0 0"), 5, what="polycoef")
@@ -633,13 +734,16 @@ def _joint_equality(attrs: dict[str, str], tree: _Tree, degrees: bool, direct: s
     if not joint2:
         return JointCoupling(joint1, "", 0.0, ref(joint1) + c[0], "mjcf equality")
     if any(v != 0.0 for v in c[2:]):
-        notes.append(f"MJCF <equality><joint joint1={joint1!r} joint2={joint2!r}> has a "
-                     "nonlinear polycoef; linearised at the reference posture")
+        notes.append(
+            f"MJCF <equality><joint joint1={joint1!r} joint2={joint2!r}> has a "
+            "nonlinear polycoef; linearised at the reference posture"
+        )
     multiplier = c[1]
     offset = ref(joint1) + c[0] - c[1] * ref(joint2)
     if joint1 in driven and joint2 not in direct and multiplier != 0.0:
-        return JointCoupling(joint2, joint1, 1.0 / multiplier, -offset / multiplier,
-                             "mjcf equality")
+        return JointCoupling(
+            joint2, joint1, 1.0 / multiplier, -offset / multiplier, "mjcf equality"
+        )
     return JointCoupling(joint1, joint2, multiplier, offset, "mjcf equality")
 
 
@@ -650,15 +754,20 @@ def _connect(attrs: dict[str, str], tree: _Tree) -> LoopClosure:
         site1, site2 = attrs["site1"], attrs.get("site2", "")
         for site in (site1, site2):
             if site not in tree.sites:
-                raise HandModelError(f"MJCF <equality><connect> uses site {site!r}, which the "
-                                     "file does not define (or it has no name)")
+                raise HandModelError(
+                    f"MJCF <equality><connect> uses site {site!r}, which the "
+                    "file does not define (or it has no name)"
+                )
         body_a, p = tree.sites[site1]
         return LoopClosure(body_a, tree.sites[site2][0], p, "mjcf connect")
     body1, body2 = attrs.get("body1", ""), attrs.get("body2", "world")
     for body in (body1, body2):
         if body != "world" and body not in tree.bodies:
-            raise HandModelError(f"MJCF <equality><connect> uses body {body!r}, which the "
-                                 "file does not define; fix the body name")
+            raise HandModelError(
+                f"MJCF <equality><connect> uses body {body!r}, which the "
+                "file does not define; fix the body name"
+            )
     anchor = np.asarray(_floats(attrs.get("anchor"), 3, what="anchor")[:3], dtype=float)
-    return LoopClosure(body1, body2, (float(anchor[0]), float(anchor[1]), float(anchor[2])),
-                       "mjcf connect")
+    return LoopClosure(
+        body1, body2, (float(anchor[0]), float(anchor[1]), float(anchor[2])), "mjcf connect"
+    )

@@ -33,7 +33,7 @@ class PreparedModel:
 
 
 def model_format(path: Path) -> str:
-    """"sdf", "urdf" or "mjcf" from the file suffix (HandModelError otherwise)."""
+    """ "sdf", "urdf" or "mjcf" from the file suffix (HandModelError otherwise)."""
     fmt = _SUFFIX_FORMAT.get(path.suffix.lower())
     if fmt is None:
         raise HandModelError(
@@ -137,7 +137,7 @@ def _mesh_base(root: ET.Element, path: Path, fmt: str) -> Path:
 
 def _mesh_file(element: ET.Element, attr: str | None) -> str:
     name = (element.get(attr) if attr else element.text or "").strip()
-    return name[len("file://"):] if name.startswith("file://") else name
+    return name[len("file://") :] if name.startswith("file://") else name
 
 
 def _set_mesh_file(element: ET.Element, attr: str | None, value: str) -> None:
@@ -176,8 +176,10 @@ def _patch_meshes(root: ET.Element, path: Path, fmt: str, notes: list[str]) -> b
                 "trimesh (trimesh.load(file).export('mesh.obj')), and refer to the .obj"
             )
     if converted:
-        notes.append(f"converted {converted} STL/PLY mesh(es) to OBJ (Drake reads only OBJ, "
-                     "glTF and VTK meshes)")
+        notes.append(
+            f"converted {converted} STL/PLY mesh(es) to OBJ (Drake reads only OBJ, "
+            "glTF and VTK meshes)"
+        )
     return converted > 0
 
 
@@ -219,5 +221,3 @@ def _convert_mesh(mesh_path: Path, model: Path) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(out, mesh.export(file_type="obj"))  # unique temporary file, then a rename
     return out
-
-

@@ -12,12 +12,19 @@ import numpy as np
 
 from ..errors import HandModelError
 
-OVERRIDE_KEYS = {"palm", "thumb", "fingers", "ignore_bodies", "names", "palm_normal",
-                 "forward_axis", "tips"}
+OVERRIDE_KEYS = {
+    "palm",
+    "thumb",
+    "fingers",
+    "ignore_bodies",
+    "names",
+    "palm_normal",
+    "forward_axis",
+    "tips",
+}
 
 
-def read_overrides(model: Path, overrides: dict | str | os.PathLike | None
-                    ) -> tuple[dict, str]:
+def read_overrides(model: Path, overrides: dict | str | os.PathLike | None) -> tuple[dict, str]:
     if overrides is None:
         side = model.with_suffix(".hand.toml")
         if not side.exists():
@@ -33,12 +40,14 @@ def read_overrides(model: Path, overrides: dict | str | os.PathLike | None
     elif isinstance(overrides, dict):
         data, source = dict(overrides), "dict"
     else:
-        raise HandModelError(f"overrides must be a dict or a TOML file path, got "
-                             f"{type(overrides).__name__}")
+        raise HandModelError(
+            f"overrides must be a dict or a TOML file path, got {type(overrides).__name__}"
+        )
     unknown = set(data) - OVERRIDE_KEYS
     if unknown:
-        raise HandModelError(f"unknown hand override key(s) {sorted(unknown)}; valid keys: "
-                             f"{sorted(OVERRIDE_KEYS)}")
+        raise HandModelError(
+            f"unknown hand override key(s) {sorted(unknown)}; valid keys: {sorted(OVERRIDE_KEYS)}"
+        )
     return data, source
 
 
@@ -47,7 +56,3 @@ def unit_vector(v: Any, what: str) -> np.ndarray:
     if a.shape != (3,) or not np.isfinite(a).all() or np.linalg.norm(a) < 1e-9:
         raise HandModelError(f"override {what} must be a non-zero 3-vector, got {v!r}")
     return a / np.linalg.norm(a)
-
-
-
-

@@ -26,9 +26,15 @@ DEFAULT_EFFORT_LIMIT = 0.5
 ADDED_ACTUATOR_PREFIX = "drake_grasp_actuator_"
 
 
-def add_hand_to_plant(plant: Any, parse_path: Path, facts: ModelFacts | None = None, *,
-                      model_path: Path | None = None, model_name: str | None = None,
-                      notes: list[str] | None = None) -> Any:
+def add_hand_to_plant(
+    plant: Any,
+    parse_path: Path,
+    facts: ModelFacts | None = None,
+    *,
+    model_path: Path | None = None,
+    model_name: str | None = None,
+    notes: list[str] | None = None,
+) -> Any:
     """Parse a (prepared) hand model into ``plant`` (not finalized), make its root body free
     with a :data:`FLOATING_BASE_JOINT` quaternion floating joint and apply the model's
     ``facts`` (:func:`apply_model_facts`). Returns the model instance; what was done is
@@ -48,8 +54,7 @@ def add_hand_to_plant(plant: Any, parse_path: Path, facts: ModelFacts | None = N
     except Exception as exc:  # Drake raises RuntimeError/ValueError with its message
         message = str(exc).strip().splitlines()
         raise HandModelError(
-            f"Drake could not parse the hand model {parse_path}: "
-            f"{' '.join(message)[:800]}"
+            f"Drake could not parse the hand model {parse_path}: {' '.join(message)[:800]}"
         ) from exc
     if not instances:
         raise HandModelError(f"{parse_path} defines no model")
@@ -87,8 +92,9 @@ def add_hand_to_plant(plant: Any, parse_path: Path, facts: ModelFacts | None = N
         )
     if roots:
         root = roots[0]
-        plant.AddJoint(QuaternionFloatingJoint(FLOATING_BASE_JOINT, world.body_frame(),
-                                               root.body_frame()))
+        plant.AddJoint(
+            QuaternionFloatingJoint(FLOATING_BASE_JOINT, world.body_frame(), root.body_frame())
+        )
     added = apply_model_facts(plant, instance, facts or ModelFacts())
     if notes is not None:
         notes.extend(added)
@@ -99,8 +105,13 @@ def hand_joints(plant: Any, instance: Any) -> list[Any]:
     """The hand's movable joints (not the floating base), in position order (in joint-index
     order before the plant is finalized)."""
     joints = [plant.get_joint(i) for i in plant.GetJointIndices(instance)]
-    joints = [j for j in joints if j.num_positions() > 0 and j.name() != FLOATING_BASE_JOINT
-              and j.parent_body().index() != plant.world_body().index()]
+    joints = [
+        j
+        for j in joints
+        if j.num_positions() > 0
+        and j.name() != FLOATING_BASE_JOINT
+        and j.parent_body().index() != plant.world_body().index()
+    ]
     if not plant.is_finalized():
         return joints
     return sorted(joints, key=lambda j: j.position_start())
@@ -128,11 +139,14 @@ def _add_springs(plant: Any, joints: dict[str, Any], springs: tuple) -> list[str
         added.append(f"{spring.joint} k={spring.stiffness:g} at {spring.reference:g}")
     notes = []
     if added:
-        notes.append(f"joint springs from the model ({springs[0].source}; Drake's parser "
-                     "ignores them) added: " + ", ".join(added))
+        notes.append(
+            f"joint springs from the model ({springs[0].source}; Drake's parser "
+            "ignores them) added: " + ", ".join(added)
+        )
     if ignored:
-        notes.append(f"joint springs on {ignored} ignored: not a revolute or prismatic joint "
-                     "of the hand")
+        notes.append(
+            f"joint springs on {ignored} ignored: not a revolute or prismatic joint of the hand"
+        )
     return notes
 
 
@@ -160,29 +174,38 @@ def apply_model_facts(plant: Any, instance: Any, facts: ModelFacts) -> list[str]
     followers = set()
     for c in facts.couplings:
         if c.follower not in joints or (c.leader and c.leader not in joints):
-            notes.append(f"coupling {c.follower} = {c.multiplier:g} {c.leader or '1'} + "
-                         f"{c.offset:g} ({c.source}) names a joint the model does not have: "
-                         "ignored")
+            notes.append(
+                f"coupling {c.follower} = {c.multiplier:g} {c.leader or '1'} + "
+                f"{c.offset:g} ({c.source}) names a joint the model does not have: "
+                "ignored"
+            )
             continue
         if not c.leader:
-            notes.append(f"joint {c.follower} is fixed at {c.offset:g} by {c.source}: not "
-                         "supported, the joint stays free")
+            notes.append(
+                f"joint {c.follower} is fixed at {c.offset:g} by {c.source}: not "
+                "supported, the joint stays free"
+            )
             continue
-        plant.AddCouplerConstraint(joints[c.follower], joints[c.leader], c.multiplier,
-                                   c.offset)
+        plant.AddCouplerConstraint(joints[c.follower], joints[c.leader], c.multiplier, c.offset)
         followers.add(c.follower)
     for closure in facts.closures:
-        if not (plant.HasBodyNamed(closure.body_a, instance)
-                and plant.HasBodyNamed(closure.body_b, instance)):
-            notes.append(f"loop closure {closure.body_a} - {closure.body_b} ({closure.source}) "
-                         "is not between two bodies of the hand: ignored")
+        if not (
+            plant.HasBodyNamed(closure.body_a, instance)
+            and plant.HasBodyNamed(closure.body_b, instance)
+        ):
+            notes.append(
+                f"loop closure {closure.body_a} - {closure.body_b} ({closure.source}) "
+                "is not between two bodies of the hand: ignored"
+            )
             continue
         body_a = plant.GetBodyByName(closure.body_a, instance)
         body_b = plant.GetBodyByName(closure.body_b, instance)
         plant.AddBallConstraint(body_a, np.asarray(closure.p_AP, float), body_b)
     if facts.closures:
-        notes.append(f"{len(facts.closures)} loop closure(s) ({facts.closures[0].source}) "
-                     "become ball constraints")
+        notes.append(
+            f"{len(facts.closures)} loop closure(s) ({facts.closures[0].source}) "
+            "become ball constraints"
+        )
     notes.extend(_add_springs(plant, joints, facts.springs))
     existing = {}
     for index in plant.GetJointActuatorIndices():
@@ -193,8 +216,11 @@ def apply_model_facts(plant: Any, instance: Any, facts: ModelFacts) -> list[str]
     # URDF transmissions) means the others to be passive (a linkage's joints, a spring link);
     # a model that actuates none (most hand URDFs) is read as fully actuated.
     file_actuated = set(facts.actuated_joints or ()) | set(facts.tendon_actuated)
-    passive = [n for n in joints if file_actuated and n not in file_actuated
-               and n not in existing and n not in followers]
+    passive = [
+        n
+        for n in joints
+        if file_actuated and n not in file_actuated and n not in existing and n not in followers
+    ]
     added, defaulted, fixed = [], [], []
     for name, joint in joints.items():
         if name in passive:
@@ -217,18 +243,23 @@ def apply_model_facts(plant: Any, instance: Any, facts: ModelFacts) -> list[str]
             kp, kd = facts.controller_gains[name]
             actuator.set_controller_gains(PdControllerGains(p=float(kp), d=float(kd)))
     if added:
-        notes.append(f"the model actuates {len(existing)} of its {len(joints)} joints: added "
-                     f"actuators to {len(added)} independent joint(s) with the model's effort "
-                     "limits" + (f" ({len(followers)} coupled joint(s) follow)" if followers
-                                 else ""))
+        notes.append(
+            f"the model actuates {len(existing)} of its {len(joints)} joints: added "
+            f"actuators to {len(added)} independent joint(s) with the model's effort "
+            "limits" + (f" ({len(followers)} coupled joint(s) follow)" if followers else "")
+        )
     if passive:
         notes.append(f"joints the model does not actuate stay passive: {passive}")
     if defaulted:
-        notes.append(f"no effort limit in the model for {defaulted}: used the default "
-                     f"{DEFAULT_EFFORT_LIMIT} (N m or N)")
+        notes.append(
+            f"no effort limit in the model for {defaulted}: used the default "
+            f"{DEFAULT_EFFORT_LIMIT} (N m or N)"
+        )
     if fixed:
-        notes.append("effort limits taken from the model's force ranges (Drake read the "
-                     "control range): " + ", ".join(fixed))
+        notes.append(
+            "effort limits taken from the model's force ranges (Drake read the "
+            "control range): " + ", ".join(fixed)
+        )
     return notes
 
 
@@ -246,8 +277,9 @@ class ParsedHand:
     notes: list[str]
 
 
-def parse_for_analysis(parse_path: Path, facts: ModelFacts | None = None,
-                       model_path: Path | None = None) -> ParsedHand:
+def parse_for_analysis(
+    parse_path: Path, facts: ModelFacts | None = None, model_path: Path | None = None
+) -> ParsedHand:
     """The hand alone in a continuous plant (finalized), with a context, for the analysis."""
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
@@ -259,12 +291,20 @@ def parse_for_analysis(parse_path: Path, facts: ModelFacts | None = None,
     plant.Finalize()
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
-    return ParsedHand(plant, scene_graph, diagram, context,
-                      plant.GetMyMutableContextFromRoot(context), instance, notes)
+    return ParsedHand(
+        plant,
+        scene_graph,
+        diagram,
+        context,
+        plant.GetMyMutableContextFromRoot(context),
+        instance,
+        notes,
+    )
 
 
-def apply_collision_filters(plant: Any, scene_graph: Any, instance: Any,
-                            pairs: tuple[tuple[str, str], ...]) -> None:
+def apply_collision_filters(
+    plant: Any, scene_graph: Any, instance: Any, pairs: tuple[tuple[str, str], ...]
+) -> None:
     """Exclude collisions between the bodies of each pair (names in ``instance``)."""
     from pydrake.geometry import CollisionFilterDeclaration
 
@@ -279,10 +319,11 @@ def apply_collision_filters(plant: Any, scene_graph: Any, instance: Any,
 # The analysis
 # ----------------------------------------------------------------------------------------------
 
+
 @dataclass
 class KinematicTree:
-    parent: dict[str, str]                # body -> parent body (hand bodies only)
-    joint: dict[str, Any]                 # body -> its inboard joint
+    parent: dict[str, str]  # body -> parent body (hand bodies only)
+    joint: dict[str, Any]  # body -> its inboard joint
     children: dict[str, list[str]]
     has_collision: dict[str, bool]
     root: str
@@ -316,6 +357,9 @@ def path_to_root(tree: KinematicTree, body: str) -> list[str]:
 
 def is_movable(tree: KinematicTree, body: str) -> bool:
     j = tree.joint.get(body)
-    return j is not None and j.num_positions() > 0 and j.name() != FLOATING_BASE_JOINT \
+    return (
+        j is not None
+        and j.num_positions() > 0
+        and j.name() != FLOATING_BASE_JOINT
         and body in tree.parent
-
+    )

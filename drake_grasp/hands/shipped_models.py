@@ -168,8 +168,9 @@ def _balanced(fingers: tuple[FingerSpec, ...], name: str) -> tuple[FingerSpec, .
     return tuple(replace(f, tilt=tilt) if f.name == name else f for f in fingers)
 
 
-def _human_finger(name: str, y: float, lengths: tuple[float, float, float], tilt: float = 0.0,
-                  scale: float = 1.0) -> FingerSpec:
+def _human_finger(
+    name: str, y: float, lengths: tuple[float, float, float], tilt: float = 0.0, scale: float = 1.0
+) -> FingerSpec:
     return FingerSpec(
         name=name,
         base=(0.0, y, 0.090 * scale),
@@ -200,16 +201,19 @@ def _human_thumb(y: float = 0.026, scale: float = 1.0) -> FingerSpec:
 HUMAN_HAND = HandSpec(
     name="human_hand",
     description="Anthropomorphic right hand of adult human size: thumb and four fingers, 20 "
-                "revolute joints.",
+    "revolute joints.",
     palm_size=(0.030, 0.088, 0.090),
     palm_mass=0.25,
-    fingers=_balanced((
-        _human_thumb(),
-        _human_finger("index", 0.033, (0.045, 0.025, 0.020), _HUMAN_SPLAY),
-        _human_finger("middle", 0.011, (0.050, 0.030, 0.022)),
-        _human_finger("ring", -0.011, (0.047, 0.028, 0.021), -_HUMAN_SPLAY / 2),
-        _human_finger("little", -0.033, (0.037, 0.020, 0.019), -_HUMAN_SPLAY),
-    ), "middle"),
+    fingers=_balanced(
+        (
+            _human_thumb(),
+            _human_finger("index", 0.033, (0.045, 0.025, 0.020), _HUMAN_SPLAY),
+            _human_finger("middle", 0.011, (0.050, 0.030, 0.022)),
+            _human_finger("ring", -0.011, (0.047, 0.028, 0.021), -_HUMAN_SPLAY / 2),
+            _human_finger("little", -0.033, (0.037, 0.020, 0.019), -_HUMAN_SPLAY),
+        ),
+        "middle",
+    ),
 )
 
 _ALLEGRO_LIMITS = ((-0.47, 0.47), (0.0, 1.61), (0.0, 1.709), (0.0, 1.618))
@@ -241,7 +245,7 @@ def _allegro_finger(name: str, y: float, tilt: float = 0.0, z: float = 0.089) ->
 FOUR_FINGER_HAND = HandSpec(
     name="four_finger_hand",
     description="Four-finger right hand of Allegro size (thumb and three fingers, 16 revolute "
-                "joints, 12 mm fingertip spheres); an original design, not the Allegro model.",
+    "joints, 12 mm fingertip spheres); an original design, not the Allegro model.",
     palm_size=(0.0408, 0.113, 0.105),
     palm_mass=0.40,
     fingers=(
@@ -269,21 +273,23 @@ FOUR_FINGER_HAND = HandSpec(
 THREE_FINGER_HAND = HandSpec(
     name="three_finger_hand",
     description="Three-finger right hand of human size (thumb, index and middle finger, 12 "
-                "revolute joints).",
+    "revolute joints).",
     palm_size=(0.030, 0.066, 0.090),
     palm_center_y=0.010,
     palm_mass=0.20,
-    fingers=_balanced((
-        _human_thumb(y=0.026),
-        _human_finger("index", 0.028, (0.045, 0.025, 0.020), _HUMAN_SPLAY),
-        _human_finger("middle", 0.002, (0.050, 0.030, 0.022)),
-    ), "middle"),
+    fingers=_balanced(
+        (
+            _human_thumb(y=0.026),
+            _human_finger("index", 0.028, (0.045, 0.025, 0.020), _HUMAN_SPLAY),
+            _human_finger("middle", 0.002, (0.050, 0.030, 0.022)),
+        ),
+        "middle",
+    ),
 )
 
 TWO_FINGER_PINCH = HandSpec(
     name="two_finger_pinch",
-    description="Two-finger pinch hand of human size (thumb and index finger, 8 revolute "
-                "joints).",
+    description="Two-finger pinch hand of human size (thumb and index finger, 8 revolute joints).",
     palm_size=(0.030, 0.050, 0.090),
     palm_center_y=0.012,
     palm_mass=0.15,
@@ -295,8 +301,7 @@ TWO_FINGER_PINCH = HandSpec(
 
 #: Every shipped hand, by file stem.
 SHIPPED_HANDS: dict[str, HandSpec] = {
-    spec.name: spec for spec in (HUMAN_HAND, FOUR_FINGER_HAND, THREE_FINGER_HAND,
-                                 TWO_FINGER_PINCH)
+    spec.name: spec for spec in (HUMAN_HAND, FOUR_FINGER_HAND, THREE_FINGER_HAND, TWO_FINGER_PINCH)
 }
 #: The hand whose URDF and MJCF copies are written to tests/data.
 TEST_FORMAT_HAND = THREE_FINGER_HAND
@@ -314,8 +319,15 @@ def _finger_links(finger: FingerSpec, gain_angle: float) -> list[LinkSpec]:
 
     def joint(i: int, suffix: str, axis: tuple[float, float, float]) -> JointSpec:
         lo, hi = finger.limits[i]
-        return JointSpec(f"{f}_{suffix}", axis, round(lo, 6), round(hi, 6), finger.efforts[i],
-                         finger.damping, *gains[i])
+        return JointSpec(
+            f"{f}_{suffix}",
+            axis,
+            round(lo, 6),
+            round(hi, 6),
+            finger.efforts[i],
+            finger.damping,
+            *gains[i],
+        )
 
     tip_z = round(lengths[2] - finger.tip_radius, 6)
     x_axis, y_axis = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)
@@ -337,18 +349,42 @@ def _finger_links(finger: FingerSpec, gain_angle: float) -> list[LinkSpec]:
         rpy = (-finger.tilt, 0.0, 0.0)
     links = [
         LinkSpec(f"{f}_{names[0]}", "palm", finger.base, rpy, joint(0, suffixes[0], axes[0])),
-        LinkSpec(f"{f}_{names[1]}", f"{f}_{names[0]}", (0.0, 0.0, finger.knuckle_length),
-                 (0.0, 0.0, 0.0), joint(1, suffixes[1], axes[1]), lengths[0], radii[0]),
-        LinkSpec(f"{f}_{names[2]}", f"{f}_{names[1]}", (0.0, 0.0, lengths[0]), (0.0, 0.0, 0.0),
-                 joint(2, suffixes[2], axes[2]), lengths[1], radii[1]),
-        LinkSpec(f"{f}_{names[3]}", f"{f}_{names[2]}", (0.0, 0.0, lengths[1]), (0.0, 0.0, 0.0),
-                 joint(3, suffixes[3], axes[3]), tip_z, radii[2], finger.tip_radius, tip_z),
+        LinkSpec(
+            f"{f}_{names[1]}",
+            f"{f}_{names[0]}",
+            (0.0, 0.0, finger.knuckle_length),
+            (0.0, 0.0, 0.0),
+            joint(1, suffixes[1], axes[1]),
+            lengths[0],
+            radii[0],
+        ),
+        LinkSpec(
+            f"{f}_{names[2]}",
+            f"{f}_{names[1]}",
+            (0.0, 0.0, lengths[0]),
+            (0.0, 0.0, 0.0),
+            joint(2, suffixes[2], axes[2]),
+            lengths[1],
+            radii[1],
+        ),
+        LinkSpec(
+            f"{f}_{names[3]}",
+            f"{f}_{names[2]}",
+            (0.0, 0.0, lengths[1]),
+            (0.0, 0.0, 0.0),
+            joint(3, suffixes[3], axes[3]),
+            tip_z,
+            radii[2],
+            finger.tip_radius,
+            tip_z,
+        ),
     ]
     return links
 
 
-def _capsule_inertia(length: float, radius: float) -> tuple[float, tuple[float, float, float],
-                                                              tuple[float, float, float]]:
+def _capsule_inertia(
+    length: float, radius: float
+) -> tuple[float, tuple[float, float, float], tuple[float, float, float]]:
     """Mass, centre of mass and principal moments of a solid capsule segment from z=0 to z=length
     (approximated as a cylinder of length + radius), or of a small knuckle when length is 0."""
     if length <= 0.0:
@@ -364,19 +400,27 @@ def _capsule_inertia(length: float, radius: float) -> tuple[float, tuple[float, 
 
 def _box_inertia(mass: float, size: tuple[float, float, float]) -> tuple[float, float, float]:
     x, y, z = size
-    return (mass * (y * y + z * z) / 12.0, mass * (x * x + z * z) / 12.0,
-            mass * (x * x + y * y) / 12.0)
+    return (
+        mass * (y * y + z * z) / 12.0,
+        mass * (x * x + z * z) / 12.0,
+        mass * (x * x + y * y) / 12.0,
+    )
 
 
-def _link_mass(link: LinkSpec) -> tuple[float, tuple[float, float, float],
-                                        tuple[float, float, float]]:
+def _link_mass(
+    link: LinkSpec,
+) -> tuple[float, tuple[float, float, float], tuple[float, float, float]]:
     mass, com, moments = _capsule_inertia(link.length, link.radius)
     if link.tip_radius > 0:
         tip_mass = TISSUE_DENSITY * 4.0 / 3.0 * math.pi * link.tip_radius**3
         total = mass + tip_mass
         com_z = (mass * com[2] + tip_mass * link.tip_z) / total
-        ixx = (moments[0] + mass * (com[2] - com_z) ** 2
-               + 0.4 * tip_mass * link.tip_radius**2 + tip_mass * (link.tip_z - com_z) ** 2)
+        ixx = (
+            moments[0]
+            + mass * (com[2] - com_z) ** 2
+            + 0.4 * tip_mass * link.tip_radius**2
+            + tip_mass * (link.tip_z - com_z) ** 2
+        )
         izz = moments[2] + 0.4 * tip_mass * link.tip_radius**2
         return total, (0.0, 0.0, com_z), (ixx, ixx, izz)
     return mass, com, moments
@@ -400,8 +444,10 @@ def palm_face_center(spec: HandSpec) -> tuple[float, float, float]:
 # SDFormat
 # ----------------------------------------------------------------------------------------------
 
-def _sdf_inertial(mass: float, com: tuple[float, float, float],
-                  moments: tuple[float, float, float], indent: str) -> list[str]:
+
+def _sdf_inertial(
+    mass: float, com: tuple[float, float, float], moments: tuple[float, float, float], indent: str
+) -> list[str]:
     return [
         f"{indent}<inertial>",
         f"{indent}  <pose>{_v(com)} 0 0 0</pose>",
@@ -415,10 +461,14 @@ def _sdf_inertial(mass: float, com: tuple[float, float, float],
     ]
 
 
-def _sdf_geometry(kind: str, name: str, pose: tuple[float, ...], shape: str, color: str,
-                  indent: str) -> list[str]:
-    lines = [f'{indent}<{kind} name="{name}">', f"{indent}  <pose>{_v(pose)}</pose>",
-             f"{indent}  <geometry>{shape}</geometry>"]
+def _sdf_geometry(
+    kind: str, name: str, pose: tuple[float, ...], shape: str, color: str, indent: str
+) -> list[str]:
+    lines = [
+        f'{indent}<{kind} name="{name}">',
+        f"{indent}  <pose>{_v(pose)}</pose>",
+        f"{indent}  <geometry>{shape}</geometry>",
+    ]
     if kind == "visual":
         lines.append(f"{indent}  <material><diffuse>{color}</diffuse></material>")
     lines.append(f"{indent}</{kind}>")
@@ -451,19 +501,21 @@ def to_sdf(spec: HandSpec) -> str:
         out.append(f'      <pose relative_to="{link.parent}">{_v(link.xyz)} {_v(link.rpy)}</pose>')
         out += _sdf_inertial(*_link_mass(link), "      ")
         if link.length > 0:
-            capsule = (f"<capsule><radius>{_f(link.radius)}</radius>"
-                       f"<length>{_f(link.length)}</length></capsule>")
+            capsule = (
+                f"<capsule><radius>{_f(link.radius)}</radius>"
+                f"<length>{_f(link.length)}</length></capsule>"
+            )
             pose = (0, 0, link.length / 2.0, 0, 0, 0)
-            out += _sdf_geometry("collision", f"{link.name}_collision", pose, capsule, "",
-                                 "      ")
+            out += _sdf_geometry("collision", f"{link.name}_collision", pose, capsule, "", "      ")
             out += _sdf_geometry("visual", f"{link.name}_visual", pose, capsule, _SKIN, "      ")
         if link.tip_radius > 0:
             finger = link.name.rsplit("_", 1)[0]
             sphere = f"<sphere><radius>{_f(link.tip_radius)}</radius></sphere>"
             pose = (0, 0, link.tip_z, 0, 0, 0)
             out += _sdf_geometry("collision", f"{finger}_fingertip", pose, sphere, "", "      ")
-            out += _sdf_geometry("visual", f"{finger}_fingertip_visual", pose, sphere, _TIP,
-                                 "      ")
+            out += _sdf_geometry(
+                "visual", f"{finger}_fingertip_visual", pose, sphere, _TIP, "      "
+            )
         out.append("    </link>")
         j = link.joint
         out += [
@@ -481,8 +533,11 @@ def to_sdf(spec: HandSpec) -> str:
         ]
         if link.tip_radius > 0:
             finger = link.name.rsplit("_", 1)[0]
-            out += [f'    <frame name="{finger}_tip" attached_to="{link.name}">',
-                    f"      <pose>0 0 {_f(link.tip_z)} 0 0 0</pose>", "    </frame>"]
+            out += [
+                f'    <frame name="{finger}_tip" attached_to="{link.name}">',
+                f"      <pose>0 0 {_f(link.tip_z)} 0 0 0</pose>",
+                "    </frame>",
+            ]
     out += ["  </model>", "</sdf>", ""]
     return "\n".join(out)
 
@@ -491,23 +546,31 @@ def to_sdf(spec: HandSpec) -> str:
 # URDF and MJCF copies (tests/data), same kinematics and geometry
 # ----------------------------------------------------------------------------------------------
 
+
 def to_urdf(spec: HandSpec) -> str:
     """The URDF text of a generated hand (Drake's URDF parser reads ``<capsule>``)."""
-    out = ['<?xml version="1.0"?>',
-           "<!-- Generated by drake_grasp/hands/shipped_models.py (URDF copy of a shipped"
-           " hand). -->",
-           f'<robot name="{spec.name}" xmlns:drake="http://drake.mit.edu">']
+    out = [
+        '<?xml version="1.0"?>',
+        "<!-- Generated by drake_grasp/hands/shipped_models.py (URDF copy of a shipped hand). -->",
+        f'<robot name="{spec.name}" xmlns:drake="http://drake.mit.edu">',
+    ]
 
     def inertial(mass: float, com: tuple[float, ...], moments: tuple[float, ...]) -> list[str]:
-        return ["    <inertial>", f'      <origin xyz="{_v(com)}" rpy="0 0 0"/>',
-                f'      <mass value="{_f(mass)}"/>',
-                f'      <inertia ixx="{_f(moments[0])}" iyy="{_f(moments[1])}" '
-                f'izz="{_f(moments[2])}" ixy="0" ixz="0" iyz="0"/>', "    </inertial>"]
+        return [
+            "    <inertial>",
+            f'      <origin xyz="{_v(com)}" rpy="0 0 0"/>',
+            f'      <mass value="{_f(mass)}"/>',
+            f'      <inertia ixx="{_f(moments[0])}" iyy="{_f(moments[1])}" '
+            f'izz="{_f(moments[2])}" ixy="0" ixz="0" iyz="0"/>',
+            "    </inertial>",
+        ]
 
-    def geometry(kind: str, name: str, xyz: tuple[float, ...], shape: str, color: str
-                 ) -> list[str]:
-        lines = [f'    <{kind} name="{name}">', f'      <origin xyz="{_v(xyz)}" rpy="0 0 0"/>',
-                 f"      <geometry>{shape}</geometry>"]
+    def geometry(kind: str, name: str, xyz: tuple[float, ...], shape: str, color: str) -> list[str]:
+        lines = [
+            f'    <{kind} name="{name}">',
+            f'      <origin xyz="{_v(xyz)}" rpy="0 0 0"/>',
+            f"      <geometry>{shape}</geometry>",
+        ]
         if kind == "visual":
             lines.append(f'      <material name="{name}_color"><color rgba="{color}"/></material>')
         lines.append(f"    </{kind}>")
@@ -526,21 +589,25 @@ def to_urdf(spec: HandSpec) -> str:
         out += inertial(*_link_mass(link))
         if link.length > 0:
             capsule = f'<capsule radius="{_f(link.radius)}" length="{_f(link.length)}"/>'
-            out += geometry("collision", f"{link.name}_collision", (0, 0, link.length / 2),
-                            capsule, "")
-            out += geometry("visual", f"{link.name}_visual", (0, 0, link.length / 2), capsule,
-                            _SKIN)
+            out += geometry(
+                "collision", f"{link.name}_collision", (0, 0, link.length / 2), capsule, ""
+            )
+            out += geometry(
+                "visual", f"{link.name}_visual", (0, 0, link.length / 2), capsule, _SKIN
+            )
         if link.tip_radius > 0:
             finger = link.name.rsplit("_", 1)[0]
             sphere = f'<sphere radius="{_f(link.tip_radius)}"/>'
             out += geometry("collision", f"{finger}_fingertip", (0, 0, link.tip_z), sphere, "")
-            out += geometry("visual", f"{finger}_fingertip_visual", (0, 0, link.tip_z), sphere,
-                            _TIP)
+            out += geometry(
+                "visual", f"{finger}_fingertip_visual", (0, 0, link.tip_z), sphere, _TIP
+            )
         out.append("  </link>")
         j = link.joint
         out += [
             f'  <joint name="{j.name}" type="revolute">',
-            f'    <parent link="{link.parent}"/>', f'    <child link="{link.name}"/>',
+            f'    <parent link="{link.parent}"/>',
+            f'    <child link="{link.name}"/>',
             f'    <origin xyz="{_v(link.xyz)}" rpy="{_v(link.rpy)}"/>',
             f'    <axis xyz="{_v(j.axis)}"/>',
             f'    <limit lower="{_f(j.lower)}" upper="{_f(j.upper)}" effort="{_f(j.effort)}" '
@@ -560,10 +627,20 @@ def to_urdf(spec: HandSpec) -> str:
 
 def _quat_from_rpy(rpy: tuple[float, float, float]) -> tuple[float, float, float, float]:
     r, p, y = (a / 2.0 for a in rpy)
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), \
-        math.sin(y)
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
 
 
 def to_mjcf(spec: HandSpec) -> str:
@@ -573,34 +650,46 @@ def to_mjcf(spec: HandSpec) -> str:
         children.setdefault(link.parent, []).append(link)
     size = spec.palm_size
     centre = (0.0, spec.palm_center_y, size[2] / 2.0)
-    out = ["<!-- Generated by drake_grasp/hands/shipped_models.py (MJCF copy of a shipped"
-           " hand). -->",
-           f'<mujoco model="{spec.name}">', '  <compiler angle="radian"/>', "  <worldbody>",
-           '    <body name="palm" pos="0 0 0">',
-           f'      <inertial pos="{_v(centre)}" mass="{_f(spec.palm_mass)}" '
-           f'diaginertia="{_v(_box_inertia(spec.palm_mass, size))}"/>',
-           f'      <geom name="palm_collision" type="box" pos="{_v(centre)}" '
-           f'size="{_v(tuple(s / 2 for s in size))}" rgba="{_PALM}"/>']
+    out = [
+        "<!-- Generated by drake_grasp/hands/shipped_models.py (MJCF copy of a shipped hand). -->",
+        f'<mujoco model="{spec.name}">',
+        '  <compiler angle="radian"/>',
+        "  <worldbody>",
+        '    <body name="palm" pos="0 0 0">',
+        f'      <inertial pos="{_v(centre)}" mass="{_f(spec.palm_mass)}" '
+        f'diaginertia="{_v(_box_inertia(spec.palm_mass, size))}"/>',
+        f'      <geom name="palm_collision" type="box" pos="{_v(centre)}" '
+        f'size="{_v(tuple(s / 2 for s in size))}" rgba="{_PALM}"/>',
+    ]
 
     def body(link: LinkSpec, indent: str) -> None:
         j = link.joint
         mass, com, moments = _link_mass(link)
-        out.append(f'{indent}<body name="{link.name}" pos="{_v(link.xyz)}" '
-                   f'quat="{_v(_quat_from_rpy(link.rpy))}">')
-        out.append(f'{indent}  <inertial pos="{_v(com)}" mass="{_f(mass)}" '
-                   f'diaginertia="{_v(moments)}"/>')
-        out.append(f'{indent}  <joint name="{j.name}" type="hinge" axis="{_v(j.axis)}" '
-                   f'range="{_f(j.lower)} {_f(j.upper)}" limited="true" '
-                   f'damping="{_f(j.damping)}"/>')
+        out.append(
+            f'{indent}<body name="{link.name}" pos="{_v(link.xyz)}" '
+            f'quat="{_v(_quat_from_rpy(link.rpy))}">'
+        )
+        out.append(
+            f'{indent}  <inertial pos="{_v(com)}" mass="{_f(mass)}" diaginertia="{_v(moments)}"/>'
+        )
+        out.append(
+            f'{indent}  <joint name="{j.name}" type="hinge" axis="{_v(j.axis)}" '
+            f'range="{_f(j.lower)} {_f(j.upper)}" limited="true" '
+            f'damping="{_f(j.damping)}"/>'
+        )
         if link.length > 0:
-            out.append(f'{indent}  <geom name="{link.name}_collision" type="capsule" '
-                       f'fromto="0 0 0 0 0 {_f(link.length)}" size="{_f(link.radius)}" '
-                       f'rgba="{_SKIN}"/>')
+            out.append(
+                f'{indent}  <geom name="{link.name}_collision" type="capsule" '
+                f'fromto="0 0 0 0 0 {_f(link.length)}" size="{_f(link.radius)}" '
+                f'rgba="{_SKIN}"/>'
+            )
         if link.tip_radius > 0:
             finger = link.name.rsplit("_", 1)[0]
-            out.append(f'{indent}  <geom name="{finger}_fingertip" type="sphere" '
-                       f'pos="0 0 {_f(link.tip_z)}" size="{_f(link.tip_radius)}" '
-                       f'rgba="{_TIP}"/>')
+            out.append(
+                f'{indent}  <geom name="{finger}_fingertip" type="sphere" '
+                f'pos="0 0 {_f(link.tip_z)}" size="{_f(link.tip_radius)}" '
+                f'rgba="{_TIP}"/>'
+            )
         for child in children.get(link.name, []):
             body(child, indent + "  ")
         out.append(f"{indent}</body>")
@@ -610,8 +699,10 @@ def to_mjcf(spec: HandSpec) -> str:
     out += ["    </body>", "  </worldbody>", "  <actuator>"]
     for link in spec.links():
         j = link.joint
-        out.append(f'    <motor name="{j.name}" joint="{j.name}" ctrllimited="true" '
-                   f'ctrlrange="{_f(-j.effort)} {_f(j.effort)}"/>')
+        out.append(
+            f'    <motor name="{j.name}" joint="{j.name}" ctrllimited="true" '
+            f'ctrlrange="{_f(-j.effort)} {_f(j.effort)}"/>'
+        )
     out += ["  </actuator>", "</mujoco>", ""]
     return "\n".join(out)
 
@@ -628,8 +719,11 @@ def generated_files() -> dict[Path, str]:
 def main(argv: list[str] | None = None) -> int:
     """Write (or with ``--check`` compare) every generated hand file; returns the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--check", action="store_true",
-                        help="do not write; exit 1 if a committed file differs from the output")
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="do not write; exit 1 if a committed file differs from the output",
+    )
     args = parser.parse_args(argv)
     stale = []
     for path, text in generated_files().items():

@@ -53,35 +53,53 @@ def patch_urdf(root: ET.Element, path: Path) -> tuple[bool, ModelFacts]:
                 zero_effort.append(name)
         mimic = joint.find("mimic")
         if mimic is not None and mimic.get("joint"):
-            couplings.append(JointCoupling(
-                follower=name, leader=mimic.get("joint"),
-                multiplier=float(mimic.get("multiplier", "1")),
-                offset=float(mimic.get("offset", "0")), source="urdf mimic"))
+            couplings.append(
+                JointCoupling(
+                    follower=name,
+                    leader=mimic.get("joint"),
+                    multiplier=float(mimic.get("multiplier", "1")),
+                    offset=float(mimic.get("offset", "0")),
+                    source="urdf mimic",
+                )
+            )
             joint.remove(mimic)
             changed = True
     massless = _give_massless_links_inertia(root)
     if massless:
         changed = True
-        notes.append(f"links without <inertial> (Drake makes them massless, and a massless "
-                     f"moving link makes the simulation's mass matrix singular) got "
-                     f"{TINY_MASS * 1000:g} g: {massless}")
+        notes.append(
+            f"links without <inertial> (Drake makes them massless, and a massless "
+            f"moving link makes the simulation's mass matrix singular) got "
+            f"{TINY_MASS * 1000:g} g: {massless}"
+        )
     transmitted = []
     for transmission in root.findall("transmission"):
         for joint in transmission.findall("joint"):
             if joint.get("name"):
                 transmitted.append(joint.get("name"))
     if not transmitted:
-        notes.append(f"{path.name} has no <transmission> elements (Drake makes no actuators "
-                     "from it): every independent joint gets an actuator")
+        notes.append(
+            f"{path.name} has no <transmission> elements (Drake makes no actuators "
+            "from it): every independent joint gets an actuator"
+        )
     if zero_effort:
-        notes.append(f"joints with a zero or unreadable <limit effort>, read as no limit given: "
-                     f"{zero_effort}")
+        notes.append(
+            f"joints with a zero or unreadable <limit effort>, read as no limit given: "
+            f"{zero_effort}"
+        )
     if couplings:
-        notes.append("mimic joints follow their leaders: "
-                     + ", ".join(f"{c.follower} = {c.multiplier:g} {c.leader} + {c.offset:g}"
-                                 for c in couplings))
-    return changed, ModelFacts(effort_limits=efforts, actuated_joints=tuple(transmitted),
-                               couplings=tuple(couplings), notes=tuple(notes))
+        notes.append(
+            "mimic joints follow their leaders: "
+            + ", ".join(
+                f"{c.follower} = {c.multiplier:g} {c.leader} + {c.offset:g}" for c in couplings
+            )
+        )
+    return changed, ModelFacts(
+        effort_limits=efforts,
+        actuated_joints=tuple(transmitted),
+        couplings=tuple(couplings),
+        notes=tuple(notes),
+    )
 
 
 def _give_massless_links_inertia(root: ET.Element) -> list[str]:
@@ -95,8 +113,17 @@ def _give_massless_links_inertia(root: ET.Element) -> list[str]:
         inertial = ET.SubElement(link, "inertial")
         ET.SubElement(inertial, "origin", {"xyz": "0 0 0", "rpy": "0 0 0"})
         ET.SubElement(inertial, "mass", {"value": f"{TINY_MASS:g}"})
-        ET.SubElement(inertial, "inertia", {
-            "ixx": f"{TINY_INERTIA:g}", "iyy": f"{TINY_INERTIA:g}", "izz": f"{TINY_INERTIA:g}",
-            "ixy": "0", "ixz": "0", "iyz": "0"})
+        ET.SubElement(
+            inertial,
+            "inertia",
+            {
+                "ixx": f"{TINY_INERTIA:g}",
+                "iyy": f"{TINY_INERTIA:g}",
+                "izz": f"{TINY_INERTIA:g}",
+                "ixy": "0",
+                "ixz": "0",
+                "iyz": "0",
+            },
+        )
         named.append(name)
     return named

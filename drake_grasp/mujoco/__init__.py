@@ -38,9 +38,12 @@ __all__ = [
 
 def __getattr__(name: str) -> Any:
     if name == "mujoco_parameters_from_args":  # the command line's, since issue 11
-        warnings.warn("drake_grasp.mujoco.mujoco_parameters_from_args moved to "
-                      "drake_grasp.cli_verify (the command line)", DeprecationWarning,
-                      stacklevel=2)
+        warnings.warn(
+            "drake_grasp.mujoco.mujoco_parameters_from_args moved to "
+            "drake_grasp.cli_verify (the command line)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
         from ..cli_verify import mujoco_parameters_from_args
 
         return mujoco_parameters_from_args

@@ -80,9 +80,13 @@ def _allegro_root_palm() -> np.ndarray:
 
 ALLEGRO = BenchmarkHand(
     name="allegro",
-    joints=(*(f"algr_rh_{f}_{j}" for f in ("if", "mf", "rf")
-              for j in ("axl", "mcp", "pip", "dip")),
-            "algr_rh_th_cmc", "algr_rh_th_axl", "algr_rh_th_mcp", "algr_rh_th_ipl"),
+    joints=(
+        *(f"algr_rh_{f}_{j}" for f in ("if", "mf", "rf") for j in ("axl", "mcp", "pip", "dip")),
+        "algr_rh_th_cmc",
+        "algr_rh_th_axl",
+        "algr_rh_th_mcp",
+        "algr_rh_th_ipl",
+    ),
     X_root_palm=_allegro_root_palm(),
 )
 BENCHMARK_HANDS = (ALLEGRO,)
@@ -97,7 +101,8 @@ def benchmark_hand(hand: HandDescription) -> BenchmarkHand:
     raise InvalidParameterError(
         f"DexGraspBench export supports {[h.name for h in BENCHMARK_HANDS]} (Drake's Allegro "
         f"SDFormat, ../shared/hands/allegro_right/allegro_rh.sdf); {hand.model_path} is not "
-        "one of them")
+        "one of them"
+    )
 
 
 def _quat(R: np.ndarray) -> np.ndarray:
@@ -106,19 +111,20 @@ def _quat(R: np.ndarray) -> np.ndarray:
     return quat(R)
 
 
-def drake_to_benchmark(hand: HandDescription, joints: np.ndarray, X_W_root: np.ndarray
-                       ) -> np.ndarray:
+def drake_to_benchmark(
+    hand: HandDescription, joints: np.ndarray, X_W_root: np.ndarray
+) -> np.ndarray:
     """The benchmark's (7 + nj,) qpos of drake_grasp's hand posture (``hand.joint_names``
     order) with its root body at ``X_W_root``."""
     target = benchmark_hand(hand)
     X_W_broot = np.asarray(X_W_root, float) @ np.linalg.inv(target.X_root_palm)
     by_name = dict(zip(hand.joint_names, np.asarray(joints, float), strict=True))
-    return np.concatenate([X_W_broot[:3, 3], _quat(X_W_broot[:3, :3]),
-                           [by_name[n] for n in target.joints]])
+    return np.concatenate(
+        [X_W_broot[:3, 3], _quat(X_W_broot[:3, :3]), [by_name[n] for n in target.joints]]
+    )
 
 
-def benchmark_to_drake(hand: HandDescription, qpos: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray]:
+def benchmark_to_drake(hand: HandDescription, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The inverse of :func:`drake_to_benchmark`: (joints in ``hand.joint_names`` order,
     X_W_root)."""
     from .model import matrix
@@ -126,8 +132,9 @@ def benchmark_to_drake(hand: HandDescription, qpos: np.ndarray
     target = benchmark_hand(hand)
     qpos = np.asarray(qpos, float)
     if qpos.shape != (7 + len(target.joints),):
-        raise InvalidParameterError(f"a {target.name} qpos has {7 + len(target.joints)} "
-                                    f"numbers, got shape {qpos.shape}")
+        raise InvalidParameterError(
+            f"a {target.name} qpos has {7 + len(target.joints)} numbers, got shape {qpos.shape}"
+        )
     X_W_root = matrix(qpos[:7]) @ target.X_root_palm
     by_name = dict(zip(target.joints, qpos[7:], strict=True))
     return np.array([by_name[n] for n in hand.joint_names]), X_W_root
@@ -140,8 +147,15 @@ def _write_atomic(path: Path, write: Any) -> None:
     tmp.replace(path)
 
 
-def export_dexgraspbench(result: Any, out: str | Path, hand: Any = None, obj: Any = None, *,
-                         closing: str = "planned", tag: str | None = None) -> list[Path]:
+def export_dexgraspbench(
+    result: Any,
+    out: str | Path,
+    hand: Any = None,
+    obj: Any = None,
+    *,
+    closing: str = "planned",
+    tag: str | None = None,
+) -> list[Path]:
     """Write ``result``'s grasps (a :class:`~drake_grasp.planner.PlanResult`) in DexGraspBench's
     input format (module docstring) under ``out``; returns the grasp files. ``closing`` is as
     :func:`drake_grasp.mujoco.closing_configurations`: "planned" (the plan's IK pregrasp and
@@ -165,23 +179,30 @@ def export_dexgraspbench(result: Any, out: str | Path, hand: Any = None, obj: An
     for k, vertices in enumerate(pieces):
         hull = trimesh.convex.convex_hull(np.asarray(vertices, float))
         volume += float(hull.volume)
-        _write_atomic(folder / "urdf" / "meshes" / f"convex_piece_{k}.obj",
-                      lambda p, h=hull: h.export(str(p), file_type="obj"))
+        _write_atomic(
+            folder / "urdf" / "meshes" / f"convex_piece_{k}.obj",
+            lambda p, h=hull: h.export(str(p), file_type="obj"),
+        )
     info = {"mass": float(obj.mass), "density": float(obj.mass) / volume, "scale": 1.0}
-    _write_atomic(folder / "info" / "simplified.json",
-                  lambda p: p.write_text(json.dumps(info, indent=1)))
-    _write_atomic(folder / "mesh" / "simplified.obj",
-                  lambda p: obj.mesh.export(str(p), file_type="obj"))
+    _write_atomic(
+        folder / "info" / "simplified.json", lambda p: p.write_text(json.dumps(info, indent=1))
+    )
+    _write_atomic(
+        folder / "mesh" / "simplified.obj", lambda p: obj.mesh.export(str(p), file_type="obj")
+    )
     tag = tag or f"n{result.n_fingers}_seed{result.seed}"
     files = []
     for k, grasp in enumerate(result.grasps):
         pregrasp, q, squeeze = closing_configurations(grasp, params)
         record = {
-            "obj_path": str(folder), "obj_pose": np.array([0.0, 0, 0, 1, 0, 0, 0]),
-            "obj_scale": 1.0, "grasp_rank": int(grasp.rank),
-            **{f"{stage}_qpos": drake_to_benchmark(hand, joints, grasp.X_W_root)
-               for stage, joints in (("pregrasp", pregrasp), ("grasp", q),
-                                     ("squeeze", squeeze))},
+            "obj_path": str(folder),
+            "obj_pose": np.array([0.0, 0, 0, 1, 0, 0, 0]),
+            "obj_scale": 1.0,
+            "grasp_rank": int(grasp.rank),
+            **{
+                f"{stage}_qpos": drake_to_benchmark(hand, joints, grasp.X_W_root)
+                for stage, joints in (("pregrasp", pregrasp), ("grasp", q), ("squeeze", squeeze))
+            },
         }
         path = out / "graspdata" / name / tag / f"{k}.npy"
         _write_atomic(path, lambda p, r=record: np.save(p, r, allow_pickle=True))
@@ -198,22 +219,28 @@ def load_dexgraspbench(path: str | Path) -> dict:
 # ------------------------------------------------------------------------------------------
 # Command line.
 
+
 def add_export_command(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``drake-grasp export RESULT.json --format dexgraspbench OUT`` to ``subparsers``."""
     parser = subparsers.add_parser(
-        "export", help="write a plan in another tool's input format (DexGraspBench)",
+        "export",
+        help="write a plan in another tool's input format (DexGraspBench)",
         description="Write a PlanResult's grasps in DexGraspBench's input format (the Allegro): "
         "one .npy per grasp under OUT/graspdata/<object>/<plan>/, the object's convex pieces "
-        "and info under OUT/object/<object>/ (see drake_grasp.mujoco.export).")
+        "and info under OUT/object/<object>/ (see drake_grasp.mujoco.export).",
+    )
     parser.add_argument("result", type=Path, help="PlanResult JSON from 'drake-grasp plan'")
     parser.add_argument("out", type=Path, help="output folder")
     parser.add_argument("--format", choices=(FORMAT,), required=True, help="output format")
     parser.add_argument("--hand", type=Path, help="hand model (default: the plan's)")
     parser.add_argument("--object", type=Path, help="object mesh (default: the plan's)")
-    parser.add_argument("--closing", choices=("planned", "approach", "scaled"),
-                        default="planned",
-                        help="the plan's IK pregrasp and squeeze (default), the approach's open "
-                        "posture and the IK squeeze, or 0.9 q / 1.1 q")
+    parser.add_argument(
+        "--closing",
+        choices=("planned", "approach", "scaled"),
+        default="planned",
+        help="the plan's IK pregrasp and squeeze (default), the approach's open "
+        "posture and the IK squeeze, or 0.9 q / 1.1 q",
+    )
     parser.set_defaults(handler=run_export_command)
     return parser
 
@@ -232,6 +259,14 @@ def run_export_command(args: argparse.Namespace) -> int:
     return ExitStatus.OK
 
 
-__all__ = ["ALLEGRO", "BenchmarkHand", "add_export_command", "benchmark_hand",
-           "benchmark_to_drake", "drake_to_benchmark", "export_dexgraspbench",
-           "load_dexgraspbench", "run_export_command"]
+__all__ = [
+    "ALLEGRO",
+    "BenchmarkHand",
+    "add_export_command",
+    "benchmark_hand",
+    "benchmark_to_drake",
+    "drake_to_benchmark",
+    "export_dexgraspbench",
+    "load_dexgraspbench",
+    "run_export_command",
+]

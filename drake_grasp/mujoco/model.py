@@ -76,20 +76,23 @@ def require_mujoco() -> Any:
     except ImportError as error:
         raise MissingDependencyError(
             "the MuJoCo verification needs the 'mujoco' package, which is not installed: "
-            "pip install 'drake_grasp[mujoco]' (or pip install mujoco)") from error
+            "pip install 'drake_grasp[mujoco]' (or pip install mujoco)"
+        ) from error
     return mujoco
 
 
 # ------------------------------------------------------------------------------------------
 # The MJCF twin of an SDFormat hand, converted from Drake's plant.
 
+
 def mjcf_twin(hand: HandDescription) -> Path:
     """An MJCF file with the kinematics, inertias, collision geometry, couplings and collision
     filters of ``hand`` as Drake parses it (module docstring), written atomically to
     ``<cache>/mujoco/<key>/<model>.xml`` once per hand version. Raises HandModelError for what
     MJCF conversion does not support."""
-    key = hashlib.sha1(f"{TWIN_VERSION}:{hand.cache_key}:{hand.model_path}".encode()
-                       ).hexdigest()[:16]
+    key = hashlib.sha1(f"{TWIN_VERSION}:{hand.cache_key}:{hand.model_path}".encode()).hexdigest()[
+        :16
+    ]
     out = cache_dir() / "mujoco" / key / f"{Path(hand.model_path).stem}.xml"
     if out.exists():
         return out
@@ -105,7 +108,8 @@ def _needs_twin(hand: HandDescription, what: str) -> HandModelError:
     return HandModelError(
         f"{hand.model_path}: MuJoCo cannot read SDFormat and drake_grasp cannot convert this "
         f"hand to MJCF ({what}): it needs a URDF or MJCF twin with the same link and joint "
-        "names (pass it as hand_model=..., or --mujoco-hand on the command line)")
+        "names (pass it as hand_model=..., or --mujoco-hand on the command line)"
+    )
 
 
 def _fmt(values: Any) -> str:
@@ -148,14 +152,18 @@ def twin_text(hand: HandDescription) -> str:
         for k, gid in enumerate(plant.GetCollisionGeometriesForBody(body)):
             shape = inspector.GetShape(gid)
             X_BG = inspector.GetPoseInFrame(gid)
-            attrs = {"name": f"{body.name()}_collision_{k}",
-                     "pos": _fmt(X_BG.translation()),
-                     "quat": _fmt(_quat(X_BG.rotation().matrix()))}
+            attrs = {
+                "name": f"{body.name()}_collision_{k}",
+                "pos": _fmt(X_BG.translation()),
+                "quat": _fmt(_quat(X_BG.rotation().matrix())),
+            }
             if isinstance(shape, Sphere):
                 attrs.update(type="sphere", size=_fmt(shape.radius()))
             elif isinstance(shape, Box):
-                attrs.update(type="box", size=_fmt(0.5 * np.array(
-                    [shape.width(), shape.depth(), shape.height()])))
+                attrs.update(
+                    type="box",
+                    size=_fmt(0.5 * np.array([shape.width(), shape.depth(), shape.height()])),
+                )
             elif isinstance(shape, Capsule):
                 attrs.update(type="capsule", size=_fmt([shape.radius(), 0.5 * shape.length()]))
             elif isinstance(shape, Cylinder):
@@ -163,20 +171,22 @@ def twin_text(hand: HandDescription) -> str:
             elif isinstance(shape, Ellipsoid):
                 attrs.update(type="ellipsoid", size=_fmt([shape.a(), shape.b(), shape.c()]))
             elif isinstance(shape, (Mesh, Convex)):
-                path = Path(shape.source().path()) if hasattr(shape, "source") else \
-                    Path(shape.filename())
+                path = (
+                    Path(shape.source().path())
+                    if hasattr(shape, "source")
+                    else Path(shape.filename())
+                )
                 if path.suffix.lower() not in (".obj", ".stl"):
                     raise _needs_twin(hand, f"collision mesh {path.name} is not OBJ or STL")
-                scale = np.asarray(shape.scale3() if hasattr(shape, "scale3")
-                                   else [shape.scale()] * 3, float)
+                scale = np.asarray(
+                    shape.scale3() if hasattr(shape, "scale3") else [shape.scale()] * 3, float
+                )
                 name = f"mesh_{len(meshes)}"
                 meshes[name] = str(path)
-                ET.SubElement(asset, "mesh", name=name, file=str(path.resolve()),
-                              scale=_fmt(scale))
+                ET.SubElement(asset, "mesh", name=name, file=str(path.resolve()), scale=_fmt(scale))
                 attrs.update(type="mesh", mesh=name)
             else:
-                raise _needs_twin(hand, f"collision shape {type(shape).__name__} of "
-                                  f"{body.name()}")
+                raise _needs_twin(hand, f"collision shape {type(shape).__name__} of {body.name()}")
             ET.SubElement(element, "geom", attrs)
 
     def add_inertial(element: ET.Element, body: Any) -> None:
@@ -186,9 +196,15 @@ def twin_text(hand: HandDescription) -> str:
         I_cm = I_Bo - mass * (float(com @ com) * np.eye(3) - np.outer(com, com))
         if not (mass > 0 and np.all(np.linalg.eigvalsh(I_cm) > 0)):
             mass, I_cm = TINY_MASS, TINY_INERTIA * np.eye(3)
-        ET.SubElement(element, "inertial", pos=_fmt(com), mass=f"{mass:.9g}",
-                      fullinertia=_fmt([I_cm[0, 0], I_cm[1, 1], I_cm[2, 2], I_cm[0, 1],
-                                        I_cm[0, 2], I_cm[1, 2]]))
+        ET.SubElement(
+            element,
+            "inertial",
+            pos=_fmt(com),
+            mass=f"{mass:.9g}",
+            fullinertia=_fmt(
+                [I_cm[0, 0], I_cm[1, 1], I_cm[2, 2], I_cm[0, 1], I_cm[0, 2], I_cm[1, 2]]
+            ),
+        )
 
     def add_body(parent: ET.Element, name: str) -> None:
         body = plant.GetBodyByName(name, instance)
@@ -205,19 +221,25 @@ def twin_text(hand: HandDescription) -> str:
                 X_PC = X_PF.multiply(X_CM.inverse()).GetAsMatrix4()
             else:
                 raise _needs_twin(hand, f"joint {joint.name()} is a {kind} joint")
-        element = ET.SubElement(parent, "body", name=name, pos=_fmt(X_PC[:3, 3]),
-                                quat=_fmt(_quat(X_PC[:3, :3])))
+        element = ET.SubElement(
+            parent, "body", name=name, pos=_fmt(X_PC[:3, 3]), quat=_fmt(_quat(X_PC[:3, :3]))
+        )
         add_inertial(element, body)
         if joint is not None and joint.type_name() in ("revolute", "prismatic"):
             X_CM = joint.frame_on_child().GetFixedPoseInBodyFrame()
-            axis_M = joint.revolute_axis() if joint.type_name() == "revolute" else \
-                joint.translation_axis()
+            axis_M = (
+                joint.revolute_axis()
+                if joint.type_name() == "revolute"
+                else joint.translation_axis()
+            )
             lower, upper = joint.position_lower_limits()[0], joint.position_upper_limits()[0]
-            attrs = {"name": joint.name(),
-                     "type": "hinge" if joint.type_name() == "revolute" else "slide",
-                     "pos": _fmt(X_CM.translation()),
-                     "axis": _fmt(X_CM.rotation().matrix() @ np.asarray(axis_M, float)),
-                     "damping": f"{float(joint.default_damping_vector()[0]):.9g}"}
+            attrs = {
+                "name": joint.name(),
+                "type": "hinge" if joint.type_name() == "revolute" else "slide",
+                "pos": _fmt(X_CM.translation()),
+                "axis": _fmt(X_CM.rotation().matrix() @ np.asarray(axis_M, float)),
+                "damping": f"{float(joint.default_damping_vector()[0]):.9g}",
+            }
             if np.isfinite(lower) and np.isfinite(upper):
                 attrs.update(range=_fmt([lower, upper]), limited="true")
             ET.SubElement(element, "joint", attrs)
@@ -238,8 +260,13 @@ def twin_text(hand: HandDescription) -> str:
             ET.SubElement(contact, "exclude", body1=a, body2=b)
     equality = ET.SubElement(root, "equality")
     for c in hand.couplings:
-        ET.SubElement(equality, "joint", joint1=c.follower, joint2=c.leader,
-                      polycoef=_fmt([c.offset, c.multiplier, 0, 0, 0]))
+        ET.SubElement(
+            equality,
+            "joint",
+            joint1=c.follower,
+            joint2=c.leader,
+            polycoef=_fmt([c.offset, c.multiplier, 0, 0, 0]),
+        )
     actuator = ET.SubElement(root, "actuator")
     for index in plant.GetJointActuatorIndices(instance):
         joint = plant.get_joint_actuator(index).joint()
@@ -249,8 +276,10 @@ def twin_text(hand: HandDescription) -> str:
             attrs.update(ctrlrange=_fmt([lower, upper]), ctrllimited="true")
         ET.SubElement(actuator, "position", attrs)
     ET.indent(root)
-    header = (f"<!-- MJCF twin of {hand.model_path}, converted from Drake's plant by "
-              "drake_grasp.mujoco.mjcf_twin: collision geometry only. -->\n")
+    header = (
+        f"<!-- MJCF twin of {hand.model_path}, converted from Drake's plant by "
+        "drake_grasp.mujoco.mjcf_twin: collision geometry only. -->\n"
+    )
     return header + ET.tostring(root, encoding="unicode") + "\n"
 
 
@@ -262,7 +291,7 @@ def filtered_body_pairs(plant: Any, inspector: Any, instance: Any) -> list[tuple
     names = [n for n, g in geoms.items() if g]
     pairs = []
     for i, a in enumerate(names):
-        for b in names[i + 1:]:
+        for b in names[i + 1 :]:
             if all(inspector.CollisionFiltered(ga, gb) for ga in geoms[a] for gb in geoms[b]):
                 pairs.append((a, b))
     return pairs
@@ -270,6 +299,7 @@ def filtered_body_pairs(plant: Any, inspector: Any, instance: Any) -> list[tuple
 
 # ------------------------------------------------------------------------------------------
 # The hand's MuJoCo spec.
+
 
 @dataclass(frozen=True)
 class HandSource:
@@ -280,8 +310,7 @@ class HandSource:
     kind: str
 
 
-def hand_source(hand: HandDescription, hand_model: str | os.PathLike | None = None
-                ) -> HandSource:
+def hand_source(hand: HandDescription, hand_model: str | os.PathLike | None = None) -> HandSource:
     """The model MuJoCo loads for ``hand``: ``hand_model`` when given (a URDF or MJCF twin),
     else the hand's own file (MJCF, URDF), else for SDFormat the converted twin."""
     if hand_model is not None:
@@ -316,8 +345,10 @@ def load_hand_spec(mujoco: Any, hand: HandDescription, source: HandSource) -> An
     try:
         spec = mujoco.MjSpec.from_file(str(source.path))
     except Exception as error:
-        raise HandModelError(f"MuJoCo could not read the hand model {source.path}: "
-                             f"{str(error).strip().splitlines()[0]}") from error
+        raise HandModelError(
+            f"MuJoCo could not read the hand model {source.path}: "
+            f"{str(error).strip().splitlines()[0]}"
+        ) from error
     spec.compiler.fusestatic = False
     _absolute_asset_paths(mujoco, spec, source.path)
     if source.kind == "urdf":
@@ -333,12 +364,14 @@ def _add_servos(mujoco: Any, spec: Any, hand: HandDescription) -> None:
     """A ``<position>`` servo (kp set later) on every independent joint of the hand with the
     joint range as ctrlrange (a URDF has no actuators MuJoCo reads)."""
     joints = {j.name: j for j in spec.joints}
-    for name, free, lower, upper in zip(hand.joint_names, hand.independent_joints,
-                                        hand.joint_lower, hand.joint_upper, strict=True):
+    for name, free, lower, upper in zip(
+        hand.joint_names, hand.independent_joints, hand.joint_lower, hand.joint_upper, strict=True
+    ):
         if not free or name not in joints:
             continue
-        actuator = spec.add_actuator(name=f"{name}_servo", target=name,
-                                     trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        actuator = spec.add_actuator(
+            name=f"{name}_servo", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT
+        )
         actuator.set_to_position(kp=5.0)
         if np.isfinite(lower) and np.isfinite(upper):
             actuator.ctrlrange = [float(lower), float(upper)]
@@ -347,6 +380,7 @@ def _add_servos(mujoco: Any, spec: Any, hand: HandDescription) -> None:
 
 # ------------------------------------------------------------------------------------------
 # The scene.
+
 
 @dataclass
 class Scene:
@@ -388,8 +422,9 @@ class Scene:
     notes: tuple[str, ...] = field(default_factory=tuple)
 
 
-def _set_servo_gains(mujoco: Any, spec: Any, kp: float | None, slide_lever: float,
-                     notes: list[str]) -> None:
+def _set_servo_gains(
+    mujoco: Any, spec: Any, kp: float | None, slide_lever: float, notes: list[str]
+) -> None:
     """Check every hand actuator is a position servo and give the pure ones ``kp`` (N m/rad);
     a servo on a slide joint gets ``kp / slide_lever**2`` N/m, the fingertip stiffness of a
     revolute servo with that lever (**[ours]**: the benchmark's hands have revolute joints
@@ -397,16 +432,17 @@ def _set_servo_gains(mujoco: Any, spec: Any, kp: float | None, slide_lever: floa
     bad, kept = [], []
     slides = {j.name for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_SLIDE}
     for actuator in spec.actuators:
-        position_like = (actuator.gaintype == mujoco.mjtGain.mjGAIN_FIXED
-                         and actuator.biastype == mujoco.mjtBias.mjBIAS_AFFINE
-                         and actuator.biasprm[1] < 0)
+        position_like = (
+            actuator.gaintype == mujoco.mjtGain.mjGAIN_FIXED
+            and actuator.biastype == mujoco.mjtBias.mjBIAS_AFFINE
+            and actuator.biasprm[1] < 0
+        )
         if not position_like:
             bad.append(actuator.name)
             continue
         pure = math.isclose(actuator.gainprm[0], -actuator.biasprm[1], rel_tol=1e-9)
         if kp is not None and pure:
-            on_slide = (actuator.trntype == mujoco.mjtTrn.mjTRN_JOINT
-                        and actuator.target in slides)
+            on_slide = actuator.trntype == mujoco.mjtTrn.mjTRN_JOINT and actuator.target in slides
             gain = float(kp) / slide_lever**2 if on_slide else float(kp)
             actuator.gainprm[0] = gain
             actuator.biasprm[1] = -gain
@@ -415,14 +451,22 @@ def _set_servo_gains(mujoco: Any, spec: Any, kp: float | None, slide_lever: floa
     if bad:
         raise HandModelError(
             "the DexGraspBench protocol drives the hand with position servos; these actuators "
-            f"of the hand model are not: {bad} (give a model with <position> actuators)")
+            f"of the hand model are not: {bad} (give a model with <position> actuators)"
+        )
     if kept:
-        notes.append(f"actuators {kept} are position servos with their own gain scaling: "
-                     "kept the model's gains")
+        notes.append(
+            f"actuators {kept} are position servos with their own gain scaling: "
+            "kept the model's gains"
+        )
 
 
-def build_scene(hand: HandDescription, pieces: tuple[np.ndarray, ...], params: Any,
-                object_mass: float, hand_model: str | os.PathLike | None = None) -> Scene:
+def build_scene(
+    hand: HandDescription,
+    pieces: tuple[np.ndarray, ...],
+    params: Any,
+    object_mass: float,
+    hand_model: str | os.PathLike | None = None,
+) -> Scene:
     """Compile the scene (module docstring) for ``hand`` and an object made of the convex
     ``pieces`` (vertex arrays in the object frame) of ``object_mass`` kg, with the contact,
     solver and actuation settings of ``params`` (:class:`~drake_grasp.mujoco.MujocoParameters`)."""
@@ -448,25 +492,38 @@ def build_scene(hand: HandDescription, pieces: tuple[np.ndarray, ...], params: A
     wrapper = frame.attach_body(child.worldbody, HAND_PREFIX, "")
     wrapper.add_freejoint(name="hand_freejoint")
     scene.worldbody.add_body(name="mocap_body", mocap=True)
-    scene.add_equality(type=mujoco.mjtEq.mjEQ_WELD, name1="mocap_body",
-                       name2=f"{HAND_PREFIX}world", objtype=mujoco.mjtObj.mjOBJ_BODY,
-                       solimp=list(WELD_SOLIMP), data=_weld_data(mujoco))
+    scene.add_equality(
+        type=mujoco.mjtEq.mjEQ_WELD,
+        name1="mocap_body",
+        name2=f"{HAND_PREFIX}world",
+        objtype=mujoco.mjtObj.mjOBJ_BODY,
+        solimp=list(WELD_SOLIMP),
+        data=_weld_data(mujoco),
+    )
 
     body = scene.worldbody.add_body(name="object")
     body.add_freejoint(name="object_freejoint")
     for k, vertices in enumerate(pieces):
-        scene.add_mesh(name=f"object_piece_{k}",
-                       uservert=np.ascontiguousarray(vertices, float).ravel().tolist())
-        body.add_geom(name=f"object_collision_{k}", type=mujoco.mjtGeom.mjGEOM_MESH,
-                      meshname=f"object_piece_{k}", density=1000.0)
+        scene.add_mesh(
+            name=f"object_piece_{k}",
+            uservert=np.ascontiguousarray(vertices, float).ravel().tolist(),
+        )
+        body.add_geom(
+            name=f"object_collision_{k}",
+            type=mujoco.mjtGeom.mjGEOM_MESH,
+            meshname=f"object_piece_{k}",
+            density=1000.0,
+        )
     for geom in scene.geoms:
         geom.friction[:2] = [float(params.friction), float(params.torsional_friction)]
         geom.condim = 4
     try:
         model = scene.compile()
     except Exception as error:
-        raise HandModelError(f"MuJoCo could not compile the scene of {source.path}: "
-                             f"{str(error).strip().splitlines()[0]}") from error
+        raise HandModelError(
+            f"MuJoCo could not compile the scene of {source.path}: "
+            f"{str(error).strip().splitlines()[0]}"
+        ) from error
 
     # The object's mass: uniform density over its pieces (DexGraspBench sets the density that
     # gives its fixed mass). Compiled again with that density, so that every quantity MuJoCo
@@ -488,8 +545,10 @@ def build_scene(hand: HandDescription, pieces: tuple[np.ndarray, ...], params: A
     hand_dofs = np.array([address(n, "v") for n in hand.joint_names], int)
     if np.any(hand_qpos < 0):
         missing = [n for n, a in zip(hand.joint_names, hand_qpos, strict=True) if a < 0]
-        raise HandModelError(f"the MuJoCo model {source.path} has no joints {missing} of the "
-                             "hand Drake parsed: a twin must keep the joint names")
+        raise HandModelError(
+            f"the MuJoCo model {source.path} has no joints {missing} of the "
+            "hand Drake parsed: a twin must keep the joint names"
+        )
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     wrapper_id = model.body(f"{HAND_PREFIX}world").id
@@ -497,35 +556,49 @@ def build_scene(hand: HandDescription, pieces: tuple[np.ndarray, ...], params: A
     try:
         root_id = model.body(root_name).id
     except KeyError as error:
-        raise HandModelError(f"the MuJoCo model {source.path} has no body {hand.root_body!r}, "
-                             "the hand's root in Drake") from error
+        raise HandModelError(
+            f"the MuJoCo model {source.path} has no body {hand.root_body!r}, "
+            "the hand's root in Drake"
+        ) from error
     if hand.root_body not in top:
-        raise HandModelError(f"{source.path}: the hand's root body {hand.root_body!r} is not a "
-                             "top-level body in MuJoCo's reading of the file")
+        raise HandModelError(
+            f"{source.path}: the hand's root body {hand.root_body!r} is not a "
+            "top-level body in MuJoCo's reading of the file"
+        )
     X_wrapper_root = _pose(data, root_id) @ np.linalg.inv(_pose(data, wrapper_id))
     tips = {}
     for finger in hand.fingers:
         try:
             tips[finger.name] = model.body(f"{HAND_PREFIX}{finger.tip_body}").id
         except KeyError as error:
-            raise HandModelError(f"the MuJoCo model {source.path} has no body "
-                                 f"{finger.tip_body!r} (the {finger.name}'s tip)") from error
-    hand_bodies = frozenset(b for b in range(model.nbody)
-                            if _is_descendant(model, b, wrapper_id))
+            raise HandModelError(
+                f"the MuJoCo model {source.path} has no body "
+                f"{finger.tip_body!r} (the {finger.name}'s tip)"
+            ) from error
+    hand_bodies = frozenset(b for b in range(model.nbody) if _is_descendant(model, b, wrapper_id))
     moment = np.zeros((model.nu, model.nv))
-    mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz,
-                            data.moment_rowadr, data.moment_colind)
+    mujoco.mju_sparse2dense(
+        moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr, data.moment_colind
+    )
     gain = model.actuator_gainprm[:, 0]
     scale = np.where(gain > 0, -model.actuator_biasprm[:, 1] / np.where(gain > 0, gain, 1), 1.0)
     ctrl_of_qpos = scale[:, None] * moment[:, hand_dofs]
-    return Scene(model=model, source=source, hand_qpos=hand_qpos, hand_dofs=hand_dofs,
-                 root_qpos=int(model.jnt_qposadr[model.joint("hand_freejoint").id]),
-                 object_qpos=int(model.jnt_qposadr[model.joint("object_freejoint").id]),
-                 object_body=object_body, mocap_id=int(model.body_mocapid[
-                     model.body("mocap_body").id]),
-                 X_wrapper_root=X_wrapper_root, ctrl_of_qpos=ctrl_of_qpos,
-                 hand_bodies=hand_bodies, tip_bodies=tips, object_mass=float(object_mass),
-                 notes=tuple(notes))
+    return Scene(
+        model=model,
+        source=source,
+        hand_qpos=hand_qpos,
+        hand_dofs=hand_dofs,
+        root_qpos=int(model.jnt_qposadr[model.joint("hand_freejoint").id]),
+        object_qpos=int(model.jnt_qposadr[model.joint("object_freejoint").id]),
+        object_body=object_body,
+        mocap_id=int(model.body_mocapid[model.body("mocap_body").id]),
+        X_wrapper_root=X_wrapper_root,
+        ctrl_of_qpos=ctrl_of_qpos,
+        hand_bodies=hand_bodies,
+        tip_bodies=tips,
+        object_mass=float(object_mass),
+        notes=tuple(notes),
+    )
 
 
 def _weld_data(mujoco: Any) -> list[float]:
@@ -560,9 +633,11 @@ def matrix(pose: np.ndarray) -> np.ndarray:
     """MuJoCo's 7 numbers (position, quaternion w x y z) as a 4x4 pose."""
     w, x, y, z = np.asarray(pose[3:7], float) / np.linalg.norm(pose[3:7])
     X = np.eye(4)
-    X[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                 [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                 [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+    X[:3, :3] = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
     X[:3, 3] = pose[:3]
     return X
 
@@ -572,7 +647,7 @@ def set_hand(scene: Scene, data: Any, joints: np.ndarray, X_W_root: np.ndarray) 
     (the free joint and the mocap body both)."""
     X_W_wrapper = np.asarray(X_W_root, float) @ np.linalg.inv(scene.X_wrapper_root)
     p = pose7(X_W_wrapper)
-    data.qpos[scene.root_qpos:scene.root_qpos + 7] = p
+    data.qpos[scene.root_qpos : scene.root_qpos + 7] = p
     data.qpos[scene.hand_qpos] = np.asarray(joints, float)
     data.mocap_pos[scene.mocap_id] = p[:3]
     data.mocap_quat[scene.mocap_id] = p[3:]
@@ -587,6 +662,16 @@ def tip_positions(scene: Scene, data: Any, hand: HandDescription) -> dict[str, n
     return out
 
 
-__all__ = ["HandSource", "MissingDependencyError", "Scene", "build_scene", "hand_source",
-           "load_hand_spec", "mjcf_twin", "require_mujoco", "set_hand", "tip_positions",
-           "twin_text"]
+__all__ = [
+    "HandSource",
+    "MissingDependencyError",
+    "Scene",
+    "build_scene",
+    "hand_source",
+    "load_hand_spec",
+    "mjcf_twin",
+    "require_mujoco",
+    "set_hand",
+    "tip_positions",
+    "twin_text",
+]

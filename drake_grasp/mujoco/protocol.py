@@ -60,8 +60,10 @@ from .model import Scene, build_scene, require_mujoco, set_hand
 #: Where the closing's pregrasp and squeeze come from (:func:`closing_configurations`).
 CLOSINGS = ("planned", "approach", "scaled")
 #: ``VerificationResult.disturbance`` of this protocol's results.
-DISTURBANCE = ("push of force_factor x object mass N at the object's centre of mass along each "
-               "d, gravity off (DexGraspBench), motion measured from the initial pose")
+DISTURBANCE = (
+    "push of force_factor x object mass N at the object's centre of mass along each "
+    "d, gravity off (DexGraspBench), motion measured from the initial pose"
+)
 #: ``VerificationResult.mode`` of this protocol's results.
 MODE = "dexgraspbench"
 #: DexGraspBench's order of the disturbance directions.
@@ -121,13 +123,20 @@ class MujocoParameters:
     squeeze_scale: float = 1.1
 
     def __post_init__(self) -> None:
-        for name in ("time_step", "force_factor", "hold_time", "check_interval", "impratio",
-                     "slide_lever",
-                     "max_start_penetration", "max_translation", "max_rotation_deg"):
+        for name in (
+            "time_step",
+            "force_factor",
+            "hold_time",
+            "check_interval",
+            "impratio",
+            "slide_lever",
+            "max_start_penetration",
+            "max_translation",
+            "max_rotation_deg",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0 and not math.isnan(value)):
-                raise InvalidParameterError(f"MujocoParameters.{name} must be > 0, got "
-                                            f"{value!r}")
+                raise InvalidParameterError(f"MujocoParameters.{name} must be > 0, got {value!r}")
         for name in ("friction", "torsional_friction"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
@@ -138,19 +147,19 @@ class MujocoParameters:
                 raise InvalidParameterError(f"MujocoParameters.{name} must be > 0 or None")
         for name in ("interpolation_steps", "steps_per_set_point", "noslip_iterations"):
             value = getattr(self, name)
-            if not (isinstance(value, int) and value >= (0 if name == "noslip_iterations"
-                                                         else 1)):
-                raise InvalidParameterError(f"MujocoParameters.{name} must be a positive "
-                                            "integer")
+            if not (isinstance(value, int) and value >= (0 if name == "noslip_iterations" else 1)):
+                raise InvalidParameterError(f"MujocoParameters.{name} must be a positive integer")
         if self.check_interval > self.hold_time:
             raise InvalidParameterError("MujocoParameters.check_interval must be <= hold_time")
         bad = [d for d in self.directions if d not in DIRECTIONS]
         if bad or not self.directions:
-            raise InvalidParameterError(f"unknown disturbance directions {bad}; use "
-                                        f"{list(DIRECTIONS)}")
+            raise InvalidParameterError(
+                f"unknown disturbance directions {bad}; use {list(DIRECTIONS)}"
+            )
         if self.closing not in CLOSINGS:
-            raise InvalidParameterError(f"MujocoParameters.closing must be one of {CLOSINGS}, "
-                                        f"got {self.closing!r}")
+            raise InvalidParameterError(
+                f"MujocoParameters.closing must be one of {CLOSINGS}, got {self.closing!r}"
+            )
 
     @classmethod
     def bodex_paper(cls, **changes: Any) -> MujocoParameters:
@@ -184,8 +193,10 @@ class MujocoParameters:
 # ------------------------------------------------------------------------------------------
 # Configurations.
 
-def closing_configurations(grasp: Any, params: MujocoParameters
-                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+
+def closing_configurations(
+    grasp: Any, params: MujocoParameters
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The (pregrasp, grasp, squeeze) hand joints of ``grasp`` for ``params.closing``:
     "planned", the plan's IK pregrasp and squeeze (``ik_pregrasp_joint_positions``,
     ``squeeze_joint_positions``); "approach", the approach's open posture
@@ -206,7 +217,8 @@ def closing_configurations(grasp: Any, params: MujocoParameters
             f"the grasp has no {'approach' if params.closing == 'approach' else 'IK'} "
             "pregrasp or no squeeze posture (a plan made before they were added, or without "
             "an approach): re-plan, or use closing='scaled' (--closing scaled), "
-            "DexGraspBench's 0.9 q / 1.1 q recipe")
+            "DexGraspBench's 0.9 q / 1.1 q recipe"
+        )
     return np.asarray(pregrasp, float), q, np.asarray(squeeze, float)
 
 
@@ -216,16 +228,32 @@ def closing_configurations(grasp: Any, params: MujocoParameters
 _SCENES: dict[tuple, Scene] = {}
 
 
-def scene_for(hand: HandDescription, obj: GraspObject, params: MujocoParameters,
-              hand_model: str | Path | None = None) -> Scene:
+def scene_for(
+    hand: HandDescription,
+    obj: GraspObject,
+    params: MujocoParameters,
+    hand_model: str | Path | None = None,
+) -> Scene:
     """The compiled scene for ``hand`` and ``obj`` (cached: a few per process)."""
     from ..decomposition import convex_pieces
 
     mass = float(params.object_mass if params.object_mass is not None else obj.mass)
-    key = (str(hand.model_path), hand.cache_key, str(hand_model), obj.mesh_hash,
-           obj.mesh.vertices.tobytes() if not obj.mesh_hash else b"", mass, params.time_step,
-           params.friction, params.torsional_friction, params.noslip_iterations,
-           params.impratio, params.gravity, params.hand_kp, params.slide_lever)
+    key = (
+        str(hand.model_path),
+        hand.cache_key,
+        str(hand_model),
+        obj.mesh_hash,
+        obj.mesh.vertices.tobytes() if not obj.mesh_hash else b"",
+        mass,
+        params.time_step,
+        params.friction,
+        params.torsional_friction,
+        params.noslip_iterations,
+        params.impratio,
+        params.gravity,
+        params.hand_kp,
+        params.slide_lever,
+    )
     if key not in _SCENES:
         if len(_SCENES) > 8:
             _SCENES.pop(next(iter(_SCENES)))
@@ -264,7 +292,7 @@ class _Run:
         mj, data, scene = self.mj, self.data, self.scene
         mj.mj_resetData(self.model, data)
         set_hand(scene, data, joints, self.X_W_root)
-        data.qpos[scene.object_qpos:scene.object_qpos + 7] = [0, 0, 0, 1, 0, 0, 0]
+        data.qpos[scene.object_qpos : scene.object_qpos + 7] = [0, 0, 0, 1, 0, 0, 0]
         data.ctrl[:] = self.ctrl(joints)
         mj.mj_forward(self.model, data)
 
@@ -272,7 +300,7 @@ class _Run:
         """Deepest hand-object and hand-hand penetration (m, >= 0) of the detected contacts."""
         hand, obj = self.scene.hand_bodies, self.scene.object_body
         ho = hh = 0.0
-        for c in data.contact[:data.ncon]:
+        for c in data.contact[: data.ncon]:
             a, b = int(self.geom_body[c.geom1]), int(self.geom_body[c.geom2])
             if (a in hand and b == obj) or (b in hand and a == obj):
                 ho = max(ho, -float(c.dist))
@@ -304,13 +332,12 @@ class _Run:
 
     def object_pose(self, data: Any) -> np.ndarray:
         """Quaternion w, x, y, z then position (the Trajectory layout)."""
-        q = data.qpos[self.scene.object_qpos:self.scene.object_qpos + 7]
+        q = data.qpos[self.scene.object_qpos : self.scene.object_qpos + 7]
         return np.concatenate([q[3:7], q[:3]])
 
     def sample(self, data: Any, t: float, record: list) -> None:
         touching, _ = self.finger_contacts(data)
-        record.append((t, self.object_pose(data), data.qpos[self.scene.hand_qpos].copy(),
-                       touching))
+        record.append((t, self.object_pose(data), data.qpos[self.scene.hand_qpos].copy(), touching))
 
     def step(self, data: Any, n: int) -> None:
         for _ in range(n):
@@ -330,11 +357,16 @@ def _motion(pose: np.ndarray) -> tuple[float, float]:
 
 def _trajectory(samples: list, n_fingers: int, nj: int) -> Trajectory:
     if not samples:
-        return Trajectory(np.zeros(0), np.zeros((0, 7)), np.zeros((0, nj)),
-                          np.zeros((0, n_fingers), bool))
+        return Trajectory(
+            np.zeros(0), np.zeros((0, 7)), np.zeros((0, nj)), np.zeros((0, n_fingers), bool)
+        )
     t, poses, joints, touch = zip(*samples, strict=True)
-    return Trajectory(np.array(t), np.array(poses), np.array(joints),
-                      np.array(touch, bool).reshape(len(t), n_fingers))
+    return Trajectory(
+        np.array(t),
+        np.array(poses),
+        np.array(joints),
+        np.array(touch, bool).reshape(len(t), n_fingers),
+    )
 
 
 def _names(names: Sequence[str]) -> str:
@@ -342,9 +374,14 @@ def _names(names: Sequence[str]) -> str:
     return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
 
 
-def verify_mujoco_grasp(hand: HandDescription | str | Path, obj: GraspObject | str | Path,
-                        grasp: Any, params: MujocoParameters | None = None, *,
-                        hand_model: str | Path | None = None) -> VerificationResult:
+def verify_mujoco_grasp(
+    hand: HandDescription | str | Path,
+    obj: GraspObject | str | Path,
+    grasp: Any,
+    params: MujocoParameters | None = None,
+    *,
+    hand_model: str | Path | None = None,
+) -> VerificationResult:
     """Run the DexGraspBench protocol (module docstring) on ``grasp`` (a
     :class:`~drake_grasp.planner.RefinedGrasp`, or anything with ``fingers``,
     ``joint_positions``, ``X_W_root`` and, for ``closing="planned"``,
@@ -364,32 +401,60 @@ def verify_mujoco_grasp(hand: HandDescription | str | Path, obj: GraspObject | s
 
     run.reset(pregrasp)
     start_ho, start_hh = run.penetrations(run.data)
-    common = dict(fingers=run.fingers, joint_names=tuple(hand.joint_names),
-                  X_W_root=run.X_W_root, initial_penetration=start_ho, friction=params.friction,
-                  contact_model="mujoco", grasp_rank=int(getattr(grasp, "rank", -1)),
-                  timed_out=False, force_magnitude=magnitude, squeeze_limit="",
-                  params={"engine": "mujoco", **params.to_dict()}, mode=MODE,
-                  disturbance=DISTURBANCE)
+    common = dict(
+        fingers=run.fingers,
+        joint_names=tuple(hand.joint_names),
+        X_W_root=run.X_W_root,
+        initial_penetration=start_ho,
+        friction=params.friction,
+        contact_model="mujoco",
+        grasp_rank=int(getattr(grasp, "rank", -1)),
+        timed_out=False,
+        force_magnitude=magnitude,
+        squeeze_limit="",
+        params={"engine": "mujoco", **params.to_dict()},
+        mode=MODE,
+        disturbance=DISTURBANCE,
+    )
     if max(start_ho, start_hh) > params.max_start_penetration:
         what = "the object" if start_ho >= start_hh else "another hand link"
-        reason = (f"start check: at the pregrasp the hand is {1000 * max(start_ho, start_hh):.1f}"
-                  f" mm inside {what} (> {1000 * params.max_start_penetration:.0f} mm)")
+        reason = (
+            f"start check: at the pregrasp the hand is {1000 * max(start_ho, start_hh):.1f}"
+            f" mm inside {what} (> {1000 * params.max_start_penetration:.0f} mm)"
+        )
         empty = _trajectory([], n, nj)
 
         def rejected(label: str, force: np.ndarray) -> DirectionResult:
             return DirectionResult(
-                direction=label, force=force, passed=False, translation=math.nan,
-                rotation_deg=math.nan, final_translation=math.nan, lost_contact=(),
-                lost_contact_times=(), no_contact=(), initial_penetration=start_ho,
-                max_penetration=start_ho, reason=reason, trajectory=empty)
+                direction=label,
+                force=force,
+                passed=False,
+                translation=math.nan,
+                rotation_deg=math.nan,
+                final_translation=math.nan,
+                lost_contact=(),
+                lost_contact_times=(),
+                no_contact=(),
+                initial_penetration=start_ho,
+                max_penetration=start_ho,
+                reason=reason,
+                trajectory=empty,
+            )
 
         return VerificationResult(
-            passed=False, reason=reason, settle=rejected("close", np.zeros(3)),
-            directions=tuple(rejected(d, magnitude * np.asarray(DIRECTIONS[d]))
-                             for d in params.directions),
-            max_penetration=start_ho, squeeze_force=0.0, squeeze_forces=np.zeros((n, 3)),
-            seconds=time.perf_counter() - wall0, cpu_seconds=time.process_time() - cpu0,
-            **common)
+            passed=False,
+            reason=reason,
+            settle=rejected("close", np.zeros(3)),
+            directions=tuple(
+                rejected(d, magnitude * np.asarray(DIRECTIONS[d])) for d in params.directions
+            ),
+            max_penetration=start_ho,
+            squeeze_force=0.0,
+            squeeze_forces=np.zeros((n, 3)),
+            seconds=time.perf_counter() - wall0,
+            cpu_seconds=time.process_time() - cpu0,
+            **common,
+        )
 
     # The closing: pregrasp -> grasp -> squeeze, each stage linear in the servos' set points.
     data, samples = run.data, []
@@ -408,18 +473,31 @@ def verify_mujoco_grasp(hand: HandDescription | str | Path, obj: GraspObject | s
     close_translation, close_rotation = _motion(closed_pose)
     closed_contacts, squeeze_forces = run.finger_contacts(data)
     closed_depth = run.penetrations(data)[0]
-    close_ok = (close_translation < params.max_translation
-                and close_rotation < params.max_rotation_deg)
+    close_ok = (
+        close_translation < params.max_translation and close_rotation < params.max_rotation_deg
+    )
     never = tuple(f for f, c in zip(run.fingers, closed_contacts, strict=True) if not c)
     close_reason = ""
     if not close_ok:
-        close_reason = (f"the closing moved the object {1000 * close_translation:.0f} mm and "
-                        f"turned it {close_rotation:.0f} deg")
+        close_reason = (
+            f"the closing moved the object {1000 * close_translation:.0f} mm and "
+            f"turned it {close_rotation:.0f} deg"
+        )
     settle = DirectionResult(
-        direction="close", force=np.zeros(3), passed=close_ok, translation=close_translation,
-        rotation_deg=close_rotation, final_translation=close_translation, lost_contact=(),
-        lost_contact_times=(), no_contact=never, initial_penetration=start_ho,
-        max_penetration=max_depth, reason=close_reason, trajectory=close_traj)
+        direction="close",
+        force=np.zeros(3),
+        passed=close_ok,
+        translation=close_translation,
+        rotation_deg=close_rotation,
+        final_translation=close_translation,
+        lost_contact=(),
+        lost_contact_times=(),
+        no_contact=never,
+        initial_penetration=start_ho,
+        max_penetration=max_depth,
+        reason=close_reason,
+        trajectory=close_traj,
+    )
 
     directions = []
     for label in params.directions:
@@ -434,34 +512,55 @@ def verify_mujoco_grasp(hand: HandDescription | str | Path, obj: GraspObject | s
             depth = max(depth, run.penetrations(d)[0])
         traj = _trajectory(hold, n, nj)
         motion = np.array([_motion(p) for p in traj.object_pose])
-        ok = bool(np.all((motion[:, 0] < params.max_translation)
-                         & (motion[:, 1] < params.max_rotation_deg)))
+        ok = bool(
+            np.all(
+                (motion[:, 0] < params.max_translation) & (motion[:, 1] < params.max_rotation_deg)
+            )
+        )
         lost, lost_times = [], []
         for k, name in enumerate(run.fingers):
             if closed_contacts[k] and not traj.contacts[-1, k]:
                 touching = np.nonzero(traj.contacts[:, k])[0]
                 lost.append(name)
-                lost_times.append(float(traj.times[touching[-1] + 1] if len(touching)
-                                        else traj.times[0]))
+                lost_times.append(
+                    float(traj.times[touching[-1] + 1] if len(touching) else traj.times[0])
+                )
         reason = ""
         if not ok:
-            bad = int(np.argmax((motion[:, 0] >= params.max_translation)
-                                | (motion[:, 1] >= params.max_rotation_deg)))
-            reason = (f"along {label}: after {traj.times[bad]:.1f} s the object had moved "
-                      f"{1000 * motion[bad, 0]:.0f} mm and turned {motion[bad, 1]:.0f} deg "
-                      "from its initial pose")
+            bad = int(
+                np.argmax(
+                    (motion[:, 0] >= params.max_translation)
+                    | (motion[:, 1] >= params.max_rotation_deg)
+                )
+            )
+            reason = (
+                f"along {label}: after {traj.times[bad]:.1f} s the object had moved "
+                f"{1000 * motion[bad, 0]:.0f} mm and turned {motion[bad, 1]:.0f} deg "
+                "from its initial pose"
+            )
             if not close_ok:
                 reason += f" ({close_reason})"
             if lost:
                 reason += f"; {_names(lost)} lost contact"
             if never:
                 reason += f"; {_names(never)} never touched it"
-        directions.append(DirectionResult(
-            direction=label, force=force, passed=ok, translation=float(motion[:, 0].max()),
-            rotation_deg=float(motion[:, 1].max()), final_translation=float(motion[-1, 0]),
-            lost_contact=tuple(lost), lost_contact_times=tuple(lost_times), no_contact=never,
-            initial_penetration=closed_depth, max_penetration=depth, reason=reason,
-            trajectory=traj))
+        directions.append(
+            DirectionResult(
+                direction=label,
+                force=force,
+                passed=ok,
+                translation=float(motion[:, 0].max()),
+                rotation_deg=float(motion[:, 1].max()),
+                final_translation=float(motion[-1, 0]),
+                lost_contact=tuple(lost),
+                lost_contact_times=tuple(lost_times),
+                no_contact=never,
+                initial_penetration=closed_depth,
+                max_penetration=depth,
+                reason=reason,
+                trajectory=traj,
+            )
+        )
     failed = [d for d in directions if not d.passed]
     reason = ""
     if failed:
@@ -470,19 +569,29 @@ def verify_mujoco_grasp(hand: HandDescription | str | Path, obj: GraspObject | s
             reason += f" (+{len(failed) - 1} more: {', '.join(d.direction for d in failed[1:])})"
     grasp_forces = squeeze_forces[closed_contacts] if closed_contacts.any() else np.zeros((1, 3))
     return VerificationResult(
-        passed=not failed, reason=reason, settle=settle, directions=tuple(directions),
+        passed=not failed,
+        reason=reason,
+        settle=settle,
+        directions=tuple(directions),
         max_penetration=float(max([max_depth, *(d.max_penetration for d in directions)])),
         squeeze_force=float(np.mean(np.linalg.norm(grasp_forces, axis=1))),
-        squeeze_forces=squeeze_forces, seconds=time.perf_counter() - wall0,
-        cpu_seconds=time.process_time() - cpu0, **common)
+        squeeze_forces=squeeze_forces,
+        seconds=time.perf_counter() - wall0,
+        cpu_seconds=time.process_time() - cpu0,
+        **common,
+    )
 
 
-def verify_mujoco(result: Any, hand: HandDescription | str | Path | None = None,
-                  obj: GraspObject | str | Path | None = None,
-                  params: MujocoParameters | None = None, *,
-                  grasps: Sequence[Any] | None = None, hand_model: str | Path | None = None,
-                  progress: Callable[[int, int], None] | None = None
-                  ) -> list[VerificationResult]:
+def verify_mujoco(
+    result: Any,
+    hand: HandDescription | str | Path | None = None,
+    obj: GraspObject | str | Path | None = None,
+    params: MujocoParameters | None = None,
+    *,
+    grasps: Sequence[Any] | None = None,
+    hand_model: str | Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[VerificationResult]:
     """Run the DexGraspBench protocol on every grasp of a
     :class:`~drake_grasp.planner.PlanResult` (or ``grasps``), in order: one
     :class:`~drake_grasp.simulate.VerificationResult` per grasp. The hand and object are the
@@ -511,37 +620,69 @@ def verify_mujoco(result: Any, hand: HandDescription | str | Path | None = None,
         try:
             out.append(verify_mujoco_grasp(hand, obj, grasp, params, hand_model=hand_model))
         except SIMULATION_FAILURES as error:
-            if isinstance(error, DrakeGraspError) and \
-                    not isinstance(error, SimulationDivergedError):
+            if isinstance(error, DrakeGraspError) and not isinstance(
+                error, SimulationDivergedError
+            ):
                 raise
-            out.append(_failed(hand, grasp, params, f"simulation failed: {_first_line(error)}",
-                               time.perf_counter() - wall0))
+            out.append(
+                _failed(
+                    hand,
+                    grasp,
+                    params,
+                    f"simulation failed: {_first_line(error)}",
+                    time.perf_counter() - wall0,
+                )
+            )
         if progress is not None:
             progress(k, len(todo))
     return out
 
 
-def _failed(hand: HandDescription, grasp: Any, params: MujocoParameters, reason: str,
-            seconds: float) -> VerificationResult:
+def _failed(
+    hand: HandDescription, grasp: Any, params: MujocoParameters, reason: str, seconds: float
+) -> VerificationResult:
     """A failed result for a grasp whose simulation could not run (``reason``)."""
     n, nj = len(grasp.fingers), len(hand.joint_names)
     empty = _trajectory([], n, nj)
 
     def phase(label: str) -> DirectionResult:
-        return DirectionResult(direction=label, force=np.zeros(3), passed=False,
-                               translation=math.nan, rotation_deg=math.nan,
-                               final_translation=math.nan, lost_contact=(),
-                               lost_contact_times=(), no_contact=(),
-                               initial_penetration=math.nan, max_penetration=math.nan,
-                               reason=reason, trajectory=empty)
+        return DirectionResult(
+            direction=label,
+            force=np.zeros(3),
+            passed=False,
+            translation=math.nan,
+            rotation_deg=math.nan,
+            final_translation=math.nan,
+            lost_contact=(),
+            lost_contact_times=(),
+            no_contact=(),
+            initial_penetration=math.nan,
+            max_penetration=math.nan,
+            reason=reason,
+            trajectory=empty,
+        )
 
     return VerificationResult(
-        passed=False, reason=reason, settle=phase("close"),
-        directions=tuple(phase(d) for d in params.directions), fingers=tuple(grasp.fingers),
-        joint_names=tuple(hand.joint_names), X_W_root=np.asarray(grasp.X_W_root, float),
-        initial_penetration=math.nan, max_penetration=math.nan, squeeze_force=0.0,
-        force_magnitude=math.nan, squeeze_forces=np.zeros((n, 3)), squeeze_limit="",
-        friction=params.friction, contact_model="none",
-        grasp_rank=int(getattr(grasp, "rank", -1)), timed_out=False, seconds=seconds,
-        cpu_seconds=0.0, params={"engine": "mujoco", **params.to_dict()}, mode=MODE,
-        disturbance=DISTURBANCE)
+        passed=False,
+        reason=reason,
+        settle=phase("close"),
+        directions=tuple(phase(d) for d in params.directions),
+        fingers=tuple(grasp.fingers),
+        joint_names=tuple(hand.joint_names),
+        X_W_root=np.asarray(grasp.X_W_root, float),
+        initial_penetration=math.nan,
+        max_penetration=math.nan,
+        squeeze_force=0.0,
+        force_magnitude=math.nan,
+        squeeze_forces=np.zeros((n, 3)),
+        squeeze_limit="",
+        friction=params.friction,
+        contact_model="none",
+        grasp_rank=int(getattr(grasp, "rank", -1)),
+        timed_out=False,
+        seconds=seconds,
+        cpu_seconds=0.0,
+        params={"engine": "mujoco", **params.to_dict()},
+        mode=MODE,
+        disturbance=DISTURBANCE,
+    )

@@ -159,9 +159,11 @@ class BrowseState:
         if self.grasp is None:
             return f"n={self.n_fingers}: no grasp. {self.message}"
         g = self.grasp
-        text = (f"n={self.n_fingers} #{self.rank}: score {g.score:.3f}, epsilon {g.epsilon:.4f}, "
-                f"margin {g.wrench_margin:.2f}, max force {g.max_normal_force:.2f} N, "
-                f"contact rank {g.contact.rank}")
+        text = (
+            f"n={self.n_fingers} #{self.rank}: score {g.score:.3f}, epsilon {g.epsilon:.4f}, "
+            f"margin {g.wrench_margin:.2f}, max force {g.max_normal_force:.2f} N, "
+            f"contact rank {g.contact.rank}"
+        )
         outcome = verification_outcome(self.verification)
         if outcome:
             text += f", verification {outcome}"
@@ -231,8 +233,9 @@ class GraspViewer:
 
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-        add_hand_to_plant(plant, self.hand.parse_path, self.hand.model_facts,
-                          model_path=self.hand.model_path)
+        add_hand_to_plant(
+            plant, self.hand.parse_path, self.hand.model_facts, model_path=self.hand.model_path
+        )
         if self.hand_color is not None:
             self._recolor_hand(plant, scene_graph)
         plant.Finalize()
@@ -277,16 +280,21 @@ class GraspViewer:
                 if path is None or path.suffix.lower() != ".obj" or not path.is_file():
                     self.notes.append(f"hand visual {inspector.GetName(gid)} keeps its colours")
                     continue
-                text = "\n".join(line for line in path.read_text(errors="replace").splitlines()
-                                 if not line.lstrip().startswith(("mtllib", "usemtl")))
-                mesh = Mesh(InMemoryMesh(mesh_file=MemoryFile(text, ".obj", path.name)),
-                            shape.scale3())
+                text = "\n".join(
+                    line
+                    for line in path.read_text(errors="replace").splitlines()
+                    if not line.lstrip().startswith(("mtllib", "usemtl"))
+                )
+                mesh = Mesh(
+                    InMemoryMesh(mesh_file=MemoryFile(text, ".obj", path.name)), shape.scale3()
+                )
                 body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
                 X_BG = inspector.GetPoseInFrame(gid)
                 name = inspector.GetName(gid).split("::")[-1]
                 scene_graph.RemoveRole(source, gid, Role.kIllustration)
-                plant.RegisterVisualGeometry(body, X_BG, mesh, f"{name}_recolored",
-                                             np.asarray(self.hand_color, float))
+                plant.RegisterVisualGeometry(
+                    body, X_BG, mesh, f"{name}_recolored", np.asarray(self.hand_color, float)
+                )
             else:
                 props = IllustrationProperties(inspector.GetIllustrationProperties(gid))
                 if props.HasProperty("phong", "diffuse"):
@@ -300,21 +308,35 @@ class GraspViewer:
 
         mc, obj = self.meshcat, self.obj
         mesh = obj.mesh
-        mc.SetTriangleMesh(f"{OBJECT_PATH}/mesh", _f64(mesh.vertices.T),
-                           np.ascontiguousarray(mesh.faces.T, dtype=np.int32), Rgba(*OBJECT_COLOR))
+        mc.SetTriangleMesh(
+            f"{OBJECT_PATH}/mesh",
+            _f64(mesh.vertices.T),
+            np.ascontiguousarray(mesh.faces.T, dtype=np.int32),
+            Rgba(*OBJECT_COLOR),
+        )
         pieces = self._convex_pieces()
         for k, (vertices, faces) in enumerate(pieces):
             color = _piece_color(k)
-            mc.SetTriangleMesh(f"{OBJECT_PATH}/convex_pieces/piece_{k}", _f64(vertices.T),
-                               np.ascontiguousarray(faces.T, dtype=np.int32), Rgba(*color))
+            mc.SetTriangleMesh(
+                f"{OBJECT_PATH}/convex_pieces/piece_{k}",
+                _f64(vertices.T),
+                np.ascontiguousarray(faces.T, dtype=np.int32),
+                Rgba(*color),
+            )
         if pieces:
             mc.SetProperty(f"{OBJECT_PATH}/convex_pieces", "visible", self.show_pieces)
         size = float(np.linalg.norm(obj.extents))
         # The centre of mass under its original scene-tree name, "cog" (module docstring).
         mc.SetObject(f"{OBJECT_PATH}/cog/point", Sphere(0.02 * size), Rgba(*COM_COLOR))
         mc.SetTransform(f"{OBJECT_PATH}/cog", _translation(obj.com))
-        _arrow(mc, f"{OBJECT_PATH}/cog/gravity", np.zeros(3), np.array([0.0, 0.0, -0.25 * size]),
-               0.006 * size, COM_COLOR)
+        _arrow(
+            mc,
+            f"{OBJECT_PATH}/cog/gravity",
+            np.zeros(3),
+            np.array([0.0, 0.0, -0.25 * size]),
+            0.006 * size,
+            COM_COLOR,
+        )
 
     def _draw_scene(self) -> None:
         """The table and the obstacles of the first result's scene, in the object frame
@@ -335,8 +357,9 @@ class GraspViewer:
             size = np.array([0.6, 0.6, TABLE_BOX_SIZE[2]])  # a table top, not the 2 m plane
             centre = normal * offset - normal * size[2] / 2.0 + com - (com @ normal) * normal
             boxes.append(("table", size, _frame(centre, normal)))
-        boxes += [(f"obstacle_{k}", size, RigidTransform(X))
-                  for k, (size, X) in enumerate(geometry.boxes)]
+        boxes += [
+            (f"obstacle_{k}", size, RigidTransform(X)) for k, (size, X) in enumerate(geometry.boxes)
+        ]
         for name, size, X in boxes:
             self.meshcat.SetObject(f"{SCENE_PATH}/{name}", Box(*size), Rgba(*SCENE_COLOR))
             self.meshcat.SetTransform(f"{SCENE_PATH}/{name}", X)
@@ -384,13 +407,17 @@ class GraspViewer:
                 faces = np.flatnonzero(wanted[patch] & (patch >= 0))
                 if len(faces) == 0:
                     continue
-                tri = mesh.vertices[mesh.faces[faces]] + \
-                    offset * mesh.face_normals[faces][:, None, :]
+                tri = (
+                    mesh.vertices[mesh.faces[faces]] + offset * mesh.face_normals[faces][:, None, :]
+                )
                 vertices = tri.reshape(-1, 3)
                 indices = np.arange(len(vertices), dtype=np.int32).reshape(-1, 3)
                 self.meshcat.SetTriangleMesh(
-                    f"{OBJECT_PATH}/{layer}/{cls.label} ({color_name})", _f64(vertices.T),
-                    np.ascontiguousarray(indices.T), Rgba(*rgba))
+                    f"{OBJECT_PATH}/{layer}/{cls.label} ({color_name})",
+                    _f64(vertices.T),
+                    np.ascontiguousarray(indices.T),
+                    Rgba(*rgba),
+                )
         self.meshcat.SetProperty(f"{OBJECT_PATH}/patches", "visible", False)
         self.meshcat.SetProperty(f"{OBJECT_PATH}/regions", "visible", self.show_regions)
 
@@ -407,19 +434,30 @@ class GraspViewer:
             if len(chosen) == 0:
                 continue
             base = f"{OBJECT_PATH}/candidates/n{n}/{name} ({color_name})"
-            _point_cloud(self.meshcat, f"{base}/thumb", chosen[:, 0], 0.016 * size,
-                         Rgba(*thumb_rgba))
-            _point_cloud(self.meshcat, f"{base}/fingers", chosen[:, 1:].reshape(-1, 3),
-                         0.01 * size, Rgba(*finger_rgba))
+            _point_cloud(
+                self.meshcat, f"{base}/thumb", chosen[:, 0], 0.016 * size, Rgba(*thumb_rgba)
+            )
+            _point_cloud(
+                self.meshcat,
+                f"{base}/fingers",
+                chosen[:, 1:].reshape(-1, 3),
+                0.01 * size,
+                Rgba(*finger_rgba),
+            )
 
     def states_result(self, n: int) -> PlanResult | None:
         """The plan result of finger count ``n``."""
         return next((s.result for s in self.states if s.n_fingers == n), None)
 
     def _compute_force_scale(self) -> None:
-        largest = max((float(np.linalg.norm(s.grasp.forces, axis=1).max())
-                       for s in self.states if s.grasp is not None and len(s.grasp.forces)),
-                      default=0.0)
+        largest = max(
+            (
+                float(np.linalg.norm(s.grasp.forces, axis=1).max())
+                for s in self.states
+                if s.grasp is not None and len(s.grasp.forces)
+            ),
+            default=0.0,
+        )
         size = float(np.linalg.norm(self.obj.extents))
         self.force_scale = 0.35 * size / largest if largest > 0 else 0.0
 
@@ -438,23 +476,33 @@ class GraspViewer:
             mc.SetTransform(f"{base}/contacts/{i}_{finger}", _translation(points[i]))
             cone_height = 0.2 * size
             radius = cone_height * mu
-            mc.SetObject(f"{base}/friction_cones/{i}_{finger}",
-                         MeshcatCone(cone_height, radius, radius), Rgba(*CONE_COLOR))
-            mc.SetTransform(f"{base}/friction_cones/{i}_{finger}",
-                            _frame(points[i], normals[i]))
+            mc.SetObject(
+                f"{base}/friction_cones/{i}_{finger}",
+                MeshcatCone(cone_height, radius, radius),
+                Rgba(*CONE_COLOR),
+            )
+            mc.SetTransform(f"{base}/friction_cones/{i}_{finger}", _frame(points[i], normals[i]))
         ends = points + 0.15 * size * normals
-        mc.SetLineSegments(f"{base}/normals", _f64(points.T), _f64(ends.T), 2.0,
-                           Rgba(*NORMAL_COLOR))
+        mc.SetLineSegments(
+            f"{base}/normals", _f64(points.T), _f64(ends.T), 2.0, Rgba(*NORMAL_COLOR)
+        )
         forces = np.asarray(g.forces, float)
         for i, finger in enumerate(g.fingers):
             vector = forces[i] * self.force_scale
             if np.linalg.norm(vector) < 1e-9:
                 continue
-            _arrow(mc, f"{base}/forces/{i}_{finger}", points[i] - vector, points[i],
-                   0.006 * size, FORCE_COLOR)
+            _arrow(
+                mc,
+                f"{base}/forces/{i}_{finger}",
+                points[i] - vector,
+                points[i],
+                0.006 * size,
+                FORCE_COLOR,
+            )
         opposed = points[1:].mean(axis=0) if len(points) > 1 else points[0]
-        mc.SetLine(f"{base}/force_line", _f64(np.stack([points[0], opposed]).T), 3.0,
-                   Rgba(*AXIS_COLOR))
+        mc.SetLine(
+            f"{base}/force_line", _f64(np.stack([points[0], opposed]).T), 3.0, Rgba(*AXIS_COLOR)
+        )
         approach = np.asarray(getattr(g, "approach", np.zeros((0, 4, 4))), float)
         if len(approach) > 1:  # the palm's way in, from the stand-off to the grasp
             palm = approach @ (np.linalg.inv(g.X_W_root) @ g.X_W_palm)
@@ -499,8 +547,12 @@ class GraspViewer:
                 mc.SetProperty(other.path, "visible", other is state, t)
         for n, plan in self.contact_plans.items():
             if plan is not None and plan.candidates.size:
-                mc.SetProperty(f"{OBJECT_PATH}/candidates/n{n}", "visible",
-                               self.show_candidates and n == state.n_fingers, t)
+                mc.SetProperty(
+                    f"{OBJECT_PATH}/candidates/n{n}",
+                    "visible",
+                    self.show_candidates and n == state.n_fingers,
+                    t,
+                )
         mc.SetTransform(OBJECT_PATH, _identity(), t)
         if state.grasp is not None:
             self._pose_hand(state.grasp.q, t)
@@ -514,7 +566,8 @@ class GraspViewer:
         if q.shape != (self._plant.num_positions(),):
             raise InvalidParameterError(
                 f"hand positions of size {q.shape} do not fit the hand plant "
-                f"({self._plant.num_positions()} positions)")
+                f"({self._plant.num_positions()} positions)"
+            )
         self._plant.SetPositions(self._plant_context, q)
         self._context.SetTime(0.0 if time_in_recording is None else float(time_in_recording))
         self._diagram.ForcedPublish(self._context)
@@ -530,14 +583,20 @@ class GraspViewer:
             return hand_q[:nq]
         if len(hand_q) == len(grasp.joint_positions):
             q = np.asarray(grasp.q, float).copy()
-            q[nq - len(hand_q):] = hand_q
+            q[nq - len(hand_q) :] = hand_q
             return q
         raise InvalidParameterError(
             f"verification hand_q of length {len(hand_q)}: expected {nq} (hand plant), "
-            f"{nq + 7} (hand plant and free object) or {len(grasp.joint_positions)} (joints)")
+            f"{nq + 7} (hand plant and free object) or {len(grasp.joint_positions)} (joints)"
+        )
 
-    def play_verification(self, index: int | None = None, *, rate: float = 1.0,
-                          sleep: Callable[[float], None] = time.sleep) -> int:
+    def play_verification(
+        self,
+        index: int | None = None,
+        *,
+        rate: float = 1.0,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> int:
         """Play the verification run of state ``index`` (default: the selected one) live, every
         push direction in turn at ``rate`` times real time. Returns the frames shown (0 when
         that grasp has no verification)."""
@@ -590,9 +649,15 @@ class GraspViewer:
                     mc.SetTransform(OBJECT_PATH, poses[j], at)
                     self._pose_hand(self._hand_positions(hand_q[j], state.grasp), at)
                 end = t0 + float(times[-1] - times[0]) + frame
-                segments.append(_Segment(t, end, f"{state.label()} | verification "
-                                         f"{_direction_name(direction, d)}: "
-                                         f"{_direction_outcome(direction)}"))
+                segments.append(
+                    _Segment(
+                        t,
+                        end,
+                        f"{state.label()} | verification "
+                        f"{_direction_name(direction, d)}: "
+                        f"{_direction_outcome(direction)}",
+                    )
+                )
                 t = end + frame
         if t > 0:
             self.select(0, t)  # back to the best grasp at the end
@@ -617,13 +682,18 @@ class GraspViewer:
 
         def swatch(rgba: Sequence[float]) -> str:
             r, g, b = (int(255 * c) for c in rgba[:3])
-            return (f'<span style="display:inline-block;width:10px;height:10px;'
-                    f'background:rgb({r},{g},{b});margin:0 3px 0 8px"></span>')
+            return (
+                f'<span style="display:inline-block;width:10px;height:10px;'
+                f'background:rgb({r},{g},{b});margin:0 3px 0 8px"></span>'
+            )
 
-        legend = "".join(f"{swatch(rgba)}{esc(cls.label)}" for cls, (_, rgba)
-                         in CLASS_COLORS.items())
-        cand = "".join(f"{swatch(f)}{esc(name if name == 'feasible' else 'rejected: ' + name)}"
-                       for name, (_, f, _t) in CANDIDATE_COLORS.items())
+        legend = "".join(
+            f"{swatch(rgba)}{esc(cls.label)}" for cls, (_, rgba) in CLASS_COLORS.items()
+        )
+        cand = "".join(
+            f"{swatch(f)}{esc(name if name == 'feasible' else 'rejected: ' + name)}"
+            for name, (_, f, _t) in CANDIDATE_COLORS.items()
+        )
         segments = self._segments or [_Segment(0.0, 0.0, s.label()) for s in self.states]
         rows = "".join(f"<div>{s.start:5.1f} s: {esc(s.label)}</div>" for s in segments)
         timeline = json.dumps([[s.start, s.end, s.label] for s in segments])
@@ -667,8 +737,14 @@ class GraspViewer:
         state = self.states[self.selected]
         mc.AddSlider(_SLIDER_N, ns[0], ns[-1], 1, state.n_fingers)
         mc.AddSlider(_SLIDER_RANK, 0, max(self._max_rank(), 0), 1, state.rank or 0)
-        for name in (_BUTTON_PREV, _BUTTON_NEXT, _BUTTON_PLAY, _BUTTON_PIECES, _BUTTON_REGIONS,
-                     _BUTTON_CANDIDATES):
+        for name in (
+            _BUTTON_PREV,
+            _BUTTON_NEXT,
+            _BUTTON_PLAY,
+            _BUTTON_PIECES,
+            _BUTTON_REGIONS,
+            _BUTTON_CANDIDATES,
+        ):
             mc.AddButton(name)
             self._clicks[name] = 0
         self._slider_values = {_SLIDER_N: state.n_fingers, _SLIDER_RANK: state.rank or 0}
@@ -708,8 +784,10 @@ class GraspViewer:
             target = max(self.selected - 1, 0)
         n_value = round(mc.GetSliderValue(_SLIDER_N))
         rank_value = round(mc.GetSliderValue(_SLIDER_RANK))
-        if n_value != self._slider_values[_SLIDER_N] or rank_value != self._slider_values[
-                _SLIDER_RANK]:
+        if (
+            n_value != self._slider_values[_SLIDER_N]
+            or rank_value != self._slider_values[_SLIDER_RANK]
+        ):
             target = self.find_state(n_value, rank_value)
         if target != self.selected:
             self.select(target)
@@ -787,9 +865,17 @@ def show(
         rerun_contacts: re-run the contact pipeline from the source file when no ContactPlan is
             given (module docstring).
     """
-    viewer = build_viewer(result, meshcat, plans=plans, verification=verification,
-                          contact_plan=contact_plan, obj=obj, hand=hand, hand_color=hand_color,
-                          rerun_contacts=rerun_contacts)
+    viewer = build_viewer(
+        result,
+        meshcat,
+        plans=plans,
+        verification=verification,
+        contact_plan=contact_plan,
+        obj=obj,
+        hand=hand,
+        hand_color=hand_color,
+        rerun_contacts=rerun_contacts,
+    )
     if controls:
         viewer.add_controls()
     return viewer
@@ -810,7 +896,8 @@ def start_meshcat(host: str = "localhost", port: int | None = None, tries: int =
         except RuntimeError as error:  # "Meshcat failed to open a websocket port."
             last = error
     raise InvalidParameterError(
-        f"no free Meshcat port from {port} to {port + tries - 1} on {host}: {last}")
+        f"no free Meshcat port from {port} to {port + tries - 1} on {host}: {last}"
+    )
 
 
 def build_viewer(
@@ -843,31 +930,45 @@ def build_viewer(
     if obj is None:
         raise InvalidParameterError(
             "show: cannot draw the object: pass contact_plan=, obj=, or a result whose "
-            f"object source is a file (source {first.object_info.get('source')!r})")
+            f"object source is a file (source {first.object_info.get('source')!r})"
+        )
     if hand is None:
         hand = first.hand_info.get("model_path")
     hand = hand if isinstance(hand, HandDescription) else load_hand(hand)
     states: list[BrowseState] = []
     for n, (res, _) in entries.items():
-        verif = verification.get(n) if isinstance(verification, Mapping) else (
-            verification if n == min(entries) else None)
+        verif = (
+            verification.get(n)
+            if isinstance(verification, Mapping)
+            else (verification if n == min(entries) else None)
+        )
         if verif is not None and len(verif) != len(res.grasps):
             raise InvalidParameterError(
-                f"verification has {len(verif)} entries for {len(res.grasps)} grasps (n = {n})")
+                f"verification has {len(verif)} entries for {len(res.grasps)} grasps (n = {n})"
+            )
         if not res.grasps:
             message = res.refinement.message or res.contact_report.message
             states.append(BrowseState(n, None, None, res, None, message))
         for g in res.grasps:
-            states.append(BrowseState(n, g.rank, g, res,
-                                      None if verif is None else verif[g.rank]))
+            states.append(BrowseState(n, g.rank, g, res, None if verif is None else verif[g.rank]))
     mc = meshcat if meshcat is not None else start_meshcat()
-    viewer = GraspViewer(meshcat=mc, states=states, obj=obj, hand=hand,
-                         contact_plans=contact_plans, hand_color=hand_color, notes=notes)
+    viewer = GraspViewer(
+        meshcat=mc,
+        states=states,
+        obj=obj,
+        hand=hand,
+        contact_plans=contact_plans,
+        hand_color=hand_color,
+        notes=notes,
+    )
     return viewer.build()
 
 
-def write_html(result: PlanResult | Mapping[int, Any] | Sequence[PlanResult] | None,
-               path: str | Path, **kwargs: Any) -> Path:
+def write_html(
+    result: PlanResult | Mapping[int, Any] | Sequence[PlanResult] | None,
+    path: str | Path,
+    **kwargs: Any,
+) -> Path:
     """Write a standalone HTML page (Meshcat's StaticHtml with the recorded browse and
     verification animation and the text overlay) that opens offline in any browser. Keyword
     arguments as :func:`show` (``meshcat`` too; by default a temporary one on localhost)."""
@@ -883,10 +984,17 @@ def write_html(result: PlanResult | Mapping[int, Any] | Sequence[PlanResult] | N
     return path
 
 
-def serve(result: PlanResult | Mapping[int, Any] | Sequence[PlanResult] | None, *,
-          host: str = "localhost", port: int | None = None, poll_period: float = 0.05,
-          stop: Any = None, duration: float | None = None,
-          on_ready: Callable[[str], None] | None = None, **kwargs: Any) -> GraspViewer:
+def serve(
+    result: PlanResult | Mapping[int, Any] | Sequence[PlanResult] | None,
+    *,
+    host: str = "localhost",
+    port: int | None = None,
+    poll_period: float = 0.05,
+    stop: Any = None,
+    duration: float | None = None,
+    on_ready: Callable[[str], None] | None = None,
+    **kwargs: Any,
+) -> GraspViewer:
     """Run a live, browsable Meshcat session until Ctrl-C (or ``stop.is_set()``, or
     ``duration`` seconds). The server binds to ``host`` (localhost by default) on ``port``
     (the next free one when busy; default: first free from 7000). ``on_ready(url)`` is called
@@ -904,7 +1012,8 @@ def serve(result: PlanResult | Mapping[int, Any] | Sequence[PlanResult] | None, 
     start = time.monotonic()
     try:
         while not (stop is not None and stop.is_set()) and (
-                duration is None or time.monotonic() - start < duration):
+            duration is None or time.monotonic() - start < duration
+        ):
             viewer.poll()
             time.sleep(poll_period)
     except KeyboardInterrupt:
@@ -928,12 +1037,18 @@ def candidate_status(plan: ContactPlan, result: PlanResult | None = None) -> np.
         status[feasible] = "feasible"
         return status.astype(str)
     aperture_ok = aperture_test(points, hand.max_aperture) if len(points) else feasible
-    spacing_ok = spacing_test(points, hand.min_spacing, hand.max_spacing) if len(points) \
-        else feasible
+    spacing_ok = (
+        spacing_test(points, hand.min_spacing, hand.max_spacing) if len(points) else feasible
+    )
     scene = getattr(result, "scene", None)
     if scene is not None and len(points):
-        scene_ok = scene_test(points, plan.candidates.normals, hand.fingertip_radius,
-                              result.config.pipeline.scene_clearance, scene.in_object_frame())
+        scene_ok = scene_test(
+            points,
+            plan.candidates.normals,
+            hand.fingertip_radius,
+            result.config.pipeline.scene_clearance,
+            scene.in_object_frame(),
+        )
         status[~scene_ok] = "scene"
     status[~spacing_ok] = "spacing"
     status[~aperture_ok] = "aperture"
@@ -942,7 +1057,7 @@ def candidate_status(plan: ContactPlan, result: PlanResult | None = None) -> np.
 
 
 def verification_outcome(verification: Any) -> str:
-    """"passed", "failed (reason)" or "" for a duck-typed verification result."""
+    """ "passed", "failed (reason)" or "" for a duck-typed verification result."""
     if verification is None:
         return ""
     directions = list(_directions(verification))
@@ -951,8 +1066,11 @@ def verification_outcome(verification: Any) -> str:
         passed = all(bool(getattr(d, "passed", False)) for d in directions)
     if passed:
         return f"passed ({len(directions)} pushes)"
-    failed = [f"{_direction_name(d, k)}: {getattr(d, 'reason', '')}"
-              for k, d in enumerate(directions) if not getattr(d, "passed", False)]
+    failed = [
+        f"{_direction_name(d, k)}: {getattr(d, 'reason', '')}"
+        for k, d in enumerate(directions)
+        if not getattr(d, "passed", False)
+    ]
     return "failed (" + "; ".join(failed) + ")"
 
 
@@ -966,19 +1084,20 @@ def _hand_parameters(result: PlanResult) -> HandParameters | None:
         return None
 
 
-def _normalize(result: Any, plans: Mapping[int, Any] | None,
-               contact_plan: ContactPlan | None) -> dict[int, tuple[PlanResult, Any]]:
+def _normalize(
+    result: Any, plans: Mapping[int, Any] | None, contact_plan: ContactPlan | None
+) -> dict[int, tuple[PlanResult, Any]]:
     entries: dict[int, tuple[PlanResult, Any]] = {}
 
     def add(value: Any, plan: Any = None) -> None:
         if isinstance(value, tuple):
             value, plan = value
         if not isinstance(value, PlanResult):
-            raise InvalidParameterError(
-                f"show: expected a PlanResult, got {type(value).__name__}")
+            raise InvalidParameterError(f"show: expected a PlanResult, got {type(value).__name__}")
         if plan is not None and not isinstance(plan, ContactPlan):
             raise InvalidParameterError(
-                f"show: expected a ContactPlan next to the result, got {type(plan).__name__}")
+                f"show: expected a ContactPlan next to the result, got {type(plan).__name__}"
+            )
         entries[value.n_fingers] = (value, plan)
 
     if isinstance(result, PlanResult):
@@ -1008,20 +1127,25 @@ def _object_from_info(info: Mapping[str, Any], notes: list[str]) -> GraspObject 
         if abs(ratio - 1.0) > 1e-6:
             obj = load_object(source, scale=ratio, mass=info.get("mass"), com=com)
         if obj.mesh_hash != info["mesh_hash"]:
-            notes.append(f"the object loaded from {source} differs from the planned one "
-                         "(mesh hash); regions and candidates may not match")
+            notes.append(
+                f"the object loaded from {source} differs from the planned one "
+                "(mesh hash); regions and candidates may not match"
+            )
     return obj
 
 
-def _rerun_contacts(result: PlanResult, obj: GraspObject | None,
-                    notes: list[str]) -> ContactPlan | None:
+def _rerun_contacts(
+    result: PlanResult, obj: GraspObject | None, notes: list[str]
+) -> ContactPlan | None:
     """The contact pipeline again, as :meth:`GraspPlanner.plan` ran it (module docstring)."""
     if obj is None:
         obj = _object_from_info(result.object_info, notes)
     hand = _hand_parameters(result)
     if obj is None or hand is None:
-        notes.append(f"n = {result.n_fingers}: regions and candidates not drawn (no contact "
-                     "plan given and the object's source is not a file)")
+        notes.append(
+            f"n = {result.n_fingers}: regions and candidates not drawn (no contact "
+            "plan given and the object's source is not a file)"
+        )
         return None
     report = result.contact_report
     pipeline = result.config.pipeline
@@ -1029,12 +1153,14 @@ def _rerun_contacts(result: PlanResult, obj: GraspObject | None,
     # need to take (or skip) the normal-direction fallback with the same outcome.
     wanted = report.grasps + 1 if report.fallback_used else max(report.grasps, 1)
     pipeline = pipeline.replace(
-        num_grasps=wanted,
-        max_grasps_per_thumb_region=pipeline.max_grasps_per_thumb_region or 2)
+        num_grasps=wanted, max_grasps_per_thumb_region=pipeline.max_grasps_per_thumb_region or 2
+    )
     plan = ContactPlanner(obj, hand, pipeline).plan(result.n_fingers, seed=result.seed)
     if plan.candidates.size != report.candidates:
-        notes.append(f"n = {result.n_fingers}: re-running the contact pipeline gave "
-                     f"{plan.candidates.size} candidates, the plan had {report.candidates}")
+        notes.append(
+            f"n = {result.n_fingers}: re-running the contact pipeline gave "
+            f"{plan.candidates.size} candidates, the plan had {report.candidates}"
+        )
     return plan
 
 
@@ -1084,7 +1210,8 @@ def _trajectory(direction: Any) -> tuple[np.ndarray, list[Any], np.ndarray]:
     if not (len(times) == len(poses) == len(hand_q)):
         raise InvalidParameterError(
             f"verification trajectory lengths differ: {len(times)} times, {len(poses)} object "
-            f"poses, {len(hand_q)} hand positions")
+            f"poses, {len(hand_q)} hand positions"
+        )
     return times, poses, hand_q
 
 
@@ -1102,11 +1229,13 @@ def _pose_matrices(poses: Any) -> list[Any]:
         seq = [np.asarray(p.GetAsMatrix4(), float) for p in seq]
     arr = np.asarray(seq, float)
     if arr.ndim == 3 and arr.shape[1:] == (4, 4):
-        return [RigidTransform(RotationMatrix.ProjectToRotationMatrix(a[:3, :3]), a[:3, 3])
-                for a in arr]
+        return [
+            RigidTransform(RotationMatrix.ProjectToRotationMatrix(a[:3, :3]), a[:3, 3]) for a in arr
+        ]
     if arr.ndim == 2 and arr.shape[1] == 7:
-        quat_first = bool(np.all(np.abs(np.linalg.norm(arr[:, :4], axis=1) - 1) < 1e-6)) and \
-            not bool(np.all(np.abs(np.linalg.norm(arr[:, 3:], axis=1) - 1) < 1e-6))
+        quat_first = bool(
+            np.all(np.abs(np.linalg.norm(arr[:, :4], axis=1) - 1) < 1e-6)
+        ) and not bool(np.all(np.abs(np.linalg.norm(arr[:, 3:], axis=1) - 1) < 1e-6))
         out = []
         for row in arr:
             quat, pos = (row[:4], row[4:]) if quat_first else (row[3:], row[:3])
@@ -1114,7 +1243,8 @@ def _pose_matrices(poses: Any) -> list[Any]:
             out.append(RigidTransform(RotationMatrix(Quaternion(quat)), pos))
         return out
     raise InvalidParameterError(
-        f"verification object_poses of shape {arr.shape}: expected (T, 4, 4) or (T, 7)")
+        f"verification object_poses of shape {arr.shape}: expected (T, 4, 4) or (T, 7)"
+    )
 
 
 def _subsample(times: np.ndarray, fps: float) -> list[int]:
@@ -1164,8 +1294,9 @@ def _frame(origin: np.ndarray, z_axis: np.ndarray) -> Any:
     return RigidTransform(RotationMatrix.MakeFromOneVector(z, 2), np.asarray(origin, float))
 
 
-def _arrow(mc: Any, path: str, tail: np.ndarray, head: np.ndarray, radius: float,
-           rgba: Sequence[float]) -> None:
+def _arrow(
+    mc: Any, path: str, tail: np.ndarray, head: np.ndarray, radius: float, rgba: Sequence[float]
+) -> None:
     """An arrow from ``tail`` to ``head``: a cylinder shaft and a cone tip."""
     from pydrake.geometry import Cylinder, MeshcatCone, Rgba
     from pydrake.math import RigidTransform
@@ -1222,4 +1353,3 @@ __all__ = [
     "verification_outcome",
     "write_html",
 ]
-

@@ -57,14 +57,24 @@ def use_private_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterat
     decomposition._memory.update(saved_pieces)
 
 
-def run_cli(argv: list[str], env_extra: dict[str, str] | None = None,
-            **kwargs: Any) -> subprocess.CompletedProcess:
+def run_cli(
+    argv: list[str], env_extra: dict[str, str] | None = None, **kwargs: Any
+) -> subprocess.CompletedProcess:
     """``python -m drake_grasp.cli *argv`` in a subprocess, this checkout first on the path
     (the code under test, not an installed copy)."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-        [str(REPO), os.environ.get("PYTHONPATH", "")]), **(env_extra or {})}
-    return subprocess.run([sys.executable, "-m", "drake_grasp.cli", *argv],
-                          capture_output=True, text=True, env=env, timeout=300, **kwargs)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
+        **(env_extra or {}),
+    }
+    return subprocess.run(
+        [sys.executable, "-m", "drake_grasp.cli", *argv],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        **kwargs,
+    )
 
 
 def _box(extents: tuple[float, float, float] = (0.06, 0.06, 0.06)) -> trimesh.Trimesh:
@@ -107,8 +117,12 @@ FILES: dict[str, tuple[str, Callable[[Path], None]]] = {
     "garbage_obj": ("garbage.obj", _bytes(bytes(range(256)) * 16)),
     "garbage_stl": ("garbage.stl", _bytes(bytes(range(256)) * 16)),
     "garbage_ply": ("garbage.ply", _bytes(b"\x13\x37" * 900)),
-    "truncated_stl": ("truncated.stl", _text(
-        "solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nendloop\nendfacet\nendsolid\n")),
+    "truncated_stl": (
+        "truncated.stl",
+        _text(
+            "solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nendloop\nendfacet\nendsolid\n"
+        ),
+    ),
     "bad_index": ("bad_index.obj", _text("v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nf 1 2 9\n")),
     "nan_vertex": ("nan_vertex.obj", _text(_nan_obj())),
     "inf_vertex": ("inf_vertex.obj", _text(_inf_obj())),
@@ -120,8 +134,12 @@ FILES: dict[str, tuple[str, Callable[[Path], None]]] = {
     "box_cm": ("box_cm.stl", _export(_box((6.0, 6.0, 8.0)), "stl")),
     "box_tiny": ("box_tiny.stl", _export(_box((0.001, 0.001, 0.001)), "stl")),
     "box_km": ("box_km.stl", _export(_box((5000.0, 5000.0, 5000.0)), "stl")),
-    "two_bodies": ("two_bodies.stl", _export(trimesh.util.concatenate(
-        [_box(), _box().apply_translation([0.2, 0.0, 0.0])]), "stl")),
+    "two_bodies": (
+        "two_bodies.stl",
+        _export(
+            trimesh.util.concatenate([_box(), _box().apply_translation([0.2, 0.0, 0.0])]), "stl"
+        ),
+    ),
     "ball": ("ball.stl", _export(trimesh.creation.icosphere(3, radius=0.04), "stl")),
     "latin1_obj": ("latin1.obj", _bytes(b"# caf\xe9 (Latin-1)\n" + _BOX_OBJ.encode())),
     "hand_garbage": ("hand.urdf", _bytes(b"\x00\x01garbage")),
@@ -217,21 +235,27 @@ CASES: list[Case] = [
     Case("collinear_triangle", _contacts("{collinear}"), BAD_INPUT, "degenerate"),
     Case("point_cloud", _contacts("{point_cloud}"), BAD_INPUT, "point cloud"),
     Case("no_command", (), BAD_INPUT, "the following arguments are required"),
-    Case("unknown_option", _contacts("{ball}", "--no-such-option"), BAD_INPUT,
-         "unrecognized arguments"),
+    Case(
+        "unknown_option",
+        _contacts("{ball}", "--no-such-option"),
+        BAD_INPUT,
+        "unrecognized arguments",
+    ),
     Case("millimetres", _contacts("{box_mm}"), BAD_INPUT, "--scale 0.001"),
     Case("centimetres", _contacts("{box_cm}"), BAD_INPUT, "--scale 0.01"),
     Case("too_small", _contacts("{box_tiny}"), BAD_INPUT, "too small"),
     Case("kilometres", _contacts("{box_km}"), BAD_INPUT, "pass scale="),
     Case("two_bodies", _contacts("{two_bodies}"), BAD_INPUT, "2 separate bodies"),
-    Case("two_bodies_largest", _contacts("{two_bodies}", "--largest-body"), OK,
-         "grasps"),
+    Case("two_bodies_largest", _contacts("{two_bodies}", "--largest-body"), OK, "grasps"),
     Case("latin1_comment_obj", _contacts("{latin1_obj}", "-k", "1"), OK, "grasps"),
     # Object options.
-    Case("cog_outside_hull", _contacts("{ball}", "--cog", "0.035", "0.035", "0"), BAD_INPUT,
-         "convex hull"),
-    Case("cog_outside_box", _contacts("{ball}", "--cog", "1", "0", "0"), BAD_INPUT,
-         "bounding box"),
+    Case(
+        "cog_outside_hull",
+        _contacts("{ball}", "--cog", "0.035", "0.035", "0"),
+        BAD_INPUT,
+        "convex hull",
+    ),
+    Case("cog_outside_box", _contacts("{ball}", "--cog", "1", "0", "0"), BAD_INPUT, "bounding box"),
     Case("cog_nan", _contacts("{ball}", "--cog", "nan", "0", "0"), BAD_INPUT, "finite"),
     Case("scale_zero", _contacts("{box_mm}", "--scale", "0"), BAD_INPUT, "scale"),
     Case("scale_negative", _contacts("{box_mm}", "--scale", "-0.001"), BAD_INPUT, "scale"),
@@ -242,97 +266,198 @@ CASES: list[Case] = [
     # Planning options.
     Case("one_finger", _contacts("{ball}", "--fingers", "1"), BAD_INPUT, "from 2 to 5"),
     Case("nine_fingers", _contacts("{ball}", "--fingers", "9"), BAD_INPUT, "from 2 to 5"),
-    Case("fingers_not_a_number", _contacts("{ball}", "--fingers", "three"), BAD_INPUT,
-         "invalid int value"),
-    Case("seed_negative_contacts", _contacts("{ball}", "--seed", "-1"), BAD_INPUT,
-         "seed must be an integer from 0"),
-    Case("seed_negative_plan", _plan("{mug}", "--seed", "-1"), BAD_INPUT,
-         "seed must be an integer from 0"),
+    Case(
+        "fingers_not_a_number",
+        _contacts("{ball}", "--fingers", "three"),
+        BAD_INPUT,
+        "invalid int value",
+    ),
+    Case(
+        "seed_negative_contacts",
+        _contacts("{ball}", "--seed", "-1"),
+        BAD_INPUT,
+        "seed must be an integer from 0",
+    ),
+    Case(
+        "seed_negative_plan",
+        _plan("{mug}", "--seed", "-1"),
+        BAD_INPUT,
+        "seed must be an integer from 0",
+    ),
     Case("seed_huge", _plan("{mug}", "--seed", str(2**40)), BAD_INPUT, "seed"),
     Case("grasps_zero", _contacts("{ball}", "--grasps", "0"), BAD_INPUT, "num_grasps"),
-    Case("friction_negative", _contacts("{ball}", "--friction", "-0.5"), BAD_INPUT,
-         "friction"),
+    Case("friction_negative", _contacts("{ball}", "--friction", "-0.5"), BAD_INPUT, "friction"),
     Case("friction_nan", _contacts("{ball}", "--friction", "nan"), BAD_INPUT, "friction"),
-    Case("fingertip_radius_zero", _contacts("{ball}", "--fingertip-radius", "0"), BAD_INPUT,
-         "fingertip_radius"),
+    Case(
+        "fingertip_radius_zero",
+        _contacts("{ball}", "--fingertip-radius", "0"),
+        BAD_INPUT,
+        "fingertip_radius",
+    ),
     Case("time_budget_zero", _plan("{mug}", "--time-budget", "0"), BAD_INPUT, "time_budget"),
-    Case("time_budget_nan", _plan("{mug}", "--time-budget", "nan"), BAD_INPUT,
-         "time_budget"),
-    Case("max_finger_force_zero", _plan("{mug}", "--max-finger-force", "0"), BAD_INPUT,
-         "max_finger_force"),
-    Case("aperture_fraction_two", _plan("{mug}", "--aperture-fraction", "2"), BAD_INPUT,
-         "aperture_fraction"),
+    Case("time_budget_nan", _plan("{mug}", "--time-budget", "nan"), BAD_INPUT, "time_budget"),
+    Case(
+        "max_finger_force_zero",
+        _plan("{mug}", "--max-finger-force", "0"),
+        BAD_INPUT,
+        "max_finger_force",
+    ),
+    Case(
+        "aperture_fraction_two",
+        _plan("{mug}", "--aperture-fraction", "2"),
+        BAD_INPUT,
+        "aperture_fraction",
+    ),
     # Hand models.
-    Case("hand_missing", ("plan", "{mug}", "--hand", "{dir}/none.urdf", "--no-progress"),
-         BAD_INPUT, "not found"),
-    Case("hand_is_directory", ("plan", "{mug}", "--hand", "{a_directory}", "--no-progress"),
-         BAD_INPUT, "not a file"),
-    Case("hand_binary", ("plan", "{mug}", "--hand", "{hand_garbage}", "--no-progress"),
-         BAD_INPUT, "hand"),
-    Case("hand_wrong_format", ("plan", "{mug}", "--hand", "{hand_obj}", "--no-progress"),
-         BAD_INPUT, ".obj"),
-    Case("hand_broken_xml", ("plan", "{mug}", "--hand", "{hand_not_xml}", "--no-progress"),
-         BAD_INPUT, "hand.sdf"),
-    Case("hand_wrong_root", ("plan", "{mug}", "--hand", "{hand_wrong_root}",
-                             "--no-progress"), BAD_INPUT, "root element"),
+    Case(
+        "hand_missing",
+        ("plan", "{mug}", "--hand", "{dir}/none.urdf", "--no-progress"),
+        BAD_INPUT,
+        "not found",
+    ),
+    Case(
+        "hand_is_directory",
+        ("plan", "{mug}", "--hand", "{a_directory}", "--no-progress"),
+        BAD_INPUT,
+        "not a file",
+    ),
+    Case(
+        "hand_binary",
+        ("plan", "{mug}", "--hand", "{hand_garbage}", "--no-progress"),
+        BAD_INPUT,
+        "hand",
+    ),
+    Case(
+        "hand_wrong_format",
+        ("plan", "{mug}", "--hand", "{hand_obj}", "--no-progress"),
+        BAD_INPUT,
+        ".obj",
+    ),
+    Case(
+        "hand_broken_xml",
+        ("plan", "{mug}", "--hand", "{hand_not_xml}", "--no-progress"),
+        BAD_INPUT,
+        "hand.sdf",
+    ),
+    Case(
+        "hand_wrong_root",
+        ("plan", "{mug}", "--hand", "{hand_wrong_root}", "--no-progress"),
+        BAD_INPUT,
+        "root element",
+    ),
     # Outputs (checked before any work).
-    Case("json_is_directory", _contacts("{ball}", "--json", "{a_directory}"), BAD_INPUT,
-         "is a directory"),
-    Case("json_dev_full", _contacts("{ball}", "--json", "/dev/full"), BAD_INPUT,
-         "not a regular file"),
-    Case("json_missing_parent", _contacts("{ball}", "--json", "{dir}/no/such/out.json"),
-         BAD_INPUT, "does not exist"),
-    Case("json_parent_is_file", _contacts("{ball}", "--json", "{blocker}/out.json"),
-         BAD_INPUT, "is not a directory"),
-    Case("json_overwrites_object", _contacts("{ball}", "--json", "{ball}"), BAD_INPUT,
-         "destroy the input"),
-    Case("out_equals_html", _plan("{mug}", "--out", "{dir}/x.json", "--html", "{dir}/x.json"),
-         BAD_INPUT, "same file"),
-    Case("out_is_directory", _plan("{mug}", "--out", "{a_directory}"), BAD_INPUT,
-         "is a directory"),
-    Case("verify_out_without_verify", _plan("{mug}", "--verify-out", "{dir}/v.json"),
-         BAD_INPUT, "needs --verify"),
-    Case("verify_out_overwrites_plan", _verify("{plan}", "--verify-out", "{plan}"),
-         BAD_INPUT, "destroy the input"),
+    Case(
+        "json_is_directory",
+        _contacts("{ball}", "--json", "{a_directory}"),
+        BAD_INPUT,
+        "is a directory",
+    ),
+    Case(
+        "json_dev_full", _contacts("{ball}", "--json", "/dev/full"), BAD_INPUT, "not a regular file"
+    ),
+    Case(
+        "json_missing_parent",
+        _contacts("{ball}", "--json", "{dir}/no/such/out.json"),
+        BAD_INPUT,
+        "does not exist",
+    ),
+    Case(
+        "json_parent_is_file",
+        _contacts("{ball}", "--json", "{blocker}/out.json"),
+        BAD_INPUT,
+        "is not a directory",
+    ),
+    Case(
+        "json_overwrites_object",
+        _contacts("{ball}", "--json", "{ball}"),
+        BAD_INPUT,
+        "destroy the input",
+    ),
+    Case(
+        "out_equals_html",
+        _plan("{mug}", "--out", "{dir}/x.json", "--html", "{dir}/x.json"),
+        BAD_INPUT,
+        "same file",
+    ),
+    Case("out_is_directory", _plan("{mug}", "--out", "{a_directory}"), BAD_INPUT, "is a directory"),
+    Case(
+        "verify_out_without_verify",
+        _plan("{mug}", "--verify-out", "{dir}/v.json"),
+        BAD_INPUT,
+        "needs --verify",
+    ),
+    Case(
+        "verify_out_overwrites_plan",
+        _verify("{plan}", "--verify-out", "{plan}"),
+        BAD_INPUT,
+        "destroy the input",
+    ),
     # Result files given to 'verify'.
     Case("verify_missing", _verify("{dir}/none.json"), BAD_INPUT, "not found"),
     Case("verify_directory", _verify("{a_directory}"), BAD_INPUT, "is a directory"),
     Case("verify_not_json", _verify("{not_json}"), BAD_INPUT, "not valid JSON"),
     Case("verify_null", _verify("{null_json}"), BAD_INPUT, "the document is null"),
     Case("verify_list", _verify("{list_json}"), BAD_INPUT, "the document is a list"),
-    Case("verify_other_json", _verify("{hello_json}"), BAD_INPUT,
-         "not a drake_grasp plan result"),
+    Case("verify_other_json", _verify("{hello_json}"), BAD_INPUT, "not a drake_grasp plan result"),
     Case("verify_binary", _verify("{binary_json}"), BAD_INPUT, "not UTF-8"),
     Case("verify_deeply_nested", _verify("{deep_json}"), BAD_INPUT, "not valid JSON"),
-    Case("verify_nan_joint", _verify("{plan_nan_joint}"), BAD_INPUT,
-         "grasps.0.joint_positions.1: input should be a finite number"),
+    Case(
+        "verify_nan_joint",
+        _verify("{plan_nan_joint}"),
+        BAD_INPUT,
+        "grasps.0.joint_positions.1: input should be a finite number",
+    ),
     Case("verify_inf_pose", _verify("{plan_inf_pose}"), BAD_INPUT, "grasps.0.X_W_root"),
-    Case("verify_null_joints", _verify("{plan_null_joints}"), BAD_INPUT,
-         "grasps.0.joint_positions"),
+    Case(
+        "verify_null_joints", _verify("{plan_null_joints}"), BAD_INPUT, "grasps.0.joint_positions"
+    ),
     Case("verify_no_q", _verify("{plan_no_q}"), BAD_INPUT, "grasps.0.q: field required"),
-    Case("verify_q_disagrees", _verify("{plan_q_disagrees}"), BAD_INPUT,
-         "q disagrees with joint_positions"),
-    Case("verify_short_points", _verify("{plan_short_points}"), BAD_INPUT,
-         "contact_points has 2 entries"),
-    Case("verify_string_number", _verify("{plan_string_number}"), BAD_INPUT,
-         "grasps.0.contact_points.0.0"),
-    Case("verify_bad_rotation", _verify("{plan_bad_rotation}"), BAD_INPUT,
-         "not a rotation matrix"),
+    Case(
+        "verify_q_disagrees",
+        _verify("{plan_q_disagrees}"),
+        BAD_INPUT,
+        "q disagrees with joint_positions",
+    ),
+    Case(
+        "verify_short_points",
+        _verify("{plan_short_points}"),
+        BAD_INPUT,
+        "contact_points has 2 entries",
+    ),
+    Case(
+        "verify_string_number",
+        _verify("{plan_string_number}"),
+        BAD_INPUT,
+        "grasps.0.contact_points.0.0",
+    ),
+    Case("verify_bad_rotation", _verify("{plan_bad_rotation}"), BAD_INPUT, "not a rotation matrix"),
     Case("verify_negative_mass", _verify("{plan_negative_mass}"), BAD_INPUT, "object.mass"),
-    Case("verify_no_grasps_key", _verify("{plan_no_grasps_key}"), BAD_INPUT,
-         "grasps: field required"),
-    Case("verify_bad_config", _verify("{plan_bad_config}"), BAD_INPUT,
-         "config: InvalidParameterError"),
+    Case(
+        "verify_no_grasps_key", _verify("{plan_no_grasps_key}"), BAD_INPUT, "grasps: field required"
+    ),
+    Case(
+        "verify_bad_config",
+        _verify("{plan_bad_config}"),
+        BAD_INPUT,
+        "config: InvalidParameterError",
+    ),
     Case("verify_empty_plan", _verify("{plan_empty}"), NO_GRASP, "no grasp to verify"),
     Case("verify_object_gone", _verify("{plan_object_gone}"), BAD_INPUT, "not available"),
-    Case("verify_grasp_out_of_range", _verify("{plan}", "--grasp", "7"), BAD_INPUT,
-         "out of range"),
-    Case("verify_time_step_250x", _verify("{plan}", "--time-step", "0.5"), BAD_INPUT,
-         "time_step 0.5 s"),
-    Case("verify_time_step_zero", _verify("{plan}", "--time-step", "0"), BAD_INPUT,
-         "time_step"),
-    Case("verify_sim_friction_negative", _verify("{plan}", "--sim-friction", "-1"), BAD_INPUT,
-         "friction"),
-    Case("verify_hand_missing", _verify("{plan}", "--hand", "{dir}/none.sdf"), BAD_INPUT,
-         "not found"),
+    Case("verify_grasp_out_of_range", _verify("{plan}", "--grasp", "7"), BAD_INPUT, "out of range"),
+    Case(
+        "verify_time_step_250x",
+        _verify("{plan}", "--time-step", "0.5"),
+        BAD_INPUT,
+        "time_step 0.5 s",
+    ),
+    Case("verify_time_step_zero", _verify("{plan}", "--time-step", "0"), BAD_INPUT, "time_step"),
+    Case(
+        "verify_sim_friction_negative",
+        _verify("{plan}", "--sim-friction", "-1"),
+        BAD_INPUT,
+        "friction",
+    ),
+    Case(
+        "verify_hand_missing", _verify("{plan}", "--hand", "{dir}/none.sdf"), BAD_INPUT, "not found"
+    ),
 ]

@@ -34,9 +34,14 @@ def test_the_corpus_is_large_and_its_ids_unique():
 DEFAULT_EVERY = 3
 
 
-@pytest.mark.parametrize("case", [
-    pytest.param(c, marks=() if k % DEFAULT_EVERY == 0 else pytest.mark.slow)
-    for k, c in enumerate(CASES)], ids=[c.id for c in CASES])
+@pytest.mark.parametrize(
+    "case",
+    [
+        pytest.param(c, marks=() if k % DEFAULT_EVERY == 0 else pytest.mark.slow)
+        for k, c in enumerate(CASES)
+    ],
+    ids=[c.id for c in CASES],
+)
 def test_bad_input(case: Case, corpus):
     argv = [part.format(**corpus) for part in case.argv]
     done = run_cli(argv)

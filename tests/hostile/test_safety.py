@@ -51,11 +51,13 @@ def ball_file(tmp_path) -> Path:
 def _limit_file_size(limit: int):
     def apply() -> None:
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
     return apply
 
 
 # --------------------------------------------------------------------------------------------
 # Atomic writes and the output check.
+
 
 def test_a_failed_write_keeps_the_old_result(tmp_path, ball_file):
     """--json under a file-size limit smaller than the result: exit 2 in one line, the old
@@ -65,8 +67,10 @@ def test_a_failed_write_keeps_the_old_result(tmp_path, ball_file):
     assert first.returncode == 0, first.stderr
     good = out.read_bytes()
     assert len(good) > 4000
-    done = run_cli(["contacts", str(ball_file), "-k", "5", "--json", str(out)],
-                   preexec_fn=_limit_file_size(2000))
+    done = run_cli(
+        ["contacts", str(ball_file), "-k", "5", "--json", str(out)],
+        preexec_fn=_limit_file_size(2000),
+    )
     assert done.returncode == 2, done.stderr
     assert "Traceback" not in done.stderr and len(done.stderr.strip().splitlines()) == 1
     assert "File too large" in done.stderr
@@ -77,19 +81,27 @@ def test_a_failed_write_keeps_the_old_result(tmp_path, ball_file):
 
 def test_plan_result_to_json_is_atomic(tmp_path):
     """The API's PlanResult.to_json under the same limit: OSError, the old file intact."""
-    result = dg.GraspPlanner(THREE_FINGER).plan(dg.load_object(MUG), n_fingers=3, num_grasps=1,
-                                                 seed=0)
+    result = dg.GraspPlanner(THREE_FINGER).plan(
+        dg.load_object(MUG), n_fingers=3, num_grasps=1, seed=0
+    )
     path = tmp_path / "plan.json"
     result.to_json(path)
     good = path.read_bytes()
-    code = ("import sys, drake_grasp as dg\n"
-            "r = dg.PlanResult.load(sys.argv[1])\n"
-            "try:\n    r.to_json(sys.argv[1], indent=4)\n"
-            "except OSError as e:\n    print(e.errno); sys.exit(7)\n")
+    code = (
+        "import sys, drake_grasp as dg\n"
+        "r = dg.PlanResult.load(sys.argv[1])\n"
+        "try:\n    r.to_json(sys.argv[1], indent=4)\n"
+        "except OSError as e:\n    print(e.errno); sys.exit(7)\n"
+    )
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    done = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
-                          text=True, env=env, preexec_fn=_limit_file_size(len(good) // 2),
-                          timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(path)],
+        capture_output=True,
+        text=True,
+        env=env,
+        preexec_fn=_limit_file_size(len(good) // 2),
+        timeout=120,
+    )
     assert done.returncode == 7, done.stderr
     assert path.read_bytes() == good
     assert [p.name for p in tmp_path.iterdir()] == ["plan.json"]
@@ -107,8 +119,11 @@ def _read_only_directory(path: Path):
         finally:
             path.chmod(0o755)
         return
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(path)],
-                             capture_output=True, text=True)
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(path)],
+        capture_output=True,
+        text=True,
+    )
     if mounted.returncode != 0:
         pytest.skip(f"cannot mount a read-only file system as root: {mounted.stderr.strip()}")
     try:
@@ -119,8 +134,17 @@ def _read_only_directory(path: Path):
 
 def test_a_read_only_directory_is_refused_before_planning(tmp_path, ball_file):
     with _read_only_directory(tmp_path / "ro") as directory:
-        done = run_cli(["plan", str(ball_file), "--hand", str(THREE_FINGER), "--no-progress",
-                        "--out", str(directory / "plan.json")])
+        done = run_cli(
+            [
+                "plan",
+                str(ball_file),
+                "--hand",
+                str(THREE_FINGER),
+                "--no-progress",
+                "--out",
+                str(directory / "plan.json"),
+            ]
+        )
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and f"cannot create a file in {directory}" in lines[0], lines
@@ -129,6 +153,7 @@ def test_a_read_only_directory_is_refused_before_planning(tmp_path, ball_file):
 
 # --------------------------------------------------------------------------------------------
 # Caches.
+
 
 class _Payload:
     """Unpickling it creates the file ``marker``: code run from a cache entry."""
@@ -146,8 +171,11 @@ def test_a_crafted_hand_cache_entry_runs_no_code(private_cache, tmp_path, caplog
     assert entry.is_file()
     marker = tmp_path / "code_ran"
     # An npz whose entries are pickles, and a pickle where the old cache kept its entries.
-    np.savez(entry, __meta__=np.array([_Payload(marker)], dtype=object),
-             a0=np.array([_Payload(marker)], dtype=object))
+    np.savez(
+        entry,
+        __meta__=np.array([_Payload(marker)], dtype=object),
+        a0=np.array([_Payload(marker)], dtype=object),
+    )
     entry.with_suffix(".pkl").write_bytes(pickle.dumps(_Payload(marker)))
     hand_cache._memory_cache.clear()
     with caplog.at_level(logging.WARNING, logger="drake_grasp.hands.cache"):
@@ -220,7 +248,9 @@ def test_patched_urdf_keeps_drake_elements(tmp_path, private_cache):
     the drake: collision filter group and proximity properties under their namespace."""
     trimesh.creation.box(extents=(0.01, 0.01, 0.01)).export(tmp_path / "tip.stl")
     text = (REPO / "tests" / "data" / "three_finger_hand.urdf").read_text()
-    text = text.replace("</robot>", """
+    text = text.replace(
+        "</robot>",
+        """
   <link name="extra">
     <collision name="extra_collision"><geometry><mesh filename="tip.stl"/></geometry>
       <drake:proximity_properties><drake:mu_dynamic value="0.7"/></drake:proximity_properties>
@@ -231,7 +261,8 @@ def test_patched_urdf_keeps_drake_elements(tmp_path, private_cache):
     <drake:member link="palm"/><drake:member link="extra"/>
     <drake:ignored_collision_filter_group name="palm_group"/>
   </drake:collision_filter_group>
-</robot>""")
+</robot>""",
+    )
     model = tmp_path / "hand.urdf"
     model.write_text(text)
     from drake_grasp.hands.model_files import prepare_model
@@ -248,6 +279,7 @@ def test_patched_urdf_keeps_drake_elements(tmp_path, private_cache):
 
 # --------------------------------------------------------------------------------------------
 # The Python API.
+
 
 @pytest.mark.parametrize("resolution", [0, -5, 10**6, 2.5, True])
 def test_voxel_resolution_is_checked(resolution):
@@ -271,8 +303,9 @@ def test_flat_and_separate_meshes_raise_package_errors():
 def test_a_hollow_or_nested_body_is_one_body():
     """A mug (its cavity open) and a ball inside a larger shell stay one object each."""
     dg.load_object(MUG)
-    shell = trimesh.util.concatenate([trimesh.creation.icosphere(3, radius=0.05),
-                                      trimesh.creation.icosphere(3, radius=0.045)])
+    shell = trimesh.util.concatenate(
+        [trimesh.creation.icosphere(3, radius=0.05), trimesh.creation.icosphere(3, radius=0.045)]
+    )
     assert dg.load_object(shell).mass > 0
 
 
@@ -284,8 +317,12 @@ def test_com_must_lie_in_the_convex_hull():
 
 
 def test_the_units_hint_makes_the_object_hand_sized():
-    for extents, scale in (((6.0, 6.0, 8.0), "0.01"), ((60.0, 60.0, 80.0), "0.001"),
-                           ((30.0, 30.0, 30.0), "0.01"), ((300.0, 250.0, 200.0), "0.001")):
+    for extents, scale in (
+        ((6.0, 6.0, 8.0), "0.01"),
+        ((60.0, 60.0, 80.0), "0.001"),
+        ((30.0, 30.0, 30.0), "0.01"),
+        ((300.0, 250.0, 200.0), "0.001"),
+    ):
         with pytest.raises(MeshUnitsError, match=f"scale={scale} "):
             dg.load_object(trimesh.creation.box(extents=extents))
 
@@ -293,10 +330,12 @@ def test_the_units_hint_makes_the_object_hand_sized():
 def test_seeds_and_counts_must_be_integers():
     planner = dg.GraspPlanner(THREE_FINGER)
     obj = dg.load_object(MUG)
-    for kwargs, match in (({"n_fingers": 3.0}, "must be an integer, got 3.0"),
-                          ({"seed": -1}, "seed must be an integer from 0"),
-                          ({"seed": 1.5}, "seed must be an integer"),
-                          ({"num_grasps": True}, "num_grasps must be an integer")):
+    for kwargs, match in (
+        ({"n_fingers": 3.0}, "must be an integer, got 3.0"),
+        ({"seed": -1}, "seed must be an integer from 0"),
+        ({"seed": 1.5}, "seed must be an integer"),
+        ({"num_grasps": True}, "num_grasps must be an integer"),
+    ):
         with pytest.raises(dg.DrakeGraspError, match=match):
             planner.plan(obj, **kwargs)
     with pytest.raises(dg.InvalidParameterError, match="seed"):

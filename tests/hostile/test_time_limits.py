@@ -87,14 +87,27 @@ def test_ctrl_c_during_the_decomposition_stops_at_once(tmp_path):
     trimesh.load(MUG, force="mesh").apply_scale(1.001).export(variant)
     env = {**os.environ, "PYTHONPATH": str(REPO), "DRAKE_GRASP_CACHE": str(cache)}
     child = subprocess.Popen(
-        [sys.executable, "-m", "drake_grasp.cli", "plan", str(variant), "--hand",
-         str(THREE_FINGER), "--no-progress", "-k", "1"],
-        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-m",
+            "drake_grasp.cli",
+            "plan",
+            str(variant),
+            "--hand",
+            str(THREE_FINGER),
+            "--no-progress",
+            "-k",
+            "1",
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         convex = cache / "convex"
         wait_until = time.monotonic() + 60
-        while not (convex.is_dir() and any(p.name.startswith(".coacd-")
-                                           for p in convex.iterdir())):
+        while not (convex.is_dir() and any(p.name.startswith(".coacd-") for p in convex.iterdir())):
             if child.poll() is not None or time.monotonic() > wait_until:
                 pytest.fail("the decomposition did not start in a child process")
             time.sleep(0.05)
