@@ -327,8 +327,9 @@ def compliant_contact_depth(
     against a rigid half-space, the contact surface's pressure integrated over its polygons),
     by bisection from the shape's support point along ``direction_G``; ``max_depth`` (at most
     half the shape's thickness along ``direction_G``) when even that depth carries less. 0 for
-    a geometry that is not compliant **[ours]**."""
+    a geometry without a hydroelastic modulus **[ours]**."""
     from pydrake.geometry import (
+        AddCompliantHydroelasticProperties,
         AddRigidHydroelasticProperties,
         FramePoseVector,
         GeometryFrame,
@@ -341,8 +342,20 @@ def compliant_contact_depth(
     from pydrake.math import RigidTransform, RotationMatrix
 
     props = inspector.GetProximityProperties(geometry)
-    if force <= 0 or props is None or not props.HasProperty("hydroelastic", "compliance_type"):
+    if force <= 0 or props is None or not props.HasProperty("hydroelastic", "hydroelastic_modulus"):
         return 0.0
+    # Fresh compliant properties from the geometry's own modulus and mesh resolution (its
+    # compliance type is not readable from Python, and a copy of an "undefined" one would
+    # make the probe's query fail).
+    probe = ProximityProperties()
+    hint = (
+        float(props.GetProperty("hydroelastic", "resolution_hint"))
+        if props.HasProperty("hydroelastic", "resolution_hint")
+        else _resolution_hint(inspector.GetShape(geometry))
+    )
+    AddCompliantHydroelasticProperties(
+        hint, float(props.GetProperty("hydroelastic", "hydroelastic_modulus")), probe
+    )
     u = np.asarray(direction_G, float)
     u = u / np.linalg.norm(u)
     shape = inspector.GetShape(geometry)
@@ -357,7 +370,7 @@ def compliant_contact_depth(
     tip = scene_graph.RegisterGeometry(
         source, tip_frame, GeometryInstance(RigidTransform(), shape.Clone(), "tip")
     )
-    scene_graph.AssignRole(source, tip, ProximityProperties(props))
+    scene_graph.AssignRole(source, tip, probe)
     plane = scene_graph.RegisterGeometry(
         source, plane_frame, GeometryInstance(RigidTransform(), HalfSpace(), "plane")
     )

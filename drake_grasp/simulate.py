@@ -1237,13 +1237,15 @@ class _Run:
         query = self.system.scene_graph.get_query_output_port().Eval(sg_context)
         inspector = query.inspector()
         depths = np.zeros(len(self.fingers))
+        if contact_for(self.params, len(self.fingers)) != "hydroelastic":
+            return depths  # point contact: rigid tips (their geometry may still carry props)
         for i, name in enumerate(self.fingers):
             tip = self.plant.GetBodyByName(by_name[name].tip_body, self.system.hand_instance)
             compliant = [
                 g
                 for g in self.plant.GetCollisionGeometriesForBody(tip)
                 if inspector.GetProximityProperties(g).HasProperty(
-                    "hydroelastic", "compliance_type"
+                    "hydroelastic", "hydroelastic_modulus"
                 )
             ]
             force = float(-self.squeeze_forces[i] @ normals[i])

@@ -30,9 +30,6 @@ PASSIVE = {
 #: Known to fail the verification, with the reason (see the README's hands section): hand
 #: name, or (hand name, n).
 WEAK = {
-    "robotiq": "on the bundled hollow mug (65 g) the 2F-85's compliant pads let the object drop "
-    "15-22 mm in the first 0.06 s of the hold test, before the squeeze builds up "
-    "(point contact holds 2/3); on the YCB objects it passes (benchmarks/hands.py)",
     ("leap", 4): "LEAP's fingertips are long flat mesh pads, modelled by the planner as a "
     "sphere: tilted pads start up to 14 mm inside the object and the object turns "
     "16-17 deg while settling",
