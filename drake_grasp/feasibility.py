@@ -55,11 +55,14 @@ class FeasibilityResult:
         rejected: candidates rejected by each test, in test order (a candidate counts once,
             at the first test it fails).
         palm_direction: (N, 3) the palm direction v that passed the palm test (NaN otherwise).
+        scene_blocked: candidates the scene test alone rejects, whichever test comes first
+            (0 without a scene): what the table and obstacles cost, for the report.
     """
 
     feasible: np.ndarray
     rejected: dict[str, int]
     palm_direction: np.ndarray
+    scene_blocked: int = 0
 
     @property
     def num_feasible(self) -> int:
@@ -79,6 +82,7 @@ def concatenate_feasibility(
             if k in first.rejected or k in second.rejected
         },
         palm_direction=np.concatenate([first.palm_direction, second.palm_direction]),
+        scene_blocked=first.scene_blocked + second.scene_blocked,
     )
 
 
@@ -132,7 +136,12 @@ def check_feasibility(
     palm_direction[idx] = direction_sub
     rejected["palm"] = int((alive & ~palm_ok).sum())
     alive &= palm_ok
-    return FeasibilityResult(feasible=alive, rejected=rejected, palm_direction=palm_direction)
+    return FeasibilityResult(
+        feasible=alive,
+        rejected=rejected,
+        palm_direction=palm_direction,
+        scene_blocked=int((~scene_ok).sum()),
+    )
 
 
 def observed_surface_test(obj: GraspObject, points: np.ndarray, normals: np.ndarray) -> np.ndarray:

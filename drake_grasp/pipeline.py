@@ -66,6 +66,7 @@ class PlanReport:
     candidates_through_com: int = 0
     fallback_used: bool = False
     rejected: dict[str, int] = field(default_factory=dict)
+    scene_blocked: int = 0
     feasible: int = 0
     force_closure_evaluated: int = 0
     force_closure_passed: int = 0
@@ -287,6 +288,7 @@ class ContactPlanner:
         report.rays_leaving_at_thumb = candidates.rays_leaving_at_thumb
         report.snapped_contacts = candidates.snapped
         report.rejected = dict(feasibility.rejected)
+        report.scene_blocked = feasibility.scene_blocked
         report.feasible = feasibility.num_feasible
         report.force_closure_evaluated = stats.evaluated
         report.force_closure_passed = stats.passed
@@ -401,6 +403,7 @@ def _explain(
             f"No {n}-finger grasp: all {report.candidates} candidates failed the feasibility "
             f"tests ({_rejections(report)}); the {worst} test rejected most. "
             + _advice(worst, hand)
+            + _scene_share(report, worst)
         )
     return f"No {n}-finger grasp: " + _shortfall(report, stats)
 
@@ -419,6 +422,19 @@ def _shortfall(report: PlanReport, stats: ForceClosureStats) -> str:
     return (
         f"of {report.feasible} feasible candidates, {stats.failed} failed force closure"
         f"{best} and {stats.duplicates_skipped} were near-duplicates of accepted grasps."
+    )
+
+
+def _scene_share(report: PlanReport, worst: str) -> str:
+    """What the table and obstacles alone cost, when another test is counted first: tests run
+    in order, so a candidate the table blocks can be counted by an earlier test."""
+    if worst == "scene" or report.scene_blocked == 0 or not report.candidates:
+        return ""
+    share = report.scene_blocked / report.candidates
+    return (
+        f" On its own the scene test rejects {report.scene_blocked} of the {report.candidates} "
+        f"candidates ({100 * share:.0f} %): the table or an obstacle "
+        + ("is the main cause: plan without it to compare." if share >= 0.5 else "adds to it.")
     )
 
 

@@ -85,3 +85,26 @@ def test_palm_clearance_decides_sphere_grasps(sphere_object, clearance):
         assert "palm" in plan.report.message
     else:
         assert plan.report.rejected["palm"] == 0
+
+
+def test_the_report_says_what_the_table_alone_blocks_when_another_test_counts_first():
+    """Tests run in order, so candidates the table blocks are often counted by an earlier test
+    (a plate lying flat: the aperture counts first). ``scene_blocked`` counts the scene test on
+    every candidate, and the no-grasp sentence says what the table alone costs; without a
+    table it is 0 and the sentence does not mention one."""
+    from drake_grasp.scene import resting_scene
+
+    plate = dg.load_object(box_mesh(extents=(0.30, 0.30, 0.012)), name="plate")
+    scene = resting_scene(plate).in_object_frame()
+    on_table = ContactPlanner(plate, HandParameters(), scene=scene).plan(3)
+    free = ContactPlanner(plate, HandParameters()).plan(3)
+    report = on_table.report
+    assert report.feasible == 0 and report.candidates > 0
+    assert report.scene_blocked >= report.rejected["scene"]
+    # Half the thumb positions are on the bottom face: at least every candidate with its thumb
+    # there is blocked, whichever test counted it.
+    assert report.scene_blocked >= 0.4 * report.candidates
+    assert max(report.rejected, key=report.rejected.get) != "scene"
+    assert "On its own the scene test rejects" in report.message, report.message
+    assert free.report.scene_blocked == 0
+    assert "scene test" not in free.report.message
