@@ -1169,7 +1169,7 @@ def assumed_geometry(
     else why: fingertips within their radius of assumed (unobserved) surface, or a mass and
     CoG from a completed partial view."""
     points = np.asarray(contact_points, float)
-    if not isinstance(obj, CloudObject):
+    if not isinstance(obj, CloudObject) or not len(points):  # a plan with no grasp: []
         return [""] * len(points)
     near = obj.assumed_distance(points) < fingertip_radius
     out = []

@@ -251,6 +251,8 @@ def test_single_view_contacts_lie_on_the_observed_side(mug_view):
         assert np.all(first >= np.linalg.norm(to_eye, axis=1) - 0.006)
     reasons = assumed_geometry(obj, np.array([g.points for g in plan.grasps]), 0.01)
     assert all("CoG from the completed view" in r for r in reasons)
+    # A plan with no grasp has nothing that relies on assumed geometry (it raised before).
+    assert assumed_geometry(obj, np.array([g.points for g in []]), 0.01) == []
 
 
 def test_unseen_volume_blocks_the_palm(mug_view):
