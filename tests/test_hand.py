@@ -18,6 +18,7 @@ from drake_grasp.hands import __main__ as hands_cli
 from drake_grasp.hands import cache as hand_cache
 from drake_grasp.hands import load_hand
 from drake_grasp.hands import loader as hand_loader
+from drake_grasp.hands.model_facts import JointCoupling
 from drake_grasp.hands.shipped_models import MODEL_DIR, SHIPPED_HANDS, TEST_FORMAT_HAND
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -256,3 +257,112 @@ def test_cli_prints_description_and_template(capsys):
     out = capsys.readouterr().out
     assert "3 fingers" in out and "[tips.thumb_distal]" in out
     assert hands_cli.main([str(DATA / "no_fingers.sdf")]) == 2
+
+
+# The steps of hand_loader._describe that are pure computations, with known answers.
+
+
+def test_sampling_limits_close_unbounded_joints_at_pi():
+    lower, upper = hand_loader._sampling_limits(
+        np.array([-np.inf, -1.0, 0.0]), np.array([np.inf, 1.0, np.inf])
+    )
+    np.testing.assert_array_equal(lower, [-np.pi, -1.0, 0.0])
+    np.testing.assert_array_equal(upper, [np.pi, 1.0, np.pi])
+
+
+def test_couplings_resolve_in_chains_and_clip():
+    # c follows b, b follows a: listed follower-first, so one pass is not enough.
+    couplings = [JointCoupling("c", "b", -1.0), JointCoupling("b", "a", 2.0, 0.1)]
+    index_of = {"a": 0, "b": 1, "c": 2}
+    lower, upper = -np.ones(3), np.ones(3)
+    q = hand_loader._with_couplings([0.3, 0.0, 0.0], couplings, index_of, lower, upper)
+    np.testing.assert_allclose(q, [0.3, 0.7, -0.7])
+    q = hand_loader._with_couplings([0.6, 0.0, 0.0], couplings, index_of, lower, upper)
+    np.testing.assert_allclose(q, [0.6, 1.0, -1.0])  # b = 1.3 clipped, c from the clipped b
+
+
+def test_finger_names_by_count_and_override():
+    names = hand_loader._finger_names
+    assert names("t", ["a", "b"], {}) == {"t": "thumb", "a": "index", "b": "middle"}
+    assert list(names("t", ["a", "b", "c"], {}).values()) == ["thumb", "index", "middle", "ring"]
+    assert list(names("t", list("abcdef"), {}).values())[1:] == [
+        "index", "middle", "ring", "little", "finger_5", "finger_6"
+    ]  # fmt: skip
+    assert names("t", ["a", "b"], {"a": "pointer"})["a"] == "pointer"
+    with pytest.raises(HandModelError, match="unique"):
+        names("t", ["a", "b"], {"a": "thumb"})
+
+
+def test_fingers_ordered_across_the_palm_from_the_thumb_side():
+    bases = {
+        "t": np.array([0.02, 0.03, 0.0]),
+        "i": np.array([0.0, 0.02, 0.0]),
+        "m": np.array([0.0, -0.02, 0.0]),
+        "r": np.array([0.0, -0.05, 0.0]),
+    }
+    lateral = np.array([0.0, -1.0, 0.0])
+    assert hand_loader._across_palm(bases, "t", ["r", "i", "m"], lateral) == ["i", "m", "r"]
+    bases["t"] = np.array([0.02, -0.08, 0.0])  # the thumb on the other side
+    assert hand_loader._across_palm(bases, "t", ["i", "r", "m"], lateral) == ["r", "m", "i"]
+    bases["t"] = np.array([0.02, 0.0, 0.0])  # in the middle: as if on the +lateral side
+    assert hand_loader._across_palm(bases, "t", ["i", "m"], lateral) == ["m", "i"]
+
+
+def _rest(centers, normals, bases):
+    """A hand_loader._RestPads of these lists (tip -> vector)."""
+
+    def arrays(vectors):
+        return {t: np.array(v, float) for t, v in vectors.items()}
+
+    return hand_loader._RestPads(arrays(centers), arrays(normals), arrays(bases))
+
+
+def test_palm_axes_of_a_hand():
+    # Forward from the fingers' bases to their tips (the thumb left out), the normal from
+    # their pads with its part along forward dropped.
+    rest = _rest(
+        {"t": [0.03, 0.03, 0.05], "i": [0.0, 0.02, 0.1], "m": [0.0, -0.02, 0.1]},
+        {"t": [-1, 0, 0], "i": [0.6, 0, 0.8], "m": [0.6, 0, 0.8]},
+        {"t": [0.02, 0.03, 0], "i": [0, 0.02, 0], "m": [0, -0.02, 0]},
+    )
+    notes, detection = [], {}
+    forward, normal = hand_loader._palm_axes(rest, "t", ["i", "m"], {}, Path("m"), notes, detection)
+    np.testing.assert_allclose(forward, [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(normal, [1, 0, 0], atol=1e-12)
+    assert detection == {"forward_axis": "auto", "palm_normal": "auto"} and notes == []
+    X = hand_loader._palm_frame(forward, normal, np.array([0.01, 0.0, 0.02]))
+    np.testing.assert_allclose(X[:3, :3], [[0, 0, 1], [0, -1, 0], [1, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(X[:3, 3], [0.01, 0.0, 0.02])
+    assert np.linalg.det(X[:3, :3]) == pytest.approx(1.0)
+    # Pads along the fingers: no normal.
+    rest.normals.update(i=np.array([0.0, 0.0, 1.0]), m=np.array([0.0, 0.0, 1.0]))
+    with pytest.raises(HandModelError, match="palm normal is undefined"):
+        hand_loader._palm_axes(rest, "t", ["i", "m"], {}, Path("m"), [], {})
+    forward, normal = hand_loader._palm_axes(
+        rest, "t", ["i", "m"], {"palm_normal": [2, 0, 0.5]}, Path("m"), [], {}
+    )
+    np.testing.assert_allclose(normal, [1, 0, 0], atol=1e-12)  # the override's, made normal
+
+
+def test_palm_axes_of_a_gripper_approach_along_its_fingers():
+    # Jaws at -y and +y, pads facing each other, fingers along z: the approach axis is z and
+    # forward is normal to the jaw line.
+    rest = _rest(
+        {"a": [0, -0.04, 0.1], "b": [0, 0.04, 0.1]},
+        {"a": [0, 1, 0], "b": [0, -1, 0]},
+        {"a": [0, -0.04, 0], "b": [0, 0.04, 0]},
+    )
+    np.testing.assert_allclose(hand_loader._jaw_line(rest.centers, rest.normals, "a"), [0, 1, 0])
+    notes, detection = [], {}
+    forward, normal = hand_loader._palm_axes(rest, "a", ["b"], {}, Path("m"), notes, detection)
+    np.testing.assert_allclose(forward, [1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(normal, [0, 0, 1], atol=1e-12)
+    assert detection["palm_normal"] == "gripper" and "gripper" in notes[0]
+    # Fingers tilted towards a jaw: the approach axis is their direction off the jaw line.
+    forward, normal = hand_loader._gripper_axes(np.array([0, 0.6, 0.8]), np.array([0, 1, 0]))
+    np.testing.assert_allclose(forward, [1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(normal, [0, 0, 0.8], atol=1e-12)
+    # Pads 50 degrees off the line between them are not jaws.
+    c, s = np.cos(np.radians(50)), np.sin(np.radians(50))
+    rest.normals["a"] = np.array([0, c, s])
+    assert hand_loader._jaw_line(rest.centers, rest.normals, "a") is None
