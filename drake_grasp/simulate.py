@@ -940,6 +940,63 @@ def squeeze_command(
     return SqueezeCommand(forces * scale, dq * scale, float(scale), limit)
 
 
+@dataclass(frozen=True)
+class _WorldContacts:
+    """A grasp's contacts in the simulation's world (the object at ``X_WO``): points (n, 3),
+    normals (n, 3), the planned contact forces (n, 3; zero when the grasp has none) and the
+    object's centre of mass."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    forces: np.ndarray
+    com: np.ndarray
+
+
+def _contacts_in_world(X_WO: np.ndarray, grasp: Any, obj: GraspObject, n: int) -> _WorldContacts:
+    """The grasp's contacts, which are in the object frame, in the world that has the object
+    at ``X_WO``."""
+    R_WO, p_WO = X_WO[:3, :3], X_WO[:3, 3]
+    return _WorldContacts(
+        points=np.asarray(grasp.contact_points, float) @ R_WO.T + p_WO,
+        normals=np.asarray(grasp.contact_normals, float) @ R_WO.T,
+        forces=np.asarray(getattr(grasp, "forces", np.zeros((n, 3))), float) @ R_WO.T,
+        com=R_WO @ np.asarray(obj.com, float) + p_WO,
+    )
+
+
+def _squeeze_target(obj: GraspObject, grasp: Any, params: VerificationParameters, n: int) -> float:
+    """F_sq, the mean normal force the squeeze of an ``n``-finger grasp asks for (module
+    docstring): ``params.squeeze_force``, or :func:`~drake_grasp.wrench.squeeze_to_hold`'s
+    (covering the grasp's design loads with ``squeeze_covers_design_loads``)."""
+    if params.squeeze_force is not None:
+        return float(params.squeeze_force)
+    return squeeze_to_hold(
+        obj.mass,
+        max(n, 1),
+        params.design_friction,
+        push_factor=params.force_magnitude(obj.mass) / (obj.mass * GRAVITY),
+        safety=params.squeeze_safety,
+        design_normal_forces=getattr(grasp, "finger_max_normal_force", None)
+        if params.squeeze_covers_design_loads
+        else None,
+        g=GRAVITY,
+        weight=params.gravity,
+    )
+
+
+def _actuator_jacobian(
+    J_hand: np.ndarray, in_chain: np.ndarray, B: np.ndarray, columns: list[int | None]
+) -> np.ndarray:
+    """(3, na) one fingertip's Jacobian per actuator: ``J_hand`` (3, hand joints' velocities)
+    with the joints outside the finger's chain (``in_chain`` False) zeroed, through the
+    coupling matrix ``B`` (hand joints x independent joints), each actuator's column the
+    independent joint it drives (``columns``; None: zero)."""
+    J_independent = (J_hand * in_chain[None, :]) @ B
+    if not columns:
+        return np.zeros((3, 0))
+    return np.column_stack([J_independent[:, c] if c is not None else np.zeros(3) for c in columns])
+
+
 class _Run:
     """One grasp's simulation state: the diagram context, ports and measurement helpers.
 
@@ -958,16 +1015,38 @@ class _Run:
         params: VerificationParameters,
         X_WO: np.ndarray | None = None,
     ) -> None:
-        from pydrake.multibody.tree import JacobianWrtVariable
-
         self.system, self.obj, self.params = system, obj, params
-        plant = system.plant
-        self.plant = plant
-        hand = system.hand
+        self.plant = system.plant
         self.fingers = tuple(grasp.fingers)
         self.X_WO = np.eye(4) if X_WO is None else np.asarray(X_WO, float)
         self.context, self.plant_context = system.create_context()
-        self.system.set_hand_posture(
+        self._place_at_grasp(grasp)
+        by_name = {f.name: f for f in system.hand.fingers}
+        self._index_bodies(by_name)
+        self.actuators = self._hand_actuators()
+        squeeze = _squeeze_target(obj, grasp, params, len(self.fingers))
+        contacts = _contacts_in_world(self.X_WO, grasp, obj, len(self.fingers))
+        self.normals = contacts.normals
+        self.jacobians = self._fingertip_jacobians(by_name, contacts.points)
+        q_desired = self.q0[self.actuator_q].copy()
+        q_desired += self._squeeze_offsets(contacts, squeeze)
+        for dq in self._closing_travel(by_name, contacts):  # in finger order, one at a time
+            q_desired += dq
+        tau_g = self.plant.CalcGravityGeneralizedForces(self.plant_context)
+        self._fix_hand_inputs(q_desired, self._hand_feedforward(contacts.forces, tau_g))
+        if system.base_instance is not None:
+            self._fix_base_inputs(tau_g)
+        self._set_force(self.plant_context, np.zeros(3))
+        self.hand_q_index = system.hand_position_indices
+        self.initial_penetration = self.penetration(self.context)
+
+    def _place_at_grasp(self, grasp: Any) -> None:
+        """The posture and lock: the hand at the grasp's joints (the hold mode: its root at
+        ``X_WO @ grasp.X_W_root``; the pick mode's driven base is at its reference, the grasp
+        pose), the object at ``X_WO``; the hold mode locks the hand's floating root
+        (InvalidParameterError when it has none)."""
+        system, plant, hand = self.system, self.plant, self.system.hand
+        system.set_hand_posture(
             self.plant_context,
             np.asarray(grasp.joint_positions, float),
             None
@@ -985,24 +1064,27 @@ class _Run:
                 raise InvalidParameterError("the hand has no floating base joint to hold it")
             joint.Lock(self.plant_context)
 
-        # Finger bodies, for contact bookkeeping.
-        by_name = {f.name: f for f in hand.fingers}
-        self.finger_bodies = []
-        for name in self.fingers:
-            finger = by_name[name]
-            self.finger_bodies.append(
-                {
-                    int(plant.GetBodyByName(b, system.hand_instance).index())
-                    for b in finger.chain_bodies
-                }
-            )
-        self.object_index = int(system.object_body.index())
-        hand_bodies = {int(i) for i in plant.GetBodyIndices(system.hand_instance)}
-        self.hand_bodies = hand_bodies
+    def _index_bodies(self, by_name: dict) -> None:
+        """Finger bodies, for contact bookkeeping: per grasp finger the body indices of its
+        chain (``finger_bodies``), the object's (``object_index``) and the hand's
+        (``hand_bodies``)."""
+        plant, instance = self.plant, self.system.hand_instance
+        self.finger_bodies = [
+            {int(plant.GetBodyByName(b, instance).index()) for b in by_name[name].chain_bodies}
+            for name in self.fingers
+        ]
+        self.object_index = int(self.system.object_body.index())
+        self.hand_bodies = {int(i) for i in plant.GetBodyIndices(instance)}
 
-        # Actuators: desired-state order and gains.
+    def _hand_actuators(self) -> list:
+        """The hand's actuators, in desired-state order, with their joints' position and
+        velocity indices (``actuator_q``, ``actuator_v``), PD gains (``kp``, 0 without a
+        controller) and effort limits (``effort``); ``q0``: the plant's positions at the
+        grasp."""
+        plant = self.plant
         actuators = [
-            plant.get_joint_actuator(i) for i in plant.GetJointActuatorIndices(system.hand_instance)
+            plant.get_joint_actuator(i)
+            for i in plant.GetJointActuatorIndices(self.system.hand_instance)
         ]
         self.actuator_q = np.array([a.joint().position_start() for a in actuators], int)
         self.actuator_v = np.array([a.joint().velocity_start() for a in actuators], int)
@@ -1010,87 +1092,68 @@ class _Run:
             [a.get_controller_gains().p if a.has_controller() else 0.0 for a in actuators]
         )
         self.effort = np.array([a.effort_limit() for a in actuators])
-        q0 = plant.GetPositions(self.plant_context).copy()
-        self.q0 = q0
-        q_desired = q0[self.actuator_q].copy()
+        self.q0 = plant.GetPositions(self.plant_context).copy()
+        return actuators
 
-        # Squeeze (module docstring): balanced internal forces, scaled to F_sq on average,
-        # then down to the effort and travel limits (one scale for all, to keep the balance).
-        n = len(self.fingers)
-        if params.squeeze_force is not None:
-            squeeze = float(params.squeeze_force)
-        else:
-            squeeze = squeeze_to_hold(
-                obj.mass,
-                max(n, 1),
-                params.design_friction,
-                push_factor=params.force_magnitude(obj.mass) / (obj.mass * GRAVITY),
-                safety=params.squeeze_safety,
-                design_normal_forces=getattr(grasp, "finger_max_normal_force", None)
-                if params.squeeze_covers_design_loads
-                else None,
-                g=GRAVITY,
-                weight=params.gravity,
-            )
+    def _fingertip_jacobians(self, by_name: dict, points: np.ndarray) -> np.ndarray:
+        """(n, 3, na) fingertip Jacobians per actuator at the grasp's contact ``points``
+        (world): a coupled joint (mimic, tendon) moves with its leader, so the leader's column
+        is J B (B: hand.coupling_matrix), and each finger only through its own chain's joints
+        (:func:`_actuator_jacobian`); a hand with closed linkages by finite differences
+        (:meth:`_linkage_jacobians`)."""
+        from pydrake.multibody.tree import JacobianWrtVariable
+
+        plant, instance, hand = self.plant, self.system.hand_instance, self.system.hand
+        if hand.model_facts.closures:
+            return self._linkage_jacobians(hand, by_name, self.actuators, points, self.q0)
         world = plant.world_frame()
-        # The grasp's contacts are in the object frame; the simulation's world has the object
-        # at X_WO.
-        R_WO, p_WO = self.X_WO[:3, :3], self.X_WO[:3, 3]
-        points = np.asarray(grasp.contact_points, float) @ R_WO.T + p_WO
-        normals = np.asarray(grasp.contact_normals, float) @ R_WO.T
-        forces = np.asarray(getattr(grasp, "forces", np.zeros((n, 3))), float) @ R_WO.T
-        com = R_WO @ np.asarray(obj.com, float) + p_WO
-        # Fingertip Jacobians per actuator: a coupled joint (mimic, tendon) moves with its
-        # leader, so the leader's column is J B (B: hand.coupling_matrix), and each finger only
-        # through its own chain's joints.
         B, _ = hand.coupling_matrix()
         independent = [
             n for n, free in zip(hand.joint_names, hand.independent_joints, strict=True) if free
         ]
         hand_v = np.array(
-            [
-                plant.GetJointByName(j, system.hand_instance).velocity_start()
-                for j in hand.joint_names
-            ],
-            int,
+            [plant.GetJointByName(j, instance).velocity_start() for j in hand.joint_names], int
         )
         column = {n: k for k, n in enumerate(independent)}
-        actuator_columns = [column.get(a.joint().name()) for a in actuators]
+        actuator_columns = [column.get(a.joint().name()) for a in self.actuators]
         jacobians = []
-        for name in self.fingers:
+        for i, name in enumerate(self.fingers):
             finger = by_name[name]
-            tip = plant.GetBodyByName(finger.tip_body, system.hand_instance)
-            X_WT = plant.EvalBodyPoseInWorld(self.plant_context, tip)
-            p_T = X_WT.inverse().multiply(points[len(jacobians)])
+            tip = plant.GetBodyByName(finger.tip_body, instance)
+            p_T = plant.EvalBodyPoseInWorld(self.plant_context, tip).inverse().multiply(points[i])
             J = plant.CalcJacobianTranslationalVelocity(
                 self.plant_context, JacobianWrtVariable.kV, tip.body_frame(), p_T, world, world
             )
             chain = set(finger.joint_names)
-            J_hand = J[:, hand_v] * np.array([n in chain for n in hand.joint_names])[None, :]
-            J_independent = J_hand @ B
-            jacobians.append(
-                np.column_stack(
-                    [
-                        J_independent[:, c] if c is not None else np.zeros(3)
-                        for c in actuator_columns
-                    ]
-                )
-                if actuators
-                else np.zeros((3, 0))
-            )
-        jacobians = np.array(jacobians).reshape(n, 3, len(actuators))
-        if hand.model_facts.closures:
-            jacobians = self._linkage_jacobians(hand, by_name, actuators, points, q0)
-        self.jacobians, self.normals, self.actuators = jacobians, normals, actuators
-        f_squeeze = balanced_squeeze(points, normals, com, squeeze, params.design_friction)
+            in_chain = np.array([n in chain for n in hand.joint_names])
+            jacobians.append(_actuator_jacobian(J[:, hand_v], in_chain, B, actuator_columns))
+        return np.array(jacobians).reshape(len(self.fingers), 3, len(self.actuators))
+
+    def _squeeze_offsets(self, contacts: _WorldContacts, squeeze: float) -> np.ndarray:
+        """The squeeze command's joint offsets (module docstring): balanced internal forces,
+        scaled to ``squeeze`` on average (along the normals when the contacts cannot squeeze
+        in balance), then down to the effort and travel limits (one scale for all, to keep
+        the balance: :func:`squeeze_command`). Records ``squeeze_wanted``, the commanded
+        ``squeeze_forces``, their mean normal force ``squeeze`` and what capped them
+        (``squeeze_limit``)."""
+        normals = contacts.normals
+        f_squeeze = balanced_squeeze(
+            contacts.points, normals, contacts.com, squeeze, self.params.design_friction
+        )
         if f_squeeze is None:  # the contacts cannot squeeze in balance: press along normals
             f_squeeze = -squeeze * normals / np.linalg.norm(normals, axis=1, keepdims=True)
-        command = squeeze_command(jacobians, f_squeeze, self.kp, self.effort, params)
+        command = squeeze_command(self.jacobians, f_squeeze, self.kp, self.effort, self.params)
         self.squeeze_limit = command.limit
         self.squeeze_wanted = squeeze
         self.squeeze_forces = command.forces
         self.squeeze = float(np.mean(-np.sum(self.squeeze_forces * normals, axis=1)))
-        q_desired += command.joint_offsets
+        return command.joint_offsets
+
+    def _closing_travel(self, by_name: dict, contacts: _WorldContacts) -> list[np.ndarray]:
+        """Per finger that must travel further, the joint offsets that move its contact that
+        far along the inward normal: the gap and the compliant depth (``gaps``,
+        ``pad_depths``, recorded). The squeeze offsets must be set first (the depths carry
+        ``squeeze_forces``)."""
         # The fingers close until they touch, then squeeze: where a finger's real collision
         # geometry starts short of the object (the planner's contact sphere is an
         # approximation of a mesh fingertip, within the IK's tolerance), its command also
@@ -1099,41 +1162,52 @@ class _Run:
         # A compliant (hydroelastic) fingertip carries its squeeze force only once it is
         # pressed that deep: the command covers the deformation too, or the PD spring's travel
         # is spent compressing the pad and the object is held with a fraction of the force.
-        self.pad_depths = self._compliant_depths(by_name, points, normals)
-        for i, travel in enumerate(self.gaps + self.pad_depths):
-            if travel > 0 and np.any(jacobians[i]):
-                q_desired += np.linalg.lstsq(jacobians[i], -normals[i] * travel, rcond=None)[0]
-        tau_ff = np.zeros(len(actuators))
+        self.pad_depths = self._compliant_depths(by_name, contacts.points, contacts.normals)
+        return [
+            np.linalg.lstsq(self.jacobians[i], -contacts.normals[i] * travel, rcond=None)[0]
+            for i, travel in enumerate(self.gaps + self.pad_depths)
+            if travel > 0 and np.any(self.jacobians[i])
+        ]
+
+    def _hand_feedforward(self, forces: np.ndarray, tau_g: np.ndarray) -> np.ndarray:
+        """The hand actuators' feed-forward torques: the grasp's planned contact ``forces``
+        through the Jacobians (``feedforward``), less the gravity forces ``tau_g`` on the
+        hand's links (``gravity_compensation``, with gravity on)."""
+        params = self.params
+        tau_ff = np.zeros(len(self.actuators))
         if params.feedforward:
-            tau_ff += np.einsum("ijq,ij->q", jacobians, forces[:n])
-        tau_g = plant.CalcGravityGeneralizedForces(self.plant_context)
+            tau_ff += np.einsum("ijq,ij->q", self.jacobians, forces[: len(self.fingers)])
         if params.gravity_compensation and params.gravity:
             tau_ff -= tau_g[self.actuator_v]
+        return tau_ff
+
+    def _fix_hand_inputs(self, q_desired: np.ndarray, tau_ff: np.ndarray) -> None:
+        """Fixes the hand's desired-state port (``q_desired`` clipped into the actuated joints'
+        limits ``lower``, ``upper``; zero velocities: ``hand_desired``) and its actuation port
+        (``tau_ff``)."""
+        plant, instance, actuators = self.plant, self.system.hand_instance, self.actuators
         self.lower = np.array([a.joint().position_lower_limits()[0] for a in actuators])
         self.upper = np.array([a.joint().position_upper_limits()[0] for a in actuators])
-        q_desired = np.clip(q_desired, self.lower, self.upper)
-        self.q_desired = q_desired
-        self.hand_desired = plant.get_desired_state_input_port(system.hand_instance).FixValue(
-            self.plant_context, np.concatenate([q_desired, np.zeros(len(actuators))])
+        self.q_desired = np.clip(q_desired, self.lower, self.upper)
+        self.hand_desired = plant.get_desired_state_input_port(instance).FixValue(
+            self.plant_context, np.concatenate([self.q_desired, np.zeros(len(actuators))])
         )
-        plant.get_actuation_input_port(system.hand_instance).FixValue(self.plant_context, tau_ff)
-        if system.base_instance is not None:
-            # The driven base carries the hand's weight by feed-forward, as an arm's
-            # controller does (its PD then only tracks the motion and the object's load).
-            base = [
-                plant.get_joint_actuator(i)
-                for i in plant.GetJointActuatorIndices(system.base_instance)
-            ]
-            base_v = np.array([a.joint().velocity_start() for a in base], int)
-            plant.get_actuation_input_port(system.base_instance).FixValue(
-                self.plant_context, -tau_g[base_v] if params.gravity else np.zeros(len(base))
-            )
-            self.base_desired = plant.get_desired_state_input_port(system.base_instance).FixValue(
-                self.plant_context, np.zeros(2 * len(base))
-            )
-        self._set_force(self.plant_context, np.zeros(3))
-        self.hand_q_index = system.hand_position_indices
-        self.initial_penetration = self.penetration(self.context)
+        plant.get_actuation_input_port(instance).FixValue(self.plant_context, tau_ff)
+
+    def _fix_base_inputs(self, tau_g: np.ndarray) -> None:
+        """The pick mode's driven base: desired state all zero, the grasp pose
+        (``base_desired``), and its gravity forces cancelled by feed-forward."""
+        # The driven base carries the hand's weight by feed-forward, as an arm's
+        # controller does (its PD then only tracks the motion and the object's load).
+        plant, instance = self.plant, self.system.base_instance
+        base = [plant.get_joint_actuator(i) for i in plant.GetJointActuatorIndices(instance)]
+        base_v = np.array([a.joint().velocity_start() for a in base], int)
+        plant.get_actuation_input_port(instance).FixValue(
+            self.plant_context, -tau_g[base_v] if self.params.gravity else np.zeros(len(base))
+        )
+        self.base_desired = plant.get_desired_state_input_port(instance).FixValue(
+            self.plant_context, np.zeros(2 * len(base))
+        )
 
     def _linkage_jacobians(
         self,

@@ -576,6 +576,52 @@ def test_squeeze_command_capped_by_travel_on_a_soft_servo():
     np.testing.assert_allclose(np.abs(command.joint_offsets), [0.02, 0.02])
 
 
+def test_squeeze_target_by_hand():
+    from types import SimpleNamespace
+
+    obj = SimpleNamespace(mass=0.2)
+    grasp = SimpleNamespace(finger_max_normal_force=[20.0, 30.0, 40.0])
+    target = simulate._squeeze_target
+    assert target(obj, grasp, VerificationParameters(squeeze_force=4), 3) == 4.0
+    # safety (k + 1) m g / (design_friction n) = 3 * 2 * 0.2 * 9.81 / (0.5 * 3)
+    formula = 3 * 2 * 0.2 * simulate.GRAVITY / (0.5 * 3)
+    alone = VerificationParameters(squeeze_covers_design_loads=False)
+    assert target(obj, grasp, alone, 3) == pytest.approx(formula)
+    assert target(obj, grasp, VerificationParameters(), 3) == pytest.approx(30.0)  # the loads'
+    no_gravity = dataclasses.replace(alone, gravity=False)
+    assert target(obj, grasp, no_gravity, 3) == pytest.approx(formula / 2)  # the push alone
+
+
+def test_contacts_in_world_with_the_object_turned_and_moved():
+    from types import SimpleNamespace
+
+    X_WO = np.eye(4)
+    X_WO[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]  # 90 degrees about z
+    X_WO[:3, 3] = [1.0, 0.0, 0.5]
+    grasp = SimpleNamespace(
+        contact_points=[[0.1, 0, 0], [0, 0, 0.2]], contact_normals=[[1, 0, 0], [0, 0, -1]]
+    )
+    contacts = simulate._contacts_in_world(X_WO, grasp, SimpleNamespace(com=[0, 0.1, 0]), 2)
+    np.testing.assert_allclose(contacts.points, [[1.0, 0.1, 0.5], [1.0, 0.0, 0.7]], atol=1e-15)
+    np.testing.assert_allclose(contacts.normals, [[0, 1, 0], [0, 0, -1]], atol=1e-15)
+    np.testing.assert_allclose(contacts.com, [0.9, 0.0, 0.5], atol=1e-15)
+    np.testing.assert_array_equal(contacts.forces, np.zeros((2, 3)))  # the grasp has none
+    grasp.forces = [[0, 0, 1.0], [2.0, 0, 0]]
+    contacts = simulate._contacts_in_world(X_WO, grasp, SimpleNamespace(com=[0, 0, 0]), 2)
+    np.testing.assert_allclose(contacts.forces, [[0, 0, 1.0], [0, 2.0, 0]], atol=1e-15)
+
+
+def test_actuator_jacobian_through_the_couplings_and_the_chain():
+    # Hand joints a, b, c; b follows a (b = 2 a), so the independent joints are a and c. The
+    # finger's chain is a and b: c does not move it. Actuators: a's, one of no independent
+    # joint, c's.
+    J_hand = np.array([[1.0, 2, 3], [4, 5, 6], [7, 8, 9]])
+    B = np.array([[1.0, 0], [2, 0], [0, 1]])
+    J = simulate._actuator_jacobian(J_hand, np.array([True, True, False]), B, [0, None, 1])
+    np.testing.assert_array_equal(J, [[5, 0, 0], [14, 0, 0], [23, 0, 0]])  # a: J_a + 2 J_b
+    assert simulate._actuator_jacobian(J_hand, np.ones(3, bool), B, []).shape == (3, 0)
+
+
 def test_compliant_fingertips_press_with_the_commanded_squeeze():
     """With hydroelastic fingertips the pads deform before they carry force: the squeeze
     command covers that deformation (:func:`drake_grasp.plant.compliant_contact_depth`), so the
