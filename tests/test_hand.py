@@ -176,6 +176,9 @@ def test_override_and_its_template(tmp_path):
         load_hand(MODEL_DIR / "two_finger_pinch.sdf", {"thumbs": "x"})
     with pytest.raises(HandModelError, match="does not have"):
         load_hand(MODEL_DIR / "two_finger_pinch.sdf", {"thumb": "nope"})
+    # One fingertip is no hand (it crashed deep in the analysis with a numpy ValueError).
+    with pytest.raises(HandModelError, match="at least two fingers"):
+        load_hand(MODEL_DIR / "two_finger_pinch.sdf", {"fingers": ["index_distal"]})
 
 
 def test_missing_and_unsupported_files(tmp_path):

@@ -328,6 +328,11 @@ def _override_tips(tree: KinematicTree, data: dict) -> list[str]:
                     f"override names fingertip body {t!r}, which the model "
                     f"does not have; its bodies: {sorted(body_names)}"
                 )
+        if "fingers" in data and len(tips) < 2:
+            raise HandModelError(
+                f"override names {len(tips)} fingertip(s) ({tips}): a grasp needs at least two "
+                "fingers, the thumb included; list every fingertip body under 'fingers'"
+            )
     return tips
 
 
