@@ -359,7 +359,7 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
         sub.add_parser("verify", help=VERIFY_HELP)
     _add_batch_command(sub)
     if full or command == "export":
-        from .mujoco.export import add_export_command
+        from .cli_export import add_export_command
 
         export = add_export_command(sub)  # drake-grasp export RESULT.json --format ... OUT
         export.epilog, export.formatter_class = exit_status_epilog(), _HelpFormatter

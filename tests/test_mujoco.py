@@ -463,3 +463,18 @@ def test_gripper_jaw_servos_get_the_lever_equivalent_gain(sphere):
     np.testing.assert_allclose(scene.model.actuator_biasprm[:, 1], [-500.0])
     paper = scene_for(hand, sphere, MujocoParameters.bodex_paper())
     np.testing.assert_allclose(paper.model.actuator_gainprm[:, 0], [200.0])
+
+
+def test_export_command_lives_in_the_cli_layer():
+    """The export command's argparse code is in drake_grasp.cli_export (issue 11: argparse out
+    of the stages); the old names in drake_grasp.mujoco.export still work, with a warning."""
+    import warnings
+
+    from drake_grasp import cli_export
+    from drake_grasp.mujoco import export
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert export.add_export_command is cli_export.add_export_command
+    assert any(issubclass(w.category, DeprecationWarning) for w in caught)
+    assert cli_export.FORMAT == export.FORMAT

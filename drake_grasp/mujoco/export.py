@@ -35,7 +35,6 @@ kinematics against that file's kinematics (distal links agree to 1e-3 mm; the RE
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 from dataclasses import dataclass
@@ -216,57 +215,31 @@ def load_dexgraspbench(path: str | Path) -> dict:
     return data.item() if data.shape == () else dict(data)
 
 
-# ------------------------------------------------------------------------------------------
-# Command line.
+#: The command-line functions that moved to :mod:`drake_grasp.cli_export`.
+_MOVED_TO_CLI = ("add_export_command", "run_export_command")
 
 
-def add_export_command(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``drake-grasp export RESULT.json --format dexgraspbench OUT`` to ``subparsers``."""
-    parser = subparsers.add_parser(
-        "export",
-        help="write a plan in another tool's input format (DexGraspBench)",
-        description="Write a PlanResult's grasps in DexGraspBench's input format (the Allegro): "
-        "one .npy per grasp under OUT/graspdata/<object>/<plan>/, the object's convex pieces "
-        "and info under OUT/object/<object>/ (see drake_grasp.mujoco.export).",
-    )
-    parser.add_argument("result", type=Path, help="PlanResult JSON from 'drake-grasp plan'")
-    parser.add_argument("out", type=Path, help="output folder")
-    parser.add_argument("--format", choices=(FORMAT,), required=True, help="output format")
-    parser.add_argument("--hand", type=Path, help="hand model (default: the plan's)")
-    parser.add_argument("--object", type=Path, help="object mesh (default: the plan's)")
-    parser.add_argument(
-        "--closing",
-        choices=("planned", "approach", "scaled"),
-        default="planned",
-        help="the plan's IK pregrasp and squeeze (default), the approach's open "
-        "posture and the IK squeeze, or 0.9 q / 1.1 q",
-    )
-    parser.set_defaults(handler=run_export_command)
-    return parser
+def __getattr__(name: str) -> Any:
+    if name in _MOVED_TO_CLI:
+        import warnings
 
+        warnings.warn(
+            f"drake_grasp.mujoco.export.{name} moved to drake_grasp.cli_export (the command line)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        from .. import cli_export
 
-def run_export_command(args: argparse.Namespace) -> int:
-    """Handler of ``drake-grasp export``: OK, or NO_GRASP when the plan has no grasp."""
-    from ..cli import ExitStatus
-    from ..planner import PlanResult
-
-    result = PlanResult.load(args.result)
-    if not result.grasps:
-        print("export: the plan has no grasp")
-        return ExitStatus.NO_GRASP
-    files = export_dexgraspbench(result, args.out, args.hand, args.object, closing=args.closing)
-    print(f"wrote {len(files)} grasp(s) for DexGraspBench under {args.out}")
-    return ExitStatus.OK
+        return getattr(cli_export, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 __all__ = [
     "ALLEGRO",
     "BenchmarkHand",
-    "add_export_command",
     "benchmark_hand",
     "benchmark_to_drake",
     "drake_to_benchmark",
     "export_dexgraspbench",
     "load_dexgraspbench",
-    "run_export_command",
 ]
