@@ -484,17 +484,20 @@ class Trajectory:
         }
         if self.root_pose is not None:
             data["root_pose"] = self.root_pose.tolist()
+        if not len(self.times):  # an empty list keeps no width: a phase that did not run
+            data["widths"] = [self.hand_joints.shape[1], self.contacts.shape[1]]
         return data
 
     @classmethod
     def from_dict(cls, data: dict) -> Trajectory:
         times = np.asarray(data["times"], float)
         root = data.get("root_pose")
+        joints, fingers = data.get("widths", (-1, -1)) if len(times) else data.get("widths", (0, 0))
         return cls(
             times=times,
             object_pose=np.asarray(data["object_pose"], float).reshape(len(times), 7),
-            hand_joints=np.asarray(data["hand_joints"], float).reshape(len(times), -1),
-            contacts=np.asarray(data["contacts"], bool).reshape(len(times), -1),
+            hand_joints=np.asarray(data["hand_joints"], float).reshape(len(times), joints),
+            contacts=np.asarray(data["contacts"], bool).reshape(len(times), fingers),
             root_pose=None if root is None else np.asarray(root, float).reshape(len(times), 7),
         )
 
@@ -574,6 +577,46 @@ class DirectionResult:
         data["no_contact"] = list(self.no_contact)
         data["trajectory"] = self.trajectory.to_dict()
         return data
+
+    @classmethod
+    def not_simulated(
+        cls,
+        direction: str,
+        reason: str,
+        n_joints: int,
+        n_fingers: int,
+        *,
+        force: np.ndarray | None = None,
+        net_force: np.ndarray | None = None,
+        penetration: float = math.nan,
+        root_pose: bool = False,
+    ) -> DirectionResult:
+        """A phase that was not simulated (a time cap, a crash, a rejected start): failed with
+        ``reason``, NaN motion, an empty trajectory (with an empty root-pose track when
+        ``root_pose``), ``penetration`` as its initial and largest penetration."""
+        trajectory = Trajectory(
+            np.zeros(0),
+            np.zeros((0, 7)),
+            np.zeros((0, n_joints)),
+            np.zeros((0, n_fingers), bool),
+            root_pose=np.zeros((0, 7)) if root_pose else None,
+        )
+        return cls(
+            direction=direction,
+            force=np.zeros(3) if force is None else np.asarray(force, float),
+            passed=False,
+            translation=math.nan,
+            rotation_deg=math.nan,
+            final_translation=math.nan,
+            lost_contact=(),
+            lost_contact_times=(),
+            no_contact=(),
+            initial_penetration=penetration,
+            max_penetration=penetration,
+            reason=reason,
+            trajectory=trajectory,
+            net_force=np.zeros(3) if net_force is None else np.asarray(net_force, float),
+        )
 
     @classmethod
     def from_dict(cls, data: dict) -> DirectionResult:
@@ -1715,26 +1758,16 @@ def verify_grasp(
         force, net = params.disturbance(obj.mass, label)
         if timed_out:
             directions.append(
-                DirectionResult(
-                    direction=label,
-                    force=force,
-                    passed=False,
-                    translation=math.nan,
-                    rotation_deg=math.nan,
-                    final_translation=math.nan,
-                    lost_contact=(),
-                    lost_contact_times=(),
-                    no_contact=(),
-                    initial_penetration=settled_depth,
-                    max_penetration=math.nan,
-                    reason=f"time cap: {label} not simulated",
-                    trajectory=Trajectory(
-                        np.zeros(0),
-                        np.zeros((0, 7)),
-                        np.zeros((0, len(hand.joint_names))),
-                        np.zeros((0, len(run.fingers)), bool),
+                dataclasses.replace(
+                    DirectionResult.not_simulated(
+                        label,
+                        f"time cap: {label} not simulated",
+                        len(hand.joint_names),
+                        len(run.fingers),
+                        force=force,
+                        net_force=net,
                     ),
-                    net_force=net,
+                    initial_penetration=settled_depth,
                 )
             )
             continue
@@ -2251,28 +2284,8 @@ def _lost_contacts(
 
 
 def _not_simulated(name: str, reason: str, nj: int, n: int) -> DirectionResult:
-    empty = Trajectory(
-        np.zeros(0),
-        np.zeros((0, 7)),
-        np.zeros((0, nj)),
-        np.zeros((0, n), bool),
-        root_pose=np.zeros((0, 7)),
-    )
-    return DirectionResult(
-        direction=name,
-        force=np.zeros(3),
-        passed=False,
-        translation=math.nan,
-        rotation_deg=math.nan,
-        final_translation=math.nan,
-        lost_contact=(),
-        lost_contact_times=(),
-        no_contact=(),
-        initial_penetration=math.nan,
-        max_penetration=math.nan,
-        reason=reason,
-        trajectory=empty,
-    )
+    """A pick phase that was not simulated (its trajectory has a root-pose track)."""
+    return DirectionResult.not_simulated(name, reason, nj, n, root_pose=True)
 
 
 def _resting_on_pieces(obj: GraspObject, scene: Scene) -> np.ndarray:
@@ -2703,24 +2716,7 @@ def failed_verification(
     nj = len(hand.joint_names)
 
     def not_simulated(label: str, force: np.ndarray) -> DirectionResult:
-        empty = Trajectory(
-            np.zeros(0), np.zeros((0, 7)), np.zeros((0, nj)), np.zeros((0, len(fingers)), bool)
-        )
-        return DirectionResult(
-            direction=label,
-            force=force,
-            passed=False,
-            translation=math.nan,
-            rotation_deg=math.nan,
-            final_translation=math.nan,
-            lost_contact=(),
-            lost_contact_times=(),
-            no_contact=(),
-            initial_penetration=math.nan,
-            max_penetration=math.nan,
-            reason=reason,
-            trajectory=empty,
-        )
+        return DirectionResult.not_simulated(label, reason, nj, len(fingers), force=force)
 
     magnitude = params.force_magnitude(obj.mass)
     if mode == "pick":

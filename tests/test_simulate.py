@@ -674,3 +674,22 @@ def test_compliant_squeeze_on_an_open_scan_does_not_crash():
     verdicts = simulate.verify_result(result, hand, can)
     assert not [v.reason for v in verdicts if "simulation failed" in v.reason]
     assert any(v.passed for v in verdicts), [v.summary() for v in verdicts]
+
+
+def test_a_phase_not_simulated_fails_with_its_reason_and_no_motion():
+    """The one constructor of a phase that did not run (time cap, crash, rejected start)."""
+    phase = simulate.DirectionResult.not_simulated(
+        "+x", "time cap: +x not simulated", 16, 4, force=[1.0, 0, 0], penetration=0.002
+    )
+    assert not phase.passed and phase.reason == "time cap: +x not simulated"
+    assert math.isnan(phase.translation) and math.isnan(phase.rotation_deg)
+    assert phase.initial_penetration == phase.max_penetration == 0.002
+    assert phase.trajectory.hand_joints.shape == (0, 16)
+    assert phase.trajectory.contacts.shape == (0, 4) and phase.trajectory.root_pose is None
+    np.testing.assert_array_equal(phase.force, [1.0, 0.0, 0.0])
+    picked = simulate.DirectionResult.not_simulated("lift", "crashed", 16, 4, root_pose=True)
+    assert picked.trajectory.root_pose.shape == (0, 7)
+    # Through JSON (a time-capped direction in a saved verification failed to load before).
+    loaded = simulate.DirectionResult.from_dict(json.loads(json.dumps(picked.to_dict())))
+    assert loaded.reason == "crashed" and loaded.trajectory.hand_joints.shape == (0, 16)
+    assert loaded.trajectory.contacts.shape == (0, 4)

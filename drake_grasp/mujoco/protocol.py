@@ -422,23 +422,10 @@ def verify_mujoco_grasp(
             f"start check: at the pregrasp the hand is {1000 * max(start_ho, start_hh):.1f}"
             f" mm inside {what} (> {1000 * params.max_start_penetration:.0f} mm)"
         )
-        empty = _trajectory([], n, nj)
 
         def rejected(label: str, force: np.ndarray) -> DirectionResult:
-            return DirectionResult(
-                direction=label,
-                force=force,
-                passed=False,
-                translation=math.nan,
-                rotation_deg=math.nan,
-                final_translation=math.nan,
-                lost_contact=(),
-                lost_contact_times=(),
-                no_contact=(),
-                initial_penetration=start_ho,
-                max_penetration=start_ho,
-                reason=reason,
-                trajectory=empty,
+            return DirectionResult.not_simulated(
+                label, reason, nj, n, force=force, penetration=start_ho
             )
 
         return VerificationResult(
@@ -643,24 +630,9 @@ def _failed(
 ) -> VerificationResult:
     """A failed result for a grasp whose simulation could not run (``reason``)."""
     n, nj = len(grasp.fingers), len(hand.joint_names)
-    empty = _trajectory([], n, nj)
 
     def phase(label: str) -> DirectionResult:
-        return DirectionResult(
-            direction=label,
-            force=np.zeros(3),
-            passed=False,
-            translation=math.nan,
-            rotation_deg=math.nan,
-            final_translation=math.nan,
-            lost_contact=(),
-            lost_contact_times=(),
-            no_contact=(),
-            initial_penetration=math.nan,
-            max_penetration=math.nan,
-            reason=reason,
-            trajectory=empty,
-        )
+        return DirectionResult.not_simulated(label, reason, nj, n)
 
     return VerificationResult(
         passed=False,
