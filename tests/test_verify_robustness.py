@@ -113,12 +113,6 @@ def test_a_failed_verification_is_written_as_json(monkeypatch, plan, planner, mu
     assert text.count("simulation failed: RuntimeError: boom") >= 2
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="Trajectory.from_dict cannot read an empty trajectory (reshape of "
-    "size 0 with -1); the same for a time-capped direction",
-)
 def test_a_failed_verification_round_trips_through_json(monkeypatch, plan, planner, mug):
     _crash_on(monkeypatch, {0, 1}, RuntimeError("boom"))
     results = simulate.verify_result(plan, planner.hand, mug)
