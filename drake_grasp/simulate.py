@@ -877,14 +877,15 @@ def contact_for(params: VerificationParameters, n_fingers: int) -> str:
     return "hydroelastic" if n_fingers == 2 else "point"
 
 
-def _system(
+def _plant_key(
     hand: HandDescription,
     obj: GraspObject,
     params: VerificationParameters,
     friction: float,
     contact: str,
-) -> HandObjectPlant:
-    key = (
+) -> tuple:
+    """What a cached simulation plant depends on (the hold and the pick plants both)."""
+    return (
         str(hand.model_path),
         hand.cache_key,
         obj.mesh_hash,
@@ -899,6 +900,16 @@ def _system(
         contact,
         params.tip_hydroelastic_modulus,
     )
+
+
+def _system(
+    hand: HandDescription,
+    obj: GraspObject,
+    params: VerificationParameters,
+    friction: float,
+    contact: str,
+) -> HandObjectPlant:
+    key = _plant_key(hand, obj, params, friction, contact)
     if key not in _SYSTEMS:
         if len(_SYSTEMS) > 8:
             _SYSTEMS.pop(next(iter(_SYSTEMS)))
@@ -1205,7 +1216,7 @@ class _Run:
         # A compliant (hydroelastic) fingertip carries its squeeze force only once it is
         # pressed that deep: the command covers the deformation too, or the PD spring's travel
         # is spent compressing the pad and the object is held with a fraction of the force.
-        self.pad_depths = self._compliant_depths(by_name, contacts.points, contacts.normals)
+        self.pad_depths = self._compliant_depths(by_name, contacts.normals)
         return [
             np.linalg.lstsq(self.jacobians[i], -contacts.normals[i] * travel, rcond=None)[0]
             for i, travel in enumerate(self.gaps + self.pad_depths)
@@ -1323,13 +1334,11 @@ class _Run:
         for name in self.fingers:
             finger = by_name[name]
             tip = self.plant.GetBodyByName(finger.tip_body, self.system.hand_instance)
-            distances = []
-            for g in self.plant.GetCollisionGeometriesForBody(tip):
-                for piece in self.system.piece_geometries:
-                    with contextlib.suppress(RuntimeError):  # a shape pair Drake cannot do
-                        distances.append(
-                            query.ComputeSignedDistancePairClosestPoints(g, piece).distance
-                        )
+            distances = [
+                d
+                for g in self.plant.GetCollisionGeometriesForBody(tip)
+                for d in self._piece_distances(query, g)
+            ]
             center = self.plant.EvalBodyPoseInWorld(self.plant_context, tip).multiply(
                 finger.sphere_center
             )
@@ -1342,9 +1351,18 @@ class _Run:
             gaps.append(max(0.0, min(distances) - sphere_gap))
         return np.array(gaps)
 
-    def _compliant_depths(
-        self, by_name: dict, points: np.ndarray, normals: np.ndarray
-    ) -> np.ndarray:
+    def _piece_distances(self, query: Any, geometry: Any) -> list[float]:
+        """Signed distances (m) from ``geometry`` to each of the object's convex pieces that
+        Drake can answer for."""
+        distances = []
+        for piece in self.system.piece_geometries:
+            with contextlib.suppress(RuntimeError):  # a shape pair Drake cannot do
+                distances.append(
+                    query.ComputeSignedDistancePairClosestPoints(geometry, piece).distance
+                )
+        return distances
+
+    def _compliant_depths(self, by_name: dict, normals: np.ndarray) -> np.ndarray:
         """Per grasp finger, how deep (m) its compliant tip geometry nearest the contact must
         be pressed to carry the commanded squeeze normal force
         (:func:`drake_grasp.plant.compliant_contact_depth`); 0 for a rigid (point-contact) tip."""
@@ -1370,13 +1388,10 @@ class _Run:
                 continue
             # The compliant geometry that touches the object (nearest to its pieces; a point
             # query would also ask the true mesh, which Drake cannot do for an open scan).
-            distances = {}
-            for g in compliant:
-                for piece in self.system.piece_geometries:
-                    with contextlib.suppress(RuntimeError):  # a shape pair Drake cannot do
-                        d = abs(query.ComputeSignedDistancePairClosestPoints(g, piece).distance)
-                        distances[g] = min(distances.get(g, np.inf), d)
-            geometry = min(compliant, key=lambda g: distances.get(g, np.inf))
+            geometry = min(
+                compliant,
+                key=lambda g: min(map(abs, self._piece_distances(query, g)), default=np.inf),
+            )
             R_GW = query.GetPoseInWorld(geometry).rotation().inverse()
             depths[i] = compliant_contact_depth(
                 inspector,
@@ -2315,19 +2330,7 @@ def _pick_system(
     scene's table and obstacles welded, the hand on a driven base whose zero is ``X_ref``."""
     key = (
         "pick",
-        str(hand.model_path),
-        hand.cache_key,
-        obj.mesh_hash,
-        obj.com.tobytes(),
-        float(obj.mass),
-        obj.inertia.tobytes(),
-        friction,
-        params.time_step,
-        params.gravity,
-        params.gain_angle,
-        params.controller_gains,
-        contact,
-        params.tip_hydroelastic_modulus,
+        *_plant_key(hand, obj, params, friction, contact),
         params.base_bandwidth,
         X_WO.tobytes(),
         X_ref.tobytes(),
