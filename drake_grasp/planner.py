@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -37,7 +37,14 @@ from ._json import jsonable
 from ._validate import require_int, require_seed
 from ._version import __version__ as _version
 from .approach import Approach, ApproachParameters, plan_approach
-from .decomposition import DecompositionTimeoutError, convex_pieces
+from .decomposition import (
+    DecompositionTimeoutError,
+    convex_pieces,
+    hull_gaps,
+    hull_pieces,
+    is_convex,
+    start_decomposition,
+)
 from .errors import InvalidParameterError, ResultFileError
 from .hands import HandDescription, load_hand
 from .ik import (
@@ -113,6 +120,18 @@ class PlannerParameters:
         fast_no: the fast "no" of :mod:`drake_grasp.reach`: an object too big for the hand
             refused before planning, candidates out of the fingers' reach skipped before IK,
             refinement stopped when the failures say the rest will fail the same way.
+        hull_first: a candidate whose contacts all lie within ``ik.contact_tolerance -
+            ik.position_tolerance`` of the object's convex hull is refined against the hull
+            (:func:`~drake_grasp.decomposition.hull_pieces`), which needs no decomposition: the
+            fingertip spheres then touch the hull within the IK's position tolerance, so the
+            true surface within its contact tolerance, and every other clearance is measured
+            to the hull, which contains the object. The candidates whose contacts the hull
+            misses, and those the hull's IK or approach rejects (the hull may be what blocks
+            them), are refined against the convex pieces, whose decomposition starts in the
+            background when the plan starts. The choice depends on the candidate only, not on
+            what is cached, so a first plan and a warm one return the same grasps. False:
+            every candidate against the pieces (the plan waits for the decomposition before
+            the first IK).
     """
 
     pipeline: PipelineParameters = field(default_factory=PipelineParameters)
@@ -129,6 +148,7 @@ class PlannerParameters:
     time_budget: float | None = None
     approach: ApproachParameters | None = field(default_factory=ApproachParameters)
     fast_no: bool = True
+    hull_first: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_candidates, int) or self.max_candidates < 1:
@@ -361,6 +381,10 @@ class RefinementReport:
     screened: int = 0  # the fast "no" (drake_grasp.reach): skipped before IK, out of reach
     screen_failures: list[str] = field(default_factory=list)
     stopped: str = ""  # why refinement stopped early (drake_grasp.reach), or ""
+    # PlannerParameters.hull_first: candidates refined against the convex hull, and those of
+    # them the hull's IK or approach rejected that were refined again against the pieces.
+    hull_refined: int = 0
+    hull_retried: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -564,7 +588,7 @@ class GraspPlanner:
             raise InvalidParameterError(
                 f"config must be a PlannerParameters, got {type(self.config).__name__}"
             )
-        self._systems: dict[str, tuple[HandObjectPlant, HandIK]] = {}
+        self._systems: dict[str, _ObjectSystems] = {}
         self._hand_parameters: dict[tuple[int, float, float], HandParameters] = {}
 
     @property
@@ -595,12 +619,9 @@ class GraspPlanner:
         self._hand_parameters[key] = params
         return params
 
-    def _system(
-        self, obj: GraspObject, scene: Scene | None = None, deadline: float | None = None
-    ) -> tuple[HandObjectPlant, HandIK, float]:
-        """The plant and IK of ``obj`` in ``scene`` (built once per object and scene). The
-        convex decomposition is stopped at ``deadline`` (perf_counter time;
-        DecompositionTimeoutError)."""
+    def _object_systems(self, obj: GraspObject, scene: Scene | None = None) -> _ObjectSystems:
+        """The plants and IKs of ``obj`` in ``scene`` (one :class:`_ObjectSystems` per object
+        and scene; nothing is built until it is asked for)."""
         geometry = scene.in_object_frame() if scene is not None else None
         key = f"{obj.mesh_hash}:{obj.com.tobytes().hex()}:{obj.mass}"
         if geometry is not None:
@@ -609,19 +630,20 @@ class GraspPlanner:
                 + geometry.planes.tobytes().hex()
                 + "".join(size.tobytes().hex() + X.tobytes().hex() for size, X in geometry.boxes)
             )
-        if key in self._systems:
-            system, ik = self._systems[key]
-            return system, ik, 0.0
-        start = time.perf_counter()
-        if deadline is not None:
-            # Decomposed first, within the budget; build_plant then finds it in the cache.
-            convex_pieces(
-                obj.mesh, obj.mesh_hash or None, timeout=max(deadline - time.perf_counter(), 0.0)
-            )
-        system = build_plant(self.hand, obj, friction=self.config.pipeline.friction, scene=geometry)
-        ik = HandIK(system, obj, self.config.ik)
-        self._systems[key] = (system, ik)
-        return system, ik, time.perf_counter() - start
+        if key not in self._systems:
+            self._systems[key] = _ObjectSystems(self, obj, geometry)
+        return self._systems[key]
+
+    def _system(
+        self, obj: GraspObject, scene: Scene | None = None, deadline: float | None = None
+    ) -> tuple[HandObjectPlant, HandIK, float]:
+        """The plant and IK of ``obj`` in ``scene`` against its convex pieces (built once per
+        object and scene), and the seconds building them took now. The convex decomposition
+        is stopped at ``deadline`` (perf_counter time; DecompositionTimeoutError)."""
+        systems = self._object_systems(obj, scene)
+        before = systems.seconds
+        system, ik = systems.pieces(deadline)
+        return system, ik, systems.seconds - before
 
     def inverse_kinematics(self, obj: GraspObject, scene: Scene | None = None) -> HandIK:
         """The planner's :class:`~drake_grasp.ik.HandIK` for ``obj`` (in ``scene``; built
@@ -674,6 +696,10 @@ class GraspPlanner:
         refusal = screen.refusal() if screen is not None else None
         if refusal is not None:
             return self._refused(obj, n_fingers, num_grasps, seed, seconds, refusal, scene)
+        if obj.mesh_hash:
+            # Runs beside the contact pipeline and the hull's IK; collected when a candidate
+            # needs the pieces (or by the verification), stopped at exit otherwise.
+            start_decomposition(obj.mesh, obj.mesh_hash)
         start = time.perf_counter()
         contacts = ContactPlanner(
             obj,
@@ -694,19 +720,22 @@ class GraspPlanner:
                 plan_start,
                 "the contact pipeline's regions",
             )
-        try:
-            _, ik, plant_seconds = self._system(obj, scene, deadline)
-        except DecompositionTimeoutError:
-            return self._out_of_time_result(
-                obj,
-                n_fingers,
-                num_grasps,
-                seed,
-                seconds,
-                plan_start,
-                "the object's convex decomposition",
-            )
-        seconds["plant"] = plant_seconds
+        systems = self._object_systems(obj, scene)
+        plant_before = systems.seconds
+        if not systems.hull_first:
+            try:
+                systems.pieces(deadline)
+            except DecompositionTimeoutError:
+                return self._out_of_time_result(
+                    obj,
+                    n_fingers,
+                    num_grasps,
+                    seed,
+                    seconds,
+                    plan_start,
+                    "the object's convex decomposition",
+                )
+        seconds["plant"] = systems.seconds - plant_before
         if _past(deadline):
             return self._out_of_time_result(
                 obj, n_fingers, num_grasps, seed, seconds, plan_start, "the plant's construction"
@@ -728,7 +757,7 @@ class GraspPlanner:
             report.candidates = len(contact_plan.grasps)
             self._refine_in_order(
                 obj,
-                ik,
+                systems,
                 loads,
                 contact_plan.grasps[tried:],
                 num_grasps,
@@ -750,6 +779,8 @@ class GraspPlanner:
             ):
                 break
             batch = min(config.max_candidates, 4 * batch)
+        seconds["plant"] = systems.seconds - plant_before
+        seconds["decomposition_wait"] = systems.waited
         return self._result(
             obj,
             n_fingers,
@@ -813,7 +844,7 @@ class GraspPlanner:
     def _refine_in_order(
         self,
         obj: GraspObject,
-        ik: HandIK,
+        ik: HandIK | _ObjectSystems,
         loads: Any,
         candidates: list[ContactGrasp],
         num_grasps: int,
@@ -830,28 +861,54 @@ class GraspPlanner:
         the time budget is spent (counted in ``report``): at ``deadline`` (perf_counter
         time), or ``time_budget`` after ``refine_start`` when no deadline is given.
         ``screen``: the fast "no" skips the candidates out of reach and stops when the rest
-        would fail the same way."""
+        would fail the same way. ``ik``: one IK for every candidate, or the object's systems
+        (``PlannerParameters.hull_first``): then the candidates whose contacts lie on the
+        convex hull come first, in order, against the hull, and the others, with those the
+        hull's IK or approach rejected, after them, in order, against the convex pieces, so
+        that the decomposition is waited for only when the hull's candidates give too few
+        grasps."""
         budget = self.config.time_budget
         if deadline is None and budget is not None:
             deadline = refine_start + budget
+        systems = ik if isinstance(ik, _ObjectSystems) else None
+        on_hull = (
+            [systems.hull_fits(c) for c in candidates] if systems else [False] * len(candidates)
+        )
+        retried: list[int] = []
+
+        def visits() -> Iterator[tuple[int, bool]]:
+            yield from ((k, True) for k in range(len(candidates)) if on_hull[k])
+            rest = [k for k in range(len(candidates)) if not on_hull[k]]
+            yield from ((k, False) for k in sorted(rest + retried))
+
         ik.deadline = deadline  # the IK starts no new program after it
         try:
-            for candidate in candidates:
+            for index, hull in visits():
+                candidate = candidates[index]
                 if len(accepted) >= num_grasps:
                     break
                 if deadline is not None and time.perf_counter() > deadline:
                     report.budget_exhausted = True
                     break
-                report.refined += 1
-                reason = screen.unreachable(candidate) if screen is not None else None
+                again = index in retried
+                reason, entry = None, None
+                if not again:
+                    report.refined += 1
+                    reason = screen.unreachable(candidate) if screen is not None else None
                 if reason is not None:
                     report.screened += 1
                     report.screen_failures.append(f"candidate {candidate.rank}: {reason}")
+                elif systems is None:
+                    entry = self._refine(obj, ik, candidate, loads, report)  # type: ignore[arg-type]
                 else:
-                    entry = self._refine(obj, ik, candidate, loads, report)
-                    if entry is not None:
-                        accepted.append(entry)
-                if progress is not None:
+                    entry, retry = self._refine_against(
+                        obj, systems, candidate, hull, loads, report, deadline
+                    )
+                    if retry:
+                        retried.append(index)
+                if reason is None and entry is not None:
+                    accepted.append(entry)
+                if progress is not None and not again:
                     progress(report.refined, total)
                 if screen is not None and (stop := screen.should_stop(report, len(accepted))):
                     report.stopped = stop
@@ -943,7 +1000,8 @@ class GraspPlanner:
         report.seconds.update(seconds)
         grasps = _rank(accepted, self.hand)
         if grasps:
-            grasps = _with_closing_postures(self.inverse_kinematics(obj, scene), grasps)
+            # Kinematics only (no collision constraints): either system gives the same.
+            grasps = _with_closing_postures(self._object_systems(obj, scene).any_ik(), grasps)
         report.accepted = len(grasps)
         report.torque_limited = sum(not g.torques_within_limits for g in grasps)
         report.message = _explain(report, contact_report, num_grasps, n_fingers)
@@ -1001,6 +1059,41 @@ class GraspPlanner:
             start,
             contact_report,
         )
+
+    def _refine_against(
+        self,
+        obj: GraspObject,
+        systems: _ObjectSystems,
+        candidate: ContactGrasp,
+        hull: bool,
+        loads: Any,
+        report: RefinementReport,
+        deadline: float | None,
+    ) -> tuple[_Refined | None, bool]:
+        """Refine ``candidate`` against the convex hull (``hull``) or the convex pieces
+        (waiting for their decomposition until ``deadline``; when it runs out the report says
+        the budget is exhausted). Returns the refined grasp or None, and whether the hull's
+        IK or approach rejected it (then the pieces may not: it is to be refined again against
+        them, and its rejection is not counted; a rejection by the contacts' wrench or torques
+        is, since the pieces would not change it: the same contacts within the IK's
+        tolerances)."""
+        if hull:
+            trial = RefinementReport()
+            entry = self._refine(obj, systems.hull()[1], candidate, loads, trial)
+            for stage, value in trial.seconds.items():
+                report.seconds[stage] = report.seconds.get(stage, 0.0) + value
+            if entry is None and (trial.ik_failed or trial.approach_rejected):
+                report.hull_retried += 1
+                return None, True
+            report.hull_refined += 1
+            _add_counts(report, trial)
+            return entry, False
+        try:
+            _, ik = systems.pieces(deadline)
+        except DecompositionTimeoutError:
+            report.budget_exhausted = True
+            return None, False
+        return self._refine(obj, ik, candidate, loads, report), False
 
     def _refine(
         self,
@@ -1143,6 +1236,95 @@ class GraspPlanner:
                 "indices": time.perf_counter() - start,
             },
         )
+
+
+class _ObjectSystems:
+    """The inverse-kinematics systems of one object in one scene for one planner: against
+    the convex hull (:func:`~drake_grasp.decomposition.hull_pieces`) and against the convex
+    pieces, each built when first asked for. ``seconds``: time spent building them;
+    ``waited``: time spent waiting for the decomposition."""
+
+    def __init__(self, planner: GraspPlanner, obj: GraspObject, geometry: Any) -> None:
+        self._planner, self._obj, self._geometry = planner, obj, geometry
+        self._hull: tuple[HandObjectPlant, HandIK] | None = None
+        self._pieces: tuple[HandObjectPlant, HandIK] | None = None
+        self._deadline: float | None = None
+        self.seconds = 0.0
+        self.waited = 0.0
+        config = planner.config
+        # A convex object is its own hull: one system, the pieces'.
+        self.hull_first = bool(config.hull_first) and not is_convex(obj.mesh)
+        self.hull_tolerance = config.ik.contact_tolerance - config.ik.position_tolerance
+
+    @property
+    def deadline(self) -> float | None:
+        """The IK deadline (HandIK.deadline) of both systems."""
+        return self._deadline
+
+    @deadline.setter
+    def deadline(self, value: float | None) -> None:
+        self._deadline = value
+        for built in (self._hull, self._pieces):
+            if built is not None:
+                built[1].deadline = value
+
+    def hull_fits(self, candidate: ContactGrasp) -> bool:
+        """Whether every contact of ``candidate`` is within ``hull_tolerance`` of the hull
+        (always False without ``hull_first``)."""
+        if not self.hull_first:
+            return False
+        return bool(hull_gaps(self._obj.mesh, candidate.points).max() <= self.hull_tolerance)
+
+    def hull(self) -> tuple[HandObjectPlant, HandIK]:
+        """The plant and IK against the convex hull."""
+        if self._hull is None:
+            self._hull = self._build(hull_pieces(self._obj.mesh))
+        return self._hull
+
+    def pieces(self, deadline: float | None = None) -> tuple[HandObjectPlant, HandIK]:
+        """The plant and IK against the convex pieces, waiting for the decomposition until
+        ``deadline`` (perf_counter time; DecompositionTimeoutError)."""
+        if self._pieces is None:
+            obj = self._obj
+            start = time.perf_counter()
+            try:
+                pieces = convex_pieces(
+                    obj.mesh,
+                    obj.mesh_hash or None,
+                    timeout=None if deadline is None else max(deadline - start, 0.0),
+                )
+            finally:
+                self.waited += time.perf_counter() - start
+            self._pieces = self._build(pieces)
+        return self._pieces
+
+    def any_ik(self) -> HandIK:
+        """An IK already built (hull or pieces: the same kinematics), else the pieces'."""
+        built = self._hull or self._pieces
+        return built[1] if built is not None else self.pieces()[1]
+
+    def _build(self, pieces: Any) -> tuple[HandObjectPlant, HandIK]:
+        start = time.perf_counter()
+        planner = self._planner
+        system = build_plant(
+            planner.hand,
+            self._obj,
+            friction=planner.config.pipeline.friction,
+            scene=self._geometry,
+            pieces=pieces,
+        )
+        ik = HandIK(system, self._obj, planner.config.ik)
+        ik.deadline = self._deadline
+        self.seconds += time.perf_counter() - start
+        return system, ik
+
+
+def _add_counts(report: RefinementReport, trial: RefinementReport) -> None:
+    """Add ``trial``'s failure counts and lists to ``report`` (not its seconds)."""
+    for name in ("ik_failed", "wrench_failed", "torque_rejected", "approach_rejected"):
+        setattr(report, name, getattr(report, name) + getattr(trial, name))
+    for name in ("ik_failures", "wrench_failures", "torque_failures", "approach_failures"):
+        getattr(report, name).extend(getattr(trial, name))
 
 
 def _past(deadline: float | None) -> bool:

@@ -151,6 +151,7 @@ def build_plant(
     scene: SceneGeometry | None = None,
     driven_base: np.ndarray | None = None,
     driven_base_bandwidth: float = DRIVEN_BASE_BANDWIDTH,
+    pieces: ConvexDecomposition | None = None,
 ) -> HandObjectPlant:
     """Build the MultibodyPlant + SceneGraph diagram of ``hand`` and ``obj``.
 
@@ -190,6 +191,10 @@ def build_plant(
             discrete plant only (the base is PD-controlled).
         driven_base_bandwidth: the driven base's PD servo natural frequency (Hz) with the
             hand's mass, critically damped.
+        pieces: the object's collision pieces to use instead of its decomposition (e.g.
+            :func:`~drake_grasp.decomposition.hull_pieces`, the convex hull the planner's
+            inverse kinematics uses while the decomposition runs); ``decomposition`` and
+            ``use_cache`` are then not used.
     """
     from pydrake.math import RigidTransform
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, DiscreteContactApproximation
@@ -230,9 +235,17 @@ def build_plant(
     )
     if time_step > 0:  # continuous plants ignore PD gains
         notes += _set_default_gains(plant, hand_instance, gain_angle, override_gains)
-    added = _add_object(
-        plant, obj, friction, decomposition, use_cache, include_true_mesh, hydroelastic_tips
-    )
+    if pieces is None:
+        pieces = convex_pieces(obj.mesh, obj.mesh_hash or None, decomposition, use_cache=use_cache)
+    elif not (
+        isinstance(pieces, ConvexDecomposition)
+        and pieces.pieces
+        and all(np.shape(v)[1:] == (3,) and len(v) >= 4 for v in pieces.pieces)
+    ):
+        raise InvalidParameterError(
+            "pieces must be a ConvexDecomposition of (n >= 4, 3) vertex arrays"
+        )
+    added = _add_object(plant, obj, friction, pieces, include_true_mesh, hydroelastic_tips)
     scene_ids = _add_scene(plant, scene, friction) if scene is not None else ()
     if object_free:
         plant.SetDefaultFloatingBaseBodyPose(added.body, X)
@@ -473,12 +486,11 @@ def _add_object(
     plant: Any,
     obj: GraspObject,
     friction: float,
-    decomposition: DecompositionParameters | None,
-    use_cache: bool,
+    pieces: ConvexDecomposition,
     include_true_mesh: bool,
     hydroelastic: bool,
 ) -> _AddedObject:
-    """The object as one rigid body with its mass properties: its convex pieces as collision
+    """The object as one rigid body with its mass properties: its convex ``pieces`` as collision
     geometry (rigid hydroelastic when ``hydroelastic``), the true mesh as visual geometry
     and, with ``include_true_mesh``, as a proximity geometry for point queries."""
     from pydrake.common import MemoryFile
@@ -505,7 +517,6 @@ def _add_object(
         ),
     )
     body = plant.AddRigidBody(name, instance, spatial)
-    pieces = convex_pieces(obj.mesh, obj.mesh_hash or None, decomposition, use_cache=use_cache)
     piece_ids = []
     for k, vertices in enumerate(pieces.pieces):
         shape = Convex(np.ascontiguousarray(vertices.T), f"{name}_piece_{k}")
