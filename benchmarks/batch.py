@@ -9,8 +9,11 @@ Measures, each in its own table:
 * wall time of the same batch with 1 and 2 worker processes (a LocalCluster; the hand and
   decomposition caches warm, each run in a fresh dataset folder), the speed-up, and grasps
   per hour;
-* first-plan latency per object: cold (the object's convex decomposition not cached) and warm
-  (cached; a new planner, so the plant is built again), in this process;
+* first-plan latency per object and option (``--latency-options``: ``pieces``, every
+  candidate against the convex pieces, or ``hull-first``, the default): cold (an empty
+  cache: the decomposition starts in the background with the plan) and warm (cached; a new
+  planner, so the plants are built again), whether both gave the same grasps, what the IK
+  and the simulation see at the contacts, and with ``--verify`` the verified pass rate;
 * time to "no" on the objects and hands that get no grasp, and on a too-heavy (0.73 kg wood
   block) and a too-big (40 cm) box.
 
@@ -95,24 +98,108 @@ def throughput(
     return rows
 
 
-def first_plan_latency(objects: list[Path], hand: str, n: int, k: int) -> list[dict]:
+LATENCY_OPTIONS = {
+    # PlannerParameters.hull_first: every candidate against the pieces (main's order: the
+    # plan waits for the decomposition before the first IK), or the hull's candidates first.
+    "pieces": {"hull_first": False},
+    "hull-first": {"hull_first": True},
+}
+
+
+def _fresh_cache(label: str) -> Path:
+    """A new, empty $DRAKE_GRASP_CACHE (and an empty decomposition memory cache)."""
+    from drake_grasp import decomposition
+
+    folder = Path(tempfile.mkdtemp(prefix=f"dg-latency-{label}-"))
+    os.environ["DRAKE_GRASP_CACHE"] = str(folder)
+    decomposition._memory.clear()
+    return folder
+
+
+def _contact_measures(obj: dg.GraspObject, result: dg.PlanResult) -> dict:
+    """What the IK and the simulation see at the returned grasps: the IK's largest
+    penetration; the fingertip spheres' largest penetration into the true mesh (radius minus
+    the signed distance of the centre, > 0 inside); the largest |signed distance| of the
+    union of the convex pieces (the simulation's collision geometry) at the contacts, which
+    lie on the true mesh (mm)."""
+    import numpy as np
+    import trimesh
+
+    from drake_grasp import decomposition
+
+    pieces = decomposition.convex_pieces(obj.mesh, obj.mesh_hash).pieces
+    hulls = [trimesh.Trimesh(v).convex_hull for v in pieces]
+    tip_pen, gap = 0.0, 0.0
+    hand = dg.load_hand(result.hand_info["model_path"])
+    for g in result.grasps:
+        radii = np.array([hand.finger(f).radius for f in g.fingers])
+        outside = -trimesh.proximity.signed_distance(obj.mesh, g.sphere_centers)
+        tip_pen = max(tip_pen, float(np.max(radii - outside)))
+        union = np.max([trimesh.proximity.signed_distance(h, g.contact_points) for h in hulls], 0)
+        gap = max(gap, float(np.max(np.abs(union))))
+    return {
+        "ik_pen_mm": 1000 * max((g.max_penetration for g in result.grasps), default=0.0),
+        "tip_pen_mm": 1000 * tip_pen,
+        "gap_mm": 1000 * gap,
+    }
+
+
+def first_plan_latency(
+    objects: list[Path], hand: str, n: int, k: int, options: list[str], verify: bool
+) -> list[dict]:
+    """Per object and option (LATENCY_OPTIONS), back to back: the first plan with an empty
+    cache (cold: CoACD has not run; a new process state for the decomposition), then, once
+    the pieces are cached, the same plan with a new planner (warm: the plants are built
+    again); whether both returned the same grasps; what the IK and the simulation see; and,
+    with ``verify``, how many of the returned grasps pass the physics verification."""
+    import numpy as np
+
     from drake_grasp import decomposition
 
     rows = []
-    for path in objects:
-        obj = dg.load_object(path, mass=MASSES.get(path.stem))
-        name = f"{obj.mesh_hash}_{decomposition.DecompositionParameters().key()}"
-        decomposition._memory.pop(name, None)
-        (decomposition._cache_root() / "convex" / f"{name}.npz").unlink(missing_ok=True)
-        times = {}
-        for label in ("cold", "warm"):
-            planner = dg.GraspPlanner(dg.bundled_hand(hand))
-            start = time.perf_counter()
-            result = planner.plan(obj, n_fingers=n, num_grasps=k)
-            times[label] = time.perf_counter() - start
-            times[f"{label}_plant"] = result.refinement.seconds.get("plant", 0.0)
-        rows.append({"object": path.stem, "hand": hand, "n": n, **times, "load": _load()})
-        print(json.dumps(rows[-1]), flush=True)
+    previous = os.environ.get("DRAKE_GRASP_CACHE")
+    try:
+        for path in objects:
+            obj = dg.load_object(path, mass=MASSES.get(path.stem))
+            for option in options:
+                cache = _fresh_cache(option)
+                config = dg.PlannerParameters(**LATENCY_OPTIONS[option])
+                row: dict = {"object": path.stem, "option": option, "hand": hand, "n": n}
+                results = {}
+                for label in ("cold", "warm"):
+                    if label == "warm":  # the pieces cached (the wait is not timed)
+                        decomposition.convex_pieces(obj.mesh, obj.mesh_hash)
+                    row[f"load_{label}"] = _load()
+                    planner = dg.GraspPlanner(dg.bundled_hand(hand), config)
+                    start = time.perf_counter()
+                    result = planner.plan(obj, n_fingers=n, num_grasps=k)
+                    row[label] = time.perf_counter() - start
+                    seconds = result.refinement.seconds
+                    row[f"{label}_wait"] = seconds.get("decomposition_wait", 0.0)
+                    results[label] = result
+                cold, warm = results["cold"], results["warm"]
+                row["grasps"] = len(cold.grasps)
+                row["hull_grasps"] = cold.refinement.hull_refined
+                row["same"] = [g.contact.rank for g in cold.grasps] == [
+                    g.contact.rank for g in warm.grasps
+                ] and all(
+                    np.allclose(a.joint_positions, b.joint_positions, atol=1e-6)
+                    for a, b in zip(cold.grasps, warm.grasps, strict=True)
+                )
+                row["ranks"] = [g.contact.rank for g in cold.grasps]
+                row.update(_contact_measures(obj, cold))
+                if verify and cold.grasps:
+                    verdicts = dg.verify(cold, obj=obj)
+                    row["passed"] = sum(v.passed for v in verdicts)
+                row["extra_s"] = row["cold"] - row["warm"]
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+                shutil.rmtree(cache, ignore_errors=True)
+    finally:
+        if previous is None:
+            os.environ.pop("DRAKE_GRASP_CACHE", None)
+        else:
+            os.environ["DRAKE_GRASP_CACHE"] = previous
     return rows
 
 
@@ -237,6 +324,12 @@ def main() -> None:
         default=["throughput", "latency", "no"],
         choices=["throughput", "latency", "no"],
     )
+    parser.add_argument(
+        "--latency-options", nargs="+", default=list(LATENCY_OPTIONS), choices=LATENCY_OPTIONS
+    )
+    parser.add_argument(
+        "--verify", action="store_true", help="latency: verify the cold plans' grasps"
+    )
     parser.add_argument("--replay", type=Path, help="replay the stop rule on a dataset")
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
@@ -250,7 +343,14 @@ def main() -> None:
                 objects, args.hands, args.fingers, args.k, args.workers
             )
         if "latency" in args.parts:
-            report["latency"] = first_plan_latency(objects, args.hands[0], args.fingers[-1], args.k)
+            report["latency"] = first_plan_latency(
+                objects,
+                args.hands[0],
+                args.fingers[-1],
+                args.k,
+                args.latency_options,
+                args.verify,
+            )
         if "no" in args.parts:
             report["no"] = time_to_no(args.hands[0], args.fingers)
     keys = {
@@ -265,7 +365,22 @@ def main() -> None:
             "load_before",
             "load_after",
         ],
-        "latency": ["object", "hand", "n", "cold", "warm", "cold_plant", "warm_plant", "load"],
+        "latency": [
+            "object",
+            "option",
+            "cold",
+            "warm",
+            "extra_s",
+            "cold_wait",
+            "grasps",
+            "hull_grasps",
+            "same",
+            "passed",
+            "ik_pen_mm",
+            "tip_pen_mm",
+            "gap_mm",
+            "load_cold",
+        ],
         "no": [
             "object",
             "hand",

@@ -1,0 +1,175 @@
+"""The first plan on a new object (issue 15): the convex decomposition runs in the background,
+candidates whose contacts lie on the convex hull are refined against the hull without waiting
+for it, and the result does not depend on what is cached."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from conftest import MODELS, ycb_object
+
+import drake_grasp as dg
+from drake_grasp import decomposition
+from drake_grasp import planner as planner_module
+from drake_grasp.errors import InvalidParameterError
+
+
+def _l_shape() -> trimesh.Trimesh:
+    """An L-shaped prism (metres): the square [0, 0.04]^2 minus [0.02, 0.04]^2, 0.06 deep.
+    Its hull cuts the inner corner (0.02, 0.02) off along the plane x + y = 0.06."""
+    outline = np.array([(0, 0), (0.04, 0), (0.04, 0.02), (0.02, 0.02), (0.02, 0.04), (0, 0.04)])
+    fan = np.array([(0, 1, 2), (0, 2, 3), (0, 3, 4), (0, 4, 5)])  # counter-clockwise
+    return trimesh.creation.extrude_triangulation(outline, fan, 0.06)
+
+
+def test_hull_gaps_known_answer():
+    """On the L: zero on the outer faces; at the inner corner the hull's facet
+    x + y = 0.06 is (0.06 - 0.04) / sqrt(2) away; elsewhere on the inner faces the distance
+    to that facet, by hand."""
+    mesh = _l_shape()
+    points = np.array(
+        [
+            [0.0, 0.01, 0.03],  # outer face x = 0
+            [0.03, 0.0, 0.03],  # outer face y = 0
+            [0.02, 0.02, 0.03],  # the inner corner
+            [0.03, 0.02, 0.03],  # inner face y = 0.02, halfway
+        ]
+    )
+    gaps = decomposition.hull_gaps(mesh, points)
+    expected = [0.0, 0.0, 0.02 / np.sqrt(2), 0.01 / np.sqrt(2)]
+    np.testing.assert_allclose(gaps, expected, atol=1e-9)
+
+
+def test_hull_gaps_refuses_bad_points():
+    with pytest.raises(InvalidParameterError, match=r"\(n, 3\)"):
+        decomposition.hull_gaps(_l_shape(), np.zeros((2, 2)))
+    with pytest.raises(InvalidParameterError, match="finite"):
+        decomposition.hull_gaps(_l_shape(), np.array([[np.nan, 0.0, 0.0]]))
+
+
+def test_background_decomposition_is_collected_not_run_twice(tmp_path, monkeypatch):
+    """start_decomposition runs CoACD in a child while the caller goes on; convex_pieces
+    then takes that child's pieces (it does not start CoACD itself), caches them on disk,
+    and a second start finds the cache and starts nothing."""
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
+    monkeypatch.setattr(decomposition, "_memory", {})
+    mesh = _l_shape()
+    job = decomposition.start_decomposition(mesh)
+    assert job is not None
+    assert decomposition.start_decomposition(mesh) is None  # already running
+
+    def no_second_run(*args, **kwargs):
+        raise AssertionError("convex_pieces ran CoACD although a child was running")
+
+    monkeypatch.setattr(decomposition, "_run_coacd", no_second_run)
+    got = decomposition.convex_pieces(mesh)
+    assert got.method == "coacd" and not got.from_cache and len(got.pieces) >= 2
+    assert job.done()
+    name = decomposition.cache_name(decomposition.mesh_hash(mesh))
+    assert (tmp_path / "convex" / f"{name}.npz").is_file()
+    assert not list((tmp_path / "convex").glob(".coacd-*"))  # the child's files are gone
+    decomposition._memory.clear()
+    assert decomposition.start_decomposition(mesh) is None  # cached
+    again = decomposition.convex_pieces(mesh)
+    assert again.from_cache
+    for a, b in zip(got.pieces, again.pieces, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_background_wait_times_out_and_leaves_it_running(tmp_path, monkeypatch):
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
+    monkeypatch.setattr(decomposition, "_memory", {})
+    mesh = _l_shape()
+    job = decomposition.start_decomposition(mesh)
+    assert job is not None
+    try:
+        with pytest.raises(decomposition.DecompositionTimeoutError):
+            decomposition.convex_pieces(mesh, timeout=1e-3)
+        assert decomposition._running_job(decomposition.cache_name(decomposition.mesh_hash(mesh)))
+        assert len(decomposition.convex_pieces(mesh).pieces) >= 2  # and it still finishes
+    finally:
+        job.cancel()
+
+
+@pytest.fixture
+def apple():
+    # The apple's contact-pipeline candidates 2 and 3 (four-finger hand, n = 4, seed 0) lie
+    # on its convex hull (within 0.1 mm); candidate 0 is in the stem's dimple, 8 mm inside.
+    return ycb_object("013")
+
+
+def _planner(**kwargs) -> dg.GraspPlanner:
+    return dg.GraspPlanner(MODELS / "four_finger_hand.sdf", dg.PlannerParameters(**kwargs))
+
+
+def test_first_plan_does_not_wait_for_a_decomposition_it_does_not_need(
+    apple, tmp_path, monkeypatch
+):
+    """A cold first plan whose grasps all come from hull candidates never asks for the
+    pieces: convex_pieces (which would wait for CoACD) is not called, and the plan
+    returns the same grasps as a warm one whose pieces are cached (here: stand-ins)."""
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
+    started, asked = [], []
+    monkeypatch.setattr(
+        planner_module, "start_decomposition", lambda mesh, key: started.append(key)
+    )
+
+    def pieces_asked(mesh, *args, **kwargs):
+        asked.append(kwargs.get("timeout"))
+        return decomposition.hull_pieces(mesh)
+
+    monkeypatch.setattr(planner_module, "convex_pieces", pieces_asked)
+    planner = _planner()
+    hand = planner.hand
+    cold = planner.plan(apple, n_fingers=4, num_grasps=2)
+    assert started == [apple.mesh_hash]  # the decomposition was started, in the background
+    assert cold.grasps, cold.refinement.message
+    assert asked == [], "the first plan waited for the convex pieces"
+    assert cold.refinement.hull_refined >= len(cold.grasps)
+    assert cold.refinement.seconds["decomposition_wait"] == 0.0
+    for grasp in cold.grasps:
+        # Against the hull, which contains the apple: within the IK's tolerances of the
+        # true surface and no deeper into it.
+        assert grasp.max_penetration <= 1e-3 and grasp.contact_residuals.max() <= 1e-3
+        residual = np.abs(
+            trimesh.proximity.signed_distance(apple.mesh, grasp.sphere_centers)
+        )  # |distance| of the sphere centres from the true surface
+        radii = np.array([hand.finger(f).radius for f in grasp.fingers])
+        assert np.abs(residual - radii).max() <= 1e-3
+
+    # Warm: same input and seed, a new planner, the pieces "cached": the same grasps.
+    warm = _planner().plan(apple, n_fingers=4, num_grasps=2)
+    assert [g.contact.rank for g in warm.grasps] == [g.contact.rank for g in cold.grasps]
+    for a, b in zip(cold.grasps, warm.grasps, strict=True):
+        np.testing.assert_allclose(a.joint_positions, b.joint_positions, atol=1e-9)
+
+
+def test_candidates_off_the_hull_wait_for_the_pieces(apple, tmp_path, monkeypatch):
+    """With ``hull_first=False`` every candidate waits for the pieces, before the first IK;
+    with it, a plan that needs more grasps than the hull's candidates give asks for them
+    once, after the hull's candidates."""
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
+    monkeypatch.setattr(planner_module, "start_decomposition", lambda mesh, key: None)
+    asked = []
+
+    def pieces_asked(mesh, *args, **kwargs):
+        asked.append(1)
+        return decomposition.hull_pieces(mesh)
+
+    monkeypatch.setattr(planner_module, "convex_pieces", pieces_asked)
+    off = _planner(hull_first=False).plan(apple, n_fingers=4, num_grasps=1)
+    assert asked == [1] and off.refinement.hull_refined == 0 and off.grasps
+    asked.clear()
+    many = _planner(candidates_per_grasp=1, max_candidates=6).plan(apple, n_fingers=4, num_grasps=6)
+    assert asked == [1]
+    assert many.refinement.hull_refined > 0
+    assert many.refinement.refined > many.refinement.hull_refined  # pieces' candidates too
+
+
+def test_a_convex_object_has_one_system(box_object, tmp_path, monkeypatch):
+    """A convex mesh is its own hull: no hull-first pass, no background decomposition."""
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
+    assert decomposition.start_decomposition(box_object.mesh) is None
+    systems = planner_module._ObjectSystems(_planner(), box_object, None)
+    assert not systems.hull_first
