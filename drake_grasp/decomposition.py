@@ -21,7 +21,9 @@ waits for that child instead of starting a second one. The planner starts it whe
 new object and plans against the convex hull meanwhile where the hull is right at a
 candidate's contacts (:func:`hull_gaps`, :func:`hull_pieces`; ``drake_grasp.planner``), so
 the first plan waits for CoACD only when a candidate needs the pieces. A child still running
-when the Python process exits is stopped (nothing is cached from it).
+when the Python process exits is stopped (nothing is cached from it); a process killed
+outright (SIGKILL) leaves its child to finish on its own, writing only to its temporary
+folder (``convex/.coacd-*``).
 """
 
 from __future__ import annotations
@@ -145,7 +147,15 @@ def convex_pieces(
     job = _running_job(name) if use_cache else None
     if job is not None:
         # Started by start_decomposition: wait for it (a timeout leaves it running).
-        pieces: tuple[np.ndarray, ...] = job.wait(timeout)
+        try:
+            pieces: tuple[np.ndarray, ...] = job.wait(timeout)
+        except DecompositionTimeoutError:
+            raise
+        except BaseException:  # failed (or Ctrl-C while waiting): a later call starts anew
+            with _running_lock:
+                _running.pop(name, None)
+            job.cancel()
+            raise
         with _running_lock:
             _running.pop(name, None)
         method, seconds = "coacd", time.perf_counter() - job.started

@@ -92,6 +92,30 @@ def test_background_wait_times_out_and_leaves_it_running(tmp_path, monkeypatch):
         job.cancel()
 
 
+def test_a_failed_background_decomposition_is_reported_then_started_anew(tmp_path, monkeypatch):
+    """A child that fails (here: not Python at all) is a RuntimeError with its exit status
+    for the caller that collects it, and is forgotten: the next call decomposes anew."""
+    import sys
+
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
+    monkeypatch.setattr(decomposition, "_memory", {})
+    mesh = _l_shape()
+    with monkeypatch.context() as patch:
+        patch.setattr(sys, "executable", "false")
+        assert decomposition.start_decomposition(mesh) is not None
+    with pytest.raises(RuntimeError, match="exit status 1"):
+        decomposition.convex_pieces(mesh)
+    assert not list((tmp_path / "convex").glob(".coacd-*"))
+    runs = []
+
+    def stand_in(mesh, params, *args):
+        runs.append(1)
+        return (np.asarray(mesh.convex_hull.vertices),)
+
+    monkeypatch.setattr(decomposition, "_run_coacd", stand_in)
+    assert len(decomposition.convex_pieces(mesh).pieces) == 1 and runs == [1]
+
+
 @pytest.fixture
 def apple():
     # The apple's contact-pipeline candidates 2 and 3 (four-finger hand, n = 4, seed 0) lie
