@@ -20,8 +20,10 @@ starts and the caller goes on); :func:`convex_pieces` for the same mesh and sett
 waits for that child instead of starting a second one. The planner starts it when it loads a
 new object and plans against the convex hull meanwhile where the hull is right at a
 candidate's contacts (:func:`hull_gaps`, :func:`hull_pieces`; ``drake_grasp.planner``), so
-the first plan waits for CoACD only when a candidate needs the pieces. A child still running
-when the Python process exits is stopped (nothing is cached from it); a process killed
+the first plan waits for CoACD only when a candidate needs the pieces. A finished child's
+pieces are cached when they are asked for, at the end of each plan and at exit
+(:func:`collect_finished`); a child still running when the Python process exits is stopped
+(nothing is cached from it); a process killed
 outright (SIGKILL) leaves its child to finish on its own, writing only to its temporary
 folder (``convex/.coacd-*``).
 """
@@ -447,9 +449,32 @@ def decomposition_pending(
     return job is not None and not job.done()
 
 
+def collect_finished() -> int:
+    """Cache (memory and disk) the pieces of every background decomposition whose child has
+    finished, without waiting for the others; returns how many were cached. A failed child
+    is logged and forgotten."""
+    with _running_lock:
+        finished = [(name, job) for name, job in _running.items() if job.done()]
+    cached = 0
+    for name, job in finished:
+        try:
+            pieces = job.wait()
+        except RuntimeError as error:
+            logger.warning("the background decomposition %s failed: %s", name, error)
+        else:
+            _memory[name] = pieces
+            _write_pieces(_cache_root() / "convex" / f"{name}.npz", pieces)
+            cached += 1
+        with _running_lock:
+            _running.pop(name, None)
+    return cached
+
+
 @atexit.register
 def _stop_background_decompositions() -> None:
-    """Stop the children still running when the interpreter exits (none outlives it)."""
+    """At exit: cache what the finished children computed, stop the others (none outlives
+    the interpreter)."""
+    collect_finished()
     with _running_lock:
         jobs = list(_running.values())
         _running.clear()

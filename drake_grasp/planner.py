@@ -39,6 +39,7 @@ from ._version import __version__ as _version
 from .approach import Approach, ApproachParameters, plan_approach
 from .decomposition import (
     DecompositionTimeoutError,
+    collect_finished,
     convex_pieces,
     hull_gaps,
     hull_pieces,
@@ -992,6 +993,7 @@ class GraspPlanner:
         scene: Scene | None = None,
     ) -> PlanResult:
         """Rank the accepted grasps, finish the report and assemble the PlanResult."""
+        collect_finished()  # a background decomposition that has finished is cached now
         for stage in ("ik", "wrench", "indices"):
             seconds[stage] = sum(e.seconds.get(stage, 0.0) for e in accepted) + report.seconds.get(
                 f"{stage}_failed", 0.0

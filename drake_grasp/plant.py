@@ -9,7 +9,8 @@ included):
 * collision geometry: the object's approximately convex pieces (:mod:`drake_grasp.decomposition`,
   cached by mesh hash), so that pairwise signed distances and inverse-kinematics
   ``MinimumDistance`` constraints see the real non-convex shape (Drake uses the convex hull of a
-  ``Mesh`` for those);
+  ``Mesh`` for those), or the pieces the caller gives (``pieces=``: the planner's hull-first
+  IK gives the convex hull);
 * the true mesh, registered too with the proximity role but filtered against every other
   geometry, for ``ComputeSignedDistanceToPoint`` (which uses the true non-convex mesh), and with
   the illustration role for visuals.

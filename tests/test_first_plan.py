@@ -4,6 +4,9 @@ for it, and the result does not depend on what is cached."""
 
 from __future__ import annotations
 
+import time
+from pathlib import Path
+
 import numpy as np
 import pytest
 import trimesh
@@ -90,6 +93,48 @@ def test_background_wait_times_out_and_leaves_it_running(tmp_path, monkeypatch):
         assert len(decomposition.convex_pieces(mesh).pieces) >= 2  # and it still finishes
     finally:
         job.cancel()
+
+
+def test_finished_background_decompositions_are_cached_without_being_asked(tmp_path, monkeypatch):
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
+    monkeypatch.setattr(decomposition, "_memory", {})
+    mesh = _l_shape()
+    job = decomposition.start_decomposition(mesh)
+    assert job is not None
+    assert decomposition.collect_finished() == 0 or job.done()  # running: nothing to cache
+    while not job.done():
+        time.sleep(0.05)
+    assert decomposition.collect_finished() == 1
+    name = decomposition.cache_name(decomposition.mesh_hash(mesh))
+    assert (tmp_path / "convex" / f"{name}.npz").is_file()
+    assert decomposition._running_job(name) is None
+
+
+def test_no_child_outlives_the_process(tmp_path):
+    """A process that exits while its background decomposition runs stops the child and
+    caches nothing."""
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import numpy as np, trimesh\n"
+        "from drake_grasp import decomposition\n"
+        "mesh = trimesh.creation.torus(0.05, 0.02)\n"
+        "job = decomposition.start_decomposition(mesh)\n"
+        "print(job._child.pid, flush=True)\n"
+    )
+    package_root = str(Path(dg.__file__).resolve().parents[1])  # the drake_grasp under test
+    path = os.pathsep.join(filter(None, [package_root, os.environ.get("PYTHONPATH")]))
+    env = {**os.environ, "DRAKE_GRASP_CACHE": str(tmp_path), "PYTHONPATH": path}
+    out = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True
+    )
+    pid = int(out.stdout.split()[0])
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
+    assert not list((tmp_path / "convex").glob("*.npz"))
+    assert not list((tmp_path / "convex").glob(".coacd-*"))
 
 
 def test_a_failed_background_decomposition_is_reported_then_started_anew(tmp_path, monkeypatch):
