@@ -882,6 +882,13 @@ class GraspPlanner:
             rest = [k for k in range(len(candidates)) if not on_hull[k]]
             yield from ((k, False) for k in sorted(rest + retried))
 
+        # The stop rule judges the candidates in the pipeline's order: the outcomes of the
+        # longest run of decided candidates from the first (``prefix``), so that the order
+        # the hull-first pass refines them in does not change when it fires.
+        prefix = RefinementReport(refined=report.refined)
+        _add_counts(prefix, report)
+        decided: dict[int, RefinementReport] = {}
+        next_in_order = 0
         ik.deadline = deadline  # the IK starts no new program after it
         try:
             for index, hull in visits():
@@ -891,27 +898,37 @@ class GraspPlanner:
                 if deadline is not None and time.perf_counter() > deadline:
                     report.budget_exhausted = True
                     break
+                trial, entry, retry = RefinementReport(), None, False
                 again = index in retried
-                reason, entry = None, None
-                if not again:
-                    report.refined += 1
-                    reason = screen.unreachable(candidate) if screen is not None else None
+                reason = screen.unreachable(candidate) if screen and not again else None
                 if reason is not None:
-                    report.screened += 1
-                    report.screen_failures.append(f"candidate {candidate.rank}: {reason}")
+                    trial.screened = 1
+                    trial.screen_failures.append(f"candidate {candidate.rank}: {reason}")
                 elif systems is None:
-                    entry = self._refine(obj, ik, candidate, loads, report)  # type: ignore[arg-type]
+                    entry = self._refine(obj, ik, candidate, loads, trial)  # type: ignore[arg-type]
                 else:
                     entry, retry = self._refine_against(
-                        obj, systems, candidate, hull, loads, report, deadline
+                        obj, systems, candidate, hull, loads, trial, deadline
                     )
-                    if retry:
-                        retried.append(index)
-                if reason is None and entry is not None:
+                for stage, value in trial.seconds.items():
+                    report.seconds[stage] = report.seconds.get(stage, 0.0) + value
+                report.budget_exhausted |= trial.budget_exhausted
+                if retry:
+                    report.hull_retried += 1
+                    retried.append(index)
+                    continue
+                report.refined += 1
+                _add_counts(report, trial)
+                if entry is not None:
                     accepted.append(entry)
-                if progress is not None and not again:
+                if progress is not None:
                     progress(report.refined, total)
-                if screen is not None and (stop := screen.should_stop(report, len(accepted))):
+                decided[index] = trial
+                while next_in_order in decided:
+                    prefix.refined += 1
+                    _add_counts(prefix, decided.pop(next_in_order))
+                    next_in_order += 1
+                if screen is not None and (stop := screen.should_stop(prefix, len(accepted))):
                     report.stopped = stop
                     break
             if (
@@ -1069,33 +1086,28 @@ class GraspPlanner:
         candidate: ContactGrasp,
         hull: bool,
         loads: Any,
-        report: RefinementReport,
+        trial: RefinementReport,
         deadline: float | None,
     ) -> tuple[_Refined | None, bool]:
         """Refine ``candidate`` against the convex hull (``hull``) or the convex pieces
-        (waiting for their decomposition until ``deadline``; when it runs out the report says
-        the budget is exhausted). Returns the refined grasp or None, and whether the hull's
-        IK or approach rejected it (then the pieces may not: it is to be refined again against
-        them, and its rejection is not counted; a rejection by the contacts' wrench or torques
-        is, since the pieces would not change it: the same contacts within the IK's
-        tolerances)."""
+        (waiting for their decomposition until ``deadline``; when it runs out ``trial`` says
+        the budget is exhausted), counting in ``trial``. Returns the refined grasp or None,
+        and whether the hull's IK or approach rejected it: then the pieces may not, it is to
+        be refined again against them, and ``trial``'s counts are not its outcome. A
+        rejection by the contacts' wrench or torques is: the pieces would not change it (the
+        same contacts within the IK's tolerances)."""
         if hull:
-            trial = RefinementReport()
             entry = self._refine(obj, systems.hull()[1], candidate, loads, trial)
-            for stage, value in trial.seconds.items():
-                report.seconds[stage] = report.seconds.get(stage, 0.0) + value
             if entry is None and (trial.ik_failed or trial.approach_rejected):
-                report.hull_retried += 1
                 return None, True
-            report.hull_refined += 1
-            _add_counts(report, trial)
+            trial.hull_refined = 1
             return entry, False
         try:
             _, ik = systems.pieces(deadline)
         except DecompositionTimeoutError:
-            report.budget_exhausted = True
+            trial.budget_exhausted = True
             return None, False
-        return self._refine(obj, ik, candidate, loads, report), False
+        return self._refine(obj, ik, candidate, loads, trial), False
 
     def _refine(
         self,
@@ -1322,10 +1334,24 @@ class _ObjectSystems:
 
 
 def _add_counts(report: RefinementReport, trial: RefinementReport) -> None:
-    """Add ``trial``'s failure counts and lists to ``report`` (not its seconds)."""
-    for name in ("ik_failed", "wrench_failed", "torque_rejected", "approach_rejected"):
+    """Add ``trial``'s outcome counts and failure lists to ``report`` (not ``refined``, the
+    seconds or the flags)."""
+    for name in (
+        "ik_failed",
+        "wrench_failed",
+        "torque_rejected",
+        "approach_rejected",
+        "screened",
+        "hull_refined",
+    ):
         setattr(report, name, getattr(report, name) + getattr(trial, name))
-    for name in ("ik_failures", "wrench_failures", "torque_failures", "approach_failures"):
+    for name in (
+        "ik_failures",
+        "wrench_failures",
+        "torque_failures",
+        "approach_failures",
+        "screen_failures",
+    ):
         getattr(report, name).extend(getattr(trial, name))
 
 

@@ -242,3 +242,22 @@ def test_a_convex_object_has_one_system(box_object, tmp_path, monkeypatch):
     assert decomposition.start_decomposition(box_object.mesh) is None
     systems = planner_module._ObjectSystems(_planner(), box_object, None)
     assert not systems.hull_first
+
+
+def test_the_fast_no_stops_where_it_stops_without_the_hull_pass(tmp_path, monkeypatch):
+    """The stop rule of the fast "no" judges the candidates in the pipeline's order, so the
+    hull-first pass (which refines some later candidates first) stops at the same candidate
+    with the same sentence (the bleach bottle, 1.1 kg, is too heavy for this hand's
+    fingertips). The pieces are the hull here, so both orders see the same outcomes."""
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
+    monkeypatch.setattr(planner_module, "start_decomposition", lambda mesh, key: None)
+    monkeypatch.setattr(
+        planner_module, "convex_pieces", lambda mesh, *a, **k: decomposition.hull_pieces(mesh)
+    )
+    bleach = ycb_object("021")
+    reports = [
+        _planner(hull_first=flag).plan(bleach, n_fingers=4, num_grasps=2).refinement
+        for flag in (False, True)
+    ]
+    assert reports[0].stopped and reports[1].stopped == reports[0].stopped
+    assert reports[1].hull_refined > 0  # the hull pass ran
