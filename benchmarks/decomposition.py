@@ -130,7 +130,8 @@ def _union_signed_distance(pieces: tuple[np.ndarray, ...], points: np.ndarray) -
 def measure(prefix: str, options: list[str], hand: str, n: int, k: int, verify: bool) -> list[dict]:
     path = next(YCB.glob(f"{prefix}*.obj"))
     obj = dg.load_object(path, mass=MASSES.get(path.stem))
-    planner = dg.GraspPlanner(dg.bundled_hand(hand))
+    # Every candidate against the option's pieces (the hull-first pass would bypass them).
+    planner = dg.GraspPlanner(dg.bundled_hand(hand), dg.PlannerParameters(hull_first=False))
     name = f"{obj.mesh_hash}_{dec.DecompositionParameters().key()}"
     rows = []
     coacd: tuple[tuple[np.ndarray, ...], float] | None = None

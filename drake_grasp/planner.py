@@ -711,36 +711,24 @@ class GraspPlanner:
             scene=geometry,
         )
         seconds["contacts"] = time.perf_counter() - start
-        if _past(deadline):
+
+        def out_of_time(stage: str) -> PlanResult:
             return self._out_of_time_result(
-                obj,
-                n_fingers,
-                num_grasps,
-                seed,
-                seconds,
-                plan_start,
-                "the contact pipeline's regions",
+                obj, n_fingers, num_grasps, seed, seconds, plan_start, stage
             )
+
+        if _past(deadline):
+            return out_of_time("the contact pipeline's regions")
         systems = self._object_systems(obj, scene)
         plant_before = systems.seconds
         if not systems.hull_first:
             try:
                 systems.pieces(deadline)
             except DecompositionTimeoutError:
-                return self._out_of_time_result(
-                    obj,
-                    n_fingers,
-                    num_grasps,
-                    seed,
-                    seconds,
-                    plan_start,
-                    "the object's convex decomposition",
-                )
+                return out_of_time("the object's convex decomposition")
         seconds["plant"] = systems.seconds - plant_before
         if _past(deadline):
-            return self._out_of_time_result(
-                obj, n_fingers, num_grasps, seed, seconds, plan_start, "the plant's construction"
-            )
+            return out_of_time("the plant's construction")
 
         loads = self._loads(obj, scene)
         report = RefinementReport(coupled=bool(self.hand.couplings))

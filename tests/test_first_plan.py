@@ -51,12 +51,18 @@ def test_hull_gaps_refuses_bad_points():
         decomposition.hull_gaps(_l_shape(), np.array([[np.nan, 0.0, 0.0]]))
 
 
-def test_background_decomposition_is_collected_not_run_twice(tmp_path, monkeypatch):
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """An empty $DRAKE_GRASP_CACHE and decomposition memory cache."""
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
+    monkeypatch.setattr(decomposition, "_memory", {})
+    return tmp_path
+
+
+def test_background_decomposition_is_collected_not_run_twice(cache, monkeypatch):
     """start_decomposition runs CoACD in a child while the caller goes on; convex_pieces
     then takes that child's pieces (it does not start CoACD itself), caches them on disk,
     and a second start finds the cache and starts nothing."""
-    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
-    monkeypatch.setattr(decomposition, "_memory", {})
     mesh = _l_shape()
     job = decomposition.start_decomposition(mesh)
     assert job is not None
@@ -70,8 +76,8 @@ def test_background_decomposition_is_collected_not_run_twice(tmp_path, monkeypat
     assert got.method == "coacd" and not got.from_cache and len(got.pieces) >= 2
     assert job.done()
     name = decomposition.cache_name(decomposition.mesh_hash(mesh))
-    assert (tmp_path / "convex" / f"{name}.npz").is_file()
-    assert not list((tmp_path / "convex").glob(".coacd-*"))  # the child's files are gone
+    assert (cache / "convex" / f"{name}.npz").is_file()
+    assert not list((cache / "convex").glob(".coacd-*"))  # the child's files are gone
     decomposition._memory.clear()
     assert decomposition.start_decomposition(mesh) is None  # cached
     again = decomposition.convex_pieces(mesh)
@@ -80,9 +86,7 @@ def test_background_decomposition_is_collected_not_run_twice(tmp_path, monkeypat
         np.testing.assert_array_equal(a, b)
 
 
-def test_background_wait_times_out_and_leaves_it_running(tmp_path, monkeypatch):
-    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
-    monkeypatch.setattr(decomposition, "_memory", {})
+def test_background_wait_times_out_and_leaves_it_running(cache):
     mesh = _l_shape()
     job = decomposition.start_decomposition(mesh)
     assert job is not None
@@ -95,9 +99,7 @@ def test_background_wait_times_out_and_leaves_it_running(tmp_path, monkeypatch):
         job.cancel()
 
 
-def test_finished_background_decompositions_are_cached_without_being_asked(tmp_path, monkeypatch):
-    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
-    monkeypatch.setattr(decomposition, "_memory", {})
+def test_finished_background_decompositions_are_cached_without_being_asked(cache):
     mesh = _l_shape()
     job = decomposition.start_decomposition(mesh)
     assert job is not None
@@ -106,7 +108,7 @@ def test_finished_background_decompositions_are_cached_without_being_asked(tmp_p
         time.sleep(0.05)
     assert decomposition.collect_finished() == 1
     name = decomposition.cache_name(decomposition.mesh_hash(mesh))
-    assert (tmp_path / "convex" / f"{name}.npz").is_file()
+    assert (cache / "convex" / f"{name}.npz").is_file()
     assert decomposition._running_job(name) is None
 
 
@@ -137,20 +139,18 @@ def test_no_child_outlives_the_process(tmp_path):
     assert not list((tmp_path / "convex").glob(".coacd-*"))
 
 
-def test_a_failed_background_decomposition_is_reported_then_started_anew(tmp_path, monkeypatch):
+def test_a_failed_background_decomposition_is_reported_then_started_anew(cache, monkeypatch):
     """A child that fails (here: not Python at all) is a RuntimeError with its exit status
     for the caller that collects it, and is forgotten: the next call decomposes anew."""
     import sys
 
-    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
-    monkeypatch.setattr(decomposition, "_memory", {})
     mesh = _l_shape()
     with monkeypatch.context() as patch:
         patch.setattr(sys, "executable", "false")
         assert decomposition.start_decomposition(mesh) is not None
     with pytest.raises(RuntimeError, match="exit status 1"):
         decomposition.convex_pieces(mesh)
-    assert not list((tmp_path / "convex").glob(".coacd-*"))
+    assert not list((cache / "convex").glob(".coacd-*"))
     runs = []
 
     def stand_in(mesh, params, *args):
