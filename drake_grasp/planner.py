@@ -122,11 +122,13 @@ class PlannerParameters:
             refused before planning, candidates out of the fingers' reach skipped before IK,
             refinement stopped when the failures say the rest will fail the same way.
         hull_first: a candidate whose contacts all lie within ``ik.contact_tolerance -
-            ik.position_tolerance`` of the object's convex hull is refined against the hull
-            (:func:`~drake_grasp.decomposition.hull_pieces`), which needs no decomposition: the
-            fingertip spheres then touch the hull within the IK's position tolerance, so the
-            true surface within its contact tolerance, and every other clearance is measured
-            to the hull, which contains the object. The candidates whose contacts the hull
+            sqrt(3) ik.position_tolerance`` of the object's convex hull is refined against the
+            hull (:func:`~drake_grasp.decomposition.hull_pieces`), which needs no
+            decomposition: each fingertip sphere's centre is placed one radius from the hull
+            within the IK's position box (half-width ``position_tolerance`` per axis, so
+            sqrt(3) times that in distance), so the sphere is within ``contact_tolerance`` of
+            the true surface, and every other clearance is measured to the hull, which
+            contains the object. The candidates whose contacts the hull
             misses, and those the hull's IK or approach rejects (the hull may be what blocks
             them), are refined against the convex pieces, whose decomposition starts in the
             background when the plan starts. The choice depends on the candidate only, not on
@@ -1256,7 +1258,11 @@ class _ObjectSystems:
         config = planner.config
         # A convex object is its own hull: one system, the pieces'.
         self.hull_first = bool(config.hull_first) and not is_convex(obj.mesh)
-        self.hull_tolerance = config.ik.contact_tolerance - config.ik.position_tolerance
+        # The sphere is placed within the position box (sqrt(3) half-widths in distance) of
+        # touching the hull; the hull this far from the true surface keeps it within the
+        # contact tolerance of the true surface (PlannerParameters.hull_first).
+        ik = config.ik
+        self.hull_tolerance = ik.contact_tolerance - math.sqrt(3.0) * ik.position_tolerance
 
     @property
     def deadline(self) -> float | None:
