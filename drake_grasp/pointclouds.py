@@ -81,6 +81,8 @@ CLOUD_SUFFIXES = (".pcd", ".npy", ".npz")
 _VIEWS = ("auto", "full", "partial")
 _TABLE_MODES = ("auto", "remove", "keep")
 _METHODS = ("surface_nets", "convex_hull", "poisson", "ball_pivoting")
+_COMPLETIONS = ("symmetric", "mirror", "convex_hull")
+_CONTACTS = ("observed_first", "observed")
 
 
 class PointCloudError(DrakeGraspError, ValueError):
@@ -105,6 +107,18 @@ class CloudParameters:
         plane_threshold: RANSAC inlier distance (m); default 3 mm.
         pitch: reconstruction voxel size (m); default from the point spacing and the extent.
         seed: seed of the RANSAC sampling.
+        completion: how a partial view's unseen back is completed (module docstring, step 6):
+            "symmetric" (the observed points turned 180 degrees about the vertical axis
+            through the estimated centre, or reflected through it without a table),
+            "mirror" (reflected about the plane through the farthest observed point,
+            perpendicular to the view) or "convex_hull" (the hull of the points and the
+            footprint).
+        contacts: "observed_first" (a partial view's grasps with every contact on observed
+            surface first; when they are fewer than asked, grasps with contacts on the
+            completion's copy of observed surface follow, marked assumed) or "observed"
+            (observed surface only).
+        unseen_margin: a partial view's object may reach this far (m) beyond its completion
+            in the unseen volume; the palm test keeps out of it (default 1 cm).
     """
 
     view: str = "auto"
@@ -116,6 +130,9 @@ class CloudParameters:
     plane_threshold: float = 0.003
     pitch: float | None = None
     seed: int = 0
+    completion: str = "symmetric"
+    contacts: str = "observed_first"
+    unseen_margin: float = 0.01
 
     def __post_init__(self) -> None:
         if self.view not in _VIEWS:
@@ -140,6 +157,16 @@ class CloudParameters:
             raise InvalidParameterError("plane_threshold must be > 0")
         if self.pitch is not None and not self.pitch > 0.0:
             raise InvalidParameterError("pitch must be > 0")
+        if self.completion not in _COMPLETIONS:
+            raise InvalidParameterError(
+                f"completion must be one of {_COMPLETIONS}, got {self.completion!r}"
+            )
+        if self.contacts not in _CONTACTS:
+            raise InvalidParameterError(
+                f"contacts must be one of {_CONTACTS}, got {self.contacts!r}"
+            )
+        if not (math.isfinite(self.unseen_margin) and self.unseen_margin >= 0.0):
+            raise InvalidParameterError("unseen_margin must be a finite length >= 0")
 
 
 @dataclass(frozen=True)
@@ -156,6 +183,14 @@ class CloudObject(GraspObject):
         assumed_faces: (F,) mesh faces not backed by observed points (the footprint on the
             table, a partial view's completion, the unseen back).
         mass_uncertain: the mass properties come from an assumed completion.
+        completion: a partial view's completion ("symmetric", "mirror", "convex_hull"), or "".
+        symmetry: (4, 4) the completion's map X_OO (an involution: a reflection or a half
+            turn) that takes each observed point to its assumed copy, or None (a full view, a
+            convex-hull completion).
+        contacts: the contact policy, :class:`CloudParameters`' ``contacts``.
+        contact_surface: where this object lets contacts be placed: "observed" (observed
+            surface with reliable normals) or "completed" (also the completion's copy of it:
+            :meth:`with_completed_contacts`, the pipeline's second pass).
     """
 
     points: np.ndarray | None = None
@@ -167,6 +202,10 @@ class CloudObject(GraspObject):
     viewpoint: np.ndarray | None = None
     assumed_faces: np.ndarray | None = None
     mass_uncertain: bool = False
+    completion: str = ""
+    symmetry: np.ndarray | None = None
+    contacts: str = "observed"
+    contact_surface: str = "observed"
 
     def support_scene(self, obstacles: tuple = ()) -> Any:
         """The :class:`~drake_grasp.scene.Scene` whose table is the detected plane: the world
@@ -187,22 +226,66 @@ class CloudObject(GraspObject):
     def observed_contacts(
         self, points: np.ndarray, normals: np.ndarray, tolerance: float | None = None
     ) -> np.ndarray:
-        """(...) True where a contact (points, normals (..., 3)) lies on observed surface with
-        a reliable normal: within ``tolerance`` (default 4 mm or two occupancy voxels) of a
-        reliable point whose normal is within 20 degrees of the contact's [ours]."""
-        tol = self._tolerance(tolerance)
+        """(...) True where a contact (points, normals (..., 3)) may be placed: on observed
+        surface with a reliable normal (:meth:`on_observed_surface`), and, when
+        ``contact_surface`` is "completed", also on the completion's copy of such surface
+        (:meth:`on_completed_copy`; anywhere on a convex-hull completion) [ours]. The
+        contact pipeline's "observed" feasibility test and its R_G filter read this."""
+        observed = self.on_observed_surface(points, normals, tolerance)
+        if self.contact_surface != "completed":
+            return observed
+        if self.symmetry is None:  # a convex hull: no observed surface backs its cap
+            return np.ones_like(observed)
+        return observed | self.on_completed_copy(points, normals, tolerance)
+
+    def on_observed_surface(
+        self, points: np.ndarray, normals: np.ndarray, tolerance: float | None = None
+    ) -> np.ndarray:
+        """(...) True where a contact lies on observed surface with a reliable normal: within
+        ``tolerance`` (default 4 mm or two occupancy voxels) of a reliable point whose normal
+        is within 20 degrees of the contact's [ours]."""
         good = np.flatnonzero(self.reliable)
-        if not len(good):
+        return _near_oriented(
+            _tree(self, "reliable", self.points[good]) if len(good) else None,
+            self.normals[good],
+            points,
+            normals,
+            self._tolerance(tolerance),
+        )
+
+    def on_completed_copy(
+        self, points: np.ndarray, normals: np.ndarray, tolerance: float | None = None
+    ) -> np.ndarray:
+        """(...) True where a contact lies on the completion's image of observed surface with
+        a reliable normal (the same test as :meth:`on_observed_surface`, against the
+        reliable points and normals mapped by ``symmetry``); False without a symmetry."""
+        good = np.flatnonzero(self.reliable)
+        if self.symmetry is None or not len(good):
             return np.zeros(np.shape(points)[:-1], bool)
-        tree = _tree(self, "reliable", self.points[good])
-        flat = np.asarray(points, float).reshape(-1, 3)
-        distance, index = tree.query(flat, k=1)
-        agree = np.einsum(
-            "ij,ij->i",
-            self.normals[good][np.minimum(index, len(good) - 1)],
-            np.asarray(normals, float).reshape(-1, 3),
-        ) >= math.cos(math.radians(20))
-        return ((distance <= tol) & agree).reshape(np.shape(points)[:-1])
+        R, t = self.symmetry[:3, :3], self.symmetry[:3, 3]
+        copies = self.points[good] @ R.T + t
+        return _near_oriented(
+            _tree(self, "completed", copies),
+            self.normals[good] @ R.T,
+            points,
+            normals,
+            self._tolerance(tolerance),
+        )
+
+    def assumed_contacts(self, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """(...) True for contacts that are not on observed surface with a reliable normal:
+        they rely on the completion (or on the reconstruction's guess between points)."""
+        return ~self.on_observed_surface(points, normals)
+
+    def with_completed_contacts(self) -> CloudObject | None:
+        """This object letting contacts also lie on the completion's copy of observed surface
+        (``contact_surface="completed"``), for a partial view whose ``contacts`` policy is
+        "observed_first"; None otherwise (nothing to add)."""
+        if self.view != "partial" or self.contacts != "observed_first":
+            return None
+        if self.contact_surface == "completed":
+            return None
+        return replace(self, contact_surface="completed")
 
     def assumed_distance(self, points: np.ndarray) -> np.ndarray:
         """(...) distance (m) from ``points`` (..., 3) to the nearest assumed (unobserved)
@@ -234,6 +317,28 @@ def _tree(obj: CloudObject, kind: str, points: np.ndarray) -> cKDTree:
             _TREES.clear()
         tree = _TREES[key] = cKDTree(points)
     return tree
+
+
+def _near_oriented(
+    tree: cKDTree | None,
+    tree_normals: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray,
+    tolerance: float,
+) -> np.ndarray:
+    """(...) True where a point lies within ``tolerance`` of the tree's nearest point and its
+    normal is within 20 degrees of that point's."""
+    shape = np.shape(points)[:-1]
+    if tree is None or tree.n == 0:
+        return np.zeros(shape, bool)
+    flat = np.asarray(points, float).reshape(-1, 3)
+    distance, index = tree.query(flat, k=1)
+    agree = np.einsum(
+        "ij,ij->i",
+        tree_normals[np.minimum(index, tree.n - 1)],
+        np.asarray(normals, float).reshape(-1, 3),
+    ) >= math.cos(math.radians(20))
+    return ((distance <= tolerance) & agree).reshape(shape)
 
 
 def _assumed_samples(obj: CloudObject) -> np.ndarray:
@@ -571,17 +676,26 @@ def load_point_cloud(
             "a table plane was detected and removed; the space under the object down "
             "to it is assumed filled"
         )
+    symmetry_T = None
+    method = params.reconstruction
     if view == "partial":
-        shape_points, shape_normals = complete_partial_view(points_T, normals_T, viewpoint_T, floor)
+        shape_points, shape_normals, symmetry_T = complete_partial_view(
+            points_T, normals_T, viewpoint_T, floor, params.completion, reliable
+        )
+        if params.completion == "convex_hull":
+            method = "convex_hull"
         notes.append(
-            "partial view: the unseen back is a mirror completion; mass and CoG are "
-            "estimates (uncertain); contacts only on observed surface"
+            f"partial view: the unseen back is a {params.completion} completion; mass and CoG "
+            "are estimates (uncertain); contacts on observed surface first"
+            + (
+                ", then on the completion (marked assumed)"
+                if params.contacts == "observed_first"
+                else " only"
+            )
         )
     else:
         shape_points, shape_normals = points_T, normals_T
-    mesh_T = reconstruct_surface(
-        shape_points, shape_normals, params.reconstruction, pitch, floor=floor
-    )
+    mesh_T = reconstruct_surface(shape_points, shape_normals, method, pitch, floor=floor)
     mesh = mesh_T.apply_transform(np.linalg.inv(X_TO))
     normals = normals_T @ R
     obj = load_object(
@@ -599,19 +713,27 @@ def load_point_cloud(
     if viewpoint_T is not None:
         viewpoint = R.T @ (viewpoint_T - t)
     if view == "partial":
-        fields_of["occupancy"] = _with_unseen_volume(obj.occupancy, points, viewpoint)
-        fields_of["mass_method"] = f"{obj.mass_method} of the mirror-completed view"
+        fields_of["occupancy"] = _with_unseen_volume(
+            obj.occupancy, points, viewpoint, params.unseen_margin
+        )
+        fields_of["mass_method"] = f"{obj.mass_method} of the {params.completion}-completed view"
+    symmetry = None
+    if symmetry_T is not None:  # X_OO = X_OT X_TT X_TO
+        symmetry = np.linalg.inv(X_TO) @ symmetry_T @ X_TO
     return CloudObject(
         **fields_of,
         points=points,
         normals=normals,
         reliable=reliable,
         view=view,
-        reconstruction=params.reconstruction,
+        reconstruction=method,
         support_plane=plane,
         viewpoint=viewpoint,
         assumed_faces=assumed,
         mass_uncertain=view == "partial",
+        completion=params.completion if view == "partial" else "",
+        symmetry=symmetry,
+        contacts=params.contacts,
     )
 
 
@@ -916,21 +1038,80 @@ def _fill(shell: np.ndarray) -> tuple[np.ndarray, bool]:
 
 
 def complete_partial_view(
-    points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray, floor: bool
-) -> tuple[np.ndarray, np.ndarray]:
-    """The observed points plus their mirror image about the plane through the farthest
-    observed point, perpendicular to the view direction (made horizontal on a table, the
-    frame's z = 0, so the mirror stands on it) [ours]: a symmetric completion of the unseen
-    back."""
+    points: np.ndarray,
+    normals: np.ndarray,
+    viewpoint: np.ndarray,
+    floor: bool,
+    method: str = "symmetric",
+    reliable: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """A partial view's completed shape as points and normals, and the completion's map X
+    (4x4, an involution; None for "convex_hull") taking each observed point to its assumed
+    copy (module docstring, step 6) [ours]:
+
+    * "symmetric": a half turn about the vertical axis through the estimated centre
+      (:func:`symmetry_centre`) on a table (z = 0, z up), else the point reflection through
+      the centre: exact for shapes with that symmetry (cans, bottles, balls, boxes);
+    * "mirror": the reflection about the plane through the farthest observed point (the 99.5th
+      percentile of depth), perpendicular to the (horizontal, on a table) view direction;
+    * "convex_hull": the observed points alone (the hull closes the back).
+    """
+    if method not in _COMPLETIONS:
+        raise InvalidParameterError(f"completion must be one of {_COMPLETIONS}, got {method!r}")
+    if method == "convex_hull":
+        return points, normals, None
     direction = points.mean(axis=0) - viewpoint
     if floor:
         direction[2] = 0.0
     direction /= max(np.linalg.norm(direction), 1e-12)
-    depth = points @ direction
-    far = float(np.percentile(depth, 99.5))
-    mirrored = points + (2.0 * (far - depth))[:, None] * direction
-    mirrored_normals = normals - 2.0 * (normals @ direction)[:, None] * direction
-    return np.concatenate([points, mirrored]), np.concatenate([normals, mirrored_normals])
+    X = np.eye(4)
+    if method == "mirror":
+        depth = points @ direction
+        far = float(np.percentile(depth, 99.5))
+        X[:3, :3] -= 2.0 * np.outer(direction, direction)
+        X[:3, 3] = 2.0 * far * direction
+    else:
+        centre = symmetry_centre(points, normals, reliable)
+        turn = np.diag([-1.0, -1.0, 1.0]) if floor else -np.eye(3)
+        X[:3, :3] = turn
+        X[:3, 3] = centre - turn @ centre
+    R, t = X[:3, :3], X[:3, 3]
+    return (
+        np.concatenate([points, points @ R.T + t]),
+        np.concatenate([normals, normals @ R.T]),
+        X,
+    )
+
+
+def symmetry_centre(
+    points: np.ndarray,
+    normals: np.ndarray,
+    reliable: np.ndarray | None = None,
+    degenerate: float = 0.05,
+) -> np.ndarray:
+    """The point nearest, in least squares, to the lines along the (reliable) normals [ours]:
+    the centre of a sphere, a point on the axis of a cylinder or a solid of revolution (lying
+    or standing), the centre of a box when three of its sides are seen (each side's lines pass
+    through its middle). Along a direction the lines do not constrain (their normal matrix's
+    eigenvalue below ``degenerate`` times the largest: a cylinder's axis, one flat side seen),
+    the centre is the middle of the points' extent along it."""
+    keep = np.ones(len(points), bool) if reliable is None else np.asarray(reliable, bool)
+    if keep.sum() < 10:
+        keep = np.ones(len(points), bool)
+    p = points[keep]
+    u = normals[keep] / np.maximum(np.linalg.norm(normals[keep], axis=1, keepdims=True), 1e-12)
+    projector = np.eye(3)[None] - u[:, :, None] * u[:, None, :]
+    A = projector.sum(axis=0)
+    b = np.einsum("nij,nj->i", projector, p)
+    values, vectors = np.linalg.eigh(A)
+    centre = np.zeros(3)
+    for value, vector in zip(values, vectors.T, strict=True):
+        if value >= degenerate * values[-1]:
+            centre += vector * (vector @ b / value)
+        else:
+            span = p @ vector
+            centre += vector * 0.5 * (span.min() + span.max())
+    return centre
 
 
 def _assumed_faces(
@@ -944,10 +1125,12 @@ def _assumed_faces(
 
 
 def _with_unseen_volume(
-    occupancy: Occupancy, points: np.ndarray, viewpoint: np.ndarray
+    occupancy: Occupancy, points: np.ndarray, viewpoint: np.ndarray, margin: float
 ) -> Occupancy:
-    """The occupancy grid with everything behind the observed points, as seen from the
-    viewpoint, marked solid (and core): the unseen volume may be occupied (conservative)."""
+    """The occupancy grid with the unseen volume marked solid (and core): the space behind
+    the observed points, as seen from the viewpoint, within ``margin`` of the completed shape
+    (the object may be up to that much larger than its completion where the camera did not
+    see it; the palm test keeps out) [ours]."""
     solid = occupancy.solid.copy()
     shape = np.array(solid.shape)
     ray = points - viewpoint
@@ -964,6 +1147,13 @@ def _with_unseen_volume(
         inside = np.all((index >= 0) & (index < shape), axis=1)
         i = index[inside]
         solid[i[:, 0], i[:, 1], i[:, 2]] = True
+    voxels = math.ceil(margin / occupancy.pitch - 1e-9)
+    near = (
+        ndimage.binary_dilation(occupancy.solid, iterations=voxels)
+        if voxels > 0
+        else occupancy.solid
+    )
+    solid &= near | occupancy.solid
     # The grid's outer layer stays empty (Occupancy.contains reads clipped points there).
     solid[[0, -1], :, :] = solid[:, [0, -1], :] = solid[:, :, [0, -1]] = False
     unseen = solid & ~occupancy.solid
@@ -1198,6 +1388,7 @@ __all__ = [
     "reconstruct_surface",
     "surface_distances",
     "surface_nets",
+    "symmetry_centre",
     "table_frame",
     "write_point_cloud",
 ]
