@@ -1,16 +1,20 @@
 """Benchmark: grasps planned on point clouds, verified against the TRUE mesh (issue 16).
 
     python benchmarks/pointclouds.py [--objects 005 013 061] [--hands three_finger_hand
-                                     human_hand] [-k 2] [--out benchmarks/results/pointclouds]
+                                     human_hand] [-k 2] [--elevations 35 55]
+                                     [--out benchmarks/results/pointclouds]
 
 For each YCB object (../shared/objects/ycb; default a quick subset of 3), resting on a table in
 its most stable pose X_WO, Drake's renderer (:mod:`drake_grasp.camera`, 320 x 240, 45 degree
 field of view, 1.5 mm depth noise, grazing pixels dropped) takes 6 views around it at 35 degrees
-elevation, 0.6 m away. Three inputs are planned, each with its table as the scene:
+elevation, 0.6 m away, and one single view per ``--elevations`` angle (the first azimuth, 0.6 m
+away; a robot's camera looks down at 30-60 degrees). The inputs planned, each with its table as
+the scene:
 
 * ``mesh``: the true mesh in the world frame (the reference);
 * ``fused``: the 6 views' clouds together (the table removed by RANSAC, surface nets);
-* ``single``: the first view alone, its camera position given (a partial view).
+* ``single35``, ``single55``, ...: one view, its camera position given (a partial view, the
+  default symmetric completion, contacts on observed surface first, then on the completion).
 
 Every input gets the object's measured mass (benchmarks/ycb_masses.json); the grasps (object
 frame = the world frame of the clouds) are verified in Drake
@@ -18,8 +22,13 @@ frame = the world frame of the clouds) are verified in Drake
 reconstruction or in a partial view's CoG estimate shows up as a failed grasp. Printed and
 written (``OUT.json``, ``OUT.md``, atomically): per object and input, the reconstruction's
 Chamfer and Hausdorff distances to the true surface (mm), the CoG error (mm), the grasps
-returned and passed, and how many relied on assumed geometry. With Open3D installed the fused
-clouds' Poisson reconstruction is measured too (fidelity only).
+returned and passed, how many have a contact on assumed surface (and how many of those passed),
+and the largest distance of the returned grasps' observed and assumed contacts from the true
+surface (mm). For each single view, the three completions (symmetric, mirror, convex hull) are
+compared on their fidelity alone: the mean and 95th-percentile distance from the true surface
+the camera did not see (true-surface samples more than 5 mm from every view point, above the
+table) to the completed surface, and the CoG error. With Open3D installed the fused clouds'
+Poisson reconstruction is measured too (fidelity only).
 """
 
 from __future__ import annotations
@@ -34,6 +43,8 @@ import traceback
 from pathlib import Path
 
 import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
 
 import drake_grasp as dg
 from drake_grasp import simulate
@@ -47,7 +58,7 @@ MASSES: dict[str, float] = json.loads((ROOT / "benchmarks" / "ycb_masses.json").
     "masses"
 ]
 QUICK = ("005", "013", "061")
-INPUTS = ("mesh", "fused", "single")
+COMPLETIONS = ("symmetric", "mirror", "convex_hull")
 
 
 def atomic_write(path: Path, text: str) -> None:
@@ -59,19 +70,24 @@ def atomic_write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def inputs_for(path: Path, mass: float) -> tuple[dg.GraspObject, dict]:
-    """The true object in the world and the three inputs (object, scene, cloud facts)."""
+def inputs_for(
+    path: Path, mass: float, elevations: list[float]
+) -> tuple[dg.GraspObject, dict[str, tuple]]:
+    """The true object in the world and the inputs (object, scene, cloud facts) by label."""
     true = dg.load_object(path, mass=mass)
     X_WO = resting_pose(true.mesh)
     world = dg.load_object(true.mesh.copy().apply_transform(X_WO), mass=mass, name=path.stem)
-    eyes = orbit_eyes(world.mesh.bounds.mean(axis=0), 0.6, 35.0, 6)
-    views = render_views(path, X_WO, eyes, CameraParameters(width=320, height=240))
+    centre = world.mesh.bounds.mean(axis=0)
+    camera = CameraParameters(width=320, height=240)
+    views = render_views(path, X_WO, orbit_eyes(centre, 0.6, 35.0, 6), camera)
     fused = np.concatenate([v.points for v in views])
-    out = {"mesh": (world, Scene(X_WO=np.eye(4), table_height=0.0), {})}
-    for label, points, params in (
-        ("fused", fused, CloudParameters()),
-        ("single", views[0].points, CloudParameters(viewpoint=tuple(views[0].eye))),
-    ):
+    clouds = [("fused", fused, None)]
+    for elevation in elevations:
+        (view,) = render_views(path, X_WO, orbit_eyes(centre, 0.6, elevation, 1), camera)
+        clouds.append((f"single{elevation:g}", view.points, view.eye))
+    out: dict[str, tuple] = {"mesh": (world, Scene(X_WO=np.eye(4), table_height=0.0), {})}
+    for label, points, eye in clouds:
+        params = CloudParameters() if eye is None else CloudParameters(viewpoint=tuple(eye))
         start = time.perf_counter()
         obj = dg.load_object(points, mass=mass, name=f"{path.stem}_{label}", cloud=params)
         facts = {
@@ -83,7 +99,7 @@ def inputs_for(path: Path, mass: float) -> tuple[dg.GraspObject, dict]:
             "assumed_area": float(obj.mesh.area_faces[obj.assumed_faces].sum() / obj.mesh.area),
             **{f"{k}_mm": 1000 * v for k, v in surface_distances(obj.mesh, world.mesh).items()},
         }
-        if label == "fused":
+        if eye is None:
             try:
                 poisson = dg.load_object(
                     points, mass=mass, cloud=CloudParameters(reconstruction="poisson")
@@ -94,22 +110,61 @@ def inputs_for(path: Path, mass: float) -> tuple[dg.GraspObject, dict]:
                 }
             except dg.InvalidParameterError:  # no Open3D
                 pass
+        else:
+            facts["completions"] = completion_fidelity(points, eye, mass, world)
         out[label] = (obj, obj.support_scene(), facts)
     return world, out
+
+
+def completion_fidelity(
+    points: np.ndarray, eye: np.ndarray, mass: float, world: dg.GraspObject
+) -> dict[str, dict[str, float]]:
+    """Per completion: the mean and 95th-percentile distance (mm) from the true surface the
+    camera did not see (true-surface samples above the table more than 5 mm from every view
+    point) to the completed surface, and the CoG error (mm)."""
+    samples = trimesh.sample.sample_surface(world.mesh, 20000, seed=0)[0]
+    samples = samples[samples[:, 2] > 0.003]  # the face on the table is never seen
+    unseen = samples[cKDTree(points).query(samples)[0] > 0.005]
+    out = {}
+    for completion in COMPLETIONS:
+        obj = dg.load_object(
+            points, mass=mass, cloud=CloudParameters(viewpoint=tuple(eye), completion=completion)
+        )
+        surface = trimesh.sample.sample_surface(obj.mesh, 20000, seed=1)[0]
+        distance = cKDTree(surface).query(unseen)[0]
+        out[completion] = {
+            "unseen_mean_mm": 1000 * float(distance.mean()),
+            "unseen_p95_mm": 1000 * float(np.percentile(distance, 95)),
+            "com_error_mm": 1000 * float(np.linalg.norm(obj.com - world.com)),
+        }
+    return out
+
+
+def contact_errors(
+    result: dg.PlanResult, world: dg.GraspObject
+) -> tuple[float | None, float | None]:
+    """The largest distance (mm) of the returned grasps' observed and assumed contacts (the
+    contact pipeline's flags) from the true surface; None where there is none."""
+    observed, assumed = [], []
+    for grasp in result.grasps:
+        flags = np.asarray(grasp.contact.assumed or [False] * len(grasp.contact_points), bool)
+        _, distance, _ = trimesh.proximity.closest_point(world.mesh, grasp.contact_points)
+        observed.extend(distance[~flags])
+        assumed.extend(distance[flags])
+    return tuple(1000 * float(max(d)) if d else None for d in (observed, assumed))
 
 
 def run(args: argparse.Namespace) -> list[dict]:
     rows = []
     for prefix in args.objects:
         (path,) = [p for p in sorted(YCB.glob("*.obj")) if p.name.startswith(prefix)]
-        world, inputs = inputs_for(path, MASSES[path.stem])
+        world, inputs = inputs_for(path, MASSES[path.stem], args.elevations)
         for hand_name in args.hands:
             planner = dg.GraspPlanner(
                 dg.bundled_hand(hand_name), dg.PlannerParameters(time_budget=args.time_budget)
             )
             radius = planner.hand_parameters(args.fingers).fingertip_radius
-            for label in INPUTS:
-                obj, scene, facts = inputs[label]
+            for label, (obj, scene, facts) in inputs.items():
                 row = {"object": path.stem, "hand": hand_name, "input": label, **facts}
                 try:
                     start = time.perf_counter()
@@ -118,19 +173,25 @@ def run(args: argparse.Namespace) -> list[dict]:
                     )
                     row["plan_seconds"] = time.perf_counter() - start
                     verdicts = simulate.verify_result(result, planner.hand, obj=world)
-                    reasons = assumed_geometry(
-                        obj, np.array([g.contact_points for g in result.grasps]), radius
-                    )
+                    relies = [g.contact.relies_on_assumed for g in result.grasps]
+                    observed_error, assumed_error = contact_errors(result, world)
                     row.update(
                         returned=len(result.grasps),
                         passed=sum(v.passed for v in verdicts),
-                        assumed=sum(bool(r) and "fingertip" in r for r in reasons),
+                        assumed=sum(relies),
                         assumed_passed=sum(
-                            v.passed
-                            for v, r in zip(verdicts, reasons, strict=True)
-                            if "fingertip" in r
+                            v.passed for v, r in zip(verdicts, relies, strict=True) if r
+                        ),
+                        observed_contact_error_mm=observed_error,
+                        assumed_contact_error_mm=assumed_error,
+                        why=assumed_geometry(
+                            obj,
+                            np.array([g.contact_points for g in result.grasps]),
+                            radius,
+                            [g.contact.assumed for g in result.grasps],
                         ),
                         reasons=[v.reason for v in verdicts],
+                        observed_only=result.contact_report.observed_only_message,
                         message=(result.refinement.message if not result.grasps else ""),
                     )
                 except Exception as error:  # a benchmark row, not a crash of the whole run
@@ -147,45 +208,53 @@ def run(args: argparse.Namespace) -> list[dict]:
     return rows
 
 
+def _mm(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1f}"
+
+
 def _line(row: dict) -> str:
     fid = (
-        f"{row['chamfer_mm']:6.2f} {row['hausdorff_mm']:6.1f} {row['com_error_mm']:6.1f}"
+        f"{row['chamfer_mm']:6.2f} | {row['hausdorff_mm']:6.1f} | {row['com_error_mm']:6.1f}"
         if "chamfer_mm" in row
-        else f"{'-':>6} {'-':>6} {'-':>6}"
+        else f"{'-':>6} | {'-':>6} | {'-':>6}"
     )
     rate = f"{row['passed'] / row['returned']:.0%}" if row["returned"] else "-"
     return (
-        f"| {row['object']:<22} | {row['hand']:<17} | {row['input']:<6} | {fid} | "
+        f"| {row['object']:<22} | {row['hand']:<17} | {row['input']:<8} | {fid} | "
         f"{row['returned']:>3} | {row['passed']:>3} | {rate:>4} | {row['assumed']:>3} "
-        f"({row['assumed_passed']}) |"
+        f"({row['assumed_passed']}) | {_mm(row.get('observed_contact_error_mm'))} | "
+        f"{_mm(row.get('assumed_contact_error_mm'))} |"
     )
 
 
 HEADER = (
     "| object | hand | input | Chamfer mm | Hausdorff mm | CoG err mm | returned | "
-    "passed | rate | assumed (passed) |\n|---|---|---|---|---|---|---|---|---|---|"
+    "passed | rate | assumed (passed) | observed contacts: max mm off | assumed contacts: "
+    "max mm off |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 
 def summary(rows: list[dict]) -> str:
-    lines = [
-        HEADER.replace(
-            "| Chamfer mm | Hausdorff mm | CoG err mm |",
-            "| Chamfer mm | Hausdorff mm | CoG err mm |",
-        ),
-        *(_line(r) for r in rows),
-        "",
-    ]
-    for label in INPUTS:
+    lines = [HEADER, *(_line(r) for r in rows), ""]
+    for label in dict.fromkeys(r["input"] for r in rows):
         chosen = [r for r in rows if r["input"] == label]
         returned = sum(r["returned"] for r in chosen)
         passed = sum(r["passed"] for r in chosen)
+        assumed = sum(r["assumed"] for r in chosen)
+        assumed_passed = sum(r["assumed_passed"] for r in chosen)
         with_grasp = sum(r["returned"] > 0 for r in chosen)
-        lines.append(
+        text = (
             f"- {label}: {with_grasp}/{len(chosen)} object-hand pairs with a grasp, "
             f"{passed}/{returned} returned grasps pass against the true mesh"
             + (f" ({passed / returned:.0%})" if returned else "")
         )
+        if label.startswith("single"):
+            text += (
+                f"; {returned - assumed} with every contact on observed surface "
+                f"({passed - assumed_passed} passed), {assumed} with a contact on the "
+                f"completion ({assumed_passed} passed)"
+            )
+        lines.append(text)
     poisson = [
         (r["object"], r["poisson"])
         for r in rows
@@ -196,6 +265,43 @@ def summary(rows: list[dict]) -> str:
             f"- {name} fused, Open3D Poisson: Chamfer {p['chamfer_mm']:.2f} mm, "
             f"Hausdorff {p['hausdorff_mm']:.1f} mm"
         )
+    singles = [r for r in rows if "completions" in r and r["hand"] == rows[0]["hand"]]
+    if singles:
+        lines += [
+            "",
+            "Completions of the single views (fidelity only: distance from the true surface the "
+            "camera did not see to the completed surface, mean / 95th percentile, and CoG "
+            "error, mm):",
+            "",
+            "| object | input | " + " | ".join(COMPLETIONS) + " |",
+            "|---|---|" + "---|" * len(COMPLETIONS),
+        ]
+        for r in singles:
+            cells = [
+                f"{c['unseen_mean_mm']:.1f} / {c['unseen_p95_mm']:.1f}, CoG {c['com_error_mm']:.1f}"
+                for c in (r["completions"][k] for k in COMPLETIONS)
+            ]
+            lines.append(f"| {r['object']} | {r['input']} | " + " | ".join(cells) + " |")
+        means = {
+            k: [
+                np.mean([r["completions"][k][m] for r in singles])
+                for m in ("unseen_mean_mm", "unseen_p95_mm", "com_error_mm")
+            ]
+            for k in COMPLETIONS
+        }
+        lines.append(
+            "| mean | | "
+            + " | ".join(f"{a:.1f} / {b:.1f}, CoG {c:.1f}" for a, b, c in means.values())
+            + " |"
+        )
+    observed_only = [
+        (r["object"], r["hand"], r["input"], r["observed_only"])
+        for r in rows
+        if r.get("observed_only")
+    ]
+    if observed_only:
+        lines += ["", "Why observed surface alone gave too few grasps (the contact pipeline):", ""]
+        lines += [f"- {o} / {h} / {i}: {m}" for o, h, i, m in observed_only]
     return "\n".join(lines)
 
 
@@ -206,6 +312,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fingers", "-n", type=int, default=3)
     parser.add_argument("-k", type=int, default=2, help="grasps per input (default 2)")
     parser.add_argument("--time-budget", type=float, default=120.0)
+    parser.add_argument(
+        "--elevations",
+        nargs="+",
+        type=float,
+        default=[35.0, 55.0],
+        help="single views: camera elevations (degrees above the table)",
+    )
     parser.add_argument(
         "--out", type=Path, default=ROOT / "benchmarks" / "results" / "pointclouds_quick"
     )

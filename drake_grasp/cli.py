@@ -399,6 +399,20 @@ def _add_cloud_arguments(parser: argparse.ArgumentParser) -> None:
         default="auto",
         help="remove a table plane under the object (auto: when one is found)",
     )
+    group.add_argument(
+        "--completion",
+        choices=("symmetric", "mirror", "convex_hull"),
+        default="symmetric",
+        help="how a single view's unseen back is completed (default symmetric: a half turn "
+        "about the vertical axis through the centre the normals point at)",
+    )
+    group.add_argument(
+        "--cloud-contacts",
+        choices=("observed_first", "observed"),
+        default="observed_first",
+        help="a single view: grasps on observed surface first, then with contacts on the "
+        "completion, marked assumed (default), or observed surface only",
+    )
 
 
 def _cloud_parameters(args: argparse.Namespace) -> object:
@@ -409,10 +423,14 @@ def _cloud_parameters(args: argparse.Namespace) -> object:
         table=args.cloud_table,
         viewpoint=tuple(args.viewpoint) if args.viewpoint else None,
         reconstruction=args.reconstruction,
+        completion=args.completion,
+        contacts=args.cloud_contacts,
     )
 
 
-def _print_assumed_geometry(obj: GraspObject, contact_points: list, radius: float) -> None:
+def _print_assumed_geometry(
+    obj: GraspObject, contact_points: list, radius: float, assumed: list
+) -> None:
     """For an object from a point cloud: which grasps rely on assumed geometry."""
     from .pointclouds import CloudObject, assumed_geometry
 
@@ -420,7 +438,7 @@ def _print_assumed_geometry(obj: GraspObject, contact_points: list, radius: floa
         return
     import numpy as np
 
-    reasons = assumed_geometry(obj, np.asarray(contact_points, float), radius)
+    reasons = assumed_geometry(obj, np.asarray(contact_points, float), radius, assumed)
     print(f"point cloud ({obj.view} view): grasps relying on assumed geometry:")
     for rank, why in enumerate(reasons):
         print(f"  grasp {rank}: {why or 'none (observed surface only)'}")
@@ -681,6 +699,7 @@ def _plan(args: argparse.Namespace) -> int:
         obj,
         [g.contact_points for g in result.grasps],
         planner.hand_parameters(args.fingers).fingertip_radius,
+        [g.contact.assumed for g in result.grasps],
     )
     if args.out:
         result.to_json(args.out)
@@ -739,7 +758,12 @@ def _contacts(args: argparse.Namespace) -> int:
     planner = ContactPlanner(obj, hand, params, ray_backend=args.ray_backend)
     plan = planner.plan(args.fingers, seed=args.seed)
     print(plan.report.summary())
-    _print_assumed_geometry(obj, [g.points for g in plan.grasps], hand.fingertip_radius)
+    _print_assumed_geometry(
+        obj,
+        [g.points for g in plan.grasps],
+        hand.fingertip_radius,
+        [g.assumed for g in plan.grasps],
+    )
     if plan.grasps:
         print(f"{'rank':>4} {'I_D':>6} {'I_E':>10} {'I_C':>4} {'I_G':>6} {'epsilon':>8}  classes")
         for g in plan.grasps:

@@ -9,7 +9,7 @@ the one-call form.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +43,10 @@ class PlanReport:
 
     ``rejected`` counts the candidates rejected by each feasibility test (in test order);
     ``seconds`` the wall time of each stage; ``message`` is one sentence, and says why when
-    no grasp was found.
+    no grasp was found. For a partial point-cloud view whose observed surface gave fewer
+    grasps than asked (:meth:`ContactPlanner.plan`), ``observed_only_message`` says why, and
+    ``assumed_grasps`` counts the grasps with a contact on the completion (the counts above
+    then cover both passes).
     """
 
     object_name: str
@@ -75,6 +78,8 @@ class PlanReport:
     grasps: int = 0
     seconds: dict[str, float] = field(default_factory=dict)
     message: str = ""
+    assumed_grasps: int = 0
+    observed_only_message: str = ""
 
     candidates_through_cog = renamed("candidates_through_cog", "candidates_through_com")
 
@@ -213,6 +218,8 @@ class ContactPlanner:
         self.caster = RayCaster(self.object.mesh, ray_backend)
         self.regions = compute_regions(self.object, self.hand, self.params, self.caster)
         self.region_seconds = time.perf_counter() - start
+        # A partial view's second pass (:meth:`_completed_pass`): object, regions, seconds.
+        self._completed: tuple[GraspObject, RegionSet, float] | None = None
 
     def plan(self, n_fingers: int = 3, seed: int = 0, num_grasps: int | None = None) -> ContactPlan:
         """Ranked force-closure contact sets for ``n_fingers`` fingers (METHOD A3-A6)."""
@@ -254,15 +261,74 @@ class ContactPlanner:
             report.seconds["load"] = self.load_seconds
         report.seconds["regions"] = self.region_seconds
 
-        seconds = report.seconds
+        candidates, feasibility, grasps, stats = self._passes(
+            obj, regions, n_fingers, int(seed), params, report, None, []
+        )
+        completed = self._completed_pass()
+        if completed is not None and len(grasps) < params.num_grasps:
+            # A partial view: too few grasps on observed surface alone. Say why, then let
+            # contacts lie on the completion's copy of it too, after the observed grasps.
+            self._fill(report, candidates, feasibility, grasps, stats)
+            report.observed_only_message = _explain(report, stats, self.hand, params)
+            observed = len(grasps)
+            candidates, feasibility, grasps, more = self._passes(
+                *completed, n_fingers, int(seed), params, report, (candidates, feasibility), grasps
+            )
+            stats = stats.merged(more)
+            report.assumed_grasps = len(grasps) - observed
+            report.seconds["regions_completed"] = self._completed[2]
+            regions = completed[1]
+        assumed = getattr(obj, "assumed_contacts", None)
+        if assumed is not None:
+            grasps = [
+                replace(g, assumed=tuple(bool(a) for a in assumed(g.points, g.normals)))
+                for g in grasps
+            ]
+        self._fill(report, candidates, feasibility, grasps, stats)
+        report.message = _explain(report, stats, self.hand, params)
+        if report.observed_only_message:
+            report.message += (
+                f" Observed surface alone: {report.observed_only_message} "
+                f"{report.assumed_grasps} grasp(s) rely on the partial view's completion "
+                "(a contact on assumed surface; ranked after the observed ones)."
+            )
+        return ContactPlan(grasps, report, obj, regions, candidates, feasibility)
+
+    def _completed_pass(self) -> tuple[GraspObject, RegionSet] | None:
+        """The object letting contacts lie on a partial view's completion too, and its regions
+        (computed once), or None (a mesh, a full view, the "observed" contact policy)."""
+        relax = getattr(self.object, "with_completed_contacts", None)
+        completed = relax() if relax is not None else None
+        if completed is None:
+            return None
+        if self._completed is None:
+            start = time.perf_counter()
+            regions = compute_regions(completed, self.hand, self.params, self.caster)
+            self._completed = (completed, regions, time.perf_counter() - start)
+        return self._completed[:2]
+
+    def _passes(
+        self,
+        obj: GraspObject,
+        regions: RegionSet,
+        n_fingers: int,
+        seed: int,
+        params: PipelineParameters,
+        report: PlanReport,
+        earlier: tuple[CandidateSet, FeasibilityResult] | None,
+        accepted: list[ContactGrasp],
+    ) -> tuple[CandidateSet, FeasibilityResult, list[ContactGrasp], ForceClosureStats]:
+        """The CoG-line candidates, then (when too few grasps) the normal-line fallback."""
         candidates, feasibility, grasps, stats = self._run(
+            obj,
+            regions,
             params.opposite_mode,
             n_fingers,
-            int(seed),
+            seed,
             params,
-            seconds,
-            None,
-            [],
+            report.seconds,
+            earlier,
+            accepted,
         )
         if (
             params.opposite_mode == "cog"
@@ -270,16 +336,29 @@ class ContactPlanner:
             and (len(grasps) < params.num_grasps)
         ):
             candidates, feasibility, grasps, fallback_stats = self._run(
+                obj,
+                regions,
                 "normal",
                 n_fingers,
-                int(seed),
+                seed,
                 params,
-                seconds,
+                report.seconds,
                 (candidates, feasibility),
                 grasps,
             )
             report.fallback_used = True
             stats = stats.merged(fallback_stats)
+        return candidates, feasibility, grasps, stats
+
+    @staticmethod
+    def _fill(
+        report: PlanReport,
+        candidates: CandidateSet,
+        feasibility: FeasibilityResult,
+        grasps: list[ContactGrasp],
+        stats: ForceClosureStats,
+    ) -> None:
+        """The report's candidate, feasibility and force-closure counts."""
         report.candidates = candidates.size
         report.candidates_through_com = int(candidates.through_com.sum())
         report.rays_cast = candidates.rays_cast
@@ -295,11 +374,11 @@ class ContactPlanner:
         report.force_closure_failed = stats.failed
         report.duplicates_skipped = stats.duplicates_skipped
         report.grasps = len(grasps)
-        report.message = _explain(report, stats, self.hand, params)
-        return ContactPlan(grasps, report, obj, regions, candidates, feasibility)
 
     def _run(
         self,
+        obj: GraspObject,
+        regions: RegionSet,
         mode: str,
         n_fingers: int,
         seed: int,
@@ -308,16 +387,17 @@ class ContactPlanner:
         earlier: tuple[CandidateSet, FeasibilityResult] | None,
         accepted: list[ContactGrasp],
     ) -> tuple[CandidateSet, FeasibilityResult, list[ContactGrasp], ForceClosureStats]:
-        """Candidates, feasibility, quality and ranking for one opposite-point mode, appended
-        to the ``earlier`` mode's candidates; stage times add up in ``seconds``."""
+        """Candidates, feasibility, quality and ranking on ``obj`` and its ``regions`` for one
+        opposite-point mode, appended to the ``earlier`` mode's candidates; stage times add up
+        in ``seconds``."""
 
         def timed(stage: str, start: float) -> None:
             seconds[stage] = seconds.get(stage, 0.0) + time.perf_counter() - start
 
         start = time.perf_counter()
         candidates = generate_candidates(
-            self.object,
-            self.regions,
+            obj,
+            regions,
             n_fingers,
             self.hand,
             params,
@@ -327,7 +407,7 @@ class ContactPlanner:
         )
         timed("candidates", start)
         start = time.perf_counter()
-        feasibility = check_feasibility(self.object, candidates, self.hand, params, self.scene)
+        feasibility = check_feasibility(obj, candidates, self.hand, params, self.scene)
         timed("feasibility", start)
         offset = 0
         if earlier is not None:
@@ -336,11 +416,11 @@ class ContactPlanner:
             feasibility = concatenate_feasibility(earlier[1], feasibility)
         start = time.perf_counter()
         feasible = np.flatnonzero(feasibility.feasible[offset:]) + offset
-        table = quality_table(self.object, candidates, feasible)
+        table = quality_table(obj, candidates, feasible)
         timed("quality", start)
         start = time.perf_counter()
         grasps, stats = select_force_closure(
-            self.object,
+            obj,
             candidates,
             feasibility.palm_direction,
             feasible,

@@ -1167,7 +1167,9 @@ def _rank(entries: list[_Refined], hand: HandDescription) -> list[RefinedGrasp]:
     stacked = np.maximum(np.stack([epsilon, margin, manipulability, limits]), 1e-3)
     score = np.exp(np.mean(np.log(stacked), axis=0))
     within = np.array([e.torque_ratio <= 1.0 for e in entries])
-    order = sorted(range(len(entries)), key=lambda i: (not within[i], -score[i], i))
+    # A point cloud's grasps on observed surface before those relying on assumed surface.
+    assumed = [e.candidate.relies_on_assumed for e in entries]
+    order = sorted(range(len(entries)), key=lambda i: (assumed[i], not within[i], -score[i], i))
     grasps = []
     for rank, i in enumerate(order):
         e = entries[i]

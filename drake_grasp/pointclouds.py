@@ -695,7 +695,12 @@ def load_point_cloud(
         )
     else:
         shape_points, shape_normals = points_T, normals_T
-    mesh_T = reconstruct_surface(shape_points, shape_normals, method, pitch, floor=floor)
+    # The band between a view and its completion, at grazing angles and unseen, is up to
+    # about a quarter of the object wide: let the reconstruction bridge that.
+    gap = 0.25 * extent if view == "partial" else 0.0
+    mesh_T = reconstruct_surface(
+        shape_points, shape_normals, method, pitch, floor=floor, max_gap=gap
+    )
     mesh = mesh_T.apply_transform(np.linalg.inv(X_TO))
     normals = normals_T @ R
     obj = load_object(
@@ -1025,11 +1030,12 @@ def _voxel_shell(
     return origin, shell
 
 
-def _fill(shell: np.ndarray) -> tuple[np.ndarray, bool]:
+def _fill(shell: np.ndarray, thickenings: tuple[int, ...] = (1, 2, 3)) -> tuple[np.ndarray, bool]:
     """The shell filled, and whether it enclosed anything: gaps between the points up to about
     6 voxels close when the shell is thickened by up to 3 (and thinned back); a view's open
-    back is much wider than that."""
-    for thickening in (1, 2, 3):
+    back is much wider than that. A partial view's completion is filled with larger
+    ``thickenings``: the band between the view and its copy, grazing and unseen, is wider."""
+    for thickening in thickenings:
         thick = ndimage.binary_dilation(shell, iterations=thickening)
         filled = ndimage.binary_fill_holes(thick)
         if (filled & ~thick).sum() >= 0.05 * thick.sum():
@@ -1170,15 +1176,21 @@ def reconstruct_surface(
     method: str = "surface_nets",
     pitch: float | None = None,
     floor: bool = False,
+    max_gap: float = 0.0,
 ) -> trimesh.Trimesh:
     """A closed surface through oriented points (module docstring, step 5). With ``floor``
     the points stand on the table z = 0: the space under them down to it is filled and the
-    surface kept above it."""
+    surface kept above it. ``max_gap`` (m): surface nets bridge gaps between the points up to
+    about this wide (at least 6 voxels; a partial view's completion leaves a band between the
+    view and its copy)."""
     if method not in _METHODS:
         raise InvalidParameterError(f"reconstruction must be one of {_METHODS}, got {method!r}")
     pitch = pitch or max(_spacing(points) * 2.0, float(np.ptp(points, axis=0).max()) / 90.0)
     if method == "surface_nets":
-        mesh = _surface_nets_reconstruction(points, normals, pitch, floor)
+        # A thickening by k voxels bridges gaps up to about 2 k voxels.
+        wider = [k for k in (4, 6, 8, 11, 16) if 2 * k * pitch <= 1.5 * max(max_gap, 6 * pitch)]
+        thickenings = (1, 2, 3, *wider)
+        mesh = _surface_nets_reconstruction(points, normals, pitch, floor, thickenings)
     else:
         if floor:  # the other methods get the footprint as points, facing down
             cap = footprint_points(points, pitch)
@@ -1204,13 +1216,17 @@ def reconstruct_surface(
 
 
 def _surface_nets_reconstruction(
-    points: np.ndarray, normals: np.ndarray, pitch: float, floor: bool
+    points: np.ndarray,
+    normals: np.ndarray,
+    pitch: float,
+    floor: bool,
+    thickenings: tuple[int, ...] = (1, 2, 3),
 ) -> trimesh.Trimesh:
     """Hoppe's signed distance (Gaussian-weighted over 8 neighbours) near the points, the sign
     of the points' voxel fill (:func:`_voxel_shell`, :func:`_fill`) away from them, contoured by
     naive surface nets [ours]."""
     origin, shell = _voxel_shell(points, pitch, floor)
-    filled, _ = _fill(shell)
+    filled, _ = _fill(shell, thickenings)
     shape = np.array(shell.shape) + 1  # nodes: the cells' corners
     grid = np.stack(np.meshgrid(*(np.arange(n) for n in shape), indexing="ij"), axis=-1)
     grid = grid.reshape(-1, 3)
@@ -1353,20 +1369,35 @@ def surface_distances(
 
 
 def assumed_geometry(
-    obj: GraspObject, contact_points: np.ndarray, fingertip_radius: float
+    obj: GraspObject,
+    contact_points: np.ndarray,
+    fingertip_radius: float,
+    assumed: Any = None,
 ) -> list[str]:
     """For each contact set (G, n, 3) on ``obj``, "" when nothing it relies on is assumed,
-    else why: fingertips within their radius of assumed (unobserved) surface, or a mass and
-    CoG from a completed partial view."""
+    else why: contacts on assumed surface (``assumed`` (G, n), the contact pipeline's
+    :attr:`~drake_grasp.ranking.ContactGrasp.assumed` flags: the completion of a partial
+    view), other fingertips within their radius of assumed (unobserved) surface, and a mass
+    and CoG from a completed partial view."""
     points = np.asarray(contact_points, float)
     if not isinstance(obj, CloudObject) or not len(points):  # a plan with no grasp: []
         return [""] * len(points)
     near = obj.assumed_distance(points) < fingertip_radius
+    flags = np.zeros(near.shape, bool)
+    if assumed is not None:
+        for row, values in zip(flags, assumed, strict=True):
+            if len(values):
+                row[:] = np.asarray(values, bool)
     out = []
-    for row in near:
+    for on, close in zip(flags, near & ~flags, strict=True):
         reasons = []
-        if row.any():
-            reasons.append(f"{int(row.sum())} fingertip(s) within r_f of assumed surface")
+        if on.any():
+            which = ", ".join(str(i) for i in np.flatnonzero(on))
+            reasons.append(
+                f"contact(s) {which} on assumed surface (the {obj.completion} completion)"
+            )
+        if close.any():
+            reasons.append(f"{int(close.sum())} fingertip(s) within r_f of assumed surface")
         if obj.mass_uncertain:
             reasons.append("CoG from the completed view")
         out.append("; ".join(reasons))

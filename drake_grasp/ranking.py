@@ -61,6 +61,9 @@ class ContactGrasp:
             contacts).
         candidate_index: index in the candidate set C_n.
         through_com: whether the candidate's axis is the CoG line (else the inward normal).
+        assumed: (n,) for an object from a point cloud, True for each contact that is not on
+            observed surface with a reliable normal (it relies on the completion:
+            :meth:`~drake_grasp.pointclouds.CloudObject.assumed_contacts`); empty for a mesh.
 
     ``cog_distance`` and ``through_cog`` are the old names of ``com_distance`` and
     ``through_com`` (deprecated; still the JSON keys).
@@ -81,6 +84,7 @@ class ContactGrasp:
     com_distance: float
     candidate_index: int
     through_com: bool
+    assumed: tuple[bool, ...] = ()
 
     cog_distance = renamed("cog_distance", "com_distance")
     through_cog = renamed("through_cog", "through_com")
@@ -88,6 +92,11 @@ class ContactGrasp:
     @property
     def n_fingers(self) -> int:
         return len(self.fingers)
+
+    @property
+    def relies_on_assumed(self) -> bool:
+        """Whether any contact lies on assumed (unobserved) surface of a point cloud."""
+        return any(self.assumed)
 
     @property
     def force_line(self) -> tuple[np.ndarray, np.ndarray]:
@@ -114,6 +123,7 @@ class ContactGrasp:
             "cog_distance": self.com_distance,
             "candidate_index": self.candidate_index,
             "through_cog": self.through_com,
+            "assumed": [bool(a) for a in self.assumed],
         }
 
     @classmethod
@@ -135,6 +145,7 @@ class ContactGrasp:
             com_distance=float(data["cog_distance"]),
             candidate_index=int(data["candidate_index"]),
             through_com=bool(data["through_cog"]),
+            assumed=tuple(bool(a) for a in data.get("assumed", ())),  # older files: none
         )
 
 

@@ -65,6 +65,8 @@ class ContactSchema(_Model):
     cog_distance: Number
     candidate_index: int
     through_cog: bool
+    # A point cloud's contacts on assumed surface (issue 16); absent in older files.
+    assumed: list[bool] = []
 
 
 class GraspSchema(_Model):
