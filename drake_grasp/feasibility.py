@@ -25,7 +25,9 @@ so the palm turns to a free side (a grasp from under the table has none).
 
 For an object reconstructed from a point cloud (:class:`~drake_grasp.pointclouds.CloudObject`)
 an **observed** test runs first: every contact must lie on observed surface with a reliable
-normal (:func:`observed_surface_test`), not on the reconstruction's assumed parts **[ours]**.
+normal (:func:`observed_surface_test`), not on the reconstruction's assumed parts **[ours]**
+(in a partial view's second pass also on the completion's copy of observed surface:
+:mod:`drake_grasp.pointclouds`, step 6).
 A partial view's unseen volume is already in the occupancy grid the palm test reads.
 """
 

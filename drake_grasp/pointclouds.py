@@ -29,20 +29,48 @@ named steps (:func:`load_point_cloud`):
    ``pip install drake_grasp[pointcloud]``). The part touching the table is never seen: on a
    table, the footprint (the near-table points projected onto the plane, closed and filled in
    2-D) is added as a flat bottom, which is assumed geometry.
-6. **Partial views** (:func:`complete_partial_view`) **[ours]**: the unseen back is completed by
-   mirroring the observed points about the vertical plane perpendicular to the horizontal view
-   direction through the farthest observed point (exact for shapes symmetric about that plane:
-   cans, balls, boxes seen face-on), plus the footprint; the mass and CoG come from that
-   completed shape and are marked uncertain (``mass_uncertain``). Contacts are allowed only on
-   observed surface with reliable normals (:meth:`CloudObject.observed_contacts`, the contact
-   pipeline's "observed" feasibility test and its R_G filter), and since one view never sees
-   where the line through the CoG leaves the object, a thumb region's squeeze line joins it to
-   the observed region that holds a squeeze with it nearest the CoG
-   (:func:`~drake_grasp.regions.observed_partners`); the unseen volume, everything
-   behind the observed surface as seen from the camera, is marked occupied in the occupancy
-   grid that the palm test reads, so the palm never passes through space the camera could not
-   see (conservative). :func:`assumed_geometry` says which grasps still rely on the completion
-   (a fingertip within its radius of assumed surface).
+6. **Partial views** (:func:`complete_partial_view`) **[ours]**: the unseen back is completed
+   by a symmetry of the observed points, plus the footprint. The default, ``"symmetric"``:
+   the half turn about the vertical axis through the centre the reliable normals point at
+   (:func:`symmetry_centre`, the least-squares meeting point of their lines: a sphere's
+   centre, a cylinder's axis, standing or lying, a box's centre when two or three sides are
+   seen), or without a table the point reflection through it; exact for shapes with that
+   symmetry (cans, bottles, balls, boxes). Also ``"mirror"`` (the reflection about the
+   vertical plane through the farthest observed point, perpendicular to the view) and
+   ``"convex_hull"``. The symmetric completion was chosen by measurement
+   (``benchmarks/pointclouds.py``, the completions table): it is nearest the true unseen
+   surface and gives the smallest CoG error on the YCB views measured there; the mirror
+   doubles a box's or a can's depth whenever the top is seen (its farthest point is the back
+   edge of the top), the hull cuts a can's or an apple's back flat. The surface nets bridge
+   the band between the view and its copy (grazing, unseen) up to a quarter of the object's
+   size. The mass and CoG come from the completed shape and are marked uncertain
+   (``mass_uncertain``).
+
+   **Contacts** (``contacts="observed_first"``, the default): the contact pipeline first
+   places contacts only on observed surface with reliable normals
+   (:meth:`CloudObject.on_observed_surface`, read by its "observed" feasibility test and its
+   R_G filter; since one view never sees where the line through the CoG leaves the object, a
+   thumb region's squeeze line joins it to the observed region that holds a squeeze with it
+   nearest the CoG, :func:`~drake_grasp.regions.observed_partners`). A single view of a convex
+   object rarely allows force closure that way: its reliable normals lie within the grazing
+   angle of the view direction, and a fingertip can push back towards the camera only with a
+   normal more than 90 - atan(mu) degrees from it (63 at mu = 0.5). When that pass gives fewer
+   grasps than asked, a second pass (:meth:`CloudObject.with_completed_contacts`) also allows
+   contacts on the completion's copy of observed, reliable surface
+   (:meth:`CloudObject.on_completed_copy`: each such contact is backed by an observed point,
+   through the symmetry), never on the unbacked band between them. Its grasps come after the
+   observed ones, every contact not on observed surface is flagged
+   (:attr:`~drake_grasp.ranking.ContactGrasp.assumed`), and the report says why observed
+   surface alone fell short (``PlanReport.observed_only_message``). ``contacts="observed"``
+   keeps the first pass only.
+
+   **The unseen volume** (conservative): the space behind the observed surface, as seen from
+   the camera, within ``unseen_margin`` (1 cm, about the 95th percentile of the completion's
+   distance from the true unseen surface measured in the benchmark) of the completed shape, is
+   marked occupied in the occupancy grid the palm test reads: the palm keeps clear of where the
+   object may be larger than its completion. The refinement's collision model (the hand's
+   links against the object's convex decomposition) is the completed mesh only.
+   :func:`assumed_geometry` says which grasps rely on the completion and why.
 
 Frames: the object frame O is the cloud's own frame (a camera's or a world frame); a detected
 table is ``support_plane`` (n, d) with n . p_O = d on the plane and n pointing up, away from the
@@ -1188,7 +1216,7 @@ def reconstruct_surface(
     pitch = pitch or max(_spacing(points) * 2.0, float(np.ptp(points, axis=0).max()) / 90.0)
     if method == "surface_nets":
         # A thickening by k voxels bridges gaps up to about 2 k voxels.
-        wider = [k for k in (4, 6, 8, 11, 16) if 2 * k * pitch <= 1.5 * max(max_gap, 6 * pitch)]
+        wider = [k for k in (4, 6, 8, 11, 16) if 2 * k * pitch <= 1.5 * max_gap]
         thickenings = (1, 2, 3, *wider)
         mesh = _surface_nets_reconstruction(points, normals, pitch, floor, thickenings)
     else:

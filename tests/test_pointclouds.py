@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -24,6 +25,7 @@ from drake_grasp.pointclouds import (
     read_point_cloud,
     surface_distances,
     surface_nets,
+    symmetry_centre,
     write_point_cloud,
 )
 from drake_grasp.quality import force_closure_epsilon
@@ -224,35 +226,214 @@ def mug_view():
     return world, view
 
 
+def _assert_seen_from(eye: np.ndarray, world: trimesh.Trimesh, points: np.ndarray) -> None:
+    """Every point lies within 5 mm of the TRUE mesh, on a face turned to the camera, and the
+    ray from the camera reaches it first (within 6 mm)."""
+    if not len(points):
+        return
+    closest, _, face = trimesh.proximity.closest_point(world, points)
+    assert np.linalg.norm(closest - points, axis=1).max() < 0.005
+    to_eye = eye - points
+    assert np.all(np.einsum("ij,ij->i", world.face_normals[face], to_eye) > 0)
+    direction = -to_eye / np.linalg.norm(to_eye, axis=1, keepdims=True)
+    hits, rays, _ = trimesh.ray.ray_triangle.RayMeshIntersector(world).intersects_location(
+        np.tile(eye, (len(points), 1)), direction, multiple_hits=False
+    )
+    first = np.full(len(points), np.inf)
+    first[rays] = np.linalg.norm(hits - eye, axis=1)
+    assert np.all(first >= np.linalg.norm(to_eye, axis=1) - 0.006)
+
+
 def test_single_view_contacts_lie_on_the_observed_side(mug_view):
-    """The mug seen once from a camera on a table: a partial view with the table removed; every
-    contact the pipeline returns faces the camera and is visible from it on the TRUE mesh (the
-    ray from the camera reaches it first), and the report names the assumed geometry."""
+    """The mug seen once from a camera on a table, contacts on observed surface only
+    (``contacts="observed"``): a partial view with the table removed; every contact the
+    pipeline returns faces the camera and is visible from it on the TRUE mesh, none is flagged
+    assumed, and the report names the assumed CoG."""
     world, view = mug_view
-    obj = dg.load_object(view.points, cloud=CloudParameters(viewpoint=tuple(view.eye)))
+    obj = dg.load_object(
+        view.points, cloud=CloudParameters(viewpoint=tuple(view.eye), contacts="observed")
+    )
     assert obj.view == "partial" and obj.mass_uncertain and obj.support_plane is not None
     assert obj.support_plane[:3] @ [0, 0, 1] > 0.999 and abs(obj.support_plane[3]) < 0.002
+    assert obj.with_completed_contacts() is None
     scene = obj.support_scene()
     plan = ContactPlanner(obj, scene=scene.in_object_frame()).plan(3, num_grasps=5)
     assert plan.grasps, plan.report.message
     assert plan.report.rejected["observed"] > 0
-    caster = trimesh.ray.ray_triangle.RayMeshIntersector(world)
+    assert plan.report.assumed_grasps == 0 and plan.report.observed_only_message == ""
     for grasp in plan.grasps:
-        closest, _, face = trimesh.proximity.closest_point(world, grasp.points)
-        assert np.linalg.norm(closest - grasp.points, axis=1).max() < 0.005
-        to_eye = view.eye - grasp.points
-        assert np.all(np.einsum("ij,ij->i", world.face_normals[face], to_eye) > 0)
-        direction = -to_eye / np.linalg.norm(to_eye, axis=1, keepdims=True)
-        hits, rays, _ = caster.intersects_location(
-            np.tile(view.eye, (len(grasp.points), 1)), direction, multiple_hits=False
-        )
-        first = np.full(len(grasp.points), np.inf)
-        first[rays] = np.linalg.norm(hits - view.eye, axis=1)
-        assert np.all(first >= np.linalg.norm(to_eye, axis=1) - 0.006)
+        assert grasp.assumed == (False,) * 3
+        _assert_seen_from(view.eye, world, grasp.points)
     reasons = assumed_geometry(obj, np.array([g.points for g in plan.grasps]), 0.01)
     assert all("CoG from the completed view" in r for r in reasons)
     # A plan with no grasp has nothing that relies on assumed geometry (it raised before).
     assert assumed_geometry(obj, np.array([g.points for g in []]), 0.01) == []
+
+
+def test_single_view_observed_grasps_come_first(mug_view):
+    """The default policy on the mug's view: when observed surface gives fewer grasps than
+    asked, grasps with a contact on the completion follow the observed ones (never before),
+    each contact's flag is exactly "not on observed surface", the unflagged contacts are seen
+    from the camera on the TRUE mesh, and the report says why observed surface fell short."""
+    world, view = mug_view
+    obj = dg.load_object(view.points, cloud=CloudParameters(viewpoint=tuple(view.eye)))
+    scene = obj.support_scene()
+    plan = ContactPlanner(obj, scene=scene.in_object_frame()).plan(3, num_grasps=12)
+    relies = [g.relies_on_assumed for g in plan.grasps]
+    assert relies == sorted(relies), relies  # observed-only grasps first
+    assert plan.report.assumed_grasps == sum(relies) > 0
+    assert plan.report.observed_only_message
+    for grasp in plan.grasps:
+        flags = np.array(grasp.assumed)
+        np.testing.assert_array_equal(flags, ~obj.on_observed_surface(grasp.points, grasp.normals))
+        _assert_seen_from(view.eye, world, grasp.points[~flags])
+    reasons = assumed_geometry(
+        obj, np.array([g.points for g in plan.grasps]), 0.01, [g.assumed for g in plan.grasps]
+    )
+    assert [("on assumed surface" in r) for r in reasons] == relies
+
+
+# --- a partial view completed: known answers ------------------------------------------------
+
+CAP_EYE = np.array([0.5, 0.0, 0.0])
+CAP_RELIABLE_DEG = 60.0
+
+
+def _sphere_cap(unseen_margin: float = 0.01) -> CloudObject:
+    """A sphere (radius 4 cm, centre at the origin) seen from +x: the points within 80 degrees
+    of the view axis (a camera loses the grazing rest), 0.3 mm noise, no table; normals are
+    reliable within 60 degrees of the camera."""
+    points, _ = trimesh.sample.sample_surface_even(
+        trimesh.creation.icosphere(5, radius=RADIUS), 12000, seed=0
+    )
+    cap = points[points[:, 0] / RADIUS > math.cos(math.radians(80.0))]
+    cap = cap + np.random.default_rng(0).normal(0.0, 0.0003, cap.shape)
+    params = CloudParameters(
+        viewpoint=tuple(CAP_EYE), grazing_angle_deg=CAP_RELIABLE_DEG, unseen_margin=unseen_margin
+    )
+    return dg.load_object(cap, cloud=params)
+
+
+@pytest.fixture(scope="module")
+def sphere_cap() -> CloudObject:
+    return _sphere_cap()
+
+
+def _view_angle(points: np.ndarray) -> np.ndarray:
+    """Degrees between each point's direction from the sphere's centre and the camera's."""
+    return np.degrees(np.arccos(points[:, 0] / np.linalg.norm(points, axis=1)))
+
+
+def test_half_sphere_grasps_use_the_completed_side(sphere_cap):
+    """Known answer: at mu = 0.5 a contact can push back towards the camera only if its
+    normal is more than 90 - atan(0.5) = 63.4 degrees from the view axis, and the reliable
+    observed normals are within 60: no observed-only grasp is in force closure. So every grasp
+    has a contact on the completion (the point reflection through the centre the normals point
+    at, here the sphere's), flagged assumed exactly where it is on the far side (checked by
+    the angle alone, independently of the flags), every contact within 1.5 mm of the TRUE
+    sphere, and in force closure with the TRUE radial normals."""
+    obj = sphere_cap
+    assert obj.view == "partial" and obj.completion == "symmetric"
+    np.testing.assert_allclose(obj.symmetry[:3, :3], -np.eye(3))
+    assert np.linalg.norm(obj.symmetry[:3, 3]) < 0.002  # reflection through ~the centre
+    assert surface_distances(obj.mesh, sphere_mesh(RADIUS))["hausdorff"] < 0.004
+    plan = ContactPlanner(obj).plan(3, num_grasps=4)
+    assert len(plan.grasps) == 4, plan.report.message
+    assert plan.report.observed_only_message.startswith("No 3-finger grasp")
+    assert plan.report.assumed_grasps == 4
+    for grasp in plan.grasps:
+        angle = _view_angle(grasp.points)
+        flags = np.array(grasp.assumed)
+        assert flags.any()
+        np.testing.assert_array_equal(flags, angle > 90.0)
+        # Contacts only on the reliable cap (< 60 deg) or its copy (> 120 deg).
+        assert np.all((angle < CAP_RELIABLE_DEG + 3) | (angle > 180 - CAP_RELIABLE_DEG - 3))
+        assert np.abs(np.linalg.norm(grasp.points, axis=1) - RADIUS).max() < 0.0015
+        radial = grasp.points / np.linalg.norm(grasp.points, axis=1, keepdims=True)
+        assert force_closure_epsilon(grasp.points, radial, np.zeros(3), RADIUS, 0.5) > 0
+    reasons = assumed_geometry(
+        obj, np.array([g.points for g in plan.grasps]), 0.01, [g.assumed for g in plan.grasps]
+    )
+    assert all("on assumed surface (the symmetric completion)" in r for r in reasons)
+
+
+def test_half_sphere_observed_only_explains_itself(sphere_cap):
+    """With ``contacts="observed"`` the same view gives no grasp, and the message says why."""
+    obj = replace(sphere_cap, contacts="observed")
+    plan = ContactPlanner(obj).plan(3, num_grasps=4)
+    assert plan.grasps == []
+    assert plan.report.message.startswith("No 3-finger grasp")
+    assert plan.report.observed_only_message == ""
+
+
+def test_unseen_volume_ends_near_the_completion():
+    """The palm test's unseen volume is the camera's shadow within ``unseen_margin`` of the
+    completion: on the view axis behind the sphere's completed back (x = -R), 2 mm further is
+    occupied, 7 mm is free with a 4 mm margin (occupied before the margin existed: the whole
+    shadow was), and 2 mm outside the sphere's side in front of it is free."""
+    obj = _sphere_cap(unseen_margin=0.004)
+    assert obj.occupancy.pitch < 0.001
+    assert obj.occupancy.contains(np.array([-RADIUS - 0.002, 0.0, 0.0]), deep=True)
+    assert not obj.occupancy.contains(np.array([-RADIUS - 0.007, 0.0, 0.0]), deep=True)
+    assert not obj.occupancy.contains(np.array([0.0, RADIUS + 0.002, 0.0]), deep=True)
+
+
+def _cylinder_front(axis: int, centre: np.ndarray, eye: np.ndarray) -> tuple:
+    """Points and outward normals of a cylinder (radius 3 cm, 10 cm long, along ``axis``)
+    on the half facing ``eye``."""
+    cylinder = trimesh.creation.cylinder(radius=0.03, height=0.10, sections=96)
+    if axis != 2:
+        cylinder.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [1, 0, 0]))
+    cylinder.apply_translation(centre)
+    points, faces = trimesh.sample.sample_surface_even(cylinder, 6000, seed=0)
+    normals = cylinder.face_normals[faces]
+    front = np.einsum("ij,ij->i", normals, eye - points) > 0.1
+    return points[front], normals[front]
+
+
+@pytest.mark.parametrize("axis", [2, 1])
+def test_symmetry_centre_is_on_a_cylinder_axis(axis):
+    """A cylinder standing (axis z) or lying (axis y) seen from the side: the normals' lines
+    meet on its axis, so the centre is on it within 0.5 mm (along the axis itself the middle
+    of the seen extent)."""
+    centre = np.array([0.10, -0.05, 0.08])
+    points, normals = _cylinder_front(axis, centre, centre + np.array([0.5, 0.1, 0.3]))
+    found = symmetry_centre(points, normals)
+    off_axis = [k for k in range(3) if k != axis]
+    np.testing.assert_allclose(found[off_axis], centre[off_axis], atol=5e-4)
+
+
+def test_symmetry_centre_of_a_box_seen_at_a_corner():
+    """A box seen from above a corner shows three faces; each face's normal lines pass
+    through that face's middle, so together they meet at the box's centre (0.5 mm)."""
+    box = box_mesh(tuple(BOX))
+    centre = np.array([0.02, 0.03, 0.05])
+    box.apply_translation(centre)
+    eye = centre + np.array([0.4, 0.3, 0.35])
+    points, faces = trimesh.sample.sample_surface_even(box, 8000, seed=0)
+    normals = box.face_normals[faces]
+    seen = np.einsum("ij,ij->i", normals, eye - points) > 0
+    np.testing.assert_allclose(symmetry_centre(points[seen], normals[seen]), centre, atol=5e-4)
+
+
+def test_completion_parameters_are_checked():
+    for bad in ({"completion": "hull"}, {"contacts": "any"}, {"unseen_margin": -0.01}):
+        with pytest.raises(dg.InvalidParameterError):
+            CloudParameters(**bad)
+
+
+def test_contact_grasp_json_keeps_the_assumed_flags(sphere_cap):
+    """``ContactGrasp.assumed`` is written as the JSON key "assumed" and read back; a
+    dictionary without it (written before issue 16's second pass) reads as no flags."""
+    from drake_grasp.ranking import ContactGrasp
+
+    grasp = ContactPlanner(sphere_cap).plan(3, num_grasps=1).grasps[0]
+    data = grasp.to_dict()
+    assert data["assumed"] == list(grasp.assumed)
+    assert ContactGrasp.from_dict(data).assumed == grasp.assumed
+    del data["assumed"]
+    old = ContactGrasp.from_dict(data)
+    assert old.assumed == () and not old.relies_on_assumed
 
 
 def test_unseen_volume_blocks_the_palm(mug_view):
