@@ -708,7 +708,7 @@ def load_point_cloud(
     method = params.reconstruction
     if view == "partial":
         shape_points, shape_normals, symmetry_T = complete_partial_view(
-            points_T, normals_T, viewpoint_T, floor, params.completion, reliable
+            points_T, normals_T, viewpoint_T, floor, params.completion, reliable, pitch
         )
         if params.completion == "convex_hull":
             method = "convex_hull"
@@ -1078,6 +1078,7 @@ def complete_partial_view(
     floor: bool,
     method: str = "symmetric",
     reliable: np.ndarray | None = None,
+    pitch: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """A partial view's completed shape as points and normals, and the completion's map X
     (4x4, an involution; None for "convex_hull") taking each observed point to its assumed
@@ -1089,6 +1090,9 @@ def complete_partial_view(
     * "mirror": the reflection about the plane through the farthest observed point (the 99.5th
       percentile of depth), perpendicular to the (horizontal, on a table) view direction;
     * "convex_hull": the observed points alone (the hull closes the back).
+
+    With a voxel ``pitch`` the copies the view contradicts or repeats are left out
+    (:func:`_not_contradicted`, within two voxels).
     """
     if method not in _COMPLETIONS:
         raise InvalidParameterError(f"completion must be one of {_COMPLETIONS}, got {method!r}")
@@ -1110,11 +1114,49 @@ def complete_partial_view(
         X[:3, :3] = turn
         X[:3, 3] = centre - turn @ centre
     R, t = X[:3, :3], X[:3, 3]
-    return (
-        np.concatenate([points, points @ R.T + t]),
-        np.concatenate([normals, normals @ R.T]),
-        X,
+    copies, copy_normals = points @ R.T + t, normals @ R.T
+    if pitch is not None:
+        keep = _not_contradicted(copies, points, viewpoint, 2.0 * pitch)
+        copies, copy_normals = copies[keep], copy_normals[keep]
+    return np.concatenate([points, copies]), np.concatenate([normals, copy_normals]), X
+
+
+def _not_contradicted(
+    copies: np.ndarray, points: np.ndarray, viewpoint: np.ndarray, tolerance: float
+) -> np.ndarray:
+    """(M,) False for the completion's copy points that the view contradicts or repeats: an
+    observed point lies within ``tolerance`` (the surface was seen there), or the camera saw
+    through where the copy would be (the copy lies more than ``tolerance`` in front of the
+    observed point nearest its ray) [ours]: what was observed overrides what is assumed."""
+    near, _ = cKDTree(points).query(copies, k=1, distance_upper_bound=tolerance)
+    seen_depth = _depth_along_rays(copies, points, viewpoint)
+    depth = np.linalg.norm(copies - viewpoint, axis=1)
+    in_front = np.isfinite(seen_depth) & (depth < seen_depth - tolerance)
+    return ~np.isfinite(near) & ~in_front
+
+
+def _depth_along_rays(queries: np.ndarray, points: np.ndarray, viewpoint: np.ndarray) -> np.ndarray:
+    """(M,) the distance from the viewpoint of the observed point whose ray is nearest each
+    query's ray, within 2.5 times the rays' wider (90th-percentile) angular spacing; inf
+    where none is (outside what the camera saw)."""
+    rays = points - viewpoint
+    depth = np.linalg.norm(rays, axis=1)
+    rays /= depth[:, None]
+    tree = cKDTree(rays)
+    # Seen obliquely, the rays crowd together: their 90th-percentile spacing is the gap
+    # between them where the camera looks straight on.
+    gaps, _ = tree.query(rays[:: max(1, len(rays) // 4000)], k=2)
+    tolerance = 2.5 * float(np.percentile(gaps[:, 1], 90))
+    to_query = queries - viewpoint
+    distance, index = tree.query(
+        to_query / np.linalg.norm(to_query, axis=1, keepdims=True),
+        k=1,
+        distance_upper_bound=tolerance,
     )
+    out = np.full(len(queries), np.inf)
+    seen = np.isfinite(distance)
+    out[seen] = depth[index[seen]]
+    return out
 
 
 def symmetry_centre(
@@ -1161,37 +1203,29 @@ def _assumed_faces(
 def _with_unseen_volume(
     occupancy: Occupancy, points: np.ndarray, viewpoint: np.ndarray, margin: float
 ) -> Occupancy:
-    """The occupancy grid with the unseen volume marked solid (and core): the space behind
-    the observed points, as seen from the viewpoint, within ``margin`` of the completed shape
-    (the object may be up to that much larger than its completion where the camera did not
-    see it; the palm test keeps out) [ours]."""
+    """The occupancy grid with the unseen volume marked solid (and core): every voxel within
+    ``margin`` of the completed shape that lies behind the observed surface as seen from the
+    viewpoint (more than 1.5 voxels farther along its ray than the observed point nearest that
+    ray, within 2.5 times the rays' wider angular spacing): the object may be up to that much
+    larger than its completion where the camera did not see it, and the palm test keeps out
+    [ours]. Voxels are tested against the rays, not rays marched through voxels, so the
+    pixels' spreading apart behind the object leaves no holes."""
     solid = occupancy.solid.copy()
-    shape = np.array(solid.shape)
-    ray = points - viewpoint
-    ray /= np.linalg.norm(ray, axis=1, keepdims=True)
-    # March each observed point's ray beyond it, half a voxel at a time, to the grid's end.
-    length = float(np.linalg.norm(shape) * occupancy.pitch)
-    steps = np.arange(1, int(length / (0.5 * occupancy.pitch)) + 1) * 0.5 * occupancy.pitch
-    # Skip the first 1.5 voxels: the surface itself and the fingertip's contact there.
-    steps = steps[steps > 1.5 * occupancy.pitch]
-    for chunk in np.array_split(np.arange(len(points)), max(1, len(points) // 2000)):
-        samples = points[chunk, None, :] + steps[None, :, None] * ray[chunk, None, :]
-        index = np.rint((samples.reshape(-1, 3) - occupancy.origin) / occupancy.pitch)
-        index = index.astype(int)
-        inside = np.all((index >= 0) & (index < shape), axis=1)
-        i = index[inside]
-        solid[i[:, 0], i[:, 1], i[:, 2]] = True
     voxels = math.ceil(margin / occupancy.pitch - 1e-9)
-    near = (
-        ndimage.binary_dilation(occupancy.solid, iterations=voxels)
-        if voxels > 0
-        else occupancy.solid
-    )
-    solid &= near | occupancy.solid
+    if voxels <= 0:
+        return occupancy
+    near = ndimage.binary_dilation(occupancy.solid, iterations=voxels) & ~occupancy.solid
     # The grid's outer layer stays empty (Occupancy.contains reads clipped points there).
-    solid[[0, -1], :, :] = solid[:, [0, -1], :] = solid[:, :, [0, -1]] = False
-    unseen = solid & ~occupancy.solid
-    return replace(occupancy, solid=solid, core=occupancy.core | unseen)
+    near[[0, -1], :, :] = near[:, [0, -1], :] = near[:, :, [0, -1]] = False
+    cells = np.argwhere(near)
+    if not len(cells):
+        return occupancy
+    seen_depth = _depth_along_rays(occupancy.origin + occupancy.pitch * cells, points, viewpoint)
+    cell_depth = np.linalg.norm(occupancy.origin + occupancy.pitch * cells - viewpoint, axis=1)
+    behind = np.isfinite(seen_depth) & (cell_depth > seen_depth + 1.5 * occupancy.pitch)
+    unseen = np.zeros_like(solid)
+    unseen[tuple(cells[behind].T)] = True
+    return replace(occupancy, solid=solid | unseen, core=occupancy.core | unseen)
 
 
 # --------------------------------------------------------------------------------------------
