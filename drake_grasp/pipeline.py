@@ -8,6 +8,7 @@ the one-call form.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -270,6 +271,13 @@ class ContactPlanner:
             # contacts lie on the completion's copy of it too, after the observed grasps.
             self._fill(report, candidates, feasibility, grasps, stats)
             report.observed_only_message = _explain(report, stats, self.hand, params)
+            spread = getattr(obj, "observed_normal_spread", None)
+            if spread is not None:
+                need = 180.0 - 2.0 * math.degrees(math.atan(params.friction))
+                report.observed_only_message += (
+                    f" (One view: its reliable normals span at most {spread():.0f} degrees; "
+                    f"two opposed contacts need {need:.0f} at mu = {params.friction}.)"
+                )
             observed = len(grasps)
             candidates, feasibility, grasps, more = self._passes(
                 *completed, n_fingers, int(seed), params, report, (candidates, feasibility), grasps

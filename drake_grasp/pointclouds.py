@@ -305,6 +305,16 @@ class CloudObject(GraspObject):
         they rely on the completion (or on the reconstruction's guess between points)."""
         return ~self.on_observed_surface(points, normals)
 
+    def observed_normal_spread(self) -> float:
+        """The largest angle (degrees) between two reliable observed normals (over at most
+        2000 of them, evenly picked): two opposed contacts on observed surface need at least
+        180 - 2 atan(mu) degrees."""
+        good = self.normals[self.reliable]
+        if len(good) < 2:
+            return 0.0
+        good = good[np.linspace(0, len(good) - 1, min(len(good), 2000)).astype(int)]
+        return float(np.degrees(np.arccos(np.clip((good @ good.T).min(), -1.0, 1.0))))
+
     def with_completed_contacts(self) -> CloudObject | None:
         """This object letting contacts also lie on the completion's copy of observed surface
         (``contact_surface="completed"``), for a partial view whose ``contacts`` policy is

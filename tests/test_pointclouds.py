@@ -342,6 +342,10 @@ def test_half_sphere_grasps_use_the_completed_side(sphere_cap):
     plan = ContactPlanner(obj).plan(3, num_grasps=4)
     assert len(plan.grasps) == 4, plan.report.message
     assert plan.report.observed_only_message.startswith("No 3-finger grasp")
+    # The reliable cap's normals span at most 2 x 60 degrees (plus the noise), fewer than a
+    # pinch's 180 - 2 atan(0.5) = 126.9: the report says so.
+    assert 110 < obj.observed_normal_spread() < 126.9
+    assert "two opposed contacts need 127 at mu = 0.5" in plan.report.observed_only_message
     assert plan.report.assumed_grasps == 4
     for grasp in plan.grasps:
         angle = _view_angle(grasp.points)
