@@ -2,7 +2,7 @@
 
     python benchmarks/pointclouds.py [--objects 005 013 061] [--hands three_finger_hand
                                      human_hand] [-k 2] [--elevations 35 55]
-                                     [--out benchmarks/results/pointclouds]
+                                     [--out benchmarks/results/pointclouds_single]
 
 For each YCB object (../shared/objects/ycb; default a quick subset of 3), resting on a table in
 its most stable pose X_WO, Drake's renderer (:mod:`drake_grasp.camera`, 320 x 240, 45 degree
@@ -320,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
         help="single views: camera elevations (degrees above the table)",
     )
     parser.add_argument(
-        "--out", type=Path, default=ROOT / "benchmarks" / "results" / "pointclouds_quick"
+        "--out", type=Path, default=ROOT / "benchmarks" / "results" / "pointclouds_single"
     )
     args = parser.parse_args(argv)
     if not YCB.exists():
