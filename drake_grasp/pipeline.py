@@ -274,9 +274,16 @@ class ContactPlanner:
             spread = getattr(obj, "observed_normal_spread", None)
             if spread is not None:
                 need = 180.0 - 2.0 * math.degrees(math.atan(params.friction))
+                span = spread()
                 report.observed_only_message += (
-                    f" (One view: its reliable normals span at most {spread():.0f} degrees; "
-                    f"two opposed contacts need {need:.0f} at mu = {params.friction}.)"
+                    f" (One view: its reliable normals span at most {span:.0f} degrees; "
+                    f"two opposed contacts need {need:.0f} at mu = {params.friction}"
+                    + (
+                        ", so no two observed contacts can squeeze against each other.)"
+                        if span < need
+                        else ": the directions allow a squeeze, the observed patches' "
+                        "positions and the CoG did not.)"
+                    )
                 )
             observed = len(grasps)
             candidates, feasibility, grasps, more = self._passes(
