@@ -41,7 +41,9 @@ named steps (:func:`load_point_cloud`):
    (``benchmarks/pointclouds.py``, the completions table): it is nearest the true unseen
    surface and gives the smallest CoG error on the YCB views measured there; the mirror
    doubles a box's or a can's depth whenever the top is seen (its farthest point is the back
-   edge of the top), the hull cuts a can's or an apple's back flat. The surface nets bridge
+   edge of the top), the hull cuts a can's or an apple's back flat. Copies the view contradicts
+   or repeats (an observed point within two voxels, or the camera saw through where the copy
+   would be) are left out: what was observed overrides what is assumed. The surface nets bridge
    the band between the view and its copy (grazing, unseen) up to a quarter of the object's
    size. The mass and CoG come from the completed shape and are marked uncertain
    (``mass_uncertain``).
