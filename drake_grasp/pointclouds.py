@@ -29,20 +29,50 @@ named steps (:func:`load_point_cloud`):
    ``pip install drake_grasp[pointcloud]``). The part touching the table is never seen: on a
    table, the footprint (the near-table points projected onto the plane, closed and filled in
    2-D) is added as a flat bottom, which is assumed geometry.
-6. **Partial views** (:func:`complete_partial_view`) **[ours]**: the unseen back is completed by
-   mirroring the observed points about the vertical plane perpendicular to the horizontal view
-   direction through the farthest observed point (exact for shapes symmetric about that plane:
-   cans, balls, boxes seen face-on), plus the footprint; the mass and CoG come from that
-   completed shape and are marked uncertain (``mass_uncertain``). Contacts are allowed only on
-   observed surface with reliable normals (:meth:`CloudObject.observed_contacts`, the contact
-   pipeline's "observed" feasibility test and its R_G filter), and since one view never sees
-   where the line through the CoG leaves the object, a thumb region's squeeze line joins it to
-   the observed region that holds a squeeze with it nearest the CoG
-   (:func:`~drake_grasp.regions.observed_partners`); the unseen volume, everything
-   behind the observed surface as seen from the camera, is marked occupied in the occupancy
-   grid that the palm test reads, so the palm never passes through space the camera could not
-   see (conservative). :func:`assumed_geometry` says which grasps still rely on the completion
-   (a fingertip within its radius of assumed surface).
+6. **Partial views** (:func:`complete_partial_view`) **[ours]**: the unseen back is completed
+   by a symmetry of the observed points, plus the footprint. The default, ``"symmetric"``:
+   the half turn about the vertical axis through the centre the reliable normals point at
+   (:func:`symmetry_centre`, the least-squares meeting point of their lines: a sphere's
+   centre, a cylinder's axis, standing or lying, a box's centre when two or three sides are
+   seen), or without a table the point reflection through it; exact for shapes with that
+   symmetry (cans, bottles, balls, boxes). Also ``"mirror"`` (the reflection about the
+   vertical plane through the farthest observed point, perpendicular to the view) and
+   ``"convex_hull"``. The symmetric completion was chosen by measurement
+   (``benchmarks/pointclouds.py``, the completions table): it is nearest the true unseen
+   surface and gives the smallest CoG error on the YCB views measured there; the mirror
+   doubles a box's or a can's depth whenever the top is seen (its farthest point is the back
+   edge of the top), the hull cuts a can's or an apple's back flat. Copies the view contradicts
+   or repeats (an observed point within two voxels, or the camera saw through where the copy
+   would be) are left out: what was observed overrides what is assumed. The surface nets bridge
+   the band between the view and its copy (grazing, unseen) up to a quarter of the object's
+   size. The mass and CoG come from the completed shape and are marked uncertain
+   (``mass_uncertain``).
+
+   **Contacts** (``contacts="observed_first"``, the default): the contact pipeline first
+   places contacts only on observed surface with reliable normals
+   (:meth:`CloudObject.on_observed_surface`, read by its "observed" feasibility test and its
+   R_G filter; since one view never sees where the line through the CoG leaves the object, a
+   thumb region's squeeze line joins it to the observed region that holds a squeeze with it
+   nearest the CoG, :func:`~drake_grasp.regions.observed_partners`). A single view of a convex
+   object rarely allows force closure that way: its reliable normals lie within the grazing
+   angle of the view direction, and a fingertip can push back towards the camera only with a
+   normal more than 90 - atan(mu) degrees from it (63 at mu = 0.5). When that pass gives fewer
+   grasps than asked, a second pass (:meth:`CloudObject.with_completed_contacts`) also allows
+   contacts on the completion's copy of observed, reliable surface
+   (:meth:`CloudObject.on_completed_copy`: each such contact is backed by an observed point,
+   through the symmetry), never on the unbacked band between them. Its grasps come after the
+   observed ones, every contact not on observed surface is flagged
+   (:attr:`~drake_grasp.ranking.ContactGrasp.assumed`), and the report says why observed
+   surface alone fell short (``PlanReport.observed_only_message``). ``contacts="observed"``
+   keeps the first pass only.
+
+   **The unseen volume** (conservative): the space behind the observed surface, as seen from
+   the camera, within ``unseen_margin`` (1 cm, about the 95th percentile of the completion's
+   distance from the true unseen surface measured in the benchmark) of the completed shape, is
+   marked occupied in the occupancy grid the palm test reads: the palm keeps clear of where the
+   object may be larger than its completion. The refinement's collision model (the hand's
+   links against the object's convex decomposition) is the completed mesh only.
+   :func:`assumed_geometry` says which grasps rely on the completion and why.
 
 Frames: the object frame O is the cloud's own frame (a camera's or a world frame); a detected
 table is ``support_plane`` (n, d) with n . p_O = d on the plane and n pointing up, away from the
@@ -81,6 +111,8 @@ CLOUD_SUFFIXES = (".pcd", ".npy", ".npz")
 _VIEWS = ("auto", "full", "partial")
 _TABLE_MODES = ("auto", "remove", "keep")
 _METHODS = ("surface_nets", "convex_hull", "poisson", "ball_pivoting")
+_COMPLETIONS = ("symmetric", "mirror", "convex_hull")
+_CONTACTS = ("observed_first", "observed")
 
 
 class PointCloudError(DrakeGraspError, ValueError):
@@ -105,6 +137,18 @@ class CloudParameters:
         plane_threshold: RANSAC inlier distance (m); default 3 mm.
         pitch: reconstruction voxel size (m); default from the point spacing and the extent.
         seed: seed of the RANSAC sampling.
+        completion: how a partial view's unseen back is completed (module docstring, step 6):
+            "symmetric" (the observed points turned 180 degrees about the vertical axis
+            through the estimated centre, or reflected through it without a table),
+            "mirror" (reflected about the plane through the farthest observed point,
+            perpendicular to the view) or "convex_hull" (the hull of the points and the
+            footprint).
+        contacts: "observed_first" (a partial view's grasps with every contact on observed
+            surface first; when they are fewer than asked, grasps with contacts on the
+            completion's copy of observed surface follow, marked assumed) or "observed"
+            (observed surface only).
+        unseen_margin: a partial view's object may reach this far (m) beyond its completion
+            in the unseen volume; the palm test keeps out of it (default 1 cm).
     """
 
     view: str = "auto"
@@ -116,6 +160,9 @@ class CloudParameters:
     plane_threshold: float = 0.003
     pitch: float | None = None
     seed: int = 0
+    completion: str = "symmetric"
+    contacts: str = "observed_first"
+    unseen_margin: float = 0.01
 
     def __post_init__(self) -> None:
         if self.view not in _VIEWS:
@@ -140,6 +187,16 @@ class CloudParameters:
             raise InvalidParameterError("plane_threshold must be > 0")
         if self.pitch is not None and not self.pitch > 0.0:
             raise InvalidParameterError("pitch must be > 0")
+        if self.completion not in _COMPLETIONS:
+            raise InvalidParameterError(
+                f"completion must be one of {_COMPLETIONS}, got {self.completion!r}"
+            )
+        if self.contacts not in _CONTACTS:
+            raise InvalidParameterError(
+                f"contacts must be one of {_CONTACTS}, got {self.contacts!r}"
+            )
+        if not (math.isfinite(self.unseen_margin) and self.unseen_margin >= 0.0):
+            raise InvalidParameterError("unseen_margin must be a finite length >= 0")
 
 
 @dataclass(frozen=True)
@@ -156,6 +213,14 @@ class CloudObject(GraspObject):
         assumed_faces: (F,) mesh faces not backed by observed points (the footprint on the
             table, a partial view's completion, the unseen back).
         mass_uncertain: the mass properties come from an assumed completion.
+        completion: a partial view's completion ("symmetric", "mirror", "convex_hull"), or "".
+        symmetry: (4, 4) the completion's map X_OO (an involution: a reflection or a half
+            turn) that takes each observed point to its assumed copy, or None (a full view, a
+            convex-hull completion).
+        contacts: the contact policy, :class:`CloudParameters`' ``contacts``.
+        contact_surface: where this object lets contacts be placed: "observed" (observed
+            surface with reliable normals) or "completed" (also the completion's copy of it:
+            :meth:`with_completed_contacts`, the pipeline's second pass).
     """
 
     points: np.ndarray | None = None
@@ -167,6 +232,10 @@ class CloudObject(GraspObject):
     viewpoint: np.ndarray | None = None
     assumed_faces: np.ndarray | None = None
     mass_uncertain: bool = False
+    completion: str = ""
+    symmetry: np.ndarray | None = None
+    contacts: str = "observed"
+    contact_surface: str = "observed"
 
     def support_scene(self, obstacles: tuple = ()) -> Any:
         """The :class:`~drake_grasp.scene.Scene` whose table is the detected plane: the world
@@ -187,22 +256,76 @@ class CloudObject(GraspObject):
     def observed_contacts(
         self, points: np.ndarray, normals: np.ndarray, tolerance: float | None = None
     ) -> np.ndarray:
-        """(...) True where a contact (points, normals (..., 3)) lies on observed surface with
-        a reliable normal: within ``tolerance`` (default 4 mm or two occupancy voxels) of a
-        reliable point whose normal is within 20 degrees of the contact's [ours]."""
-        tol = self._tolerance(tolerance)
+        """(...) True where a contact (points, normals (..., 3)) may be placed: on observed
+        surface with a reliable normal (:meth:`on_observed_surface`), and, when
+        ``contact_surface`` is "completed", also on the completion's copy of such surface
+        (:meth:`on_completed_copy`; anywhere on a convex-hull completion) [ours]. The
+        contact pipeline's "observed" feasibility test and its R_G filter read this."""
+        observed = self.on_observed_surface(points, normals, tolerance)
+        if self.contact_surface != "completed":
+            return observed
+        if self.symmetry is None:  # a convex hull: no observed surface backs its cap
+            return np.ones_like(observed)
+        return observed | self.on_completed_copy(points, normals, tolerance)
+
+    def on_observed_surface(
+        self, points: np.ndarray, normals: np.ndarray, tolerance: float | None = None
+    ) -> np.ndarray:
+        """(...) True where a contact lies on observed surface with a reliable normal: within
+        ``tolerance`` (default 4 mm or two occupancy voxels) of a reliable point whose normal
+        is within 20 degrees of the contact's [ours]."""
         good = np.flatnonzero(self.reliable)
-        if not len(good):
+        return _near_oriented(
+            _tree(self, "reliable", self.points[good]) if len(good) else None,
+            self.normals[good],
+            points,
+            normals,
+            self._tolerance(tolerance),
+        )
+
+    def on_completed_copy(
+        self, points: np.ndarray, normals: np.ndarray, tolerance: float | None = None
+    ) -> np.ndarray:
+        """(...) True where a contact lies on the completion's image of observed surface with
+        a reliable normal (the same test as :meth:`on_observed_surface`, against the
+        reliable points and normals mapped by ``symmetry``); False without a symmetry."""
+        good = np.flatnonzero(self.reliable)
+        if self.symmetry is None or not len(good):
             return np.zeros(np.shape(points)[:-1], bool)
-        tree = _tree(self, "reliable", self.points[good])
-        flat = np.asarray(points, float).reshape(-1, 3)
-        distance, index = tree.query(flat, k=1)
-        agree = np.einsum(
-            "ij,ij->i",
-            self.normals[good][np.minimum(index, len(good) - 1)],
-            np.asarray(normals, float).reshape(-1, 3),
-        ) >= math.cos(math.radians(20))
-        return ((distance <= tol) & agree).reshape(np.shape(points)[:-1])
+        R, t = self.symmetry[:3, :3], self.symmetry[:3, 3]
+        copies = self.points[good] @ R.T + t
+        return _near_oriented(
+            _tree(self, "completed", copies),
+            self.normals[good] @ R.T,
+            points,
+            normals,
+            self._tolerance(tolerance),
+        )
+
+    def assumed_contacts(self, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """(...) True for contacts that are not on observed surface with a reliable normal:
+        they rely on the completion (or on the reconstruction's guess between points)."""
+        return ~self.on_observed_surface(points, normals)
+
+    def observed_normal_spread(self) -> float:
+        """The largest angle (degrees) between two reliable observed normals (over at most
+        2000 of them, evenly picked): two opposed contacts on observed surface need at least
+        180 - 2 atan(mu) degrees."""
+        good = self.normals[self.reliable]
+        if len(good) < 2:
+            return 0.0
+        good = good[np.linspace(0, len(good) - 1, min(len(good), 2000)).astype(int)]
+        return float(np.degrees(np.arccos(np.clip((good @ good.T).min(), -1.0, 1.0))))
+
+    def with_completed_contacts(self) -> CloudObject | None:
+        """This object letting contacts also lie on the completion's copy of observed surface
+        (``contact_surface="completed"``), for a partial view whose ``contacts`` policy is
+        "observed_first"; None otherwise (nothing to add)."""
+        if self.view != "partial" or self.contacts != "observed_first":
+            return None
+        if self.contact_surface == "completed":
+            return None
+        return replace(self, contact_surface="completed")
 
     def assumed_distance(self, points: np.ndarray) -> np.ndarray:
         """(...) distance (m) from ``points`` (..., 3) to the nearest assumed (unobserved)
@@ -234,6 +357,28 @@ def _tree(obj: CloudObject, kind: str, points: np.ndarray) -> cKDTree:
             _TREES.clear()
         tree = _TREES[key] = cKDTree(points)
     return tree
+
+
+def _near_oriented(
+    tree: cKDTree | None,
+    tree_normals: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray,
+    tolerance: float,
+) -> np.ndarray:
+    """(...) True where a point lies within ``tolerance`` of the tree's nearest point and its
+    normal is within 20 degrees of that point's."""
+    shape = np.shape(points)[:-1]
+    if tree is None or tree.n == 0:
+        return np.zeros(shape, bool)
+    flat = np.asarray(points, float).reshape(-1, 3)
+    distance, index = tree.query(flat, k=1)
+    agree = np.einsum(
+        "ij,ij->i",
+        tree_normals[np.minimum(index, tree.n - 1)],
+        np.asarray(normals, float).reshape(-1, 3),
+    ) >= math.cos(math.radians(20))
+    return ((distance <= tolerance) & agree).reshape(shape)
 
 
 def _assumed_samples(obj: CloudObject) -> np.ndarray:
@@ -571,16 +716,30 @@ def load_point_cloud(
             "a table plane was detected and removed; the space under the object down "
             "to it is assumed filled"
         )
+    symmetry_T = None
+    method = params.reconstruction
     if view == "partial":
-        shape_points, shape_normals = complete_partial_view(points_T, normals_T, viewpoint_T, floor)
+        shape_points, shape_normals, symmetry_T = complete_partial_view(
+            points_T, normals_T, viewpoint_T, floor, params.completion, reliable, pitch
+        )
+        if params.completion == "convex_hull":
+            method = "convex_hull"
         notes.append(
-            "partial view: the unseen back is a mirror completion; mass and CoG are "
-            "estimates (uncertain); contacts only on observed surface"
+            f"partial view: the unseen back is a {params.completion} completion; mass and CoG "
+            "are estimates (uncertain); contacts on observed surface first"
+            + (
+                ", then on the completion (marked assumed)"
+                if params.contacts == "observed_first"
+                else " only"
+            )
         )
     else:
         shape_points, shape_normals = points_T, normals_T
+    # The band between a view and its completion, at grazing angles and unseen, is up to
+    # about a quarter of the object wide: let the reconstruction bridge that.
+    gap = 0.25 * extent if view == "partial" else 0.0
     mesh_T = reconstruct_surface(
-        shape_points, shape_normals, params.reconstruction, pitch, floor=floor
+        shape_points, shape_normals, method, pitch, floor=floor, max_gap=gap
     )
     mesh = mesh_T.apply_transform(np.linalg.inv(X_TO))
     normals = normals_T @ R
@@ -599,19 +758,27 @@ def load_point_cloud(
     if viewpoint_T is not None:
         viewpoint = R.T @ (viewpoint_T - t)
     if view == "partial":
-        fields_of["occupancy"] = _with_unseen_volume(obj.occupancy, points, viewpoint)
-        fields_of["mass_method"] = f"{obj.mass_method} of the mirror-completed view"
+        fields_of["occupancy"] = _with_unseen_volume(
+            obj.occupancy, points, viewpoint, params.unseen_margin
+        )
+        fields_of["mass_method"] = f"{obj.mass_method} of the {params.completion}-completed view"
+    symmetry = None
+    if symmetry_T is not None:  # X_OO = X_OT X_TT X_TO
+        symmetry = np.linalg.inv(X_TO) @ symmetry_T @ X_TO
     return CloudObject(
         **fields_of,
         points=points,
         normals=normals,
         reliable=reliable,
         view=view,
-        reconstruction=params.reconstruction,
+        reconstruction=method,
         support_plane=plane,
         viewpoint=viewpoint,
         assumed_faces=assumed,
         mass_uncertain=view == "partial",
+        completion=params.completion if view == "partial" else "",
+        symmetry=symmetry,
+        contacts=params.contacts,
     )
 
 
@@ -903,11 +1070,12 @@ def _voxel_shell(
     return origin, shell
 
 
-def _fill(shell: np.ndarray) -> tuple[np.ndarray, bool]:
+def _fill(shell: np.ndarray, thickenings: tuple[int, ...] = (1, 2, 3)) -> tuple[np.ndarray, bool]:
     """The shell filled, and whether it enclosed anything: gaps between the points up to about
     6 voxels close when the shell is thickened by up to 3 (and thinned back); a view's open
-    back is much wider than that."""
-    for thickening in (1, 2, 3):
+    back is much wider than that. A partial view's completion is filled with larger
+    ``thickenings``: the band between the view and its copy, grazing and unseen, is wider."""
+    for thickening in thickenings:
         thick = ndimage.binary_dilation(shell, iterations=thickening)
         filled = ndimage.binary_fill_holes(thick)
         if (filled & ~thick).sum() >= 0.05 * thick.sum():
@@ -916,21 +1084,122 @@ def _fill(shell: np.ndarray) -> tuple[np.ndarray, bool]:
 
 
 def complete_partial_view(
-    points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray, floor: bool
-) -> tuple[np.ndarray, np.ndarray]:
-    """The observed points plus their mirror image about the plane through the farthest
-    observed point, perpendicular to the view direction (made horizontal on a table, the
-    frame's z = 0, so the mirror stands on it) [ours]: a symmetric completion of the unseen
-    back."""
+    points: np.ndarray,
+    normals: np.ndarray,
+    viewpoint: np.ndarray,
+    floor: bool,
+    method: str = "symmetric",
+    reliable: np.ndarray | None = None,
+    pitch: float | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """A partial view's completed shape as points and normals, and the completion's map X
+    (4x4, an involution; None for "convex_hull") taking each observed point to its assumed
+    copy (module docstring, step 6) [ours]:
+
+    * "symmetric": a half turn about the vertical axis through the estimated centre
+      (:func:`symmetry_centre`) on a table (z = 0, z up), else the point reflection through
+      the centre: exact for shapes with that symmetry (cans, bottles, balls, boxes);
+    * "mirror": the reflection about the plane through the farthest observed point (the 99.5th
+      percentile of depth), perpendicular to the (horizontal, on a table) view direction;
+    * "convex_hull": the observed points alone (the hull closes the back).
+
+    With a voxel ``pitch`` the copies the view contradicts or repeats are left out
+    (:func:`_not_contradicted`, within two voxels).
+    """
+    if method not in _COMPLETIONS:
+        raise InvalidParameterError(f"completion must be one of {_COMPLETIONS}, got {method!r}")
+    if method == "convex_hull":
+        return points, normals, None
     direction = points.mean(axis=0) - viewpoint
     if floor:
         direction[2] = 0.0
     direction /= max(np.linalg.norm(direction), 1e-12)
-    depth = points @ direction
-    far = float(np.percentile(depth, 99.5))
-    mirrored = points + (2.0 * (far - depth))[:, None] * direction
-    mirrored_normals = normals - 2.0 * (normals @ direction)[:, None] * direction
-    return np.concatenate([points, mirrored]), np.concatenate([normals, mirrored_normals])
+    X = np.eye(4)
+    if method == "mirror":
+        depth = points @ direction
+        far = float(np.percentile(depth, 99.5))
+        X[:3, :3] -= 2.0 * np.outer(direction, direction)
+        X[:3, 3] = 2.0 * far * direction
+    else:
+        centre = symmetry_centre(points, normals, reliable)
+        turn = np.diag([-1.0, -1.0, 1.0]) if floor else -np.eye(3)
+        X[:3, :3] = turn
+        X[:3, 3] = centre - turn @ centre
+    R, t = X[:3, :3], X[:3, 3]
+    copies, copy_normals = points @ R.T + t, normals @ R.T
+    if pitch is not None:
+        keep = _not_contradicted(copies, points, viewpoint, 2.0 * pitch)
+        copies, copy_normals = copies[keep], copy_normals[keep]
+    return np.concatenate([points, copies]), np.concatenate([normals, copy_normals]), X
+
+
+def _not_contradicted(
+    copies: np.ndarray, points: np.ndarray, viewpoint: np.ndarray, tolerance: float
+) -> np.ndarray:
+    """(M,) False for the completion's copy points that the view contradicts or repeats: an
+    observed point lies within ``tolerance`` (the surface was seen there), or the camera saw
+    through where the copy would be (the copy lies more than ``tolerance`` in front of the
+    observed point nearest its ray) [ours]: what was observed overrides what is assumed."""
+    near, _ = cKDTree(points).query(copies, k=1, distance_upper_bound=tolerance)
+    seen_depth = _depth_along_rays(copies, points, viewpoint)
+    depth = np.linalg.norm(copies - viewpoint, axis=1)
+    in_front = np.isfinite(seen_depth) & (depth < seen_depth - tolerance)
+    return ~np.isfinite(near) & ~in_front
+
+
+def _depth_along_rays(queries: np.ndarray, points: np.ndarray, viewpoint: np.ndarray) -> np.ndarray:
+    """(M,) the distance from the viewpoint of the observed point whose ray is nearest each
+    query's ray, within 2.5 times the rays' wider (90th-percentile) angular spacing; inf
+    where none is (outside what the camera saw)."""
+    rays = points - viewpoint
+    depth = np.linalg.norm(rays, axis=1)
+    rays /= depth[:, None]
+    tree = cKDTree(rays)
+    # Seen obliquely, the rays crowd together: their 90th-percentile spacing is the gap
+    # between them where the camera looks straight on.
+    gaps, _ = tree.query(rays[:: max(1, len(rays) // 4000)], k=2)
+    tolerance = 2.5 * float(np.percentile(gaps[:, 1], 90))
+    to_query = queries - viewpoint
+    distance, index = tree.query(
+        to_query / np.linalg.norm(to_query, axis=1, keepdims=True),
+        k=1,
+        distance_upper_bound=tolerance,
+    )
+    out = np.full(len(queries), np.inf)
+    seen = np.isfinite(distance)
+    out[seen] = depth[index[seen]]
+    return out
+
+
+def symmetry_centre(
+    points: np.ndarray,
+    normals: np.ndarray,
+    reliable: np.ndarray | None = None,
+    degenerate: float = 0.05,
+) -> np.ndarray:
+    """The point nearest, in least squares, to the lines along the (reliable) normals [ours]:
+    the centre of a sphere, a point on the axis of a cylinder or a solid of revolution (lying
+    or standing), the centre of a box when three of its sides are seen (each side's lines pass
+    through its middle). Along a direction the lines do not constrain (their normal matrix's
+    eigenvalue below ``degenerate`` times the largest: a cylinder's axis, one flat side seen),
+    the centre is the middle of the points' extent along it."""
+    keep = np.ones(len(points), bool) if reliable is None else np.asarray(reliable, bool)
+    if keep.sum() < 10:
+        keep = np.ones(len(points), bool)
+    p = points[keep]
+    u = normals[keep] / np.maximum(np.linalg.norm(normals[keep], axis=1, keepdims=True), 1e-12)
+    projector = np.eye(3)[None] - u[:, :, None] * u[:, None, :]
+    A = projector.sum(axis=0)
+    b = np.einsum("nij,nj->i", projector, p)
+    values, vectors = np.linalg.eigh(A)
+    centre = np.zeros(3)
+    for value, vector in zip(values, vectors.T, strict=True):
+        if value >= degenerate * values[-1]:
+            centre += vector * (vector @ b / value)
+        else:
+            span = p @ vector
+            centre += vector * 0.5 * (span.min() + span.max())
+    return centre
 
 
 def _assumed_faces(
@@ -944,30 +1213,31 @@ def _assumed_faces(
 
 
 def _with_unseen_volume(
-    occupancy: Occupancy, points: np.ndarray, viewpoint: np.ndarray
+    occupancy: Occupancy, points: np.ndarray, viewpoint: np.ndarray, margin: float
 ) -> Occupancy:
-    """The occupancy grid with everything behind the observed points, as seen from the
-    viewpoint, marked solid (and core): the unseen volume may be occupied (conservative)."""
+    """The occupancy grid with the unseen volume marked solid (and core): every voxel within
+    ``margin`` of the completed shape that lies behind the observed surface as seen from the
+    viewpoint (more than 1.5 voxels farther along its ray than the observed point nearest that
+    ray, within 2.5 times the rays' wider angular spacing): the object may be up to that much
+    larger than its completion where the camera did not see it, and the palm test keeps out
+    [ours]. Voxels are tested against the rays, not rays marched through voxels, so the
+    pixels' spreading apart behind the object leaves no holes."""
     solid = occupancy.solid.copy()
-    shape = np.array(solid.shape)
-    ray = points - viewpoint
-    ray /= np.linalg.norm(ray, axis=1, keepdims=True)
-    # March each observed point's ray beyond it, half a voxel at a time, to the grid's end.
-    length = float(np.linalg.norm(shape) * occupancy.pitch)
-    steps = np.arange(1, int(length / (0.5 * occupancy.pitch)) + 1) * 0.5 * occupancy.pitch
-    # Skip the first 1.5 voxels: the surface itself and the fingertip's contact there.
-    steps = steps[steps > 1.5 * occupancy.pitch]
-    for chunk in np.array_split(np.arange(len(points)), max(1, len(points) // 2000)):
-        samples = points[chunk, None, :] + steps[None, :, None] * ray[chunk, None, :]
-        index = np.rint((samples.reshape(-1, 3) - occupancy.origin) / occupancy.pitch)
-        index = index.astype(int)
-        inside = np.all((index >= 0) & (index < shape), axis=1)
-        i = index[inside]
-        solid[i[:, 0], i[:, 1], i[:, 2]] = True
+    voxels = math.ceil(margin / occupancy.pitch - 1e-9)
+    if voxels <= 0:
+        return occupancy
+    near = ndimage.binary_dilation(occupancy.solid, iterations=voxels) & ~occupancy.solid
     # The grid's outer layer stays empty (Occupancy.contains reads clipped points there).
-    solid[[0, -1], :, :] = solid[:, [0, -1], :] = solid[:, :, [0, -1]] = False
-    unseen = solid & ~occupancy.solid
-    return replace(occupancy, solid=solid, core=occupancy.core | unseen)
+    near[[0, -1], :, :] = near[:, [0, -1], :] = near[:, :, [0, -1]] = False
+    cells = np.argwhere(near)
+    if not len(cells):
+        return occupancy
+    seen_depth = _depth_along_rays(occupancy.origin + occupancy.pitch * cells, points, viewpoint)
+    cell_depth = np.linalg.norm(occupancy.origin + occupancy.pitch * cells - viewpoint, axis=1)
+    behind = np.isfinite(seen_depth) & (cell_depth > seen_depth + 1.5 * occupancy.pitch)
+    unseen = np.zeros_like(solid)
+    unseen[tuple(cells[behind].T)] = True
+    return replace(occupancy, solid=solid | unseen, core=occupancy.core | unseen)
 
 
 # --------------------------------------------------------------------------------------------
@@ -980,15 +1250,21 @@ def reconstruct_surface(
     method: str = "surface_nets",
     pitch: float | None = None,
     floor: bool = False,
+    max_gap: float = 0.0,
 ) -> trimesh.Trimesh:
     """A closed surface through oriented points (module docstring, step 5). With ``floor``
     the points stand on the table z = 0: the space under them down to it is filled and the
-    surface kept above it."""
+    surface kept above it. ``max_gap`` (m): surface nets bridge gaps between the points up to
+    about this wide (at least 6 voxels; a partial view's completion leaves a band between the
+    view and its copy)."""
     if method not in _METHODS:
         raise InvalidParameterError(f"reconstruction must be one of {_METHODS}, got {method!r}")
     pitch = pitch or max(_spacing(points) * 2.0, float(np.ptp(points, axis=0).max()) / 90.0)
     if method == "surface_nets":
-        mesh = _surface_nets_reconstruction(points, normals, pitch, floor)
+        # A thickening by k voxels bridges gaps up to about 2 k voxels.
+        wider = [k for k in (4, 6, 8, 11, 16) if 2 * k * pitch <= 1.5 * max_gap]
+        thickenings = (1, 2, 3, *wider)
+        mesh = _surface_nets_reconstruction(points, normals, pitch, floor, thickenings)
     else:
         if floor:  # the other methods get the footprint as points, facing down
             cap = footprint_points(points, pitch)
@@ -1014,13 +1290,17 @@ def reconstruct_surface(
 
 
 def _surface_nets_reconstruction(
-    points: np.ndarray, normals: np.ndarray, pitch: float, floor: bool
+    points: np.ndarray,
+    normals: np.ndarray,
+    pitch: float,
+    floor: bool,
+    thickenings: tuple[int, ...] = (1, 2, 3),
 ) -> trimesh.Trimesh:
     """Hoppe's signed distance (Gaussian-weighted over 8 neighbours) near the points, the sign
     of the points' voxel fill (:func:`_voxel_shell`, :func:`_fill`) away from them, contoured by
     naive surface nets [ours]."""
     origin, shell = _voxel_shell(points, pitch, floor)
-    filled, _ = _fill(shell)
+    filled, _ = _fill(shell, thickenings)
     shape = np.array(shell.shape) + 1  # nodes: the cells' corners
     grid = np.stack(np.meshgrid(*(np.arange(n) for n in shape), indexing="ij"), axis=-1)
     grid = grid.reshape(-1, 3)
@@ -1163,20 +1443,35 @@ def surface_distances(
 
 
 def assumed_geometry(
-    obj: GraspObject, contact_points: np.ndarray, fingertip_radius: float
+    obj: GraspObject,
+    contact_points: np.ndarray,
+    fingertip_radius: float,
+    assumed: Any = None,
 ) -> list[str]:
     """For each contact set (G, n, 3) on ``obj``, "" when nothing it relies on is assumed,
-    else why: fingertips within their radius of assumed (unobserved) surface, or a mass and
-    CoG from a completed partial view."""
+    else why: contacts on assumed surface (``assumed`` (G, n), the contact pipeline's
+    :attr:`~drake_grasp.ranking.ContactGrasp.assumed` flags: the completion of a partial
+    view), other fingertips within their radius of assumed (unobserved) surface, and a mass
+    and CoG from a completed partial view."""
     points = np.asarray(contact_points, float)
     if not isinstance(obj, CloudObject) or not len(points):  # a plan with no grasp: []
         return [""] * len(points)
     near = obj.assumed_distance(points) < fingertip_radius
+    flags = np.zeros(near.shape, bool)
+    if assumed is not None:
+        for row, values in zip(flags, assumed, strict=True):
+            if len(values):
+                row[:] = np.asarray(values, bool)
     out = []
-    for row in near:
+    for on, close in zip(flags, near & ~flags, strict=True):
         reasons = []
-        if row.any():
-            reasons.append(f"{int(row.sum())} fingertip(s) within r_f of assumed surface")
+        if on.any():
+            which = ", ".join(str(i) for i in np.flatnonzero(on))
+            reasons.append(
+                f"contact(s) {which} on assumed surface (the {obj.completion} completion)"
+            )
+        if close.any():
+            reasons.append(f"{int(close.sum())} fingertip(s) within r_f of assumed surface")
         if obj.mass_uncertain:
             reasons.append("CoG from the completed view")
         out.append("; ".join(reasons))
@@ -1198,6 +1493,7 @@ __all__ = [
     "reconstruct_surface",
     "surface_distances",
     "surface_nets",
+    "symmetry_centre",
     "table_frame",
     "write_point_cloud",
 ]
