@@ -93,6 +93,12 @@ def test_shadow_mjcf_as_mujoco_reads_it(published_hand):
     np.testing.assert_allclose(axis, [1.0, 0.0, 0.0])
 
 
+# Cases over a minute each in the default run (the CI run of 2026-12-16 on 2 cores: the LEAP at
+# n = 2 3.4 min, most of its candidates failing IK before three refine; the Shadow at n = 2
+# 1.2 min): slow, so the suite keeps its margin under 15 minutes. n = 3 of both stays default.
+LONG = {("leap", 2), ("shadow", 2)}
+
+
 def _cases():
     for name, (_, fingers, _) in sorted(PUBLISHED.items()):
         for n in sorted({2, min(3, fingers), fingers}):
@@ -100,7 +106,7 @@ def _cases():
             marks = []
             if weak:  # strict: one that starts passing fails the run, and leaves WEAK
                 marks.append(pytest.mark.xfail(reason=weak, strict=True, raises=AssertionError))
-            if n > 3:  # the full finger count of the 4-5-finger hands: 1-2 min each
+            if n > 3 or (name, n) in LONG:  # 4-5 fingers: 1-2 min each
                 marks.append(pytest.mark.slow)
             yield pytest.param(name, n, id=f"{name}-n{n}", marks=marks)
 

@@ -80,7 +80,8 @@ def test_the_ik_starts_no_program_after_its_deadline(private_cache):
 def test_ctrl_c_during_the_decomposition_stops_at_once(tmp_path):
     cache = tmp_path / "cache"
     # A mug the package ships no convex pieces for (0.1 % larger: another mesh hash), so the
-    # plan runs CoACD.
+    # plan runs CoACD; --verify makes the command wait for the pieces (the simulation collides
+    # with them) even when the plan's hull-first pass needs none.
     import trimesh
 
     variant = tmp_path / "mug_variant.obj"
@@ -98,6 +99,7 @@ def test_ctrl_c_during_the_decomposition_stops_at_once(tmp_path):
             "--no-progress",
             "-k",
             "1",
+            "--verify",
         ],
         env=env,
         stdout=subprocess.PIPE,
