@@ -71,18 +71,27 @@ def atomic_write(path: str | os.PathLike, data: str | bytes, *, encoding: str = 
 
 def check_output_path(path: str | os.PathLike, option: str = "output") -> Path:
     """``path`` as a Path when a file can be written there, else :class:`OutputPathError`
-    naming ``option`` and what is wrong: the parent directory is missing or not a directory,
-    the path is a directory or a device/FIFO/socket (an atomic write needs a regular file), the
-    file is read-only, or the directory does not let a file be created (permissions, a
-    read-only file system; tried with a real temporary file, which also works for root)."""
+    naming ``option`` and what is wrong: the parent is not a directory (or a missing parent
+    cannot be created), the path is a directory or a device/FIFO/socket (an atomic write needs
+    a regular file), the file is read-only, or the directory does not let a file be created
+    (permissions, a read-only file system; tried with a real temporary file, which also works
+    for root). A missing parent directory is created (``out/result.json`` on a fresh clone),
+    as ``mkdir -p`` would, when its nearest existing ancestor is a directory."""
     target = Path(path)
     if str(path) == "":
         raise OutputPathError(f"{option}: the output path is empty")
     parent = target.parent
     if not parent.exists():
-        raise OutputPathError(
-            f"{option} {target}: the directory {parent} does not exist (create it first)"
-        )
+        ancestor = next((a for a in parent.parents if a.exists()), Path("."))
+        if not ancestor.is_dir():
+            raise OutputPathError(f"{option} {target}: {ancestor} is not a directory")
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            reason = error.strerror or type(error).__name__
+            raise OutputPathError(
+                f"{option} {target}: cannot create the directory {parent} ({reason})"
+            ) from error
     if not parent.is_dir():
         raise OutputPathError(f"{option} {target}: {parent} is not a directory")
     if target.is_dir():

@@ -424,3 +424,18 @@ def test_mujoco_options_make_the_mujoco_parameters():
     assert paper == mujoco.MujocoParameters.bodex_paper(closing="planned")
     with pytest.warns(DeprecationWarning, match="moved to drake_grasp.cli_verify"):
         assert mujoco.mujoco_parameters_from_args is cli_verify.mujoco_parameters_from_args
+
+
+def test_a_missing_output_directory_is_created_but_not_under_a_file(tmp_path):
+    """The README's main command writes out/mug.json on a fresh clone: the missing directory
+    is made (as mkdir -p); below a regular file it cannot be, and the error says why."""
+    from drake_grasp._files import check_output_path
+    from drake_grasp.errors import OutputPathError
+
+    target = tmp_path / "out" / "deeper" / "mug.json"
+    assert check_output_path(target, "--out") == target
+    assert target.parent.is_dir() and not target.exists()
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("x")
+    with pytest.raises(OutputPathError, match="is not a directory"):
+        check_output_path(blocker / "out" / "mug.json", "--out")

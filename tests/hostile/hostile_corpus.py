@@ -356,10 +356,10 @@ CASES: list[Case] = [
         "json_dev_full", _contacts("{ball}", "--json", "/dev/full"), BAD_INPUT, "not a regular file"
     ),
     Case(
-        "json_missing_parent",
-        _contacts("{ball}", "--json", "{dir}/no/such/out.json"),
+        "json_parent_under_a_file",
+        _contacts("{ball}", "--json", "{blocker}/no/such/out.json"),
         BAD_INPUT,
-        "does not exist",
+        "is not a directory",
     ),
     Case(
         "json_parent_is_file",
