@@ -14,12 +14,18 @@ ranking) and every returned grasp is verified in the Drake simulation
 * ``random``: random palm poses as seeds (:func:`drake_grasp.baselines.random_pose_candidates`);
 * ``surface``: palm poses on the convex hull facing the object, the DexGraspNet-style
   initialisation (:func:`drake_grasp.baselines.surface_approach_candidates`);
+* ``surface_closure``: the same poses with a force-closure filter before refinement
+  (:func:`drake_grasp.baselines.surface_closure_candidates`: 20 x 60 poses scored with the
+  planner's own epsilon, the force-closure ones refined largest epsilon first);
 * ``antipodal`` (n = 2 only): antipodal point pairs (:func:`antipodal_candidates`).
 
 The same budget for every method: each refines candidates in order until K grasps are
 accepted or ``PlannerParameters.max_candidates`` (60) candidates were refined (the planner grows
 its batch up to that ceiling; a baseline gets all 60 up front), and every method starts with
-the same warm cache (the object's plant and IK are built before any method is timed). Besides
+the same warm cache (the object's plant and IK are built before any method is timed).
+``surface_closure`` scores more poses than it refines, as the cone method samples and filters
+more candidates than it refines; both pay for that in their "contacts" CPU time, and both
+refine at most the same 60. Besides
 the per-CPU-second figure, the table gives verified grasps per refined candidate.
 
 Printed per object and overall, per method: verified success rate (passed / returned),
@@ -50,7 +56,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
 YCB = SHARED / "objects" / "ycb"
 QUICK = ("013", "006", "061")
-METHODS = ("cone", "random", "surface", "antipodal")
+METHODS = ("cone", "random", "surface", "surface_closure", "antipodal")
 #: Measured masses (kg) published with the YCB set (benchmarks/ycb_masses.json). The meshes'
 #: volume times the loader's default density is off by up to 2.6x for these (hollow boxes,
 #: liquid-filled bottles), and the physics test is only as honest as the mass.
@@ -90,6 +96,8 @@ def run_method(
             candidates = baselines.random_pose_candidates(planner, obj, n, budget, seed=seed)
         elif method == "surface":
             candidates = baselines.surface_approach_candidates(planner, obj, n, budget, seed=seed)
+        elif method == "surface_closure":
+            candidates = baselines.surface_closure_candidates(planner, obj, n, budget, seed=seed)
         else:
             candidates = baselines.antipodal_candidates(planner, obj, budget, seed=seed)
         candidate_cpu = time.process_time() - c0
@@ -231,7 +239,7 @@ def tables(runs: list[dict[str, Any]]) -> str:
                 lines.append(_row(label, method, a))
                 summary[(label, method)] = a
     overall = {m: summary.get(("**overall**", m)) for m in METHODS}
-    for baseline in ("random", "surface"):
+    for baseline in ("random", "surface", "surface_closure"):
         if not (overall["cone"] and overall.get(baseline)):
             continue
         c, r = overall["cone"], overall[baseline]

@@ -19,6 +19,13 @@ feasibility tests, hierarchical ranking) **[ours]**:
   posed so that the relaxed fingertip-sphere centres' centroid sits ``standoff`` (m) beyond q
   along d. Each fingertip's contact is the surface point nearest to its sphere centre, with
   the face normal there. As for the random poses, no feasibility or force-closure filter.
+* :func:`surface_closure_candidates` (any n): the same surface-approach poses with the
+  GraspIt!/DexGraspNet-style quality filter before the expensive refinement. ``samples`` poses
+  are drawn as above; each contact set's Ferrari-Canny epsilon is computed with the planner's
+  own :func:`~drake_grasp.quality.force_closure_epsilon` (its friction, cone edges, torsional
+  friction, the object's CoG and characteristic length); the sets with epsilon at least the
+  planner's ``min_epsilon`` (force closure, as the planner accepts it) are kept, sorted by
+  epsilon, largest first (ties in sample order), and the first ``count`` are returned.
 * :func:`antipodal_candidates` (n = 2): the usual parallel-jaw heuristic. A surface point p1
   (area-uniform sample, outward face normal n1), a ray from just inside p1 along -n1 to where it
   leaves the object (p2, n2); kept when the jaw width |p2 - p1| is within the hand's aperture
@@ -32,6 +39,7 @@ poses use the planner's public ``inverse_kinematics(obj).relaxed_fingertips``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -40,6 +48,7 @@ import numpy as np
 
 from .errors import InvalidParameterError
 from .objects import GraspObject
+from .quality import force_closure_epsilon
 from .ranking import ContactGrasp
 from .raycast import RayCaster
 
@@ -166,6 +175,65 @@ def surface_approach_candidates(
     return out
 
 
+def surface_closure_candidates(
+    planner: Any,
+    obj: GraspObject,
+    n_fingers: int,
+    count: int,
+    seed: int = 0,
+    samples: int | None = None,
+    standoff: float = 0.0,
+    max_tilt_deg: float = 30.0,
+) -> list[ContactGrasp]:
+    """Up to ``count`` force-closure contact sets from surface-approach poses, largest
+    Ferrari-Canny epsilon first (module docstring), deterministic in ``seed``.
+
+    Args:
+        planner: the :class:`~drake_grasp.planner.GraspPlanner` whose hand, IK and force-closure
+            parameters (``config.pipeline``: friction, cone edges, torsional friction,
+            ``min_epsilon``) are used.
+        obj: the object.
+        n_fingers: fingers per grasp.
+        count: largest number of candidates returned (fewer when fewer sets are force closure).
+        seed: random seed of the pose samples.
+        samples: surface-approach poses drawn and scored (default ``20 * count``); the first
+            ``count`` of them are exactly ``surface_approach_candidates(..., count, seed)``'s.
+        standoff, max_tilt_deg: as for :func:`surface_approach_candidates`.
+
+    Returns:
+        The kept sets with ``epsilon`` set to their score and ``rank`` / ``candidate_index``
+        their position in the returned list.
+    """
+    if count < 1:
+        raise InvalidParameterError(f"count must be >= 1, got {count}")
+    samples = 20 * count if samples is None else samples
+    if samples < count:
+        raise InvalidParameterError(f"samples must be >= count ({count}), got {samples}")
+    params = planner.config.pipeline
+    pool = surface_approach_candidates(
+        planner, obj, n_fingers, samples, seed=seed, standoff=standoff, max_tilt_deg=max_tilt_deg
+    )
+    scores = np.array(
+        [
+            force_closure_epsilon(
+                c.points,
+                c.normals,
+                obj.com,
+                obj.characteristic_length,
+                params.friction,
+                params.cone_edges,
+                params.torsional_friction,
+            )
+            for c in pool
+        ]
+    )
+    kept = [i for i in np.argsort(-scores, kind="stable") if scores[i] >= params.min_epsilon]
+    return [
+        dataclasses.replace(pool[i], rank=r, candidate_index=r, epsilon=float(scores[i]))
+        for r, i in enumerate(kept[:count])
+    ]
+
+
 def antipodal_candidates(
     planner: Any,
     obj: GraspObject,
@@ -258,4 +326,5 @@ __all__ = [
     "random_pose_candidates",
     "refine_candidates",
     "surface_approach_candidates",
+    "surface_closure_candidates",
 ]
