@@ -8,6 +8,7 @@ the set cannot be force closure (whatever the torque). Such sets must be dropped
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -77,7 +78,7 @@ def test_kept_sets_are_force_closure_ranked_by_epsilon_and_deterministic(planner
         assert c.epsilon == pytest.approx(scores[i]) and c.epsilon > 0
         assert c.rank == r and c.candidate_index == r
         assert not _in_one_narrow_cap(c.normals, planner.config.pipeline.friction)
-    assert all(a.epsilon >= b.epsilon for a, b in zip(kept, kept[1:], strict=False))
+    assert all(a.epsilon >= b.epsilon for a, b in itertools.pairwise(kept))
     # the whole force-closure part of the pool when the count allows it, nothing else
     everything = baselines.surface_closure_candidates(planner, sphere, 3, 200, seed=3, samples=200)
     assert len(everything) == len(closure)
