@@ -262,11 +262,11 @@ def merge(paths: list[Path], out: Path) -> int:
     datas = [json.loads(Path(p).read_text()) for p in paths]
     runs = [r for d in datas for r in d["runs"]]
     objects = sorted({o for d in datas for o in d["objects"]})
-    hands = [h for d in datas for h in d["hands"]]
+    hands = sorted({h for d in datas for h in d["hands"]})
     walls = ", ".join(f"{d['elapsed']:.0f}" for d in datas)
     header = (
         f"# Verification benchmark\n\n{len(objects)} objects, {len(hands)} hands, "
-        f"K = {datas[0]['k']}, k = 1, merged from {len(paths)} runs made in parallel "
+        f"K = {datas[0]['k']}, k = 1, merged from {len(paths)} runs "
         f"({walls} s wall), "
         f"{datas[0]['params'].get('contact', 'point')} contact, "
         f"drake_grasp {dg.__version__}\n"
