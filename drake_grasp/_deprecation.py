@@ -23,3 +23,23 @@ def renamed(old: str, new: str) -> property:
         return getattr(self, new)
 
     return property(get, doc=f"The old name of ``{new}`` (deprecated).")
+
+
+def moved_to(module: str, names: tuple[str, ...], target: str) -> Any:
+    """A module ``__getattr__`` for ``module`` (its ``__name__``) that resolves each of
+    ``names``, which moved to the module ``target`` (absolute name), from there with a
+    DeprecationWarning, and raises AttributeError for anything else."""
+
+    def resolve(name: str) -> Any:
+        if name not in names:
+            raise AttributeError(f"module {module!r} has no attribute {name!r}")
+        import importlib
+
+        warnings.warn(
+            f"{module}.{name} moved to {target} (the command line)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return getattr(importlib.import_module(target), name)
+
+    return resolve

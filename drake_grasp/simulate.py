@@ -154,6 +154,7 @@ from typing import Any
 
 import numpy as np
 
+from ._deprecation import moved_to
 from ._files import atomic_write
 from ._json import jsonable
 from .errors import DrakeGraspError, InvalidParameterError, ResultFileError
@@ -2862,17 +2863,7 @@ _MOVED_TO_CLI = (
 )
 
 
-def __getattr__(name: str) -> Any:
-    if name in _MOVED_TO_CLI:
-        warnings.warn(
-            f"drake_grasp.simulate.{name} moved to drake_grasp.cli_verify (the command line)",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        from . import cli_verify
-
-        return getattr(cli_verify, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = moved_to(__name__, _MOVED_TO_CLI, "drake_grasp.cli_verify")
 
 
 __all__ = [

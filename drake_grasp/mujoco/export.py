@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from .._deprecation import moved_to
 from ..errors import InvalidParameterError
 from ..hands import HandDescription
 
@@ -219,19 +220,7 @@ def load_dexgraspbench(path: str | Path) -> dict:
 _MOVED_TO_CLI = ("add_export_command", "run_export_command")
 
 
-def __getattr__(name: str) -> Any:
-    if name in _MOVED_TO_CLI:
-        import warnings
-
-        warnings.warn(
-            f"drake_grasp.mujoco.export.{name} moved to drake_grasp.cli_export (the command line)",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        from .. import cli_export
-
-        return getattr(cli_export, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = moved_to(__name__, _MOVED_TO_CLI, "drake_grasp.cli_export")
 
 
 __all__ = [
