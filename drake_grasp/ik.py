@@ -79,9 +79,15 @@ class IKParameters:
             limits).
         pregrasp_distance: the IK pregrasp posture backs each contacting fingertip off by
             this much along its contact's outward normal (m; :func:`closing_postures`).
-        squeeze_distance: the squeeze posture pushes each contacting fingertip this far into
-            the object along the normal (m): the set point a position-controlled hand is
-            commanded to, so that it presses on the surface.
+        squeeze_distance: the squeeze posture pushes the contacting fingertips up to this far
+            into the object along their normals (m): the set point a position-controlled hand
+            is commanded to, so that it presses on the surface.
+        squeeze_posture: "balanced" (the joints move by a multiple of J^T f_sq, the grasp's
+            balanced squeeze: under servos of one stiffness the fingers then press with
+            forces proportional to f_sq, which put no net force or torque on the object; the
+            deepest fingertip goes ``squeeze_distance`` in) or "normal" (every fingertip
+            ``squeeze_distance`` in along its normal, whatever force that makes: a thumb
+            opposing three fingers is outpushed three to one and the object moves).
     """
 
     position_tolerance: float = 1e-4
@@ -99,8 +105,14 @@ class IKParameters:
     idle_posture: str = "rest"
     pregrasp_distance: float = 0.01
     squeeze_distance: float = 0.01
+    squeeze_posture: str = "balanced"
 
     def __post_init__(self) -> None:
+        if self.squeeze_posture not in ("balanced", "normal"):
+            raise InvalidParameterError(
+                "IKParameters.squeeze_posture must be 'balanced' or 'normal', got "
+                f"{self.squeeze_posture!r}"
+            )
         for name in ("pregrasp_distance", "squeeze_distance"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
@@ -857,14 +869,20 @@ def closing_postures(ik: HandIK, grasp: Any) -> ClosingPostures:
         return ik._run(prog, q)[0]
 
     postures, offsets = [], []
+    balanced = (
+        _balanced_squeeze_posture(ik, grasp, q0, free) if p.squeeze_posture == "balanced" else None
+    )
     for distance in (p.pregrasp_distance, -p.squeeze_distance):
-        # The smallest joint motion that puts every fingertip on its target; where the joint
-        # limits do not allow that, the nearest the fingertips can get.
-        q = solve(distance, exact=True)
-        if q is None:
-            q = solve(distance, exact=False)
-        if q is None:  # the limits and couplings still hold at the grasp posture
-            q = q0.copy()
+        if distance < 0 and balanced is not None:
+            q = balanced
+        else:
+            # The smallest joint motion that puts every fingertip on its target; where the
+            # joint limits do not allow that, the nearest the fingertips can get.
+            q = solve(distance, exact=True)
+            if q is None:
+                q = solve(distance, exact=False)
+            if q is None:  # the limits and couplings still hold at the grasp posture
+                q = q0.copy()
         plant.SetPositions(ik._plant_context, q)
         moved = []
         for finger, center, normal in zip(fingers, centers, normals, strict=True):
@@ -877,3 +895,53 @@ def closing_postures(ik: HandIK, grasp: Any) -> ClosingPostures:
         squeeze=postures[1],
         offsets=np.array(offsets).T.reshape(len(fingers), 2),
     )
+
+
+def _balanced_squeeze_posture(
+    ik: HandIK, grasp: Any, q0: np.ndarray, free: np.ndarray
+) -> np.ndarray | None:
+    """The squeeze posture of ``IKParameters.squeeze_posture`` "balanced" (plant positions),
+    or None when the grasp has no squeeze (``squeeze_forces`` zero or missing) or it moves no
+    fingertip inward.
+
+    A position servo of stiffness k holding a finger blocked at the contact presses with the
+    joint torque k (q_cmd - q); commanded dq = s B B^T J^T f_sq (B: the couplings, whose
+    leaders' actuators carry B^T tau), the servos of one stiffness apply k s J^T f_sq and the
+    fingertips press with k s f_sq: the balanced squeeze (zero net force and torque), whatever
+    k is **[ours]**. s makes the deepest commanded fingertip travel along its inward normal
+    ``squeeze_distance``; the result is clipped to the joint limits."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    forces = np.asarray(getattr(grasp, "squeeze_forces", np.zeros(0)), float)
+    if forces.size == 0 or not np.any(forces) or ik.params.squeeze_distance == 0:
+        return None
+    system, hand = ik.system, ik.hand
+    plant, context = system.plant, ik._plant_context
+    plant.SetPositions(context, q0)
+    instance = system.hand_instance
+    velocity_index = np.array(
+        [plant.GetJointByName(name, instance).velocity_start() for name in hand.joint_names]
+    )
+    positions = np.asarray(system.hand_position_indices)
+    moving = free[positions]
+    normals = np.asarray(grasp.contact_normals, float)
+    normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    jacobians = []
+    for name, center in zip(grasp.fingers, np.asarray(grasp.sphere_centers, float), strict=True):
+        frame = ik._tip_body[name].body_frame()
+        p_B = plant.EvalBodyPoseInWorld(context, frame.body()).inverse().multiply(center)
+        J = plant.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, frame, p_B, plant.world_frame(), plant.world_frame()
+        )[:, velocity_index]
+        jacobians.append(np.where(moving, J, 0.0))
+    jacobians = np.array(jacobians)
+    B, _ = hand.coupling_matrix()
+    direction = B @ (B.T @ np.einsum("nij,ni->j", jacobians, forces))
+    direction = np.where(moving, direction, 0.0)
+    inward = -np.einsum("ni,nij,j->n", normals, jacobians, direction)
+    if not np.max(inward) > 0:
+        return None
+    joints = q0[positions] + direction * (ik.params.squeeze_distance / np.max(inward))
+    q = q0.copy()
+    q[positions] = np.clip(joints, hand.joint_lower, hand.joint_upper)
+    return q

@@ -41,8 +41,18 @@ def _tips(planner, sphere, grasp, joints):
 
 
 def test_fingertips_back_off_and_push_in_along_their_normals(planned):
+    """The "normal" squeeze posture (and the pregrasp): every fingertip 1 cm along its
+    normal."""
     planner, sphere, plan = planned
-    g = plan.best
+    ik = planner.inverse_kinematics(sphere)
+    normal = HandIK(ik.system, sphere, dataclasses.replace(ik.params, squeeze_posture="normal"))
+    closing = closing_postures(normal, plan.best)
+    g = dataclasses.replace(
+        plan.best,
+        ik_pregrasp_joint_positions=closing.pregrasp,
+        squeeze_joint_positions=closing.squeeze,
+        closing_offsets=closing.offsets,
+    )
     hand = planner.hand
     n = g.contact_normals / np.linalg.norm(g.contact_normals, axis=1, keepdims=True)
     for joints, distance in (
@@ -100,3 +110,53 @@ def test_postures_survive_the_json_and_older_files_load(planned):
     assert dg.IKParameters().pregrasp_distance == 0.01 == dg.IKParameters().squeeze_distance
     with pytest.raises(dg.InvalidParameterError):
         dg.IKParameters(squeeze_distance=-0.01)
+
+
+def test_the_balanced_squeeze_posture_presses_in_balance():
+    """Under servos of one stiffness k a finger blocked at its contact presses with
+    J^T f = k dq: the forces read back from the balanced squeeze posture's joint offsets put no
+    net force or torque on the ball, are the grasp's squeeze forces up to one scale, and the
+    deepest fingertip is commanded 1 cm in. The thumb opposing two fingers presses hardest."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    planner = dg.GraspPlanner(HAND)
+    ball = dg.load_object(sphere_mesh(0.04), name="sphere")
+    plan = planner.plan(ball, n_fingers=3, num_grasps=1)
+    assert plan.grasps, plan.refinement.message
+    g = plan.best
+    system = planner.inverse_kinematics(ball).system
+    plant, hand = system.plant, planner.hand
+    context = plant.CreateDefaultContext()
+    system.set_hand_posture(context, g.joint_positions, g.X_W_root)
+    dq = g.squeeze_joint_positions - g.joint_positions
+    velocity = [
+        plant.GetJointByName(n, system.hand_instance).velocity_start() for n in hand.joint_names
+    ]
+    forces = []
+    for name, center in zip(g.fingers, g.sphere_centers, strict=True):
+        finger = hand.finger(name)
+        body = plant.GetBodyByName(finger.tip_body, system.hand_instance)
+        p_B = plant.EvalBodyPoseInWorld(context, body).inverse().multiply(center)
+        J = plant.CalcJacobianTranslationalVelocity(
+            context,
+            JacobianWrtVariable.kV,
+            body.body_frame(),
+            p_B,
+            plant.world_frame(),
+            plant.world_frame(),
+        )[:, velocity]
+        chain = [hand.joint_names.index(j) for j in finger.joint_names]
+        forces.append(np.linalg.lstsq(J[:, chain].T, dq[chain], rcond=None)[0])
+    forces = np.array(forces)
+    scale = np.linalg.norm(forces)
+    assert scale > 0
+    np.testing.assert_allclose(forces.sum(axis=0) / scale, 0.0, atol=1e-3)
+    torque = np.cross(g.sphere_centers - ball.com, forces).sum(axis=0)
+    np.testing.assert_allclose(torque / (scale * 0.04), 0.0, atol=1e-3)
+    ratio = np.linalg.norm(g.squeeze_forces) / scale
+    np.testing.assert_allclose(
+        forces * ratio, g.squeeze_forces, atol=1e-3 * np.linalg.norm(g.squeeze_forces)
+    )
+    assert g.closing_offsets[:, 1].min() == pytest.approx(-0.01, abs=5e-4)
+    thumb = g.fingers.index("thumb")
+    assert int(np.argmax(np.linalg.norm(forces, axis=1))) == thumb
