@@ -909,7 +909,9 @@ def _balanced_squeeze_posture(
     leaders' actuators carry B^T tau), the servos of one stiffness apply k s J^T f_sq and the
     fingertips press with k s f_sq: the balanced squeeze (zero net force and torque), whatever
     k is **[ours]**. s makes the deepest commanded fingertip travel along its inward normal
-    ``squeeze_distance``; the result is clipped to the joint limits."""
+    ``squeeze_distance``; the result is clipped to the joint limits. None too when a contacting
+    finger has a passive joint (a linkage's, a spring link's: no servo holds it, so J^T f is
+    not what the actuators apply; the "normal" posture is used)."""
     from pydrake.multibody.tree import JacobianWrtVariable
 
     forces = np.asarray(getattr(grasp, "squeeze_forces", np.zeros(0)), float)
@@ -917,8 +919,16 @@ def _balanced_squeeze_posture(
         return None
     system, hand = ik.system, ik.hand
     plant, context = system.plant, ik._plant_context
-    plant.SetPositions(context, q0)
     instance = system.hand_instance
+    actuated = {
+        plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices(instance)
+    }
+    followers = {c.follower for c in hand.couplings}
+    for name in grasp.fingers:
+        for joint in hand.finger(name).joint_names:
+            if joint in hand.joint_names and joint not in actuated | followers:
+                return None
+    plant.SetPositions(context, q0)
     velocity_index = np.array(
         [plant.GetJointByName(name, instance).velocity_start() for name in hand.joint_names]
     )

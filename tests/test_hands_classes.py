@@ -161,6 +161,29 @@ def test_closed_chain_gripper_loads(tmp_path, private_cache):
     assert system.plant.num_constraints() == 3  # two ball constraints and one coupler
 
 
+def test_a_linkage_finger_keeps_the_normal_squeeze_posture(tmp_path, private_cache):
+    """The balanced squeeze posture assumes a servo on every joint of the finger; a linkage's
+    passive joints have none, so its fingers get the normal (1 cm along the normal) one."""
+    from types import SimpleNamespace
+
+    from drake_grasp.ik import HandIK, _balanced_squeeze_posture
+
+    jaws = "\n".join(
+        _JAW.format(side=side, y=y, y2=y2, pad=pad)
+        for side, y, y2, pad in (("left", 0.03, 0.02, -0.005), ("right", -0.03, -0.02, 0.005))
+    )
+    hand = load_hand(write(tmp_path, "linkage.xml", _CLOSED_CHAIN_MJCF.format(jaws=jaws)))
+    mug = dg.load_object(dg.bundled_object("mug"))
+    system = build_plant(hand, mug)
+    ik = HandIK(system, mug, dg.IKParameters())
+    q0 = system.plant.GetPositions(system.plant.CreateDefaultContext())
+    grasp = SimpleNamespace(
+        fingers=tuple(f.name for f in hand.fingers),
+        squeeze_forces=np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]]),
+    )
+    assert _balanced_squeeze_posture(ik, grasp, q0, np.ones(len(q0), bool)) is None
+
+
 def test_gripper_keeps_its_whole_stroke_in_the_contact_pipeline(tmp_path, private_cache):
     hand = load_hand(write(tmp_path, "g.urdf", gripper_urdf()))
     assert hand.detection["palm_normal"] == "gripper"
