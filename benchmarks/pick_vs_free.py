@@ -1,6 +1,8 @@
 """Benchmark: what the table costs the planner (issue 13's second and third targets).
 
     python benchmarks/pick_vs_free.py PICK.json [--out benchmarks/results/pick_vs_free]
+    python benchmarks/pick_vs_free.py --plan-both [--hands PATH ...] [--objects 013 061]
+                                      [--fingers 3] [-k 3] [--seed 0] --out OUT
 
 Reads a run of ``benchmarks/pick.py`` (its hands, objects, finger counts, K and seed) and plans
 every one of its (hand, object, n) again **free-floating** (``scene=None``: no table, the
@@ -18,6 +20,15 @@ grasp at most 1.5x the free-floating planner's.
 
 Wall times on a shared machine: the two columns are measured in different runs, so the
 ratio is only as good as the load was even; the plan CPU seconds are given next to them.
+
+``--plan-both`` measures the time ratio without the pick run's simulation: every (hand,
+object, n) is planned on the table (:func:`drake_grasp.scene.resting_scene`) and free-floating
+in the same process, one right after the other (which one first alternates from object to
+object, so neither always meets the warmer caches), after one untimed plan per hand. The
+ratio is then also given on CPU seconds and over the objects both grasp (the sum of the
+table plans' CPU seconds over their grasps against the same for the free plans), and every
+returned grasp's fingers, joints and root pose are saved (``grasps``), so two runs of
+different code can be compared grasp for grasp (same seed, same grasps).
 """
 
 from __future__ import annotations
@@ -25,31 +36,48 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from hands import _median, write_json_atomically
+from hands import _median, load_hands, write_json_atomically, ycb_paths
+from pick import DEFAULT_HANDS
 from verify import ROOT, YCB, YCB_MASSES
 
 import drake_grasp as dg
+from drake_grasp.scene import resting_scene
 
 FORMAT = "drake_grasp.PickVsFree/1"
 TARGET_TIME_RATIO = 1.5
 
 
 def plan_free(
-    planner: dg.GraspPlanner, obj: dg.GraspObject, n: int, k: int, seed: int
+    planner: dg.GraspPlanner,
+    obj: dg.GraspObject,
+    n: int,
+    k: int,
+    seed: int,
+    scene: Any = None,
 ) -> dict[str, Any]:
-    """Plan free-floating: returned count, wall and CPU seconds, the no-grasp message."""
+    """Plan free-floating (or in ``scene``): returned count, wall and CPU seconds, the
+    no-grasp message, and each grasp's fingers, joints and root pose."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    result = planner.plan(obj, n_fingers=n, num_grasps=k, seed=seed)
+    result = planner.plan(obj, n_fingers=n, num_grasps=k, seed=seed, scene=scene)
     return {
         "returned": len(result.grasps),
         "plan_seconds": time.perf_counter() - wall0,
         "plan_cpu": time.process_time() - cpu0,
         "message": "" if result.grasps else result.refinement.message,
+        "grasps": [
+            {
+                "fingers": list(g.fingers),
+                "joint_positions": g.joint_positions.tolist(),
+                "X_W_root": g.X_W_root.tolist(),
+            }
+            for g in result.grasps
+        ],
     }
 
 
@@ -100,9 +128,34 @@ def compare(pick: dict[str, Any], free: list[dict[str, Any]]) -> list[dict[str, 
                 "free_cpu": per_grasp(free_runs, "plan_cpu"),
                 "table_cpu": per_grasp(table_runs, "plan_cpu"),
                 "ratio": t_table / t_free if t_free and math.isfinite(t_free) else math.nan,
+                **_paired(table_runs, free_runs),
             }
         )
     return rows
+
+
+def _paired(table_runs: dict, free_runs: dict) -> dict[str, Any]:
+    """The CPU ratio over the (object, n) both planners grasp: the table plans' CPU seconds
+    per grasp (summed over those objects) over the free plans'."""
+    both = [
+        key
+        for key, r in table_runs.items()
+        if r["returned"] and key in free_runs and free_runs[key]["returned"]
+    ]
+
+    def per_grasp(runs: dict) -> float:
+        cpu = [runs[key].get("plan_cpu", math.nan) for key in both]
+        if not both or not all(math.isfinite(c) for c in cpu):
+            return math.nan
+        return sum(cpu) / sum(runs[key]["returned"] for key in both)
+
+    table, free = per_grasp(table_runs), per_grasp(free_runs)
+    return {
+        "both_objects": len(both),
+        "both_table_cpu": table,
+        "both_free_cpu": free,
+        "both_cpu_ratio": table / free if free and math.isfinite(free) else math.nan,
+    }
 
 
 def markdown(rows: list[dict[str, Any]], pick_path: Path) -> str:
@@ -138,16 +191,103 @@ def markdown(rows: list[dict[str, Any]], pick_path: Path) -> str:
     for r in rows:
         ok = math.isfinite(r["ratio"]) and r["ratio"] <= TARGET_TIME_RATIO
         lines.append(f"- {r['hand']}: {'met' if ok else 'not met'}: {sec(r['ratio'])}x")
+    if any("both_objects" in r for r in rows):
+        lines += [
+            "\nCPU seconds per grasp over the (object, n) both planners grasp (sum of CPU "
+            "seconds over sum of grasps):\n",
+            "| hand | objects | free | on the table | ratio | ratio of the medians (CPU) |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in rows:
+            medians = (
+                r["table_cpu"] / r["free_cpu"]
+                if r["free_cpu"] and math.isfinite(r["free_cpu"])
+                else math.nan
+            )
+            lines.append(
+                f"| {r['hand']} | {r['both_objects']} | {r['both_free_cpu']:.2f} | "
+                f"{r['both_table_cpu']:.2f} | {r['both_cpu_ratio']:.2f} | {medians:.2f} |"
+            )
     return "\n".join(lines) + "\n"
+
+
+def plan_both(args: argparse.Namespace) -> int:
+    """``--plan-both`` (module docstring): OUT.json in the pick run's layout (``runs``: the
+    table plans) with ``free`` beside it, OUT.md the comparison."""
+    paths = ycb_paths(args.objects)
+    hands, planners = load_hands(args.hands or list(DEFAULT_HANDS))
+    commit = subprocess.run(
+        ["git", "-C", str(ROOT), "describe", "--always", "--dirty"],
+        capture_output=True,
+        text=True,
+        check=False,
+    ).stdout.strip()
+    data: dict[str, Any] = {
+        "format": FORMAT,
+        "command": " ".join(["python", *sys.argv]),
+        "commit": commit,
+        "hands": hands,
+        "objects": [p.stem for p in paths],
+        "k": args.grasps,
+        "seed": args.seed,
+        "runs": [],
+        "free": [],
+    }
+    out_json = Path(f"{args.out}.json")
+    for label, planner in planners.items():
+        counts = args.fingers or range(3, min(5, len(planner.hand.fingers)) + 1)
+        for i, path in enumerate(paths):
+            obj = dg.load_object(path, mass=YCB_MASSES.get(path.stem))
+            scene = resting_scene(obj)
+            for n in counts:
+                if i == 0:  # the plant build and the hand analysis, outside the timing
+                    plan_free(planner, obj, n, args.grasps, args.seed)
+                order = (None, scene) if (i + n) % 2 == 0 else (scene, None)
+                for where in order:
+                    run = {
+                        "hand": label,
+                        "object": path.stem,
+                        "n": n,
+                        **plan_free(planner, obj, n, args.grasps, args.seed, where),
+                    }
+                    data["runs" if where is not None else "free"].append(run)
+                    print(
+                        f"{label} {path.stem} n={n} {'table' if where else 'free'}: "
+                        f"{run['returned']} ({run['plan_cpu']:.1f} s CPU)",
+                        flush=True,
+                    )
+                write_json_atomically(out_json, data)
+    rows = compare(data, data["free"])
+    text = markdown(rows, out_json).replace(
+        "Pick run: ", f"`{data['command']}` at commit {commit}; table plans: "
+    )
+    print(text)
+    write_json_atomically(out_json, {**data, "rows": rows})
+    Path(f"{args.out}.md").write_text(text)
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("pick", type=Path, help="a benchmarks/pick.py OUT.json")
+    parser.add_argument("pick", type=Path, nargs="?", help="a benchmarks/pick.py OUT.json")
     parser.add_argument(
         "--out", type=Path, default=ROOT / "benchmarks" / "results" / "pick_vs_free"
     )
+    parser.add_argument(
+        "--plan-both",
+        action="store_true",
+        help="plan on the table and free-floating here, no pick run (module docstring)",
+    )
+    parser.add_argument("--hands", nargs="+", type=Path, help="with --plan-both")
+    parser.add_argument("--objects", nargs="+", help="with --plan-both: YCB name prefixes")
+    parser.add_argument("--fingers", nargs="+", type=int, help="with --plan-both")
+    parser.add_argument("-k", "--grasps", type=int, default=3, help="with --plan-both (3)")
+    parser.add_argument("--seed", type=int, default=0, help="with --plan-both")
     args = parser.parse_args(argv)
+    if args.plan_both:
+        return plan_both(args)
+    if args.pick is None:
+        parser.error("give a pick run's JSON, or --plan-both")
     pick = json.loads(args.pick.read_text())
     planners = {
         h["label"]: dg.GraspPlanner(h["path"]) for h in pick["hands"] if h.get("error") is None
