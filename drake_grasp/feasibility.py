@@ -59,12 +59,18 @@ class FeasibilityResult:
         palm_direction: (N, 3) the palm direction v that passed the palm test (NaN otherwise).
         scene_blocked: candidates the scene test alone rejects, whichever test comes first
             (0 without a scene): what the table and obstacles cost, for the report.
+        scene_only: when no candidate passes with the scene, the candidates that pass every
+            test with the scene left out (the scene test and the palm test's scene check):
+            the ones the table and obstacles alone remove, so the report can say the scene
+            is the reason. 0 without a scene or when some candidate passes (not computed:
+            the report explains only the case with none).
     """
 
     feasible: np.ndarray
     rejected: dict[str, int]
     palm_direction: np.ndarray
     scene_blocked: int = 0
+    scene_only: int = 0
 
     @property
     def num_feasible(self) -> int:
@@ -85,6 +91,7 @@ def concatenate_feasibility(
         },
         palm_direction=np.concatenate([first.palm_direction, second.palm_direction]),
         scene_blocked=first.scene_blocked + second.scene_blocked,
+        scene_only=first.scene_only + second.scene_only,
     )
 
 
@@ -138,11 +145,18 @@ def check_feasibility(
     palm_direction[idx] = direction_sub
     rejected["palm"] = int((alive & ~palm_ok).sum())
     alive &= palm_ok
+    scene_only = 0
+    if scene is not None and not scene.empty and n_candidates and not alive.any():
+        # Tests run in order, so the counts above can name an earlier test although the
+        # scene removed the only candidates the others leave; the same tests without the
+        # scene tell (paid only when nothing passes, the case the report has to explain).
+        scene_only = check_feasibility(obj, candidates, hand, params, None).num_feasible
     return FeasibilityResult(
         feasible=alive,
         rejected=rejected,
         palm_direction=palm_direction,
         scene_blocked=int((~scene_ok).sum()),
+        scene_only=scene_only,
     )
 
 

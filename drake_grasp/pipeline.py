@@ -71,6 +71,7 @@ class PlanReport:
     fallback_used: bool = False
     rejected: dict[str, int] = field(default_factory=dict)
     scene_blocked: int = 0
+    scene_only: int = 0
     feasible: int = 0
     force_closure_evaluated: int = 0
     force_closure_passed: int = 0
@@ -383,6 +384,7 @@ class ContactPlanner:
         report.snapped_contacts = candidates.snapped
         report.rejected = dict(feasibility.rejected)
         report.scene_blocked = feasibility.scene_blocked
+        report.scene_only = feasibility.scene_only
         report.feasible = feasibility.num_feasible
         report.force_closure_evaluated = stats.evaluated
         report.force_closure_passed = stats.passed
@@ -476,7 +478,7 @@ def _explain(
         if report.grasps < params.num_grasps:
             text += f" Fewer than the {params.num_grasps} asked for: " + _shortfall(report, stats)
         return text
-    if report.num_grasping_regions == 0:
+    if report.num_grasping_regions == 0 and report.candidates == 0:
         return (
             f"No {n}-finger grasp: none of the {report.num_patches} surface patches is a "
             f"grasping region ({report.regions_too_small} are smaller than a fingertip, "
@@ -491,6 +493,15 @@ def _explain(
             f"{report.rays_own_region} hit the thumb's own region, {report.rays_leaving_at_thumb} "
             "left the object at the thumb). The object may be too thin or too small for the "
             f"finger angle phi_F = {hand.finger_angle_deg} degrees."
+        )
+    if report.feasible == 0 and report.scene_only:
+        return (
+            f"No {n}-finger grasp: the table or an obstacle is the reason: the "
+            f"{report.scene_only} of the {report.candidates} candidates that pass every other "
+            "feasibility test each put a fingertip (its radius plus the scene clearance) into "
+            "the table or an obstacle, or have the palm's way blocked by it (with the scene: "
+            f"{_rejections(report)}). An object lying flat offers only its top and sides: "
+            "move the object or the obstacle, or plan without the table."
         )
     if report.feasible == 0:
         worst = max(report.rejected, key=report.rejected.get)
@@ -522,14 +533,16 @@ def _shortfall(report: PlanReport, stats: ForceClosureStats) -> str:
 
 def _scene_share(report: PlanReport, worst: str) -> str:
     """What the table and obstacles alone cost, when another test is counted first: tests run
-    in order, so a candidate the table blocks can be counted by an earlier test."""
+    in order, so a candidate the table blocks can be counted by an earlier test. Called when
+    no candidate passes and none would without the scene either (``scene_only`` is 0: the
+    scene is not the reason, the sentence before it names the test that is)."""
     if worst == "scene" or report.scene_blocked == 0 or not report.candidates:
         return ""
     share = report.scene_blocked / report.candidates
     return (
         f" On its own the scene test rejects {report.scene_blocked} of the {report.candidates} "
-        f"candidates ({100 * share:.0f} %): the table or an obstacle "
-        + ("is the main cause: plan without it to compare." if share >= 0.5 else "adds to it.")
+        f"candidates ({100 * share:.0f} %), but without the table and obstacles none would "
+        "pass either."
     )
 
 

@@ -105,6 +105,7 @@ def test_the_report_says_what_the_table_alone_blocks_when_another_test_counts_fi
     # there is blocked, whichever test counted it.
     assert report.scene_blocked >= 0.4 * report.candidates
     assert max(report.rejected, key=report.rejected.get) != "scene"
-    assert "On its own the scene test rejects" in report.message, report.message
+    # The table removes the only candidates the other tests leave (tests/test_scene.py).
+    assert "the table or an obstacle is the reason" in report.message, report.message
     assert free.report.scene_blocked == 0
     assert "scene test" not in free.report.message

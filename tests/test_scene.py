@@ -256,3 +256,52 @@ def test_the_viewer_draws_the_table_and_the_approach(box, three_finger):
     viewer = vw.build_viewer(free, vw.start_meshcat("localhost"), obj=box, rerun_contacts=False)
     assert not viewer.meshcat.HasPath(f"{vw.SCENE_PATH}/table")
     viewer.close()
+
+
+def _contact_plans(extents):
+    """The contact pipeline on a box of ``extents`` resting on the table, and free-floating."""
+    from drake_grasp.parameters import HandParameters
+    from drake_grasp.pipeline import ContactPlanner
+
+    obj = dg.load_object(trimesh.creation.box(extents=extents), name="slab")
+    scene = resting_scene(obj).in_object_frame()
+    on_table = ContactPlanner(obj, HandParameters(), scene=scene).plan(3)
+    free = ContactPlanner(obj, HandParameters()).plan(3)
+    return scene, on_table, free
+
+
+def test_the_no_grasp_sentence_names_the_table_when_it_removes_the_only_passing_candidates():
+    """A 30 x 30 x 1.2 cm plate lying flat, three default fingertips: free-floating, the only
+    candidates that pass aperture and spacing pinch it through its 1.2 cm thickness (its top
+    against its bottom: across the plate it is wider than the aperture), so each has a contact
+    on the bottom face, which the table covers. On the table none passes, the spacing test
+    counts most rejections, and the sentence must name the table, not the spacing."""
+    scene, on_table, free = _contact_plans((0.30, 0.30, 0.012))
+    feasible = free.candidates.points[free.feasibility.feasible]
+    assert len(feasible) > 0
+    # Independent of the scene test: every passing candidate touches the bottom face.
+    height = feasible @ scene.up
+    bottom = float((free.object.mesh.vertices @ scene.up).min())
+    assert np.all(np.abs(height - bottom).min(axis=1) < 1e-6)
+    report = on_table.report
+    assert report.grasps == 0 and report.feasible == 0
+    assert max(report.rejected, key=report.rejected.get) == "spacing"
+    assert report.scene_only == free.report.feasible
+    assert "the table or an obstacle is the reason" in report.message, report.message
+    assert f"the {free.report.feasible} of the {report.candidates} candidates" in report.message
+    assert "Adjacent fingers" not in report.message
+    assert free.report.scene_only == 0
+
+
+def test_the_no_grasp_sentence_does_not_blame_the_table_when_nothing_would_pass_without_it():
+    """A 30 x 30 x 10 cm box: wider than the 16 cm aperture across every pair of faces but
+    its 10 cm height, and the pinches across the height fail the palm test free-floating
+    (the palm curve of a 10 cm chord cuts the box): no candidate passes with or without the
+    table, so the table, which blocks the bottom face's candidates, is not the reason."""
+    _, on_table, free = _contact_plans((0.30, 0.30, 0.10))
+    assert free.report.feasible == 0
+    report = on_table.report
+    assert report.feasible == 0 and report.scene_only == 0 and report.scene_blocked > 0
+    assert "is the reason" not in report.message
+    assert "without the table and obstacles none would pass either" in report.message
+    assert "aperture test rejected most" in report.message, report.message
