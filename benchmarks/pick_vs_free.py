@@ -24,7 +24,8 @@ ratio is only as good as the load was even; the plan CPU seconds are given next 
 ``--plan-both`` measures the time ratio without the pick run's simulation: every (hand,
 object, n) is planned on the table (:func:`drake_grasp.scene.resting_scene`) and free-floating
 in the same process, one right after the other (which one first alternates from object to
-object, so neither always meets the warmer caches), after one untimed plan per hand. The
+object, so neither always meets the warmer caches; each plan gets a freshly loaded object),
+after one untimed plan per hand each way (on the first object). The
 ratio is then also given on CPU seconds and over the objects both grasp (the sum of the
 table plans' CPU seconds over their grasps against the same for the free plans), and every
 returned grasp's fingers, joints and root pose are saved (``grasps``), so two runs of
@@ -237,13 +238,18 @@ def plan_both(args: argparse.Namespace) -> int:
     for label, planner in planners.items():
         counts = args.fingers or range(3, min(5, len(planner.hand.fingers)) + 1)
         for i, path in enumerate(paths):
-            obj = dg.load_object(path, mass=YCB_MASSES.get(path.stem))
-            scene = resting_scene(obj)
+            scene = resting_scene(dg.load_object(path, mass=YCB_MASSES.get(path.stem)))
             for n in counts:
-                if i == 0:  # the plant build and the hand analysis, outside the timing
-                    plan_free(planner, obj, n, args.grasps, args.seed)
+                if i == 0:  # the hand analysis, outside the timing; both ways, since the
+                    # planner keeps each (object, scene)'s plant: neither starts warm.
+                    for where in (None, scene):
+                        obj = dg.load_object(path, mass=YCB_MASSES.get(path.stem))
+                        plan_free(planner, obj, n, args.grasps, args.seed, where)
                 order = (None, scene) if (i + n) % 2 == 0 else (scene, None)
                 for where in order:
+                    # A fresh object for each plan: what the mesh computes once and keeps
+                    # (its hull, its occupancy grid) is paid by each plan, not by the first.
+                    obj = dg.load_object(path, mass=YCB_MASSES.get(path.stem))
                     run = {
                         "hand": label,
                         "object": path.stem,
