@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -99,13 +100,23 @@ def plan_approach(
     contact_points: np.ndarray,
     contact_normals: np.ndarray,
     params: ApproachParameters | None = None,
+    context: tuple[Any, Any] | None = None,
 ) -> Approach:
     """The pre-grasp, approach and closing of one grasp (module docstring), checked with
     SceneGraph signed distances on ``system`` (a planning plant: the object welded at the
-    origin, the scene in it)."""
+    origin, the scene in it).
+
+    ``context``: a (diagram context, plant context) pair of ``system`` to reuse from grasp to
+    grasp (a new one costs about as much as the whole check of an easy grasp); its positions
+    are reset to the plant's defaults first, so the answer is the one a new context gives.
+    """
     p = params or ApproachParameters()
     plant = system.plant
-    context, plant_context = system.create_context()
+    if context is None:
+        context, plant_context = system.create_context()
+    else:
+        context, plant_context = context
+        plant.SetPositions(plant_context, plant.GetDefaultPositions())
     query_port = system.scene_graph.get_query_output_port()
     sg_context = system.scene_graph.GetMyContextFromRoot(context)
     q_grasp = np.asarray(joint_positions, float)

@@ -1087,7 +1087,10 @@ class GraspPlanner:
         rejection by the contacts' wrench or torques is: the pieces would not change it (the
         same contacts within the IK's tolerances)."""
         if hull:
-            entry = self._refine(obj, systems.hull()[1], candidate, loads, trial)
+            ik = systems.hull()[1]
+            entry = self._refine(
+                obj, ik, candidate, loads, trial, systems.approach_context(ik.system)
+            )
             if entry is None and (trial.ik_failed or trial.approach_rejected):
                 return None, True
             trial.hull_refined = 1
@@ -1097,7 +1100,9 @@ class GraspPlanner:
         except DecompositionTimeoutError:
             trial.budget_exhausted = True
             return None, False
-        return self._refine(obj, ik, candidate, loads, trial), False
+        return self._refine(
+            obj, ik, candidate, loads, trial, systems.approach_context(ik.system)
+        ), False
 
     def _refine(
         self,
@@ -1106,7 +1111,11 @@ class GraspPlanner:
         candidate: ContactGrasp,
         loads: Any,
         report: RefinementReport,
+        approach_context: tuple[Any, Any] | None = None,
     ) -> _Refined | None:
+        """Refine one candidate with ``ik`` (IK, contact forces, torques, approach), counting
+        in ``report``; ``approach_context``: the approach check's context of ``ik.system``, to
+        reuse (:func:`~drake_grasp.approach.plan_approach`)."""
         config = self.config
         start = time.perf_counter()
         solution: IKResult = ik.solve(candidate)
@@ -1210,6 +1219,7 @@ class GraspPlanner:
                 solution.contact_points,
                 solution.contact_normals,
                 config.approach,
+                approach_context,
             )
             report.seconds["approach"] = (
                 report.seconds.get("approach", 0.0) + time.perf_counter() - approach_start
@@ -1255,6 +1265,9 @@ class _ObjectSystems:
         self._deadline: float | None = None
         self.seconds = 0.0
         self.waited = 0.0
+        # One approach-check context per built system (plan_approach resets its positions),
+        # keyed by the system's id next to the system it belongs to.
+        self._approach_contexts: dict[int, tuple[HandObjectPlant, tuple[Any, Any]]] = {}
         config = planner.config
         # A convex object is its own hull: one system, the pieces'.
         self.hull_first = bool(config.hull_first) and not is_convex(obj.mesh)
@@ -1305,6 +1318,14 @@ class _ObjectSystems:
                 self.waited += time.perf_counter() - start
             self._pieces = self._build(pieces)
         return self._pieces
+
+    def approach_context(self, system: HandObjectPlant) -> tuple[Any, Any]:
+        """A (diagram, plant) context pair of ``system`` for the approach checks, made once."""
+        entry = self._approach_contexts.get(id(system))
+        if entry is None or entry[0] is not system:
+            entry = (system, system.create_context())
+            self._approach_contexts[id(system)] = entry
+        return entry[1]
 
     def any_ik(self) -> HandIK:
         """An IK already built (hull or pieces: the same kinematics), else the pieces'."""

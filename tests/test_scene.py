@@ -305,3 +305,40 @@ def test_the_no_grasp_sentence_does_not_blame_the_table_when_nothing_would_pass_
     assert "is the reason" not in report.message
     assert "without the table and obstacles none would pass either" in report.message
     assert "aperture test rejected most" in report.message, report.message
+
+
+def test_the_approach_check_answers_the_same_with_a_reused_context(box, three_finger):
+    """plan_approach with a context another check (and a stray posture) used before gives
+    the answer a new context gives: the free approach and one pushed into the table."""
+    from drake_grasp.approach import plan_approach
+    from drake_grasp.plant import build_plant
+
+    scene = resting_scene(box)
+    result = three_finger.plan(box, n_fingers=3, num_grasps=2, scene=scene)
+    assert result.grasps, result.summary()
+    system = build_plant(three_finger.hand, box, scene=scene.in_object_frame())
+    context = system.create_context()
+    stray = np.array(three_finger.hand.joint_upper, float)
+    system.set_hand_posture(context[1], stray, np.eye(4))
+    down = scene.in_object_frame().up * -0.02
+    answers = []
+    for g in result.grasps:
+        for shift in (np.zeros(3), down):  # the second goes 2 cm into the table
+            X_root, X_palm = g.X_W_root.copy(), g.X_W_palm.copy()
+            X_root[:3, 3] += shift
+            X_palm[:3, 3] += shift
+            args = (
+                system,
+                g.joint_positions,
+                X_root,
+                X_palm,
+                g.fingers,
+                g.contact_points + shift,
+                g.contact_normals,
+            )
+            new, reused = plan_approach(*args), plan_approach(*args, context=context)
+            for name in ("pregrasp_joint_positions", "waypoints", "closing", "opened"):
+                np.testing.assert_array_equal(getattr(new, name), getattr(reused, name))
+            assert (new.clearance, new.reason) == (reused.clearance, reused.reason)
+            answers.append(new.ok)
+    assert True in answers and False in answers
