@@ -29,7 +29,9 @@ after one untimed plan per hand each way (on the first object). The
 ratio is then also given on CPU seconds and over the objects both grasp (the sum of the
 table plans' CPU seconds over their grasps against the same for the free plans), and every
 returned grasp's fingers, joints and root pose are saved (``grasps``), so two runs of
-different code can be compared grasp for grasp (same seed, same grasps).
+different code can be compared grasp for grasp (same seed, same grasps). ``--stages`` adds
+each plan's CPU seconds per planning stage (:data:`STAGES`: the stage functions wrapped by a
+timer for the run, nothing else changed) and the per-hand table of them, table against free.
 """
 
 from __future__ import annotations
@@ -52,6 +54,64 @@ from drake_grasp.scene import resting_scene
 
 FORMAT = "drake_grasp.PickVsFree/1"
 TARGET_TIME_RATIO = 1.5
+#: ``--stages``: (module, attribute, stage) of the functions timed. The IK's programs are
+#: split by their ``collisions`` argument (the second stage keeps the hand off the object
+#: and the scene); a nested call counts in its own stage and in its caller's.
+STAGES = (
+    ("drake_grasp.planner", "ContactPlanner", "contact pipeline: regions"),
+    ("drake_grasp.pipeline.ContactPlanner", "plan", "contact pipeline: candidates to ranking"),
+    ("drake_grasp.reach.Screen", "refusal", "fast no: the object check"),
+    ("drake_grasp.planner._ObjectSystems", "_build", "plant and IK build"),
+    ("drake_grasp.ik.HandIK", "_solve_program", "IK program"),
+    ("drake_grasp.ik.HandIK", "_touching_centres", "IK seeds: sphere centres"),
+    ("drake_grasp.ik.HandIK", "_measure", "IK solution check"),
+    ("drake_grasp.planner", "optimize_contact_forces", "contact forces"),
+    ("drake_grasp.planner", "kinematic_indices", "torques, epsilon, squeeze"),
+    ("drake_grasp.planner", "force_closure_epsilon", "torques, epsilon, squeeze"),
+    ("drake_grasp.planner", "balanced_squeeze", "torques, epsilon, squeeze"),
+    ("drake_grasp.planner", "plan_approach", "pre-grasp, approach, closing checks"),
+)
+
+
+class StageTimer:
+    """CPU seconds and calls per stage (:data:`STAGES`) while installed (``--stages``)."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
+
+    def install(self) -> None:
+        import functools
+        import importlib
+
+        for where, name, stage in STAGES:
+            parts = where.split(".")
+            try:
+                target: Any = importlib.import_module(where)
+            except ImportError:
+                target = getattr(importlib.import_module(".".join(parts[:-1])), parts[-1])
+            function = getattr(target, name)
+
+            def timed(*a: Any, _f: Any = function, _stage: str = stage, **k: Any) -> Any:
+                key = _stage
+                if _f.__name__ == "_solve_program":
+                    collisions = a[5] if len(a) > 5 else k.get("collisions")
+                    key += " with collision constraints" if collisions else " (first stage)"
+                start = time.process_time()
+                try:
+                    return _f(*a, **k)
+                finally:
+                    self.seconds[key] = self.seconds.get(key, 0.0) + time.process_time() - start
+                    self.calls[key] = self.calls.get(key, 0) + 1
+
+            setattr(target, name, functools.wraps(function)(timed))
+
+    def take(self) -> dict[str, Any]:
+        """The seconds and calls since the last take."""
+        out = {"seconds": dict(self.seconds), "calls": dict(self.calls)}
+        self.seconds.clear()
+        self.calls.clear()
+        return out
 
 
 def plan_free(
@@ -71,6 +131,17 @@ def plan_free(
         "plan_seconds": time.perf_counter() - wall0,
         "plan_cpu": time.process_time() - cpu0,
         "message": "" if result.grasps else result.refinement.message,
+        "refinement": {
+            k: getattr(result.refinement, k)
+            for k in (
+                "refined",
+                "ik_failed",
+                "wrench_failed",
+                "torque_rejected",
+                "approach_rejected",
+                "hull_retried",
+            )
+        },
         "grasps": [
             {
                 "fingers": list(g.fingers),
@@ -212,6 +283,54 @@ def markdown(rows: list[dict[str, Any]], pick_path: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def stage_table(data: dict[str, Any]) -> str:
+    """Per hand: CPU seconds per stage summed over the plans, free and on the table, and the
+    refinement counts (``--stages``)."""
+    lines = []
+    for hand in data["hands"]:
+        label = hand["label"]
+        runs = {
+            where: [r for r in data[key] if r["hand"] == label and "stages" in r]
+            for where, key in (("free", "free"), ("table", "runs"))
+        }
+        if not runs["free"] and not runs["table"]:
+            continue
+        stages = sorted(
+            {s for rs in runs.values() for r in rs for s in r["stages"]["seconds"]},
+            key=lambda s: -sum(r["stages"]["seconds"].get(s, 0.0) for r in runs["table"]),
+        )
+        lines += [
+            f"\n{label}: CPU seconds per stage over {len(runs['table'])} objects (calls in "
+            "brackets; nested stages count in their callers too):\n",
+            "| stage | free | on the table |",
+            "|---|---|---|",
+        ]
+        for stage in stages:
+            cells = [
+                f"{sum(r['stages']['seconds'].get(stage, 0.0) for r in rs):.1f} "
+                f"({sum(r['stages']['calls'].get(stage, 0) for r in rs)})"
+                for rs in (runs["free"], runs["table"])
+            ]
+            lines.append(f"| {stage} | {cells[0]} | {cells[1]} |")
+        lines.append(
+            f"| whole plans | {sum(r['plan_cpu'] for r in runs['free']):.1f} | "
+            f"{sum(r['plan_cpu'] for r in runs['table']):.1f} |"
+        )
+        for count in ("refined", "ik_failed", "wrench_failed", "torque_rejected"):
+            lines.append(
+                f"| candidates {count.replace('_', ' ')} | "
+                + " | ".join(str(sum(r["refinement"][count] for r in runs[w])) for w in runs)
+                + " |"
+            )
+        for count in ("approach_rejected", "hull_retried"):
+            lines.append(
+                f"| candidates {count.replace('_', ' ')} | "
+                + " | ".join(str(sum(r["refinement"][count] for r in runs[w])) for w in runs)
+                + " |"
+            )
+    return "\n".join(lines) + "\n"
+
+
 def plan_both(args: argparse.Namespace) -> int:
     """``--plan-both`` (module docstring): OUT.json in the pick run's layout (``runs``: the
     table plans) with ``free`` beside it, OUT.md the comparison."""
@@ -235,6 +354,9 @@ def plan_both(args: argparse.Namespace) -> int:
         "free": [],
     }
     out_json = Path(f"{args.out}.json")
+    timer = StageTimer() if args.stages else None
+    if timer is not None:
+        timer.install()
     for label, planner in planners.items():
         counts = args.fingers or range(3, min(5, len(planner.hand.fingers)) + 1)
         for i, path in enumerate(paths):
@@ -250,12 +372,16 @@ def plan_both(args: argparse.Namespace) -> int:
                     # A fresh object for each plan: what the mesh computes once and keeps
                     # (its hull, its occupancy grid) is paid by each plan, not by the first.
                     obj = dg.load_object(path, mass=YCB_MASSES.get(path.stem))
+                    if timer is not None:
+                        timer.take()
                     run = {
                         "hand": label,
                         "object": path.stem,
                         "n": n,
                         **plan_free(planner, obj, n, args.grasps, args.seed, where),
                     }
+                    if timer is not None:
+                        run["stages"] = timer.take()
                     data["runs" if where is not None else "free"].append(run)
                     print(
                         f"{label} {path.stem} n={n} {'table' if where else 'free'}: "
@@ -267,6 +393,8 @@ def plan_both(args: argparse.Namespace) -> int:
     text = markdown(rows, out_json).replace(
         "Pick run: ", f"`{data['command']}` at commit {commit}; table plans: "
     )
+    if timer is not None:
+        text += stage_table(data)
     print(text)
     write_json_atomically(out_json, {**data, "rows": rows})
     Path(f"{args.out}.md").write_text(text)
@@ -289,6 +417,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fingers", nargs="+", type=int, help="with --plan-both")
     parser.add_argument("-k", "--grasps", type=int, default=3, help="with --plan-both (3)")
     parser.add_argument("--seed", type=int, default=0, help="with --plan-both")
+    parser.add_argument(
+        "--stages", action="store_true", help="with --plan-both: CPU seconds per stage"
+    )
     args = parser.parse_args(argv)
     if args.plan_both:
         return plan_both(args)
