@@ -31,7 +31,8 @@ table plans' CPU seconds over their grasps against the same for the free plans),
 returned grasp's fingers, joints and root pose are saved (``grasps``), so two runs of
 different code can be compared grasp for grasp (same seed, same grasps). ``--stages`` adds
 each plan's CPU seconds per planning stage (:data:`STAGES`: the stage functions wrapped by a
-timer for the run, nothing else changed) and the per-hand table of them, table against free.
+timer for the run, nothing else changed) and the per-hand table of them, table against free;
+``--compare-to EARLIER.json`` says whether every plan returned the same grasps as there.
 """
 
 from __future__ import annotations
@@ -331,6 +332,39 @@ def stage_table(data: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def same_grasps(data: dict[str, Any], other: dict[str, Any], atol: float = 1e-9) -> str:
+    """Whether two ``--plan-both`` runs returned the same grasps for every (hand, object, n)
+    both planned, each way (fingers, joints and root pose within ``atol``): a sentence."""
+    import numpy as np
+
+    def grasps(d: dict[str, Any]) -> dict[tuple, list]:
+        return {
+            (where, r["hand"], r["object"], r["n"]): r["grasps"]
+            for where, key in (("free", "free"), ("table", "runs"))
+            for r in d[key]
+        }
+
+    mine, theirs = grasps(data), grasps(other)
+    common = sorted(set(mine) & set(theirs))
+    differ = []
+    for key in common:
+        a, b = mine[key], theirs[key]
+        same = len(a) == len(b) and all(
+            g["fingers"] == h["fingers"]
+            and np.allclose(g["joint_positions"], h["joint_positions"], atol=atol, rtol=0)
+            and np.allclose(g["X_W_root"], h["X_W_root"], atol=atol, rtol=0)
+            for g, h in zip(a, b, strict=False)
+        )
+        if not same:
+            differ.append(f"{key[1]} {key[2]} n={key[3]} {key[0]}")
+    head = (
+        f"\nGrasps against `{other.get('command', '?')}` (commit {other.get('commit', '?')}): "
+        f"{len(common) - len(differ)} of {len(common)} plans returned the same grasps "
+        f"(fingers, joints and root pose within {atol:g})"
+    )
+    return head + (": different in " + ", ".join(differ) + ".\n" if differ else ".\n")
+
+
 def plan_both(args: argparse.Namespace) -> int:
     """``--plan-both`` (module docstring): OUT.json in the pick run's layout (``runs``: the
     table plans) with ``free`` beside it, OUT.md the comparison."""
@@ -395,6 +429,8 @@ def plan_both(args: argparse.Namespace) -> int:
     )
     if timer is not None:
         text += stage_table(data)
+    if args.compare_to is not None:
+        text += same_grasps(data, json.loads(args.compare_to.read_text()))
     print(text)
     write_json_atomically(out_json, {**data, "rows": rows})
     Path(f"{args.out}.md").write_text(text)
@@ -419,6 +455,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="with --plan-both")
     parser.add_argument(
         "--stages", action="store_true", help="with --plan-both: CPU seconds per stage"
+    )
+    parser.add_argument(
+        "--compare-to",
+        type=Path,
+        help="with --plan-both: an earlier --plan-both OUT.json whose grasps must be the same",
     )
     args = parser.parse_args(argv)
     if args.plan_both:
