@@ -256,3 +256,89 @@ def test_the_viewer_draws_the_table_and_the_approach(box, three_finger):
     viewer = vw.build_viewer(free, vw.start_meshcat("localhost"), obj=box, rerun_contacts=False)
     assert not viewer.meshcat.HasPath(f"{vw.SCENE_PATH}/table")
     viewer.close()
+
+
+def _contact_plans(extents):
+    """The contact pipeline on a box of ``extents`` resting on the table, and free-floating."""
+    from drake_grasp.parameters import HandParameters
+    from drake_grasp.pipeline import ContactPlanner
+
+    obj = dg.load_object(trimesh.creation.box(extents=extents), name="slab")
+    scene = resting_scene(obj).in_object_frame()
+    on_table = ContactPlanner(obj, HandParameters(), scene=scene).plan(3)
+    free = ContactPlanner(obj, HandParameters()).plan(3)
+    return scene, on_table, free
+
+
+def test_the_no_grasp_sentence_names_the_table_when_it_removes_the_only_passing_candidates():
+    """A 30 x 30 x 1.2 cm plate lying flat, three default fingertips: free-floating, the only
+    candidates that pass aperture and spacing pinch it through its 1.2 cm thickness (its top
+    against its bottom: across the plate it is wider than the aperture), so each has a contact
+    on the bottom face, which the table covers. On the table none passes, the spacing test
+    counts most rejections, and the sentence must name the table, not the spacing."""
+    scene, on_table, free = _contact_plans((0.30, 0.30, 0.012))
+    feasible = free.candidates.points[free.feasibility.feasible]
+    assert len(feasible) > 0
+    # Independent of the scene test: every passing candidate touches the bottom face.
+    height = feasible @ scene.up
+    bottom = float((free.object.mesh.vertices @ scene.up).min())
+    assert np.all(np.abs(height - bottom).min(axis=1) < 1e-6)
+    report = on_table.report
+    assert report.grasps == 0 and report.feasible == 0
+    assert max(report.rejected, key=report.rejected.get) == "spacing"
+    assert report.scene_only == free.report.feasible
+    assert "the table or an obstacle is the reason" in report.message, report.message
+    assert f"the {free.report.feasible} of the {report.candidates} candidates" in report.message
+    assert "Adjacent fingers" not in report.message
+    assert free.report.scene_only == 0
+
+
+def test_the_no_grasp_sentence_does_not_blame_the_table_when_nothing_would_pass_without_it():
+    """A 30 x 30 x 10 cm box: wider than the 16 cm aperture across every pair of faces but
+    its 10 cm height, and the pinches across the height fail the palm test free-floating
+    (the palm curve of a 10 cm chord cuts the box): no candidate passes with or without the
+    table, so the table, which blocks the bottom face's candidates, is not the reason."""
+    _, on_table, free = _contact_plans((0.30, 0.30, 0.10))
+    assert free.report.feasible == 0
+    report = on_table.report
+    assert report.feasible == 0 and report.scene_only == 0 and report.scene_blocked > 0
+    assert "is the reason" not in report.message
+    assert "without the table and obstacles none would pass either" in report.message
+    assert "aperture test rejected most" in report.message, report.message
+
+
+def test_the_approach_check_answers_the_same_with_a_reused_context(box, three_finger):
+    """plan_approach with a context another check (and a stray posture) used before gives
+    the answer a new context gives: the free approach and one pushed into the table."""
+    from drake_grasp.approach import plan_approach
+    from drake_grasp.plant import build_plant
+
+    scene = resting_scene(box)
+    result = three_finger.plan(box, n_fingers=3, num_grasps=2, scene=scene)
+    assert result.grasps, result.summary()
+    system = build_plant(three_finger.hand, box, scene=scene.in_object_frame())
+    context = system.create_context()
+    stray = np.array(three_finger.hand.joint_upper, float)
+    system.set_hand_posture(context[1], stray, np.eye(4))
+    down = scene.in_object_frame().up * -0.02
+    answers = []
+    for g in result.grasps:
+        for shift in (np.zeros(3), down):  # the second goes 2 cm into the table
+            X_root, X_palm = g.X_W_root.copy(), g.X_W_palm.copy()
+            X_root[:3, 3] += shift
+            X_palm[:3, 3] += shift
+            args = (
+                system,
+                g.joint_positions,
+                X_root,
+                X_palm,
+                g.fingers,
+                g.contact_points + shift,
+                g.contact_normals,
+            )
+            new, reused = plan_approach(*args), plan_approach(*args, context=context)
+            for name in ("pregrasp_joint_positions", "waypoints", "closing", "opened"):
+                np.testing.assert_array_equal(getattr(new, name), getattr(reused, name))
+            assert (new.clearance, new.reason) == (reused.clearance, reused.reason)
+            answers.append(new.ok)
+    assert True in answers and False in answers
