@@ -44,6 +44,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from scipy.optimize import minimize
 from scipy.spatial import cKDTree
 
 import drake_grasp as dg
@@ -58,6 +59,7 @@ MASSES: dict[str, float] = json.loads((ROOT / "benchmarks" / "ycb_masses.json").
     "masses"
 ]
 QUICK = ("005", "013", "061")
+INPUT_KINDS = ("mesh", "fused", "single")
 COMPLETIONS = ("symmetric", "mirror", "convex_hull")
 
 
@@ -71,21 +73,25 @@ def atomic_write(path: Path, text: str) -> None:
 
 
 def inputs_for(
-    path: Path, mass: float, elevations: list[float]
+    path: Path, mass: float, elevations: list[float], kinds: tuple[str, ...] = INPUT_KINDS
 ) -> tuple[dg.GraspObject, dict[str, tuple]]:
-    """The true object in the world and the inputs (object, scene, cloud facts) by label."""
+    """The true object in the world and the inputs (object, scene, cloud facts) by label,
+    those of ``kinds`` ("mesh", "fused", "single") only."""
     true = dg.load_object(path, mass=mass)
     X_WO = resting_pose(true.mesh)
     world = dg.load_object(true.mesh.copy().apply_transform(X_WO), mass=mass, name=path.stem)
     centre = world.mesh.bounds.mean(axis=0)
     camera = CameraParameters(width=320, height=240)
-    views = render_views(path, X_WO, orbit_eyes(centre, 0.6, 35.0, 6), camera)
-    fused = np.concatenate([v.points for v in views])
-    clouds = [("fused", fused, None)]
-    for elevation in elevations:
+    clouds = []
+    if "fused" in kinds:
+        views = render_views(path, X_WO, orbit_eyes(centre, 0.6, 35.0, 6), camera)
+        clouds.append(("fused", np.concatenate([v.points for v in views]), None))
+    for elevation in elevations if "single" in kinds else ():
         (view,) = render_views(path, X_WO, orbit_eyes(centre, 0.6, elevation, 1), camera)
         clouds.append((f"single{elevation:g}", view.points, view.eye))
-    out: dict[str, tuple] = {"mesh": (world, Scene(X_WO=np.eye(4), table_height=0.0), {})}
+    out: dict[str, tuple] = {}
+    if "mesh" in kinds:
+        out["mesh"] = (world, Scene(X_WO=np.eye(4), table_height=0.0), {})
     for label, points, eye in clouds:
         params = CloudParameters() if eye is None else CloudParameters(viewpoint=tuple(eye))
         start = time.perf_counter()
@@ -112,6 +118,7 @@ def inputs_for(
                 pass
         else:
             facts["completions"] = completion_fidelity(points, eye, mass, world)
+            facts["centre"] = centre_error(obj, world, eye)
         out[label] = (obj, obj.support_scene(), facts)
     return world, out
 
@@ -140,6 +147,71 @@ def completion_fidelity(
     return out
 
 
+def true_half_turn_centre(world: dg.GraspObject) -> np.ndarray:
+    """(2,) the vertical axis (x, y in the world) about which a half turn maps the true
+    surface nearest onto itself (mean nearest distance of the turned surface samples, Nelder-
+    Mead from the area centroid): what the symmetric completion's axis should be."""
+    samples = trimesh.sample.sample_surface(world.mesh, 6000, seed=2)[0]
+    samples = samples[samples[:, 2] > 0.003]
+    tree = cKDTree(samples)
+
+    def cost(c: np.ndarray) -> float:
+        turned = samples.copy()
+        turned[:, :2] = 2.0 * c - samples[:, :2]
+        return float(tree.query(turned)[0].mean())
+
+    start = samples[:, :2].mean(axis=0)
+    return minimize(cost, start, method="Nelder-Mead", options={"xatol": 1e-5}).x
+
+
+def centre_error(obj: dg.GraspObject, world: dg.GraspObject, eye: np.ndarray) -> dict:
+    """The symmetric completion's axis against :func:`true_half_turn_centre`: the error (mm)
+    along the horizontal view direction (+ farther from the camera) and across it."""
+    if getattr(obj, "symmetry", None) is None:
+        return {}
+    R, t = obj.symmetry[:3, :3], obj.symmetry[:3, 3]
+    # A half turn about a vertical axis through c: t = c - R c = 2 c (x, y).
+    axis = 0.5 * t[:2] if np.allclose(R[:2, :2], -np.eye(2), atol=0.05) else np.full(2, np.nan)
+    truth = true_half_turn_centre(world)
+    view = truth - np.asarray(eye, float)[:2]
+    view /= np.linalg.norm(view)
+    error = axis - truth
+    return {
+        "along_view_mm": 1000 * float(error @ view),
+        "across_view_mm": 1000 * float(error @ np.array([-view[1], view[0]])),
+    }
+
+
+def grasp_diagnostics(
+    result: dg.PlanResult, verdicts: list, world: dg.GraspObject, obj: dg.GraspObject
+) -> list[dict]:
+    """Per returned grasp, why it may fail against the true mesh: each contact's signed gap
+    along its outward normal from the true surface (mm; + the planned contact lies outside
+    the true object, the fingertip stops short of it; - inside, it penetrates), whether it
+    is assumed, the planned posture's initial penetration of the true mesh (mm), the CoG
+    error (mm), the squeeze (N per finger, what capped it) and the verdict."""
+    out = []
+    for grasp, verdict in zip(result.grasps, verdicts, strict=True):
+        points = np.asarray(grasp.contact_points, float)
+        normals = np.asarray(grasp.contact_normals, float)
+        closest, _, _ = trimesh.proximity.closest_point(world.mesh, points)
+        gaps = np.einsum("ij,ij->i", points - closest, normals)
+        flags = grasp.contact.assumed or [False] * len(points)
+        out.append(
+            {
+                "gaps_mm": [1000 * float(g) for g in gaps],
+                "assumed": [bool(f) for f in flags],
+                "initial_penetration_mm": 1000 * float(verdict.initial_penetration),
+                "com_error_mm": 1000 * float(np.linalg.norm(obj.com - world.com)),
+                "squeeze_N": float(verdict.squeeze_force),
+                "squeeze_limit": verdict.squeeze_limit,
+                "passed": bool(verdict.passed),
+                "reason": verdict.reason,
+            }
+        )
+    return out
+
+
 def contact_errors(
     result: dg.PlanResult, world: dg.GraspObject
 ) -> tuple[float | None, float | None]:
@@ -158,7 +230,7 @@ def run(args: argparse.Namespace) -> list[dict]:
     rows = []
     for prefix in args.objects:
         (path,) = [p for p in sorted(YCB.glob("*.obj")) if p.name.startswith(prefix)]
-        world, inputs = inputs_for(path, MASSES[path.stem], args.elevations)
+        world, inputs = inputs_for(path, MASSES[path.stem], args.elevations, tuple(args.inputs))
         for hand_name in args.hands:
             planner = dg.GraspPlanner(
                 dg.bundled_hand(hand_name), dg.PlannerParameters(time_budget=args.time_budget)
@@ -191,6 +263,7 @@ def run(args: argparse.Namespace) -> list[dict]:
                             [g.contact.assumed for g in result.grasps],
                         ),
                         reasons=[v.reason for v in verdicts],
+                        grasps=grasp_diagnostics(result, verdicts, world, obj),
                         observed_only=result.contact_report.observed_only_message,
                         message=(result.refinement.message if not result.grasps else ""),
                     )
@@ -294,6 +367,7 @@ def summary(rows: list[dict]) -> str:
             + " | ".join(f"{a:.1f} / {b:.1f}, CoG {c:.1f}" for a, b, c in means.values())
             + " |"
         )
+    lines += diagnosis(rows)
     observed_only = [
         (r["object"], r["hand"], r["input"], r["observed_only"])
         for r in rows
@@ -303,6 +377,61 @@ def summary(rows: list[dict]) -> str:
         lines += ["", "Why observed surface alone gave too few grasps (the contact pipeline):", ""]
         lines += [f"- {o} / {h} / {i}: {m}" for o, h, i, m in observed_only]
     return "\n".join(lines)
+
+
+def diagnosis(rows: list[dict]) -> list[str]:
+    """Markdown lines: the symmetric completion's axis error per single view, and per
+    single-view grasp its contacts' signed gaps from the true surface (:func:`grasp_diagnostics`;
+    * marks an assumed contact), penetration, CoG error, squeeze and verdict."""
+    singles = [r for r in rows if r["input"].startswith("single") and "centre" in r]
+    lines = []
+    if singles:
+        lines += [
+            "",
+            "Symmetric completion's axis against the true surface's best half-turn axis (mm, "
+            "+ along the view: farther from the camera, the completion too deep):",
+            "",
+            "| object | input | along view | across view |",
+            "|---|---|---|---|",
+        ]
+        seen = set()
+        for r in singles:
+            if (r["object"], r["input"]) in seen or not r["centre"]:
+                continue
+            seen.add((r["object"], r["input"]))
+            c = r["centre"]
+            lines.append(
+                f"| {r['object']} | {r['input']} | {c['along_view_mm']:+.1f} | "
+                f"{c['across_view_mm']:+.1f} |"
+            )
+    graded = [r for r in rows if r["input"].startswith("single") and r.get("grasps")]
+    if graded:
+        lines += [
+            "",
+            "Single-view grasps against the true mesh (contact gaps mm along the outward "
+            "normal, + outside the true object, * assumed; initial penetration mm; CoG error "
+            "mm; squeeze N per finger):",
+            "",
+            "| object | hand | input | # | passed | contact gaps | penetration | CoG err | "
+            "squeeze | reason |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in graded:
+            for i, g in enumerate(r["grasps"]):
+                gaps = " ".join(
+                    f"{d:+.1f}{'*' if a else ''}"
+                    for d, a in zip(g["gaps_mm"], g["assumed"], strict=True)
+                )
+                squeeze = f"{g['squeeze_N']:.1f}" + (
+                    f" ({g['squeeze_limit']})" if g["squeeze_limit"] else ""
+                )
+                lines.append(
+                    f"| {r['object']} | {r['hand']} | {r['input']} | {i} | "
+                    f"{'yes' if g['passed'] else 'no'} | {gaps} | "
+                    f"{g['initial_penetration_mm']:.1f} | {g['com_error_mm']:.1f} | {squeeze} | "
+                    f"{g['reason'][:90]} |"
+                )
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -318,6 +447,13 @@ def main(argv: list[str] | None = None) -> int:
         type=float,
         default=[35.0, 55.0],
         help="single views: camera elevations (degrees above the table)",
+    )
+    parser.add_argument(
+        "--inputs",
+        nargs="+",
+        choices=INPUT_KINDS,
+        default=list(INPUT_KINDS),
+        help="which inputs to plan on (default all)",
     )
     parser.add_argument(
         "--out", type=Path, default=ROOT / "benchmarks" / "results" / "pointclouds_single"
