@@ -1121,7 +1121,7 @@ def complete_partial_view(
         X[:3, :3] -= 2.0 * np.outer(direction, direction)
         X[:3, 3] = 2.0 * far * direction
     else:
-        centre = symmetry_centre(points, normals, reliable)
+        centre = completion_centre(points, normals, reliable, floor).centre
         turn = np.diag([-1.0, -1.0, 1.0]) if floor else -np.eye(3)
         X[:3, :3] = turn
         X[:3, 3] = centre - turn @ centre
@@ -1169,6 +1169,143 @@ def _depth_along_rays(queries: np.ndarray, points: np.ndarray, viewpoint: np.nda
     seen = np.isfinite(distance)
     out[seen] = depth[index[seen]]
     return out
+
+
+@dataclass(frozen=True)
+class CompletionCentre:
+    """The centre a symmetric completion turns about (:func:`completion_centre`).
+
+    Attributes:
+        centre: (3,) the centre (its vertical line is the half turn's axis on a table).
+        method: "sphere" (the centre of a sphere fitted to the observed points), "top" (the
+            area centroid of a flat top face that covers the object's outline: a prism's) or
+            "normals" (:func:`symmetry_centre`, the meeting point of the normals' lines).
+        sphere_radius, sphere_rms: the fitted sphere's radius and RMS residual (m).
+        top_cover: the flat top face's area over the observed outline's (0 without one).
+        noise_floor: the cloud's noise floor (m, :func:`noise_floor`).
+    """
+
+    centre: np.ndarray
+    method: str
+    sphere_radius: float
+    sphere_rms: float
+    top_cover: float
+    noise_floor: float
+
+
+#: A sphere is taken for the observed surface when its fit's RMS residual is within this many
+#: noise floors (module docstring, step 6).
+SPHERE_RESIDUAL_FLOORS = 3.5
+#: A flat top face whose area is at least this fraction of the observed outline's (both seen
+#: from above) is a prism's top: its cross-section, so on every half-turn axis.
+PRISM_TOP_COVER = 0.8
+
+
+def completion_centre(
+    points: np.ndarray,
+    normals: np.ndarray,
+    reliable: np.ndarray | None = None,
+    floor: bool = False,
+) -> CompletionCentre:
+    """The symmetric completion's centre [ours], the first that applies of:
+
+    1. **a sphere** fitted to the reliable points (:func:`fit_sphere`) that explains them,
+       its RMS residual within :data:`SPHERE_RESIDUAL_FLOORS` times the cloud's
+       :func:`noise_floor`: its centre. Why: one view sees a ball's cap, whose normals are
+       nearly parallel to the view direction, so their lines meet poorly along it (the
+       completion's back lands several mm too far or too near), while the points' positions
+       fix the sphere along it too.
+    2. on a table (``floor``, z up), **a prism's flat top** (:func:`_top_face`): a flat face
+       at the top, seen whole from any camera above it, covering at least
+       :data:`PRISM_TOP_COVER` of the observed outline seen from above (a box, a brick, a
+       flat-topped can): a prism's top is its cross-section, so a half turn that maps the
+       prism onto itself maps the top onto itself and its axis passes through the top's area
+       centroid. Why: a box's sides are seen obliquely and in part (their lower edge lost
+       with the table, the grazing side dropped), which moves their normals' meeting point
+       by a few mm; the top's outline is seen to its edges.
+    3. else the normals' meeting point (:func:`symmetry_centre`; a can with a rim, a
+       bottle)."""
+    keep = np.ones(len(points), bool) if reliable is None else np.asarray(reliable, bool)
+    if keep.sum() < 10:
+        keep = np.ones(len(points), bool)
+    floor_noise = noise_floor(points)
+    centre, radius, rms = fit_sphere(points[keep])
+    facts = {"sphere_radius": radius, "sphere_rms": rms, "noise_floor": floor_noise}
+    if rms <= SPHERE_RESIDUAL_FLOORS * floor_noise:
+        return CompletionCentre(centre, "sphere", top_cover=0.0, **facts)
+    top = _top_face(points, normals, keep, floor_noise) if floor else None
+    cover = 0.0
+    if top is not None:
+        top_centre, top_area = _area_centroid(points[top, :2])
+        cover = top_area / _area_centroid(points[:, :2])[1]
+        if cover >= PRISM_TOP_COVER:
+            middle = symmetry_centre(points, normals, reliable)
+            return CompletionCentre(
+                np.append(top_centre, middle[2]), "top", top_cover=cover, **facts
+            )
+    return CompletionCentre(
+        symmetry_centre(points, normals, reliable), "normals", top_cover=cover, **facts
+    )
+
+
+def _top_face(
+    points: np.ndarray, normals: np.ndarray, reliable: np.ndarray, noise: float
+) -> np.ndarray | None:
+    """(N,) the points of the flat face at the top (z up), or None without one (fewer than
+    20 reliable upward points): the level of the highest reliable points whose normal is
+    within 15 degrees of up (the 99th percentile of their height, less three noise floors
+    and 2 mm), then every point within that band of the level with a normal within 30
+    degrees of up (the face's rim points too, whose normals are rough, so that its outline
+    reaches its edges)."""
+    up = reliable & (normals[:, 2] > math.cos(math.radians(15)))
+    if up.sum() < 20:
+        return None
+    band = 3.0 * noise + 0.002
+    high = up & (points[:, 2] >= np.percentile(points[up, 2], 99) - band)
+    level = float(np.median(points[high, 2]))
+    top = (normals[:, 2] > math.cos(math.radians(30))) & (np.abs(points[:, 2] - level) < band)
+    return top if top.sum() >= 20 else None
+
+
+def _area_centroid(xy: np.ndarray) -> tuple[np.ndarray, float]:
+    """The area centroid (2,) and area of the convex hull of 2-D points (its area, not its
+    points': a perspective view samples the near side more densely)."""
+    hull = xy[ConvexHull(xy).vertices]
+    x, y = hull[:, 0], hull[:, 1]
+    x1, y1 = np.roll(x, -1), np.roll(y, -1)
+    cross = x * y1 - x1 * y
+    area = 0.5 * float(cross.sum())
+    centroid = np.array([((x + x1) * cross).sum(), ((y + y1) * cross).sum()]) / (6.0 * area)
+    return centroid, abs(area)
+
+
+def fit_sphere(points: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """The sphere nearest the points: centre (3,), radius and RMS distance (m). Algebraic
+    least squares (|p|^2 = 2 p . c + r^2 - |c|^2, linear in c), then the geometric distance
+    | |p - c| - r | minimised with a soft-L1 loss at 2 mm (a few outliers, a stem, do not pull
+    it)."""
+    from scipy.optimize import least_squares
+
+    A = np.column_stack([2.0 * points, np.ones(len(points))])
+    x, *_ = np.linalg.lstsq(A, (points**2).sum(axis=1), rcond=None)
+    start = np.append(x[:3], math.sqrt(max(x[3] + x[:3] @ x[:3], 1e-12)))
+
+    def residuals(q: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(points - q[:3], axis=1) - q[3]
+
+    q = least_squares(residuals, start, loss="soft_l1", f_scale=0.002).x
+    return q[:3], float(abs(q[3])), float(np.sqrt(np.mean(residuals(q) ** 2)))
+
+
+def noise_floor(points: np.ndarray, k: int = 20) -> float:
+    """The cloud's noise floor (m): the median RMS distance of a point's ``k`` nearest
+    neighbours from their PCA plane (the sensor's depth noise seen along the normal, where the
+    surface is smooth)."""
+    k = min(k, len(points))
+    _, index = cKDTree(points).query(points, k=k)
+    centred = points[index] - points[index].mean(axis=1, keepdims=True)
+    smallest = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", centred, centred) / k)[:, 0]
+    return float(math.sqrt(max(float(np.median(smallest)), 0.0)))
 
 
 def symmetry_centre(
@@ -1481,14 +1618,18 @@ def assumed_geometry(
 __all__ = [
     "CloudObject",
     "CloudParameters",
+    "CompletionCentre",
     "PointCloudError",
     "assumed_geometry",
     "complete_partial_view",
+    "completion_centre",
     "detect_support_plane",
     "estimate_normals",
+    "fit_sphere",
     "footprint_points",
     "is_point_cloud",
     "load_point_cloud",
+    "noise_floor",
     "read_point_cloud",
     "reconstruct_surface",
     "surface_distances",

@@ -422,6 +422,57 @@ def test_symmetry_centre_of_a_box_seen_at_a_corner():
     np.testing.assert_allclose(symmetry_centre(points[seen], normals[seen]), centre, atol=5e-4)
 
 
+def _rendered_view(mesh: trimesh.Trimesh, elevation_deg: float):
+    """One 320 x 240 view (1.5 mm noise) of ``mesh`` resting on the table, from 0.6 m at
+    ``elevation_deg`` (the benchmark's camera)."""
+    from drake_grasp.camera import CameraParameters, orbit_eyes, render_views
+
+    X_WO = np.eye(4)
+    X_WO[2, 3] = -mesh.bounds[0, 2]
+    centre = mesh.bounds.mean(axis=0) + X_WO[:3, 3]
+    (eye,) = orbit_eyes(centre, 0.6, elevation_deg, 1, azimuth0_deg=30.0)
+    (view,) = render_views(mesh, X_WO, [eye], CameraParameters(width=320, height=240))
+    return centre, view
+
+
+@pytest.mark.parametrize("elevation", [35.0, 55.0])
+def test_rendered_ball_is_completed_about_its_centre(elevation):
+    """A ball of radius 4 cm on the table seen once (the benchmark's camera, 1.5 mm depth
+    noise): a sphere explains the view, so the half turn is about the vertical through the
+    fitted centre: radius within 1.5 mm, the axis within 1.5 mm of the ball's centre, and the
+    completed ball's depth along the view at its equator within 3 mm of its diameter (its back
+    is where the ball's is; below, the unseen space down to the table is filled)."""
+    from drake_grasp.pointclouds import completion_centre
+
+    centre, view = _rendered_view(sphere_mesh(RADIUS), elevation)
+    obj = dg.load_object(view.points, cloud=CloudParameters(viewpoint=tuple(view.eye)))
+    found = completion_centre(obj.points, obj.normals, obj.reliable, floor=True)
+    assert found.method == "sphere"
+    assert abs(found.sphere_radius - RADIUS) < 0.0015
+    axis = 0.5 * obj.symmetry[:2, 3]  # a half turn about (x, y): t = 2 (x, y)
+    assert np.linalg.norm(axis - centre[:2]) < 0.0015
+    along = centre[:2] - view.eye[:2]
+    along /= np.linalg.norm(along)
+    equator = np.abs(obj.mesh.vertices[:, 2] - centre[2]) < 0.004
+    depth = np.ptp(obj.mesh.vertices[equator, :2] @ along)
+    assert abs(depth - 2 * RADIUS) < 0.003, f"completed depth {1000 * depth:.1f} mm"
+
+
+def test_rendered_box_turns_about_its_top_face():
+    """A box seen once at a corner: no sphere explains its flat faces (the fit's residual is
+    several noise floors); its flat top covers its outline, so the half turn is about the
+    top's centroid, the box's centre within 1.5 mm (the normals' meeting point missed it by
+    2.9 mm on this view: its sides are seen in part and obliquely)."""
+    from drake_grasp.pointclouds import completion_centre
+
+    centre, view = _rendered_view(box_mesh(tuple(BOX)), 35.0)
+    obj = dg.load_object(view.points, cloud=CloudParameters(viewpoint=tuple(view.eye)))
+    found = completion_centre(obj.points, obj.normals, obj.reliable, floor=True)
+    assert found.sphere_rms > 3 * found.noise_floor
+    assert found.method == "top" and found.top_cover > 0.85
+    assert np.linalg.norm(0.5 * obj.symmetry[:2, 3] - centre[:2]) < 0.0015
+
+
 def test_completion_parameters_are_checked():
     for bad in ({"completion": "hull"}, {"contacts": "any"}, {"unseen_margin": -0.01}):
         with pytest.raises(dg.InvalidParameterError):
