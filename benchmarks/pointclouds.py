@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -61,6 +62,21 @@ MASSES: dict[str, float] = json.loads((ROOT / "benchmarks" / "ycb_masses.json").
 QUICK = ("005", "013", "061")
 INPUT_KINDS = ("mesh", "fused", "single")
 COMPLETIONS = ("symmetric", "mirror", "convex_hull")
+
+
+def git_commit() -> str:
+    """The checkout's commit (short hash, "+ changes" when the tree differs from it)."""
+
+    def run_git(*arguments: str) -> str:
+        return subprocess.run(
+            ["git", *arguments], cwd=ROOT, capture_output=True, text=True, check=True
+        ).stdout.strip()
+
+    try:
+        dirty = run_git("status", "--porcelain", "--untracked-files=no")
+        return run_git("rev-parse", "--short", "HEAD") + (" + changes" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
 
 
 def atomic_write(path: Path, text: str) -> None:
@@ -231,6 +247,12 @@ def run(args: argparse.Namespace) -> list[dict]:
     for prefix in args.objects:
         (path,) = [p for p in sorted(YCB.glob("*.obj")) if p.name.startswith(prefix)]
         world, inputs = inputs_for(path, MASSES[path.stem], args.elevations, tuple(args.inputs))
+        if args.fidelity_only:  # the reconstructions and completions, no planning
+            rows += [
+                {"object": path.stem, "hand": "-", "input": label, **facts}
+                for label, (_, _, facts) in inputs.items()
+            ]
+            continue
         for hand_name in args.hands:
             planner = dg.GraspPlanner(
                 dg.bundled_hand(hand_name), dg.PlannerParameters(time_budget=args.time_budget)
@@ -308,9 +330,10 @@ HEADER = (
 
 
 def summary(rows: list[dict]) -> str:
-    lines = [HEADER, *(_line(r) for r in rows), ""]
-    for label in dict.fromkeys(r["input"] for r in rows):
-        chosen = [r for r in rows if r["input"] == label]
+    planned = [r for r in rows if "returned" in r]
+    lines = [HEADER, *(_line(r) for r in planned), ""] if planned else []
+    for label in dict.fromkeys(r["input"] for r in planned):
+        chosen = [r for r in planned if r["input"] == label]
         returned = sum(r["returned"] for r in chosen)
         passed = sum(r["passed"] for r in chosen)
         assumed = sum(r["assumed"] for r in chosen)
@@ -449,6 +472,11 @@ def main(argv: list[str] | None = None) -> int:
         help="single views: camera elevations (degrees above the table)",
     )
     parser.add_argument(
+        "--fidelity-only",
+        action="store_true",
+        help="reconstruct and complete the inputs, no planning (the fidelity tables only)",
+    )
+    parser.add_argument(
         "--inputs",
         nargs="+",
         choices=INPUT_KINDS,
@@ -462,6 +490,7 @@ def main(argv: list[str] | None = None) -> int:
     if not YCB.exists():
         print(f"{YCB} not found: the YCB meshes live in ../shared", file=sys.stderr)
         return 2
+    commit = git_commit()
     print(HEADER)
     rows = run(args)
     text = summary(rows)
@@ -470,7 +499,8 @@ def main(argv: list[str] | None = None) -> int:
     atomic_write(
         args.out.with_suffix(".md"),
         "# Point-cloud benchmark (issue 16)\n\n"
-        f"`python benchmarks/pointclouds.py {' '.join(argv or sys.argv[1:])}`\n\n" + text + "\n",
+        f"`python benchmarks/pointclouds.py {' '.join(argv or sys.argv[1:])}`\n\n"
+        f"Run at commit {commit}.\n\n" + text + "\n",
     )
     return 0
 

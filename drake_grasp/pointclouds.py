@@ -1196,6 +1196,9 @@ class CompletionCentre:
 #: A sphere is taken for the observed surface when its fit's RMS residual is within this many
 #: noise floors (module docstring, step 6).
 SPHERE_RESIDUAL_FLOORS = 3.5
+#: On a table, a fitted sphere's bottom must be within this fraction of its radius of the
+#: table (it rests there).
+SPHERE_REST_FRACTION = 0.2
 #: A flat top face whose area is at least this fraction of the observed outline's (both seen
 #: from above) is a prism's top: its cross-section, so on every half-turn axis.
 PRISM_TOP_COVER = 0.8
@@ -1211,10 +1214,11 @@ def completion_centre(
 
     1. **a sphere** fitted to the reliable points (:func:`fit_sphere`) that explains them,
        its RMS residual within :data:`SPHERE_RESIDUAL_FLOORS` times the cloud's
-       :func:`noise_floor`: its centre. Why: one view sees a ball's cap, whose normals are
-       nearly parallel to the view direction, so their lines meet poorly along it (the
-       completion's back lands several mm too far or too near), while the points' positions
-       fix the sphere along it too.
+       :func:`noise_floor`, and on a table rests on it (its bottom within
+       :data:`SPHERE_REST_FRACTION` of its radius from the table): its centre. Why: one
+       view sees a ball's cap, whose normals are nearly parallel to the view direction, so
+       their lines meet poorly along it (the completion's back lands several mm too far or
+       too near), while the points' positions fix the sphere along it too.
     2. on a table (``floor``, z up), **a prism's flat top** (:func:`_top_face`): a flat face
        at the top, seen whole from any camera above it, covering at least
        :data:`PRISM_TOP_COVER` of the observed outline seen from above (a box, a brick, a
@@ -1231,7 +1235,11 @@ def completion_centre(
     floor_noise = noise_floor(points)
     centre, radius, rms = fit_sphere(points[keep])
     facts = {"sphere_radius": radius, "sphere_rms": rms, "noise_floor": floor_noise}
-    if rms <= SPHERE_RESIDUAL_FLOORS * floor_noise:
+    # On a table a ball rests on it: the sphere's bottom is at the table, or below it by a
+    # little for a ball flattened where it stands (an apple); a sphere reaching far below
+    # the table (fitted to a cup's or a can's cap) or floating above it is not the object.
+    rests = not floor or abs(centre[2] - radius) <= SPHERE_REST_FRACTION * radius
+    if rms <= SPHERE_RESIDUAL_FLOORS * floor_noise and rests:
         return CompletionCentre(centre, "sphere", top_cover=0.0, **facts)
     top = _top_face(points, normals, keep, floor_noise) if floor else None
     cover = 0.0
