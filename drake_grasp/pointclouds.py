@@ -31,11 +31,21 @@ named steps (:func:`load_point_cloud`):
    2-D) is added as a flat bottom, which is assumed geometry.
 6. **Partial views** (:func:`complete_partial_view`) **[ours]**: the unseen back is completed
    by a symmetry of the observed points, plus the footprint. The default, ``"symmetric"``:
-   the half turn about the vertical axis through the centre the reliable normals point at
-   (:func:`symmetry_centre`, the least-squares meeting point of their lines: a sphere's
-   centre, a cylinder's axis, standing or lying, a box's centre when two or three sides are
-   seen), or without a table the point reflection through it; exact for shapes with that
-   symmetry (cans, bottles, balls, boxes). Also ``"mirror"`` (the reflection about the
+   the half turn about the vertical axis through an estimated centre, or without a table
+   the point reflection through it; exact for shapes with that symmetry (cans, bottles,
+   balls, boxes). The centre (:func:`completion_centre`) is the first that applies of: the
+   centre of a sphere fitted to the reliable points when it explains them (RMS residual
+   within 3.5 noise floors) and rests on the table (a ball, an apple); the area centroid of
+   a flat top face that covers the outline seen from above (a prism's: a box, a brick); the
+   least-squares meeting point of the reliable normals' lines (:func:`symmetry_centre`: a
+   cylinder's axis, standing or lying, a box's centre when two or three sides are seen).
+   Why not the normals alone: on a ball's cap they are nearly parallel to the view, and a
+   box's sides are seen in part and obliquely, so their meeting point strays 2-3 mm along
+   the view, and the completion's back twice that (``benchmarks/pointclouds.py``, the axis
+   table). The two thresholds were set on the fits' residuals and top covers of the
+   benchmark's views (geometry, not pass rates; the README's point-cloud section): the
+   residual separates a ball or an apple from a box or a can, the cover a box's top from a
+   can's rimmed lid or a bottle's shoulder. Also ``"mirror"`` (the reflection about the
    vertical plane through the farthest observed point, perpendicular to the view) and
    ``"convex_hull"``. The symmetric completion was chosen by measurement
    (``benchmarks/pointclouds.py``, the completions table): it is nearest the true unseen
@@ -719,8 +729,12 @@ def load_point_cloud(
     symmetry_T = None
     method = params.reconstruction
     if view == "partial":
+        centre = None
+        if params.completion == "symmetric":
+            centre = completion_centre(points_T, normals_T, reliable, floor)
+            notes.append(f"symmetric completion about the {_CENTRE_NOTES[centre.method]}")
         shape_points, shape_normals, symmetry_T = complete_partial_view(
-            points_T, normals_T, viewpoint_T, floor, params.completion, reliable, pitch
+            points_T, normals_T, viewpoint_T, floor, params.completion, reliable, pitch, centre
         )
         if params.completion == "convex_hull":
             method = "convex_hull"
@@ -1091,6 +1105,7 @@ def complete_partial_view(
     method: str = "symmetric",
     reliable: np.ndarray | None = None,
     pitch: float | None = None,
+    centre: CompletionCentre | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """A partial view's completed shape as points and normals, and the completion's map X
     (4x4, an involution; None for "convex_hull") taking each observed point to its assumed
@@ -1104,7 +1119,8 @@ def complete_partial_view(
     * "convex_hull": the observed points alone (the hull closes the back).
 
     With a voxel ``pitch`` the copies the view contradicts or repeats are left out
-    (:func:`_not_contradicted`, within two voxels).
+    (:func:`_not_contradicted`, within two voxels). ``centre``: the symmetric completion's
+    centre when already found (else :func:`completion_centre`).
     """
     if method not in _COMPLETIONS:
         raise InvalidParameterError(f"completion must be one of {_COMPLETIONS}, got {method!r}")
@@ -1121,7 +1137,7 @@ def complete_partial_view(
         X[:3, :3] -= 2.0 * np.outer(direction, direction)
         X[:3, 3] = 2.0 * far * direction
     else:
-        centre = completion_centre(points, normals, reliable, floor).centre
+        centre = (centre or completion_centre(points, normals, reliable, floor)).centre
         turn = np.diag([-1.0, -1.0, 1.0]) if floor else -np.eye(3)
         X[:3, :3] = turn
         X[:3, 3] = centre - turn @ centre
@@ -1193,6 +1209,11 @@ class CompletionCentre:
     noise_floor: float
 
 
+_CENTRE_NOTES = {
+    "sphere": "centre of a sphere fitted to the view",
+    "top": "centroid of the flat top face (a prism's)",
+    "normals": "meeting point of the observed normals",
+}
 #: A sphere is taken for the observed surface when its fit's RMS residual is within this many
 #: noise floors (module docstring, step 6).
 SPHERE_RESIDUAL_FLOORS = 3.5

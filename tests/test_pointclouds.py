@@ -448,6 +448,7 @@ def test_rendered_ball_is_completed_about_its_centre(elevation):
     obj = dg.load_object(view.points, cloud=CloudParameters(viewpoint=tuple(view.eye)))
     found = completion_centre(obj.points, obj.normals, obj.reliable, floor=True)
     assert found.method == "sphere"
+    assert any("centre of a sphere" in note for note in obj.notes)
     assert abs(found.sphere_radius - RADIUS) < 0.0015
     axis = 0.5 * obj.symmetry[:2, 3]  # a half turn about (x, y): t = 2 (x, y)
     assert np.linalg.norm(axis - centre[:2]) < 0.0015
