@@ -74,7 +74,14 @@ named steps (:func:`load_point_cloud`):
    observed ones, every contact not on observed surface is flagged
    (:attr:`~drake_grasp.ranking.ContactGrasp.assumed`), and the report says why observed
    surface alone fell short (``PlanReport.observed_only_message``). ``contacts="observed"``
-   keeps the first pass only.
+   keeps the first pass only. **The inset**: the copy is moved ``assumed_inset`` (3 mm)
+   inwards along its normals, because the two ways the completion can be wrong do not cost
+   the same. A fingertip is commanded to its planned contact and a little past it (the
+   squeeze: the servo's spring pressed by a few mm); a true surface farther in than planned
+   takes that travel away (less squeeze, none once the gap exceeds it: the fingertip never
+   touches), one nearer adds to it (more squeeze, within the effort limits). So a contact on
+   assumed surface is planned inside the completion by about the completion's error (the
+   copy's error is twice the symmetry axis's; measured in the README's point-cloud section).
 
    **The unseen volume** (conservative): the space behind the observed surface, as seen from
    the camera, within ``unseen_margin`` (1 cm, about the 95th percentile of the completion's
@@ -159,6 +166,10 @@ class CloudParameters:
             (observed surface only).
         unseen_margin: a partial view's object may reach this far (m) beyond its completion
             in the unseen volume; the palm test keeps out of it (default 1 cm).
+        assumed_inset: a symmetric or mirror completion's copy of the observed surface is
+            moved this far (m) inwards along its normals (default 3 mm; module docstring,
+            step 6, "Contacts"): a fingertip planned on it is then planned inside the true
+            object when the completion errs by less.
     """
 
     view: str = "auto"
@@ -173,6 +184,7 @@ class CloudParameters:
     completion: str = "symmetric"
     contacts: str = "observed_first"
     unseen_margin: float = 0.01
+    assumed_inset: float = 0.003
 
     def __post_init__(self) -> None:
         if self.view not in _VIEWS:
@@ -207,6 +219,8 @@ class CloudParameters:
             )
         if not (math.isfinite(self.unseen_margin) and self.unseen_margin >= 0.0):
             raise InvalidParameterError("unseen_margin must be a finite length >= 0")
+        if not (math.isfinite(self.assumed_inset) and self.assumed_inset >= 0.0):
+            raise InvalidParameterError("assumed_inset must be a finite length >= 0")
 
 
 @dataclass(frozen=True)
@@ -231,6 +245,8 @@ class CloudObject(GraspObject):
         contact_surface: where this object lets contacts be placed: "observed" (observed
             surface with reliable normals) or "completed" (also the completion's copy of it:
             :meth:`with_completed_contacts`, the pipeline's second pass).
+        assumed_inset: how far (m) the completion's copy was moved inwards along its normals
+            (:class:`CloudParameters`).
     """
 
     points: np.ndarray | None = None
@@ -246,6 +262,7 @@ class CloudObject(GraspObject):
     symmetry: np.ndarray | None = None
     contacts: str = "observed"
     contact_surface: str = "observed"
+    assumed_inset: float = 0.0
 
     def support_scene(self, obstacles: tuple = ()) -> Any:
         """The :class:`~drake_grasp.scene.Scene` whose table is the detected plane: the world
@@ -303,10 +320,11 @@ class CloudObject(GraspObject):
         if self.symmetry is None or not len(good):
             return np.zeros(np.shape(points)[:-1], bool)
         R, t = self.symmetry[:3, :3], self.symmetry[:3, 3]
-        copies = self.points[good] @ R.T + t
+        copy_normals = self.normals[good] @ R.T
+        copies = self.points[good] @ R.T + t - self.assumed_inset * copy_normals
         return _near_oriented(
             _tree(self, "completed", copies),
-            self.normals[good] @ R.T,
+            copy_normals,
             points,
             normals,
             self._tolerance(tolerance),
@@ -734,7 +752,15 @@ def load_point_cloud(
             centre = completion_centre(points_T, normals_T, reliable, floor)
             notes.append(f"symmetric completion about the {_CENTRE_NOTES[centre.method]}")
         shape_points, shape_normals, symmetry_T = complete_partial_view(
-            points_T, normals_T, viewpoint_T, floor, params.completion, reliable, pitch, centre
+            points_T,
+            normals_T,
+            viewpoint_T,
+            floor,
+            params.completion,
+            reliable,
+            pitch,
+            centre,
+            params.assumed_inset,
         )
         if params.completion == "convex_hull":
             method = "convex_hull"
@@ -773,7 +799,12 @@ def load_point_cloud(
         viewpoint = R.T @ (viewpoint_T - t)
     if view == "partial":
         fields_of["occupancy"] = _with_unseen_volume(
-            obj.occupancy, points, viewpoint, params.unseen_margin
+            # The object may reach unseen_margin beyond the symmetry's copy, which is the
+            # inset farther out than the completed mesh.
+            obj.occupancy,
+            points,
+            viewpoint,
+            params.unseen_margin + (params.assumed_inset if symmetry_T is not None else 0.0),
         )
         fields_of["mass_method"] = f"{obj.mass_method} of the {params.completion}-completed view"
     symmetry = None
@@ -793,6 +824,7 @@ def load_point_cloud(
         completion=params.completion if view == "partial" else "",
         symmetry=symmetry,
         contacts=params.contacts,
+        assumed_inset=params.assumed_inset if symmetry is not None else 0.0,
     )
 
 
@@ -1106,6 +1138,7 @@ def complete_partial_view(
     reliable: np.ndarray | None = None,
     pitch: float | None = None,
     centre: CompletionCentre | None = None,
+    inset: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """A partial view's completed shape as points and normals, and the completion's map X
     (4x4, an involution; None for "convex_hull") taking each observed point to its assumed
@@ -1120,7 +1153,9 @@ def complete_partial_view(
 
     With a voxel ``pitch`` the copies the view contradicts or repeats are left out
     (:func:`_not_contradicted`, within two voxels). ``centre``: the symmetric completion's
-    centre when already found (else :func:`completion_centre`).
+    centre when already found (else :func:`completion_centre`). ``inset`` (m): the copies
+    kept are then moved that far inwards along their normals (``CloudParameters``'
+    ``assumed_inset``); the map X stays the symmetry itself.
     """
     if method not in _COMPLETIONS:
         raise InvalidParameterError(f"completion must be one of {_COMPLETIONS}, got {method!r}")
@@ -1146,6 +1181,9 @@ def complete_partial_view(
     if pitch is not None:
         keep = _not_contradicted(copies, points, viewpoint, 2.0 * pitch)
         copies, copy_normals = copies[keep], copy_normals[keep]
+    # The view checks the symmetry's copies (above) where it saw them; the inset is where
+    # contacts go, so it comes after.
+    copies = copies - inset * copy_normals
     return np.concatenate([points, copies]), np.concatenate([normals, copy_normals]), X
 
 

@@ -445,7 +445,8 @@ def test_rendered_ball_is_completed_about_its_centre(elevation):
     from drake_grasp.pointclouds import completion_centre
 
     centre, view = _rendered_view(sphere_mesh(RADIUS), elevation)
-    obj = dg.load_object(view.points, cloud=CloudParameters(viewpoint=tuple(view.eye)))
+    params = CloudParameters(viewpoint=tuple(view.eye), assumed_inset=0.0)
+    obj = dg.load_object(view.points, cloud=params)
     found = completion_centre(obj.points, obj.normals, obj.reliable, floor=True)
     assert found.method == "sphere"
     assert any("centre of a sphere" in note for note in obj.notes)
@@ -457,6 +458,32 @@ def test_rendered_ball_is_completed_about_its_centre(elevation):
     equator = np.abs(obj.mesh.vertices[:, 2] - centre[2]) < 0.004
     depth = np.ptp(obj.mesh.vertices[equator, :2] @ along)
     assert abs(depth - 2 * RADIUS) < 0.003, f"completed depth {1000 * depth:.1f} mm"
+
+
+def test_assumed_inset_moves_the_copy_in():
+    """The ball's completion with the default inset (3 mm): its back at the equator is 3 mm
+    nearer the camera than without (within 1 mm), the front (observed) stays, and a contact
+    on the completed copy is accepted on the inset copy, not 6 mm out (without the inset: 3
+    mm out, where the copy then is)."""
+    centre, view = _rendered_view(sphere_mesh(RADIUS), 35.0)
+    along = centre[:2] - view.eye[:2]
+    along /= np.linalg.norm(along)
+    spans, objects = {}, {}
+    for inset in (0.0, 0.003):
+        obj = dg.load_object(
+            view.points, cloud=CloudParameters(viewpoint=tuple(view.eye), assumed_inset=inset)
+        )
+        assert obj.assumed_inset == inset
+        v = obj.mesh.vertices[np.abs(obj.mesh.vertices[:, 2] - centre[2]) < 0.004]
+        depth = (v[:, :2] - centre[:2]) @ along
+        spans[inset], objects[inset] = (depth.min(), depth.max()), obj.with_completed_contacts()
+    assert abs(spans[0.003][0] - spans[0.0][0]) < 0.001  # the observed front
+    assert abs((spans[0.0][1] - spans[0.003][1]) - 0.003) < 0.001  # the back
+    back = np.append(centre[:2] + (RADIUS - 0.003) * along, centre[2])
+    normal = np.append(along, 0.0)
+    assert objects[0.003].on_completed_copy(back, normal, tolerance=0.0025)
+    assert not objects[0.003].on_completed_copy(back + 0.006 * normal, normal, tolerance=0.0025)
+    assert objects[0.0].on_completed_copy(back + 0.003 * normal, normal, tolerance=0.0025)
 
 
 def test_rendered_box_turns_about_its_top_face():
