@@ -89,10 +89,15 @@ def atomic_write(path: Path, text: str) -> None:
 
 
 def inputs_for(
-    path: Path, mass: float, elevations: list[float], kinds: tuple[str, ...] = INPUT_KINDS
+    path: Path,
+    mass: float,
+    elevations: list[float],
+    kinds: tuple[str, ...] = INPUT_KINDS,
+    inset_mm: float = 0.0,
 ) -> tuple[dg.GraspObject, dict[str, tuple]]:
     """The true object in the world and the inputs (object, scene, cloud facts) by label,
-    those of ``kinds`` ("mesh", "fused", "single") only."""
+    those of ``kinds`` ("mesh", "fused", "single") only; single views with
+    ``assumed_inset`` = ``inset_mm``."""
     true = dg.load_object(path, mass=mass)
     X_WO = resting_pose(true.mesh)
     world = dg.load_object(true.mesh.copy().apply_transform(X_WO), mass=mass, name=path.stem)
@@ -109,7 +114,11 @@ def inputs_for(
     if "mesh" in kinds:
         out["mesh"] = (world, Scene(X_WO=np.eye(4), table_height=0.0), {})
     for label, points, eye in clouds:
-        params = CloudParameters() if eye is None else CloudParameters(viewpoint=tuple(eye))
+        params = (
+            CloudParameters()
+            if eye is None
+            else CloudParameters(viewpoint=tuple(eye), assumed_inset=inset_mm / 1000)
+        )
         start = time.perf_counter()
         obj = dg.load_object(points, mass=mass, name=f"{path.stem}_{label}", cloud=params)
         facts = {
@@ -246,7 +255,9 @@ def run(args: argparse.Namespace) -> list[dict]:
     rows = []
     for prefix in args.objects:
         (path,) = [p for p in sorted(YCB.glob("*.obj")) if p.name.startswith(prefix)]
-        world, inputs = inputs_for(path, MASSES[path.stem], args.elevations, tuple(args.inputs))
+        world, inputs = inputs_for(
+            path, MASSES[path.stem], args.elevations, tuple(args.inputs), args.assumed_inset
+        )
         if args.fidelity_only:  # the reconstructions and completions, no planning
             rows += [
                 {"object": path.stem, "hand": "-", "input": label, **facts}
@@ -470,6 +481,12 @@ def main(argv: list[str] | None = None) -> int:
         type=float,
         default=[35.0, 55.0],
         help="single views: camera elevations (degrees above the table)",
+    )
+    parser.add_argument(
+        "--assumed-inset",
+        type=float,
+        default=0.0,
+        help="single views: CloudParameters.assumed_inset in mm (default 0)",
     )
     parser.add_argument(
         "--fidelity-only",

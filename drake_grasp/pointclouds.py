@@ -74,14 +74,14 @@ named steps (:func:`load_point_cloud`):
    observed ones, every contact not on observed surface is flagged
    (:attr:`~drake_grasp.ranking.ContactGrasp.assumed`), and the report says why observed
    surface alone fell short (``PlanReport.observed_only_message``). ``contacts="observed"``
-   keeps the first pass only. **The inset**: the copy is moved ``assumed_inset`` (3 mm)
-   inwards along its normals, because the two ways the completion can be wrong do not cost
-   the same. A fingertip is commanded to its planned contact and a little past it (the
-   squeeze: the servo's spring pressed by a few mm); a true surface farther in than planned
-   takes that travel away (less squeeze, none once the gap exceeds it: the fingertip never
-   touches), one nearer adds to it (more squeeze, within the effort limits). So a contact on
-   assumed surface is planned inside the completion by about the completion's error (the
-   copy's error is twice the symmetry axis's; measured in the README's point-cloud section).
+   keeps the first pass only. **The inset** (optional, ``assumed_inset``, 0 by default; measured
+   in the README): the copy can be moved inwards along its normals, because the two ways the
+   completion can be wrong do not cost the same. A fingertip is commanded to its planned contact
+   and a little past it (the squeeze: the servo's spring pressed by a few mm); a true surface
+   farther in than planned takes that travel away (less squeeze, none once the gap exceeds it:
+   the fingertip never touches), one nearer adds to it (more squeeze, within the effort limits).
+   With it, a contact on assumed surface is planned inside the completion by about the
+   completion's error (the copy's error is twice the symmetry axis's).
 
    **The unseen volume** (conservative): the space behind the observed surface, as seen from
    the camera, within ``unseen_margin`` (1 cm, about the 95th percentile of the completion's
@@ -167,7 +167,7 @@ class CloudParameters:
         unseen_margin: a partial view's object may reach this far (m) beyond its completion
             in the unseen volume; the palm test keeps out of it (default 1 cm).
         assumed_inset: a symmetric or mirror completion's copy of the observed surface is
-            moved this far (m) inwards along its normals (default 3 mm; module docstring,
+            moved this far (m) inwards along its normals (default 0; module docstring,
             step 6, "Contacts"): a fingertip planned on it is then planned inside the true
             object when the completion errs by less.
     """
@@ -184,7 +184,7 @@ class CloudParameters:
     completion: str = "symmetric"
     contacts: str = "observed_first"
     unseen_margin: float = 0.01
-    assumed_inset: float = 0.003
+    assumed_inset: float = 0.0
 
     def __post_init__(self) -> None:
         if self.view not in _VIEWS:

@@ -461,7 +461,7 @@ def test_rendered_ball_is_completed_about_its_centre(elevation):
 
 
 def test_assumed_inset_moves_the_copy_in():
-    """The ball's completion with the default inset (3 mm): its back at the equator is 3 mm
+    """The ball's completion with a 3 mm ``assumed_inset``: its back at the equator is 3 mm
     nearer the camera than without (within 1 mm), the front (observed) stays, and a contact
     on the completed copy is accepted on the inset copy, not 6 mm out (without the inset: 3
     mm out, where the copy then is)."""
