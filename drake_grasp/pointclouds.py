@@ -31,11 +31,21 @@ named steps (:func:`load_point_cloud`):
    2-D) is added as a flat bottom, which is assumed geometry.
 6. **Partial views** (:func:`complete_partial_view`) **[ours]**: the unseen back is completed
    by a symmetry of the observed points, plus the footprint. The default, ``"symmetric"``:
-   the half turn about the vertical axis through the centre the reliable normals point at
-   (:func:`symmetry_centre`, the least-squares meeting point of their lines: a sphere's
-   centre, a cylinder's axis, standing or lying, a box's centre when two or three sides are
-   seen), or without a table the point reflection through it; exact for shapes with that
-   symmetry (cans, bottles, balls, boxes). Also ``"mirror"`` (the reflection about the
+   the half turn about the vertical axis through an estimated centre, or without a table
+   the point reflection through it; exact for shapes with that symmetry (cans, bottles,
+   balls, boxes). The centre (:func:`completion_centre`) is the first that applies of: the
+   centre of a sphere fitted to the reliable points when it explains them (RMS residual
+   within 3.5 noise floors) and rests on the table (a ball, an apple); the area centroid of
+   a flat top face that covers the outline seen from above (a prism's: a box, a brick); the
+   least-squares meeting point of the reliable normals' lines (:func:`symmetry_centre`: a
+   cylinder's axis, standing or lying, a box's centre when two or three sides are seen).
+   Why not the normals alone: on a ball's cap they are nearly parallel to the view, and a
+   box's sides are seen in part and obliquely, so their meeting point strays 2-3 mm along
+   the view, and the completion's back twice that (``benchmarks/pointclouds.py``, the axis
+   table). The two thresholds were set on the fits' residuals and top covers of the
+   benchmark's views (geometry, not pass rates; the README's point-cloud section): the
+   residual separates a ball or an apple from a box or a can, the cover a box's top from a
+   can's rimmed lid or a bottle's shoulder. Also ``"mirror"`` (the reflection about the
    vertical plane through the farthest observed point, perpendicular to the view) and
    ``"convex_hull"``. The symmetric completion was chosen by measurement
    (``benchmarks/pointclouds.py``, the completions table): it is nearest the true unseen
@@ -64,7 +74,14 @@ named steps (:func:`load_point_cloud`):
    observed ones, every contact not on observed surface is flagged
    (:attr:`~drake_grasp.ranking.ContactGrasp.assumed`), and the report says why observed
    surface alone fell short (``PlanReport.observed_only_message``). ``contacts="observed"``
-   keeps the first pass only.
+   keeps the first pass only. **The inset** (optional, ``assumed_inset``, 0 by default; measured
+   in the README): the copy can be moved inwards along its normals, because the two ways the
+   completion can be wrong do not cost the same. A fingertip is commanded to its planned contact
+   and a little past it (the squeeze: the servo's spring pressed by a few mm); a true surface
+   farther in than planned takes that travel away (less squeeze, none once the gap exceeds it:
+   the fingertip never touches), one nearer adds to it (more squeeze, within the effort limits).
+   With it, a contact on assumed surface is planned inside the completion by about the
+   completion's error (the copy's error is twice the symmetry axis's).
 
    **The unseen volume** (conservative): the space behind the observed surface, as seen from
    the camera, within ``unseen_margin`` (1 cm, about the 95th percentile of the completion's
@@ -149,6 +166,10 @@ class CloudParameters:
             (observed surface only).
         unseen_margin: a partial view's object may reach this far (m) beyond its completion
             in the unseen volume; the palm test keeps out of it (default 1 cm).
+        assumed_inset: a symmetric or mirror completion's copy of the observed surface is
+            moved this far (m) inwards along its normals (default 0; module docstring,
+            step 6, "Contacts"): a fingertip planned on it is then planned inside the true
+            object when the completion errs by less.
     """
 
     view: str = "auto"
@@ -163,6 +184,7 @@ class CloudParameters:
     completion: str = "symmetric"
     contacts: str = "observed_first"
     unseen_margin: float = 0.01
+    assumed_inset: float = 0.0
 
     def __post_init__(self) -> None:
         if self.view not in _VIEWS:
@@ -197,6 +219,8 @@ class CloudParameters:
             )
         if not (math.isfinite(self.unseen_margin) and self.unseen_margin >= 0.0):
             raise InvalidParameterError("unseen_margin must be a finite length >= 0")
+        if not (math.isfinite(self.assumed_inset) and self.assumed_inset >= 0.0):
+            raise InvalidParameterError("assumed_inset must be a finite length >= 0")
 
 
 @dataclass(frozen=True)
@@ -221,6 +245,8 @@ class CloudObject(GraspObject):
         contact_surface: where this object lets contacts be placed: "observed" (observed
             surface with reliable normals) or "completed" (also the completion's copy of it:
             :meth:`with_completed_contacts`, the pipeline's second pass).
+        assumed_inset: how far (m) the completion's copy was moved inwards along its normals
+            (:class:`CloudParameters`).
     """
 
     points: np.ndarray | None = None
@@ -236,6 +262,7 @@ class CloudObject(GraspObject):
     symmetry: np.ndarray | None = None
     contacts: str = "observed"
     contact_surface: str = "observed"
+    assumed_inset: float = 0.0
 
     def support_scene(self, obstacles: tuple = ()) -> Any:
         """The :class:`~drake_grasp.scene.Scene` whose table is the detected plane: the world
@@ -293,10 +320,11 @@ class CloudObject(GraspObject):
         if self.symmetry is None or not len(good):
             return np.zeros(np.shape(points)[:-1], bool)
         R, t = self.symmetry[:3, :3], self.symmetry[:3, 3]
-        copies = self.points[good] @ R.T + t
+        copy_normals = self.normals[good] @ R.T
+        copies = self.points[good] @ R.T + t - self.assumed_inset * copy_normals
         return _near_oriented(
             _tree(self, "completed", copies),
-            self.normals[good] @ R.T,
+            copy_normals,
             points,
             normals,
             self._tolerance(tolerance),
@@ -719,8 +747,20 @@ def load_point_cloud(
     symmetry_T = None
     method = params.reconstruction
     if view == "partial":
+        centre = None
+        if params.completion == "symmetric":
+            centre = completion_centre(points_T, normals_T, reliable, floor)
+            notes.append(f"symmetric completion about the {_CENTRE_NOTES[centre.method]}")
         shape_points, shape_normals, symmetry_T = complete_partial_view(
-            points_T, normals_T, viewpoint_T, floor, params.completion, reliable, pitch
+            points_T,
+            normals_T,
+            viewpoint_T,
+            floor,
+            params.completion,
+            reliable,
+            pitch,
+            centre,
+            params.assumed_inset,
         )
         if params.completion == "convex_hull":
             method = "convex_hull"
@@ -759,7 +799,12 @@ def load_point_cloud(
         viewpoint = R.T @ (viewpoint_T - t)
     if view == "partial":
         fields_of["occupancy"] = _with_unseen_volume(
-            obj.occupancy, points, viewpoint, params.unseen_margin
+            # The object may reach unseen_margin beyond the symmetry's copy, which is the
+            # inset farther out than the completed mesh.
+            obj.occupancy,
+            points,
+            viewpoint,
+            params.unseen_margin + (params.assumed_inset if symmetry_T is not None else 0.0),
         )
         fields_of["mass_method"] = f"{obj.mass_method} of the {params.completion}-completed view"
     symmetry = None
@@ -779,6 +824,7 @@ def load_point_cloud(
         completion=params.completion if view == "partial" else "",
         symmetry=symmetry,
         contacts=params.contacts,
+        assumed_inset=params.assumed_inset if symmetry is not None else 0.0,
     )
 
 
@@ -1091,6 +1137,8 @@ def complete_partial_view(
     method: str = "symmetric",
     reliable: np.ndarray | None = None,
     pitch: float | None = None,
+    centre: CompletionCentre | None = None,
+    inset: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """A partial view's completed shape as points and normals, and the completion's map X
     (4x4, an involution; None for "convex_hull") taking each observed point to its assumed
@@ -1104,7 +1152,10 @@ def complete_partial_view(
     * "convex_hull": the observed points alone (the hull closes the back).
 
     With a voxel ``pitch`` the copies the view contradicts or repeats are left out
-    (:func:`_not_contradicted`, within two voxels).
+    (:func:`_not_contradicted`, within two voxels). ``centre``: the symmetric completion's
+    centre when already found (else :func:`completion_centre`). ``inset`` (m): the copies
+    kept are then moved that far inwards along their normals (``CloudParameters``'
+    ``assumed_inset``); the map X stays the symmetry itself.
     """
     if method not in _COMPLETIONS:
         raise InvalidParameterError(f"completion must be one of {_COMPLETIONS}, got {method!r}")
@@ -1121,7 +1172,7 @@ def complete_partial_view(
         X[:3, :3] -= 2.0 * np.outer(direction, direction)
         X[:3, 3] = 2.0 * far * direction
     else:
-        centre = symmetry_centre(points, normals, reliable)
+        centre = (centre or completion_centre(points, normals, reliable, floor)).centre
         turn = np.diag([-1.0, -1.0, 1.0]) if floor else -np.eye(3)
         X[:3, :3] = turn
         X[:3, 3] = centre - turn @ centre
@@ -1130,6 +1181,9 @@ def complete_partial_view(
     if pitch is not None:
         keep = _not_contradicted(copies, points, viewpoint, 2.0 * pitch)
         copies, copy_normals = copies[keep], copy_normals[keep]
+    # The view checks the symmetry's copies (above) where it saw them; the inset is where
+    # contacts go, so it comes after.
+    copies = copies - inset * copy_normals
     return np.concatenate([points, copies]), np.concatenate([normals, copy_normals]), X
 
 
@@ -1169,6 +1223,156 @@ def _depth_along_rays(queries: np.ndarray, points: np.ndarray, viewpoint: np.nda
     seen = np.isfinite(distance)
     out[seen] = depth[index[seen]]
     return out
+
+
+@dataclass(frozen=True)
+class CompletionCentre:
+    """The centre a symmetric completion turns about (:func:`completion_centre`).
+
+    Attributes:
+        centre: (3,) the centre (its vertical line is the half turn's axis on a table).
+        method: "sphere" (the centre of a sphere fitted to the observed points), "top" (the
+            area centroid of a flat top face that covers the object's outline: a prism's) or
+            "normals" (:func:`symmetry_centre`, the meeting point of the normals' lines).
+        sphere_radius, sphere_rms: the fitted sphere's radius and RMS residual (m).
+        top_cover: the flat top face's area over the observed outline's (0 without one).
+        noise_floor: the cloud's noise floor (m, :func:`noise_floor`).
+    """
+
+    centre: np.ndarray
+    method: str
+    sphere_radius: float
+    sphere_rms: float
+    top_cover: float
+    noise_floor: float
+
+
+_CENTRE_NOTES = {
+    "sphere": "centre of a sphere fitted to the view",
+    "top": "centroid of the flat top face (a prism's)",
+    "normals": "meeting point of the observed normals",
+}
+#: A sphere is taken for the observed surface when its fit's RMS residual is within this many
+#: noise floors (module docstring, step 6).
+SPHERE_RESIDUAL_FLOORS = 3.5
+#: On a table, a fitted sphere's bottom must be within this fraction of its radius of the
+#: table (it rests there).
+SPHERE_REST_FRACTION = 0.2
+#: A flat top face whose area is at least this fraction of the observed outline's (both seen
+#: from above) is a prism's top: its cross-section, so on every half-turn axis.
+PRISM_TOP_COVER = 0.8
+
+
+def completion_centre(
+    points: np.ndarray,
+    normals: np.ndarray,
+    reliable: np.ndarray | None = None,
+    floor: bool = False,
+) -> CompletionCentre:
+    """The symmetric completion's centre [ours], the first that applies of:
+
+    1. **a sphere** fitted to the reliable points (:func:`fit_sphere`) that explains them,
+       its RMS residual within :data:`SPHERE_RESIDUAL_FLOORS` times the cloud's
+       :func:`noise_floor`, and on a table rests on it (its bottom within
+       :data:`SPHERE_REST_FRACTION` of its radius from the table): its centre. Why: one
+       view sees a ball's cap, whose normals are nearly parallel to the view direction, so
+       their lines meet poorly along it (the completion's back lands several mm too far or
+       too near), while the points' positions fix the sphere along it too.
+    2. on a table (``floor``, z up), **a prism's flat top** (:func:`_top_face`): a flat face
+       at the top, seen whole from any camera above it, covering at least
+       :data:`PRISM_TOP_COVER` of the observed outline seen from above (a box, a brick, a
+       flat-topped can): a prism's top is its cross-section, so a half turn that maps the
+       prism onto itself maps the top onto itself and its axis passes through the top's area
+       centroid. Why: a box's sides are seen obliquely and in part (their lower edge lost
+       with the table, the grazing side dropped), which moves their normals' meeting point
+       by a few mm; the top's outline is seen to its edges.
+    3. else the normals' meeting point (:func:`symmetry_centre`; a can with a rim, a
+       bottle)."""
+    keep = np.ones(len(points), bool) if reliable is None else np.asarray(reliable, bool)
+    if keep.sum() < 10:
+        keep = np.ones(len(points), bool)
+    floor_noise = noise_floor(points)
+    centre, radius, rms = fit_sphere(points[keep])
+    facts = {"sphere_radius": radius, "sphere_rms": rms, "noise_floor": floor_noise}
+    # On a table a ball rests on it: the sphere's bottom is at the table, or below it by a
+    # little for a ball flattened where it stands (an apple); a sphere reaching far below
+    # the table (fitted to a cup's or a can's cap) or floating above it is not the object.
+    rests = not floor or abs(centre[2] - radius) <= SPHERE_REST_FRACTION * radius
+    if rms <= SPHERE_RESIDUAL_FLOORS * floor_noise and rests:
+        return CompletionCentre(centre, "sphere", top_cover=0.0, **facts)
+    top = _top_face(points, normals, keep, floor_noise) if floor else None
+    cover = 0.0
+    if top is not None:
+        top_centre, top_area = _area_centroid(points[top, :2])
+        cover = top_area / _area_centroid(points[:, :2])[1]
+        if cover >= PRISM_TOP_COVER:
+            middle = symmetry_centre(points, normals, reliable)
+            return CompletionCentre(
+                np.append(top_centre, middle[2]), "top", top_cover=cover, **facts
+            )
+    return CompletionCentre(
+        symmetry_centre(points, normals, reliable), "normals", top_cover=cover, **facts
+    )
+
+
+def _top_face(
+    points: np.ndarray, normals: np.ndarray, reliable: np.ndarray, noise: float
+) -> np.ndarray | None:
+    """(N,) the points of the flat face at the top (z up), or None without one (fewer than
+    20 reliable upward points): the level of the highest reliable points whose normal is
+    within 15 degrees of up (the 99th percentile of their height, less three noise floors
+    and 2 mm), then every point within that band of the level with a normal within 30
+    degrees of up (the face's rim points too, whose normals are rough, so that its outline
+    reaches its edges)."""
+    up = reliable & (normals[:, 2] > math.cos(math.radians(15)))
+    if up.sum() < 20:
+        return None
+    band = 3.0 * noise + 0.002
+    high = up & (points[:, 2] >= np.percentile(points[up, 2], 99) - band)
+    level = float(np.median(points[high, 2]))
+    top = (normals[:, 2] > math.cos(math.radians(30))) & (np.abs(points[:, 2] - level) < band)
+    return top if top.sum() >= 20 else None
+
+
+def _area_centroid(xy: np.ndarray) -> tuple[np.ndarray, float]:
+    """The area centroid (2,) and area of the convex hull of 2-D points (its area, not its
+    points': a perspective view samples the near side more densely)."""
+    hull = xy[ConvexHull(xy).vertices]
+    x, y = hull[:, 0], hull[:, 1]
+    x1, y1 = np.roll(x, -1), np.roll(y, -1)
+    cross = x * y1 - x1 * y
+    area = 0.5 * float(cross.sum())
+    centroid = np.array([((x + x1) * cross).sum(), ((y + y1) * cross).sum()]) / (6.0 * area)
+    return centroid, abs(area)
+
+
+def fit_sphere(points: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """The sphere nearest the points: centre (3,), radius and RMS distance (m). Algebraic
+    least squares (|p|^2 = 2 p . c + r^2 - |c|^2, linear in c), then the geometric distance
+    | |p - c| - r | minimised with a soft-L1 loss at 2 mm (a few outliers, a stem, do not pull
+    it)."""
+    from scipy.optimize import least_squares
+
+    A = np.column_stack([2.0 * points, np.ones(len(points))])
+    x, *_ = np.linalg.lstsq(A, (points**2).sum(axis=1), rcond=None)
+    start = np.append(x[:3], math.sqrt(max(x[3] + x[:3] @ x[:3], 1e-12)))
+
+    def residuals(q: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(points - q[:3], axis=1) - q[3]
+
+    q = least_squares(residuals, start, loss="soft_l1", f_scale=0.002).x
+    return q[:3], float(abs(q[3])), float(np.sqrt(np.mean(residuals(q) ** 2)))
+
+
+def noise_floor(points: np.ndarray, k: int = 20) -> float:
+    """The cloud's noise floor (m): the median RMS distance of a point's ``k`` nearest
+    neighbours from their PCA plane (the sensor's depth noise seen along the normal, where the
+    surface is smooth)."""
+    k = min(k, len(points))
+    _, index = cKDTree(points).query(points, k=k)
+    centred = points[index] - points[index].mean(axis=1, keepdims=True)
+    smallest = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", centred, centred) / k)[:, 0]
+    return float(math.sqrt(max(float(np.median(smallest)), 0.0)))
 
 
 def symmetry_centre(
@@ -1481,14 +1685,18 @@ def assumed_geometry(
 __all__ = [
     "CloudObject",
     "CloudParameters",
+    "CompletionCentre",
     "PointCloudError",
     "assumed_geometry",
     "complete_partial_view",
+    "completion_centre",
     "detect_support_plane",
     "estimate_normals",
+    "fit_sphere",
     "footprint_points",
     "is_point_cloud",
     "load_point_cloud",
+    "noise_floor",
     "read_point_cloud",
     "reconstruct_surface",
     "surface_distances",
