@@ -495,11 +495,18 @@ def _explain(
             f"finger angle phi_F = {hand.finger_angle_deg} degrees."
         )
     if report.feasible == 0 and report.scene_only:
+        one = report.scene_only == 1
+        which = (
+            f"the one candidate of the {report.candidates} that passes every other feasibility "
+            "test puts"
+            if one
+            else f"the {report.scene_only} of the {report.candidates} candidates that pass "
+            "every other feasibility test each put"
+        )
         return (
-            f"No {n}-finger grasp: the table or an obstacle is the reason: the "
-            f"{report.scene_only} of the {report.candidates} candidates that pass every other "
-            "feasibility test each put a fingertip (its radius plus the scene clearance) into "
-            "the table or an obstacle, or have the palm's way blocked by it (with the scene: "
+            f"No {n}-finger grasp: the table or an obstacle is the reason: {which} a fingertip "
+            "(its radius plus the scene clearance) into the table or an obstacle, or "
+            f"{'has' if one else 'have'} the palm's way blocked by it (with the scene: "
             f"{_rejections(report)}). An object lying flat offers only its top and sides: "
             "move the object or the obstacle, or plan without the table."
         )
