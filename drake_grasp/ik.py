@@ -809,7 +809,10 @@ def closing_postures(ik: HandIK, grasp: Any) -> ClosingPostures:
     fingertips' squared distance from those targets instead. No
     collision constraints: the pregrasp only backs off, and the squeeze is inside the object by
     design (what a position-controlled hand is commanded to so that it presses). Where the
-    solver fails, the grasp posture is returned (its offsets read 0)."""
+    solver fails, the grasp posture is returned (its offsets read 0). With
+    ``squeeze_posture`` "balanced" (the default) the squeeze is instead the posture of
+    :func:`_balanced_squeeze_posture` (the servos press with the grasp's balanced squeeze),
+    where the grasp has one and no contacting finger has a passive joint."""
     from pydrake.multibody.inverse_kinematics import InverseKinematics
 
     system, hand, p = ik.system, ik.hand, ik.params

@@ -242,10 +242,11 @@ class RefinedGrasp:
         approach: (K, 4, 4) root poses X_W_root (object frame) from the stand-off to the
             grasp pose, the fingers at the pre-grasp; empty when not computed.
         ik_pregrasp_joint_positions, squeeze_joint_positions: the postures the hand closes
-            through in the DexGraspBench protocol (:func:`drake_grasp.ik.closing_postures`:
-            each contacting fingertip backed off / pushed in along its contact normal by
-            ``IKParameters``' ``pregrasp_distance`` / ``squeeze_distance``, the root fixed, by
-            the least joint motion); None in plans made before they existed.
+            through in the DexGraspBench protocol (:func:`drake_grasp.ik.closing_postures`,
+            the root fixed: each contacting fingertip backed off along its contact normal by
+            ``IKParameters.pregrasp_distance`` with the least joint motion; the squeeze
+            pressing in balance, the deepest fingertip ``squeeze_distance`` in, per
+            ``IKParameters.squeeze_posture``); None in plans made before they existed.
         closing_offsets: (n, 2) the achieved fingertip offsets along the normals of those two
             postures (m; short of the asked distance where a joint limit stops a finger).
     """
