@@ -404,7 +404,8 @@ def _add_cloud_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("symmetric", "mirror", "convex_hull"),
         default="symmetric",
         help="how a single view's unseen back is completed (default symmetric: a half turn "
-        "about the vertical axis through the centre the normals point at)",
+        "about a vertical axis through pointclouds.completion_centre: a fitted ball's "
+        "centre, a flat top's centroid, or where the normals point)",
     )
     group.add_argument(
         "--cloud-contacts",

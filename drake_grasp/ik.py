@@ -41,7 +41,7 @@ import trimesh
 
 from .errors import InvalidParameterError
 from .hands import Finger
-from .hands.linkages import closure_points
+from .hands.linkages import closure_points, passive_linkage_joints
 from .objects import GraspObject
 from .plant import HandObjectPlant
 from .ranking import ContactGrasp
@@ -750,25 +750,13 @@ class KinematicIndices:
 
 def kinematic_indices(ik: HandIK, result: IKResult) -> KinematicIndices:
     """Contact Jacobians, manipulability and distance from joint limits of a solved posture."""
-    from pydrake.multibody.tree import JacobianWrtVariable
-
-    system, hand = ik.system, ik.hand
-    plant, context = system.plant, ik._plant_context
-    plant.SetPositions(context, result.q)
-    instance = system.hand_instance
-    velocity_index = np.array(
-        [plant.GetJointByName(name, instance).velocity_start() for name in hand.joint_names]
-    )
+    hand = ik.hand
+    ik.system.plant.SetPositions(ik._plant_context, result.q)
+    jacobians = _contact_jacobians(ik, result.fingers, result.contact_points)
     column = {name: k for k, name in enumerate(hand.joint_names)}
-    jacobians, volumes, limit_index = [], [], []
-    for name, point in zip(result.fingers, result.contact_points, strict=True):
+    volumes, limit_index = [], []
+    for name, J in zip(result.fingers, jacobians, strict=True):
         finger = hand.finger(name)
-        frame = plant.GetBodyByName(finger.tip_body, instance).body_frame()
-        p_B = plant.EvalBodyPoseInWorld(context, frame.body()).inverse().multiply(point)
-        J = plant.CalcJacobianTranslationalVelocity(
-            context, JacobianWrtVariable.kV, frame, p_B, plant.world_frame(), plant.world_frame()
-        )[:, velocity_index]
-        jacobians.append(J)
         chain = [column[j] for j in finger.joint_names if j in column]
         J_chain = J[:, chain]
         volumes.append(math.sqrt(max(0.0, float(np.linalg.det(J_chain @ J_chain.T)))))
@@ -777,9 +765,29 @@ def kinematic_indices(ik: HandIK, result: IKResult) -> KinematicIndices:
         half = np.maximum((upper - lower) / 2.0, 1e-9)
         limit_index.append(float(np.min(1.0 - np.abs(q - (lower + upper) / 2.0) / half)))
     manipulability = float(np.exp(np.mean(np.log(np.maximum(volumes, 1e-300)))))
-    return KinematicIndices(
-        np.array(jacobians), manipulability, float(np.clip(min(limit_index), 0.0, 1.0))
+    return KinematicIndices(jacobians, manipulability, float(np.clip(min(limit_index), 0.0, 1.0)))
+
+
+def _contact_jacobians(ik: HandIK, fingers: Any, points: np.ndarray) -> np.ndarray:
+    """(n, 3, nj) translational Jacobians (world frame, over ``hand.joint_names``) of the
+    world points ``points`` fixed to the fingers' tip bodies, at the posture in ``ik``'s plant
+    context."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    plant, context = ik.system.plant, ik._plant_context
+    instance = ik.system.hand_instance
+    velocity_index = np.array(
+        [plant.GetJointByName(name, instance).velocity_start() for name in ik.hand.joint_names]
     )
+    jacobians = []
+    for name, point in zip(fingers, np.asarray(points, float), strict=True):
+        frame = ik._tip_body[name].body_frame()
+        p_B = plant.EvalBodyPoseInWorld(context, frame.body()).inverse().multiply(point)
+        J = plant.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, frame, p_B, plant.world_frame(), plant.world_frame()
+        )
+        jacobians.append(J[:, velocity_index])
+    return np.array(jacobians)
 
 
 @dataclass(frozen=True)
@@ -915,39 +923,19 @@ def _balanced_squeeze_posture(
     ``squeeze_distance``; the result is clipped to the joint limits. None too when a contacting
     finger has a passive joint (a linkage's, a spring link's: no servo holds it, so J^T f is
     not what the actuators apply; the "normal" posture is used)."""
-    from pydrake.multibody.tree import JacobianWrtVariable
-
     forces = np.asarray(getattr(grasp, "squeeze_forces", np.zeros(0)), float)
     if forces.size == 0 or not np.any(forces) or ik.params.squeeze_distance == 0:
         return None
     system, hand = ik.system, ik.hand
-    plant, context = system.plant, ik._plant_context
-    instance = system.hand_instance
-    actuated = {
-        plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices(instance)
-    }
-    followers = {c.follower for c in hand.couplings}
-    for name in grasp.fingers:
-        for joint in hand.finger(name).joint_names:
-            if joint in hand.joint_names and joint not in actuated | followers:
-                return None
-    plant.SetPositions(context, q0)
-    velocity_index = np.array(
-        [plant.GetJointByName(name, instance).velocity_start() for name in hand.joint_names]
-    )
+    passive = set(passive_linkage_joints(system.plant, system.hand_instance, hand))
+    if any(j in passive for name in grasp.fingers for j in hand.finger(name).joint_names):
+        return None
+    system.plant.SetPositions(ik._plant_context, q0)
     positions = np.asarray(system.hand_position_indices)
     moving = free[positions]
     normals = np.asarray(grasp.contact_normals, float)
     normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
-    jacobians = []
-    for name, center in zip(grasp.fingers, np.asarray(grasp.sphere_centers, float), strict=True):
-        frame = ik._tip_body[name].body_frame()
-        p_B = plant.EvalBodyPoseInWorld(context, frame.body()).inverse().multiply(center)
-        J = plant.CalcJacobianTranslationalVelocity(
-            context, JacobianWrtVariable.kV, frame, p_B, plant.world_frame(), plant.world_frame()
-        )[:, velocity_index]
-        jacobians.append(np.where(moving, J, 0.0))
-    jacobians = np.array(jacobians)
+    jacobians = np.where(moving, _contact_jacobians(ik, grasp.fingers, grasp.sphere_centers), 0.0)
     B, _ = hand.coupling_matrix()
     direction = B @ (B.T @ np.einsum("nij,ni->j", jacobians, forces))
     direction = np.where(moving, direction, 0.0)
