@@ -478,3 +478,78 @@ def test_export_command_lives_in_the_cli_layer():
         assert export.add_export_command is cli_export.add_export_command
     assert any(issubclass(w.category, DeprecationWarning) for w in caught)
     assert cli_export.FORMAT == export.FORMAT
+
+
+def _one_servo_spec(damping: float) -> object:
+    """A 16 g rod on a hinge (the LEAP fingertip's inertia about its joint, ~2.5e-6 kg m^2)
+    under a kp = 5 position servo at the benchmark's 4 ms step, gravity off."""
+    spec = mujoco.MjSpec()
+    spec.option.timestep = 0.004
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.disableflags = int(mujoco.mjtDisableBit.mjDSBL_GRAVITY)
+    body = spec.worldbody.add_body(name="tip")
+    body.add_joint(name="j", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], damping=damping)
+    body.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.005, 0, 0], pos=[0.0125, 0, 0], mass=0.016
+    )
+    actuator = spec.add_actuator(name="servo", target="j", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    actuator.set_to_position(kp=5.0)
+    return spec
+
+
+def _swing(model) -> float:
+    """The largest |angle| (rad) over 1 s after a 0.1 rad offset with the set point at 0."""
+    data = mujoco.MjData(model)
+    data.qpos[0] = 0.1
+    worst = 0.0
+    for _ in range(250):
+        mujoco.mj_step(model, data)
+        worst = max(worst, abs(float(data.qpos[0])))
+        if not math.isfinite(worst):
+            return math.inf
+    return worst
+
+
+def test_servo_the_time_step_cannot_integrate_gets_armature():
+    """Known answer (Jury condition of the semi-implicit step): kp h^2 = 8e-5 >= 4 I = 1e-5, so
+    the undamped servo's swing grows; the stabilized joint gets the armature that halves the
+    ratio, (2 kp h^2 - 2 h b) / 4 - I, and a 0.1 rad offset then never grows. A joint the model
+    damps enough (2 h b > kp h^2) is left as it is."""
+    from drake_grasp.mujoco.model import _stabilize_servos
+
+    spec = _one_servo_spec(damping=0.0)
+    model = spec.compile()
+    inertia = 1.0 / model.dof_invweight0[0]
+    assert 4 * inertia <= 5.0 * 0.004**2  # the premise: unstable as given
+    assert _swing(model) > 1.0  # it blows up
+    notes: list[str] = []
+    assert _stabilize_servos(mujoco, spec, model, notes) == [f"j ({2 * 8e-5 / 4 - inertia:.1e})"]
+    stable = spec.compile()
+    np.testing.assert_allclose(stable.dof_armature[0], 2 * 8e-5 / 4 - inertia, rtol=1e-9)
+    assert _swing(stable) <= 0.1 + 1e-9
+    assert "armature" in notes[0]
+
+    damped = _one_servo_spec(damping=0.02)  # 2 h b = 1.6e-4 > kp h^2
+    model = damped.compile()
+    assert _stabilize_servos(mujoco, damped, model, []) == []
+    assert _swing(model) <= 0.1 + 1e-9
+
+
+def test_leap_hand_holds_still_under_the_benchmark_servos(sphere):
+    """The LEAP URDF has no damping or armature: at 4 ms and kp = 5 its fingertips would swing
+    apart within 40 ms. Its scene says what it gave, and the hand held at its rest posture by
+    its servos stays there (within 1 mrad over 0.4 s)."""
+    from drake_grasp.mujoco.protocol import _Run
+
+    hand = dg.load_hand(require(SHARED / "hands" / DEV_HANDS["leap"]))
+    scene = scene_for(hand, sphere, MujocoParameters())
+    assert any("armature" in note for note in scene.notes)
+    grasp = dataclasses.make_dataclass("G", ["fingers", "X_W_root"])(
+        tuple(f.name for f in hand.fingers), np.eye(4) @ np.diag([1, 1, 1, 1.0])
+    )
+    grasp.X_W_root[:3, 3] = [0.0, 0.0, 0.5]  # far from the ball
+    run = _Run(mujoco, scene, hand, grasp)
+    rest = np.asarray(hand.relaxed_posture, float)
+    run.reset(rest)
+    run.step(run.data, 100)
+    assert np.abs(run.data.qpos[scene.hand_qpos] - rest).max() < 1e-3

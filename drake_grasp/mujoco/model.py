@@ -22,7 +22,10 @@ every ``<position>``) get ``kp = MujocoParameters.hand_kp`` (the benchmark sets 
 hands; on a slide joint ``kp / slide_lever**2`` N/m, ours: the benchmark has no gripper);
 other position-like actuators (the Robotiq's ``<general>`` with ctrl in 0..255) keep the
 model's gains, and their set point is scaled from the joint target by their own gain ratio.
-Actuators that are not position servos (``<motor>``) are refused.
+Actuators that are not position servos (``<motor>``) are refused. A servoed joint the 4 ms step
+cannot integrate stably (kp h^2 >= 4 I + 2 h b: a light link with neither damping nor armature,
+as in the LEAP URDF) gets the armature that halves that ratio, and the scene's notes say so
+(:func:`_stabilize_servos`); every other joint keeps the model's dynamics.
 
 **Scene** (DexGraspBench's ``MjHO``): the hand's worldbody attached under a body with a free
 joint, welded by an equality to a mocap body (the arm: solimp 0.9 0.95 0.001 0.5 2); hand geoms
@@ -460,6 +463,46 @@ def _set_servo_gains(
         )
 
 
+def _stabilize_servos(mujoco: Any, spec: Any, model: Any, notes: list[str]) -> list[str]:
+    """Give armature to the servoed hand joints the time step cannot integrate stably; return
+    their names. **[ours]**
+
+    A position servo of gain kp on a joint of effective inertia I (``1 / dof_invweight0``) and
+    damping b, integrated by implicitfast (the servo's spring explicit, the joint damping
+    implicit) with step h, is stable only if kp h^2 < 4 I + 2 h b (the Jury condition of the
+    semi-implicit Euler step). A model that gives a light link (the LEAP's 16 g fingertip, 2.5e-6
+    kg m^2 about its joint) neither damping nor armature breaks it at the benchmark's 4 ms and
+    kp = 5: the fingers oscillate with a growing amplitude and throw the object within 40 ms,
+    before any contact force, which no physical hand does. Such joints get the armature A that
+    halves the ratio (kp h^2 = (4 (I + A) + 2 h b) / 2): a stand-in for the reflected rotor
+    inertia of a geared servo, which the model does not give (a Dynamixel's is ~1e-2 kg m^2, far
+    more than A). Joints within the limit keep the model's dynamics untouched."""
+    h = float(model.opt.timestep)
+    changed = []
+    for a in range(model.nu):
+        if model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
+            continue
+        joint = int(model.actuator_trnid[a, 0])
+        dof = int(model.jnt_dofadr[joint])
+        kp = float(model.actuator_gainprm[a, 0])
+        inertia = 1.0 / max(float(model.dof_invweight0[dof]), 1e-300)
+        damping = float(model.dof_damping[dof])
+        if kp <= 0 or kp * h * h < 4.0 * inertia + 2.0 * h * damping:
+            continue
+        armature = (2.0 * kp * h * h - 2.0 * h * damping) / 4.0 - inertia
+        name = model.joint(joint).name
+        element = spec.joint(name)
+        element.armature = float(element.armature) + armature
+        changed.append(f"{name.removeprefix(HAND_PREFIX)} ({armature:.1e})")
+    if changed:
+        notes.append(
+            f"joints the {h * 1000:g} ms step cannot integrate stably under their servo "
+            f"(kp h^2 >= 4 I + 2 h b: no damping or armature on a light link) got armature "
+            f"(kg m^2): {', '.join(changed)}"
+        )
+    return changed
+
+
 def build_scene(
     hand: HandDescription,
     pieces: tuple[np.ndarray, ...],
@@ -533,6 +576,8 @@ def build_scene(
     for geom in body.geoms:
         geom.density = density
     model = scene.compile()
+    if _stabilize_servos(mujoco, scene, model, notes):
+        model = scene.compile()
 
     def address(name: str, kind: str) -> int:
         try:
