@@ -40,7 +40,7 @@ import numpy as np
 import trimesh
 
 from .errors import InvalidParameterError
-from .hands import Finger
+from .hands import Finger, PadFace
 from .hands.linkages import closure_points, passive_linkage_joints
 from .objects import GraspObject
 from .plant import HandObjectPlant
@@ -482,11 +482,12 @@ class HandIK:
         # touch by design, and their other geometry (the distal phalanx) only has to stay out
         # of the object (distance >= -tolerance, pair by pair), not 2 mm away from it.
         tips = [g for f in fingers for g in self.system.fingertip_geometries[f.name]]
+        # A flat pad's own geometry is what touches: all of it stays out of the object.
         distal = [
             g
             for f in fingers
             for g in self.system.fingertip_geometries[f.name]
-            if g not in self._contact_geometries[f.name]
+            if f.pad_face is not None or g not in self._contact_geometries[f.name]
         ]
         if collisions:
             self.system.scene_graph.collision_filter_manager(self._sg_context).Apply(
@@ -497,6 +498,9 @@ class HandIK:
             tolerance = np.full(3, p.position_tolerance)
             for finger, target, normal in zip(fingers, targets, normals, strict=True):
                 frame = self._tip_body[finger.name].body_frame()
+                if finger.pad_face is not None:
+                    self._add_flat_pad(ik, finger, target - finger.radius * normal, normal)
+                    continue
                 ik.AddPositionConstraint(
                     frame,
                     finger.sphere_center,
@@ -539,6 +543,44 @@ class HandIK:
                         GeometrySet(tips), GeometrySet(pieces)
                     )
                 )
+
+    def flat_pad_tilt_deg(self, finger: Finger) -> float:
+        """The largest angle (degrees) between a flat pad's normal and the inward surface
+        normal: ``pad_angle_deg``, or less where the pad's farthest edge would otherwise rise
+        more than ``contact_tolerance`` off a flat surface (:meth:`PadFace.max_tilt_deg`)."""
+        face = finger.pad_face
+        if face is None:
+            return self.params.pad_angle_deg
+        return min(self.params.pad_angle_deg, face.max_tilt_deg(self.params.contact_tolerance))
+
+    def _add_flat_pad(self, ik: Any, finger: Finger, point: np.ndarray, normal: np.ndarray) -> None:
+        """A flat pad laid on the surface point ``point`` (outward ``normal``): the point on the
+        pad's face rectangle (within ``position_tolerance`` of its plane), the pad's normal
+        within :meth:`flat_pad_tilt_deg` of -normal. Where on the pad the object touches is
+        free: a flat face touches where the surface is, not at a point fixed on the finger."""
+        from pydrake.math import RigidTransform, RotationMatrix
+
+        face = finger.pad_face
+        frame = self._tip_body[finger.name].body_frame()
+        R_T_pad = _pad_rotation(face)
+        half = np.asarray(face.half_extents, float)
+        tol = self.params.position_tolerance
+        ik.AddPositionConstraint(
+            self.system.plant.world_frame(),
+            point,
+            frame,
+            RigidTransform(RotationMatrix(R_T_pad), np.asarray(face.center, float)),
+            np.array([-half[0], -half[1], -tol]),
+            np.array([half[0], half[1], tol]),
+        )
+        ik.AddAngleBetweenVectorsConstraint(
+            self.system.plant.world_frame(),
+            -normal,
+            frame,
+            np.asarray(face.normal, float),
+            0.0,
+            math.radians(self.flat_pad_tilt_deg(finger)),
+        )
 
     def _run(self, program: Any, variables: Any) -> tuple[np.ndarray | None, str, str]:
         from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
@@ -592,7 +634,9 @@ class HandIK:
         pieces = set(system.piece_geometries)
         # Contact spheres are measured against the true surface below; the rest of the tip
         # bodies counts for penetration but not for the clearance of non-contact links.
-        tip_geometries = {g for f in fingers for g in self._contact_geometries[f.name]}
+        tip_geometries = {
+            g for f in fingers if f.pad_face is None for g in self._contact_geometries[f.name]
+        }
         tip_bodies = {g for f in fingers for g in system.fingertip_geometries[f.name]}
         penetration, clearance = 0.0, math.inf
         for pair in query.ComputeSignedDistancePairwiseClosestPoints(p.influence_distance + 0.04):
@@ -609,16 +653,29 @@ class HandIK:
         for finger, index in zip(fingers, contacts, strict=True):
             X_W_tip = plant.EvalBodyPoseInWorld(self._plant_context, self._tip_body[finger.name])
             center = X_W_tip.multiply(finger.sphere_center)
-            distance, point, normal = self._surface_distance(query, center)
             centers.append(center)
+            if finger.pad_face is not None:
+                # Where the object meets the flat pad: the candidate's point, on the pad's
+                # face; measured from there to the true surface (and the pieces).
+                probe = X_W_tip.multiply(
+                    _on_pad_face(finger.pad_face, X_W_tip.inverse().multiply(grasp.points[index]))
+                )
+                distance, point, normal = self._surface_distance(query, probe)
+                distance = min(distance, self._piece_distance(probe)[0])
+                residuals.append(abs(distance))
+                penetration = max(penetration, -distance)
+                pad_normal = finger.pad_face.normal
+            else:
+                distance, point, normal = self._surface_distance(query, center)
+                # The simulation collides with the convex pieces: the sphere touches whichever
+                # of them and the true surface is nearer.
+                distance = min(distance, self._piece_distance(center)[0])
+                residuals.append(abs(distance - finger.radius))
+                penetration = max(penetration, finger.radius - distance)
+                pad_normal = finger.pad_normal
             points.append(point)
             normals.append(normal)
-            # The simulation collides with the convex pieces: the sphere touches whichever of
-            # them and the true surface is nearer.
-            distance = min(distance, self._piece_distance(center)[0])
-            residuals.append(abs(distance - finger.radius))
-            penetration = max(penetration, finger.radius - distance)
-            pad_W = X_W_tip.rotation().multiply(finger.pad_normal)
+            pad_W = X_W_tip.rotation().multiply(pad_normal)
             angles.append(math.degrees(math.acos(np.clip(pad_W @ -grasp.normals[index], -1, 1))))
         residuals_array = np.array(residuals)
         penetration = max(0.0, penetration)
@@ -699,6 +756,24 @@ class HandIK:
             time.perf_counter() - start,
             tuple(log),
         )
+
+
+def _pad_rotation(face: PadFace) -> np.ndarray:
+    """The rotation from a pad face's frame (x, y along its axes, z its outward normal) to the
+    tip body frame, right-handed."""
+    R = np.column_stack([face.axes[0], face.axes[1], face.normal]).astype(float)
+    if np.linalg.det(R) < 0:
+        R[:, 1] = -R[:, 1]
+    return R
+
+
+def _on_pad_face(face: PadFace, p_T: np.ndarray) -> np.ndarray:
+    """The point of the pad's face rectangle nearest the tip-frame point ``p_T``."""
+    R = _pad_rotation(face)
+    local = R.T @ (np.asarray(p_T, float) - face.center)
+    half = np.asarray(face.half_extents, float)
+    local = np.array([*np.clip(local[:2], -half, half), 0.0])
+    return face.center + R @ local
 
 
 def _replace_result(result: IKResult, **changes: Any) -> IKResult:

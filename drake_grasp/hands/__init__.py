@@ -39,7 +39,7 @@ from the model.
 """
 
 from .cache import cache_dir
-from .description import Finger, FingerWorkspace, HandDescription
+from .description import Finger, FingerWorkspace, HandDescription, PadFace
 from .hand_parameters import derive_parameters
 from .loader import ALGORITHM_VERSION, DEFAULT_FILTER_MARGIN, DEFAULT_SAMPLES, load_hand
 from .model_facts import JointCoupling, JointSpring, LoopClosure, ModelFacts
@@ -58,6 +58,7 @@ __all__ = [
     "JointSpring",
     "LoopClosure",
     "ModelFacts",
+    "PadFace",
     "PreparedModel",
     "add_hand_to_plant",
     "apply_collision_filters",

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import HandModelError
-from .description import FingerWorkspace
+from .description import FingerWorkspace, PadFace
 from .hand_parameters import FACING_ANGLE_DEG, facing_pairs, pairwise_distance, subsample
 from .parsing import (
     KinematicTree,
@@ -213,6 +213,137 @@ def fingertip_sphere(
         )
         center = o + lateral + (reach[best] - radius) * u
     return np.asarray(center, float), float(radius), o, axis_T, kind
+
+
+def tip_points(parsed: ParsedHand, tip: str) -> np.ndarray:
+    """Points of every collision geometry of body ``tip`` (its frame), for its hull."""
+    plant, inspector = parsed.plant, parsed.scene_graph.model_inspector()
+    body = plant.GetBodyByName(tip, parsed.instance)
+    points = [
+        shape_points(inspector.GetShape(g), inspector.GetPoseInFrame(g))[1]
+        for g in plant.GetCollisionGeometriesForBody(body)
+    ]
+    return np.vstack([p for p in points if len(p)] or [np.zeros((0, 3))])
+
+
+#: Hull faces within this angle of each other (and 0.2 mm of one plane) form one flat face.
+PAD_FACE_ANGLE_DEG = 2.0
+#: The flat face is looked for within this angle of the pad normal the joints give.
+PAD_FACE_SEARCH_DEG = 30.0
+#: A flat face matters when some point of it lies this far outside the fingertip sphere
+#: (the inverse kinematics' default contact tolerance, ``IKParameters.contact_tolerance``):
+#: tilted, the face touches there first; a face inside this margin is the sphere's own patch.
+PAD_FACE_PROTRUSION = 1e-3
+
+
+def flat_pad(
+    points: np.ndarray, normal: np.ndarray, center: np.ndarray, radius: float
+) -> PadFace | None:
+    """The flat face of a fingertip whose collision geometry has ``points`` (tip frame), on
+    the side of the pad ``normal``: of the hull's planar faces (coplanar facets, within
+    :data:`PAD_FACE_ANGLE_DEG`) facing within :data:`PAD_FACE_SEARCH_DEG` of ``normal``, the
+    one nearest the sphere's contact point ``center + radius normal`` (closer than
+    ``radius``); in its convex polygon the largest rectangle along the polygon's principal axes
+    about their bounding box's centre. None when the tip has no such face, or when every point
+    of the face is within :data:`PAD_FACE_PROTRUSION` of the fingertip sphere (``center``,
+    ``radius``): tilted by any angle, the face then reaches at most sqrt(a^2 + r^2) - r past
+    the sphere, a its farthest point from the sphere's contact point, and the sphere is a fair
+    model of where it touches **[ours]**."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    normal = np.asarray(normal, float) / np.linalg.norm(normal)
+    if len(points) < 4:
+        return None
+    try:
+        hull = ConvexHull(points)
+    except (QhullError, ValueError):
+        return None
+    triangles = points[hull.simplices]
+    areas = 0.5 * np.linalg.norm(
+        np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]), axis=1
+    )
+    normals, offsets = hull.equations[:, :3], hull.equations[:, 3]
+    facing = np.nonzero(normals @ normal >= math.cos(math.radians(PAD_FACE_SEARCH_DEG)))[0]
+    cos_same = math.cos(math.radians(PAD_FACE_ANGLE_DEG))
+    # The pad's face is the planar face nearest the sphere's contact point (within one radius):
+    # a flat part elsewhere on the phalanx is not where the tip touches.
+    touch = np.asarray(center, float) + radius * normal
+    best, best_key = None, (math.inf, 0.0)
+    seen: set[int] = set()
+    for seed in facing[np.argsort(-areas[facing])]:
+        if int(seed) in seen:
+            continue
+        group = facing[
+            (normals[facing] @ normals[seed] >= cos_same)
+            & (np.abs(offsets[facing] - offsets[seed]) <= 2e-4)
+        ]
+        seen.update(int(g) for g in group)
+        face = _face_polygon(points, hull.simplices[group], normals[group].mean(axis=0))
+        if face is None:
+            continue
+        face_normal, basis, polygon, _ = face
+        offset = float(touch @ face_normal - (points @ face_normal).max())
+        outside = max(
+            0.0, float(np.max(polygon.equations[:, :2] @ (basis @ touch) + polygon.equations[:, 2]))
+        )
+        distance = math.hypot(offset, outside)
+        key = (round(distance, 4), -float(areas[group].sum()))
+        if distance < radius and key < best_key:
+            best, best_key = (face, group), key
+    if best is None:
+        return None
+    (normal, basis, polygon, planar), group = best
+    extent = float((points @ normal).max())
+    vertices = points[np.unique(hull.simplices[group])]
+    corners = planar[polygon.vertices]
+    centroid = corners.mean(axis=0)
+    _, _, vt = np.linalg.svd(corners - centroid)
+    axes2 = vt  # rows: the polygon's principal directions in (e1, e2)
+    local = (corners - centroid) @ axes2.T
+    half = 0.5 * (local.max(axis=0) - local.min(axis=0))
+    offset = 0.5 * (local.max(axis=0) + local.min(axis=0))
+    centroid = centroid + offset @ axes2
+    # Shrink the bounding rectangle about its centre until its corners are inside the polygon
+    # (its half-planes A x + b <= 0 in the plane's coordinates).
+    signs = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]], float)
+    for scale in np.linspace(1.0, 0.05, 96):
+        rectangle = centroid + (signs * half * scale) @ axes2
+        if np.all(rectangle @ polygon.equations[:, :2].T + polygon.equations[:, 2] <= 1e-9):
+            half = half * scale
+            break
+    else:
+        return None
+    protrusion = np.linalg.norm(vertices - np.asarray(center, float), axis=1).max() - radius
+    if protrusion <= PAD_FACE_PROTRUSION:
+        return None
+    axes = axes2 @ basis
+    center = centroid @ basis + extent * normal
+    return PadFace(
+        center=center,
+        normal=normal,
+        axes=axes / np.linalg.norm(axes, axis=1)[:, None],
+        half_extents=half,
+    )
+
+
+def _face_polygon(
+    points: np.ndarray, simplices: np.ndarray, normal: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, Any, np.ndarray] | None:
+    """A planar hull face's unit normal, in-plane basis (2, 3), 2-D convex hull (scipy) and
+    its vertices' plane coordinates; None when degenerate."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    normal = normal / np.linalg.norm(normal)
+    e1 = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    basis = np.vstack([e1, np.cross(normal, e1)])
+    planar = points[np.unique(simplices)] @ basis.T
+    if len(planar) < 3:
+        return None
+    try:
+        return normal, basis, ConvexHull(planar), planar
+    except (QhullError, ValueError):
+        return None
 
 
 def joint_axis(joint: Any) -> np.ndarray | None:

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..parameters import HandParameters
-from .description import Finger, FingerWorkspace, HandDescription
+from .description import Finger, FingerWorkspace, HandDescription, PadFace
 from .model_facts import JointCoupling, JointSpring, LoopClosure, ModelFacts
 
 logger = logging.getLogger(__name__)
@@ -41,6 +41,7 @@ _CLASSES: dict[str, type] = {
         HandDescription,
         Finger,
         FingerWorkspace,
+        PadFace,
         HandParameters,
         ModelFacts,
         JointCoupling,

@@ -17,6 +17,36 @@ from .model_facts import ModelFacts
 
 
 @dataclass(frozen=True)
+class PadFace:
+    """The flat face of a fingertip pad (a box or flat mesh tip), in the tip body frame.
+
+    Against a flat face the fingertip sphere is not where the tip touches: tilted by an angle
+    a, the face's edge reaches ``half_extent * sin(a)`` beyond its centre, millimetres past the
+    sphere at a few degrees, so the inverse kinematics puts such a pad flat on the surface
+    instead (:mod:`drake_grasp.ik`). The face is the rectangle ``center + s axes[0] + t
+    axes[1]``, ``|s| <= half_extents[0]``, ``|t| <= half_extents[1]``, inscribed in the flat
+    part of the tip's collision hull.
+
+    Attributes:
+        center: a point of the face (3,), m.
+        normal: the face's outward unit normal (3,).
+        axes: (2, 3) unit axes in the face, orthogonal to each other and to ``normal``.
+        half_extents: (2,) half sides of the rectangle along ``axes``, m.
+    """
+
+    center: np.ndarray
+    normal: np.ndarray
+    axes: np.ndarray
+    half_extents: np.ndarray
+
+    def max_tilt_deg(self, tolerance: float) -> float:
+        """The largest tilt (degrees) at which the face's farthest edge stays within
+        ``tolerance`` of the plane it should lie flat on: asin(tolerance / half diagonal)."""
+        reach = float(np.linalg.norm(self.half_extents))
+        return float(np.degrees(np.arcsin(min(1.0, tolerance / max(reach, 1e-12)))))
+
+
+@dataclass(frozen=True)
 class Finger:
     """One finger chain of a hand (the thumb included).
 
@@ -34,6 +64,8 @@ class Finger:
         base_position: the chain's first movable joint in the palm body frame, rest posture.
         tip_geometry: the kind of collision shape the sphere came from ("sphere", "capsule",
             "box", "cylinder", "mesh", ..., or "override").
+        pad_face: the flat face of the pad when the tip has one (:class:`PadFace`), else None
+            (a sphere, capsule or rounded tip: the sphere is where it touches).
     """
 
     name: str
@@ -47,6 +79,7 @@ class Finger:
     is_thumb: bool
     base_position: np.ndarray
     tip_geometry: str
+    pad_face: PadFace | None = None
 
 
 @dataclass(frozen=True)
@@ -227,8 +260,14 @@ class HandDescription:
             lines.append(
                 f"  {f.name:7s} tip {f.tip_body!r}: r = {f.radius * 1000:.1f} mm at "
                 f"{np.round(f.sphere_center, 4).tolist()}, pad "
-                f"{np.round(f.pad_normal, 3).tolist()} ({f.tip_geometry}), "
-                f"{len(f.joint_names)} joints{extra}"
+                f"{np.round(f.pad_normal, 3).tolist()} ({f.tip_geometry}"
+                + (
+                    f", flat pad {2000 * f.pad_face.half_extents[0]:.0f} x "
+                    f"{2000 * f.pad_face.half_extents[1]:.0f} mm"
+                    if f.pad_face is not None
+                    else ""
+                )
+                + f"), {len(f.joint_names)} joints{extra}"
             )
         lines.append(
             f"  parameters: r_f {p.fingertip_radius * 1000:.1f} mm, max aperture "

@@ -21,6 +21,7 @@ from .analysis import (
     common_ancestor,
     find_chains,
     fingertip_sphere,
+    flat_pad,
     floating_joint_name,
     identify_thumb,
     merge_linkages,
@@ -28,6 +29,7 @@ from .analysis import (
     pad_normal,
     palm_face_center,
     sample_postures,
+    tip_points,
 )
 from .cache import _memory_cache, drake_version, read_cache, write_cache
 from .description import Finger, FingerWorkspace, HandDescription
@@ -47,7 +49,7 @@ from .parsing import (
 )
 
 #: Bump when the derivation changes: invalidates cached descriptions.
-ALGORITHM_VERSION = 8
+ALGORITHM_VERSION = 9
 #: Forward-kinematics samples per finger.
 DEFAULT_SAMPLES = 1200
 #: Bodies closer than this at rest (palm-finger or same-chain pairs) get a collision filter (m).
@@ -203,6 +205,7 @@ def _describe(
         parsed, prepared.facts, joints, chains.palm, raw, q_rest, samples
     )
     _choose_pad_sides(workspaces, raw, ambiguous, notes)
+    _find_flat_pads(parsed, raw, notes)
     thumb = _thumb(parsed, tree, chains.palm, raw, workspaces, data, notes, detection)
     others = [t for t in raw if t != thumb]
     rest = _rest_pads(parsed, tree, chains.palm, raw)
@@ -536,6 +539,25 @@ def _choose_pad_sides(
         )
 
 
+def _find_flat_pads(parsed: ParsedHand, raw: dict[str, dict[str, Any]], notes: list[str]) -> None:
+    """Each chain's flat pad face (:func:`~.analysis.flat_pad`) into ``raw``, with a note when
+    any tip has one; none for a tip whose sphere an override gives."""
+    flat = []
+    for tip, info in raw.items():
+        info["pad_face"] = (
+            None
+            if info["kind"] in ("sphere", "capsule", "override")
+            else flat_pad(tip_points(parsed, tip), info["normal"], info["center"], info["radius"])
+        )
+        if info["pad_face"] is not None:
+            flat.append(tip)
+    if flat:
+        notes.append(
+            f"flat fingertip pads on {flat}: the inverse kinematics lays each flat on the "
+            "surface (the fingertip sphere is not where a flat face touches once tilted)"
+        )
+
+
 def _thumb(
     parsed: ParsedHand,
     tree: KinematicTree,
@@ -698,6 +720,7 @@ def _fingers(
             is_thumb=t == thumb,
             base_position=bases[t],
             tip_geometry=raw[t]["kind"],
+            pad_face=raw[t].get("pad_face"),
         )
         for t in order
     )
