@@ -267,6 +267,15 @@ class HandIK:
             for c in self.hand.couplings
         ]
         self._closures = closure_points(plant, instance, self.hand.model_facts.closures)
+        # A flat pad is laid flat where the joints that orient it are commanded; a finger with
+        # a passive joint (a linkage's, a spring link's) has its pad oriented by the linkage,
+        # and keeps the sphere model (its spring rest is the posture target instead).
+        passive = set(passive_linkage_joints(plant, instance, self.hand))
+        self._flat_pads = {
+            f.name: f.pad_face
+            for f in self.hand.fingers
+            if f.pad_face is not None and not passive & set(f.joint_names)
+        }
 
     def _spring_loaded_passive_joints(self) -> dict[int, float]:
         """Plant position index -> rest position (the spring's reference clipped to the joint
@@ -487,7 +496,7 @@ class HandIK:
             g
             for f in fingers
             for g in self.system.fingertip_geometries[f.name]
-            if f.pad_face is not None or g not in self._contact_geometries[f.name]
+            if f.name in self._flat_pads or g not in self._contact_geometries[f.name]
         ]
         if collisions:
             self.system.scene_graph.collision_filter_manager(self._sg_context).Apply(
@@ -498,7 +507,7 @@ class HandIK:
             tolerance = np.full(3, p.position_tolerance)
             for finger, target, normal in zip(fingers, targets, normals, strict=True):
                 frame = self._tip_body[finger.name].body_frame()
-                if finger.pad_face is not None:
+                if finger.name in self._flat_pads:
                     self._add_flat_pad(ik, finger, target - finger.radius * normal, normal)
                     continue
                 ik.AddPositionConstraint(
@@ -548,7 +557,7 @@ class HandIK:
         """The largest angle (degrees) between a flat pad's normal and the inward surface
         normal: ``pad_angle_deg``, or less where the pad's farthest edge would otherwise rise
         more than ``contact_tolerance`` off a flat surface (:meth:`PadFace.max_tilt_deg`)."""
-        face = finger.pad_face
+        face = self._flat_pads.get(finger.name)
         if face is None:
             return self.params.pad_angle_deg
         return min(self.params.pad_angle_deg, face.max_tilt_deg(self.params.contact_tolerance))
@@ -560,7 +569,7 @@ class HandIK:
         free: a flat face touches where the surface is, not at a point fixed on the finger."""
         from pydrake.math import RigidTransform, RotationMatrix
 
-        face = finger.pad_face
+        face = self._flat_pads[finger.name]
         frame = self._tip_body[finger.name].body_frame()
         R_T_pad = _pad_rotation(face)
         half = np.asarray(face.half_extents, float)
@@ -635,7 +644,10 @@ class HandIK:
         # Contact spheres are measured against the true surface below; the rest of the tip
         # bodies counts for penetration but not for the clearance of non-contact links.
         tip_geometries = {
-            g for f in fingers if f.pad_face is None for g in self._contact_geometries[f.name]
+            g
+            for f in fingers
+            if f.name not in self._flat_pads
+            for g in self._contact_geometries[f.name]
         }
         tip_bodies = {g for f in fingers for g in system.fingertip_geometries[f.name]}
         penetration, clearance = 0.0, math.inf
@@ -654,17 +666,18 @@ class HandIK:
             X_W_tip = plant.EvalBodyPoseInWorld(self._plant_context, self._tip_body[finger.name])
             center = X_W_tip.multiply(finger.sphere_center)
             centers.append(center)
-            if finger.pad_face is not None:
+            face = self._flat_pads.get(finger.name)
+            if face is not None:
                 # Where the object meets the flat pad: the candidate's point, on the pad's
                 # face; measured from there to the true surface (and the pieces).
                 probe = X_W_tip.multiply(
-                    _on_pad_face(finger.pad_face, X_W_tip.inverse().multiply(grasp.points[index]))
+                    _on_pad_face(face, X_W_tip.inverse().multiply(grasp.points[index]))
                 )
                 distance, point, normal = self._surface_distance(query, probe)
                 distance = min(distance, self._piece_distance(probe)[0])
                 residuals.append(abs(distance))
                 penetration = max(penetration, -distance)
-                pad_normal = finger.pad_face.normal
+                pad_normal = face.normal
             else:
                 distance, point, normal = self._surface_distance(query, center)
                 # The simulation collides with the convex pieces: the sphere touches whichever
