@@ -15,6 +15,16 @@ frame):
   geometries (the object's convex pieces), except the contacting tip bodies: their spheres
   touch by design, and their other geometry (distal phalanx) must only stay out of the object,
   pair by pair; the hand's own collision filters; joint limits.
+* **Flat pads** **[ours]**: a fingertip whose collision geometry has a flat face that reaches
+  more than 1 mm past its fitted sphere (a box or flat mesh pad: the LEAP's, a parallel jaw's;
+  :class:`~drake_grasp.hands.PadFace`) touches with that face, not with the sphere: tilted by
+  an angle a, the face's edge digs a half-diagonal times sin(a) into the surface (11 mm for
+  the LEAP pad at the 60 degree sphere limit). Such a pad is laid flat instead: the contact
+  point anywhere on its face rectangle (the object touches a flat face where the surface is,
+  so the contact slides on the pad), its normal within asin(``contact_tolerance`` /
+  half-diagonal) of -n_i, and all of the tip's geometry kept out of the object, pair by pair.
+  A finger with a passive joint keeps the sphere model (its linkage, not a servo, orients the
+  pad). ``flat_pads=False`` keeps the sphere model everywhere.
 * **Cost**: squared distance of the hand joints from the relaxed posture (mid-range).
 * **Solving**: the palm is seeded on the side the palm test found free, facing the grasp, with
   the relaxed fingertips' centroid on the targets' centroid; a first solve without the distance
@@ -88,6 +98,9 @@ class IKParameters:
             deepest fingertip goes ``squeeze_distance`` in) or "normal" (every fingertip
             ``squeeze_distance`` in along its normal, whatever force that makes: a thumb
             opposing three fingers is outpushed three to one and the object moves).
+        flat_pads: lay a flat fingertip pad flat on the surface (module docstring); False
+            models every tip by its fitted sphere (the flat pad's edge then digs into the
+            object at the tilts the sphere allows).
     """
 
     position_tolerance: float = 1e-4
@@ -106,6 +119,7 @@ class IKParameters:
     pregrasp_distance: float = 0.01
     squeeze_distance: float = 0.01
     squeeze_posture: str = "balanced"
+    flat_pads: bool = True
 
     def __post_init__(self) -> None:
         if self.squeeze_posture not in ("balanced", "normal"):
@@ -274,7 +288,7 @@ class HandIK:
         self._flat_pads = {
             f.name: f.pad_face
             for f in self.hand.fingers
-            if f.pad_face is not None and not passive & set(f.joint_names)
+            if self.params.flat_pads and f.pad_face is not None and not passive & set(f.joint_names)
         }
 
     def _spring_loaded_passive_joints(self) -> dict[int, float]:

@@ -1,0 +1,94 @@
+"""Flat fingertip pads (drake_grasp.hands.PadFace, the IK's flat-pad model): a box or flat mesh
+pad is found where it reaches past the fitted sphere, and the inverse kinematics lays it flat on
+the surface, so the tip's real geometry stays out of the object (the sphere model lets the
+pad tilt up to 60 degrees and its edge digs in)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import MODELS, SHARED, require, sphere_mesh
+from test_hands_classes import gripper_urdf, write
+
+import drake_grasp as dg
+from drake_grasp.hands import load_hand
+from drake_grasp.ik import IKParameters
+from drake_grasp.plant import build_plant
+
+LEAP = SHARED / "hands" / "leap_hand_urdf" / "leap_hand_right.urdf"
+
+
+def test_box_jaws_get_their_inner_faces_as_flat_pads(tmp_path, private_cache):
+    """Known answer: each jaw of the generated gripper is a 20 x 10 x 50 mm box whose inner
+    face (20 x 50 mm, 1 cm from the jaw's centre plane) faces the other jaw."""
+    hand = load_hand(write(tmp_path, "g.urdf", gripper_urdf()))
+    for finger in hand.fingers:
+        face = finger.pad_face
+        assert face is not None, finger.name
+        np.testing.assert_allclose(face.normal, finger.pad_normal, atol=1e-6)
+        np.testing.assert_allclose(sorted(2 * face.half_extents), [0.02, 0.05], atol=1e-4)
+        # On the inner face: the jaw boxes span y in [0, 0.01] (left) and [-0.01, 0] (right)
+        # of their link frames, so both inner faces lie at y = 0.
+        assert face.center[1] == pytest.approx(0.0, abs=1e-6)
+        np.testing.assert_allclose(face.axes @ face.normal, 0.0, atol=1e-9)
+        # The tilt that keeps the farthest corner within 1 mm of the plane: asin(1 / 26.9).
+        assert face.max_tilt_deg(1e-3) == pytest.approx(
+            math.degrees(math.asin(1e-3 / math.hypot(0.01, 0.025))), rel=1e-3
+        )
+
+
+@pytest.mark.parametrize("path", sorted(MODELS.glob("*.sdf")), ids=lambda p: p.stem)
+def test_sphere_tipped_hands_have_no_flat_pad(path, private_cache):
+    """The shipped hands' fingertips are spheres: the sphere is where they touch."""
+    hand = load_hand(path)
+    assert all(f.pad_face is None for f in hand.fingers)
+
+
+def _tip_penetration(hand: dg.HandDescription, obj: dg.GraspObject, grasp) -> float:
+    """The deepest penetration (m, >= 0) of any collision geometry of the contacting fingers'
+    tip bodies into the object, measured on a plant the test builds (SceneGraph's signed
+    distances to the object's pieces), not with the planner's own measurement."""
+    system = build_plant(hand, obj)
+    context = system.diagram.CreateDefaultContext()
+    plant_context = system.plant.GetMyContextFromRoot(context)
+    positions = system.plant.GetPositions(plant_context)
+    positions[:] = grasp.q
+    system.plant.SetPositions(plant_context, positions)
+    query = system.scene_graph.get_query_output_port().Eval(
+        system.scene_graph.GetMyContextFromRoot(context)
+    )
+    tips = {g for name in grasp.fingers for g in system.fingertip_geometries[name]}
+    pieces = set(system.piece_geometries)
+    deepest = 0.0
+    for pair in query.ComputeSignedDistancePairwiseClosestPoints(0.01):
+        ids = {pair.id_A, pair.id_B}
+        if ids & tips and ids & pieces:
+            deepest = max(deepest, -pair.distance)
+    return deepest
+
+
+@pytest.fixture(scope="module")
+def ball() -> dg.GraspObject:
+    return dg.load_object(sphere_mesh(0.04), mass=0.1, name="ball")
+
+
+def test_leap_pads_lie_flat_on_a_ball(ball, private_cache):
+    """The LEAP's flat mesh pads: with the flat-pad model every returned grasp keeps the real
+    tip geometry within the IK's 1 mm tolerance of the ball, the pad normal within its tilt
+    limit; the sphere model's grasps of the same ball put a pad edge millimetres in."""
+    hand = load_hand(require(LEAP))
+    assert all(f.pad_face is not None for f in hand.fingers)
+    flat = dg.GraspPlanner(hand).plan(ball, n_fingers=3, num_grasps=2, seed=0)
+    assert flat.grasps, flat.refinement.message
+    limit = max(f.pad_face.max_tilt_deg(1e-3) for f in hand.fingers)
+    for grasp in flat.grasps:
+        assert _tip_penetration(hand, ball, grasp) <= 1e-3 + 1e-4
+        assert np.all(grasp.pad_angles_deg <= limit + 0.1)
+    sphere_model = dg.GraspPlanner(
+        hand, dg.PlannerParameters(ik=IKParameters(flat_pads=False))
+    ).plan(ball, n_fingers=3, num_grasps=2, seed=0)
+    assert sphere_model.grasps, sphere_model.refinement.message
+    deepest = max(_tip_penetration(hand, ball, g) for g in sphere_model.grasps)
+    assert deepest > 2e-3
