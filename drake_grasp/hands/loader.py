@@ -554,7 +554,8 @@ def _find_flat_pads(parsed: ParsedHand, raw: dict[str, dict[str, Any]], notes: l
     if flat:
         notes.append(
             f"flat fingertip pads on {flat}: the inverse kinematics lays each flat on the "
-            "surface (the fingertip sphere is not where a flat face touches once tilted)"
+            "surface (the fingertip sphere is not where a flat face touches once tilted), "
+            "except on a finger with a passive joint, whose linkage orients its pad"
         )
 
 
