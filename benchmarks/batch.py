@@ -10,7 +10,8 @@ Measures, each in its own table:
   decomposition caches warm, each run in a fresh dataset folder), the speed-up, and grasps
   per hour;
 * first-plan latency per object and option (``--latency-options``: ``pieces``, every
-  candidate against the convex pieces, or ``hull-first``, the default): cold (an empty
+  candidate against the convex pieces, ``hull-first``, the hull's own candidates first, or
+  ``hull-tips``, the default, the off-hull ones against the hull too): cold (an empty
   cache: the decomposition starts in the background with the plan) and warm (cached; a new
   planner, so the plants are built again), whether both gave the same grasps, what the IK
   and the simulation see at the contacts, and with ``--verify`` the verified pass rate;
@@ -102,7 +103,10 @@ LATENCY_OPTIONS = {
     # PlannerParameters.hull_first: every candidate against the pieces (main's order: the
     # plan waits for the decomposition before the first IK), or the hull's candidates first.
     "pieces": {"hull_first": False},
-    "hull-first": {"hull_first": True},
+    "hull-first": {"hull_first": True, "hull_tips_on_surface": False},
+    # PlannerParameters.hull_tips_on_surface: the off-hull candidates against the hull too,
+    # fingertips on the true surface, before any wait for the pieces.
+    "hull-tips": {"hull_first": True, "hull_tips_on_surface": True},
 }
 
 
@@ -180,6 +184,7 @@ def first_plan_latency(
                 cold, warm = results["cold"], results["warm"]
                 row["grasps"] = len(cold.grasps)
                 row["hull_grasps"] = cold.refinement.hull_refined
+                row["tips_grasps"] = cold.refinement.hull_tips_refined
                 row["same"] = [g.contact.rank for g in cold.grasps] == [
                     g.contact.rank for g in warm.grasps
                 ] and all(
@@ -374,6 +379,7 @@ def main() -> None:
             "cold_wait",
             "grasps",
             "hull_grasps",
+            "tips_grasps",
             "same",
             "passed",
             "ik_pen_mm",

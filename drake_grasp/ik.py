@@ -22,6 +22,17 @@ frame):
   about the grasp axis, then flipped); SNOPT with iteration and time caps, IPOPT as fallback
   (also capped) unless SNOPT found the constraints locally infeasible **[ours: seeds and
   restarts]**.
+* **Tips on the true surface** (``solve(..., tips_on_surface=True)``, issue 15): the contacting
+  tip bodies leave the convex pieces altogether; their spheres are placed, and their residuals
+  and penetration measured, against the true surface alone, and their other geometry (a
+  distal phalanx: boxes, capsules, cylinders, spheres) is measured afterwards against the
+  true mesh's vertices near it (:meth:`HandIK._tip_penetration`; a tip shape of another kind
+  keeps its constraint against the pieces). Every other link keeps its constraints against
+  the pieces. With the convex hull as the one piece (the planner's pass for candidates whose
+  contacts lie off the hull) this is a posture for the true object: the fingertips against
+  the true surface, every other clearance measured to the hull, which contains the object.
+  The vertex measure misses what pokes between vertices (at most about the mesh's edge
+  length deep); the verification, against the convex pieces, is the check of record.
 * **Measured afterwards** with SceneGraph in a context without the fingertip exclusion: the
   contact residual of each finger (|distance from the sphere centre to the nearer of the true
   surface and the convex pieces - r|),
@@ -255,6 +266,7 @@ class HandIK:
         for position, rest in self._spring_rest.items():
             self._posture_weights[position] = self.params.spring_weight
             self._q_relaxed[position] = rest
+        self._tip_shapes = _tip_shapes(system, self._contact_geometries)
         self._piece_hulls = [
             trimesh.convex.convex_hull(np.asarray(v, float)) for v in system.decomposition.pieces
         ]
@@ -330,10 +342,15 @@ class HandIK:
         return assignment
 
     def _seed(
-        self, grasp: ContactGrasp, fingers: tuple[Finger, ...], palm_direction: np.ndarray
+        self,
+        grasp: ContactGrasp,
+        fingers: tuple[Finger, ...],
+        palm_direction: np.ndarray,
+        tips_on_surface: bool = False,
     ) -> tuple[np.ndarray, list[int], np.ndarray]:
         """Positions that put the palm on ``palm_direction``'s side facing the grasp, the relaxed
-        fingertips' centroid on the targets' centroid; and the finger-to-contact assignment."""
+        fingertips' centroid on the targets' centroid; and the finger-to-contact assignment
+        (``tips_on_surface``: :meth:`solve`)."""
         from pydrake.math import RigidTransform, RotationMatrix
 
         thumb = self._relaxed_tips_H[fingers[0].name]
@@ -348,7 +365,9 @@ class HandIK:
         R_WH = B_W @ B_H.T
         assignment = self._assign(grasp, fingers, R_WH)
         radii = np.array([f.radius for f in fingers])
-        targets = self._touching_centres(grasp.points[assignment], grasp.normals[assignment], radii)
+        targets = self._touching_centres(
+            grasp.points[assignment], grasp.normals[assignment], radii, tips_on_surface
+        )
         relaxed = np.array([self._relaxed_tips_H[f.name] for f in fingers])
         X_W_H = RigidTransform(
             RotationMatrix(_orthonormalize(R_WH)),
@@ -362,13 +381,19 @@ class HandIK:
         return self.system.plant.GetPositions(self._plant_context).copy(), assignment, targets
 
     def _touching_centres(
-        self, points: np.ndarray, normals: np.ndarray, radii: np.ndarray
+        self,
+        points: np.ndarray,
+        normals: np.ndarray,
+        radii: np.ndarray,
+        tips_on_surface: bool = False,
     ) -> np.ndarray:
         """Sphere centres that touch the object near each contact: start one radius out along
         the normal, then push out of every nearer surface, the true one (a contact near a
         convex edge would otherwise put the sphere through the neighbouring face) and the
         convex pieces the simulation collides with (they bulge a little beyond the true
-        surface; a sphere placed on the true surface would start inside them)."""
+        surface; a sphere placed on the true surface would start inside them), unless
+        ``tips_on_surface`` (:meth:`solve`: the pieces are a cover, the hull, that the
+        spheres may enter)."""
         centres = points + radii[:, None] * normals
         for _ in range(4):
             closest, distance, _ = self._object_mesh.nearest.on_surface(centres)
@@ -376,7 +401,7 @@ class HandIK:
             away = (centres - closest) / np.maximum(distance, 1e-12)[:, None]
             centres[short] = closest[short] + radii[short, None] * away[short]
             pushed = False
-            for k, centre in enumerate(centres):
+            for k, centre in enumerate(centres if not tips_on_surface else ()):
                 piece_distance, gradient = self._piece_distance(centre)
                 if piece_distance < radii[k] - 1e-6:
                     centres[k] = centre + (radii[k] - piece_distance) * gradient
@@ -408,9 +433,13 @@ class HandIK:
 
     # Solving -----------------------------------------------------------------------------
 
-    def solve(self, grasp: ContactGrasp) -> IKResult:
+    def solve(self, grasp: ContactGrasp, *, tips_on_surface: bool = False) -> IKResult:
         """A collision-free hand posture that puts the hand's fingertips on ``grasp``'s
-        contacts (module docstring), or a failed result that says why."""
+        contacts (module docstring), or a failed result that says why.
+
+        ``tips_on_surface``: the fingertip spheres touch the true surface and are measured
+        against it alone (the module docstring's "tips on the true surface"); the rest of the
+        hand keeps clear of the pieces as always."""
         start = time.perf_counter()
         n = grasp.n_fingers
         fingers = self.hand.select_fingers(n)
@@ -421,13 +450,15 @@ class HandIK:
             if self._out_of_time():
                 log.append(f"seed {attempt}: {TIME_BUDGET_REASON}")
                 break
-            q_seed, assignment, targets = self._seed(grasp, fingers, direction)
+            q_seed, assignment, targets = self._seed(grasp, fingers, direction, tips_on_surface)
             normals = grasp.normals[assignment]
-            q, solver, message = self._two_stage(fingers, targets, normals, q_seed)
+            q, solver, message = self._two_stage(fingers, targets, normals, q_seed, tips_on_surface)
             if q is None:
                 log.append(f"seed {attempt}: {message}")
                 continue
-            result = self._measure(grasp, fingers, assignment, q, solver, attempt, start, log)
+            result = self._measure(
+                grasp, fingers, assignment, q, solver, attempt, start, log, tips_on_surface
+            )
             if result.success:
                 return result
             log.append(f"seed {attempt}: {result.reason}")
@@ -454,13 +485,16 @@ class HandIK:
         targets: np.ndarray,
         normals: np.ndarray,
         q_seed: np.ndarray,
+        tips_on_surface: bool = False,
     ) -> tuple[np.ndarray | None, str, str]:
         q1, solver, message = self._solve_program(fingers, targets, normals, q_seed, False)
         if q1 is None:
             return None, solver, f"without collision constraints: {message}"
         if self._out_of_time():
             return None, solver, f"with collision constraints: {TIME_BUDGET_REASON}"
-        q2, solver, message = self._solve_program(fingers, targets, normals, q1, True)
+        q2, solver, message = self._solve_program(
+            fingers, targets, normals, q1, True, tips_on_surface
+        )
         if q2 is None:
             return None, solver, f"with collision constraints: {message}"
         return q2, solver, ""
@@ -472,6 +506,7 @@ class HandIK:
         normals: np.ndarray,
         q_seed: np.ndarray,
         collisions: bool,
+        tips_on_surface: bool = False,
     ) -> tuple[np.ndarray | None, str, str]:
         from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
         from pydrake.multibody.inverse_kinematics import InverseKinematics
@@ -488,6 +523,10 @@ class HandIK:
             for g in self.system.fingertip_geometries[f.name]
             if g not in self._contact_geometries[f.name]
         ]
+        if tips_on_surface:
+            # The whole tip bodies leave the pieces (the hull, where the true surface is
+            # inside it); the shapes _tip_penetration cannot measure keep their constraint.
+            distal = [g for g in distal if g not in self._tip_shapes]
         if collisions:
             self.system.scene_graph.collision_filter_manager(self._sg_context).Apply(
                 CollisionFilterDeclaration().ExcludeBetween(GeometrySet(tips), GeometrySet(pieces))
@@ -585,6 +624,7 @@ class HandIK:
         attempt: int,
         start: float,
         log: list[str],
+        tips_on_surface: bool = False,
     ) -> IKResult:
         plant, system, p = self.system.plant, self.system, self.params
         plant.SetPositions(self._plant_context, q)
@@ -594,12 +634,14 @@ class HandIK:
         # bodies counts for penetration but not for the clearance of non-contact links.
         tip_geometries = {g for f in fingers for g in self._contact_geometries[f.name]}
         tip_bodies = {g for f in fingers for g in system.fingertip_geometries[f.name]}
+        # With tips_on_surface the tip shapes are measured against the true mesh instead.
+        measured_apart = set(self._tip_shapes) & tip_bodies if tips_on_surface else set()
         penetration, clearance = 0.0, math.inf
         for pair in query.ComputeSignedDistancePairwiseClosestPoints(p.influence_distance + 0.04):
             ids = {pair.id_A, pair.id_B}
             if not ids & pieces:
                 continue
-            if not ids & tip_geometries:
+            if not ids & (tip_geometries | measured_apart):
                 penetration = max(penetration, -pair.distance)
             if not ids & tip_bodies:
                 clearance = min(clearance, pair.distance)
@@ -614,13 +656,17 @@ class HandIK:
             points.append(point)
             normals.append(normal)
             # The simulation collides with the convex pieces: the sphere touches whichever of
-            # them and the true surface is nearer.
-            distance = min(distance, self._piece_distance(center)[0])
+            # them and the true surface is nearer (with tips_on_surface the pieces are a
+            # cover the sphere may enter: only the true surface counts).
+            if not tips_on_surface:
+                distance = min(distance, self._piece_distance(center)[0])
             residuals.append(abs(distance - finger.radius))
             penetration = max(penetration, finger.radius - distance)
             pad_W = X_W_tip.rotation().multiply(finger.pad_normal)
             angles.append(math.degrees(math.acos(np.clip(pad_W @ -grasp.normals[index], -1, 1))))
         residuals_array = np.array(residuals)
+        if measured_apart:
+            penetration = max(penetration, self._tip_penetration(measured_apart))
         penetration = max(0.0, penetration)
         problems = []
         if residuals_array.max() > p.contact_tolerance:
@@ -653,6 +699,24 @@ class HandIK:
             seconds=time.perf_counter() - start,
             attempt_log=tuple(log),
         )
+
+    def _tip_penetration(self, geometries: set[Any]) -> float:
+        """The deepest true-mesh vertex inside any of the tip shapes ``geometries`` (m, 0 when
+        none is inside), at the plant context's posture: the tips-on-surface measure of a
+        tip body's geometry other than its contact sphere (module docstring)."""
+        plant = self.system.plant
+        vertices = self._object_mesh.vertices
+        tree = self._object_mesh.kdtree
+        deepest = 0.0
+        for geometry in geometries:
+            body, X_BG, kind, size = self._tip_shapes[geometry]
+            X_WG = plant.EvalBodyPoseInWorld(self._plant_context, body).GetAsMatrix4() @ X_BG
+            near = tree.query_ball_point(X_WG[:3, 3], float(np.linalg.norm(size)) + 1e-3)
+            if not near:
+                continue
+            p = (vertices[near] - X_WG[:3, 3]) @ X_WG[:3, :3]  # in the shape's frame
+            deepest = max(deepest, float(np.max(_inside_depth(kind, size, p), initial=0.0)))
+        return deepest
 
     def _surface_distance(
         self, query: Any, center: np.ndarray
@@ -699,6 +763,50 @@ class HandIK:
             time.perf_counter() - start,
             tuple(log),
         )
+
+
+def _tip_shapes(
+    system: HandObjectPlant, contact_geometries: dict[str, tuple[Any, ...]]
+) -> dict[Any, tuple[Any, np.ndarray, str, np.ndarray]]:
+    """Per tip-body geometry other than the contact spheres, of a shape
+    :func:`_inside_depth` knows: (body, X_BG 4x4, kind, size: half-extents for a box;
+    (radius, half-length) for a capsule or cylinder; (radius,) for a sphere)."""
+    from pydrake.geometry import Box, Capsule, Cylinder, Sphere
+
+    plant, inspector = system.plant, system.scene_graph.model_inspector()
+    shapes = {}
+    for name, geometries in system.fingertip_geometries.items():
+        for geometry in geometries:
+            if geometry in contact_geometries[name]:
+                continue
+            shape = inspector.GetShape(geometry)
+            if isinstance(shape, Box):
+                kind, size = "box", 0.5 * np.array([shape.width(), shape.depth(), shape.height()])
+            elif isinstance(shape, Capsule | Cylinder):
+                kind = "capsule" if isinstance(shape, Capsule) else "cylinder"
+                size = np.array([shape.radius(), 0.5 * shape.length()])
+            elif isinstance(shape, Sphere):
+                kind, size = "sphere", np.array([shape.radius()])
+            else:
+                continue
+            body = plant.GetBodyFromFrameId(inspector.GetFrameId(geometry))
+            X_BG = inspector.GetPoseInFrame(geometry).GetAsMatrix4()
+            shapes[geometry] = (body, X_BG, kind, size)
+    return shapes
+
+
+def _inside_depth(kind: str, size: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """How deep each point ``p`` (k, 3), in a shape's frame (Drake's: centred, a capsule's
+    or cylinder's axis z), lies inside the shape (> 0 inside, the distance to its surface)."""
+    if kind == "box":
+        return np.min(size - np.abs(p), axis=1)
+    if kind == "sphere":
+        return size[0] - np.linalg.norm(p, axis=1)
+    radial = np.linalg.norm(p[:, :2], axis=1)
+    if kind == "cylinder":
+        return np.minimum(size[0] - radial, size[1] - np.abs(p[:, 2]))
+    along = np.clip(p[:, 2], -size[1], size[1])  # capsule: distance to its segment
+    return size[0] - np.hypot(radial, p[:, 2] - along)
 
 
 def _replace_result(result: IKResult, **changes: Any) -> IKResult:

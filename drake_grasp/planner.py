@@ -135,6 +135,17 @@ class PlannerParameters:
             what is cached, so a first plan and a warm one return the same grasps. False:
             every candidate against the pieces (the plan waits for the decomposition before
             the first IK).
+        hull_tips_on_surface: with ``hull_first``, the candidates whose contacts lie off the
+            hull (a banana's inner curve, a cup's rim, a scan's bumps) are refined against the
+            hull too, after the hull's own candidates and before any waits for the pieces,
+            with the fingertip spheres placed on and measured against the true surface
+            (:meth:`HandIK.solve <drake_grasp.ik.HandIK.solve>`'s ``tips_on_surface``): the
+            spheres touch the true object, every other clearance is measured to the hull,
+            which contains it (issue 15). Those the hull's IK or approach rejects (a finger
+            inside the hull, where the object is not) go on to the pieces, as above; a
+            rejection by the loads is final, so an object too heavy for the hand gets its
+            "no" without waiting for the decomposition. False: they go to the pieces
+            directly.
     """
 
     pipeline: PipelineParameters = field(default_factory=PipelineParameters)
@@ -152,6 +163,7 @@ class PlannerParameters:
     approach: ApproachParameters | None = field(default_factory=ApproachParameters)
     fast_no: bool = True
     hull_first: bool = True
+    hull_tips_on_surface: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_candidates, int) or self.max_candidates < 1:
@@ -385,10 +397,12 @@ class RefinementReport:
     screened: int = 0  # the fast "no" (drake_grasp.reach): skipped before IK, out of reach
     screen_failures: list[str] = field(default_factory=list)
     stopped: str = ""  # why refinement stopped early (drake_grasp.reach), or ""
-    # PlannerParameters.hull_first: candidates refined against the convex hull, and those of
+    # PlannerParameters.hull_first: candidates refined against the convex hull (those with
+    # the tips on the true surface, hull_tips_on_surface, counted in both), and those of
     # them the hull's IK or approach rejected that were refined again against the pieces.
     hull_refined: int = 0
     hull_retried: int = 0
+    hull_tips_refined: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -855,10 +869,11 @@ class GraspPlanner:
         ``screen``: the fast "no" skips the candidates out of reach and stops when the rest
         would fail the same way. ``ik``: one IK for every candidate, or the object's systems
         (``PlannerParameters.hull_first``): then the candidates whose contacts lie on the
-        convex hull come first, in order, against the hull, and the others, with those the
-        hull's IK or approach rejected, after them, in order, against the convex pieces, so
-        that the decomposition is waited for only when the hull's candidates give too few
-        grasps."""
+        convex hull come first, in order, against the hull; then (``hull_tips_on_surface``)
+        the others, in order, against the hull with the fingertips on the true surface; and
+        the rest, with those the hull's IK or approach rejected, after them, in order, against
+        the convex pieces, so that the decomposition is waited for only when the hull's
+        passes give too few grasps (or too little evidence for the stop rule)."""
         budget = self.config.time_budget
         if deadline is None and budget is not None:
             deadline = refine_start + budget
@@ -867,11 +882,18 @@ class GraspPlanner:
             [systems.hull_fits(c) for c in candidates] if systems else [False] * len(candidates)
         )
         retried: list[int] = []
+        tips_pass = systems is not None and systems.hull_first and systems.hull_tips_on_surface
 
-        def visits() -> Iterator[tuple[int, bool]]:
-            yield from ((k, True) for k in range(len(candidates)) if on_hull[k])
+        def visits() -> Iterator[tuple[int, str]]:
+            # Every pass goes in the pipeline's order; what a candidate is refined against
+            # depends on the candidate alone (its hull gaps, what the hull rejected), never on
+            # the cache, so a first plan and a warm one visit the same candidates the same way.
+            yield from ((k, "hull") for k in range(len(candidates)) if on_hull[k])
             rest = [k for k in range(len(candidates)) if not on_hull[k]]
-            yield from ((k, False) for k in sorted(rest + retried))
+            if tips_pass:
+                yield from ((k, "hull-tips") for k in rest)
+                rest = []
+            yield from ((k, "pieces") for k in sorted(rest + retried))
 
         # The stop rule judges the candidates in the pipeline's order: the outcomes of the
         # longest run of decided candidates from the first (``prefix``), so that the order
@@ -882,7 +904,7 @@ class GraspPlanner:
         next_in_order = 0
         ik.deadline = deadline  # the IK starts no new program after it
         try:
-            for index, hull in visits():
+            for index, against in visits():
                 candidate = candidates[index]
                 if len(accepted) >= num_grasps:
                     break
@@ -899,7 +921,7 @@ class GraspPlanner:
                     entry = self._refine(obj, ik, candidate, loads, trial)  # type: ignore[arg-type]
                 else:
                     entry, retry = self._refine_against(
-                        obj, systems, candidate, hull, loads, trial, deadline
+                        obj, systems, candidate, against, loads, trial, deadline
                     )
                 for stage, value in trial.seconds.items():
                     report.seconds[stage] = report.seconds.get(stage, 0.0) + value
@@ -1075,26 +1097,39 @@ class GraspPlanner:
         obj: GraspObject,
         systems: _ObjectSystems,
         candidate: ContactGrasp,
-        hull: bool,
+        against: str,
         loads: Any,
         trial: RefinementReport,
         deadline: float | None,
     ) -> tuple[_Refined | None, bool]:
-        """Refine ``candidate`` against the convex hull (``hull``) or the convex pieces
-        (waiting for their decomposition until ``deadline``; when it runs out ``trial`` says
-        the budget is exhausted), counting in ``trial``. Returns the refined grasp or None,
-        and whether the hull's IK or approach rejected it: then the pieces may not, it is to
-        be refined again against them, and ``trial``'s counts are not its outcome. A
-        rejection by the contacts' wrench or torques is: the pieces would not change it (the
-        same contacts within the IK's tolerances)."""
-        if hull:
+        """Refine ``candidate`` against the convex hull (``against`` "hull"; "hull-tips": with
+        the fingertips on the true surface, PlannerParameters.hull_tips_on_surface) or the
+        convex pieces ("pieces": waiting for their decomposition until ``deadline``; when it
+        runs out ``trial`` says the budget is exhausted), counting in ``trial``. Returns the
+        refined grasp or None, and whether the hull's IK or approach rejected it: then the
+        pieces may not, it is to be refined again against them, and ``trial``'s counts are
+        not its outcome. A rejection by the contacts' wrench or torques is: the pieces would
+        not change it (the same contacts within the IK's tolerances); so is an IK failure in
+        which no seed got past the program without collision constraints (:func:`_unreachable`:
+        the joint limits, not the geometry, keep the fingertips off the contacts, whose
+        targets move by less than the hull's gap between the two)."""
+        if against != "pieces":
             ik = systems.hull()[1]
+            tips = against == "hull-tips"
             entry = self._refine(
-                obj, ik, candidate, loads, trial, systems.approach_context(ik.system)
+                obj,
+                ik,
+                candidate,
+                loads,
+                trial,
+                systems.approach_context(ik.system),
+                tips_on_surface=tips,
             )
-            if entry is None and (trial.ik_failed or trial.approach_rejected):
+            blocked = trial.ik_failed and not _unreachable(trial.ik_failures[-1])
+            if entry is None and (blocked or trial.approach_rejected):
                 return None, True
             trial.hull_refined = 1
+            trial.hull_tips_refined = int(tips)
             return entry, False
         try:
             _, ik = systems.pieces(deadline)
@@ -1113,13 +1148,16 @@ class GraspPlanner:
         loads: Any,
         report: RefinementReport,
         approach_context: tuple[Any, Any] | None = None,
+        *,
+        tips_on_surface: bool = False,
     ) -> _Refined | None:
         """Refine one candidate with ``ik`` (IK, contact forces, torques, approach), counting
         in ``report``; ``approach_context``: the approach check's context of ``ik.system``, to
-        reuse (:func:`~drake_grasp.approach.plan_approach`)."""
+        reuse (:func:`~drake_grasp.approach.plan_approach`); ``tips_on_surface``:
+        :meth:`HandIK.solve <drake_grasp.ik.HandIK.solve>`'s."""
         config = self.config
         start = time.perf_counter()
-        solution: IKResult = ik.solve(candidate)
+        solution: IKResult = ik.solve(candidate, tips_on_surface=tips_on_surface)
         ik_seconds = time.perf_counter() - start
         if not solution.success:
             report.ik_failed += 1
@@ -1272,6 +1310,7 @@ class _ObjectSystems:
         config = planner.config
         # A convex object is its own hull: one system, the pieces'.
         self.hull_first = bool(config.hull_first) and not is_convex(obj.mesh)
+        self.hull_tips_on_surface = bool(config.hull_tips_on_surface)
         # The sphere is placed within the position box (sqrt(3) half-widths in distance) of
         # touching the hull; the hull this far from the true surface keeps it within the
         # contact tolerance of the true surface (PlannerParameters.hull_first).
@@ -1349,6 +1388,15 @@ class _ObjectSystems:
         return system, ik
 
 
+def _unreachable(failure: str) -> bool:
+    """Whether an IK failure sentence says every seed failed before the collision
+    constraints (HandIK's first program): the fingertips cannot be put on the contacts with
+    the joint limits alone, whatever the object's collision geometry."""
+    return (
+        "with collision constraints" not in failure and "without collision constraints" in failure
+    )
+
+
 def _add_counts(report: RefinementReport, trial: RefinementReport) -> None:
     """Add ``trial``'s outcome counts and failure lists to ``report`` (not ``refined``, the
     seconds or the flags)."""
@@ -1359,6 +1407,7 @@ def _add_counts(report: RefinementReport, trial: RefinementReport) -> None:
         "approach_rejected",
         "screened",
         "hull_refined",
+        "hull_tips_refined",
     ):
         setattr(report, name, getattr(report, name) + getattr(trial, name))
     for name in (
@@ -1487,11 +1536,7 @@ def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int
     text += "."
     if report.stopped:
         text += f" {report.stopped}"
-    unreachable = [
-        f
-        for f in report.ik_failures
-        if "with collision constraints" not in f and "without collision constraints" in f
-    ]
+    unreachable = [f for f in report.ik_failures if _unreachable(f)]
     if unreachable:
         text += (
             f" {len(unreachable)} of the IK failures are unreachable even with collisions "
