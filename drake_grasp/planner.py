@@ -897,7 +897,12 @@ class GraspPlanner:
 
         # The stop rule judges the candidates in the pipeline's order: the outcomes of the
         # longest run of decided candidates from the first (``prefix``), so that the order
-        # the hull-first pass refines them in does not change when it fires.
+        # the hull-first pass refines them in does not change when it fires. With the tips
+        # pass nearly every candidate is decided against the hull, out of that order only
+        # where the hull blocked one (retried against the pieces, last): the rule judges
+        # every candidate decided so far, so that an object too heavy for the hand gets its
+        # "no" without waiting for the pieces of the few the hull blocked. Either way the
+        # visit order depends on the candidates alone, so cold and warm stop alike.
         prefix = RefinementReport(refined=report.refined)
         _add_counts(prefix, report)
         decided: dict[int, RefinementReport] = {}
@@ -941,7 +946,8 @@ class GraspPlanner:
                     prefix.refined += 1
                     _add_counts(prefix, decided.pop(next_in_order))
                     next_in_order += 1
-                if screen is not None and (stop := screen.should_stop(prefix, len(accepted))):
+                evidence = report if tips_pass else prefix
+                if screen is not None and (stop := screen.should_stop(evidence, len(accepted))):
                     report.stopped = stop
                     break
             if (
