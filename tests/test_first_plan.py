@@ -248,7 +248,8 @@ def test_the_fast_no_stops_where_it_stops_without_the_hull_pass(tmp_path, monkey
     """The stop rule of the fast "no" judges the candidates in the pipeline's order, so the
     hull-first pass (which refines some later candidates first) stops at the same candidate
     with the same sentence (the bleach bottle, 1.1 kg, is too heavy for this hand's
-    fingertips). The pieces are the hull here, so both orders see the same outcomes."""
+    fingertips). The pieces are the hull here, so both orders see the same outcomes. (With
+    hull_tips_on_surface the rule judges every decided candidate instead: the next test.)"""
     monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
     monkeypatch.setattr(planner_module, "start_decomposition", lambda mesh, key: None)
     monkeypatch.setattr(
@@ -256,8 +257,157 @@ def test_the_fast_no_stops_where_it_stops_without_the_hull_pass(tmp_path, monkey
     )
     bleach = ycb_object("021")
     reports = [
-        _planner(hull_first=flag).plan(bleach, n_fingers=4, num_grasps=2).refinement
+        _planner(hull_first=flag, hull_tips_on_surface=False)
+        .plan(bleach, n_fingers=4, num_grasps=2)
+        .refinement
         for flag in (False, True)
     ]
     assert reports[0].stopped and reports[1].stopped == reports[0].stopped
     assert reports[1].hull_refined > 0  # the hull pass ran
+
+
+def test_inside_depth_known_answers():
+    """The tips-on-surface measure of a tip body's other shapes (HandIK._tip_penetration):
+    how deep a point lies inside a box, sphere, cylinder or capsule (Drake's frames: centred,
+    axis z), by hand."""
+    from drake_grasp.ik import _inside_depth
+
+    p = np.array([[0.0, 0.0, 0.0], [0.009, 0.0, 0.0], [0.0, 0.0, 0.024], [0.02, 0.0, 0.0]])
+    box = _inside_depth("box", np.array([0.01, 0.02, 0.03]), p)
+    np.testing.assert_allclose(box, [0.01, 0.001, 0.006, -0.01], atol=1e-12)
+    sphere = _inside_depth("sphere", np.array([0.01]), p)
+    np.testing.assert_allclose(sphere, [0.01, 0.001, -0.014, -0.01], atol=1e-12)
+    # radius 0.01, half-length 0.02: the capsule's caps reach z = 0.03, the cylinder's 0.02.
+    size = np.array([0.01, 0.02])
+    cylinder = _inside_depth("cylinder", size, p)
+    np.testing.assert_allclose(cylinder, [0.01, 0.001, -0.004, -0.01], atol=1e-12)
+    capsule = _inside_depth("capsule", size, p)
+    np.testing.assert_allclose(capsule, [0.01, 0.001, 0.006, -0.01], atol=1e-12)
+
+
+def _pieces_never_asked(monkeypatch) -> list:
+    """Record every call of the planner's convex_pieces (answered with the hull, so that a
+    test that wrongly waits still finishes) and start no background decomposition."""
+    asked = []
+
+    def pieces_asked(mesh, *args, **kwargs):
+        asked.append(1)
+        return decomposition.hull_pieces(mesh)
+
+    monkeypatch.setattr(planner_module, "start_decomposition", lambda mesh, key: None)
+    monkeypatch.setattr(planner_module, "convex_pieces", pieces_asked)
+    return asked
+
+
+def test_off_hull_contacts_are_planned_on_the_hull_with_the_tips_on_the_true_surface(
+    tmp_path, monkeypatch
+):
+    """The potted meat can's first candidates all have a contact 2 to 5 mm inside the convex
+    hull (its scan's bumps and rims), so hull-first alone waits for the pieces. With
+    hull_tips_on_surface they are refined against the hull with the fingertips on the true
+    surface: the grasps come without asking for the pieces, their contacts lie off the hull,
+    each sphere touches the true mesh within the IK's contact tolerance and enters it by at
+    most the penetration tolerance, and a warm plan returns the same grasps."""
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
+    can = ycb_object("010")
+    asked = _pieces_never_asked(monkeypatch)
+    planner = _planner()
+    cold = planner.plan(can, n_fingers=4, num_grasps=2)
+    assert cold.grasps, cold.refinement.message
+    assert asked == [], "the plan waited for the convex pieces"
+    assert cold.refinement.hull_tips_refined >= 1
+    tolerance = planner_module._ObjectSystems(planner, can, None).hull_tolerance
+    gaps = [decomposition.hull_gaps(can.mesh, g.contact.points).max() for g in cold.grasps]
+    assert max(gaps) > tolerance  # a grasp hull-first alone could not plan without the pieces
+    ik = planner.config.ik
+    for grasp in cold.grasps:
+        radii = np.array([planner.hand.finger(f).radius for f in grasp.fingers])
+        outside = -trimesh.proximity.signed_distance(can.mesh, grasp.sphere_centers)
+        assert np.abs(outside - radii).max() <= ik.contact_tolerance + 1e-9
+        assert (radii - outside).max() <= ik.penetration_tolerance + 1e-9
+        assert grasp.max_penetration <= ik.penetration_tolerance
+    warm = _planner().plan(can, n_fingers=4, num_grasps=2)
+    assert [g.contact.rank for g in warm.grasps] == [g.contact.rank for g in cold.grasps]
+    for a, b in zip(cold.grasps, warm.grasps, strict=True):
+        np.testing.assert_allclose(a.joint_positions, b.joint_positions, atol=1e-9)
+    # Without the tips pass the same plan needs the pieces.
+    _planner(hull_tips_on_surface=False).plan(can, n_fingers=4, num_grasps=2)
+    assert asked, "hull-first alone planned the can without the pieces"
+
+
+def _l_block() -> trimesh.Trimesh:
+    """An L-shaped prism the size of a hand-held object: the square [0, 0.06]^2 minus
+    [0.03, 0.06]^2, 0.06 deep, subdivided (5120 faces) so that the contact pipeline finds
+    regions on its inner faces; the hull cuts the inner corner off 21 mm deep."""
+    outline = np.array([(0, 0), (0.06, 0), (0.06, 0.03), (0.03, 0.03), (0.03, 0.06), (0, 0.06)])
+    fan = np.array([(0, 1, 2), (0, 2, 3), (0, 3, 4), (0, 4, 5)])
+    mesh = trimesh.creation.extrude_triangulation(outline, fan, 0.06)
+    for _ in range(4):
+        mesh = mesh.subdivide()
+    return mesh
+
+
+def test_tips_on_the_true_surface_of_a_concave_corner(tmp_path, monkeypatch):
+    """On the L block's first candidate with a contact deep in the inner corner (at least
+    10 mm inside the hull; the four-finger hand, n = 3): against the hull alone, the sphere
+    of that contact is pushed out to the hull, millimetres off the true surface; with the tips
+    on the true surface every sphere touches the true mesh within the contact tolerance,
+    nothing enters the object by more than the penetration tolerance, and the spheres are
+    where the IK against the L's exact pieces (two boxes) puts them, within 1 mm."""
+    from drake_grasp.pipeline import ContactPlanner
+
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
+    obj = dg.load_object(_l_block(), mass=0.1, name="L block")
+    planner = _planner()
+    systems = planner_module._ObjectSystems(planner, obj, None)
+    contacts = ContactPlanner(obj, planner.hand_parameters(3), planner.config.pipeline)
+    candidates = contacts.plan(3, seed=0, num_grasps=12).grasps
+    deep = next(c for c in candidates if decomposition.hull_gaps(obj.mesh, c.points).max() > 0.01)
+    gaps = decomposition.hull_gaps(obj.mesh, deep.points)
+    ik = systems.hull()[1]
+    params = planner.config.ik
+
+    def sphere_offsets(result) -> np.ndarray:
+        radii = np.array([planner.hand.finger(f).radius for f in result.fingers])
+        outside = -trimesh.proximity.signed_distance(obj.mesh, result.sphere_centers)
+        return outside - radii  # 0: touching the true surface
+
+    on_hull = ik.solve(deep)
+    if on_hull.success:  # it "touches" the hull, and misses the object
+        k = int(np.argmax(gaps))  # the result lists contacts in the candidate's order
+        assert sphere_offsets(on_hull)[k] > 5 * params.contact_tolerance
+    tips = ik.solve(deep, tips_on_surface=True)
+    assert tips.success, tips.reason
+    assert np.abs(sphere_offsets(tips)).max() <= params.contact_tolerance + 1e-9
+    assert tips.max_penetration <= params.penetration_tolerance
+    # The independent check: the L's exact convex pieces (its two boxes), what a perfect
+    # decomposition gives; the IK against them puts the fingertips where the tips pass did.
+    boxes = (
+        trimesh.creation.box(bounds=[[0, 0, 0], [0.06, 0.03, 0.06]]).vertices,
+        trimesh.creation.box(bounds=[[0, 0.03, 0], [0.03, 0.06, 0.06]]).vertices,
+    )
+    exact = systems._build(decomposition.ConvexDecomposition(boxes, False, 0.0, "exact"))[1]
+    truth = exact.solve(deep)
+    assert truth.success, truth.reason
+    assert tips.fingers == truth.fingers
+    np.testing.assert_allclose(tips.sphere_centers, truth.sphere_centers, atol=1e-3)
+
+
+def test_a_too_heavy_object_gets_its_no_without_the_pieces(tmp_path, monkeypatch):
+    """The bleach bottle (1.1 kg) is too heavy for the four-finger hand's fingertips at
+    n = 4. Hull-first alone decides one of its first candidates against the hull and waits
+    for the pieces for the others; with the tips pass the candidates are decided against the
+    hull, the stop rule fires on them, and the "no" comes with the same reason without asking
+    for the pieces."""
+    monkeypatch.setenv("DRAKE_GRASP_CACHE", str(tmp_path))
+    bleach = ycb_object("021")
+    asked = _pieces_never_asked(monkeypatch)
+    fast = _planner().plan(bleach, n_fingers=4, num_grasps=2)
+    assert asked == [], "the no waited for the convex pieces"
+    assert not fast.grasps and fast.refinement.hull_tips_refined > 0
+    too_heavy = "is too heavy for 4-finger fingertip grasps of this hand"
+    assert too_heavy in fast.refinement.stopped
+    slow = _planner(hull_tips_on_surface=False).plan(bleach, n_fingers=4, num_grasps=2)
+    assert asked and not slow.grasps and too_heavy in slow.refinement.stopped
+    # The same sentence up to the numbers of the first rejection's posture.
+    assert fast.refinement.stopped.split(": ")[:2] == slow.refinement.stopped.split(": ")[:2]
