@@ -23,8 +23,9 @@ frame):
   (also capped) unless SNOPT found the constraints locally infeasible **[ours: seeds and
   restarts]**.
 * **Tips on the true surface** (``solve(..., tips_on_surface=True)``, issue 15): the contacting
-  tip bodies leave the convex pieces altogether; their spheres are placed, and their residuals
-  and penetration measured, against the true surface alone, and their other geometry (a
+  tip bodies leave the convex pieces altogether; their spheres are placed (``tips_standoff``
+  beyond touching), and their residuals and penetration measured, against the true surface
+  alone, and their other geometry (a
   distal phalanx: boxes, capsules, cylinders, spheres) is measured afterwards against the
   true mesh's vertices near it (:meth:`HandIK._tip_penetration`; a tip shape of another kind
   keeps its constraint against the pieces). Every other link keeps its constraints against
@@ -99,6 +100,12 @@ class IKParameters:
             deepest fingertip goes ``squeeze_distance`` in) or "normal" (every fingertip
             ``squeeze_distance`` in along its normal, whatever force that makes: a thumb
             opposing three fingers is outpushed three to one and the object moves).
+        tips_standoff: with ``solve(..., tips_on_surface=True)`` the sphere centres are aimed
+            this far (m) beyond one radius from the true surface: the convex pieces the
+            simulation collides with bulge beyond the true surface by a fraction of a
+            millimetre at most contacts, and a sphere placed on the true surface would start
+            inside them (what the pieces' own IK avoids by pushing it out of them); within the
+            contact tolerance of the true surface with the position box.
     """
 
     position_tolerance: float = 1e-4
@@ -117,6 +124,7 @@ class IKParameters:
     pregrasp_distance: float = 0.01
     squeeze_distance: float = 0.01
     squeeze_posture: str = "balanced"
+    tips_standoff: float = 4e-4
 
     def __post_init__(self) -> None:
         if self.squeeze_posture not in ("balanced", "normal"):
@@ -124,7 +132,7 @@ class IKParameters:
                 "IKParameters.squeeze_posture must be 'balanced' or 'normal', got "
                 f"{self.squeeze_posture!r}"
             )
-        for name in ("pregrasp_distance", "squeeze_distance"):
+        for name in ("pregrasp_distance", "squeeze_distance", "tips_standoff"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise InvalidParameterError(f"IKParameters.{name} must be >= 0, got {value!r}")
@@ -393,7 +401,10 @@ class HandIK:
         convex pieces the simulation collides with (they bulge a little beyond the true
         surface; a sphere placed on the true surface would start inside them), unless
         ``tips_on_surface`` (:meth:`solve`: the pieces are a cover, the hull, that the
-        spheres may enter)."""
+        spheres may enter; they aim ``tips_standoff`` beyond touching instead, where the true
+        pieces would be)."""
+        if tips_on_surface:
+            radii = radii + self.params.tips_standoff
         centres = points + radii[:, None] * normals
         for _ in range(4):
             closest, distance, _ = self._object_mesh.nearest.on_surface(centres)
