@@ -46,27 +46,27 @@ def test_sphere_tipped_hands_have_no_flat_pad(path, private_cache):
     assert all(f.pad_face is None for f in hand.fingers)
 
 
-def _tip_penetration(hand: dg.HandDescription, obj: dg.GraspObject, grasp) -> float:
-    """The deepest penetration (m, >= 0) of any collision geometry of the contacting fingers'
-    tip bodies into the object, measured on a plant the test builds (SceneGraph's signed
-    distances to the object's pieces), not with the planner's own measurement."""
+def _tip_penetrations(hand: dg.HandDescription, obj: dg.GraspObject, grasps) -> list[float]:
+    """Per grasp, the deepest penetration (m, >= 0) of any collision geometry of the contacting
+    fingers' tip bodies into the object, measured on a plant the test builds (SceneGraph's
+    signed distances to the object's pieces), not with the planner's own measurement."""
     system = build_plant(hand, obj)
     context = system.diagram.CreateDefaultContext()
     plant_context = system.plant.GetMyContextFromRoot(context)
-    positions = system.plant.GetPositions(plant_context)
-    positions[:] = grasp.q
-    system.plant.SetPositions(plant_context, positions)
-    query = system.scene_graph.get_query_output_port().Eval(
-        system.scene_graph.GetMyContextFromRoot(context)
-    )
-    tips = {g for name in grasp.fingers for g in system.fingertip_geometries[name]}
+    sg_context = system.scene_graph.GetMyContextFromRoot(context)
     pieces = set(system.piece_geometries)
-    deepest = 0.0
-    for pair in query.ComputeSignedDistancePairwiseClosestPoints(0.01):
-        ids = {pair.id_A, pair.id_B}
-        if ids & tips and ids & pieces:
-            deepest = max(deepest, -pair.distance)
-    return deepest
+    depths = []
+    for grasp in grasps:
+        system.plant.SetPositions(plant_context, grasp.q)
+        query = system.scene_graph.get_query_output_port().Eval(sg_context)
+        tips = {g for name in grasp.fingers for g in system.fingertip_geometries[name]}
+        deepest = 0.0
+        for pair in query.ComputeSignedDistancePairwiseClosestPoints(0.01):
+            ids = {pair.id_A, pair.id_B}
+            if ids & tips and ids & pieces:
+                deepest = max(deepest, -pair.distance)
+        depths.append(deepest)
+    return depths
 
 
 @pytest.fixture(scope="module")
@@ -83,12 +83,12 @@ def test_leap_pads_lie_flat_on_a_ball(ball, private_cache):
     flat = dg.GraspPlanner(hand).plan(ball, n_fingers=3, num_grasps=2, seed=0)
     assert flat.grasps, flat.refinement.message
     limit = max(f.pad_face.max_tilt_deg(1e-3) for f in hand.fingers)
+    assert max(_tip_penetrations(hand, ball, flat.grasps)) <= 1e-3 + 1e-4
     for grasp in flat.grasps:
-        assert _tip_penetration(hand, ball, grasp) <= 1e-3 + 1e-4
         assert np.all(grasp.pad_angles_deg <= limit + 0.1)
     sphere_model = dg.GraspPlanner(
         hand, dg.PlannerParameters(ik=IKParameters(flat_pads=False))
     ).plan(ball, n_fingers=3, num_grasps=2, seed=0)
     assert sphere_model.grasps, sphere_model.refinement.message
-    deepest = max(_tip_penetration(hand, ball, g) for g in sphere_model.grasps)
+    deepest = max(_tip_penetrations(hand, ball, sphere_model.grasps))
     assert deepest > 2e-3

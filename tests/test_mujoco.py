@@ -545,7 +545,7 @@ def test_leap_hand_holds_still_under_the_benchmark_servos(sphere):
     scene = scene_for(hand, sphere, MujocoParameters())
     assert any("armature" in note for note in scene.notes)
     grasp = dataclasses.make_dataclass("G", ["fingers", "X_W_root"])(
-        tuple(f.name for f in hand.fingers), np.eye(4) @ np.diag([1, 1, 1, 1.0])
+        tuple(f.name for f in hand.fingers), np.eye(4)
     )
     grasp.X_W_root[:3, 3] = [0.0, 0.0, 0.5]  # far from the ball
     run = _Run(mujoco, scene, hand, grasp)
