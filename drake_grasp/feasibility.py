@@ -1,6 +1,12 @@
 """Stage 4, feasibility: the cheap accessibility tests of METHOD A4, in order, each counted.
 
 1. **Aperture**: every thumb-to-finger distance |p_c - p_oi| <= ``max_aperture``.
+1b. **Pads** (hands with flat pads, e.g. a parallel gripper's jaws) **[ours]**: every
+   thumb-finger pair of contacts must be alignable by the pads: the angle between the thumb's
+   outward normal and the finger's inward normal at most ``max_pad_misalignment_deg``, and
+   the finger contact at most ``max_pad_offset`` from the line along the thumb's normal
+   (:func:`pad_test`; no limit when the hand parameters give none). A parallel gripper cannot
+   hold a pair its flat jaws cannot both lie on, however good its force closure.
 2. **Spacing**: every pair of adjacent opposed fingers (index-middle, middle-ring, ring-little)
    has |p_oi - p_oj| within [``min_spacing``, ``max_spacing``].
 3. **Palm**: a hand pose must exist whose palm does not touch the object. From the thumb to
@@ -43,7 +49,7 @@ from .objects import GraspObject
 from .parameters import HandParameters, PipelineParameters
 from .scene import SceneGeometry
 
-FEASIBILITY_TESTS: tuple[str, ...] = ("observed", "aperture", "spacing", "scene", "palm")
+FEASIBILITY_TESTS: tuple[str, ...] = ("observed", "aperture", "pads", "spacing", "scene", "palm")
 
 _MAX_CURVE_SAMPLES = 48
 
@@ -102,8 +108,8 @@ def check_feasibility(
     params: PipelineParameters,
     scene: SceneGeometry | None = None,
 ) -> FeasibilityResult:
-    """Apply the observed (a point cloud), aperture, spacing, scene (with a ``scene``) and
-    palm tests in that order (METHOD A4)."""
+    """Apply the observed (a point cloud), aperture, pads (a hand with flat pads), spacing,
+    scene (with a ``scene``) and palm tests in that order (METHOD A4)."""
     points = candidates.points
     n_candidates = candidates.size
     alive = np.ones(n_candidates, dtype=bool)
@@ -117,6 +123,13 @@ def check_feasibility(
     aperture_ok = aperture_test(points, hand.max_aperture)
     rejected["aperture"] = int((alive & ~aperture_ok).sum())
     alive &= aperture_ok
+
+    if hand.max_pad_misalignment_deg is not None or hand.max_pad_offset is not None:
+        pads_ok = pad_test(
+            points, candidates.normals, hand.max_pad_misalignment_deg, hand.max_pad_offset
+        )
+        rejected["pads"] = int((alive & ~pads_ok).sum())
+        alive &= pads_ok
 
     spacing_ok = spacing_test(points, hand.min_spacing, hand.max_spacing)
     rejected["spacing"] = int((alive & ~spacing_ok).sum())
@@ -173,6 +186,32 @@ def aperture_test(points: np.ndarray, max_aperture: float) -> np.ndarray:
     """(N,) True where every thumb-to-finger distance is at most ``max_aperture`` (A4.1)."""
     distance = np.linalg.norm(points[:, 1:] - points[:, :1], axis=2)
     return np.all(distance <= max_aperture, axis=1)
+
+
+def pad_test(
+    points: np.ndarray,
+    normals: np.ndarray,
+    max_misalignment_deg: float | None,
+    max_offset: float | None,
+) -> np.ndarray:
+    """(N,) True where every finger contact can face the thumb's with flat pads (test 1b): its
+    inward normal within ``max_misalignment_deg`` of the thumb's outward normal and its point
+    within ``max_offset`` of the line along that normal (None: no limit)."""
+    ok = np.ones(len(points), dtype=bool)
+    if not len(points):
+        return ok
+    normals = np.asarray(normals, float)
+    normals = normals / np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-12)
+    thumb = normals[:, :1]
+    if max_misalignment_deg is not None:
+        cos = np.einsum("nkj,nkj->nk", thumb, -normals[:, 1:])
+        ok &= np.all(cos >= math.cos(math.radians(max_misalignment_deg)), axis=1)
+    if max_offset is not None:
+        d = np.asarray(points, float)[:, 1:] - np.asarray(points, float)[:, :1]
+        along = np.einsum("nkj,nkj->nk", d, np.broadcast_to(thumb, d.shape))
+        across = np.sqrt(np.maximum(np.einsum("nkj,nkj->nk", d, d) - along**2, 0.0))
+        ok &= np.all(across <= max_offset, axis=1)
+    return ok
 
 
 def spacing_test(points: np.ndarray, min_spacing: float, max_spacing: float) -> np.ndarray:

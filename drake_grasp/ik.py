@@ -304,12 +304,7 @@ class HandIK:
         # A flat pad is laid flat where the joints that orient it are commanded; a finger with
         # a passive joint (a linkage's, a spring link's) has its pad oriented by the linkage,
         # and keeps the sphere model (its spring rest is the posture target instead).
-        passive = set(passive_linkage_joints(plant, instance, self.hand))
-        self._flat_pads = {
-            f.name: f.pad_face
-            for f in self.hand.fingers
-            if self.params.flat_pads and f.pad_face is not None and not passive & set(f.joint_names)
-        }
+        self._flat_pads = self.hand.laid_flat_pads() if self.params.flat_pads else {}
 
     def _spring_loaded_passive_joints(self) -> dict[int, float]:
         """Plant position index -> rest position (the spring's reference clipped to the joint
@@ -621,10 +616,7 @@ class HandIK:
         """The largest angle (degrees) between a flat pad's normal and the inward surface
         normal: ``pad_angle_deg``, or less where the pad's farthest edge would otherwise rise
         more than ``contact_tolerance`` off a flat surface (:meth:`PadFace.max_tilt_deg`)."""
-        face = self._flat_pads.get(finger.name)
-        if face is None:
-            return self.params.pad_angle_deg
-        return min(self.params.pad_angle_deg, face.max_tilt_deg(self.params.contact_tolerance))
+        return pad_tilt_deg(self._flat_pads.get(finger.name), self.params)
 
     def _add_flat_pad(self, ik: Any, finger: Finger, point: np.ndarray, normal: np.ndarray) -> None:
         """A flat pad laid on the surface point ``point`` (outward ``normal``): the point on the
@@ -859,6 +851,15 @@ class HandIK:
             time.perf_counter() - start,
             tuple(log),
         )
+
+
+def pad_tilt_deg(face: PadFace | None, params: IKParameters) -> float:
+    """The largest tilt (degrees) the inverse kinematics allows a pad ``face`` off the inward
+    surface normal: ``pad_angle_deg``, or less where the face's farthest edge would rise more
+    than ``contact_tolerance`` off a flat surface; ``pad_angle_deg`` for a sphere (None)."""
+    if face is None:
+        return params.pad_angle_deg
+    return min(params.pad_angle_deg, face.max_tilt_deg(params.contact_tolerance))
 
 
 def _pad_rotation(face: PadFace) -> np.ndarray:

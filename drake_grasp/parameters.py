@@ -50,6 +50,12 @@ class HandParameters:
             the palm side of the hand bulges out from a thumb-to-finger chord, METHOD A4 test 3.
         finger_angle_deg: phi_F, the angle between adjacent opposed fingers seen from the
             thumb (degrees), METHOD A3.
+        max_pad_misalignment_deg: the largest angle between a thumb contact's outward normal
+            and a finger contact's inward one that flat pads can touch (0: antipodal normals;
+            a parallel gripper's few degrees), or None for no limit (rounded tips) [ours].
+        max_pad_offset: the largest distance of a finger contact from the line along the
+            thumb contact's normal that flat pads allow (m), or None for no limit [ours].
+            Both come from :func:`drake_grasp.hands.hand_parameters.pad_alignment_limits`.
     """
 
     num_fingers: int = 5
@@ -59,6 +65,8 @@ class HandParameters:
     max_spacing: float = 0.07
     palm_clearance: float = 0.06
     finger_angle_deg: float = 25.0
+    max_pad_misalignment_deg: float | None = None
+    max_pad_offset: float | None = None
 
     def __post_init__(self) -> None:
         _require(
@@ -81,6 +89,13 @@ class HandParameters:
             f"HandParameters.min_spacing ({self.min_spacing}) must not exceed max_spacing "
             f"({self.max_spacing})",
         )
+        for name in ("max_pad_misalignment_deg", "max_pad_offset"):
+            value = getattr(self, name)
+            _require(
+                value is None
+                or (isinstance(value, (int, float)) and math.isfinite(value) and value > 0),
+                f"HandParameters.{name} must be a positive number or None, got {value!r}",
+            )
         _require(
             self.finger_angle_deg < 60.0,
             "HandParameters.finger_angle_deg must be below 60 degrees (the little finger's cone "

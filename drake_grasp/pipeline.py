@@ -564,6 +564,11 @@ def _advice(test: str, hand: HandParameters) -> str:
         "two opposite sides, gives the fingers observed surface.",
         "aperture": f"The object is wider than the hand's maximum aperture "
         f"({hand.max_aperture * 100:.1f} cm) along every candidate line.",
+        "pads": "The hand's flat pads cannot lie on both contacts of any candidate: its "
+        f"pads face each other within {hand.max_pad_misalignment_deg or 180:.0f} degrees and "
+        f"{100 * (hand.max_pad_offset or 0):.1f} cm across, and the object offers no pair of "
+        "surface points that opposed (a parallel gripper needs two nearly parallel faces, "
+        "across from each other).",
         "spacing": f"Adjacent fingers land closer than {hand.min_spacing * 100:.1f} cm or farther "
         f"than {hand.max_spacing * 100:.1f} cm apart: the object is too small or too "
         "large for this many fingers.",

@@ -48,6 +48,7 @@ from .decomposition import (
 )
 from .errors import InvalidParameterError, ResultFileError
 from .hands import HandDescription, load_hand
+from .hands.hand_parameters import pad_alignment_limits
 from .ik import (
     HandIK,
     IKParameters,
@@ -55,6 +56,7 @@ from .ik import (
     KinematicIndices,
     closing_postures,
     kinematic_indices,
+    pad_tilt_deg,
 )
 from .objects import GraspObject, load_object
 from .parameters import HandParameters, PipelineParameters
@@ -623,14 +625,17 @@ class GraspPlanner:
 
     def hand_parameters(self, n_fingers: int) -> HandParameters:
         """The contact pipeline's hand parameters for ``n_fingers`` fingers of this hand, with
-        the fingertip spacing widened so neighbouring spheres keep the IK clearance and the
-        aperture cut to ``aperture_fraction`` of the span."""
+        the fingertip spacing widened so neighbouring spheres keep the IK clearance, the
+        aperture cut to ``aperture_fraction`` of the span and, with flat pads, the pads'
+        alignment limits (:func:`~drake_grasp.hands.hand_parameters.pad_alignment_limits`)."""
         # Derived from the finger workspaces (a few tenths of a second): once per finger count
         # and the settings it depends on.
         key = (int(n_fingers), self.aperture_fraction, self.config.spacing_clearance)
         if key in self._hand_parameters:
             return self._hand_parameters[key]
         params = self.hand.parameters_for(n_fingers)
+        fingers = self.hand.select_fingers(n_fingers)
+        pads = self.hand.laid_flat_pads() if self.config.ik.flat_pads else {}
         params = replace(params, max_aperture=params.max_aperture * self.aperture_fraction)
         min_spacing = max(
             params.min_spacing, 2.0 * params.fingertip_radius + self.config.spacing_clearance
@@ -638,6 +643,17 @@ class GraspPlanner:
         params = replace(
             params, min_spacing=min_spacing, max_spacing=max(params.max_spacing, min_spacing)
         )
+        if pads:
+            # Flat pads laid flat touch only where their faces can: contact pairs they cannot
+            # align with fail the inverse kinematics, so the contact pipeline leaves them out.
+            misalignment, offset = pad_alignment_limits(
+                fingers,
+                self.hand.workspaces,
+                pads,
+                {name: pad_tilt_deg(face, self.config.ik) for name, face in pads.items()},
+                params.max_aperture,
+            )
+            params = replace(params, max_pad_misalignment_deg=misalignment, max_pad_offset=offset)
         self._hand_parameters[key] = params
         return params
 

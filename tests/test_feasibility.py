@@ -7,7 +7,7 @@ import pytest
 from conftest import box_mesh, sphere_mesh
 
 import drake_grasp as dg
-from drake_grasp.feasibility import aperture_test, palm_test, spacing_test
+from drake_grasp.feasibility import aperture_test, pad_test, palm_test, spacing_test
 from drake_grasp.parameters import HandParameters
 from drake_grasp.pipeline import ContactPlanner
 
@@ -109,3 +109,31 @@ def test_the_report_says_what_the_table_alone_blocks_when_another_test_counts_fi
     assert "the table or an obstacle is the reason" in report.message, report.message
     assert free.report.scene_blocked == 0
     assert "scene test" not in free.report.message
+
+
+def test_pad_test_known_answers():
+    """Flat pads (test 1b): antipodal contacts across from each other pass; a 20 degree
+    wedge fails a 9 degree limit; a finger contact 3 cm off the thumb's normal line fails a
+    2 cm limit; no limits pass everything."""
+    thumb = ([0.0, 0.0, 0.0], [-1.0, 0.0, 0.0])
+    wedge = np.radians(20.0)
+    points = np.array(
+        [
+            [thumb[0], [0.04, 0.0, 0.0]],
+            [thumb[0], [0.04, 0.0, 0.0]],
+            [thumb[0], [0.04, 0.03, 0.0]],
+            [thumb[0], [0.04, 0.015, 0.0]],
+        ]
+    )
+    normals = np.array(
+        [
+            [thumb[1], [1.0, 0.0, 0.0]],
+            [thumb[1], [np.cos(wedge), np.sin(wedge), 0.0]],
+            [thumb[1], [1.0, 0.0, 0.0]],
+            [thumb[1], [1.0, 0.0, 0.0]],
+        ]
+    )
+    np.testing.assert_array_equal(pad_test(points, normals, 9.0, 0.02), [True, False, False, True])
+    np.testing.assert_array_equal(pad_test(points, normals, 21.0, None), [True] * 4)
+    np.testing.assert_array_equal(pad_test(points, normals, None, None), [True] * 4)
+    assert pad_test(points[:0], normals[:0], 9.0, 0.02).shape == (0,)

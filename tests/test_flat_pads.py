@@ -92,3 +92,47 @@ def test_leap_pads_lie_flat_on_a_ball(ball, private_cache):
     assert sphere_model.grasps, sphere_model.refinement.message
     deepest = max(_tip_penetrations(hand, ball, sphere_model.grasps))
     assert deepest > 2e-3
+
+
+def test_parallel_jaws_bound_the_contact_pairs_they_can_lie_on(tmp_path, private_cache):
+    """Known answer: the generated gripper's jaws stay parallel, so two flat pads laid within
+    their tilt limit t = asin(1 mm / 26.9 mm) touch contact normals antipodal within 2 t (no
+    sampling margin: the jaws' relative pose never changes); a sphere model has no limit."""
+    hand = load_hand(write(tmp_path, "g.urdf", gripper_urdf()))
+    tilt = math.degrees(math.asin(1e-3 / math.hypot(0.01, 0.025)))
+    params = dg.GraspPlanner(hand).hand_parameters(2)
+    assert params.max_pad_misalignment_deg == pytest.approx(2 * tilt, rel=1e-6)
+    # The contacts may sit anywhere on the two 20 x 50 mm faces (half diagonals 26.9 mm),
+    # plus the thumb's tilt over the aperture: the jaws' faces are across from each other.
+    assert params.max_pad_offset == pytest.approx(
+        2 * math.hypot(0.01, 0.025) + params.max_aperture * math.sin(math.radians(tilt)),
+        rel=1e-6,
+    )
+    spheres = dg.GraspPlanner(hand, dg.PlannerParameters(ik=IKParameters(flat_pads=False)))
+    limits = spheres.hand_parameters(2)
+    assert limits.max_pad_misalignment_deg is None and limits.max_pad_offset is None
+
+
+def test_parallel_jaws_get_only_contact_pairs_they_can_reach(tmp_path, private_cache):
+    """On a frustum (radius 2.5 cm at the bottom, 1.5 cm at the top, 5 cm high) most CoG lines
+    join sides that lean 11 degrees or a side and a cap: flat parallel jaws cannot lie on
+    both contacts. The pads test removes them before the inverse kinematics (without it 46
+    of the first 48 refined candidates are unreachable for the kinematics alone), and every
+    returned grasp's contact normals are antipodal within the limit."""
+    import trimesh
+
+    hand = load_hand(write(tmp_path, "g.urdf", gripper_urdf()))
+    mesh = trimesh.creation.cylinder(radius=0.025, height=0.05, sections=48)
+    mesh = mesh.subdivide().subdivide()
+    vertices = mesh.vertices.copy()
+    vertices[:, :2] *= (1.0 - 0.4 * (vertices[:, 2] + 0.025) / 0.05)[:, None]
+    frustum = dg.load_object(trimesh.Trimesh(vertices, mesh.faces), mass=0.1, name="frustum")
+    planner = dg.GraspPlanner(hand)
+    result = planner.plan(frustum, n_fingers=2, num_grasps=2, seed=0)
+    assert result.grasps, result.refinement.message
+    assert result.contact_report.rejected.get("pads", 0) > 0
+    assert not any("without collision constraints" in f for f in result.refinement.ik_failures)
+    limit = planner.hand_parameters(2).max_pad_misalignment_deg
+    for grasp in result.grasps:
+        n = grasp.contact.normals
+        assert math.degrees(math.acos(np.clip(-n[0] @ n[1], -1, 1))) <= limit + 1e-6

@@ -426,7 +426,10 @@ def opposition_scores(
 def flipped(workspace: FingerWorkspace, radius: float) -> FingerWorkspace:
     """The workspace with the pad on the other side of the fingertip sphere."""
     return FingerWorkspace(
-        workspace.centers, -workspace.normals, workspace.centers - radius * workspace.normals
+        workspace.centers,
+        -workspace.normals,
+        workspace.centers - radius * workspace.normals,
+        workspace.rotations,
     )
 
 

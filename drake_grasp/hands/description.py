@@ -85,11 +85,13 @@ class Finger:
 @dataclass(frozen=True)
 class FingerWorkspace:
     """Forward-kinematics samples of one finger, in the palm body frame: fingertip sphere
-    centres (N, 3), pad normals (N, 3) and pad contact points (N, 3)."""
+    centres (N, 3), pad normals (N, 3), pad contact points (N, 3) and the tip body's
+    orientations (N, 3, 3; None when not sampled)."""
 
     centers: np.ndarray
     normals: np.ndarray
     points: np.ndarray
+    rotations: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -177,6 +179,29 @@ class HandDescription:
         """Boolean mask over ``joint_names``: the joints that are no coupling's follower."""
         followers = {c.follower for c in self.couplings}
         return np.array([n not in followers for n in self.joint_names], bool)
+
+    @property
+    def passive_joints(self) -> tuple[str, ...]:
+        """The joints with no actuator that follow no coupling: a linkage's or a spring link's,
+        moved by the mechanism rather than commanded (the plant's own rule,
+        :func:`~drake_grasp.hands.linkages.passive_linkage_joints`)."""
+        followers = {c.follower for c in self.couplings}
+        return tuple(
+            n
+            for n, effort in zip(self.joint_names, self.effort_limits, strict=True)
+            if not np.isfinite(effort) and n not in followers
+        )
+
+    def laid_flat_pads(self) -> dict[str, PadFace]:
+        """Finger name -> pad face of every finger whose flat pad the inverse kinematics lays
+        flat (``IKParameters.flat_pads``): a tip with a flat face on a finger with no passive
+        joint. A passive joint's linkage orients its pad, so that finger keeps the sphere."""
+        passive = set(self.passive_joints)
+        return {
+            f.name: f.pad_face
+            for f in self.fingers
+            if f.pad_face is not None and not passive & set(f.joint_names)
+        }
 
     def coupling_matrix(self) -> tuple[np.ndarray, np.ndarray]:
         """(B, b) with q = B q_independent + b for every posture that respects the couplings

@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from ..parameters import HandParameters
-from .description import Finger, FingerWorkspace
+from .description import Finger, FingerWorkspace, PadFace
 
 #: Two pads "face each other" when each normal is within this angle of the line to the other.
 FACING_ANGLE_DEG = 45.0
@@ -17,6 +17,9 @@ FACING_ANGLE_DEG = 45.0
 APERTURE_FACING_LIMIT_DEG = 95.0
 #: The palm clearance is this percentile of the facing chords' heights above the palm.
 PALM_CLEARANCE_PERCENTILE = 90.0
+#: Sampling margins of the pad-alignment limits: the workspace samples may miss the extremes.
+PAD_ALIGNMENT_MARGIN_DEG = 3.0
+PAD_OFFSET_MARGIN = 0.003
 
 
 def pairwise_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -162,3 +165,71 @@ def _finger_angle(
         angles.append(np.degrees(np.arccos(cosang[ok])))
     all_angles = np.concatenate(angles)
     return float(np.median(all_angles)) if len(all_angles) else None
+
+
+def pad_alignment_limits(
+    fingers: tuple[Finger, ...],
+    workspaces: dict[str, FingerWorkspace],
+    pads: dict[str, PadFace],
+    tilt_deg: dict[str, float],
+    max_aperture: float,
+) -> tuple[float | None, float | None]:
+    """(max misalignment in degrees, max lateral offset in m) that a thumb-finger contact pair
+    of ``fingers`` can have when every one of them touches with a flat pad laid flat (``pads``,
+    each tilted at most ``tilt_deg`` off the inward surface normal) [ours]; (None, None) when a
+    finger has no such pad (a sphere tip can roll to any contact normal) or its workspace has
+    no sampled orientations.
+
+    The misalignment of two contacts is the angle between the thumb's outward normal and the
+    negated finger's: 0 for antipodal normals. Two flat pads hold it within the largest angle
+    their own face normals make (the thumb's against the negated finger's, over every pair of
+    workspace samples) plus both tilts. The lateral offset is the finger contact's distance
+    from the line along the thumb contact's normal; the pads bound it by the samples' largest
+    offset of the finger's face centre across the thumb's face normal, plus both faces' half
+    diagonals (a contact may be anywhere on its face), plus ``max_aperture`` times the sine of
+    the thumb's tilt. Both are necessary conditions of the inverse kinematics's flat-pad
+    constraints (:mod:`drake_grasp.ik`), widened by sampling margins where the joints change
+    the pads' relative pose (``PAD_ALIGNMENT_MARGIN_DEG``, ``PAD_OFFSET_MARGIN``); for a
+    parallel gripper, whose jaws keep their pads parallel, they say the contact normals must
+    be antipodal within a few degrees and the contacts across from each other within the
+    pads."""
+    if not fingers or any(
+        f.name not in pads or workspaces[f.name].rotations is None for f in fingers
+    ):
+        return None, None
+
+    def faces(f: Finger) -> tuple[np.ndarray, np.ndarray]:
+        """Face centres and normals of finger ``f``'s samples (palm frame)."""
+        w, face = workspaces[f.name], pads[f.name]
+        k = subsample(len(w.centers), 400)
+        R = w.rotations[k]
+        centres = w.centers[k] + R @ (np.asarray(face.center) - np.asarray(f.sphere_center))
+        return centres, R @ np.asarray(face.normal, float)
+
+    thumb, others = fingers[0], fingers[1:]
+    ct, nt = faces(thumb)
+    tilt_t = tilt_deg[thumb.name]
+    reach_t = float(np.linalg.norm(pads[thumb.name].half_extents))
+    worst_angle, worst_offset = 0.0, 0.0
+    spread_angle, spread_offset = 0.0, 0.0
+    for f in others:
+        cf, nf = faces(f)
+        angles = np.degrees(np.arccos(np.clip(nt @ (-nf).T, -1.0, 1.0)))
+        d = cf[None, :, :] - ct[:, None, :]
+        along = np.einsum("ijk,ik->ij", d, nt)
+        across = np.sqrt(np.maximum(np.einsum("ijk,ijk->ij", d, d) - along**2, 0.0))
+        spread_angle = max(spread_angle, float(angles.max() - angles.min()))
+        spread_offset = max(spread_offset, float(across.max() - across.min()))
+        worst_angle = max(worst_angle, float(angles.max()) + tilt_t + tilt_deg[f.name])
+        worst_offset = max(
+            worst_offset,
+            float(across.max())
+            + reach_t
+            + float(np.linalg.norm(pads[f.name].half_extents))
+            + max_aperture * math.sin(math.radians(tilt_t)),
+        )
+    # The margins cover extremes that the samples miss; pads whose relative pose the joints
+    # do not change (a parallel gripper's prismatic jaws) have none to miss.
+    angle = worst_angle + (PAD_ALIGNMENT_MARGIN_DEG if spread_angle > 0.1 else 0.0)
+    offset = worst_offset + (PAD_OFFSET_MARGIN if spread_offset > 1e-4 else 0.0)
+    return (angle if angle < 180.0 else None), offset

@@ -49,7 +49,7 @@ from .parsing import (
 )
 
 #: Bump when the derivation changes: invalidates cached descriptions.
-ALGORITHM_VERSION = 9
+ALGORITHM_VERSION = 10
 #: Forward-kinematics samples per finger.
 DEFAULT_SAMPLES = 1200
 #: Bodies closer than this at rest (palm-finger or same-chain pairs) get a collision filter (m).
@@ -499,6 +499,7 @@ def _sample_workspaces(
         chain_q[tip] = (idx, sample_postures(joints.lower[idx], joints.upper[idx], samples, rng))
     centers = {t: np.zeros((samples, 3)) for t in raw}
     normals = {t: np.zeros((samples, 3)) for t in raw}
+    rotations = {t: np.zeros((samples, 3, 3)) for t in raw}
     tip_frames = {t: plant.GetBodyByName(t, instance).body_frame() for t in raw}
     starts = np.array([j.position_start() for j in joints.joints], dtype=int)
     hand_q = q_rest[starts].copy()
@@ -516,9 +517,12 @@ def _sample_workspaces(
             R = X.rotation().matrix()
             centers[t][s] = X.translation() + R @ raw[t]["center"]
             normals[t][s] = R @ raw[t]["normal"]
+            rotations[t][s] = R
     plant.SetPositions(ctx, q_rest)
     return {
-        t: FingerWorkspace(centers[t], normals[t], centers[t] + raw[t]["radius"] * normals[t])
+        t: FingerWorkspace(
+            centers[t], normals[t], centers[t] + raw[t]["radius"] * normals[t], rotations[t]
+        )
         for t in raw
     }
 

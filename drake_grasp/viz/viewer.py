@@ -74,7 +74,7 @@ import numpy as np
 
 from .._files import atomic_write
 from ..errors import InvalidParameterError
-from ..feasibility import aperture_test, scene_test, spacing_test
+from ..feasibility import aperture_test, pad_test, scene_test, spacing_test
 from ..hands import HandDescription, add_hand_to_plant, load_hand
 from ..objects import GraspObject, load_object
 from ..parameters import HandParameters
@@ -107,6 +107,7 @@ CANDIDATE_COLORS: dict[str, tuple[str, tuple[float, ...], tuple[float, ...]]] = 
     "feasible": ("green", (0.2, 0.85, 0.25, 1.0), (0.0, 0.4, 0.05, 1.0)),
     "aperture": ("red", (0.95, 0.25, 0.25, 1.0), (0.55, 0.0, 0.0, 1.0)),
     "spacing": ("yellow", (1.0, 0.85, 0.2, 1.0), (0.6, 0.45, 0.0, 1.0)),
+    "pads": ("orange", (1.0, 0.55, 0.1, 1.0), (0.6, 0.3, 0.0, 1.0)),
     "scene": ("brown", (0.6, 0.4, 0.2, 1.0), (0.35, 0.2, 0.05, 1.0)),
     "palm": ("blue", (0.3, 0.6, 1.0, 1.0), (0.0, 0.2, 0.6, 1.0)),
 }
@@ -1026,8 +1027,8 @@ def serve(
 # --------------------------------------------------------------------------------- helpers
 def candidate_status(plan: ContactPlan, result: PlanResult | None = None) -> np.ndarray:
     """(N,) status of each candidate: "feasible", or the first feasibility test that rejected
-    it ("aperture", "spacing", "scene", "palm"), derived again from the hand parameters (those of
-    ``result`` when given, as the planner used them)."""
+    it ("aperture", "pads", "spacing", "scene", "palm"), derived again from the hand
+    parameters (those of ``result`` when given, as the planner used them)."""
     points = np.asarray(plan.candidates.points, float)
     status = np.full(len(points), "palm", dtype=object)
     feasible = np.asarray(plan.feasibility.feasible, bool)
@@ -1051,6 +1052,13 @@ def candidate_status(plan: ContactPlan, result: PlanResult | None = None) -> np.
         )
         status[~scene_ok] = "scene"
     status[~spacing_ok] = "spacing"
+    if len(points) and (
+        hand.max_pad_misalignment_deg is not None or hand.max_pad_offset is not None
+    ):
+        pads_ok = pad_test(
+            points, plan.candidates.normals, hand.max_pad_misalignment_deg, hand.max_pad_offset
+        )
+        status[~pads_ok] = "pads"
     status[~aperture_ok] = "aperture"
     status[feasible] = "feasible"
     return status.astype(str)
