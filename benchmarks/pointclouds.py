@@ -265,9 +265,9 @@ def run(args: argparse.Namespace) -> list[dict]:
             ]
             continue
         for hand_name in args.hands:
-            planner = dg.GraspPlanner(
-                dg.bundled_hand(hand_name), dg.PlannerParameters(time_budget=args.time_budget)
-            )
+            # A shipped hand's name, or a model file (the Allegro of ../shared).
+            model = Path(hand_name) if Path(hand_name).suffix else dg.bundled_hand(hand_name)
+            planner = dg.GraspPlanner(model, dg.PlannerParameters(time_budget=args.time_budget))
             radius = planner.hand_parameters(args.fingers).fingertip_radius
             for label, (obj, scene, facts) in inputs.items():
                 row = {"object": path.stem, "hand": hand_name, "input": label, **facts}
@@ -471,7 +471,12 @@ def diagnosis(rows: list[dict]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", nargs="+", default=list(QUICK))
-    parser.add_argument("--hands", nargs="+", default=["three_finger_hand", "human_hand"])
+    parser.add_argument(
+        "--hands",
+        nargs="+",
+        default=["three_finger_hand", "human_hand"],
+        help="shipped hand names or model files",
+    )
     parser.add_argument("--fingers", "-n", type=int, default=3)
     parser.add_argument("-k", type=int, default=2, help="grasps per input (default 2)")
     parser.add_argument("--time-budget", type=float, default=120.0)

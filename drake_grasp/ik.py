@@ -25,6 +25,17 @@ frame):
   half-diagonal) of -n_i, and all of the tip's geometry kept out of the object, pair by pair.
   A finger with a passive joint keeps the sphere model (its linkage, not a servo, orients the
   pad). ``flat_pads=False`` keeps the sphere model everywhere.
+* **The table after the first solve** **[ours]**: with a scene, the first solve's posture
+  (without the distance constraint) is moved above each table plane: a few points of every
+  hand geometry (a box's corners, a sphere's or capsule's centres with their radius, extreme
+  vertices of a mesh's convex hull; :func:`support_points`) at least ``min_distance`` above
+  it. An active set: when the first solve leaves a point closer than that, the points within
+  ``influence_distance`` of the table are constrained and the program solved again from its
+  solution, for a few rounds while points come that low. Those points lie on the geometry, so
+  this is implied by the second solve's distance constraint; it only starts the second solve
+  out of the table
+  (started in it, that solve mostly ran to its iteration and time caps). Where it fails, the
+  second solve starts from the first solve's posture, as without a table.
 * **Cost**: squared distance of the hand joints from the relaxed posture (mid-range).
 * **Solving**: the palm is seeded on the side the palm test found free, facing the grasp, with
   the relaxed fingertips' centroid on the targets' centroid; a first solve without the distance
@@ -274,6 +285,11 @@ class HandIK:
             self._relaxed_tips_H[finger.name] = X_W_H.inverse().multiply(
                 X_W_tip.multiply(finger.sphere_center)
             )
+        scene = getattr(system, "scene", None)
+        self._table_planes = (
+            np.asarray(scene.planes, float) if scene is not None else np.zeros((0, 4))
+        )
+        self._supports = support_points(system) if len(self._table_planes) else []
         # The fingertip spheres touch the object by design; the tip bodies' other geometry
         # (distal phalanx capsules, boxes) must keep clear like every other link.
         inspector = system.scene_graph.model_inspector()
@@ -519,6 +535,10 @@ class HandIK:
         q1, solver, message = self._solve_program(fingers, targets, normals, q_seed, False)
         if q1 is None:
             return None, solver, f"without collision constraints: {message}"
+        # A start above the table for the second solve; where none is found from here, the
+        # second solve starts from the first one's posture as it would without a table.
+        above = self._above_table(fingers, targets, normals, q1)[0]
+        q1 = q1 if above is None else above
         if self._out_of_time():
             return None, solver, f"with collision constraints: {TIME_BUDGET_REASON}"
         q2, solver, message = self._solve_program(
@@ -528,6 +548,36 @@ class HandIK:
             return None, solver, f"with collision constraints: {message}"
         return q2, solver, ""
 
+    def _above_table(
+        self,
+        fingers: tuple[Finger, ...],
+        targets: np.ndarray,
+        normals: np.ndarray,
+        q: np.ndarray,
+    ) -> tuple[np.ndarray | None, str, str]:
+        """The first solve's posture ``q`` moved above the table (module docstring), an active
+        set: while a support point is closer than ``min_distance`` to a table plane (or in
+        it), the points within ``influence_distance`` of it are held ``min_distance`` above
+        it and the first program solved again from there (a few rounds: each moves the hand
+        little). ``q`` itself when there is no table or nothing is that low; None when a
+        program fails."""
+        active: set[tuple[int, int, int]] = set()
+        solver, message = "", ""
+        for _ in range(_TABLE_ROUNDS):
+            low = self._low_supports(q, self.params.influence_distance) - active
+            if not self._low_supports(q, self.params.min_distance) - active:
+                break  # nothing in the table or closer than min_distance: a fine start
+            if self._out_of_time():
+                break
+            active |= low
+            # SNOPT alone: the lift is a warm start, not worth IPOPT's time cap.
+            q, solver, message = self._solve_program(
+                fingers, targets, normals, q, False, table_points=sorted(active), fallback=False
+            )
+            if q is None:
+                break
+        return q, solver, message
+
     def _solve_program(
         self,
         fingers: tuple[Finger, ...],
@@ -536,7 +586,12 @@ class HandIK:
         q_seed: np.ndarray,
         collisions: bool,
         tips_on_surface: bool = False,
+        table_points: list[tuple[int, int, int]] | None = None,
+        fallback: bool = True,
     ) -> tuple[np.ndarray | None, str, str]:
+        """One IK program (module docstring); ``table_points``: (support body, point, plane)
+        index triples held at least ``min_distance`` above their table plane; ``fallback``:
+        IPOPT where SNOPT fails."""
         from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
         from pydrake.multibody.inverse_kinematics import InverseKinematics
 
@@ -591,6 +646,8 @@ class HandIK:
                 )
             for frame_a, p_AP, frame_b, p_BQ in self._closures:
                 ik.AddPositionConstraint(frame_b, p_BQ, frame_a, p_AP - 1e-4, p_AP + 1e-4)
+            if table_points:
+                self._add_table_supports(ik, table_points)
             if collisions:
                 ik.AddMinimumDistanceLowerBoundConstraint(p.min_distance, p.influence_distance)
                 for geometry in distal:
@@ -603,7 +660,7 @@ class HandIK:
                 np.diag(self._posture_weights), self._posture_target(fingers), ik.q()
             )
             program.SetInitialGuess(ik.q(), q_seed)
-            return self._run(program, ik.q())
+            return self._run(program, ik.q(), fallback)
         finally:
             if collisions:
                 self.system.scene_graph.collision_filter_manager(self._sg_context).Apply(
@@ -611,6 +668,47 @@ class HandIK:
                         GeometrySet(tips), GeometrySet(pieces)
                     )
                 )
+
+    def _plane_frame(self, plane: int) -> Any:
+        """X_WA of a frame A on table plane ``plane`` with z along its normal (p_AQ.z is a
+        point's height above the plane)."""
+        from pydrake.math import RigidTransform, RotationMatrix
+
+        normal, offset = self._table_planes[plane, :3], self._table_planes[plane, 3]
+        return RigidTransform(RotationMatrix.MakeFromOneVector(normal, 2), offset * normal)
+
+    def _low_supports(self, q: np.ndarray, height: float) -> set[tuple[int, int, int]]:
+        """(support body, point, plane) of every support point of posture ``q`` that is less
+        than ``height`` (plus its radius) above a table plane."""
+        if not self._supports:
+            return set()
+        plant = self.system.plant
+        plant.SetPositions(self._plant_context, q)
+        low = set()
+        for body, (frame, points, radii) in enumerate(self._supports):
+            X = frame.CalcPoseInWorld(self._plant_context)
+            p_W = points @ X.rotation().matrix().T + X.translation()
+            heights = p_W @ self._table_planes[:, :3].T - self._table_planes[:, 3] - radii[:, None]
+            points_low, planes_low = np.nonzero(heights < height)
+            low.update((body, int(k), int(j)) for k, j in zip(points_low, planes_low, strict=True))
+        return low
+
+    def _add_table_supports(self, ik: Any, table_points: list[tuple[int, int, int]]) -> None:
+        """The support points ``table_points`` (:meth:`_low_supports` triples) at least
+        ``min_distance`` plus their radius above their table plane (module docstring, the
+        table in the first solve)."""
+        world = self.system.plant.world_frame()
+        frames = {plane: self._plane_frame(plane) for _, _, plane in table_points}
+        for body, point, plane in table_points:
+            frame, points, radii = self._supports[body]
+            ik.AddPositionConstraint(
+                frame,
+                points[point],
+                world,
+                frames[plane],
+                np.array([-np.inf, -np.inf, self.params.min_distance + radii[point]]),
+                np.full(3, np.inf),
+            )
 
     def flat_pad_tilt_deg(self, finger: Finger) -> float:
         """The largest angle (degrees) between a flat pad's normal and the inward surface
@@ -647,7 +745,11 @@ class HandIK:
             math.radians(self.flat_pad_tilt_deg(finger)),
         )
 
-    def _run(self, program: Any, variables: Any) -> tuple[np.ndarray | None, str, str]:
+    def _run(
+        self, program: Any, variables: Any, fallback: bool = True
+    ) -> tuple[np.ndarray | None, str, str]:
+        """Solve ``program`` with SNOPT, then IPOPT where SNOPT fails (``fallback=False``:
+        the first available solver only)."""
         from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 
         p = self.params
@@ -658,6 +760,7 @@ class HandIK:
             p.solver == "ipopt" or p.solver == "auto" or self._snopt is None or p.solver == "snopt"
         ):
             order.append(self._ipopt)
+        order = order if fallback else order[:1]
         messages = []
         for solver in order:
             if solver is self._ipopt and messages and "InfeasibleConstraints" in messages[-1]:
@@ -851,6 +954,67 @@ class HandIK:
             time.perf_counter() - start,
             tuple(log),
         )
+
+
+#: Rounds of the first solve's table active set (:meth:`HandIK._two_stage`).
+_TABLE_ROUNDS = 3
+
+
+def support_points(system: Any) -> list[tuple[Any, np.ndarray, np.ndarray]]:
+    """For every hand body with collision geometry, (its frame, points (k, 3) in that frame,
+    radii (k,)): points of the geometry's surface at which a plane below the hand is met first
+    (a box's eight corners; a sphere's centre and a capsule's two end centres, with their
+    radius; eight rim points of a cylinder; the vertices of a mesh's convex hull that are
+    extreme along the 3 axes and 4 diagonals of its frame, both ways). Keeping them above a
+    plane is necessary, not sufficient, for the geometry to be above it."""
+    from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere
+
+    plant, inspector = system.plant, system.scene_graph.model_inspector()
+    directions = np.array(
+        [
+            [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [1, 1, -1], [1, -1, 1], [-1, 1, 1],
+        ],
+        float,
+    )  # fmt: skip
+    directions = np.vstack([directions, -directions])
+    supports = []
+    for index in plant.GetBodyIndices(system.hand_instance):
+        body = plant.get_body(index)
+        points, radii = [], []
+        for geometry in plant.GetCollisionGeometriesForBody(body):
+            shape = inspector.GetShape(geometry)
+            X_BG = inspector.GetPoseInFrame(geometry)
+            radius = 0.0
+            if isinstance(shape, Box):
+                half = np.array([shape.width(), shape.depth(), shape.height()]) / 2.0
+                local = half * np.array(
+                    [[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float
+                )
+            elif isinstance(shape, Sphere):
+                local, radius = np.zeros((1, 3)), shape.radius()
+            elif isinstance(shape, Capsule):
+                local = np.array([[0, 0, -1], [0, 0, 1]]) * shape.length() / 2.0
+                radius = shape.radius()
+            elif isinstance(shape, Cylinder):
+                angles = np.arange(4) * np.pi / 2.0
+                rim = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(4)])
+                local = np.vstack(
+                    [rim * shape.radius() + [0, 0, z * shape.length() / 2.0] for z in (-1.0, 1.0)]
+                )
+            elif isinstance(shape, Ellipsoid):
+                local = np.diag([shape.a(), shape.b(), shape.c()])
+                local = np.vstack([local, -local])
+            elif isinstance(shape, (Mesh, Convex)):
+                hull = shape.GetConvexHull()
+                vertices = np.array([hull.vertex(i) for i in range(hull.num_vertices())])
+                local = vertices[np.unique(np.argmax(vertices @ directions.T, axis=0))]
+            else:
+                continue
+            points.append(local @ X_BG.rotation().matrix().T + X_BG.translation())
+            radii.append(np.full(len(local), radius))
+        if points:
+            supports.append((body.body_frame(), np.vstack(points), np.concatenate(radii)))
+    return supports
 
 
 def pad_tilt_deg(face: PadFace | None, params: IKParameters) -> float:

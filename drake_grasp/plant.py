@@ -70,6 +70,7 @@ class HandObjectPlant:
         time_step: 0 for a continuous plant.
         object_free: whether the object is a free body.
         scene_geometries: GeometryIds of the table and obstacle boxes (proximity role).
+        scene: the table and obstacles the plant was built with (in its world frame), or None.
         base_instance: the driven base's model instance (``build_plant(driven_base=...)``:
             joints :data:`DRIVEN_BASE_JOINTS` in that order), or None (a floating root).
     """
@@ -91,6 +92,7 @@ class HandObjectPlant:
     object_free: bool
     notes: tuple[str, ...] = field(default_factory=tuple)
     scene_geometries: tuple[Any, ...] = ()
+    scene: SceneGeometry | None = None
     base_instance: Any = None
 
     def create_context(self) -> tuple[Any, Any]:
@@ -272,6 +274,7 @@ def build_plant(
         fingertip_geometries=_fingertip_geometries(plant, hand, hand_instance),
         decomposition=added.decomposition,
         scene_geometries=scene_ids,
+        scene=scene,
         hand_position_indices=np.array(
             [plant.GetJointByName(n, hand_instance).position_start() for n in hand.joint_names],
             dtype=int,

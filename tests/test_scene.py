@@ -342,3 +342,101 @@ def test_the_approach_check_answers_the_same_with_a_reused_context(box, three_fi
             assert (new.clearance, new.reason) == (reused.clearance, reused.reason)
             answers.append(new.ok)
     assert True in answers and False in answers
+
+
+def test_support_points_lie_on_the_hand_geometry(tmp_path):
+    """Known answer: the generated gripper's links are boxes, so their support points are the
+    boxes' corners (radius 0); the shipped hand's fingertip spheres give their centres with
+    the sphere's radius."""
+    from test_hands_classes import gripper_urdf
+
+    from drake_grasp.ik import support_points
+    from drake_grasp.plant import build_plant
+
+    path = tmp_path / "g.urdf"
+    path.write_text(gripper_urdf())
+    system = build_plant(dg.load_hand(path), dg.load_object(dg.bundled_object("mug")))
+    supports = {frame.body().name(): (p, r) for frame, p, r in support_points(system)}
+    points, radii = supports["left_jaw"]
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+    expected = corners * [0.01, 0.005, 0.025] + [0, 0.005, 0.04]
+    np.testing.assert_allclose(np.sort(points, axis=0), np.sort(expected, axis=0), atol=1e-9)
+    np.testing.assert_array_equal(radii, 0.0)
+    hand = dg.load_hand(dg.bundled_hand("three_finger_hand"))
+    system = build_plant(hand, dg.load_object(dg.bundled_object("mug")))
+    supports = {frame.body().name(): (p, r) for frame, p, r in support_points(system)}
+    for finger in hand.fingers:
+        points, radii = supports[finger.tip_body]
+        hit = np.flatnonzero(np.linalg.norm(points - finger.sphere_center, axis=1) < 1e-9)
+        assert np.any(np.isclose(radii[hit], finger.radius)), finger.name
+
+
+def _lowest_support(ik, plane, q) -> float:
+    """The lowest height (m) of the IK's support points (less their radii) above ``plane``
+    at posture ``q``, by forward kinematics in a context of the test's own."""
+    plant = ik.system.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    low = np.inf
+    for frame, points, radii in ik._supports:
+        X = frame.CalcPoseInWorld(context)
+        height = (points @ X.rotation().matrix().T + X.translation()) @ plane[:3] - plane[3]
+        low = min(low, float(np.min(height - radii)))
+    return low
+
+
+def test_a_first_ik_posture_above_the_table_is_kept_as_it_is(box, three_finger):
+    """The table's active set after the IK's first program changes nothing when that posture
+    is already clear of the table (the box's grasps, seeded on the palm test's free side)."""
+    scene = resting_scene(box)
+    ik = three_finger.inverse_kinematics(box, scene)
+    plane = scene.in_object_frame().planes[0]
+    fingers = three_finger.hand.select_fingers(3)
+    for contact in [g.contact for g in three_finger.plan(box, 3, 2, scene=scene).grasps]:
+        q_seed, assignment, targets = ik._seed(contact, fingers, contact.palm_direction, False)
+        normals = contact.normals[assignment]
+        q, _, message = ik._solve_program(fingers, targets, normals, q_seed, False)
+        assert q is not None, message
+        assert _lowest_support(ik, plane, q) >= ik.params.min_distance
+        assert ik._above_table(fingers, targets, normals, q)[0] is q
+
+
+def test_the_table_active_set_lifts_first_postures_out_of_the_table():
+    """The Allegro on the YCB cup resting on the table: some of the first program's postures
+    (no distance constraint) have links in the table; the active set lifts them to at least
+    min_distance above it, and the second program, which failed from the postures in the
+    table, succeeds from the lifted ones."""
+    from conftest import shared_hand, ycb_object
+
+    from drake_grasp.pipeline import ContactPlanner
+
+    cup = ycb_object("065-a")
+    planner = dg.GraspPlanner(shared_hand("allegro_right/allegro_rh.sdf"))
+    scene = resting_scene(cup)
+    ik = planner.inverse_kinematics(cup, scene)
+    plane = scene.in_object_frame().planes[0]
+    fingers = planner.hand.select_fingers(3)
+    contacts = ContactPlanner(
+        cup,
+        planner.hand_parameters(3),
+        planner.config.pipeline.replace(max_grasps_per_thumb_region=2),
+        scene=scene.in_object_frame(),
+    ).plan(3, seed=0, num_grasps=8)
+    lifted, second_from_table, second_from_lifted = 0, 0, 0
+    for contact in contacts.grasps:
+        q_seed, assignment, targets = ik._seed(contact, fingers, contact.palm_direction, False)
+        normals = contact.normals[assignment]
+        q, _, _ = ik._solve_program(fingers, targets, normals, q_seed, False)
+        if q is None or _lowest_support(ik, plane, q) >= ik.params.min_distance:
+            continue
+        above = ik._above_table(fingers, targets, normals, q)[0]
+        if above is None:
+            continue
+        lifted += 1
+        assert _lowest_support(ik, plane, above) >= ik.params.min_distance - 1e-4
+        second_from_table += ik._solve_program(fingers, targets, normals, q, True)[0] is not None
+        second_from_lifted += (
+            ik._solve_program(fingers, targets, normals, above, True)[0] is not None
+        )
+    assert lifted >= 1
+    assert second_from_lifted > second_from_table
