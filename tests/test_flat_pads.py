@@ -136,3 +136,11 @@ def test_parallel_jaws_get_only_contact_pairs_they_can_reach(tmp_path, private_c
     for grasp in result.grasps:
         n = grasp.contact.normals
         assert math.degrees(math.acos(np.clip(-n[0] @ n[1], -1, 1))) <= limit + 1e-6
+    # The viewer colours the candidates the pads test rejected as such.
+    from drake_grasp.pipeline import ContactPlanner
+    from drake_grasp.viz.viewer import candidate_status
+
+    plan = ContactPlanner(frustum, planner.hand_parameters(2)).plan(2)
+    status = candidate_status(plan, result)
+    assert (status == "pads").sum() == plan.feasibility.rejected["pads"] > 0
+    assert (status == "feasible").sum() == plan.feasibility.num_feasible
