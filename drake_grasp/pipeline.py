@@ -554,7 +554,14 @@ def _scene_share(report: PlanReport, worst: str) -> str:
 
 
 def _rejections(report: PlanReport) -> str:
-    return ", ".join(f"{name} {report.rejected.get(name, 0)}" for name in FEASIBILITY_TESTS)
+    """Each test's rejections in test order; the tests that run only for some objects or
+    hands (a point cloud's "observed", flat pads' "pads") only where they ran."""
+    optional = ("observed", "pads")
+    return ", ".join(
+        f"{name} {report.rejected.get(name, 0)}"
+        for name in FEASIBILITY_TESTS
+        if name in report.rejected or name not in optional
+    )
 
 
 def _advice(test: str, hand: HandParameters) -> str:
