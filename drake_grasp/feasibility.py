@@ -152,6 +152,7 @@ def check_feasibility(
         hand.fingertip_radius,
         params.palm_rotation_step_deg,
         scene=scene,
+        shape=hand.palm_shape,
     )
     palm_ok = np.zeros(n_candidates, dtype=bool)
     palm_ok[idx] = palm_ok_sub
@@ -245,8 +246,14 @@ def palm_test(
     fingertip_radius: float,
     rotation_step_deg: float,
     scene: SceneGeometry | None = None,
+    shape: str = "ellipse",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Semi-elliptical palm curves (A4.3): (N,) pass flags and the (N, 3) palm direction used.
+
+    ``shape="jaws"`` **[ours]**: a parallel gripper's envelope instead of the ellipse: straight
+    jaws from each contact along the palm direction to the clearance, and the palm across
+    between them there (a gripper's jaws slide along a box's faces; the ellipse would cross
+    the box wherever it extends past the chord toward the palm).
 
     The candidates are tested rotation by rotation; a candidate leaves the loop at its first
     passing rotation, so objects that are easy to reach cost one rotation.
@@ -273,11 +280,26 @@ def palm_test(
     longest = float(max(half_length.max(), palm_clearance))
     n_samples = int(min(_MAX_CURVE_SAMPLES, max(8, math.ceil(math.pi * longest / (2.0 * pitch)))))
     theta = np.linspace(0.0, math.pi, n_samples + 2)[1:-1]
-    cos_t, sin_t = np.cos(theta), np.sin(theta)
-    # The distance of a curve sample from the nearer chord end does not depend on the rotation.
     a = half_length[..., None]
-    from_finger = np.hypot(a * (1.0 - cos_t), palm_clearance * sin_t)
-    from_thumb = np.hypot(a * (1.0 + cos_t), palm_clearance * sin_t)
+    # Each curve sample is middle + X u + H w: X along the chord, H towards the palm.
+    if shape == "jaws":
+        # Along the U from the finger's contact: up its jaw, across the palm, down the thumb's.
+        s = theta / math.pi * (2.0 * palm_clearance + 2.0 * a)
+        across = s - palm_clearance
+        X = np.where(s < palm_clearance, a, np.where(across < 2.0 * a, a - across, -a))
+        H = np.where(
+            s < palm_clearance,
+            s,
+            np.where(across < 2.0 * a, palm_clearance, 2.0 * palm_clearance + 2.0 * a - s),
+        )
+    elif shape == "ellipse":
+        X = a * np.cos(theta)
+        H = np.broadcast_to(palm_clearance * np.sin(theta), X.shape)
+    else:
+        raise ValueError(f"palm_test: shape must be 'ellipse' or 'jaws', got {shape!r}")
+    # The distance of a curve sample from the nearer chord end does not depend on the rotation.
+    from_finger = np.hypot(a - X, H)
+    from_thumb = np.hypot(a + X, H)
     checked = np.minimum(from_finger, from_thumb) >= 2.0 * fingertip_radius
 
     # Start with the palm on the side of the contacts away from the CoG.
@@ -293,9 +315,8 @@ def palm_test(
     def clear(todo: np.ndarray, w: np.ndarray, samples: np.ndarray) -> np.ndarray:
         curve = (
             middle[todo][:, :, None, :]
-            + (half_length[todo][:, :, None, None] * cos_t[samples][None, None, :, None])
-            * u[todo][:, :, None, :]
-            + palm_clearance * sin_t[samples][None, None, :, None] * w[:, :, None, :]
+            + X[todo][:, :, samples, None] * u[todo][:, :, None, :]
+            + H[todo][:, :, samples, None] * w[:, :, None, :]
         )
         blocked = obj.occupancy.contains(curve, deep=True)
         if scene is not None and not scene.empty:

@@ -56,6 +56,8 @@ class HandParameters:
         max_pad_offset: the largest distance of a finger contact from the line along the
             thumb contact's normal that flat pads allow (m), or None for no limit [ours].
             Both come from :func:`drake_grasp.hands.hand_parameters.pad_alignment_limits`.
+        palm_shape: the palm test's envelope: "ellipse" (METHOD A4) or "jaws", a parallel
+            gripper's straight jaws and flat palm [ours].
     """
 
     num_fingers: int = 5
@@ -67,6 +69,7 @@ class HandParameters:
     finger_angle_deg: float = 25.0
     max_pad_misalignment_deg: float | None = None
     max_pad_offset: float | None = None
+    palm_shape: str = "ellipse"
 
     def __post_init__(self) -> None:
         _require(
@@ -88,6 +91,10 @@ class HandParameters:
             self.min_spacing <= self.max_spacing,
             f"HandParameters.min_spacing ({self.min_spacing}) must not exceed max_spacing "
             f"({self.max_spacing})",
+        )
+        _require(
+            self.palm_shape in ("ellipse", "jaws"),
+            f"HandParameters.palm_shape must be 'ellipse' or 'jaws', got {self.palm_shape!r}",
         )
         for name in ("max_pad_misalignment_deg", "max_pad_offset"):
             value = getattr(self, name)

@@ -48,7 +48,7 @@ from .decomposition import (
 )
 from .errors import InvalidParameterError, ResultFileError
 from .hands import HandDescription, load_hand
-from .hands.hand_parameters import pad_alignment_limits
+from .hands.hand_parameters import pad_alignment_limits, pad_reach_beyond_contact
 from .ik import (
     HandIK,
     IKParameters,
@@ -643,6 +643,16 @@ class GraspPlanner:
         params = replace(
             params, min_spacing=min_spacing, max_spacing=max(params.max_spacing, min_spacing)
         )
+        if self.hand.detection.get("palm_normal") == "gripper":
+            # A parallel gripper's jaws are straight and its palm flat: the palm test's
+            # envelope is the U they make, and with flat pads a contact may sit anywhere on
+            # the face, so the chord can be held as far out as the faces reach.
+            reach = pad_reach_beyond_contact(
+                fingers, self.hand.workspaces, pads, self.hand.palm_normal
+            )
+            params = replace(
+                params, palm_shape="jaws", palm_clearance=params.palm_clearance + reach
+            )
         if pads:
             # Flat pads laid flat touch only where their faces can: contact pairs they cannot
             # align with fail the inverse kinematics, so the contact pipeline leaves them out.

@@ -233,3 +233,36 @@ def pad_alignment_limits(
     angle = worst_angle + (PAD_ALIGNMENT_MARGIN_DEG if spread_angle > 0.1 else 0.0)
     offset = worst_offset + (PAD_OFFSET_MARGIN if spread_offset > 1e-4 else 0.0)
     return (angle if angle < 180.0 else None), offset
+
+
+def pad_reach_beyond_contact(
+    fingers: tuple[Finger, ...],
+    workspaces: dict[str, FingerWorkspace],
+    pads: dict[str, PadFace],
+    palm_normal: np.ndarray,
+) -> float:
+    """How much farther from the palm than its pad point a flat pad's contact can be (m)
+    [ours]: the face's extent beyond the pad point along the palm normal (its farthest corner,
+    the median over the workspace samples), averaged over ``fingers``, since a chord's
+    midpoint rises by the mean of its two ends; 0 when a finger has no laid-flat pad or no
+    sampled orientations (the palm clearance is measured at the pad points)."""
+    if not fingers or any(
+        f.name not in pads or workspaces[f.name].rotations is None for f in fingers
+    ):
+        return 0.0
+    normal = np.asarray(palm_normal, float)
+    reach = []
+    for f in fingers:
+        face, R = pads[f.name], workspaces[f.name].rotations
+        corners = np.array(
+            [
+                face.center
+                + s * face.half_extents[0] * face.axes[0]
+                + t * face.half_extents[1] * face.axes[1]
+                for s in (-1, 1)
+                for t in (-1, 1)
+            ]
+        ) - np.asarray(f.contact_point, float)
+        heights = np.einsum("nij,kj,i->nk", R, corners, normal)
+        reach.append(float(np.median(heights.max(axis=1))))
+    return max(0.0, float(np.mean(reach)))

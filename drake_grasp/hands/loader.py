@@ -49,7 +49,7 @@ from .parsing import (
 )
 
 #: Bump when the derivation changes: invalidates cached descriptions.
-ALGORITHM_VERSION = 10
+ALGORITHM_VERSION = 11
 #: Forward-kinematics samples per finger.
 DEFAULT_SAMPLES = 1200
 #: Bodies closer than this at rest (palm-finger or same-chain pairs) get a collision filter (m).
