@@ -137,3 +137,25 @@ def test_pad_test_known_answers():
     np.testing.assert_array_equal(pad_test(points, normals, 21.0, None), [True] * 4)
     np.testing.assert_array_equal(pad_test(points, normals, None, None), [True] * 4)
     assert pad_test(points[:0], normals[:0], 9.0, 0.02).shape == (0,)
+
+
+@pytest.mark.parametrize(
+    ("shape", "clearance", "passes"),
+    [("ellipse", 0.05, False), ("jaws", 0.05, True), ("jaws", 0.04, False)],
+)
+def test_gripper_jaws_reach_a_box_face_centre(shape, clearance, passes):
+    """Known answer: contacts at the centres of a 38 x 89 x 175 mm box's two large faces. A
+    gripper's straight jaws slide along the faces, so its palm clears the box once the
+    clearance exceeds the 44.5 mm to the nearest edge; the semi-ellipse crosses the box's
+    inside at any clearance."""
+    box = dg.load_object(box_mesh((0.038, 0.089, 0.175)), name="sugar box")
+    points = np.array([[[-0.019, 0.0, 0.0], [0.019, 0.0, 0.0]]])
+    passed, _ = palm_test(
+        box,
+        points,
+        palm_clearance=clearance,
+        fingertip_radius=0.0076,
+        rotation_step_deg=30.0,
+        shape=shape,
+    )
+    assert bool(passed[0]) is passes

@@ -189,10 +189,23 @@ def test_gripper_keeps_its_whole_stroke_in_the_contact_pipeline(tmp_path, privat
     assert hand.detection["palm_normal"] == "gripper"
     planner = dg.GraspPlanner(hand)
     assert planner.aperture_fraction == 1.0
-    assert planner.hand_parameters(2).max_aperture == pytest.approx(hand.parameters.max_aperture)
+    params = planner.hand_parameters(2)
+    assert params.max_aperture == pytest.approx(hand.parameters.max_aperture)
+    # Its palm test is the jaws' U, and its flat pads hold a chord out to the faces' far edge:
+    # the jaw boxes end at z = 6.5 cm of their frames (aligned with the palm normal, +z), past
+    # the pad point the sphere was fitted at.
+    assert params.palm_shape == "jaws"
+    reach = 0.065 - hand.thumb.contact_point[2]
+    assert reach > 0.001
+    assert params.palm_clearance == pytest.approx(hand.parameters.palm_clearance + reach, abs=1e-6)
+    spheres = dg.GraspPlanner(hand, dg.PlannerParameters(ik=dg.IKParameters(flat_pads=False)))
+    assert spheres.hand_parameters(2).palm_clearance == pytest.approx(
+        hand.parameters.palm_clearance
+    )
     # A dexterous hand's derived span (fingers spread flat) is cut; an explicit fraction wins.
     shipped = dg.GraspPlanner(MODELS / "three_finger_hand.sdf")
     assert shipped.aperture_fraction == 0.6
+    assert shipped.hand_parameters(3).palm_shape == "ellipse"
     forced = dg.GraspPlanner(hand, dg.PlannerParameters(aperture_fraction=0.5))
     assert forced.hand_parameters(2).max_aperture == pytest.approx(
         0.5 * hand.parameters.max_aperture
