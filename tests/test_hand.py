@@ -95,8 +95,8 @@ def _compare(a, b):
         np.testing.assert_allclose(limits_a[k], limits_b[k], atol=1e-6)
     pa, pb = a.parameters.to_dict(), b.parameters.to_dict()
     for key in pa:
-        if pa[key] is None or pb[key] is None:
-            assert pa[key] is pb[key], key
+        if pa[key] is None or pb[key] is None or isinstance(pa[key], str):
+            assert pa[key] == pb[key], key
         else:
             assert pa[key] == pytest.approx(pb[key], rel=0.03), key
     assert set(a.collision_filter_pairs) == set(b.collision_filter_pairs)
