@@ -33,9 +33,8 @@ frame):
   ``influence_distance`` of the table are constrained and the program solved again from its
   solution, for a few rounds while points come that low. Those points lie on the geometry, so
   this is implied by the second solve's distance constraint; it only starts the second solve
-  out of the table
-  (started in it, that solve mostly ran to its iteration and time caps). Where it fails, the
-  second solve starts from the first solve's posture, as without a table.
+  out of the table (started in it, that solve mostly ran to its iteration and time caps).
+  Where it fails, the second solve starts from the first solve's posture, as without a table.
 * **Cost**: squared distance of the hand joints from the relaxed posture (mid-range).
 * **Solving**: the palm is seeded on the side the palm test found free, facing the grasp, with
   the relaxed fingertips' centroid on the targets' centroid; a first solve without the distance
@@ -285,9 +284,8 @@ class HandIK:
             self._relaxed_tips_H[finger.name] = X_W_H.inverse().multiply(
                 X_W_tip.multiply(finger.sphere_center)
             )
-        scene = getattr(system, "scene", None)
         self._table_planes = (
-            np.asarray(scene.planes, float) if scene is not None else np.zeros((0, 4))
+            np.asarray(system.scene.planes, float) if system.scene is not None else np.zeros((0, 4))
         )
         self._supports = support_points(system) if len(self._table_planes) else []
         # The fingertip spheres touch the object by design; the tip bodies' other geometry
@@ -564,8 +562,9 @@ class HandIK:
         active: set[tuple[int, int, int]] = set()
         solver, message = "", ""
         for _ in range(_TABLE_ROUNDS):
-            low = self._low_supports(q, self.params.influence_distance) - active
-            if not self._low_supports(q, self.params.min_distance) - active:
+            heights = self._support_heights(q)
+            low = {k for k, h in heights.items() if h < self.params.influence_distance} - active
+            if not {k for k, h in heights.items() if h < self.params.min_distance} - active:
                 break  # nothing in the table or closer than min_distance: a fine start
             if self._out_of_time():
                 break
@@ -677,26 +676,25 @@ class HandIK:
         normal, offset = self._table_planes[plane, :3], self._table_planes[plane, 3]
         return RigidTransform(RotationMatrix.MakeFromOneVector(normal, 2), offset * normal)
 
-    def _low_supports(self, q: np.ndarray, height: float) -> set[tuple[int, int, int]]:
-        """(support body, point, plane) of every support point of posture ``q`` that is less
-        than ``height`` (plus its radius) above a table plane."""
-        if not self._supports:
-            return set()
+    def _support_heights(self, q: np.ndarray) -> dict[tuple[int, int, int], float]:
+        """(support body, point, plane) -> height (m) of that support point of posture ``q``
+        above that table plane, less its radius, for the points less than
+        ``influence_distance`` above it (none without a table)."""
         plant = self.system.plant
         plant.SetPositions(self._plant_context, q)
-        low = set()
+        heights: dict[tuple[int, int, int], float] = {}
         for body, (frame, points, radii) in enumerate(self._supports):
             X = frame.CalcPoseInWorld(self._plant_context)
             p_W = points @ X.rotation().matrix().T + X.translation()
-            heights = p_W @ self._table_planes[:, :3].T - self._table_planes[:, 3] - radii[:, None]
-            points_low, planes_low = np.nonzero(heights < height)
-            low.update((body, int(k), int(j)) for k, j in zip(points_low, planes_low, strict=True))
-        return low
+            h = p_W @ self._table_planes[:, :3].T - self._table_planes[:, 3] - radii[:, None]
+            for k, j in zip(*np.nonzero(h < self.params.influence_distance), strict=True):
+                heights[(body, int(k), int(j))] = float(h[k, j])
+        return heights
 
     def _add_table_supports(self, ik: Any, table_points: list[tuple[int, int, int]]) -> None:
-        """The support points ``table_points`` (:meth:`_low_supports` triples) at least
+        """The support points ``table_points`` (:meth:`_support_heights` triples) at least
         ``min_distance`` plus their radius above their table plane (module docstring, the
-        table in the first solve)."""
+        table after the first solve)."""
         world = self.system.plant.world_frame()
         frames = {plane: self._plane_frame(plane) for _, _, plane in table_points}
         for body, point, plane in table_points:
@@ -956,7 +954,7 @@ class HandIK:
         )
 
 
-#: Rounds of the first solve's table active set (:meth:`HandIK._two_stage`).
+#: Rounds of the first solve's table active set (:meth:`HandIK._above_table`).
 _TABLE_ROUNDS = 3
 
 

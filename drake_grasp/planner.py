@@ -626,7 +626,8 @@ class GraspPlanner:
     def hand_parameters(self, n_fingers: int) -> HandParameters:
         """The contact pipeline's hand parameters for ``n_fingers`` fingers of this hand, with
         the fingertip spacing widened so neighbouring spheres keep the IK clearance, the
-        aperture cut to ``aperture_fraction`` of the span and, with flat pads, the pads'
+        aperture cut to ``aperture_fraction`` of the span, a gripper's palm test on its jaws'
+        envelope (clearance to its flat pads' far edge) and, with flat pads, the pads'
         alignment limits (:func:`~drake_grasp.hands.hand_parameters.pad_alignment_limits`)."""
         # Derived from the finger workspaces (a few tenths of a second): once per finger count
         # and the settings it depends on.

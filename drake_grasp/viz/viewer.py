@@ -1052,9 +1052,7 @@ def candidate_status(plan: ContactPlan, result: PlanResult | None = None) -> np.
         )
         status[~scene_ok] = "scene"
     status[~spacing_ok] = "spacing"
-    if len(points) and (
-        hand.max_pad_misalignment_deg is not None or hand.max_pad_offset is not None
-    ):
+    if len(points):  # all pass without pad limits
         pads_ok = pad_test(
             points, plan.candidates.normals, hand.max_pad_misalignment_deg, hand.max_pad_offset
         )
