@@ -28,12 +28,9 @@ PASSIVE = {
     }
 }
 #: Known to fail the verification, with the reason (see the README's hands section): hand
-#: name, or (hand name, n).
-WEAK = {
-    ("leap", 4): "LEAP's fingertips are long flat mesh pads, modelled by the planner as a "
-    "sphere: tilted pads start up to 14 mm inside the object and the object turns "
-    "16-17 deg while settling",
-}
+#: name, or (hand name, n). Empty since the flat-pad model (the LEAP at n = 4 on the mug, which
+#: was here with the sphere model, passes 3/3).
+WEAK: dict = {}
 
 
 @pytest.fixture(scope="module")
