@@ -11,7 +11,10 @@ with its measured mass from ``benchmarks/ycb_masses.json`` as ``benchmarks/verif
 hand's count when it has fewer), and every returned grasp is judged
 
 * by drake_grasp's test (:func:`drake_grasp.simulate.verify_result`, its defaults: the object's
-  own mass, k = 1, gravity on, 2 cm / 15 degrees from the settled pose);
+  own mass, k = 1, gravity on, 2 cm / 15 degrees from the settled pose), and by the same test
+  with the closing (``VerificationParameters(hold_closing=True)``: the fingers close from the
+  plan's pre-grasp while an ideal support carries the object's weight, the closing's motion
+  counted from the planned pose);
 * by the DexGraspBench protocol (:mod:`drake_grasp.mujoco`) with the benchmark's main settings
   and with the BODex paper's (:meth:`MujocoParameters.bodex_paper`), each with the planner's IK
   pregrasp and squeeze (``planned``) and with the benchmark's converter recipe 0.9 q / 1.1 q
@@ -78,6 +81,9 @@ def judge_plan(
     result = planner.plan(obj, n_fingers=n, num_grasps=k, seed=seed)
     plan_seconds = time.perf_counter() - wall0
     drake = simulate.verify_result(result, planner.hand, obj)
+    closing = simulate.verify_result(
+        result, planner.hand, obj, simulate.VerificationParameters(hold_closing=True)
+    )
     judged = {
         name: verify_mujoco(result, planner.hand, obj, params) for name, params in SETTINGS.items()
     }
@@ -89,6 +95,17 @@ def judge_plan(
                 "passed": bool(drake[i].passed),
                 "reason": drake[i].reason,
                 "seconds": drake[i].seconds,
+            },
+            "drake_closing": {
+                "passed": bool(closing[i].passed),
+                "reason": closing[i].reason,
+                "seconds": closing[i].seconds,
+                "close_translation": (
+                    closing[i].closing.translation if closing[i].closing else math.nan
+                ),
+                "close_rotation_deg": (
+                    closing[i].closing.rotation_deg if closing[i].closing else math.nan
+                ),
             },
             "closing_offsets": g.closing_offsets,
         }
@@ -128,11 +145,14 @@ def _median(values: list[float]) -> float:
     return statistics.median(values) if values else math.nan
 
 
-def agreement(grasps: list[dict[str, Any]], setting: str) -> dict[str, int]:
-    """Counts of (Drake, MuJoCo ``setting``) verdicts: both, only Drake, only MuJoCo, neither."""
+def agreement(grasps: list[dict[str, Any]], setting: str, drake: str = "drake") -> dict[str, int]:
+    """Counts of (Drake judge ``drake``, MuJoCo ``setting``) verdicts: both, only Drake, only
+    MuJoCo, neither (over the grasps that have both verdicts)."""
     out = {"both": 0, "only_drake": 0, "only_mujoco": 0, "neither": 0}
     for g in grasps:
-        d, m = g["drake"]["passed"], g[setting]["passed"]
+        if drake not in g:  # a run made before that judge existed
+            continue
+        d, m = g[drake]["passed"], g[setting]["passed"]
         out["both" if d and m else "only_drake" if d else "only_mujoco" if m else "neither"] += 1
     return out
 
@@ -144,10 +164,10 @@ def tables(data: dict[str, Any]) -> str:
     lines = [
         "## Pass rates",
         "",
-        "| hand | n | grasps | drake_grasp (Drake) | "
+        "| hand | n | grasps | drake_grasp (Drake) | Drake, with the closing | "
         + " | ".join(SETTING_TEXT[s] for s in SETTINGS)
         + " |",
-        "|---|---|---|---|" + "---|" * len(SETTINGS),
+        "|---|---|---|---|---|" + "---|" * len(SETTINGS),
     ]
     for label in [*labels, None]:
         gs = _grasps(runs, label)
@@ -157,6 +177,10 @@ def tables(data: dict[str, Any]) -> str:
             ",".join(map(str, ns)),
             str(len(gs)),
             _rate(sum(g["drake"]["passed"] for g in gs), len(gs)),
+            _rate(
+                sum(g["drake_closing"]["passed"] for g in gs if "drake_closing" in g),
+                sum("drake_closing" in g for g in gs),
+            ),
         ]
         row += [_rate(sum(g[s]["passed"] for g in gs), len(gs)) for s in SETTINGS]
         lines.append("| " + " | ".join(row) + " |")
@@ -164,26 +188,31 @@ def tables(data: dict[str, Any]) -> str:
         "",
         "## Agreement of drake_grasp's test with each MuJoCo setting (all hands)",
         "",
-        "| MuJoCo setting | both pass | only Drake | only MuJoCo | neither | agree |",
-        "|---|---|---|---|---|---|",
+        "| Drake test | MuJoCo setting | both pass | only Drake | only MuJoCo | neither | agree |",
+        "|---|---|---|---|---|---|---|",
     ]
     every = _grasps(runs)
-    for s in SETTINGS:
-        a = agreement(every, s)
-        agree = a["both"] + a["neither"]
-        lines.append(
-            f"| {SETTING_TEXT[s]} | {a['both']} | {a['only_drake']} | "
-            f"{a['only_mujoco']} | {a['neither']} | {_rate(agree, len(every))} |"
-        )
+    for drake, text in (("drake", "at the contacts"), ("drake_closing", "with the closing")):
+        for s in SETTINGS:
+            a = agreement(every, s, drake)
+            total = sum(a.values())
+            agree = a["both"] + a["neither"]
+            lines.append(
+                f"| {text} | {SETTING_TEXT[s]} | {a['both']} | {a['only_drake']} | "
+                f"{a['only_mujoco']} | {a['neither']} | {_rate(agree, total)} |"
+            )
     lines += [
         "",
-        "Per hand, main settings (planned closing): both / only Drake / only MuJoCo / neither",
+        "Per hand, main settings (planned closing): both / only Drake / only MuJoCo / neither "
+        "(Drake at the contacts; with the closing)",
         "",
     ]
     for label in labels:
         a = agreement(_grasps(runs, label), "main")
+        c = agreement(_grasps(runs, label), "main", "drake_closing")
         lines.append(
-            f"- {label}: {a['both']} / {a['only_drake']} / {a['only_mujoco']} / {a['neither']}"
+            f"- {label}: {a['both']} / {a['only_drake']} / {a['only_mujoco']} / {a['neither']}; "
+            f"{c['both']} / {c['only_drake']} / {c['only_mujoco']} / {c['neither']}"
         )
     lines += [
         "",

@@ -118,6 +118,13 @@ def add_verify_arguments(parser: argparse.ArgumentParser, *, standalone: bool = 
         help="pass threshold, degrees (default 15)",
     )
     parser.add_argument(
+        "--hold-closing",
+        action="store_true",
+        help="hold mode: start from the grasp's pre-grasp and close the fingers "
+        "(the object's weight on an ideal support until the settling), so the "
+        "test sees what the closing does to the object",
+    )
+    parser.add_argument(
         "--dexgraspbench",
         action="store_true",
         help="DexGraspBench-like mode: 10 x mass N, 10 cm, no gravity",
@@ -150,6 +157,7 @@ def parameters_from_args(args: argparse.Namespace) -> VerificationParameters:
         friction=args.sim_friction,
         feedforward=args.feedforward,
         contact=args.contact,
+        hold_closing=bool(getattr(args, "hold_closing", False)),
     )
     if args.dexgraspbench:
         return VerificationParameters.dexgraspbench(**common)

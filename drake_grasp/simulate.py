@@ -73,6 +73,19 @@ What is simulated (every choice below is **[ours]**; METHOD B only names the tes
   pose, both measured as maxima over the recorded samples. The grasp passes when the
   settling itself stayed within the thresholds (from the planned pose) and every direction
   passes.
+* **Closing** (``VerificationParameters.hold_closing``, the hold mode; issue 12): the test
+  above starts with the fingertips at the contacts, so it never sees what closing the hand
+  does to the object (DexGraspBench's failures were mostly there: contacts that arrive one
+  after another, or slide on the way in, turn the object before any load). With it, the hand
+  starts in the grasp's pre-grasp posture (the plan's, else each finger opened
+  ``pregrasp_opening`` along its contact normal), the fingers close to the grasp posture over
+  ``close_time``, all together, then the squeeze command ramps in over the first half of
+  ``squeeze_time`` (the pick test's closing, :class:`_PickMotion`), while an **ideal support**
+  carries the object's weight (a force m g up at its CoG; what the table does in a real
+  scene, without its friction); the support is released over ``ramp_time`` at the settling's
+  start. The closing phase (``VerificationResult.closing``) passes when the object moved less
+  than the thresholds from the planned pose; the settling is then measured from the planned
+  pose as well, so the closing's drift counts there too.
 * **Pick and lift** (``mode="pick"``, issue 13; the default for a plan with a scene): the
   test a robot would run. The plant also holds the scene's table and obstacles (welded
   boxes); the object is a free body resting on the table at the scene's pose (moved along z
@@ -271,6 +284,11 @@ class VerificationParameters:
         shake_axes, shake_period, shake_acceleration: the shake: the world axes shaken in
             turn (empty: no shake), seconds per axis, peak acceleration (m/s^2).
         base_bandwidth: the driven base's servo frequency (Hz; module docstring).
+        hold_closing: the hold mode starts from the grasp's pre-grasp posture and closes the
+            fingers (``close_time``, then the squeeze over ``squeeze_time``, as the pick test
+            does) while an ideal support carries the object's weight, released over
+            ``ramp_time`` at the settling's start (module docstring, "Closing"); False: the
+            fingertips start at the contacts.
     """
 
     time_step: float = DEFAULT_TIME_STEP
@@ -314,6 +332,7 @@ class VerificationParameters:
     shake_period: float = 0.5
     shake_acceleration: float = 2.0
     base_bandwidth: float = DRIVEN_BASE_BANDWIDTH
+    hold_closing: bool = False
 
     def __post_init__(self) -> None:
         positive = (
@@ -725,6 +744,10 @@ class VerificationResult:
         disturbance: what the six directions are (:data:`DISTURBANCE_CONVENTION`).
         mode: "hold" (squeeze, then disturb) or "pick" (pick and lift from the table).
         pick: the pick test's :class:`PickReport` (None in the hold mode).
+        closing: the hold mode's closing (``VerificationParameters.hold_closing``; module
+            docstring, "Closing"): the object's motion from the planned pose while the fingers
+            close from the pre-grasp and squeeze; None when the fingertips started at the
+            contacts.
     """
 
     passed: bool
@@ -750,6 +773,7 @@ class VerificationResult:
     disturbance: str = DISTURBANCE_CONVENTION
     mode: str = "hold"
     pick: PickReport | None = None
+    closing: DirectionResult | None = None
 
     @property
     def passed_directions(self) -> int:
@@ -760,9 +784,15 @@ class VerificationResult:
         limited = f" ({self.squeeze_limit}-limited)" if self.squeeze_limit else ""
         if self.mode == "pick" and self.pick is not None:
             return self._pick_summary(limited)
+        closing = (
+            f"closing {1000 * self.closing.translation:.1f} mm, "
+            f"{self.closing.rotation_deg:.1f} deg; "
+            if self.closing is not None
+            else ""
+        )
         head = (
             f"grasp #{self.grasp_rank}: {'PASS' if self.passed else 'FAIL'} "
-            f"({self.passed_directions}/{len(self.directions)} directions; settle "
+            f"({self.passed_directions}/{len(self.directions)} directions; {closing}settle "
             f"{1000 * self.settle.translation:.1f} mm, {self.settle.rotation_deg:.1f} deg; "
             f"penetration {1000 * self.initial_penetration:.2f} mm; squeeze "
             f"{self.squeeze_force:.2f} N{limited}; force {self.force_magnitude:.2f} N)"
@@ -829,6 +859,7 @@ class VerificationResult:
             "mode": self.mode,
             **({"disturbance": self.disturbance} if self.mode == "hold" else {}),
             **({"pick": self.pick.to_dict()} if self.pick is not None else {}),
+            **({"closing": motion(self.closing)} if self.closing is not None else {}),
             "params": dict(self.params),
         }
 
@@ -842,6 +873,7 @@ class VerificationResult:
         data["X_W_root"] = self.X_W_root.tolist()
         data["squeeze_forces"] = self.squeeze_forces.tolist()
         data["pick"] = self.pick.to_dict() if self.pick is not None else None
+        data["closing"] = self.closing.to_dict() if self.closing is not None else None
         return data
 
     @classmethod
@@ -861,6 +893,8 @@ class VerificationResult:
         data.setdefault("mode", "hold")
         if data.get("pick") is not None:
             data["pick"] = PickReport.from_dict(data["pick"])
+        if data.get("closing") is not None:
+            data["closing"] = DirectionResult.from_dict(data["closing"])
         return cls(**data)
 
 
@@ -1489,11 +1523,18 @@ class _Run:
     # Phases -----------------------------------------------------------------------------
 
     def simulate(
-        self, context: Any, duration: float, force: np.ndarray, label: str, deadline: float | None
+        self,
+        context: Any,
+        duration: float,
+        force: np.ndarray,
+        label: str,
+        deadline: float | None,
+        force_from: np.ndarray | None = None,
     ) -> tuple[Trajectory, float, bool, set[str]]:
-        """Advance ``context`` by ``duration`` s with the disturbance ``force`` ramped in over
-        ``ramp_time`` (no ramp when zero); record samples. Returns the trajectory, the deepest
-        penetration, whether the deadline stopped it, and the contact models seen."""
+        """Advance ``context`` by ``duration`` s with the force on the object ramped from
+        ``force_from`` (zero when None) to ``force`` over ``ramp_time`` (no ramp when both are
+        zero); record samples. Returns the trajectory, the deepest penetration, whether the
+        deadline stopped it, and the contact models seen."""
         from pydrake.systems.analysis import Simulator
 
         plant_context = self.plant.GetMyMutableContextFromRoot(context)
@@ -1501,7 +1542,8 @@ class _Run:
         simulator.Initialize()
         t0 = context.get_time()
         dt_record = 1.0 / self.params.record_rate
-        ramp = self.params.ramp_time if np.any(force) else 0.0
+        start = np.zeros(3) if force_from is None else np.asarray(force_from, float)
+        ramp = self.params.ramp_time if np.any(force) or np.any(start) else 0.0
         times, poses, joints, touch = [], [], [], []
         max_depth = 0.0
         kinds: set[str] = set()
@@ -1528,7 +1570,8 @@ class _Run:
                 t_start = context.get_time()
                 for j in range(1, sub + 1):
                     t_j = t_start + (t_target - t_start) * j / sub
-                    self._set_force(plant_context, force * min(1.0, (t_j - t0) / ramp))
+                    u = min(1.0, (t_j - t0) / ramp)
+                    self._set_force(plant_context, start + (force - start) * u)
                     self._advance(simulator, t_j, label)
             else:
                 self._set_force(plant_context, force)
@@ -1612,7 +1655,7 @@ def _phase_result(
     displacement = np.array([np.linalg.norm(com_world(p) - c0) for p in trajectory.object_pose])
     rotation = _quat_angle_deg(start_pose[:4], trajectory.object_pose[:, :4])
     translation, rotation_deg = float(displacement.max()), float(rotation.max())
-    if label == "settle":  # nothing touches before the squeeze: use every sample
+    if label in ("settle", "close"):  # nothing touches before the squeeze: every sample
         start_contacts = trajectory.contacts.any(axis=0)
     end_contacts = trajectory.contacts[-1]
     lost, lost_times = [], []
@@ -1628,7 +1671,7 @@ def _phase_result(
     passed = not (moved or turned or stopped)
     reason = ""
     if not passed:
-        where = "while settling" if label == "settle" else f"along {label}"
+        where = {"settle": "while settling", "close": "while closing"}.get(label, f"along {label}")
         parts = []
         if stopped:
             parts.append(f"time cap reached {where}")
@@ -1747,22 +1790,33 @@ def verify_grasp(
     force_mag = params.force_magnitude(obj.mass)
 
     planned_pose = run.object_pose(run.plant_context)
+    closing, support, kinds = None, None, set()
+    if params.hold_closing:
+        closing, kinds = _hold_closing(run, grasp, planned_pose, deadline)
+        support = _support_force(obj.mass, params)
     start_contacts, _ = run.contacts(run.plant_context)
-    traj, depth, stopped, kinds = run.simulate(
-        run.context, params.settle_time, np.zeros(3), "settle", deadline
-    )
-    settle = _phase_result(
-        run,
-        "settle",
-        np.zeros(3),
-        traj,
-        planned_pose,
-        start_contacts,
-        run.initial_penetration,
-        depth,
-        stopped,
-        params,
-    )
+    if closing is not None and closing.reason.startswith("time cap"):
+        stopped = True
+        settle = DirectionResult.not_simulated(
+            "settle", "time cap: settle not simulated", len(hand.joint_names), len(run.fingers)
+        )
+    else:
+        traj, depth, stopped, seen = run.simulate(
+            run.context, params.settle_time, np.zeros(3), "settle", deadline, force_from=support
+        )
+        kinds |= seen
+        settle = _phase_result(
+            run,
+            "settle",
+            np.zeros(3),
+            traj,
+            planned_pose,
+            start_contacts,
+            run.penetration(run.context) if closing is not None else run.initial_penetration,
+            depth,
+            stopped,
+            params,
+        )
     settled = run.context.Clone()
     settled_plant = run.plant.GetMyContextFromRoot(settled)
     settled_pose = run.object_pose(settled_plant)
@@ -1811,8 +1865,10 @@ def verify_grasp(
         )
         timed_out = timed_out or stopped
     failed = [d for d in directions if not d.passed]
-    passed = settle.passed and not failed
-    if not settle.passed:
+    passed = settle.passed and not failed and (closing is None or closing.passed)
+    if closing is not None and not closing.passed:
+        reason = closing.reason
+    elif not settle.passed:
         reason = settle.reason
         if failed:
             reason += f" ({len(failed)}/{len(directions)} directions failed)"
@@ -1832,6 +1888,7 @@ def verify_grasp(
             f"({run.squeeze_wanted:.1f} N wanted)"
         )
     depths = [
+        *([closing.max_penetration] if closing is not None else []),
         settle.max_penetration,
         *(d.max_penetration for d in directions if math.isfinite(d.max_penetration)),
     ]
@@ -1856,7 +1913,105 @@ def verify_grasp(
         seconds=time.perf_counter() - wall0,
         cpu_seconds=time.process_time() - cpu0,
         params=params.to_dict(),
+        closing=closing,
     )
+
+
+def _support_force(mass: float, params: VerificationParameters) -> np.ndarray:
+    """The ideal support's force on the object during the hold mode's closing: its weight
+    carried, nothing else (zero with gravity off)."""
+    return np.array([0.0, 0.0, mass * GRAVITY]) if params.gravity else np.zeros(3)
+
+
+def _hold_closing(
+    run: _Run, grasp: Any, planned_pose: np.ndarray, deadline: float | None
+) -> tuple[DirectionResult, set[str]]:
+    """The hold mode's closing (module docstring, "Closing"): the hand from the grasp's
+    pre-grasp (the plan's, else the default opening) to its grasp posture over
+    ``close_time``, then the squeeze command over the first half of ``squeeze_time``, the
+    fingers' desired states set at every time step as the pick test sets them, while the
+    ideal support carries the object's weight. Returns the phase (the object's motion from
+    the planned pose) and the contact models seen; the context is left at the squeeze."""
+    from pydrake.systems.analysis import Simulator
+
+    params, plant, pc = run.params, run.plant, run.plant_context
+    pregrasp = np.asarray(getattr(grasp, "pregrasp_joint_positions", np.zeros(0)), float)
+    q_pre = (
+        _actuator_positions(run, pregrasp)
+        if len(pregrasp)
+        else _default_pregrasp(run, params.pregrasp_opening)
+    )
+    if len(pregrasp):
+        q = plant.GetPositions(pc).copy()
+        q[run.hand_q_index] = pregrasp
+        plant.SetPositions(pc, q)
+    else:
+        _set_hand_from_actuators(run, q_pre)
+    plant.SetVelocities(pc, np.zeros(plant.num_velocities()))
+    start_depth = run.penetration(run.context)
+    dt = params.time_step
+    steps = max(1, round((params.close_time + params.squeeze_time) / dt))
+    motion = _PickMotion(
+        (("close", 0.0, steps * dt),),
+        np.zeros((1, 6)),
+        np.zeros(1),
+        q_pre,
+        run.q0[run.actuator_q],
+        run.q_desired,
+        params,
+    )
+    run._set_force(pc, _support_force(run.obj.mass, params))
+    simulator = Simulator(run.system.diagram, run.context)
+    simulator.Initialize()
+    t0 = run.context.get_time()
+    every = max(1, round(1.0 / (params.record_rate * dt)))
+    desired = plant.get_desired_state_input_port(run.system.hand_instance)
+    times, poses, joints, touch = [], [], [], []
+    kinds: set[str] = set()
+    max_depth, stopped = start_depth, False
+
+    def record() -> None:
+        nonlocal max_depth
+        times.append(run.context.get_time() - t0)
+        poses.append(run.object_pose(pc))
+        joints.append(plant.GetPositions(pc)[run.hand_q_index].copy())
+        c, kind = run.contacts(pc)
+        touch.append(c)
+        if kind != "none":
+            kinds.update(kind.split("+"))
+        max_depth = max(max_depth, run.penetration(run.context))
+
+    record()
+    for step in range(1, steps + 1):
+        q_hand, v_hand = motion.fingers(step * dt)
+        desired.FixValue(pc, np.concatenate([q_hand, v_hand]))
+        run._advance(simulator, t0 + step * dt, "the closing")
+        if step % every == 0 or step == steps:
+            record()
+            if deadline is not None and time.perf_counter() > deadline and step < steps:
+                stopped = True
+                break
+    # The squeeze command from here on, exactly as without the closing.
+    desired.FixValue(pc, np.concatenate([run.q_desired, np.zeros(len(run.q_desired))]))
+    trajectory = Trajectory(
+        np.array(times),
+        np.array(poses),
+        np.array(joints),
+        np.array(touch, bool).reshape(len(times), len(run.fingers)),
+    )
+    result = _phase_result(
+        run,
+        "close",
+        np.zeros(3),
+        trajectory,
+        planned_pose,
+        np.zeros(len(run.fingers), bool),
+        start_depth,
+        max_depth,
+        stopped,
+        params,
+    )
+    return result, kinds
 
 
 # ------------------------------------------------------------------------------------------

@@ -693,3 +693,52 @@ def test_a_phase_not_simulated_fails_with_its_reason_and_no_motion():
     loaded = simulate.DirectionResult.from_dict(json.loads(json.dumps(picked.to_dict())))
     assert loaded.reason == "crashed" and loaded.trajectory.hand_joints.shape == (0, 16)
     assert loaded.trajectory.contacts.shape == (0, 4)
+
+
+def test_hold_closing_supports_the_object_until_the_fingers_hold_it(planner, sphere, sphere_plan):
+    """The hold mode's closing: the held sphere passes with the fingers closing from the
+    pre-grasp, the object barely moving (the ideal support carries it); on a sphere 1 cm
+    smaller, which no finger reaches, the support still holds it through the closing (without
+    it the object would fall 4 m in those 0.9 s) and it falls once released."""
+    params = VerificationParameters(hold_closing=True)
+    grasp = sphere_plan.best
+    assert len(grasp.pregrasp_joint_positions) == len(planner.hand.joint_names)
+    closed = verify_grasp(planner.hand, sphere, grasp, params)
+    assert closed.passed, closed.summary()
+    assert closed.closing is not None and closed.closing.passed
+    assert closed.closing.translation < 0.002 and closed.closing.rotation_deg < 2.0
+    # The closing starts open: no finger touches at first, every one at the end.
+    contacts = closed.closing.trajectory.contacts
+    assert not contacts[0].any() and contacts[-1].all()
+    assert closed.closing.trajectory.times[-1] == pytest.approx(
+        params.close_time + params.squeeze_time, abs=params.time_step
+    )
+    again = VerificationResult.from_dict(json.loads(json.dumps(closed.to_dict())))
+    assert again.closing.translation == pytest.approx(closed.closing.translation)
+    assert "closing" in closed.verdict()
+
+    smaller = dg.load_object(sphere_mesh(0.03), name="smaller_sphere")
+    empty = verify_grasp(planner.hand, smaller, grasp, params)
+    assert empty.closing.passed and empty.closing.translation < 1e-3, empty.summary()
+    assert set(empty.closing.no_contact) == set(grasp.fingers) or not empty.closing.reason
+    assert not empty.settle.passed and "slipped while settling" in empty.reason
+
+
+def test_hold_closing_sees_a_finger_that_sweeps_through_the_object(planner, sphere, sphere_plan):
+    """A pre-grasp whose thumb starts 1 cm inside the object (its joints past the grasp by
+    the squeeze's travel, several times over) knocks the object during the closing: the
+    closing fails with the motion, while the test that starts at the contacts passes."""
+    grasp = sphere_plan.best
+    thumb = planner.hand.finger(grasp.fingers[0])
+    names = list(planner.hand.joint_names)
+    q = np.array(grasp.pregrasp_joint_positions, float)
+    for joint in thumb.joint_names:
+        i = names.index(joint)
+        q[i] = grasp.joint_positions[i] + 4.0 * (grasp.joint_positions[i] - q[i])
+    lower, upper = planner.hand.joint_lower, planner.hand.joint_upper
+    knocking = dataclasses.replace(grasp, pregrasp_joint_positions=np.clip(q, lower, upper))
+    at_contacts = verify_grasp(planner.hand, sphere, knocking)
+    assert at_contacts.passed, at_contacts.summary()
+    swept = verify_grasp(planner.hand, sphere, knocking, VerificationParameters(hold_closing=True))
+    assert not swept.passed
+    assert not swept.closing.passed and "while closing" in swept.reason, swept.summary()
