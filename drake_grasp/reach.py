@@ -96,6 +96,22 @@ def finger_pair_reach(hand: HandDescription) -> dict[tuple[str, str], float]:
     return reach
 
 
+#: Directions per block in :func:`_widths` (a few MB of projections at a time).
+_WIDTH_BLOCK = 128
+
+
+def _widths(points: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """The point set's width along each unit row of ``directions``, in blocks: the whole
+    (points x directions) product of a 16k-face scan's hull (4,374 vertices; 4,000 sampled
+    directions and its 8,744 face normals) is 440 MB, whose first allocation in a process
+    cost 3-4 s of CPU (measured on the YCB apple: 4.8 s, then 0.3 s for the same call)."""
+    widths = np.empty(len(directions))
+    for start in range(0, len(directions), _WIDTH_BLOCK):
+        projections = points @ directions[start : start + _WIDTH_BLOCK].T
+        widths[start : start + _WIDTH_BLOCK] = projections.max(axis=0) - projections.min(axis=0)
+    return widths
+
+
 def narrowest_width(
     points: np.ndarray, directions: int = 4000, extra: np.ndarray | None = None
 ) -> tuple[float, float]:
@@ -110,13 +126,11 @@ def narrowest_width(
     phi = math.pi * (3.0 - math.sqrt(5.0)) * k
     r = np.sqrt(1.0 - z * z)
     U = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
-    projections = points @ U.T
-    widths = projections.max(axis=0) - projections.min(axis=0)
+    widths = _widths(points, U)
     best = float(widths.min())
     found = best
     if extra is not None and len(extra):
-        along = points @ np.asarray(extra, float).T
-        found = min(best, float((along.max(axis=0) - along.min(axis=0)).min()))
+        found = min(best, float(_widths(points, np.asarray(extra, float)).min()))
     diameter = float(np.max(widths))  # a lower bound of the diameter; use the bounding box's
     diameter = max(diameter, float(np.linalg.norm(points.max(0) - points.min(0))))
     # Covering radius of N Fibonacci points on the hemisphere (area 2 pi): about

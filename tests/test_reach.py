@@ -38,6 +38,15 @@ def test_narrowest_width_of_a_box_is_bounded_from_below():
     assert found == pytest.approx(0.1, abs=1e-9) and lower <= 0.1
 
 
+def test_widths_in_blocks_equal_the_whole_product():
+    rng = np.random.default_rng(1)
+    points = rng.normal(size=(500, 3))
+    directions = rng.normal(size=(3 * reach._WIDTH_BLOCK + 17, 3))
+    projections = points @ directions.T
+    whole = projections.max(axis=0) - projections.min(axis=0)
+    assert np.array_equal(reach._widths(points, directions), whole)
+
+
 def test_finger_pair_reach_is_the_largest_sample_distance(four_finger):
     hand = four_finger.hand
     pairs = reach.finger_pair_reach(hand)
