@@ -354,6 +354,7 @@ def main(argv: list[str] | None = None) -> int:
             if run["error"]
             else (
                 f"Drake {sum(g['drake']['passed'] for g in gs)}/{len(gs)}, "
+                f"with the closing {sum(g['drake_closing']['passed'] for g in gs)}, "
                 + ", ".join(f"{s} {sum(g[s]['passed'] for g in gs)}" for s in SETTINGS)
             )
         )
