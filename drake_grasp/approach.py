@@ -123,41 +123,7 @@ def plan_approach(
     X_W_root = np.asarray(X_W_root, float)
     normals = np.asarray(contact_normals, float)
     normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
-    blockers = set(system.piece_geometries) | set(system.scene_geometries)
-    scene_ids = set(system.scene_geometries)
-    tips = {g for f in fingers for g in system.fingertip_geometries[f]}
-    names = {}
-    inspector = system.scene_graph.model_inspector()
-
-    def name_of(geometry: object) -> str:
-        if geometry not in names:
-            frame = inspector.GetFrameId(geometry)
-            body = plant.GetBodyFromFrameId(frame)
-            names[geometry] = body.name() if body is not None else inspector.GetName(geometry)
-        return names[geometry]
-
-    def deepest(q: np.ndarray, X: np.ndarray, tips_may_touch: bool) -> tuple[float, str]:
-        """The smallest signed distance of the hand from the object and the scene, and what
-        it is (tips against the object are allowed ``tolerance`` when they may touch)."""
-        system.set_hand_posture(plant_context, q, X)
-        query = query_port.Eval(sg_context)
-        worst, what = math.inf, ""
-        for pair in query.ComputeSignedDistancePairwiseClosestPoints(p.step):
-            ids = {pair.id_A, pair.id_B}
-            other = ids & blockers
-            if not other or len(other) == 2:
-                continue
-            (hand_geometry,) = ids - blockers
-            if hand_geometry in tips and tips_may_touch and not (other & scene_ids):
-                continue  # a contacting fingertip touches the object by design
-            if pair.distance < worst:
-                (blocker,) = other
-                worst = float(pair.distance)
-                what = (
-                    f"{name_of(hand_geometry)} and "
-                    f"{'the table or an obstacle' if blocker in scene_ids else 'the object'}"
-                )
-        return worst, what
+    deepest = _Clearance(system, fingers, plant_context, sg_context, query_port, p.step).deepest
 
     pregrasp, opened = _open_fingers(
         system, q_grasp, X_W_root, fingers, contact_points, normals, p, plant_context
@@ -187,15 +153,123 @@ def plan_approach(
             )
             break
     if not reason:
-        for k, q in enumerate(closing[:-1], start=1):  # the last one is the checked grasp
-            distance, what = deepest(q, X_W_root, tips_may_touch=True)
-            if distance < -p.tolerance:
-                reason = (
-                    f"the fingers collide while closing ({k}/{p.closing_steps} of the "
-                    f"way): {what} overlap by {-1000 * distance:.1f} mm"
-                )
-                break
+        reason = _closing_reason(deepest, closing, X_W_root, p)
     return Approach(pregrasp, waypoints, closing, opened, float(clearance), reason)
+
+
+def closing_blocked(
+    system: HandObjectPlant,
+    pregrasp: np.ndarray,
+    joint_positions: np.ndarray,
+    X_W_root: np.ndarray,
+    fingers: tuple[str, ...],
+    params: ApproachParameters | None = None,
+    context: tuple[Any, Any] | None = None,
+) -> str:
+    """Why the hand cannot close from ``pregrasp`` to the grasp posture ``joint_positions``
+    at the root pose ``X_W_root`` (object frame of ``system``), or "": the pre-grasp itself
+    must keep every hand geometry, the contacting fingertips included, out of the object and
+    the scene, and the closing (the approach's check, module docstring) every link but the
+    contacting fingertips. For a pre-grasp made elsewhere (the IK's of
+    :func:`drake_grasp.ik.closing_postures`), checked as the approach's is."""
+    p = params or ApproachParameters()
+    plant = system.plant
+    if context is None:
+        context, plant_context = system.create_context()
+    else:
+        context, plant_context = context
+        plant.SetPositions(plant_context, plant.GetDefaultPositions())
+    clearance = _Clearance(
+        system,
+        fingers,
+        plant_context,
+        system.scene_graph.GetMyContextFromRoot(context),
+        system.scene_graph.get_query_output_port(),
+        p.step,
+    )
+    pregrasp = np.asarray(pregrasp, float)
+    X_W_root = np.asarray(X_W_root, float)
+    distance, what = clearance.deepest(pregrasp, X_W_root, tips_may_touch=False)
+    if distance < -p.tolerance:
+        return f"the pre-grasp collides: {what} overlap by {-1000 * distance:.1f} mm"
+    q_grasp = np.asarray(joint_positions, float)
+    closing = np.array(
+        [
+            pregrasp + (q_grasp - pregrasp) * (k / p.closing_steps)
+            for k in range(1, p.closing_steps + 1)
+        ]
+    )
+    return _closing_reason(clearance.deepest, closing, X_W_root, p)
+
+
+def _closing_reason(
+    deepest: Any, closing: np.ndarray, X_W_root: np.ndarray, p: ApproachParameters
+) -> str:
+    """The closing check (module docstring): the first sample of ``closing`` (the last, the
+    grasp, is checked by the IK) where a link other than a contacting fingertip overlaps the
+    object or the scene, as a reason, or ""."""
+    for k, q in enumerate(closing[:-1], start=1):
+        distance, what = deepest(q, X_W_root, tips_may_touch=True)
+        if distance < -p.tolerance:
+            return (
+                f"the fingers collide while closing ({k}/{p.closing_steps} of the "
+                f"way): {what} overlap by {-1000 * distance:.1f} mm"
+            )
+    return ""
+
+
+class _Clearance:
+    """Signed distances of the hand of ``system`` from the object's convex pieces and the
+    scene, by SceneGraph queries within ``horizon`` (m)."""
+
+    def __init__(
+        self,
+        system: HandObjectPlant,
+        fingers: tuple[str, ...],
+        plant_context: Any,
+        sg_context: Any,
+        query_port: Any,
+        horizon: float,
+    ) -> None:
+        self.system, self.plant_context = system, plant_context
+        self.sg_context, self.query_port, self.horizon = sg_context, query_port, horizon
+        self.blockers = set(system.piece_geometries) | set(system.scene_geometries)
+        self.scene_ids = set(system.scene_geometries)
+        self.tips = {g for f in fingers for g in system.fingertip_geometries[f]}
+        self.names: dict[Any, str] = {}
+        self.inspector = system.scene_graph.model_inspector()
+
+    def name_of(self, geometry: object) -> str:
+        if geometry not in self.names:
+            frame = self.inspector.GetFrameId(geometry)
+            body = self.system.plant.GetBodyFromFrameId(frame)
+            self.names[geometry] = (
+                body.name() if body is not None else self.inspector.GetName(geometry)
+            )
+        return self.names[geometry]
+
+    def deepest(self, q: np.ndarray, X: np.ndarray, tips_may_touch: bool) -> tuple[float, str]:
+        """The smallest signed distance of the hand from the object and the scene, and what
+        it is (tips against the object are allowed ``tolerance`` when they may touch)."""
+        self.system.set_hand_posture(self.plant_context, q, X)
+        query = self.query_port.Eval(self.sg_context)
+        worst, what = math.inf, ""
+        for pair in query.ComputeSignedDistancePairwiseClosestPoints(self.horizon):
+            ids = {pair.id_A, pair.id_B}
+            other = ids & self.blockers
+            if not other or len(other) == 2:
+                continue
+            (hand_geometry,) = ids - self.blockers
+            if hand_geometry in self.tips and tips_may_touch and not (other & self.scene_ids):
+                continue  # a contacting fingertip touches the object by design
+            if pair.distance < worst:
+                (blocker,) = other
+                worst = float(pair.distance)
+                what = (
+                    f"{self.name_of(hand_geometry)} and "
+                    f"{'the table or an obstacle' if blocker in self.scene_ids else 'the object'}"
+                )
+        return worst, what
 
 
 def _open_fingers(

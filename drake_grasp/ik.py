@@ -1293,6 +1293,29 @@ def closing_postures(ik: HandIK, grasp: Any) -> ClosingPostures:
     )
 
 
+def fingertip_offsets(ik: HandIK, grasp: Any, joint_positions: np.ndarray) -> np.ndarray:
+    """(n,) how far each of ``grasp``'s contacting fingertip sphere centres is from its centre
+    at the grasp along the contact's outward normal (m) with the hand at ``joint_positions``
+    (``hand.joint_names`` order) and the grasp's root pose: the first column of
+    :attr:`ClosingPostures.offsets` for a pre-grasp made elsewhere."""
+    system, hand = ik.system, ik.hand
+    system.set_hand_posture(
+        ik._plant_context,
+        np.asarray(joint_positions, float),
+        np.asarray(grasp.X_W_root, float),
+    )
+    normals = np.asarray(grasp.contact_normals, float)
+    normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    out = []
+    for name, center, normal in zip(
+        grasp.fingers, np.asarray(grasp.sphere_centers, float), normals, strict=True
+    ):
+        finger = hand.finger(name)
+        X = system.plant.EvalBodyPoseInWorld(ik._plant_context, ik._tip_body[name])
+        out.append(float((X.multiply(finger.sphere_center) - center) @ normal))
+    return np.array(out)
+
+
 def _balanced_squeeze_posture(
     ik: HandIK, grasp: Any, q0: np.ndarray, free: np.ndarray
 ) -> np.ndarray | None:

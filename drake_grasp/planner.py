@@ -36,7 +36,7 @@ from ._files import atomic_write
 from ._json import jsonable
 from ._validate import require_int, require_seed
 from ._version import __version__ as _version
-from .approach import Approach, ApproachParameters, plan_approach
+from .approach import Approach, ApproachParameters, closing_blocked, plan_approach
 from .decomposition import (
     DecompositionTimeoutError,
     collect_finished,
@@ -55,6 +55,7 @@ from .ik import (
     IKResult,
     KinematicIndices,
     closing_postures,
+    fingertip_offsets,
     kinematic_indices,
     pad_tilt_deg,
 )
@@ -262,7 +263,9 @@ class RefinedGrasp:
         ik_pregrasp_joint_positions, squeeze_joint_positions: the postures the hand closes
             through in the DexGraspBench protocol (:func:`drake_grasp.ik.closing_postures`,
             the root fixed: each contacting fingertip backed off along its contact normal by
-            ``IKParameters.pregrasp_distance`` with the least joint motion; the squeeze
+            ``IKParameters.pregrasp_distance`` with the least joint motion, or the approach's
+            ``pregrasp_joint_positions`` where that posture or the closing from it collides
+            with the object; the squeeze
             pressing in balance, the deepest fingertip ``squeeze_distance`` in, per
             ``IKParameters.squeeze_posture``); None in plans made before they existed.
         closing_offsets: (n, 2) the achieved fingertip offsets along the normals of those two
@@ -1069,8 +1072,10 @@ class GraspPlanner:
         report.seconds.update(seconds)
         grasps = _rank(accepted, self.hand)
         if grasps:
-            # Kinematics only (no collision constraints): either system gives the same.
-            grasps = _with_closing_postures(self._object_systems(obj, scene).any_ik(), grasps)
+            systems = self._object_systems(obj, scene)
+            grasps = _with_closing_postures(
+                systems.any_ik(), grasps, systems.collision_ik(), self.config.approach
+            )
         report.accepted = len(grasps)
         report.torque_limited = sum(not g.torques_within_limits for g in grasps)
         report.message = _explain(report, contact_report, num_grasps, n_fingers)
@@ -1404,6 +1409,11 @@ class _ObjectSystems:
             self._approach_contexts[id(system)] = entry
         return entry[1]
 
+    def collision_ik(self) -> HandIK:
+        """The pieces' IK when built, else the hull's when built, else the pieces'."""
+        built = self._pieces or self._hull
+        return built[1] if built is not None else self.pieces()[1]
+
     def any_ik(self) -> HandIK:
         """An IK already built (hull or pieces: the same kinematics), else the pieces'."""
         built = self._hull or self._pieces
@@ -1528,18 +1538,45 @@ def _rank(entries: list[_Refined], hand: HandDescription) -> list[RefinedGrasp]:
     return grasps
 
 
-def _with_closing_postures(ik: HandIK, grasps: list[RefinedGrasp]) -> list[RefinedGrasp]:
+def _with_closing_postures(
+    ik: HandIK,
+    grasps: list[RefinedGrasp],
+    collision_ik: HandIK,
+    approach: ApproachParameters | None,
+) -> list[RefinedGrasp]:
     """``grasps`` with their IK pregrasp and squeeze postures
-    (:func:`drake_grasp.ik.closing_postures`)."""
+    (:func:`drake_grasp.ik.closing_postures`, kinematics only, on ``ik``). The IK pregrasp
+    moves the contacting fingertips out with the least joint motion, which can swing another
+    link of the finger into the object (measured: the Allegro on the YCB pudding box, where
+    MuJoCo's closing from it pushed the box 9-13 cm); where it or the closing from it
+    collides (:func:`drake_grasp.approach.closing_blocked` on ``collision_ik``'s plant, the
+    pieces' when built, else the hull's, which contains the object), the grasp's own
+    pre-grasp from the approach check is used instead, which passed that check."""
     out = []
+    context = collision_ik.system.create_context() if approach is not None else None
     for g in grasps:
         closing = closing_postures(ik, g)
+        pregrasp, offsets = closing.pregrasp, closing.offsets
+        if approach is not None and len(g.pregrasp_joint_positions):
+            blocked = closing_blocked(
+                collision_ik.system,
+                pregrasp,
+                g.joint_positions,
+                g.X_W_root,
+                g.fingers,
+                approach,
+                context,
+            )
+            if blocked:
+                pregrasp = np.asarray(g.pregrasp_joint_positions, float).copy()
+                offsets = offsets.copy()
+                offsets[:, 0] = fingertip_offsets(ik, g, pregrasp)
         out.append(
             replace(
                 g,
-                ik_pregrasp_joint_positions=closing.pregrasp,
+                ik_pregrasp_joint_positions=pregrasp,
                 squeeze_joint_positions=closing.squeeze,
-                closing_offsets=closing.offsets,
+                closing_offsets=offsets,
             )
         )
     return out
