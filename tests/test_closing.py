@@ -160,3 +160,40 @@ def test_the_balanced_squeeze_posture_presses_in_balance():
     assert g.closing_offsets[:, 1].min() == pytest.approx(-0.01, abs=5e-4)
     thumb = g.fingers.index("thumb")
     assert int(np.argmax(np.linalg.norm(forces, axis=1))) == thumb
+
+
+def test_a_pregrasp_inside_the_object_is_blocked_and_the_approach_one_is_not(planned):
+    """closing_blocked checks a pre-grasp as the approach does: the plan's own approach
+    pre-grasp and the stored IK pregrasp pass; the squeeze posture (every contacting fingertip
+    commanded into the object) as a "pre-grasp" is refused, naming the overlap."""
+    from drake_grasp.approach import closing_blocked
+
+    planner, sphere, plan = planned
+    g = plan.best
+    system = planner.inverse_kinematics(sphere).system
+    args = (g.joint_positions, g.X_W_root, g.fingers)
+    assert closing_blocked(system, g.pregrasp_joint_positions, *args) == ""
+    assert closing_blocked(system, g.ik_pregrasp_joint_positions, *args) == ""
+    reason = closing_blocked(system, g.squeeze_joint_positions, *args)
+    assert reason.startswith("the pre-grasp collides:") and "the object overlap by" in reason
+
+
+def test_the_planner_stores_the_approach_pregrasp_where_the_ik_one_collides(monkeypatch):
+    """Where the IK pregrasp collides with the object (here: forced to the squeeze posture),
+    the plan stores the approach's pre-grasp as its IK pregrasp, with that posture's fingertip
+    offsets (out, as far as the approach opened them)."""
+    from drake_grasp import planner as planner_module
+
+    real = planner_module.closing_postures
+
+    def colliding(ik, grasp):
+        c = real(ik, grasp)
+        return dataclasses.replace(c, pregrasp=c.squeeze.copy())
+
+    monkeypatch.setattr(planner_module, "closing_postures", colliding)
+    planner = dg.GraspPlanner(HAND)
+    sphere = dg.load_object(sphere_mesh(0.04), name="sphere")
+    plan = planner.plan(sphere, n_fingers=2, num_grasps=1)
+    g = plan.best
+    np.testing.assert_array_equal(g.ik_pregrasp_joint_positions, g.pregrasp_joint_positions)
+    assert np.all(g.closing_offsets[:, 0] > 0.01), g.closing_offsets
