@@ -222,6 +222,31 @@ def table(data: dict[str, Any]) -> str:
                 "pass (need 85 %)"
             )
         lines.append(f"- {r['hand']}: {'met' if r['target_met'] else 'not met'}: {why}")
+    lines += ["", per_finger_count_table(data)]
+    return "\n".join(lines)
+
+
+def per_finger_count_table(data: dict[str, Any]) -> str:
+    """The markdown table per (hand, n): objects with a verified grasp, returned, passed,
+    pass rate, and the failures' first reasons, shortened."""
+    lines = [
+        "Per finger count:",
+        "",
+        "| hand | n | objects with a verified grasp | passed / returned | pass rate |",
+        "|---|---|---|---|---|",
+    ]
+    for hand in data["hands"]:
+        mine = [r for r in data["runs"] if r["hand"] == hand["label"]]
+        for n in sorted({r["n"] for r in mine}):
+            at_n = [r for r in mine if r["n"] == n]
+            returned = sum(r["returned"] for r in at_n)
+            passed = sum(r["passed"] for r in at_n)
+            objects = len({r["object"] for r in at_n if r["passed"] > 0})
+            rate = f"{100 * passed / returned:.0f} %" if returned else "-"
+            lines.append(
+                f"| {hand['label']} | {n} | {objects}/{len(data['objects'])} | "
+                f"{passed}/{returned} | {rate} |"
+            )
     return "\n".join(lines)
 
 
