@@ -111,19 +111,12 @@ def plan_approach(
     are reset to the plant's defaults first, so the answer is the one a new context gives.
     """
     p = params or ApproachParameters()
-    plant = system.plant
-    if context is None:
-        context, plant_context = system.create_context()
-    else:
-        context, plant_context = context
-        plant.SetPositions(plant_context, plant.GetDefaultPositions())
-    query_port = system.scene_graph.get_query_output_port()
-    sg_context = system.scene_graph.GetMyContextFromRoot(context)
+    clearance = _Clearance.of(system, fingers, context, p.step)
+    plant_context, deepest = clearance.plant_context, clearance.deepest
     q_grasp = np.asarray(joint_positions, float)
     X_W_root = np.asarray(X_W_root, float)
     normals = np.asarray(contact_normals, float)
     normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
-    deepest = _Clearance(system, fingers, plant_context, sg_context, query_port, p.step).deepest
 
     pregrasp, opened = _open_fingers(
         system, q_grasp, X_W_root, fingers, contact_points, normals, p, plant_context
@@ -173,20 +166,7 @@ def closing_blocked(
     contacting fingertips. For a pre-grasp made elsewhere (the IK's of
     :func:`drake_grasp.ik.closing_postures`), checked as the approach's is."""
     p = params or ApproachParameters()
-    plant = system.plant
-    if context is None:
-        context, plant_context = system.create_context()
-    else:
-        context, plant_context = context
-        plant.SetPositions(plant_context, plant.GetDefaultPositions())
-    clearance = _Clearance(
-        system,
-        fingers,
-        plant_context,
-        system.scene_graph.GetMyContextFromRoot(context),
-        system.scene_graph.get_query_output_port(),
-        p.step,
-    )
+    clearance = _Clearance.of(system, fingers, context, p.step)
     pregrasp = np.asarray(pregrasp, float)
     X_W_root = np.asarray(X_W_root, float)
     distance, what = clearance.deepest(pregrasp, X_W_root, tips_may_touch=False)
@@ -238,6 +218,31 @@ class _Clearance:
         self.tips = {g for f in fingers for g in system.fingertip_geometries[f]}
         self.names: dict[Any, str] = {}
         self.inspector = system.scene_graph.model_inspector()
+
+    @classmethod
+    def of(
+        cls,
+        system: HandObjectPlant,
+        fingers: tuple[str, ...],
+        context: tuple[Any, Any] | None,
+        horizon: float,
+    ) -> _Clearance:
+        """The checker on ``context`` (a (diagram, plant) context pair of ``system``, its
+        positions reset to the plant's defaults so the answer is a new context's), or on a
+        new context when None."""
+        if context is None:
+            context, plant_context = system.create_context()
+        else:
+            context, plant_context = context
+            system.plant.SetPositions(plant_context, system.plant.GetDefaultPositions())
+        return cls(
+            system,
+            fingers,
+            plant_context,
+            system.scene_graph.GetMyContextFromRoot(context),
+            system.scene_graph.get_query_output_port(),
+            horizon,
+        )
 
     def name_of(self, geometry: object) -> str:
         if geometry not in self.names:
