@@ -227,8 +227,8 @@ def table(data: dict[str, Any]) -> str:
 
 
 def per_finger_count_table(data: dict[str, Any]) -> str:
-    """The markdown table per (hand, n): objects with a verified grasp, returned, passed,
-    pass rate, and the failures' first reasons, shortened."""
+    """The markdown table per (hand, n): objects with a verified grasp, passed / returned,
+    pass rate."""
     lines = [
         "Per finger count:",
         "",

@@ -1073,8 +1073,13 @@ class GraspPlanner:
         grasps = _rank(accepted, self.hand)
         if grasps:
             systems = self._object_systems(obj, scene)
+            collision_ik = systems.collision_ik()
             grasps = _with_closing_postures(
-                systems.any_ik(), grasps, systems.collision_ik(), self.config.approach
+                systems.any_ik(),
+                grasps,
+                collision_ik,
+                self.config.approach,
+                systems.approach_context(collision_ik.system),
             )
         report.accepted = len(grasps)
         report.torque_limited = sum(not g.torques_within_limits for g in grasps)
@@ -1543,6 +1548,7 @@ def _with_closing_postures(
     grasps: list[RefinedGrasp],
     collision_ik: HandIK,
     approach: ApproachParameters | None,
+    context: tuple[Any, Any],
 ) -> list[RefinedGrasp]:
     """``grasps`` with their IK pregrasp and squeeze postures
     (:func:`drake_grasp.ik.closing_postures`, kinematics only, on ``ik``). The IK pregrasp
@@ -1550,10 +1556,10 @@ def _with_closing_postures(
     link of the finger into the object (measured: the Allegro on the YCB pudding box, where
     MuJoCo's closing from it pushed the box 9-13 cm); where it or the closing from it
     collides (:func:`drake_grasp.approach.closing_blocked` on ``collision_ik``'s plant, the
-    pieces' when built, else the hull's, which contains the object), the grasp's own
-    pre-grasp from the approach check is used instead, which passed that check."""
+    pieces' when built, else the hull's, which contains the object; on ``context``, the
+    approach checks' context of that system), the grasp's own pre-grasp from the approach
+    check is used instead, which passed that check."""
     out = []
-    context = collision_ik.system.create_context() if approach is not None else None
     for g in grasps:
         closing = closing_postures(ik, g)
         pregrasp, offsets = closing.pregrasp, closing.offsets

@@ -1544,21 +1544,9 @@ class _Run:
         dt_record = 1.0 / self.params.record_rate
         start = np.zeros(3) if force_from is None else np.asarray(force_from, float)
         ramp = self.params.ramp_time if np.any(force) or np.any(start) else 0.0
-        times, poses, joints, touch = [], [], [], []
-        max_depth = 0.0
-        kinds: set[str] = set()
+        samples = _Samples(self, context, t0)
+        record = samples.record
         stopped = False
-
-        def record() -> None:
-            nonlocal max_depth
-            times.append(context.get_time() - t0)
-            poses.append(self.object_pose(plant_context))
-            joints.append(self.plant.GetPositions(plant_context)[self.hand_q_index].copy())
-            c, kind = self.contacts(plant_context)
-            touch.append(c)
-            if kind != "none":
-                kinds.update(kind.split("+"))
-            max_depth = max(max_depth, self.penetration(context))
 
         record()
         steps = max(1, round(duration / dt_record))
@@ -1580,13 +1568,7 @@ class _Run:
             if deadline is not None and time.perf_counter() > deadline:
                 stopped = True
                 break
-        trajectory = Trajectory(
-            np.array(times),
-            np.array(poses),
-            np.array(joints),
-            np.array(touch, bool).reshape(len(times), len(self.fingers)),
-        )
-        return trajectory, max_depth, stopped, kinds
+        return samples.trajectory(), samples.max_depth, stopped, samples.kinds
 
     def _advance(self, simulator: Any, t: float, label: str) -> None:
         try:
@@ -1616,6 +1598,41 @@ class _Run:
                 f"object moves at {speed:.1f} m/s (> max_speed {self.params.max_speed} m/s); "
                 "try a smaller time_step"
             )
+
+
+class _Samples:
+    """A phase's samples of a hold-mode run (object pose, hand joints, grasp-finger
+    contacts, times from ``t0``), the deepest penetration seen (from ``depth``) and the
+    contact models Drake reported."""
+
+    def __init__(self, run: _Run, context: Any, t0: float, depth: float = 0.0) -> None:
+        self.run, self.context, self.t0 = run, context, t0
+        self.plant_context = run.plant.GetMyContextFromRoot(context)
+        self.times: list[float] = []
+        self.poses: list[np.ndarray] = []
+        self.joints: list[np.ndarray] = []
+        self.touch: list[np.ndarray] = []
+        self.max_depth = depth
+        self.kinds: set[str] = set()
+
+    def record(self) -> None:
+        run, pc = self.run, self.plant_context
+        self.times.append(self.context.get_time() - self.t0)
+        self.poses.append(run.object_pose(pc))
+        self.joints.append(run.plant.GetPositions(pc)[run.hand_q_index].copy())
+        touching, kind = run.contacts(pc)
+        self.touch.append(touching)
+        if kind != "none":
+            self.kinds.update(kind.split("+"))
+        self.max_depth = max(self.max_depth, run.penetration(self.context))
+
+    def trajectory(self) -> Trajectory:
+        return Trajectory(
+            np.array(self.times),
+            np.array(self.poses),
+            np.array(self.joints),
+            np.array(self.touch, bool).reshape(len(self.times), len(self.run.fingers)),
+        )
 
 
 def _rigid(X: np.ndarray) -> Any:
@@ -1790,13 +1807,12 @@ def verify_grasp(
     force_mag = params.force_magnitude(obj.mass)
 
     planned_pose = run.object_pose(run.plant_context)
-    closing, support, kinds = None, None, set()
+    closing, support, kinds, stopped = None, None, set(), False
     if params.hold_closing:
-        closing, kinds = _hold_closing(run, grasp, planned_pose, deadline)
+        closing, stopped, kinds = _hold_closing(run, grasp, planned_pose, deadline)
         support = _support_force(obj.mass, params)
     start_contacts, _ = run.contacts(run.plant_context)
-    if closing is not None and closing.reason.startswith("time cap"):
-        stopped = True
+    if stopped:
         settle = DirectionResult.not_simulated(
             "settle", "time cap: settle not simulated", len(hand.joint_names), len(run.fingers)
         )
@@ -1925,29 +1941,19 @@ def _support_force(mass: float, params: VerificationParameters) -> np.ndarray:
 
 def _hold_closing(
     run: _Run, grasp: Any, planned_pose: np.ndarray, deadline: float | None
-) -> tuple[DirectionResult, set[str]]:
+) -> tuple[DirectionResult, bool, set[str]]:
     """The hold mode's closing (module docstring, "Closing"): the hand from the grasp's
     pre-grasp (the plan's, else the default opening) to its grasp posture over
     ``close_time``, then the squeeze command over the first half of ``squeeze_time``, the
     fingers' desired states set at every time step as the pick test sets them, while the
     ideal support carries the object's weight. Returns the phase (the object's motion from
-    the planned pose) and the contact models seen; the context is left at the squeeze."""
+    the planned pose), whether the wall-time deadline stopped it, and the contact models
+    seen; the context is left at the squeeze."""
     from pydrake.systems.analysis import Simulator
 
     params, plant, pc = run.params, run.plant, run.plant_context
-    pregrasp = np.asarray(getattr(grasp, "pregrasp_joint_positions", np.zeros(0)), float)
-    q_pre = (
-        _actuator_positions(run, pregrasp)
-        if len(pregrasp)
-        else _default_pregrasp(run, params.pregrasp_opening)
-    )
-    if len(pregrasp):
-        q = plant.GetPositions(pc).copy()
-        q[run.hand_q_index] = pregrasp
-        plant.SetPositions(pc, q)
-    else:
-        _set_hand_from_actuators(run, q_pre)
-    plant.SetVelocities(pc, np.zeros(plant.num_velocities()))
+    pregrasp, q_pre = _pregrasp(run, grasp)
+    _put_hand_at_pregrasp(run, pregrasp, q_pre)
     start_depth = run.penetration(run.context)
     dt = params.time_step
     steps = max(1, round((params.close_time + params.squeeze_time) / dt))
@@ -1966,52 +1972,33 @@ def _hold_closing(
     t0 = run.context.get_time()
     every = max(1, round(1.0 / (params.record_rate * dt)))
     desired = plant.get_desired_state_input_port(run.system.hand_instance)
-    times, poses, joints, touch = [], [], [], []
-    kinds: set[str] = set()
-    max_depth, stopped = start_depth, False
-
-    def record() -> None:
-        nonlocal max_depth
-        times.append(run.context.get_time() - t0)
-        poses.append(run.object_pose(pc))
-        joints.append(plant.GetPositions(pc)[run.hand_q_index].copy())
-        c, kind = run.contacts(pc)
-        touch.append(c)
-        if kind != "none":
-            kinds.update(kind.split("+"))
-        max_depth = max(max_depth, run.penetration(run.context))
-
-    record()
+    samples = _Samples(run, run.context, t0, start_depth)
+    stopped = False
+    samples.record()
     for step in range(1, steps + 1):
         q_hand, v_hand = motion.fingers(step * dt)
         desired.FixValue(pc, np.concatenate([q_hand, v_hand]))
         run._advance(simulator, t0 + step * dt, "the closing")
         if step % every == 0 or step == steps:
-            record()
+            samples.record()
             if deadline is not None and time.perf_counter() > deadline and step < steps:
                 stopped = True
                 break
     # The squeeze command from here on, exactly as without the closing.
     desired.FixValue(pc, np.concatenate([run.q_desired, np.zeros(len(run.q_desired))]))
-    trajectory = Trajectory(
-        np.array(times),
-        np.array(poses),
-        np.array(joints),
-        np.array(touch, bool).reshape(len(times), len(run.fingers)),
-    )
     result = _phase_result(
         run,
         "close",
         np.zeros(3),
-        trajectory,
+        samples.trajectory(),
         planned_pose,
         np.zeros(len(run.fingers), bool),
         start_depth,
-        max_depth,
+        samples.max_depth,
         stopped,
         params,
     )
-    return result, kinds
+    return result, stopped, samples.kinds
 
 
 # ------------------------------------------------------------------------------------------
@@ -2521,6 +2508,29 @@ def _actuator_positions(run: _Run, joints: np.ndarray) -> np.ndarray:
     return q[run.actuator_q]
 
 
+def _pregrasp(run: _Run, grasp: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The grasp's pre-grasp: its hand joints (``joint_names`` order; empty when the plan has
+    none) and the actuator positions the closing starts from (those joints', else
+    :func:`_default_pregrasp`)."""
+    pregrasp = np.asarray(getattr(grasp, "pregrasp_joint_positions", np.zeros(0)), float)
+    if len(pregrasp):
+        return pregrasp, _actuator_positions(run, pregrasp)
+    return pregrasp, _default_pregrasp(run, run.params.pregrasp_opening)
+
+
+def _put_hand_at_pregrasp(run: _Run, pregrasp: np.ndarray, q_pre: np.ndarray) -> None:
+    """The hand at the pre-grasp of :func:`_pregrasp` in the run's context (the plan's joints,
+    else the actuator positions with their followers and linkages), every velocity zero."""
+    plant = run.plant
+    if len(pregrasp):
+        q = plant.GetPositions(run.plant_context).copy()
+        q[run.hand_q_index] = pregrasp
+        plant.SetPositions(run.plant_context, q)
+    else:
+        _set_hand_from_actuators(run, q_pre)
+    plant.SetVelocities(run.plant_context, np.zeros(plant.num_velocities()))
+
+
 def _default_pregrasp(run: _Run, opening: float) -> np.ndarray:
     """The pre-grasp for a grasp without one, as actuator positions: each grasp finger opened
     by ``opening`` (m) along its outward contact normal, to first order (the least joint
@@ -2582,13 +2592,8 @@ def _verify_pick(
     approach_source = "plan" if len(approach) else "default"
     if not len(approach):
         approach = default_approach(grasp, params.standoff, params.approach_step)
-    pregrasp = np.asarray(getattr(grasp, "pregrasp_joint_positions", np.zeros(0)), float)
+    pregrasp, q_pre = _pregrasp(run, grasp)
     pregrasp_source = "plan" if len(pregrasp) else "default"
-    q_pre = (
-        _actuator_positions(run, pregrasp)
-        if len(pregrasp)
-        else _default_pregrasp(run, params.pregrasp_opening)
-    )
     path = np.array([_base_coordinates(X_ref, X_WO @ X) for X in approach])
     motion = _PickMotion.make(path, q_pre, run.q0[run.actuator_q], run.q_desired, params)
 
@@ -2602,12 +2607,7 @@ def _verify_pick(
     for joint, value in zip(base, path[0], strict=True):
         q[joint.position_start()] = value
     plant.SetPositions(run.plant_context, q)
-    if len(pregrasp):
-        q[run.hand_q_index] = pregrasp
-        plant.SetPositions(run.plant_context, q)
-    else:
-        _set_hand_from_actuators(run, q_pre)
-    plant.SetVelocities(run.plant_context, np.zeros(plant.num_velocities()))
+    _put_hand_at_pregrasp(run, pregrasp, q_pre)
 
     test = _PickTest(run, motion, X_WO)
     phases: list[DirectionResult] = []

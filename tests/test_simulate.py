@@ -720,7 +720,8 @@ def test_hold_closing_supports_the_object_until_the_fingers_hold_it(planner, sph
     smaller = dg.load_object(sphere_mesh(0.03), name="smaller_sphere")
     empty = verify_grasp(planner.hand, smaller, grasp, params)
     assert empty.closing.passed and empty.closing.translation < 1e-3, empty.summary()
-    assert set(empty.closing.no_contact) == set(grasp.fingers) or not empty.closing.reason
+    assert set(empty.closing.no_contact) == set(grasp.fingers)
+    assert not empty.closing.trajectory.contacts.any()
     assert not empty.settle.passed and "slipped while settling" in empty.reason
 
 
