@@ -1279,13 +1279,9 @@ def closing_postures(ik: HandIK, grasp: Any) -> ClosingPostures:
                 q = solve(distance, exact=False)
             if q is None:  # the limits and couplings still hold at the grasp posture
                 q = q0.copy()
-        plant.SetPositions(ik._plant_context, q)
-        moved = []
-        for finger, center, normal in zip(fingers, centers, normals, strict=True):
-            X = plant.EvalBodyPoseInWorld(ik._plant_context, ik._tip_body[finger.name])
-            moved.append(float((X.multiply(finger.sphere_center) - center) @ normal))
-        postures.append(q[system.hand_position_indices].copy())
-        offsets.append(moved)
+        joints = q[system.hand_position_indices].copy()
+        postures.append(joints)
+        offsets.append(fingertip_offsets(ik, grasp, joints))
     return ClosingPostures(
         pregrasp=postures[0],
         squeeze=postures[1],
