@@ -7,9 +7,10 @@ for the contact forces, then the final choice.
     result.grasps[0].joint_positions, result.grasps[0].X_W_palm, result.grasps[0].forces
 
 For each candidate, best first: IK (:mod:`drake_grasp.ik`); at the achieved contacts the
-friction-cone SOCP over the design loads (the weight, and the weight plus a k m g push along
-each axis direction or a torque: :func:`~drake_grasp.wrench.held_load_set`, what the physics
-verification applies), its margin against the per-finger force limit, the joint torques
+friction-cone SOCP over the design loads (the weight; a net k m g along each axis direction,
+the hold test's cases, or in a scene the weight plus a k m g push along each, what the pick
+test's lift and shake meet; the weight plus a torque: :func:`~drake_grasp.wrench.held_load_set`),
+its margin against the per-finger force limit, the joint torques
 tau = J^T f against the hand's effort limits (a grasp that needs more than
 ``max_torque_ratio`` of them is rejected: the hand could not hold the object); the
 Ferrari-Canny epsilon at the achieved contacts; the kinematic indices. Candidates are refined
@@ -93,9 +94,10 @@ class PlannerParameters:
         max_candidates: when too few of those refine, more are taken, up to this many.
         max_finger_force: per-finger normal-force limit (N) for the wrench margin.
         torque_arm: lever arm (m) of the disturbance torques m g * arm.
-        push_factor: k of the design loads: the contact forces must hold the weight plus a
-            push of k m g along each axis direction (and the weight plus the torques;
-            :func:`~drake_grasp.wrench.held_load_set`), the loads the physics verification
+        push_factor: k of the design loads: the contact forces must hold a net k m g along
+            each axis direction (the hold test's cases; in a scene the weight plus a k m g
+            push along each) and the weight plus the torques
+            (:func:`~drake_grasp.wrench.held_load_set`), the loads the physics verification
             applies with the same k.
         max_torque_ratio: a grasp whose joint torques exceed this fraction of the hand's
             effort limits, for the design loads or for its squeeze, is rejected (the hand
@@ -867,11 +869,15 @@ class GraspPlanner:
         return result
 
     def _loads(self, obj: GraspObject, scene: Scene | None) -> Any:
-        """The design loads (:func:`~drake_grasp.wrench.held_load_set`), the weight along the
-        scene's gravity as seen from the object (-z of the object frame without a scene)."""
+        """The design loads (:func:`~drake_grasp.wrench.held_load_set`): without a scene the
+        hold test's cases (a net k m g along each axis of the object frame); in a scene the
+        weight along its gravity as seen from the object plus a k m g push along each axis
+        (the pick test keeps gravity down while it lifts and shakes)."""
         config = self.config
         if scene is None:
-            return held_load_set(obj.mass, config.push_factor, torque_arm=config.torque_arm)
+            return held_load_set(
+                obj.mass, config.push_factor, torque_arm=config.torque_arm, cases="net"
+            )
         down = scene.X_WO[:3, :3].T @ scene.gravity
         return held_load_set(
             obj.mass,
@@ -879,6 +885,7 @@ class GraspPlanner:
             g=float(np.linalg.norm(down)),
             torque_arm=config.torque_arm,
             down=down,
+            cases="weight_plus_push",
         )
 
     def _refine_in_order(

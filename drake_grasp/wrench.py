@@ -206,31 +206,46 @@ def held_load_set(
     g: float = STANDARD_GRAVITY,
     torque_arm: float = DEFAULT_TORQUE_ARM,
     down: Sequence[float] = (0.0, 0.0, -1.0),
+    cases: str = "net",
 ) -> DisturbanceSet:
     """The loads of the physics verification **[ours]**: the weight m g along ``down`` (the
     object frame's -z by default; the world's -z seen from the object when it rests in a
-    scene) alone, the weight plus a push of ``push_factor`` m g along each of +x, -x, +y, -y,
-    +z, -z (a case where the push cancels the weight is left out: nothing to hold), and the
-    weight plus each of the six torques +-m g ``torque_arm``.
+    scene) alone; then, with ``cases="net"`` (the hold test's convention,
+    :data:`drake_grasp.simulate.DISTURBANCE_CONVENTION`: gravity turned to each axis), a net
+    force of ``push_factor`` m g along each of +x, -x, +y, -y, +z, -z; with
+    ``cases="weight_plus_push"`` (what a hand that keeps gravity below it meets: the pick
+    test's lift and shake), the weight plus a push of ``push_factor`` m g along each axis (a
+    case where the push cancels the weight is left out: nothing to hold); in both, the
+    weight plus each of the six torques +-m g ``torque_arm``. A case equal to the weight is
+    not repeated.
 
-    A grasp that holds every case holds the object against gravity and a k m g push from any
-    axis direction, what :mod:`drake_grasp.simulate` tests (k = 1 by default).
+    Why "net" for the hold test: with the weight plus a push, no case pulls the object up
+    out of the hand (the +z push cancels the weight), which the hold test's +z case does with
+    m g (measured: three-finger grasps of the four-finger hand on a light cup, contacts on a
+    horizontal ring of its wall, turned 36-67 degrees along +z and the sideways cases, whose
+    net force m g sideways is the weight plus m g up).
     """
     mass = _check_positive("mass", mass)
     g = _check_positive("g", g)
     torque_arm = _check_positive("torque_arm", torque_arm)
     if not (math.isfinite(push_factor) and push_factor >= 0):
         raise InvalidParameterError(f"push_factor must be finite and >= 0, got {push_factor}")
+    if cases not in ("net", "weight_plus_push"):
+        raise InvalidParameterError(f"cases must be 'net' or 'weight_plus_push', got {cases!r}")
     down = np.asarray(down, float).reshape(3)
     if not (np.all(np.isfinite(down)) and np.linalg.norm(down) > 0):
         raise InvalidParameterError(f"down must be a non-zero direction, got {down}")
     weight = np.concatenate([mass * g * down / np.linalg.norm(down), np.zeros(3)])
     wrenches, labels = [weight], ["gravity -z"]
     for name, d in _directions("all6"):
-        wrench = weight + np.concatenate([push_factor * mass * g * d, np.zeros(3)])
-        if np.abs(wrench).max() > 1e-12 * mass * g:  # a push cancelling the weight is held
-            wrenches.append(wrench)
-            labels.append(f"gravity -z + push {name}")
+        push = np.concatenate([push_factor * mass * g * d, np.zeros(3)])
+        wrench = push if cases == "net" else weight + push
+        if np.abs(wrench).max() <= 1e-12 * mass * g:  # a push cancelling the weight is held
+            continue
+        if np.allclose(wrench, weight, rtol=0.0, atol=1e-12 * mass * g):
+            continue  # the weight again
+        wrenches.append(wrench)
+        labels.append(f"net {name}" if cases == "net" else f"gravity -z + push {name}")
     for name, d in _directions("all6"):
         wrenches.append(weight + np.concatenate([np.zeros(3), mass * g * torque_arm * d]))
         labels.append(f"gravity -z + torque {name}")

@@ -467,8 +467,40 @@ def test_squeeze_to_hold_covers_the_design_loads_normal_forces():
     ) == pytest.approx(friction_formula)
 
 
+def test_held_load_set_net_is_gravity_turned_to_each_axis():
+    """The hold test's cases: the weight, a net k m g along each axis (the -z one is the
+    weight when k = 1, not repeated), the weight plus each torque; +z pulls up with m g."""
+    loads = held_load_set(2.0, push_factor=1.0, g=10.0, torque_arm=0.05)
+    assert len(loads) == 12 and loads.labels[0] == "gravity -z"
+    net = dict(zip(loads.labels, loads.wrenches, strict=True))
+    np.testing.assert_allclose(net["net +z"], [0, 0, 20, 0, 0, 0])
+    np.testing.assert_allclose(net["net -x"], [-20, 0, 0, 0, 0, 0])
+    assert "net -z" not in net
+    np.testing.assert_allclose(net["gravity -z + torque +x"], [0, 0, -20, 1, 0, 0])
+    assert len(held_load_set(2.0, push_factor=0.5)) == 13  # -z at half the weight is new
+    # The antipodal pinch across x (mu = 1): net m g along the pinch axis is carried by one
+    # contact alone, m g; net m g up needs m g / (2 mu) per contact by friction; so the worst
+    # case is m g, along x (the weight plus a push needed 1.5 m g, below).
+    points, normals = equator([0.0, 180.0])
+    result = optimize_contact_forces(
+        points,
+        normals,
+        M,
+        ORIGIN,
+        1.0,
+        loads=held_load_set(M, 1.0, torque_arm=0.01),
+        torsional_friction=0.02,
+    )
+    assert result.feasible
+    assert result.max_normal_force == pytest.approx(M * G, rel=1e-3)
+    worst = result.labels[int(np.argmax(result.normal_forces.max(axis=1)))]
+    assert worst in ("net +x", "net -x")
+    with pytest.raises(InvalidParameterError):
+        held_load_set(1.0, cases="push")
+
+
 def test_held_load_set_is_the_weight_plus_pushes_and_torques():
-    loads = held_load_set(2.0, push_factor=0.5, g=10.0, torque_arm=0.05)
+    loads = held_load_set(2.0, push_factor=0.5, g=10.0, torque_arm=0.05, cases="weight_plus_push")
     assert len(loads) == 13 and loads.labels[0] == "gravity -z"
     np.testing.assert_allclose(loads.wrenches[0], [0, 0, -20, 0, 0, 0])
     push = dict(zip(loads.labels, loads.wrenches, strict=True))
@@ -476,7 +508,10 @@ def test_held_load_set_is_the_weight_plus_pushes_and_torques():
     np.testing.assert_allclose(push["gravity -z + push +z"], [0, 0, -10, 0, 0, 0])
     np.testing.assert_allclose(push["gravity -z + torque -y"], [0, 0, -20, 0, -1, 0])
     # With k = 1 the upward push cancels the weight: nothing to hold, the case is left out.
-    assert "gravity -z + push +z" not in held_load_set(2.0, push_factor=1.0).labels
+    assert (
+        "gravity -z + push +z"
+        not in held_load_set(2.0, push_factor=1.0, cases="weight_plus_push").labels
+    )
     # An antipodal pinch across x: a push along the pinch axis loads one contact with k m g
     # more while each still carries half the weight by friction (torque balance), so the worst
     # case is k m g + m g / (2 mu) = 1.5 m g for k = mu = 1 (the -z push only needs
@@ -488,7 +523,7 @@ def test_held_load_set_is_the_weight_plus_pushes_and_torques():
         M,
         ORIGIN,
         1.0,
-        loads=held_load_set(M, 1.0, torque_arm=0.01),
+        loads=held_load_set(M, 1.0, torque_arm=0.01, cases="weight_plus_push"),
         torsional_friction=0.02,
     )
     assert result.feasible
