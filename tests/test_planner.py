@@ -198,3 +198,18 @@ def test_too_heavy_object_gets_no_grasp_and_the_joint_that_is_too_weak(allegro):
     )
     assert kept.grasps and not kept.grasps[0].torques_within_limits
     assert kept.grasps[0].torque_ratio > 1.0
+
+
+def test_design_loads_are_the_verifications_loads():
+    """A free-floating plan is designed for the hold test's cases (a net m g along each axis:
+    +z pulls the object up out of the hand), a plan in a scene for the weight plus a push
+    along each axis (the pick test keeps gravity below the hand)."""
+    from drake_grasp.scene import resting_scene
+
+    planner = dg.GraspPlanner(MODELS / "three_finger_hand.sdf")
+    obj = dg.load_object(sphere_mesh(0.03), name="sphere", mass=0.1)
+    free = dict(zip(*(lambda s: (s.labels, s.wrenches))(planner._loads(obj, None)), strict=True))
+    np.testing.assert_allclose(free["net +z"][:3], [0.0, 0.0, 0.1 * 9.81], rtol=1e-3)
+    assert not any("push" in label for label in free)
+    table = planner._loads(obj, resting_scene(obj))
+    assert "gravity -z + push +x" in table.labels and "net +z" not in table.labels
