@@ -349,6 +349,14 @@ def main(argv: list[str] | None = None) -> int:
         help="OUT.json and OUT.md (default benchmarks/results/hands)",
     )
     parser.add_argument(
+        "--wall-time-limit",
+        type=float,
+        default=simulate.VerificationParameters().wall_time_limit,
+        metavar="S",
+        help="wall-time cap per verified grasp, s (the simulation's default); a machine "
+        "loaded by parallel runs needs more for the same simulation",
+    )
+    parser.add_argument(
         "--resume",
         action="store_true",
         help="keep OUT.json's runs and skip their (hand, object, n)",
@@ -379,7 +387,7 @@ def main(argv: list[str] | None = None) -> int:
     # Hands of the interrupted run that are not given again keep their rows.
     hands += [h for h in previous.get("hands", []) if h["label"] not in {g["label"] for g in hands}]
     elapsed_before = list(previous.get("elapsed", []))
-    params = simulate.VerificationParameters()
+    params = simulate.VerificationParameters(wall_time_limit=args.wall_time_limit)
     data: dict[str, Any] = {
         "format": FORMAT,
         "hands": hands,
