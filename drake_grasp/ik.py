@@ -35,6 +35,18 @@ frame):
   this is implied by the second solve's distance constraint; it only starts the second solve
   out of the table (started in it, that solve mostly ran to its iteration and time caps).
   Where it fails, the second solve starts from the first solve's posture, as without a table.
+* **The table in the second solve** **[ours]**: a hand geometry whose support points are
+  exact (a box's corners, a sphere's centre, a capsule's end centres, every vertex of a
+  mesh's convex hull, which is what Drake's distance queries see of a mesh; a cylinder's rims
+  by 32 points, within 0.5 % of its radius) is above a plane exactly when those points are.
+  Those geometries leave the distance constraint's table pairs (SceneGraph's distance to a
+  2 m box for every link, at every evaluation, was most of the cost of planning on a table:
+  the Allegro's second program took 20 times as long as without one) and their support
+  points are held ``min_distance`` above the table instead, an active set again: the points
+  within ``influence_distance`` of it at the start, then, while the solution leaves a point
+  lower than ``min_distance``, the lowest of those near it, solved again from the solution
+  (a few rounds). Where the rounds do not settle, the program is solved with the table in
+  the distance constraint, as for the other shapes (an ellipsoid) always.
 * **Cost**: squared distance of the hand joints from the relaxed posture (mid-range).
 * **Solving**: the palm is seeded on the side the palm test found free, facing the grasp, with
   the relaxed fingertips' centroid on the targets' centroid; a first solve without the distance
@@ -288,6 +300,10 @@ class HandIK:
             np.asarray(system.scene.planes, float) if system.scene is not None else np.zeros((0, 4))
         )
         self._supports = support_points(system) if len(self._table_planes) else []
+        # The hand geometries held above the table by their support points in the second
+        # solve, and the table planes' geometries they leave the distance constraint with.
+        self._exact_supports = exactly_supported_geometries(system) if self._supports else ()
+        self._table_geometries = tuple(system.scene_geometries[: len(self._table_planes)])
         # The fingertip spheres touch the object by design; the tip bodies' other geometry
         # (distal phalanx capsules, boxes) must keep clear like every other link.
         inspector = system.scene_graph.model_inspector()
@@ -539,12 +555,50 @@ class HandIK:
         q1 = q1 if above is None else above
         if self._out_of_time():
             return None, solver, f"with collision constraints: {TIME_BUDGET_REASON}"
-        q2, solver, message = self._solve_program(
-            fingers, targets, normals, q1, True, tips_on_surface
+        q2, solver, message = self._solve_clear_of_table(
+            fingers, targets, normals, q1, tips_on_surface
         )
         if q2 is None:
             return None, solver, f"with collision constraints: {message}"
         return q2, solver, ""
+
+    def _solve_clear_of_table(
+        self,
+        fingers: tuple[Finger, ...],
+        targets: np.ndarray,
+        normals: np.ndarray,
+        q: np.ndarray,
+        tips_on_surface: bool,
+    ) -> tuple[np.ndarray | None, str, str]:
+        """The second program from ``q`` with the table's pairs of the exactly supported
+        geometries replaced by their support points (module docstring, the table in the
+        second solve); without a table, or where the rounds do not settle, the program with
+        the table in the distance constraint."""
+        if not self._exact_supports:
+            return self._solve_program(fingers, targets, normals, q, True, tips_on_surface)
+        start = q
+        active = self._low_supports(q, set(), self.params.influence_distance)
+        for _ in range(_TABLE_ROUNDS):
+            solved, solver, message = self._solve_program(
+                fingers,
+                targets,
+                normals,
+                q,
+                True,
+                tips_on_surface,
+                table_points=sorted(active),
+                table_pairs=False,
+            )
+            if solved is None:
+                return None, solver, message
+            # SNOPT's feasibility tolerance, not a clearance: a point this far under
+            # min_distance is held by the constraint it already has.
+            low = self._low_supports(solved, active, self.params.min_distance - 1e-6)
+            if not low:
+                return solved, solver, message
+            active |= low
+            q = solved
+        return self._solve_program(fingers, targets, normals, start, True, tips_on_surface)
 
     def _above_table(
         self,
@@ -555,16 +609,15 @@ class HandIK:
     ) -> tuple[np.ndarray | None, str, str]:
         """The first solve's posture ``q`` moved above the table (module docstring), an active
         set: while a support point is closer than ``min_distance`` to a table plane (or in
-        it), the points within ``influence_distance`` of it are held ``min_distance`` above
-        it and the first program solved again from there (a few rounds: each moves the hand
-        little). ``q`` itself when there is no table or nothing is that low; None when a
-        program fails."""
+        it), the lowest points within ``influence_distance`` of it (:meth:`_low_supports`)
+        are held ``min_distance`` above it and the first program solved again from there (a
+        few rounds: each moves the hand little). ``q`` itself when there is no table or
+        nothing is that low; None when a program fails."""
         active: set[tuple[int, int, int]] = set()
         solver, message = "", ""
         for _ in range(_TABLE_ROUNDS):
-            heights = self._support_heights(q)
-            low = {k for k, h in heights.items() if h < self.params.influence_distance} - active
-            if not {k for k, h in heights.items() if h < self.params.min_distance} - active:
+            low = self._low_supports(q, active, self.params.min_distance)
+            if not low:
                 break  # nothing in the table or closer than min_distance: a fine start
             if self._out_of_time():
                 break
@@ -587,10 +640,13 @@ class HandIK:
         tips_on_surface: bool = False,
         table_points: list[tuple[int, int, int]] | None = None,
         fallback: bool = True,
+        table_pairs: bool = True,
     ) -> tuple[np.ndarray | None, str, str]:
         """One IK program (module docstring); ``table_points``: (support body, point, plane)
         index triples held at least ``min_distance`` above their table plane; ``fallback``:
-        IPOPT where SNOPT fails."""
+        IPOPT where SNOPT fails; ``table_pairs`` False: the exactly supported geometries'
+        pairs with the table planes leave the distance constraint (their ``table_points``
+        hold them)."""
         from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
         from pydrake.multibody.inverse_kinematics import InverseKinematics
 
@@ -611,10 +667,15 @@ class HandIK:
             # The whole tip bodies leave the pieces (the hull, where the true surface is
             # inside it); the shapes _tip_penetration cannot measure keep their constraint.
             distal = [g for g in distal if g not in self._tip_shapes]
+        filtered = [(tips, pieces)]
+        if not table_pairs and self._table_geometries:
+            filtered.append((list(self._exact_supports), list(self._table_geometries)))
+        manager = self.system.scene_graph.collision_filter_manager(self._sg_context)
         if collisions:
-            self.system.scene_graph.collision_filter_manager(self._sg_context).Apply(
-                CollisionFilterDeclaration().ExcludeBetween(GeometrySet(tips), GeometrySet(pieces))
-            )
+            for a, b in filtered:
+                manager.Apply(
+                    CollisionFilterDeclaration().ExcludeBetween(GeometrySet(a), GeometrySet(b))
+                )
         try:
             ik = InverseKinematics(plant, self._plant_context, with_joint_limits=True)
             tolerance = np.full(3, p.position_tolerance)
@@ -662,11 +723,10 @@ class HandIK:
             return self._run(program, ik.q(), fallback)
         finally:
             if collisions:
-                self.system.scene_graph.collision_filter_manager(self._sg_context).Apply(
-                    CollisionFilterDeclaration().AllowBetween(
-                        GeometrySet(tips), GeometrySet(pieces)
+                for a, b in filtered:
+                    manager.Apply(
+                        CollisionFilterDeclaration().AllowBetween(GeometrySet(a), GeometrySet(b))
                     )
-                )
 
     def _plane_frame(self, plane: int) -> Any:
         """X_WA of a frame A on table plane ``plane`` with z along its normal (p_AQ.z is a
@@ -690,6 +750,24 @@ class HandIK:
             for k, j in zip(*np.nonzero(h < self.params.influence_distance), strict=True):
                 heights[(body, int(k), int(j))] = float(h[k, j])
         return heights
+
+    def _low_supports(
+        self, q: np.ndarray, active: set[tuple[int, int, int]], below: float
+    ) -> set[tuple[int, int, int]]:
+        """The support points to add to ``active`` at posture ``q``: none when no point
+        outside it is lower than ``below`` above a table plane; else, for each (body, plane)
+        near the table, its ``_TABLE_POINTS_PER_BODY`` lowest points within
+        ``influence_distance`` (a mesh's hull can have thousands of vertices near a
+        table; the rounds add the next ones where the solution brings them down)."""
+        heights = {k: h for k, h in self._support_heights(q).items() if k not in active}
+        if not any(h < below for h in heights.values()):
+            return set()
+        by_body: dict[tuple[int, int], list[tuple[float, tuple[int, int, int]]]] = {}
+        for key, h in heights.items():
+            by_body.setdefault((key[0], key[2]), []).append((h, key))
+        return {
+            key for near in by_body.values() for _, key in sorted(near)[:_TABLE_POINTS_PER_BODY]
+        }
 
     def _add_table_supports(self, ik: Any, table_points: list[tuple[int, int, int]]) -> None:
         """The support points ``table_points`` (:meth:`_support_heights` triples) at least
@@ -954,27 +1032,27 @@ class HandIK:
         )
 
 
-#: Rounds of the first solve's table active set (:meth:`HandIK._above_table`).
+#: Rounds of the table active sets (:meth:`HandIK._above_table`,
+#: :meth:`HandIK._solve_clear_of_table`).
 _TABLE_ROUNDS = 3
+#: Support points a round adds per (body, table plane) (:meth:`HandIK._low_supports`).
+_TABLE_POINTS_PER_BODY = 8
+#: Points per rim of a cylinder's support points: the lowest rim point is missed by at most
+#: r (1 - cos(pi / 32)) = 0.5 % of the radius.
+_CYLINDER_RIM_POINTS = 32
 
 
 def support_points(system: Any) -> list[tuple[Any, np.ndarray, np.ndarray]]:
     """For every hand body with collision geometry, (its frame, points (k, 3) in that frame,
     radii (k,)): points of the geometry's surface at which a plane below the hand is met first
     (a box's eight corners; a sphere's centre and a capsule's two end centres, with their
-    radius; eight rim points of a cylinder; the vertices of a mesh's convex hull that are
-    extreme along the 3 axes and 4 diagonals of its frame, both ways). Keeping them above a
-    plane is necessary, not sufficient, for the geometry to be above it."""
+    radius; 32 points on each rim of a cylinder; every vertex of a mesh's convex hull, which
+    Drake's distance queries use for a mesh; an ellipsoid's six axis ends). A geometry of
+    :func:`exactly_supported_geometries` is above a plane exactly when its points are (a
+    cylinder within 0.5 % of its radius); for the others, that is necessary, not sufficient."""
     from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere
 
     plant, inspector = system.plant, system.scene_graph.model_inspector()
-    directions = np.array(
-        [
-            [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [1, 1, -1], [1, -1, 1], [-1, 1, 1],
-        ],
-        float,
-    )  # fmt: skip
-    directions = np.vstack([directions, -directions])
     supports = []
     for index in plant.GetBodyIndices(system.hand_instance):
         body = plant.get_body(index)
@@ -994,8 +1072,8 @@ def support_points(system: Any) -> list[tuple[Any, np.ndarray, np.ndarray]]:
                 local = np.array([[0, 0, -1], [0, 0, 1]]) * shape.length() / 2.0
                 radius = shape.radius()
             elif isinstance(shape, Cylinder):
-                angles = np.arange(4) * np.pi / 2.0
-                rim = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(4)])
+                angles = np.arange(_CYLINDER_RIM_POINTS) * 2.0 * np.pi / _CYLINDER_RIM_POINTS
+                rim = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(len(angles))])
                 local = np.vstack(
                     [rim * shape.radius() + [0, 0, z * shape.length() / 2.0] for z in (-1.0, 1.0)]
                 )
@@ -1004,8 +1082,7 @@ def support_points(system: Any) -> list[tuple[Any, np.ndarray, np.ndarray]]:
                 local = np.vstack([local, -local])
             elif isinstance(shape, (Mesh, Convex)):
                 hull = shape.GetConvexHull()
-                vertices = np.array([hull.vertex(i) for i in range(hull.num_vertices())])
-                local = vertices[np.unique(np.argmax(vertices @ directions.T, axis=0))]
+                local = np.array([hull.vertex(i) for i in range(hull.num_vertices())])
             else:
                 continue
             points.append(local @ X_BG.rotation().matrix().T + X_BG.translation())
@@ -1013,6 +1090,21 @@ def support_points(system: Any) -> list[tuple[Any, np.ndarray, np.ndarray]]:
         if points:
             supports.append((body.body_frame(), np.vstack(points), np.concatenate(radii)))
     return supports
+
+
+def exactly_supported_geometries(system: Any) -> tuple[Any, ...]:
+    """The hand's collision geometries (GeometryIds) whose :func:`support_points` are exact
+    against a plane: boxes, spheres, capsules, meshes and convex meshes (their hulls), and
+    cylinders (within 0.5 % of the radius)."""
+    from pydrake.geometry import Box, Capsule, Convex, Cylinder, Mesh, Sphere
+
+    plant, inspector = system.plant, system.scene_graph.model_inspector()
+    return tuple(
+        geometry
+        for index in plant.GetBodyIndices(system.hand_instance)
+        for geometry in plant.GetCollisionGeometriesForBody(plant.get_body(index))
+        if isinstance(inspector.GetShape(geometry), (Box, Sphere, Capsule, Cylinder, Mesh, Convex))
+    )
 
 
 def pad_tilt_deg(face: PadFace | None, params: IKParameters) -> float:

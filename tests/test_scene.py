@@ -440,3 +440,62 @@ def test_the_table_active_set_lifts_first_postures_out_of_the_table():
         )
     assert lifted >= 1
     assert second_from_lifted > second_from_table
+
+
+def test_the_second_ik_program_keeps_every_link_above_the_table_by_support_points(three_finger):
+    """The second program holds the exactly supported hand geometries above the table by
+    their support points instead of SceneGraph's table pairs. Two-finger grasps of a flat box
+    on the table start (the first program's postures) with links 2-4 cm in the table; the
+    same program with the table left out keeps some there, and with the support points every
+    solution keeps every link at least min_distance from the table, measured independently
+    with SceneGraph (each hand geometry against the table box, in a context of the test's
+    own)."""
+    from drake_grasp.ik import exactly_supported_geometries
+    from drake_grasp.pipeline import ContactPlanner
+
+    flat = dg.load_object(trimesh.creation.box((0.05, 0.07, 0.03)), name="flat box")
+    scene = resting_scene(flat)
+    ik = three_finger.inverse_kinematics(flat, scene)
+    system = ik.system
+    plant, scene_graph = system.plant, system.scene_graph
+    hand = [
+        g
+        for b in plant.GetBodyIndices(system.hand_instance)
+        for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))
+    ]
+    assert set(exactly_supported_geometries(system)) == set(hand)  # boxes, capsules, spheres
+    table = system.scene_geometries[0]
+    diagram_context = system.diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(diagram_context)
+    sg_context = scene_graph.GetMyContextFromRoot(diagram_context)
+
+    def lowest(q):
+        plant.SetPositions(plant_context, q)
+        query = scene_graph.get_query_output_port().Eval(sg_context)
+        return min(query.ComputeSignedDistancePairClosestPoints(g, table).distance for g in hand)
+
+    fingers = three_finger.hand.select_fingers(2)
+    contacts = ContactPlanner(
+        flat,
+        three_finger.hand_parameters(2),
+        three_finger.config.pipeline,
+        scene=scene.in_object_frame(),
+    ).plan(2, seed=0, num_grasps=4)
+    solved, left_in_table = 0, 0
+    for contact in contacts.grasps:
+        q_seed, assignment, targets = ik._seed(contact, fingers, contact.palm_direction, False)
+        normals = contact.normals[assignment]
+        q1 = ik._solve_program(fingers, targets, normals, q_seed, False)[0]
+        assert q1 is not None
+        above = ik._above_table(fingers, targets, normals, q1)[0]
+        q1 = q1 if above is None else above
+        ignored = ik._solve_program(
+            fingers, targets, normals, q1, True, table_points=[], table_pairs=False
+        )[0]
+        left_in_table += ignored is not None and lowest(ignored) < 0
+        q = ik._solve_clear_of_table(fingers, targets, normals, q1, False)[0]
+        if q is not None:
+            solved += 1
+            assert lowest(q) >= ik.params.min_distance - 1e-4
+    assert left_in_table >= 1
+    assert solved >= 2
