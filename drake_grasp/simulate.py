@@ -1073,6 +1073,22 @@ def _squeeze_target(obj: GraspObject, grasp: Any, params: VerificationParameters
     )
 
 
+def _squeeze_cap_note(run: Any) -> str:
+    """The failure reason's note on a squeeze the effort or travel limits held under what it
+    wanted ("" when nothing capped it, or when the cap only took back part of the raise to
+    ``min_squeeze_travel``: the squeeze is then still above what was wanted)."""
+    if not run.squeeze_limit or run.squeeze >= run.squeeze_wanted:
+        return ""
+    cap = {
+        "effort": "the joint effort limits",
+        "travel": "max_squeeze_travel with the hand's PD gains",
+    }[run.squeeze_limit]
+    return (
+        f"; {cap} capped the squeeze at {run.squeeze:.1f} N per finger "
+        f"({run.squeeze_wanted:.1f} N wanted)"
+    )
+
+
 def _actuator_jacobian(
     J_hand: np.ndarray, in_chain: np.ndarray, B: np.ndarray, columns: list[int | None]
 ) -> np.ndarray:
@@ -1894,15 +1910,8 @@ def verify_grasp(
             reason += f" (+{len(failed) - 1} more: {', '.join(d.direction for d in failed[1:])})"
     else:
         reason = ""
-    if reason and run.squeeze_limit:
-        cap = {
-            "effort": "the joint effort limits",
-            "travel": "max_squeeze_travel with the hand's PD gains",
-        }[run.squeeze_limit]
-        reason += (
-            f"; {cap} capped the squeeze at {run.squeeze:.1f} N per finger "
-            f"({run.squeeze_wanted:.1f} N wanted)"
-        )
+    if reason:
+        reason += _squeeze_cap_note(run)
     depths = [
         *([closing.max_penetration] if closing is not None else []),
         settle.max_penetration,
@@ -2636,15 +2645,8 @@ def _verify_pick(
         reason += f"; no contact: {_names(never)} never touched the object"
     if reason and test.touched_table:
         reason += f"; the hand touched the table ({_names(sorted(test.touched_table))})"
-    if reason and run.squeeze_limit:
-        cap = {
-            "effort": "the joint effort limits",
-            "travel": "max_squeeze_travel with the hand's PD gains",
-        }[run.squeeze_limit]
-        reason += (
-            f"; {cap} capped the squeeze at {run.squeeze:.1f} N per finger "
-            f"({run.squeeze_wanted:.1f} N wanted)"
-        )
+    if reason:
+        reason += _squeeze_cap_note(run)
 
     def number(phase: str, key: str) -> float:
         return float(numbers.get(phase, {}).get(key, math.nan))

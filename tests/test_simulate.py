@@ -743,3 +743,20 @@ def test_hold_closing_sees_a_finger_that_sweeps_through_the_object(planner, sphe
     swept = verify_grasp(planner.hand, sphere, knocking, VerificationParameters(hold_closing=True))
     assert not swept.passed
     assert not swept.closing.passed and "while closing" in swept.reason, swept.summary()
+
+
+def test_the_squeeze_cap_is_named_only_where_it_took_away_what_was_wanted():
+    """A squeeze raised to the minimum travel and then held back by the effort limits, still
+    above what was wanted, is not a squeeze the limits capped (it read "capped the squeeze at
+    12.3 N per finger (0.8 N wanted)")."""
+    from types import SimpleNamespace
+
+    from drake_grasp.simulate import _squeeze_cap_note
+
+    raised = SimpleNamespace(squeeze_limit="effort", squeeze=12.3, squeeze_wanted=0.8)
+    assert _squeeze_cap_note(raised) == ""
+    capped = SimpleNamespace(squeeze_limit="effort", squeeze=6.7, squeeze_wanted=17.7)
+    assert "effort limits capped the squeeze at 6.7 N per finger (17.7 N wanted)" in (
+        _squeeze_cap_note(capped)
+    )
+    assert _squeeze_cap_note(SimpleNamespace(squeeze_limit="", squeeze=1, squeeze_wanted=2)) == ""
