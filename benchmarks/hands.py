@@ -253,6 +253,9 @@ def per_finger_count_table(data: dict[str, Any]) -> str:
 def _header(data: dict[str, Any]) -> str:
     parts = data.get("merged_from")
     origin = f", merged from {len(parts)} runs" if parts else ""
+    options = data.get("planner_options") or {}
+    if options:
+        origin += ", planner " + ", ".join(f"{k} = {v}" for k, v in sorted(options.items()))
     return (
         f"# Hands benchmark\n\n{len(data['objects'])} objects, {len(data['hands'])} hands, "
         f"K = {data['k']}, n = {data['fingers'] or '2..fingers'}, "
@@ -285,6 +288,9 @@ def merge(paths: list[Path], out: Path) -> int:
             runs[(r["hand"], r["object"], r["n"])] = r
         for h in d["hands"]:
             hands[h["label"]] = h
+    if len({json.dumps(d.get("planner_options") or {}, sort_keys=True) for d in datas}) > 1:
+        print("the runs were made with different --planner-option settings", file=sys.stderr)
+        return 2
     data = {
         **datas[0],
         "hands": list(hands.values()),
@@ -298,8 +304,11 @@ def merge(paths: list[Path], out: Path) -> int:
     return 0
 
 
-def load_hands(paths: list[Path]) -> tuple[list[dict[str, Any]], dict[str, dg.GraspPlanner]]:
-    """A planner per hand that loads; every hand's entry (label, path, fingers or error)."""
+def load_hands(
+    paths: list[Path], planner_options: dict[str, Any] | None = None
+) -> tuple[list[dict[str, Any]], dict[str, dg.GraspPlanner]]:
+    """A planner per hand that loads (with ``planner_options``, PlannerParameters fields);
+    every hand's entry (label, path, fingers or error)."""
     hands, planners = [], {}
     for path in paths:
         label = hand_label(path)
@@ -307,7 +316,7 @@ def load_hands(paths: list[Path]) -> tuple[list[dict[str, Any]], dict[str, dg.Gr
             label += "'"
         entry: dict[str, Any] = {"label": label, "path": str(path), "fingers": None, "error": None}
         try:
-            planner = dg.GraspPlanner(path)
+            planner = dg.GraspPlanner(path, dg.PlannerParameters(**(planner_options or {})))
             planners[label] = planner
             entry["fingers"] = len(planner.hand.fingers)
         except Exception as error:  # a hand that fails to load is a row, not a crash
@@ -357,6 +366,13 @@ def main(argv: list[str] | None = None) -> int:
         "loaded by parallel runs needs more for the same simulation",
     )
     parser.add_argument(
+        "--planner-option",
+        nargs="+",
+        default=[],
+        metavar="NAME=VALUE",
+        help="PlannerParameters fields (VALUE as JSON: true, 0.5), e.g. hull_tips_on_surface=true",
+    )
+    parser.add_argument(
         "--resume",
         action="store_true",
         help="keep OUT.json's runs and skip their (hand, object, n)",
@@ -383,7 +399,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"resuming: {len(previous.get('runs', []))} plans in {out_json}")
     runs: list[dict[str, Any]] = previous.get("runs", [])
     done = {(r["hand"], r["object"], r["n"]) for r in runs}
-    hands, planners = load_hands(args.hands or default_hands())
+    planner_options = {
+        name: json.loads(value)
+        for name, value in (option.split("=", 1) for option in args.planner_option)
+    }
+    hands, planners = load_hands(args.hands or default_hands(), planner_options)
     # Hands of the interrupted run that are not given again keep their rows.
     hands += [h for h in previous.get("hands", []) if h["label"] not in {g["label"] for g in hands}]
     elapsed_before = list(previous.get("elapsed", []))
@@ -396,6 +416,7 @@ def main(argv: list[str] | None = None) -> int:
         "fingers": args.fingers,
         "seed": args.seed,
         "params": params.to_dict(),
+        "planner_options": planner_options,
         "target": TARGET_TEXT,
         "runs": runs,
         "elapsed": [],
