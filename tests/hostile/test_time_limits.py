@@ -105,6 +105,10 @@ def test_ctrl_c_during_the_decomposition_stops_at_once(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # A test run started in the background (`cmd &` in a script) ignores SIGINT, and a
+        # child inherits that, so Python would install no KeyboardInterrupt handler: the
+        # child gets the default disposition, as a command typed at a terminal has.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         convex = cache / "convex"
