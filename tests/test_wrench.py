@@ -467,6 +467,21 @@ def test_squeeze_to_hold_covers_the_design_loads_normal_forces():
     ) == pytest.approx(friction_formula)
 
 
+def _antipodal_pinch_across_x(cases: str):
+    """The contact forces of an antipodal pinch across x (mu = 1) for ``held_load_set``'s
+    ``cases`` (k = 1)."""
+    points, normals = equator([0.0, 180.0])
+    return optimize_contact_forces(
+        points,
+        normals,
+        M,
+        ORIGIN,
+        1.0,
+        loads=held_load_set(M, 1.0, torque_arm=0.01, cases=cases),
+        torsional_friction=0.02,
+    )
+
+
 def test_held_load_set_net_is_gravity_turned_to_each_axis():
     """The hold test's cases: the weight, a net k m g along each axis (the -z one is the
     weight when k = 1, not repeated), the weight plus each torque; +z pulls up with m g."""
@@ -481,16 +496,7 @@ def test_held_load_set_net_is_gravity_turned_to_each_axis():
     # The antipodal pinch across x (mu = 1): net m g along the pinch axis is carried by one
     # contact alone, m g; net m g up needs m g / (2 mu) per contact by friction; so the worst
     # case is m g, along x (the weight plus a push needed 1.5 m g, below).
-    points, normals = equator([0.0, 180.0])
-    result = optimize_contact_forces(
-        points,
-        normals,
-        M,
-        ORIGIN,
-        1.0,
-        loads=held_load_set(M, 1.0, torque_arm=0.01),
-        torsional_friction=0.02,
-    )
+    result = _antipodal_pinch_across_x("net")
     assert result.feasible
     assert result.max_normal_force == pytest.approx(M * G, rel=1e-3)
     worst = result.labels[int(np.argmax(result.normal_forces.max(axis=1)))]
@@ -516,16 +522,7 @@ def test_held_load_set_is_the_weight_plus_pushes_and_torques():
     # more while each still carries half the weight by friction (torque balance), so the worst
     # case is k m g + m g / (2 mu) = 1.5 m g for k = mu = 1 (the -z push only needs
     # (1 + k) m g / (2 mu) = m g).
-    points, normals = equator([0.0, 180.0])
-    result = optimize_contact_forces(
-        points,
-        normals,
-        M,
-        ORIGIN,
-        1.0,
-        loads=held_load_set(M, 1.0, torque_arm=0.01, cases="weight_plus_push"),
-        torsional_friction=0.02,
-    )
+    result = _antipodal_pinch_across_x("weight_plus_push")
     assert result.feasible
     assert result.max_normal_force == pytest.approx(1.5 * M * G, rel=1e-3)
     worst = result.labels[int(np.argmax(result.normal_forces.max(axis=1)))]
