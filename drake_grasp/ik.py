@@ -39,10 +39,10 @@ frame):
   exact (a box's corners, a sphere's centre, a capsule's end centres, every vertex of a
   mesh's convex hull, which is what Drake's distance queries see of a mesh; a cylinder's rims
   by 32 points, within 0.5 % of its radius) is above a plane exactly when those points are.
-  Those geometries leave the distance constraint's table pairs (SceneGraph's distance to a
-  2 m box for every link, at every evaluation, was most of the cost of planning on a table:
-  the Allegro's second program took 20 times as long as without one) and their support
-  points are held ``min_distance`` above the table instead, an active set again: the points
+  Those geometries leave the distance constraint's table pairs (SceneGraph's distance from
+  every link to the table box at every evaluation; measured on four Allegro table plans, the
+  second programs took 16 % less CPU without them and solved 27 of 39 rather than 25) and
+  their support points are held ``min_distance`` above the table instead, an active set: the points
   within ``influence_distance`` of it at the start, then, while the solution leaves a point
   lower than ``min_distance``, the lowest of those near it, solved again from the solution
   (a few rounds). Where the rounds do not settle, the program is solved with the table in
