@@ -51,9 +51,15 @@ frame):
 * **Solving**: the palm is seeded on the side the palm test found free, facing the grasp, with
   the relaxed fingertips' centroid on the targets' centroid; a first solve without the distance
   constraint, then a second with it seeded by the first; a few restarts (palm direction turned
-  about the grasp axis, then flipped); SNOPT with iteration and time caps, IPOPT as fallback
-  (also capped) unless SNOPT found the constraints locally infeasible **[ours: seeds and
-  restarts]**.
+  about the grasp axis, then flipped); SNOPT with an iteration cap, restarted once from its
+  last iterate where it stops short of a solution without finding the constraints locally
+  infeasible **[ours: seeds and restarts]**. Measured on the programs SNOPT failed in 14
+  Allegro plans (7 YCB objects, n = 3, on the table and free-floating; each failed program
+  solved both ways, a throw-away script): the restart solved 79 of 199 (28.4 s of CPU; on the
+  table 52 of 136), IPOPT from the seed (capped by ``time_limit``; the fallback before) 29
+  (41.1 s); after the restart, IPOPT would solve 3 of the 120 left for 25.4 s. IPOPT
+  after SNOPT is therefore opt-in (``IKParameters.ipopt_fallback``); it is the solver where
+  SNOPT is not available.
 * **Tips on the true surface** (``solve(..., tips_on_surface=True)``, issue 15): the contacting
   tip bodies leave the convex pieces altogether; their spheres are placed (``tips_standoff``
   beyond touching), and their residuals and penetration measured, against the true surface
@@ -115,7 +121,10 @@ class IKParameters:
         time_limit: seconds per solve. IPOPT honours it (max_cpu_time); SNOPT's own "Time
             limit" is passed too but not reliable (its clock misses sub-millisecond function
             evaluations), so SNOPT is bounded by ``max_iterations``.
-        solver: "snopt" (IPOPT as fallback), "ipopt" or "auto" (= "snopt" when available).
+        solver: "snopt", "ipopt" or "auto" (= "snopt" when available, else "ipopt").
+        ipopt_fallback: with SNOPT, also run IPOPT (capped by ``time_limit``) where SNOPT
+            and its restart fail (module docstring, solving: measured, it solved 3 of 120
+            such programs for 25 s of CPU, so it is off).
         contact_tolerance: largest contact residual (m) for a posture to count as achieved.
         penetration_tolerance: largest penetration (m) for a posture to count as achieved.
         idle_posture: posture of the fingers a grasp does not use: "rest" (the model's zero
@@ -153,6 +162,7 @@ class IKParameters:
     max_iterations: int = 60
     time_limit: float = 0.25
     solver: str = "auto"
+    ipopt_fallback: bool = False
     contact_tolerance: float = 1e-3
     penetration_tolerance: float = 1e-3
     idle_posture: str = "rest"
@@ -824,19 +834,20 @@ class HandIK:
     def _run(
         self, program: Any, variables: Any, fallback: bool = True
     ) -> tuple[np.ndarray | None, str, str]:
-        """Solve ``program`` with SNOPT, then IPOPT where SNOPT fails (``fallback=False``:
-        the first available solver only)."""
-        from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
+        """Solve ``program`` with SNOPT, restarted once from its last iterate where it stops
+        short of a solution without finding the constraints infeasible, then IPOPT where
+        ``ipopt_fallback`` asks for it (``fallback=False``: never IPOPT after SNOPT); IPOPT
+        alone with ``solver="ipopt"`` or without SNOPT (module docstring, solving)."""
+        from pydrake.solvers import IpoptSolver, SnoptSolver, SolutionResult, SolverOptions
 
         p = self.params
         order = []
         if p.solver in ("auto", "snopt") and self._snopt is not None:
             order.append(self._snopt)
-        if self._ipopt is not None and (
-            p.solver == "ipopt" or p.solver == "auto" or self._snopt is None or p.solver == "snopt"
-        ):
+            if p.ipopt_fallback and fallback and self._ipopt is not None:
+                order.append(self._ipopt)
+        elif self._ipopt is not None:
             order.append(self._ipopt)
-        order = order if fallback else order[:1]
         messages = []
         for solver in order:
             if solver is self._ipopt and messages and "InfeasibleConstraints" in messages[-1]:
@@ -854,6 +865,14 @@ class HandIK:
                 options.SetOption(IpoptSolver.id(), "print_level", 0)
                 name = "IPOPT"
             result = solver.Solve(program, None, options)
+            if solver is self._snopt and result.get_solution_result() in (
+                SolutionResult.kIterationLimit,
+                SolutionResult.kSolverSpecificError,
+            ):
+                # Mostly still converging at the iteration cap: a restart from its last
+                # iterate (a fresh Hessian estimate) solved 79 of 199 such programs where
+                # IPOPT from the seed solved 29, in less CPU (module docstring).
+                result = solver.Solve(program, result.get_x_val(), options)
             if result.is_success():
                 return result.GetSolution(variables), name, ""
             messages.append(f"{name} {result.get_solution_result().name}")

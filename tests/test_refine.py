@@ -137,6 +137,47 @@ def test_ipopt_time_cap_is_honoured(human_hand):
     assert ik._ipopt.statuses and set(ik._ipopt.statuses) == {"CPU time exceeded"}
 
 
+def _rosenbrock():
+    """Rosenbrock's valley from (-1.2, 1): SNOPT needs 30-40 major iterations to its minimum
+    at (1, 1)."""
+    from pydrake.solvers import MathematicalProgram
+
+    program = MathematicalProgram()
+    x = program.NewContinuousVariables(2)
+    program.AddCost(lambda v: (1 - v[0]) ** 2 + 100 * (v[1] - v[0] ** 2) ** 2, x)
+    program.SetInitialGuess(x, [-1.2, 1.0])
+    return program, x
+
+
+def test_snopt_is_restarted_from_its_last_iterate_at_the_iteration_cap():
+    """A program SNOPT cannot finish within the cap is solved by the one restart from where
+    it stopped (ik.py, solving); too small a cap fails with SNOPT's status and, IPOPT being
+    opt-in, no IPOPT run; with ``ipopt_fallback`` IPOPT runs after the restart."""
+    sphere = dg.load_object(sphere_mesh(radius=0.04), name="sphere")
+    system = build_plant(dg.load_hand(MODELS / "two_finger_pinch.sdf"), sphere)
+    ik = HandIK(system, sphere, IKParameters(max_iterations=25))
+    guesses = []
+    snopt = ik._snopt
+
+    class Recording:
+        def Solve(self, program, guess, options):  # noqa: N802 (the pydrake name)
+            guesses.append(guess)
+            return snopt.Solve(program, guess, options)
+
+    ik._snopt = Recording()
+    solution, name, message = ik._run(*_rosenbrock())
+    assert name == "SNOPT" and message == ""
+    np.testing.assert_allclose(solution, [1.0, 1.0], atol=1e-4)
+    assert len(guesses) == 2 and guesses[0] is None and guesses[1] is not None
+
+    ik.params = IKParameters(max_iterations=5)
+    solution, _, message = ik._run(*_rosenbrock())
+    assert solution is None and message == "SNOPT kIterationLimit", message
+    ik.params = IKParameters(max_iterations=5, ipopt_fallback=True)
+    solution, _, message = ik._run(*_rosenbrock())
+    assert solution is None and message.startswith("SNOPT kIterationLimit, IPOPT"), message
+
+
 def test_ik_parameter_errors():
     with pytest.raises(dg.InvalidParameterError, match="solver"):
         IKParameters(solver="gurobi")
