@@ -260,7 +260,7 @@ class HandIK:
     def __init__(
         self, system: HandObjectPlant, obj: GraspObject, params: IKParameters | None = None
     ) -> None:
-        from pydrake.geometry import Sphere
+        from pydrake.geometry import Role, Sphere
         from pydrake.math import RigidTransform
         from pydrake.solvers import IpoptSolver, SnoptSolver
 
@@ -314,9 +314,14 @@ class HandIK:
         # solve, and the table planes' geometries they leave the distance constraint with.
         self._exact_supports = exactly_supported_geometries(system) if self._supports else ()
         self._table_geometries = tuple(system.scene_geometries[: len(self._table_planes)])
+        self._without_scene = False  # solve(..., without_scene=True) while it runs
+        inspector = system.scene_graph.model_inspector()
+        not_hand = {*system.piece_geometries, system.mesh_geometry, *system.scene_geometries}
+        self._hand_geometries = tuple(
+            g for g in inspector.GetAllGeometryIds(Role.kProximity) if g not in not_hand
+        )
         # The fingertip spheres touch the object by design; the tip bodies' other geometry
         # (distal phalanx capsules, boxes) must keep clear like every other link.
-        inspector = system.scene_graph.model_inspector()
         self._contact_geometries = {
             name: tuple(g for g in geometries if isinstance(inspector.GetShape(g), Sphere))
             or geometries
@@ -502,13 +507,24 @@ class HandIK:
 
     # Solving -----------------------------------------------------------------------------
 
-    def solve(self, grasp: ContactGrasp, *, tips_on_surface: bool = False) -> IKResult:
+    def solve(
+        self, grasp: ContactGrasp, *, tips_on_surface: bool = False, without_scene: bool = False
+    ) -> IKResult:
         """A collision-free hand posture that puts the hand's fingertips on ``grasp``'s
         contacts (module docstring), or a failed result that says why.
 
         ``tips_on_surface``: the fingertip spheres touch the true surface and are measured
         against it alone (the module docstring's "tips on the true surface"); the rest of the
-        hand keeps clear of the pieces as always."""
+        hand keeps clear of the pieces as always. ``without_scene``: the same programs with
+        the table and obstacles taken out of them (a diagnosis: whether the scene is what
+        keeps a posture from being found; such a posture is not one to execute)."""
+        self._without_scene = without_scene and bool(self.system.scene_geometries)
+        try:
+            return self._solve(grasp, tips_on_surface)
+        finally:
+            self._without_scene = False
+
+    def _solve(self, grasp: ContactGrasp, tips_on_surface: bool) -> IKResult:
         start = time.perf_counter()
         n = grasp.n_fingers
         fingers = self.hand.select_fingers(n)
@@ -559,6 +575,11 @@ class HandIK:
         q1, solver, message = self._solve_program(fingers, targets, normals, q_seed, False)
         if q1 is None:
             return None, solver, f"without collision constraints: {message}"
+        if self._without_scene:
+            q2, solver, message = self._solve_program(
+                fingers, targets, normals, q1, True, tips_on_surface
+            )
+            return q2, solver, "" if q2 is not None else f"with collision constraints: {message}"
         # A start above the table for the second solve; where none is found from here, the
         # second solve starts from the first one's posture as it would without a table.
         above = self._above_table(fingers, targets, normals, q1)[0]
@@ -678,7 +699,9 @@ class HandIK:
             # inside it); the shapes _tip_penetration cannot measure keep their constraint.
             distal = [g for g in distal if g not in self._tip_shapes]
         filtered = [(tips, pieces)]
-        if not table_pairs and self._table_geometries:
+        if self._without_scene:
+            filtered.append((list(self._hand_geometries), list(self.system.scene_geometries)))
+        elif not table_pairs and self._table_geometries:
             filtered.append((list(self._exact_supports), list(self._table_geometries)))
         manager = self.system.scene_graph.collision_filter_manager(self._sg_context)
         if collisions:

@@ -414,6 +414,10 @@ class RefinementReport:
     hull_refined: int = 0
     hull_retried: int = 0
     hull_tips_refined: int = 0
+    # In a scene, when no grasp is found: the first IK failures with collision constraints
+    # solved again without the table and obstacles, and how many found a posture then.
+    scene_ik_checked: int = 0
+    scene_ik_blocked: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -618,6 +622,10 @@ class GraspPlanner:
                 f"config must be a PlannerParameters, got {type(self.config).__name__}"
             )
         self._systems: dict[str, _ObjectSystems] = {}
+        # During a plan in a scene: the candidates whose IK failed past the program without
+        # collision constraints, by rank, with the IK and tips setting of that failure
+        # (what :meth:`_diagnose_scene` solves again without the scene).
+        self._scene_ik_failures: dict[int, tuple[ContactGrasp, HandIK, bool]] = {}
         self._hand_parameters: dict[tuple[int, float, float], HandParameters] = {}
 
     @property
@@ -821,6 +829,10 @@ class GraspPlanner:
             ):
                 break
             batch = min(config.max_candidates, 4 * batch)
+        if not accepted and not report.budget_exhausted and not report.stopped:
+            # (a stop by the fast "no" already says why: the loads, not the postures)
+            self._diagnose_scene(report)
+        self._scene_ik_failures = {}
         seconds["plant"] = systems.seconds - plant_before
         seconds["decomposition_wait"] = systems.waited
         return self._result(
@@ -835,6 +847,29 @@ class GraspPlanner:
             contact_plan.report,
             scene,
         )
+
+    def _diagnose_scene(self, report: RefinementReport) -> None:
+        """With no grasp in a scene: the first :data:`SCENE_DIAGNOSIS` candidates whose IK
+        failed with collision constraints solved again from their first seed with the table
+        and obstacles taken out (``HandIK.solve(..., without_scene=True)``; 6.6 s of the
+        plan's 34 s wall on the YCB clamp with the human hand, n = 3, on the loaded 2-core
+        machine), counted in ``report``: the no-grasp
+        sentence then says whether the scene is what blocks them (issue 13: an object the
+        free-floating planner grasps loses its grasps on the table only where the table
+        truly blocks them, and the report says so)."""
+        start = time.perf_counter()
+        failures = [self._scene_ik_failures[k] for k in sorted(self._scene_ik_failures)]
+        for candidate, ik, tips in failures[:SCENE_DIAGNOSIS]:
+            report.scene_ik_checked += 1
+            params, ik.params = ik.params, replace(ik.params, attempts=1)  # the first seed
+            try:
+                report.scene_ik_blocked += ik.solve(
+                    candidate, tips_on_surface=tips, without_scene=True
+                ).success
+            finally:
+                ik.params = params
+        if failures:
+            report.seconds["scene_diagnosis"] = time.perf_counter() - start
 
     def _refused(
         self,
@@ -1213,7 +1248,10 @@ class GraspPlanner:
         start = time.perf_counter()
         solution: IKResult = ik.solve(candidate, tips_on_surface=tips_on_surface)
         ik_seconds = time.perf_counter() - start
+        self._scene_ik_failures.pop(candidate.rank, None)
         if not solution.success:
+            if ik.system.scene_geometries and not _unreachable(solution.reason):
+                self._scene_ik_failures[candidate.rank] = (candidate, ik, tips_on_surface)
             report.ik_failed += 1
             report.ik_failures.append(f"candidate {candidate.rank}: {solution.reason}")
             report.seconds["ik_failed"] = report.seconds.get("ik_failed", 0.0) + ik_seconds
@@ -1447,6 +1485,10 @@ class _ObjectSystems:
         return system, ik
 
 
+#: IK failures :meth:`GraspPlanner._diagnose_scene` solves again without the scene.
+SCENE_DIAGNOSIS = 3
+
+
 def _unreachable(failure: str) -> bool:
     """Whether an IK failure sentence says every seed failed before the collision
     constraints (HandIK's first program): the fingertips cannot be put on the contacts with
@@ -1630,6 +1672,28 @@ def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int
             "ignored: the fingertips cannot be put on those contacts with the hand's "
             "joint limits" + (" and joint couplings" if report.coupled else "") + "."
         )
+    if report.scene_ik_checked:
+        checked, blocked = report.scene_ik_checked, report.scene_ik_blocked
+        first = "the IK failure" if checked == 1 else f"the first {checked} IK failures"
+        if blocked == checked:
+            text += (
+                f" The table or an obstacle is what blocks {first}: "
+                f"{'it finds a posture' if checked == 1 else 'each finds a posture'} "
+                "with them taken out (checked again from the first seed without the scene)."
+            )
+        elif blocked:
+            text += (
+                f" The table or an obstacle blocks {blocked} of {first}: those find a "
+                "posture with them taken out (checked again from the first seed without the "
+                "scene); the rest "
+                "do not."
+            )
+        else:
+            text += (
+                f" The scene is not what blocks {first}: "
+                f"{'it finds' if checked == 1 else 'none finds'} a posture with the table "
+                "and obstacles taken out either."
+            )
     if report.accepted < wanted:
         if report.budget_exhausted:
             text += " The time budget ran out."

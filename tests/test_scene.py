@@ -499,3 +499,64 @@ def test_the_second_ik_program_keeps_every_link_above_the_table_by_support_point
             assert lowest(q) >= ik.params.min_distance - 1e-4
     assert left_in_table >= 1
     assert solved >= 2
+
+
+def test_ik_without_the_scene_is_the_same_ik_with_the_table_taken_out(three_finger):
+    """``HandIK.solve(..., without_scene=True)`` (the planner's diagnosis of IK failures in a
+    scene): on two-finger grasps of a flat box on the table, some of its postures put a link
+    into the table, measured independently with SceneGraph; the scene's own solves never do,
+    and a diagnosis leaves the IK as it was (the next ordinary solve keeps the table)."""
+    from drake_grasp.pipeline import ContactPlanner
+
+    flat = dg.load_object(trimesh.creation.box((0.05, 0.07, 0.03)), name="flat box")
+    scene = resting_scene(flat)
+    ik = three_finger.inverse_kinematics(flat, scene)
+    system = ik.system
+    plant, scene_graph = system.plant, system.scene_graph
+    hand = [
+        g
+        for b in plant.GetBodyIndices(system.hand_instance)
+        for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))
+    ]
+    table = system.scene_geometries[0]
+    diagram_context = system.diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(diagram_context)
+    sg_context = scene_graph.GetMyContextFromRoot(diagram_context)
+
+    def lowest(q):
+        plant.SetPositions(plant_context, q)
+        query = scene_graph.get_query_output_port().Eval(sg_context)
+        return min(query.ComputeSignedDistancePairClosestPoints(g, table).distance for g in hand)
+
+    contacts = ContactPlanner(
+        flat,
+        three_finger.hand_parameters(2),
+        three_finger.config.pipeline,
+        scene=scene.in_object_frame(),
+    ).plan(2, seed=0, num_grasps=4)
+    in_table = 0
+    for contact in contacts.grasps:
+        free = ik.solve(contact, without_scene=True)
+        in_table += free.success and lowest(free.q) < 0
+        held = ik.solve(contact)
+        if held.success:
+            assert lowest(held.q) >= ik.params.min_distance - 1e-4
+    assert in_table >= 1
+
+
+def test_the_no_grasp_sentence_says_whether_the_scene_blocks_the_ik():
+    """The sentence for the planner's scene diagnosis (:meth:`GraspPlanner._diagnose_scene`)
+    names the scene only as far as the re-solves without it found postures."""
+    from drake_grasp.planner import RefinementReport, _explain
+
+    def sentence(checked, blocked):
+        report = RefinementReport(
+            candidates=5, refined=5, ik_failed=5, ik_failures=["candidate 0: no seed converged"]
+        )
+        report.scene_ik_checked, report.scene_ik_blocked = checked, blocked
+        return _explain(report, None, 3, 3)  # the contacts' report: only with no candidates
+
+    assert "The table or an obstacle is what blocks the first 3 IK failures" in sentence(3, 3)
+    assert "blocks 1 of the first 3 IK failures" in sentence(3, 1)
+    assert "The scene is not what blocks the first 3 IK failures" in sentence(3, 0)
+    assert "table" not in sentence(0, 0)
