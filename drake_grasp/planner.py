@@ -1034,6 +1034,7 @@ class GraspPlanner:
                 report.budget_exhausted = True
         finally:
             ik.deadline = None
+            _in_rank_order(report)
 
     def _early_result(
         self,
@@ -1511,14 +1512,31 @@ def _add_counts(report: RefinementReport, trial: RefinementReport) -> None:
         "hull_tips_refined",
     ):
         setattr(report, name, getattr(report, name) + getattr(trial, name))
-    for name in (
-        "ik_failures",
-        "wrench_failures",
-        "torque_failures",
-        "approach_failures",
-        "screen_failures",
-    ):
+    for name in _FAILURE_LISTS:
         getattr(report, name).extend(getattr(trial, name))
+
+
+_FAILURE_LISTS = (
+    "ik_failures",
+    "wrench_failures",
+    "torque_failures",
+    "approach_failures",
+    "screen_failures",
+)
+
+
+def _in_rank_order(report: RefinementReport) -> None:
+    """Sort ``report``'s failure lists ("candidate {rank}: ...") by candidate rank: the
+    hull-first passes visit candidates out of the pipeline's order, and the sentences that
+    name the first failure of a kind (the stop rule's, the no-grasp sentence) should name
+    the same candidate whatever the visit order was."""
+    for name in _FAILURE_LISTS:
+        getattr(report, name).sort(key=_failure_rank)
+
+
+def _failure_rank(failure: str) -> int:
+    head = failure.split(":", 1)[0].split()
+    return int(head[1]) if len(head) == 2 and head[1].isdigit() else -1
 
 
 def _past(deadline: float | None) -> bool:

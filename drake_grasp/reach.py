@@ -22,12 +22,15 @@ Three checks, each with its reason sentence, called from :meth:`GraspPlanner.pla
    thumb with any used finger, two fingers with any two used fingers. A margin (``margin``,
    metres, plus ``margin_fraction``) covers the sampling.
 3. **The rest will fail the same way** (during refinement), while no candidate has passed:
-   (a) after ``min_evidence`` refined candidates, when the load failures (joint torque beyond
-   the effort limits, contact forces that cannot hold the design loads) are at least
-   ``dominant_fraction`` of them and every torque rejection needed at least ``torque_factor``
-   times the limit; (b) after ``patience`` refined candidates, when the hand could not reach
-   some (IK failures) and the load failures are at least ``dominant_fraction`` of the ones it
-   reached, ``min_torque_rejections`` of them torque rejections. Refinement stops: the object
+   (a) after ``min_evidence`` refined candidates, at least half of them reached (their IK
+   succeeded), when the load failures (joint torque beyond the effort limits, contact forces
+   that cannot hold the design loads) are at least ``dominant_fraction`` of the reached ones
+   and every torque rejection needed at least ``torque_factor`` times the limit (an IK
+   failure says nothing about the loads: counted against the rule, a hand that cannot reach
+   a quarter of the candidates never got its "no"); (b) after ``patience`` refined
+   candidates, when the hand could not reach some (IK failures) and the load failures are
+   at least ``dominant_fraction`` of the ones it reached, ``min_torque_rejections`` of them
+   torque rejections. Refinement stops: the object
    is too heavy for the hand's fingertip grasps. The sentence gives the counts, the smallest
    torque factor seen and the first rejection. Rule (b) is off by default (``patience=None``):
    on the YCB potted meat can (0.37 kg, four-finger hand, n = 3) the first 12 candidates are
@@ -228,13 +231,17 @@ class Screen:
         if not factors:
             return None
         least = min(factors)
+        # IK failures say nothing about the loads: the fraction is of the reached candidates.
+        reached = refined - report.ik_failed
         if (
             refined >= cfg.min_evidence
-            and load >= cfg.dominant_fraction * refined
+            and reached >= math.ceil(cfg.min_evidence / 2)
+            and load >= cfg.dominant_fraction * reached
             and least >= cfg.torque_factor
         ):
+            some = "them" if reached == refined else f"the {reached} the hand reached"
             why = (
-                f"{load} of them failed on the loads ({report.torque_rejected} need at least "
+                f"{load} of {some} failed on the loads ({report.torque_rejected} need at least "
                 f"{least:.1f} times a joint's effort limit, {report.wrench_failed} cannot "
                 "hold the design loads with the contact forces)"
             )
