@@ -27,7 +27,9 @@ Three checks, each with its reason sentence, called from :meth:`GraspPlanner.pla
    that cannot hold the design loads) are at least ``dominant_fraction`` of the reached ones
    and every torque rejection needed at least ``torque_factor`` times the limit (an IK
    failure says nothing about the loads: counted against the rule, a hand that cannot reach
-   a quarter of the candidates never got its "no"); (b) after ``patience`` refined
+   a quarter of the candidates never got its "no"; where fewer than half are reached the
+   rule waits, which keeps the Allegro's n = 4 grasp of the YCB mustard bottle: 3 of its
+   first 14 candidates reached, all needing 2.4x the limits, and candidate 31 passes); (b) after ``patience`` refined
    candidates, when the hand could not reach some (IK failures) and the load failures are
    at least ``dominant_fraction`` of the ones it reached, ``min_torque_rejections`` of them
    torque rejections. Refinement stops: the object
@@ -235,7 +237,7 @@ class Screen:
         reached = refined - report.ik_failed
         if (
             refined >= cfg.min_evidence
-            and reached >= math.ceil(cfg.min_evidence / 2)
+            and 2 * reached >= refined
             and load >= cfg.dominant_fraction * reached
             and least >= cfg.torque_factor
         ):

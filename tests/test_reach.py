@@ -110,6 +110,8 @@ def test_the_stop_rule_waits_for_evidence_and_a_clear_margin(four_finger):
     some_unreached = screen.should_stop(_report(6, needs=(2.63,) * 4, ik_failed=2), accepted=0)
     assert "4 of the 4 the hand reached failed on the loads" in some_unreached
     assert screen.should_stop(_report(6, needs=(2.63,) * 2, ik_failed=2), accepted=0) is None
+    # fewer than half reached: wait (the Allegro's n = 4 mustard bottle passes at 31)
+    assert screen.should_stop(_report(14, needs=(2.43,) * 3, ik_failed=11), accepted=0) is None
     # (b), off by default: after 12, the reached ones all torque-limited, however close
     reached = _report(12, needs=(0.8, 1.2, 3.0, 1.0), ik_failed=8)
     assert screen.should_stop(reached, accepted=0) is None
