@@ -29,11 +29,11 @@ Three checks, each with its reason sentence, called from :meth:`GraspPlanner.pla
    failure says nothing about the loads: counted against the rule, a hand that cannot reach
    a quarter of the candidates never got its "no"; where fewer than half are reached the
    rule waits, which keeps the Allegro's n = 4 grasp of the YCB mustard bottle: 3 of its
-   first 14 candidates reached, all needing 2.4x the limits, and candidate 31 passes); (b) after ``patience`` refined
-   candidates, when the hand could not reach some (IK failures) and the load failures are
-   at least ``dominant_fraction`` of the ones it reached, ``min_torque_rejections`` of them
-   torque rejections. Refinement stops: the object
-   is too heavy for the hand's fingertip grasps. The sentence gives the counts, the smallest
+   first 14 candidates reached, all needing 2.4x the limits, and candidate 31 passes);
+   (b) after ``patience`` refined candidates, when the hand could not reach some (IK
+   failures) and the load failures are at least ``dominant_fraction`` of the ones it
+   reached, ``min_torque_rejections`` of them torque rejections. Refinement stops: the
+   object is too heavy for the hand's fingertip grasps. The sentence gives the counts, the smallest
    torque factor seen and the first rejection. Rule (b) is off by default (``patience=None``):
    on the YCB potted meat can (0.37 kg, four-finger hand, n = 3) the first 12 candidates are
    all torque-limited at 1.07 to 1.5 times the limits and candidate 41 passes, so close calls
