@@ -4,6 +4,7 @@ for it, and the result does not depend on what is cached."""
 
 from __future__ import annotations
 
+import re
 import time
 from pathlib import Path
 
@@ -409,5 +410,10 @@ def test_a_too_heavy_object_gets_its_no_without_the_pieces(tmp_path, monkeypatch
     assert too_heavy in fast.refinement.stopped
     slow = _planner(hull_tips_on_surface=False).plan(bleach, n_fingers=4, num_grasps=2)
     assert asked and not slow.grasps and too_heavy in slow.refinement.stopped
-    # The same sentence up to the numbers of the first rejection's posture.
-    assert fast.refinement.stopped.split(": ")[:2] == slow.refinement.stopped.split(": ")[:2]
+
+    # The same sentence up to its numbers (the two IKs reach different candidates: the tips
+    # on the true surface reach one that the hull's spheres do not).
+    def shape(text):
+        return re.sub(r"\d+(\.\d+)?", "#", text).split(": ")[:2]
+
+    assert shape(fast.refinement.stopped) == shape(slow.refinement.stopped)
