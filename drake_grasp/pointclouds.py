@@ -300,15 +300,21 @@ class CloudObject(GraspObject):
     ) -> np.ndarray:
         """(...) True where a contact lies on observed surface with a reliable normal: within
         ``tolerance`` (default 4 mm or two occupancy voxels) of a reliable point whose normal
-        is within 20 degrees of the contact's [ours]."""
+        is within 20 degrees of the contact's, and, with a viewpoint, whose own normal faces
+        the camera (a surface turned away from the camera is not what it saw, however close
+        to a grazing point it lies) [ours]."""
         good = np.flatnonzero(self.reliable)
-        return _near_oriented(
+        near = _near_oriented(
             _tree(self, "reliable", self.points[good]) if len(good) else None,
             self.normals[good],
             points,
             normals,
             self._tolerance(tolerance),
         )
+        if self.viewpoint is None:
+            return near
+        to_camera = np.asarray(self.viewpoint, float) - np.asarray(points, float)
+        return near & (np.einsum("...i,...i->...", np.asarray(normals, float), to_camera) > 0)
 
     def on_completed_copy(
         self, points: np.ndarray, normals: np.ndarray, tolerance: float | None = None

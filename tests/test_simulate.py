@@ -133,13 +133,20 @@ def test_squeeze_is_balanced_and_capped_by_the_effort_limits(planner, sphere, sp
 
 
 def test_two_finger_pinch_needs_the_hydroelastic_patch_to_resist_torsion(allegro):
-    """A two-finger pinch of the apple a little off its CoG: with point contacts nothing resists
-    the turn about the pinch axis and the apple spins; the compliant fingertips' pressure
-    patches (the soft-finger model the planner assumes) hold it in every direction."""
+    """A two-finger pinch of the apple with its CoG 2 mm off the pinch axis (sideways, level):
+    with point contacts nothing resists the turn about the pinch axis and the apple spins; the
+    compliant fingertips' pressure patches (the soft-finger model the planner assumes) hold it
+    in every direction. (The planner puts its pinch axes within 0.4 mm of the CoG, where point
+    contacts hold too, so the CoG is moved for the test: a known offset, not a planned one.)"""
     apple = ycb_object("013")
     grasp = allegro.plan(apple, n_fingers=2, num_grasps=1, seed=0).best
-    point = verify_grasp(allegro.hand, apple, grasp, VerificationParameters(contact="point"))
-    patch = verify_grasp(allegro.hand, apple, grasp)  # "auto": hydroelastic for n = 2
+    p = grasp.contact.points
+    axis = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
+    side = np.cross(axis, [0.0, 0.0, 1.0])
+    com = apple.com + 0.002 * side / np.linalg.norm(side)
+    off = dg.load_object(apple.mesh, name="apple", mass=apple.mass, com=com)
+    point = verify_grasp(allegro.hand, off, grasp, VerificationParameters(contact="point"))
+    patch = verify_grasp(allegro.hand, off, grasp)  # "auto": hydroelastic for n = 2
     assert point.contact_model == "point"
     assert not point.passed and "turned" in point.reason, point.summary()
     assert patch.passed, patch.summary()
