@@ -1168,6 +1168,7 @@ class GraspPlanner:
             progress,
             len(candidates),
         )
+        self._scene_ik_failures = {}  # plan()'s diagnosis only
         if contact_report is None:
             contact_report = PlanReport.for_given_candidates(obj, n_fingers, len(candidates))
         return self._result(
