@@ -1704,13 +1704,12 @@ def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int
             text += (
                 f" The table or an obstacle blocks {blocked} of {first}: those find a "
                 "posture with them taken out (checked again from the first seed without the "
-                "scene); the rest "
-                "do not."
+                "scene); the rest do not."
             )
         else:
             text += (
                 f" The scene is not what blocks {first}: "
-                f"{'it finds' if checked == 1 else 'none finds'} a posture with the table "
+                f"{'it does not find' if checked == 1 else 'none finds'} a posture with the table "
                 "and obstacles taken out either."
             )
     if report.accepted < wanted:

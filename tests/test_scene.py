@@ -442,20 +442,24 @@ def test_the_table_active_set_lifts_first_postures_out_of_the_table():
     assert second_from_lifted > second_from_table
 
 
-def test_the_second_ik_program_keeps_every_link_above_the_table_by_support_points(three_finger):
-    """The second program holds the exactly supported hand geometries above the table by
-    their support points instead of SceneGraph's table pairs. Two-finger grasps of a flat box
-    on the table start (the first program's postures) with links 2-4 cm in the table; the
-    same program with the table left out keeps some there, and with the support points every
-    solution keeps every link at least min_distance from the table, measured independently
-    with SceneGraph (each hand geometry against the table box, in a context of the test's
-    own)."""
-    from drake_grasp.ik import exactly_supported_geometries
+def _flat_box_pinches_on_the_table(planner):
+    """The IK of ``planner``'s hand on a flat box (5 x 7 x 3 cm) resting on the table, and the
+    contact pipeline's first four two-finger candidates in that scene."""
     from drake_grasp.pipeline import ContactPlanner
 
     flat = dg.load_object(trimesh.creation.box((0.05, 0.07, 0.03)), name="flat box")
     scene = resting_scene(flat)
-    ik = three_finger.inverse_kinematics(flat, scene)
+    ik = planner.inverse_kinematics(flat, scene)
+    contacts = ContactPlanner(
+        flat, planner.hand_parameters(2), planner.config.pipeline, scene=scene.in_object_frame()
+    ).plan(2, seed=0, num_grasps=4)
+    return ik, contacts
+
+
+def _table_clearance(ik):
+    """The hand's collision geometries, and a function of a posture q: the smallest signed
+    distance (m) from any of them to the table box, measured with SceneGraph in a context of
+    the test's own (not the IK's)."""
     system = ik.system
     plant, scene_graph = system.plant, system.scene_graph
     hand = [
@@ -463,7 +467,6 @@ def test_the_second_ik_program_keeps_every_link_above_the_table_by_support_point
         for b in plant.GetBodyIndices(system.hand_instance)
         for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))
     ]
-    assert set(exactly_supported_geometries(system)) == set(hand)  # boxes, capsules, spheres
     table = system.scene_geometries[0]
     diagram_context = system.diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(diagram_context)
@@ -474,13 +477,23 @@ def test_the_second_ik_program_keeps_every_link_above_the_table_by_support_point
         query = scene_graph.get_query_output_port().Eval(sg_context)
         return min(query.ComputeSignedDistancePairClosestPoints(g, table).distance for g in hand)
 
+    return hand, lowest
+
+
+def test_the_second_ik_program_keeps_every_link_above_the_table_by_support_points(three_finger):
+    """The second program holds the exactly supported hand geometries above the table by
+    their support points instead of SceneGraph's table pairs. Two-finger grasps of a flat box
+    on the table start (the first program's postures) with links 2-4 cm in the table; the
+    same program with the table left out keeps some there, and with the support points every
+    solution keeps every link at least min_distance from the table, measured independently
+    with SceneGraph (each hand geometry against the table box, in a context of the test's
+    own)."""
+    from drake_grasp.ik import exactly_supported_geometries
+
+    ik, contacts = _flat_box_pinches_on_the_table(three_finger)
+    hand, lowest = _table_clearance(ik)
+    assert set(exactly_supported_geometries(ik.system)) == set(hand)  # boxes, capsules, spheres
     fingers = three_finger.hand.select_fingers(2)
-    contacts = ContactPlanner(
-        flat,
-        three_finger.hand_parameters(2),
-        three_finger.config.pipeline,
-        scene=scene.in_object_frame(),
-    ).plan(2, seed=0, num_grasps=4)
     solved, left_in_table = 0, 0
     for contact in contacts.grasps:
         q_seed, assignment, targets = ik._seed(contact, fingers, contact.palm_direction, False)
@@ -506,34 +519,9 @@ def test_ik_without_the_scene_is_the_same_ik_with_the_table_taken_out(three_fing
     scene): on two-finger grasps of a flat box on the table, some of its postures put a link
     into the table, measured independently with SceneGraph; the scene's own solves never do,
     and a diagnosis leaves the IK as it was (the next ordinary solve keeps the table)."""
-    from drake_grasp.pipeline import ContactPlanner
 
-    flat = dg.load_object(trimesh.creation.box((0.05, 0.07, 0.03)), name="flat box")
-    scene = resting_scene(flat)
-    ik = three_finger.inverse_kinematics(flat, scene)
-    system = ik.system
-    plant, scene_graph = system.plant, system.scene_graph
-    hand = [
-        g
-        for b in plant.GetBodyIndices(system.hand_instance)
-        for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))
-    ]
-    table = system.scene_geometries[0]
-    diagram_context = system.diagram.CreateDefaultContext()
-    plant_context = plant.GetMyMutableContextFromRoot(diagram_context)
-    sg_context = scene_graph.GetMyContextFromRoot(diagram_context)
-
-    def lowest(q):
-        plant.SetPositions(plant_context, q)
-        query = scene_graph.get_query_output_port().Eval(sg_context)
-        return min(query.ComputeSignedDistancePairClosestPoints(g, table).distance for g in hand)
-
-    contacts = ContactPlanner(
-        flat,
-        three_finger.hand_parameters(2),
-        three_finger.config.pipeline,
-        scene=scene.in_object_frame(),
-    ).plan(2, seed=0, num_grasps=4)
+    ik, contacts = _flat_box_pinches_on_the_table(three_finger)
+    _, lowest = _table_clearance(ik)
     in_table = 0
     for contact in contacts.grasps:
         free = ik.solve(contact, without_scene=True)
