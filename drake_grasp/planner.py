@@ -8,9 +8,10 @@ for the contact forces, then the final choice.
 
 For each candidate, best first: IK (:mod:`drake_grasp.ik`); at the achieved contacts the
 friction-cone SOCP over the design loads (the weight; a net k m g along each axis direction,
-the hold test's cases, or in a scene the weight plus a k m g push along each, what the pick
-test's lift and shake meet; the weight plus a torque: :func:`~drake_grasp.wrench.held_load_set`),
-its margin against the per-finger force limit, the joint torques
+the hold test's cases; in a scene also the weight plus m a along each world axis, what the
+pick test's lift and shake meet; the weight plus a torque:
+:func:`~drake_grasp.wrench.held_load_set`), its margin against the per-finger force limit,
+the joint torques
 tau = J^T f against the hand's effort limits (a grasp that needs more than
 ``max_torque_ratio`` of them is rejected: the hand could not hold the object); the
 Ferrari-Canny epsilon at the achieved contacts; the kinematic indices. Candidates are refined
@@ -95,10 +96,12 @@ class PlannerParameters:
         max_finger_force: per-finger normal-force limit (N) for the wrench margin.
         torque_arm: lever arm (m) of the disturbance torques m g * arm.
         push_factor: k of the design loads: the contact forces must hold a net k m g along
-            each axis direction (the hold test's cases; in a scene the weight plus a k m g
-            push along each) and the weight plus the torques
+            each axis direction (the hold test's cases) and the weight plus the torques
             (:func:`~drake_grasp.wrench.held_load_set`), the loads the physics verification
             applies with the same k.
+        pick_acceleration: in a scene, the design loads also hold the weight plus m a along
+            each of the world's +-x, +-y, +-z with a this acceleration (m/s^2): the pick
+            test's lift and shake (``VerificationParameters.shake_acceleration``, 2 m/s^2).
         max_torque_ratio: a grasp whose joint torques exceed this fraction of the hand's
             effort limits, for the design loads or for its squeeze, is rejected (the hand
             could not hold the object); None keeps such grasps, ranked after the others.
@@ -163,6 +166,7 @@ class PlannerParameters:
     max_finger_force: float = 10.0
     torque_arm: float = 0.02
     push_factor: float = 1.0
+    pick_acceleration: float = 2.0
     max_torque_ratio: float | None = 1.0
     squeeze_safety: float = 1.25
     spacing_clearance: float = 0.004
@@ -191,6 +195,15 @@ class PlannerParameters:
             and self.push_factor >= 0
         ):
             raise InvalidParameterError("PlannerParameters.push_factor must be >= 0")
+        if not (
+            isinstance(self.pick_acceleration, (int, float))
+            and math.isfinite(self.pick_acceleration)
+            and self.pick_acceleration >= 0
+        ):
+            raise InvalidParameterError(
+                "PlannerParameters.pick_acceleration must be >= 0 m/s^2, got "
+                f"{self.pick_acceleration!r}"
+            )
         if self.max_torque_ratio is not None and not self.max_torque_ratio > 0:
             raise InvalidParameterError("PlannerParameters.max_torque_ratio must be > 0 or None")
         if self.aperture_fraction is not None and not 0 < self.aperture_fraction <= 1:
@@ -904,23 +917,27 @@ class GraspPlanner:
         return result
 
     def _loads(self, obj: GraspObject, scene: Scene | None) -> Any:
-        """The design loads (:func:`~drake_grasp.wrench.held_load_set`): without a scene the
-        hold test's cases (a net k m g along each axis of the object frame); in a scene the
-        weight along its gravity as seen from the object plus a k m g push along each axis
-        (the pick test keeps gravity down while it lifts and shakes)."""
+        """The design loads (:func:`~drake_grasp.wrench.held_load_set`): the hold test's
+        cases (a net k m g along each axis of the object frame) and the weight plus the
+        torques; in a scene the weight is along the scene's gravity as seen from the object,
+        and the pick test's lift and shake are added (the weight plus m a along each world
+        axis, a = ``pick_acceleration``): the two tests a grasp in a scene gets."""
         config = self.config
         if scene is None:
             return held_load_set(
                 obj.mass, config.push_factor, torque_arm=config.torque_arm, cases="net"
             )
-        down = scene.X_WO[:3, :3].T @ scene.gravity
+        R_WO = scene.X_WO[:3, :3]
+        down = R_WO.T @ scene.gravity
         return held_load_set(
             obj.mass,
             config.push_factor,
             g=float(np.linalg.norm(down)),
             torque_arm=config.torque_arm,
             down=down,
-            cases="weight_plus_push",
+            cases="net",
+            shake=config.pick_acceleration,
+            shake_axes=R_WO,  # its row i: the world's axis i in the object frame
         )
 
     def _refine_in_order(

@@ -207,23 +207,29 @@ def held_load_set(
     torque_arm: float = DEFAULT_TORQUE_ARM,
     down: Sequence[float] = (0.0, 0.0, -1.0),
     cases: str = "net",
+    shake: float = 0.0,
+    shake_axes: Sequence[Sequence[float]] | None = None,
 ) -> DisturbanceSet:
     """The loads of the physics verification **[ours]**: the weight m g along ``down`` (the
     object frame's -z by default; the world's -z seen from the object when it rests in a
     scene) alone; then, with ``cases="net"`` (the hold test's convention,
     :data:`drake_grasp.simulate.DISTURBANCE_CONVENTION`: gravity turned to each axis), a net
     force of ``push_factor`` m g along each of +x, -x, +y, -y, +z, -z; with
-    ``cases="weight_plus_push"`` (what a hand that keeps gravity below it meets: the pick
-    test's lift and shake), the weight plus a push of ``push_factor`` m g along each axis (a
-    case where the push cancels the weight is left out: nothing to hold); in both, the
-    weight plus each of the six torques +-m g ``torque_arm``. A case equal to the weight is
-    not repeated.
+    ``cases="weight_plus_push"``, the weight plus a push of ``push_factor`` m g along each
+    axis (a case where the push cancels the weight is left out: nothing to hold); in both, the
+    weight plus each of the six torques +-m g ``torque_arm``. With ``shake`` > 0 (m/s^2), also
+    the weight plus m ``shake`` along each of +-``shake_axes`` (rows: the shake's x, y, z
+    directions in the object frame; by default the object's axes): the pick test's lift and
+    shake, which accelerate the object along the world's axes with gravity kept down. A case
+    equal to the weight is not repeated.
 
     Why "net" for the hold test: with the weight plus a push, no case pulls the object up
     out of the hand (the +z push cancels the weight), which the hold test's +z case does with
     m g (measured: three-finger grasps of the four-finger hand on a light cup, contacts on a
     horizontal ring of its wall, turned 36-67 degrees along +z and the sideways cases, whose
-    net force m g sideways is the weight plus m g up).
+    net force m g sideways is the weight plus m g up). A plan in a scene is checked by both
+    tests, so the planner gives it "net" plus the shake (issue 13): the weight plus a push
+    would ask for 2 m g along -z, which neither test applies, and leave out the +z pull.
     """
     mass = _check_positive("mass", mass)
     g = _check_positive("g", g)
@@ -232,6 +238,16 @@ def held_load_set(
         raise InvalidParameterError(f"push_factor must be finite and >= 0, got {push_factor}")
     if cases not in ("net", "weight_plus_push"):
         raise InvalidParameterError(f"cases must be 'net' or 'weight_plus_push', got {cases!r}")
+    if not (math.isfinite(shake) and shake >= 0):
+        raise InvalidParameterError(f"shake must be finite and >= 0 m/s^2, got {shake}")
+    axes = np.eye(3) if shake_axes is None else np.asarray(shake_axes, float)
+    if axes.shape != (3, 3) or not np.all(np.isfinite(axes)):
+        raise InvalidParameterError(
+            f"shake_axes must be 3 x 3 (x, y, z directions), got {axes.shape}"
+        )
+    if np.any(np.linalg.norm(axes, axis=1) == 0):
+        raise InvalidParameterError("shake_axes must be non-zero directions")
+    axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
     down = np.asarray(down, float).reshape(3)
     if not (np.all(np.isfinite(down)) and np.linalg.norm(down) > 0):
         raise InvalidParameterError(f"down must be a non-zero direction, got {down}")
@@ -246,6 +262,12 @@ def held_load_set(
             continue  # the weight again
         wrenches.append(wrench)
         labels.append(f"net {name}" if cases == "net" else f"gravity -z + push {name}")
+    if shake > 0:
+        for axis, name in zip(axes, _AXES, strict=True):
+            for sign, symbol in ((1.0, "+"), (-1.0, "-")):
+                wrench = weight + np.concatenate([sign * mass * shake * axis, np.zeros(3)])
+                wrenches.append(wrench)
+                labels.append(f"gravity -z + shake {symbol}{name}")
     for name, d in _directions("all6"):
         wrenches.append(weight + np.concatenate([np.zeros(3), mass * g * torque_arm * d]))
         labels.append(f"gravity -z + torque {name}")

@@ -202,8 +202,9 @@ def test_too_heavy_object_gets_no_grasp_and_the_joint_that_is_too_weak(allegro):
 
 def test_design_loads_are_the_verifications_loads():
     """A free-floating plan is designed for the hold test's cases (a net m g along each axis:
-    +z pulls the object up out of the hand), a plan in a scene for the weight plus a push
-    along each axis (the pick test keeps gravity below the hand)."""
+    +z pulls the object up out of the hand); a plan in a scene for those and the pick test's
+    lift and shake (the weight plus m a along each world axis), with no 2 m g downward case
+    that neither test applies."""
     from drake_grasp.scene import resting_scene
 
     planner = dg.GraspPlanner(MODELS / "three_finger_hand.sdf")
@@ -211,5 +212,14 @@ def test_design_loads_are_the_verifications_loads():
     free = dict(zip(*(lambda s: (s.labels, s.wrenches))(planner._loads(obj, None)), strict=True))
     np.testing.assert_allclose(free["net +z"][:3], [0.0, 0.0, 0.1 * 9.81], rtol=1e-3)
     assert not any("push" in label for label in free)
-    table = planner._loads(obj, resting_scene(obj))
-    assert "gravity -z + push +x" in table.labels and "net +z" not in table.labels
+    scene = resting_scene(obj)
+    table = dict(zip(*(lambda s: (s.labels, s.wrenches))(planner._loads(obj, scene)), strict=True))
+    assert "net +z" in table and not any("push" in label for label in table)
+    down = scene.X_WO[:3, :3].T @ scene.gravity
+    np.testing.assert_allclose(table["gravity -z"][:3], 0.1 * down, rtol=1e-9)
+    world_x = scene.X_WO[:3, :3].T @ [1.0, 0.0, 0.0]
+    np.testing.assert_allclose(
+        table["gravity -z + shake +x"][:3], 0.1 * (down + 2.0 * world_x), rtol=1e-9
+    )
+    heaviest = max(np.linalg.norm(w[:3]) for w in table.values())
+    assert heaviest == pytest.approx(0.1 * (9.81 + 2.0), rel=1e-3)

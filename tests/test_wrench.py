@@ -505,6 +505,43 @@ def test_held_load_set_net_is_gravity_turned_to_each_axis():
         held_load_set(1.0, cases="push")
 
 
+def test_held_load_set_shake_adds_the_weight_plus_m_a_along_each_shaken_axis():
+    """The pick test's lift and shake (a scene's design loads): the weight plus m a along
+    +-x, +-y, +-z of the shake, given in the object frame, on top of the net cases."""
+    loads = held_load_set(2.0, push_factor=1.0, g=10.0, torque_arm=0.05, shake=2.0)
+    assert len(loads) == 12 + 6
+    case = dict(zip(loads.labels, loads.wrenches, strict=True))
+    np.testing.assert_allclose(case["gravity -z + shake +x"], [4, 0, -20, 0, 0, 0])
+    np.testing.assert_allclose(case["gravity -z + shake -z"], [0, 0, -24, 0, 0, 0])
+    np.testing.assert_allclose(case["net +z"], [0, 0, 20, 0, 0, 0])  # the hold test's pull
+    # An object turned 90 degrees about z in the world: the world's x is the object's -y.
+    turned = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # R_WO
+    rotated = held_load_set(2.0, g=10.0, shake=2.0, shake_axes=turned)
+    case = dict(zip(rotated.labels, rotated.wrenches, strict=True))
+    np.testing.assert_allclose(case["gravity -z + shake +x"], [0, -4, -20, 0, 0, 0])
+    assert len(held_load_set(2.0, shake=0.0)) == 12
+    for bad in ({"shake": -1.0}, {"shake": np.nan}, {"shake": 1.0, "shake_axes": np.eye(2)}):
+        with pytest.raises(InvalidParameterError):
+            held_load_set(1.0, **bad)
+    # The antipodal pinch across x (mu = 1) shaken with a = 8 m/s^2 along x: one contact
+    # carries m a more while each carries half the weight by friction: m (a + g / 2), more
+    # than the net cases' m g.
+    points, normals = equator([0.0, 180.0])
+    shaken = optimize_contact_forces(
+        points,
+        normals,
+        M,
+        ORIGIN,
+        1.0,
+        loads=held_load_set(M, 1.0, torque_arm=0.01, shake=8.0),
+        torsional_friction=0.02,
+    )
+    assert shaken.feasible
+    assert shaken.max_normal_force == pytest.approx(M * (8.0 + G / 2), rel=1e-3)
+    worst = shaken.labels[int(np.argmax(shaken.normal_forces.max(axis=1)))]
+    assert worst in ("gravity -z + shake +x", "gravity -z + shake -x")
+
+
 def test_held_load_set_is_the_weight_plus_pushes_and_torques():
     loads = held_load_set(2.0, push_factor=0.5, g=10.0, torque_arm=0.05, cases="weight_plus_push")
     assert len(loads) == 13 and loads.labels[0] == "gravity -z"
