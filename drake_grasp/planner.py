@@ -767,7 +767,9 @@ class GraspPlanner:
         geometry = scene.in_object_frame() if scene is not None else None
         config = self.config
         hand_params = self.hand_parameters(n_fingers)
-        screen = Screen(self, obj, n_fingers) if config.fast_no else None  # drake_grasp.reach
+        screen = (  # drake_grasp.reach
+            Screen(self, obj, n_fingers, in_scene=scene is not None) if config.fast_no else None
+        )
         refusal = screen.refusal() if screen is not None else None
         if refusal is not None:
             return self._refused(obj, n_fingers, num_grasps, seed, seconds, refusal, scene)

@@ -149,9 +149,18 @@ class Screen:
     check (:meth:`rejects`) and the stop rule (:meth:`should_stop`); module docstring."""
 
     def __init__(
-        self, planner: Any, obj: GraspObject, n_fingers: int, config: ReachParameters | None = None
+        self,
+        planner: Any,
+        obj: GraspObject,
+        n_fingers: int,
+        config: ReachParameters | None = None,
+        *,
+        in_scene: bool = False,
     ) -> None:
         self.config = config or ReachParameters()
+        # On a table the candidates are the ones it leaves (the top and sides): a stop there
+        # says the object is too heavy for those, not for every grasp of the hand.
+        self.in_scene = in_scene
         self.hand: HandDescription = planner.hand
         self.obj = obj
         self.n_fingers = n_fingers
@@ -265,8 +274,14 @@ class Screen:
         return (
             f"Stopped after {refined} refined candidates, none accepted: {why}, so the rest "
             f"would fail the same way: the object ({self.obj.mass:.3g} kg) is too heavy "
-            f"for {self.n_fingers}-finger fingertip grasps of this hand. First torque "
-            f"rejection: {report.torque_failures[0]}"
+            f"for {self.n_fingers}-finger fingertip grasps of this hand"
+            + (
+                " that the table and obstacles leave (its top and sides; free-floating, or "
+                "moved, other grasps may hold it)"
+                if self.in_scene
+                else ""
+            )
+            + f". First torque rejection: {report.torque_failures[0]}"
         )
 
 

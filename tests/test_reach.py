@@ -124,6 +124,18 @@ def test_the_stop_rule_waits_for_evidence_and_a_clear_margin(four_finger):
     assert screen.should_stop(mixed, accepted=0) is None
 
 
+def test_the_stop_sentence_in_a_scene_says_which_grasps_are_too_weak(four_finger):
+    """On a table the refined candidates are the ones it leaves: the stop sentence says the
+    object is too heavy for those, not for every fingertip grasp of the hand."""
+    obj = _box((0.1, 0.1, 0.1), 0.73, 0)
+    heavy = _report(6, needs=(2.63,) * 6)
+    free = reach.Screen(four_finger, obj, 3).should_stop(heavy, accepted=0)
+    table = reach.Screen(four_finger, obj, 3, in_scene=True).should_stop(heavy, accepted=0)
+    assert "grasps of this hand. First torque" in free and "table" not in free
+    assert "grasps of this hand that the table and obstacles leave" in table
+    assert table.endswith(heavy.torque_failures[0])
+
+
 def test_too_big_object_is_refused_before_the_contact_pipeline(four_finger):
     start = time.perf_counter()
     result = four_finger.plan(_box((0.4, 0.4, 0.4), 0.3), n_fingers=4, num_grasps=1)
