@@ -74,6 +74,7 @@ from .wrench import (
     balanced_squeeze,
     held_load_set,
     joint_torques,
+    largest_load_force,
     optimize_contact_forces,
     squeeze_to_hold,
 )
@@ -107,9 +108,10 @@ class PlannerParameters:
             could not hold the object); None keeps such grasps, ranked after the others.
         squeeze_safety: the squeeze checked against the effort limits: balanced forces
             (:func:`~drake_grasp.wrench.balanced_squeeze`) with the mean normal force of
-            :func:`~drake_grasp.wrench.squeeze_to_hold`: at least squeeze_safety (1 + k) m g /
-            (mu n), what friction mu needs to carry the weight and the push with this safety
-            factor, and at least the mean of the per-finger largest normal forces the
+            :func:`~drake_grasp.wrench.squeeze_to_hold`: at least squeeze_safety F / (mu n),
+            what friction mu needs to carry F, the largest net force of the design loads
+            (k m g free-floating; in a scene also the weight plus m a, up to m (g + a)), with
+            this safety factor, and at least the mean of the per-finger largest normal forces the
             contact-force program needs for the design loads. A fingertip grasp held by a
             position-controlled hand carries a load through its preload, so the hand must be
             able to press this hard in balance.
@@ -1331,6 +1333,7 @@ class GraspPlanner:
                 config.push_factor,
                 config.squeeze_safety,
                 wrench.finger_max_normal_force,
+                net_force=largest_load_force(loads),
             ),
             config.pipeline.friction,
         )

@@ -1043,15 +1043,29 @@ def squeeze_force_needed(
     safety: float = 1.0,
     g: float = STANDARD_GRAVITY,
     weight: bool = True,
+    net_force: float | None = None,
 ) -> float:
-    """Mean normal force per finger (N) for friction ``friction`` to carry the weight (unless
-    ``weight`` is False: gravity off) plus a ``push_factor`` m g push:
-    ``safety (1 + k) m g / (mu n)`` **[ours]**."""
+    """Mean normal force per finger (N) for friction ``friction`` to carry a net external
+    force F on the object: ``safety F / (mu n)`` **[ours]**. F is ``net_force`` (N) when
+    given (the largest force of a load set, :func:`largest_load_force`); otherwise the weight
+    (unless ``weight`` is False: gravity off) plus a ``push_factor`` m g push,
+    F = (1 + k) m g."""
     mass = _check_positive("mass", mass)
     mu = _check_positive("friction", friction)
     if not (isinstance(n_fingers, int) and n_fingers >= 1):
         raise InvalidParameterError(f"n_fingers must be an int >= 1, got {n_fingers!r}")
+    if net_force is not None:
+        if not (math.isfinite(net_force) and net_force >= 0):
+            raise InvalidParameterError(f"net_force must be finite and >= 0 N, got {net_force}")
+        return safety * net_force / (mu * n_fingers)
     return safety * ((1.0 if weight else 0.0) + push_factor) * mass * g / (mu * n_fingers)
+
+
+def largest_load_force(loads: DisturbanceSet) -> float:
+    """The largest force (N) among a load set's wrenches: the net external force the fingers'
+    friction must carry in its worst case (a net k m g for the hold test's cases; the weight
+    plus m a, up to m (g + a), for the pick test's lift and shake)."""
+    return float(np.max(np.linalg.norm(loads.wrenches[:, :3], axis=1)))
 
 
 def squeeze_to_hold(
@@ -1063,6 +1077,7 @@ def squeeze_to_hold(
     design_normal_forces: Sequence[float] | None = None,
     g: float = STANDARD_GRAVITY,
     weight: bool = True,
+    net_force: float | None = None,
 ) -> float:
     """Mean normal force per finger (N) a squeeze needs to hold the object **[ours]**: the
     friction formula :func:`squeeze_force_needed`, and at least the mean of
@@ -1071,8 +1086,12 @@ def squeeze_to_hold(
     position-controlled hand carries a load through its preload: a squeeze smaller than the
     normal forces the loads need cannot hold them (a two-finger pinch resisting a torque
     about its axis needs several times the friction formula's force). The planner checks this
-    squeeze against the effort limits; the verification applies it."""
-    needed = squeeze_force_needed(mass, n_fingers, friction, push_factor, safety, g, weight)
+    squeeze against the effort limits (with ``net_force`` the largest force of its design
+    loads); the verification squeezes by the same rule with its own, larger safety factor and
+    a design friction, capped at the effort limits (:mod:`drake_grasp.simulate`)."""
+    needed = squeeze_force_needed(
+        mass, n_fingers, friction, push_factor, safety, g, weight, net_force
+    )
     if design_normal_forces is not None:
         design = np.asarray(design_normal_forces, float)
         if design.size and np.isfinite(design).all():

@@ -47,8 +47,14 @@ def _check(result: dg.PlanResult, n: int) -> None:
             atol=1e-4 * np.abs(f).max(),
         )
         assert np.all(-np.sum(f * grasp.contact_normals, axis=1) > 0)
-        # The forces hold the object against gravity along -z: they sum to m g up.
+        # Its mean normal force: friction 0.5 carrying the largest net design load, m g (the
+        # hold test's k = 1), with safety 1.25, or the design loads' own normal forces.
         mass = result.object_info["mass"]
+        assert np.mean(-np.sum(f * grasp.contact_normals, axis=1)) == pytest.approx(
+            max(1.25 * mass * 9.81 / (0.5 * n), np.mean(grasp.finger_max_normal_force)),
+            rel=1e-6,
+        )
+        # The forces hold the object against gravity along -z: they sum to m g up.
         np.testing.assert_allclose(grasp.forces.sum(axis=0), [0, 0, 9.81 * mass], atol=1e-4)
     scores = [g.score for g in result.grasps if g.torques_within_limits]
     assert scores == sorted(scores, reverse=True)

@@ -129,6 +129,11 @@ def test_a_box_on_the_table_is_grasped_from_its_sides_and_top_only(box, three_fi
     up = scene.in_object_frame().up
     for g in result.grasps:
         assert np.all(g.contact_normals @ up > -0.5), "a contact on the bottom face"
+        # the squeeze checked against the effort limits: friction 0.5 carrying, with safety
+        # 1.25, the largest net design load, the pick's lift m (g + 2 m/s^2) (not 2 m g)
+        squeeze = np.mean(-np.sum(g.squeeze_forces * g.contact_normals, axis=1))
+        lift = 1.25 * box.mass * (9.81 + 2.0) / (0.5 * 3)
+        assert squeeze == pytest.approx(max(lift, np.mean(g.finger_max_normal_force)), rel=1e-6)
         assert g.X_W_palm[:3, 2] @ up < 0.5, "the palm comes from below the table"
         # the grasp and its whole approach stay out of the table and the object
         assert (

@@ -21,6 +21,7 @@ from drake_grasp.wrench import (
     held_load_set,
     internal_forces,
     joint_torques,
+    largest_load_force,
     optimize_contact_forces,
     squeeze_force_needed,
     squeeze_to_hold,
@@ -448,6 +449,27 @@ def test_squeeze_force_needed_is_safety_times_weight_plus_push_over_mu_n():
     )
     with pytest.raises(InvalidParameterError):
         squeeze_force_needed(0.5, 0, 0.5)
+
+
+def test_squeeze_force_for_a_net_force_is_safety_times_it_over_mu_n():
+    # a 0.5 kg object held by 4 fingers against a net 6 N, friction 0.5, safety 1.5
+    assert squeeze_force_needed(0.5, 4, 0.5, safety=1.5, net_force=6.0) == pytest.approx(4.5)
+    with pytest.raises(InvalidParameterError, match="net_force"):
+        squeeze_force_needed(0.5, 4, 0.5, net_force=float("nan"))
+
+
+def test_the_largest_load_force_is_the_net_k_m_g_or_the_lift_m_g_plus_a():
+    mass, g = 0.2, 9.81
+    assert largest_load_force(held_load_set(mass, 1.0, cases="net")) == pytest.approx(mass * g)
+    assert largest_load_force(held_load_set(mass, 0.5, cases="net")) == pytest.approx(mass * g)
+    # the old convention's weight plus an upward-cancelled push reaches (1 + k) m g downward
+    assert largest_load_force(held_load_set(mass, 1.0, cases="weight_plus_push")) == pytest.approx(
+        2 * mass * g
+    )
+    # the pick test's shake: the weight plus m a along +z is m (g + a)
+    assert largest_load_force(held_load_set(mass, 1.0, cases="net", shake=2.0)) == pytest.approx(
+        mass * (g + 2.0)
+    )
 
 
 def test_squeeze_to_hold_covers_the_design_loads_normal_forces():
