@@ -1,20 +1,23 @@
 """Benchmark: grasps planned on point clouds, verified against the TRUE mesh (issue 16).
 
     python benchmarks/pointclouds.py [--objects 005 013 061] [--hands three_finger_hand
-                                     human_hand] [-k 2] [--elevations 35 55]
+                                     human_hand] [-n 3 4] [-k 2] [--elevations 35 55 |
+                                     --views 35 55 45@120] [--resume]
                                      [--out benchmarks/results/pointclouds_single]
 
 For each YCB object (../shared/objects/ycb; default a quick subset of 3), resting on a table in
 its most stable pose X_WO, Drake's renderer (:mod:`drake_grasp.camera`, 320 x 240, 45 degree
 field of view, 1.5 mm depth noise, grazing pixels dropped) takes 6 views around it at 35 degrees
 elevation, 0.6 m away, and one single view per ``--elevations`` angle (the first azimuth, 0.6 m
-away; a robot's camera looks down at 30-60 degrees). The inputs planned, each with its table as
-the scene:
+away; a robot's camera looks down at 30-60 degrees), or per ``--views`` item (ELEVATION or
+ELEVATION@AZIMUTH, degrees: ``45@120`` looks from 120 degrees round the object). The inputs
+planned, each with its table as the scene, with every ``-n`` finger count:
 
 * ``mesh``: the true mesh in the world frame (the reference);
 * ``fused``: the 6 views' clouds together (the table removed by RANSAC, surface nets);
-* ``single35``, ``single55``, ...: one view, its camera position given (a partial view, the
-  default symmetric completion, contacts on observed surface first, then on the completion).
+* ``single35``, ``single55``, ``single45@120``, ...: one view, its camera position given (a
+  partial view, the default symmetric completion, contacts on observed surface first, then on
+  the completion).
 
 Every input gets the object's measured mass (benchmarks/ycb_masses.json); the grasps (object
 frame = the world frame of the clouds) are verified in Drake
@@ -28,7 +31,8 @@ surface (mm). For each single view, the three completions (symmetric, mirror, co
 compared on their fidelity alone: the mean and 95th-percentile distance from the true surface
 the camera did not see (true-surface samples more than 5 mm from every view point, above the
 table) to the completed surface, and the CoG error. With Open3D installed the fused clouds'
-Poisson reconstruction is measured too (fidelity only).
+Poisson reconstruction is measured too (fidelity only). ``OUT.json`` is rewritten after every
+row; ``--resume`` keeps its rows and plans only the (object, hand, input, n) it lacks.
 """
 
 from __future__ import annotations
@@ -88,16 +92,32 @@ def atomic_write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def parse_view(text: str) -> tuple[float, float]:
+    """A ``--views`` item: "ELEVATION" or "ELEVATION@AZIMUTH" (degrees)."""
+    elevation, _, azimuth = text.partition("@")
+    try:
+        return float(elevation), float(azimuth or 0.0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"a view is ELEVATION or ELEVATION@AZIMUTH in degrees, got {text!r}"
+        ) from None
+
+
+def view_label(elevation: float, azimuth: float) -> str:
+    """``single35`` (azimuth 0, the labels of earlier runs) or ``single45@120``."""
+    return f"single{elevation:g}" + (f"@{azimuth:g}" if azimuth else "")
+
+
 def inputs_for(
     path: Path,
     mass: float,
-    elevations: list[float],
+    views: list[tuple[float, float]],
     kinds: tuple[str, ...] = INPUT_KINDS,
     inset_mm: float = 0.0,
 ) -> tuple[dg.GraspObject, dict[str, tuple]]:
     """The true object in the world and the inputs (object, scene, cloud facts) by label,
-    those of ``kinds`` ("mesh", "fused", "single") only; single views with
-    ``assumed_inset`` = ``inset_mm``."""
+    those of ``kinds`` ("mesh", "fused", "single") only; single views from each (elevation,
+    azimuth) of ``views``, with ``assumed_inset`` = ``inset_mm``."""
     true = dg.load_object(path, mass=mass)
     X_WO = resting_pose(true.mesh)
     world = dg.load_object(true.mesh.copy().apply_transform(X_WO), mass=mass, name=path.stem)
@@ -107,9 +127,9 @@ def inputs_for(
     if "fused" in kinds:
         views = render_views(path, X_WO, orbit_eyes(centre, 0.6, 35.0, 6), camera)
         clouds.append(("fused", np.concatenate([v.points for v in views]), None))
-    for elevation in elevations if "single" in kinds else ():
-        (view,) = render_views(path, X_WO, orbit_eyes(centre, 0.6, elevation, 1), camera)
-        clouds.append((f"single{elevation:g}", view.points, view.eye))
+    for elevation, azimuth in views if "single" in kinds else ():
+        (view,) = render_views(path, X_WO, orbit_eyes(centre, 0.6, elevation, 1, azimuth), camera)
+        clouds.append((view_label(elevation, azimuth), view.points, view.eye))
     out: dict[str, tuple] = {}
     if "mesh" in kinds:
         out["mesh"] = (world, Scene(X_WO=np.eye(4), table_height=0.0), {})
@@ -251,12 +271,27 @@ def contact_errors(
     return tuple(1000 * float(max(d)) if d else None for d in (observed, assumed))
 
 
-def run(args: argparse.Namespace) -> list[dict]:
-    rows = []
+def _key(row: dict) -> tuple:
+    return row["object"], row["hand"], row["input"], row.get("n", 3)
+
+
+def run(args: argparse.Namespace, rows: list[dict] | None = None) -> list[dict]:
+    """Plan and verify every (object, hand, input, n) not already in ``rows`` (``--resume``),
+    appending to ``rows`` and rewriting ``OUT.json`` after each."""
+    rows = [] if rows is None else rows
+    done = {_key(r) for r in rows if "returned" in r}
+    views = args.views or [(e, 0.0) for e in args.elevations]
     for prefix in args.objects:
         (path,) = [p for p in sorted(YCB.glob("*.obj")) if p.name.startswith(prefix)]
+        labels = ["mesh"] * ("mesh" in args.inputs) + ["fused"] * ("fused" in args.inputs)
+        labels += [view_label(*v) for v in views] * ("single" in args.inputs)
+        wanted = [
+            (path.stem, h, label, n) for h in args.hands for label in labels for n in args.fingers
+        ]
+        if not args.fidelity_only and all(key in done for key in wanted):
+            continue
         world, inputs = inputs_for(
-            path, MASSES[path.stem], args.elevations, tuple(args.inputs), args.assumed_inset
+            path, MASSES[path.stem], views, tuple(args.inputs), args.assumed_inset
         )
         if args.fidelity_only:  # the reconstructions and completions, no planning
             rows += [
@@ -268,14 +303,16 @@ def run(args: argparse.Namespace) -> list[dict]:
             # A shipped hand's name, or a model file (the Allegro of ../shared).
             model = Path(hand_name) if Path(hand_name).suffix else dg.bundled_hand(hand_name)
             planner = dg.GraspPlanner(model, dg.PlannerParameters(time_budget=args.time_budget))
-            radius = planner.hand_parameters(args.fingers).fingertip_radius
-            for label, (obj, scene, facts) in inputs.items():
-                row = {"object": path.stem, "hand": hand_name, "input": label, **facts}
+            for label, (obj, scene, facts), n in (
+                (label, entry, n) for label, entry in inputs.items() for n in args.fingers
+            ):
+                row = {"object": path.stem, "hand": hand_name, "input": label, "n": n, **facts}
+                if _key(row) in done or n > len(planner.hand.fingers):
+                    continue
                 try:
+                    radius = planner.hand_parameters(n).fingertip_radius
                     start = time.perf_counter()
-                    result = planner.plan(
-                        obj, n_fingers=args.fingers, num_grasps=args.k, scene=scene
-                    )
+                    result = planner.plan(obj, n_fingers=n, num_grasps=args.k, scene=scene)
                     row["plan_seconds"] = time.perf_counter() - start
                     verdicts = simulate.verify_result(result, planner.hand, obj=world)
                     relies = [g.contact.relies_on_assumed for g in result.grasps]
@@ -311,6 +348,9 @@ def run(args: argparse.Namespace) -> list[dict]:
                     traceback.print_exc()
                 rows.append(row)
                 print(_line(row), flush=True)
+                atomic_write(
+                    args.out.with_suffix(".json"), json.dumps(rows, indent=1, default=float)
+                )
     return rows
 
 
@@ -326,7 +366,8 @@ def _line(row: dict) -> str:
     )
     rate = f"{row['passed'] / row['returned']:.0%}" if row["returned"] else "-"
     return (
-        f"| {row['object']:<22} | {row['hand']:<17} | {row['input']:<8} | {fid} | "
+        f"| {row['object']:<22} | {row['hand']:<17} | {row.get('n', 3)} | "
+        f"{row['input']:<8} | {fid} | "
         f"{row['returned']:>3} | {row['passed']:>3} | {rate:>4} | {row['assumed']:>3} "
         f"({row['assumed_passed']}) | {_mm(row.get('observed_contact_error_mm'))} | "
         f"{_mm(row.get('assumed_contact_error_mm'))} |"
@@ -334,17 +375,34 @@ def _line(row: dict) -> str:
 
 
 HEADER = (
-    "| object | hand | input | Chamfer mm | Hausdorff mm | CoG err mm | returned | "
+    "| object | hand | n | input | Chamfer mm | Hausdorff mm | CoG err mm | returned | "
     "passed | rate | assumed (passed) | observed contacts: max mm off | assumed contacts: "
-    "max mm off |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
+    "max mm off |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 
 def summary(rows: list[dict]) -> str:
     planned = [r for r in rows if "returned" in r]
     lines = [HEADER, *(_line(r) for r in planned), ""] if planned else []
-    for label in dict.fromkeys(r["input"] for r in planned):
-        chosen = [r for r in planned if r["input"] == label]
+    counts = sorted({r.get("n", 3) for r in planned})
+    groups = [(label, None) for label in dict.fromkeys(r["input"] for r in planned)]
+    if len(counts) > 1:
+        groups += [(label, n) for label, _ in list(groups) for n in counts]
+    if any(r["input"].startswith("single") for r in planned):
+        groups += [
+            ("all single views", n) for n in ([None, *counts] if len(counts) > 1 else [None])
+        ]
+    for label, n in groups:
+        chosen = [
+            r
+            for r in planned
+            if (
+                r["input"] == label
+                or (label == "all single views" and r["input"].startswith("single"))
+            )
+            and (n is None or r.get("n", 3) == n)
+        ]
+        label = label if n is None else f"{label}, n = {n}"
         returned = sum(r["returned"] for r in chosen)
         passed = sum(r["passed"] for r in chosen)
         assumed = sum(r["assumed"] for r in chosen)
@@ -355,24 +413,25 @@ def summary(rows: list[dict]) -> str:
             f"{passed}/{returned} returned grasps pass against the true mesh"
             + (f" ({passed / returned:.0%})" if returned else "")
         )
-        if label.startswith("single"):
+        if label.startswith(("single", "all single")):
             text += (
                 f"; {returned - assumed} with every contact on observed surface "
                 f"({passed - assumed_passed} passed), {assumed} with a contact on the "
                 f"completion ({assumed_passed} passed)"
             )
         lines.append(text)
+    first = rows[0]["hand"], rows[0].get("n", 3)
     poisson = [
         (r["object"], r["poisson"])
         for r in rows
-        if r["input"] == "fused" and "poisson" in r and r["hand"] == rows[0]["hand"]
+        if r["input"] == "fused" and "poisson" in r and (r["hand"], r.get("n", 3)) == first
     ]
     for name, p in poisson:
         lines.append(
             f"- {name} fused, Open3D Poisson: Chamfer {p['chamfer_mm']:.2f} mm, "
             f"Hausdorff {p['hausdorff_mm']:.1f} mm"
         )
-    singles = [r for r in rows if "completions" in r and r["hand"] == rows[0]["hand"]]
+    singles = [r for r in rows if "completions" in r and (r["hand"], r.get("n", 3)) == first]
     if singles:
         lines += [
             "",
@@ -477,7 +536,7 @@ def main(argv: list[str] | None = None) -> int:
         default=["three_finger_hand", "human_hand"],
         help="shipped hand names or model files",
     )
-    parser.add_argument("--fingers", "-n", type=int, default=3)
+    parser.add_argument("--fingers", "-n", type=int, nargs="+", default=[3])
     parser.add_argument("-k", type=int, default=2, help="grasps per input (default 2)")
     parser.add_argument("--time-budget", type=float, default=120.0)
     parser.add_argument(
@@ -485,7 +544,18 @@ def main(argv: list[str] | None = None) -> int:
         nargs="+",
         type=float,
         default=[35.0, 55.0],
-        help="single views: camera elevations (degrees above the table)",
+        help="single views: camera elevations (degrees above the table), at azimuth 0",
+    )
+    parser.add_argument(
+        "--views",
+        nargs="+",
+        type=parse_view,
+        help="single views as ELEVATION or ELEVATION@AZIMUTH (degrees; replaces --elevations)",
+    )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the rows of OUT.json and plan only the missing ones",
     )
     parser.add_argument(
         "--assumed-inset",
@@ -513,8 +583,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{YCB} not found: the YCB meshes live in ../shared", file=sys.stderr)
         return 2
     commit = git_commit()
+    previous = []
+    if args.resume and args.out.with_suffix(".json").exists():
+        previous = json.loads(args.out.with_suffix(".json").read_text())
     print(HEADER)
-    rows = run(args)
+    rows = run(args, previous)
     text = summary(rows)
     print(text)
     atomic_write(args.out.with_suffix(".json"), json.dumps(rows, indent=1, default=float))
