@@ -42,9 +42,10 @@ What is simulated (every choice below is **[ours]**; METHOD B only names the tes
   ``design_friction`` to carry the weight plus a k m g push, more than the net force of
   either test (the hold test's k m g, the pick's m (g + a) for a < k g; the planner's check,
   ``PlannerParameters.squeeze_safety``, uses its design loads' largest net force). It does not
-  depend on the simulated friction, so a slippery simulation is a real test. One scale factor then brings
-  the whole set up until every fingertip is commanded at least ``min_squeeze_travel`` past its
-  contact (a light object's force would otherwise be lost in the IK's contact tolerance), then
+  depend on the simulated friction, so a slippery simulation is a real test. One scale factor
+  then brings the whole set up until every fingertip is commanded at least
+  ``min_squeeze_travel`` past its contact (a light object's force would otherwise be lost in
+  the IK's contact tolerance), then
   down within ``squeeze_effort_fraction`` of every joint's effort limit and within
   ``max_squeeze_travel`` of commanded fingertip travel ("a little past contact"); the result
   records which limit capped it (``squeeze_limit``) and a failure's reason says so. A
