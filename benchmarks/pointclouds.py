@@ -2,7 +2,7 @@
 
     python benchmarks/pointclouds.py [--objects 005 013 061] [--hands three_finger_hand
                                      human_hand] [-n 3 4] [-k 2] [--elevations 35 55 |
-                                     --views 35 55 45@120] [--resume]
+                                     --views 35 55 45@120] [--normal-error 5] [--resume]
                                      [--out benchmarks/results/pointclouds_single]
 
 For each YCB object (../shared/objects/ycb; default a quick subset of 3), resting on a table in
@@ -17,7 +17,8 @@ planned, each with its table as the scene, with every ``-n`` finger count:
 * ``fused``: the 6 views' clouds together (the table removed by RANSAC, surface nets);
 * ``single35``, ``single55``, ``single45@120``, ...: one view, its camera position given (a
   partial view, the default symmetric completion, contacts on observed surface first, then on
-  the completion).
+  the completion; the friction cones narrowed by ``--normal-error`` degrees,
+  ``CloudParameters.normal_error_deg``).
 
 Every input gets the object's measured mass (benchmarks/ycb_masses.json); the grasps (object
 frame = the world frame of the clouds) are verified in Drake
@@ -114,10 +115,11 @@ def inputs_for(
     views: list[tuple[float, float]],
     kinds: tuple[str, ...] = INPUT_KINDS,
     inset_mm: float = 0.0,
+    normal_error_deg: float = CloudParameters.normal_error_deg,
 ) -> tuple[dg.GraspObject, dict[str, tuple]]:
     """The true object in the world and the inputs (object, scene, cloud facts) by label,
     those of ``kinds`` ("mesh", "fused", "single") only; single views from each (elevation,
-    azimuth) of ``views``, with ``assumed_inset`` = ``inset_mm``."""
+    azimuth) of ``views``, with ``assumed_inset`` = ``inset_mm`` and ``normal_error_deg``."""
     true = dg.load_object(path, mass=mass)
     X_WO = resting_pose(true.mesh)
     world = dg.load_object(true.mesh.copy().apply_transform(X_WO), mass=mass, name=path.stem)
@@ -137,7 +139,11 @@ def inputs_for(
         params = (
             CloudParameters()
             if eye is None
-            else CloudParameters(viewpoint=tuple(eye), assumed_inset=inset_mm / 1000)
+            else CloudParameters(
+                viewpoint=tuple(eye),
+                assumed_inset=inset_mm / 1000,
+                normal_error_deg=normal_error_deg,
+            )
         )
         start = time.perf_counter()
         obj = dg.load_object(points, mass=mass, name=f"{path.stem}_{label}", cloud=params)
@@ -291,7 +297,12 @@ def run(args: argparse.Namespace, rows: list[dict] | None = None) -> list[dict]:
         if not args.fidelity_only and all(key in done for key in wanted):
             continue
         world, inputs = inputs_for(
-            path, MASSES[path.stem], views, tuple(args.inputs), args.assumed_inset
+            path,
+            MASSES[path.stem],
+            views,
+            tuple(args.inputs),
+            args.assumed_inset,
+            args.normal_error,
         )
         if args.fidelity_only:  # the reconstructions and completions, no planning
             rows += [
@@ -562,6 +573,14 @@ def main(argv: list[str] | None = None) -> int:
         type=float,
         default=0.0,
         help="single views: CloudParameters.assumed_inset in mm (default 0)",
+    )
+    parser.add_argument(
+        "--normal-error",
+        type=float,
+        default=CloudParameters.normal_error_deg,
+        metavar="DEG",
+        help="single views: the friction cones' narrowing for the normals' error "
+        f"(CloudParameters.normal_error_deg, default {CloudParameters.normal_error_deg:g})",
     )
     parser.add_argument(
         "--fidelity-only",

@@ -414,6 +414,15 @@ def _add_cloud_arguments(parser: argparse.ArgumentParser) -> None:
         help="a single view: grasps on observed surface first, then with contacts on the "
         "completion, marked assumed (default), or observed surface only",
     )
+    group.add_argument(
+        "--normal-error",
+        type=float,
+        default=5.0,
+        metavar="DEG",
+        help="a single view: its normals may be this far off, and the plan narrows its "
+        "friction cones by it (default 5, the measured 95th percentile over a fingertip's "
+        "disc; 0 plans with the full cone)",
+    )
 
 
 def _cloud_parameters(args: argparse.Namespace) -> object:
@@ -426,6 +435,7 @@ def _cloud_parameters(args: argparse.Namespace) -> object:
         reconstruction=args.reconstruction,
         completion=args.completion,
         contacts=args.cloud_contacts,
+        normal_error_deg=args.normal_error,
     )
 
 

@@ -122,6 +122,10 @@ class GraspObject:
         notes: sentences for the report (fallbacks used, repairs made).
         mesh_hash: SHA-1 of the repaired vertices and faces, a cache key.
         source: the file it came from, if any.
+        normal_error_deg: how far (degrees) the surface normals may be off the true ones;
+            the planner narrows its friction cones by it (:func:`~drake_grasp.wrench.
+            design_friction`). 0 for a mesh; a single view's estimate otherwise
+            (:class:`~drake_grasp.pointclouds.CloudParameters`' ``normal_error_deg``).
     """
 
     name: str
@@ -139,6 +143,7 @@ class GraspObject:
     notes: tuple[str, ...] = field(default_factory=tuple)
     mesh_hash: str = ""
     source: str | None = None
+    normal_error_deg: float = 0.0
 
     @property
     def vertices(self) -> np.ndarray:

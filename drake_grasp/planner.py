@@ -72,6 +72,7 @@ from .scene import Scene
 from .wrench import (
     WrenchResult,
     balanced_squeeze,
+    design_friction,
     held_load_set,
     joint_torques,
     largest_load_force,
@@ -784,7 +785,10 @@ class GraspPlanner:
             obj,
             hand_params,
             config.pipeline.replace(
-                max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2
+                max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2,
+                # The contact pipeline's cones, narrowed for the object's normal error; the
+                # result keeps the physical mu (the verification simulates with it).
+                friction=design_friction(config.pipeline.friction, obj.normal_error_deg),
             ),
             scene=geometry,
         )
@@ -1266,8 +1270,10 @@ class GraspPlanner:
         """Refine one candidate with ``ik`` (IK, contact forces, torques, approach), counting
         in ``report``; ``approach_context``: the approach check's context of ``ik.system``, to
         reuse (:func:`~drake_grasp.approach.plan_approach`); ``tips_on_surface``:
-        :meth:`HandIK.solve <drake_grasp.ik.HandIK.solve>`'s."""
+        :meth:`HandIK.solve <drake_grasp.ik.HandIK.solve>`'s. The friction cones are narrowed
+        by the object's normal error (:func:`~drake_grasp.wrench.design_friction`)."""
         config = self.config
+        friction = design_friction(config.pipeline.friction, obj.normal_error_deg)
         start = time.perf_counter()
         solution: IKResult = ik.solve(candidate, tips_on_surface=tips_on_surface)
         ik_seconds = time.perf_counter() - start
@@ -1285,7 +1291,7 @@ class GraspPlanner:
             solution.contact_normals,
             obj.mass,
             obj.com,
-            config.pipeline.friction,
+            friction,
             loads=loads,
             torsional_friction=config.pipeline.torsional_friction,
             max_normal_force=config.max_finger_force,
@@ -1318,7 +1324,7 @@ class GraspPlanner:
             solution.contact_normals,
             obj.com,
             obj.characteristic_length,
-            config.pipeline.friction,
+            friction,
             config.pipeline.cone_edges,
             config.pipeline.torsional_friction,
         )
@@ -1329,13 +1335,13 @@ class GraspPlanner:
             squeeze_to_hold(
                 obj.mass,
                 len(solution.fingers),
-                config.pipeline.friction,
+                friction,
                 config.push_factor,
                 config.squeeze_safety,
                 wrench.finger_max_normal_force,
                 net_force=largest_load_force(loads),
             ),
-            config.pipeline.friction,
+            friction,
         )
         squeeze_torques = (
             np.abs(B.T @ joint_torques(indices.jacobians, squeeze))

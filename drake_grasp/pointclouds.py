@@ -83,6 +83,15 @@ named steps (:func:`load_point_cloud`):
    With it, a contact on assumed surface is planned inside the completion by about the
    completion's error (the copy's error is twice the symmetry axis's).
 
+   **The normals' error** (``normal_error_deg``, 5 deg by default) **[ours]**: a partial view's
+   normals are estimates (a fingertip disc's normal is off by 3.7-5.9 deg at the 95th
+   percentile on the benchmark's views, the README), so the object carries that error
+   (:attr:`~drake_grasp.objects.GraspObject.normal_error_deg`) and the planner plans every
+   friction cone narrowed by it (:func:`~drake_grasp.wrench.design_friction`): a force planned
+   in the narrowed cone about the estimated normal is in the true normal's cone. It matters
+   most where one view's grasps hold on the last degrees of the cone (the observed-only grasps
+   above, at 63-75 deg from the view).
+
    **The unseen volume** (conservative): the space behind the observed surface, as seen from
    the camera, within ``unseen_margin`` (1 cm, about the 95th percentile of the completion's
    distance from the true unseen surface measured in the benchmark) of the completed shape, is
@@ -170,6 +179,12 @@ class CloudParameters:
             moved this far (m) inwards along its normals (default 0; module docstring,
             step 6, "Contacts"): a fingertip planned on it is then planned inside the true
             object when the completion errs by less.
+        normal_error_deg: a partial view's contact normals may be this far (degrees) off the
+            true ones; the planner narrows its friction cones by it
+            (:func:`~drake_grasp.wrench.design_friction`: mu = 0.5 plans as 0.395 at 5 deg).
+            The default 5 deg is the measured 95th percentile of a fingertip disc's normal
+            error on single views (3.7-5.9 deg: README, "How wrong a single view's normals
+            are"). A full view's normals are not narrowed.
     """
 
     view: str = "auto"
@@ -185,6 +200,7 @@ class CloudParameters:
     contacts: str = "observed_first"
     unseen_margin: float = 0.01
     assumed_inset: float = 0.0
+    normal_error_deg: float = 5.0
 
     def __post_init__(self) -> None:
         if self.view not in _VIEWS:
@@ -221,6 +237,11 @@ class CloudParameters:
             raise InvalidParameterError("unseen_margin must be a finite length >= 0")
         if not (math.isfinite(self.assumed_inset) and self.assumed_inset >= 0.0):
             raise InvalidParameterError("assumed_inset must be a finite length >= 0")
+        if not (math.isfinite(self.normal_error_deg) and 0.0 <= self.normal_error_deg < 45.0):
+            raise InvalidParameterError(
+                f"normal_error_deg must be an angle in [0, 45) degrees, got "
+                f"{self.normal_error_deg!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -778,6 +799,12 @@ def load_point_cloud(
                 if params.contacts == "observed_first"
                 else " only"
             )
+            + (
+                f"; friction cones narrowed by {params.normal_error_deg:g} deg for the "
+                "normals' error"
+                if params.normal_error_deg > 0
+                else ""
+            )
         )
     else:
         shape_points, shape_normals = points_T, normals_T
@@ -813,6 +840,7 @@ def load_point_cloud(
             params.unseen_margin + (params.assumed_inset if symmetry_T is not None else 0.0),
         )
         fields_of["mass_method"] = f"{obj.mass_method} of the {params.completion}-completed view"
+        fields_of["normal_error_deg"] = float(params.normal_error_deg)
     symmetry = None
     if symmetry_T is not None:  # X_OO = X_OT X_TT X_TO
         symmetry = np.linalg.inv(X_TO) @ symmetry_T @ X_TO

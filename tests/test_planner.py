@@ -229,3 +229,39 @@ def test_design_loads_are_the_verifications_loads():
     )
     heaviest = max(np.linalg.norm(w[:3]) for w in table.values())
     assert heaviest == pytest.approx(0.1 * (9.81 + 2.0), rel=1e-3)
+
+
+def _friction_use(grasp) -> float:
+    """The largest tangential / normal force ratio over a grasp's load-case contact forces."""
+    normals = grasp.contact_normals[None]
+    forces = np.asarray(grasp.load_forces)
+    normal = -np.sum(forces * normals, axis=2)
+    tangential = np.linalg.norm(forces + normal[..., None] * normals, axis=2)
+    return float(np.max(tangential / np.maximum(normal, 1e-12)))
+
+
+def test_an_objects_normal_error_narrows_every_friction_cone(human):
+    """An object whose normals may be 10 deg off (a single view's, ``normal_error_deg``) is
+    planned with mu = tan(atan 0.5 - 10 deg) = 0.297: its contact forces use no more friction
+    than that, where the same sphere with exact normals uses the full 0.5 (the force program
+    minimises the normal forces, so it leans on friction as far as the cone allows), and the
+    squeeze grows as 1/mu. The result keeps the physical mu: the verification simulates it."""
+    import dataclasses
+
+    from drake_grasp.wrench import design_friction
+
+    ball = dg.load_object(sphere_mesh(0.04), name="ball", mass=0.3)
+    exact = human.plan(ball, 3, num_grasps=2)
+    doubtful = human.plan(dataclasses.replace(ball, normal_error_deg=10.0), 3, num_grasps=2)
+    narrowed = design_friction(0.5, 10.0)
+    assert narrowed == pytest.approx(0.2974, abs=1e-4)
+    assert exact.grasps and doubtful.grasps
+    assert max(_friction_use(g) for g in exact.grasps) == pytest.approx(0.5, abs=1e-3)
+    for grasp in doubtful.grasps:
+        assert _friction_use(grasp) <= narrowed + 1e-6
+        squeeze = np.mean(-np.sum(grasp.squeeze_forces * grasp.contact_normals, axis=1))
+        assert squeeze == pytest.approx(
+            max(1.25 * 0.3 * 9.81 / (narrowed * 3), np.mean(grasp.finger_max_normal_force)),
+            rel=1e-6,
+        )
+    assert doubtful.config.pipeline.friction == exact.config.pipeline.friction == 0.5

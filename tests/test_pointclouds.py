@@ -603,3 +603,17 @@ def test_open3d_poisson_reconstruction():
         cloud=CloudParameters(table="keep", reconstruction="poisson"),
     )
     assert surface_distances(obj.mesh, sphere_mesh(RADIUS))["chamfer"] < 0.001
+
+
+def test_a_single_views_normal_error_is_carried_by_the_object(sphere_cap):
+    """A partial view carries ``CloudParameters.normal_error_deg`` (5 deg by default, what
+    the planner narrows its cones by) and says so in its notes; a full cloud, like a mesh,
+    carries none; the parameter is checked."""
+    assert sphere_cap.view == "partial" and sphere_cap.normal_error_deg == 5.0
+    assert any("narrowed by 5 deg" in note for note in sphere_cap.notes)
+    points, normals = sampled(sphere_mesh(RADIUS))
+    assert dg.load_object(np.column_stack([points, normals]), cloud=FULL).normal_error_deg == 0
+    assert dg.load_object(sphere_mesh(RADIUS)).normal_error_deg == 0
+    for bad in (-1.0, 45.0, math.nan):
+        with pytest.raises(dg.InvalidParameterError):
+            CloudParameters(normal_error_deg=bad)
