@@ -392,6 +392,38 @@ HEADER = (
 )
 
 
+#: The first phrase of a failed verification's reason that names what happened.
+FAILURE_KINDS = (
+    ("stayed on the table", "the object stayed on the table in the lift"),
+    ("slipped during the lift", "slipped in the lift (moved or turned in the palm)"),
+    ("in the shake", "dropped or moved in the shake"),
+    ("closing", "moved by the closing"),
+    ("approach", "knocked during the approach"),
+)
+
+
+def failure_kinds(rows: list[dict]) -> str:
+    """The failed grasps of the single views counted by what happened (``FAILURE_KINDS``,
+    the first that matches the reason), and how many had a contact on the completion."""
+    counts: dict[str, list[int]] = {}
+    for row in rows:
+        if not row["input"].startswith("single"):
+            continue
+        for grasp in row.get("grasps", []):
+            if grasp.get("passed"):
+                continue
+            reason = grasp.get("reason", "")
+            kind = next((k for key, k in FAILURE_KINDS if key in reason), "other")
+            entry = counts.setdefault(kind, [0, 0])
+            entry[0] += 1
+            entry[1] += any(grasp.get("assumed", []))
+    total = sum(c[0] for c in counts.values())
+    return f"Failed single-view grasps ({total}), by what happened:\n" + "\n".join(
+        f"- {kind}: {c[0]} ({c[1]} with a contact on the completion)"
+        for kind, c in sorted(counts.items(), key=lambda item: -item[1][0])
+    )
+
+
 def summary(rows: list[dict]) -> str:
     planned = [r for r in rows if "returned" in r]
     lines = [HEADER, *(_line(r) for r in planned), ""] if planned else []
@@ -597,7 +629,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--out", type=Path, default=ROOT / "benchmarks" / "results" / "pointclouds_single"
     )
+    parser.add_argument(
+        "--summarize",
+        nargs="+",
+        type=Path,
+        metavar="OUT.json",
+        help="print the summary of these runs' rows together (and the failures by kind); "
+        "no planning",
+    )
     args = parser.parse_args(argv)
+    if args.summarize:
+        rows = [row for path in args.summarize for row in json.loads(path.read_text())]
+        print(summary(rows))
+        print(failure_kinds(rows))
+        return 0
     if not YCB.exists():
         print(f"{YCB} not found: the YCB meshes live in ../shared", file=sys.stderr)
         return 2
