@@ -617,3 +617,38 @@ def test_a_single_views_normal_error_is_carried_by_the_object(sphere_cap):
     for bad in (-1.0, 45.0, math.nan):
         with pytest.raises(dg.InvalidParameterError):
             CloudParameters(normal_error_deg=bad)
+
+
+def test_a_rendered_single_view_of_a_ycb_can_passes_the_pick_on_the_true_mesh():
+    """End to end from what a camera sees: the YCB master chef can (its measured mass) rests
+    on a table in its most stable pose; Drake's renderer takes one depth view from 35 deg
+    above, 0.6 m away (1.5 mm noise, grazing pixels dropped); the human hand plans 3-finger
+    grasps on that cloud alone, its detected table the scene; every returned grasp is
+    verified in the pick test against the TRUE mesh. Its contacts lie within 5 mm of the
+    true surface, the ones on observed surface face the camera, and the grasps pass."""
+    from conftest import YCB_MASSES, ycb
+
+    from drake_grasp import simulate
+    from drake_grasp.camera import CameraParameters, orbit_eyes, render_views, resting_pose
+
+    path = ycb("002")
+    mass = YCB_MASSES[path.stem]
+    true = dg.load_object(path, mass=mass)
+    X_WO = resting_pose(true.mesh)
+    world = dg.load_object(true.mesh.copy().apply_transform(X_WO), mass=mass, name="can")
+    eyes = orbit_eyes(world.mesh.bounds.mean(axis=0), 0.6, 35.0, 1)
+    (view,) = render_views(path, X_WO, eyes, CameraParameters(width=320, height=240))
+    obj = dg.load_object(view.points, mass=mass, cloud=CloudParameters(viewpoint=tuple(view.eye)))
+    assert obj.view == "partial" and obj.normal_error_deg > 0
+    planner = dg.GraspPlanner(dg.bundled_hand("human_hand"))
+    result = planner.plan(obj, n_fingers=3, num_grasps=2, scene=obj.support_scene())
+    assert result.grasps, result.summary()
+    for grasp in result.grasps:
+        points = np.asarray(grasp.contact_points)
+        distance = trimesh.proximity.closest_point(world.mesh, points)[1]
+        assert distance.max() < 0.005
+        observed = ~np.asarray(grasp.contact.assumed or [False] * len(points), bool)
+        towards_camera = np.einsum("ij,ij->i", view.eye - points, grasp.contact_normals)
+        assert np.all(towards_camera[observed] > 0)
+    verdicts = simulate.verify_result(result, planner.hand, obj=world)
+    assert all(v.passed for v in verdicts), [v.reason for v in verdicts]
