@@ -123,8 +123,8 @@ class GraspObject:
         mesh_hash: SHA-1 of the repaired vertices and faces, a cache key.
         source: the file it came from, if any.
         normal_error_deg: how far (degrees) the surface normals may be off the true ones;
-            the planner narrows its friction cones by it (:func:`~drake_grasp.wrench.
-            design_friction`). 0 for a mesh; a single view's estimate otherwise
+            the planner narrows its friction cones by it (:func:`~drake_grasp.quality.
+            narrowed_friction`). 0 for a mesh; a single view's estimate otherwise
             (:class:`~drake_grasp.pointclouds.CloudParameters`' ``normal_error_deg``).
     """
 

@@ -28,6 +28,7 @@ from .feasibility import (
 )
 from .objects import GraspObject, load_object
 from .parameters import HandParameters, PipelineParameters
+from .quality import narrowed_friction
 from .ranking import ContactGrasp, ForceClosureStats, quality_table, select_force_closure
 from .raycast import RayCaster
 from .regions import RegionSet, compute_regions
@@ -216,9 +217,14 @@ class ContactPlanner:
             raise InvalidParameterError(
                 f"params must be a PipelineParameters, got {type(self.params).__name__}"
             )
+        # The cones every stage plans with: mu narrowed by the object's normal error (a single
+        # view's; quality.narrowed_friction); self.params keeps the physical mu.
+        self._cones = self.params.replace(
+            friction=narrowed_friction(self.params.friction, self.object.normal_error_deg)
+        )
         start = time.perf_counter()
         self.caster = RayCaster(self.object.mesh, ray_backend)
-        self.regions = compute_regions(self.object, self.hand, self.params, self.caster)
+        self.regions = compute_regions(self.object, self.hand, self._cones, self.caster)
         self.region_seconds = time.perf_counter() - start
         # A partial view's second pass (:meth:`_completed_pass`): object, regions, seconds.
         self._completed: tuple[GraspObject, RegionSet, float] | None = None
@@ -244,7 +250,7 @@ class ContactPlanner:
         seed = require_seed(seed)
         if num_grasps is not None:
             num_grasps = require_int("num_grasps", num_grasps, 1)
-        params = self.params if num_grasps is None else self.params.replace(num_grasps=num_grasps)
+        params = self._cones if num_grasps is None else self._cones.replace(num_grasps=num_grasps)
         obj, regions = self.object, self.regions
         report = PlanReport(
             object_name=obj.name,
@@ -278,7 +284,13 @@ class ContactPlanner:
                 span = spread()
                 report.observed_only_message += (
                     f" (One view: its reliable normals span at most {span:.0f} degrees; "
-                    f"two opposed contacts need {need:.0f} at mu = {params.friction}"
+                    f"two opposed contacts need {need:.0f} at mu = {params.friction:.3g}"
+                    + (
+                        f" ({self.params.friction:g} with its cone narrowed by "
+                        f"{obj.normal_error_deg:g} deg for the normals' error)"
+                        if obj.normal_error_deg > 0
+                        else ""
+                    )
                     + (
                         ", so no two observed contacts can squeeze against each other.)"
                         if span < need
@@ -319,7 +331,7 @@ class ContactPlanner:
             return None
         if self._completed is None:
             start = time.perf_counter()
-            regions = compute_regions(completed, self.hand, self.params, self.caster)
+            regions = compute_regions(completed, self.hand, self._cones, self.caster)
             self._completed = (completed, regions, time.perf_counter() - start)
         return self._completed[:2]
 

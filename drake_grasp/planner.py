@@ -65,14 +65,13 @@ from .objects import GraspObject, load_object
 from .parameters import HandParameters, PipelineParameters
 from .pipeline import ContactPlanner, PlanReport
 from .plant import HandObjectPlant, build_plant
-from .quality import force_closure_epsilon
+from .quality import force_closure_epsilon, narrowed_friction
 from .ranking import ContactGrasp
 from .reach import Screen
 from .scene import Scene
 from .wrench import (
     WrenchResult,
     balanced_squeeze,
-    design_friction,
     held_load_set,
     joint_torques,
     largest_load_force,
@@ -785,10 +784,7 @@ class GraspPlanner:
             obj,
             hand_params,
             config.pipeline.replace(
-                max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2,
-                # The contact pipeline's cones, narrowed for the object's normal error; the
-                # result keeps the physical mu (the verification simulates with it).
-                friction=design_friction(config.pipeline.friction, obj.normal_error_deg),
+                max_grasps_per_thumb_region=config.pipeline.max_grasps_per_thumb_region or 2
             ),
             scene=geometry,
         )
@@ -1271,9 +1267,9 @@ class GraspPlanner:
         in ``report``; ``approach_context``: the approach check's context of ``ik.system``, to
         reuse (:func:`~drake_grasp.approach.plan_approach`); ``tips_on_surface``:
         :meth:`HandIK.solve <drake_grasp.ik.HandIK.solve>`'s. The friction cones are narrowed
-        by the object's normal error (:func:`~drake_grasp.wrench.design_friction`)."""
+        by the object's normal error (:func:`~drake_grasp.quality.narrowed_friction`)."""
         config = self.config
-        friction = design_friction(config.pipeline.friction, obj.normal_error_deg)
+        friction = narrowed_friction(config.pipeline.friction, obj.normal_error_deg)
         start = time.perf_counter()
         solution: IKResult = ik.solve(candidate, tips_on_surface=tips_on_surface)
         ik_seconds = time.perf_counter() - start

@@ -87,7 +87,7 @@ named steps (:func:`load_point_cloud`):
    normals are estimates (a fingertip disc's normal is off by 3.7-5.9 deg at the 95th
    percentile on the benchmark's views, the README), so the object carries that error
    (:attr:`~drake_grasp.objects.GraspObject.normal_error_deg`) and the planner plans every
-   friction cone narrowed by it (:func:`~drake_grasp.wrench.design_friction`): a force planned
+   friction cone narrowed by it (:func:`~drake_grasp.quality.narrowed_friction`): a force planned
    in the narrowed cone about the estimated normal is in the true normal's cone. It matters
    most where one view's grasps hold on the last degrees of the cone (the observed-only grasps
    above, at 63-75 deg from the view).
@@ -181,7 +181,7 @@ class CloudParameters:
             object when the completion errs by less.
         normal_error_deg: a partial view's contact normals may be this far (degrees) off the
             true ones; the planner narrows its friction cones by it
-            (:func:`~drake_grasp.wrench.design_friction`: mu = 0.5 plans as 0.395 at 5 deg).
+            (:func:`~drake_grasp.quality.narrowed_friction`: mu = 0.5 plans as 0.395 at 5 deg).
             The default 5 deg is the measured 95th percentile of a fingertip disc's normal
             error on single views (3.7-5.9 deg: README, "How wrong a single view's normals
             are"). A full view's normals are not narrowed.

@@ -16,6 +16,7 @@ from itertools import combinations
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from .errors import InvalidParameterError
 from .regions import CURVATURE_WEIGHTS
 
 #: Below this ratio V / A^1.5 a contact polyhedron is "nearly planar" for I_E [ours].
@@ -236,3 +237,29 @@ def force_closure_epsilon(
     return ferrari_canny_epsilon(
         primitive_wrenches(points, normals, com, length, friction, cone_edges, torsional_friction)
     )
+
+
+def narrowed_friction(friction: float, normal_error_deg: float = 0.0) -> float:
+    """The friction coefficient to plan with when the contact normals may be off by up to
+    ``normal_error_deg`` degrees **[ours]**: tan(atan(mu) - delta), the cone of every
+    normal within delta of the estimated one contains this narrower cone about the
+    estimate, so a force planned in it lies in the true cone. delta = 0 gives mu back; a
+    delta at or beyond the cone's half-angle atan(mu) leaves no cone (an error)."""
+    mu = float(friction)
+    if not (math.isfinite(mu) and mu > 0.0):
+        raise InvalidParameterError(f"friction must be finite and > 0, got {friction!r}")
+    delta = float(normal_error_deg)
+    if not (math.isfinite(delta) and delta >= 0.0):
+        raise InvalidParameterError(
+            f"normal_error_deg must be finite and >= 0 degrees, got {normal_error_deg!r}"
+        )
+    if delta == 0.0:
+        return mu
+    half_angle = math.degrees(math.atan(mu))
+    if delta >= half_angle:
+        raise InvalidParameterError(
+            f"a normal error of {delta:g} deg leaves no friction cone at mu = {mu:g} (its "
+            f"half-angle is {half_angle:.1f} deg): give a larger friction or a smaller "
+            "normal_error_deg"
+        )
+    return math.tan(math.radians(half_angle - delta))

@@ -1035,30 +1035,6 @@ def internal_forces(
     return forces[0]
 
 
-def design_friction(friction: float, normal_error_deg: float = 0.0) -> float:
-    """The friction coefficient to plan with when the contact normals may be off by up to
-    ``normal_error_deg`` degrees **[ours]**: tan(atan(mu) - delta), the cone of every
-    normal within delta of the estimated one contains this narrower cone about the
-    estimate, so a force planned in it lies in the true cone. delta = 0 gives mu back; a
-    delta at or beyond the cone's half-angle atan(mu) leaves no cone (an error)."""
-    mu = _check_positive("friction", friction)
-    delta = float(normal_error_deg)
-    if not (math.isfinite(delta) and delta >= 0.0):
-        raise InvalidParameterError(
-            f"normal_error_deg must be finite and >= 0 degrees, got {normal_error_deg!r}"
-        )
-    if delta == 0.0:
-        return mu
-    half_angle = math.degrees(math.atan(mu))
-    if delta >= half_angle:
-        raise InvalidParameterError(
-            f"a normal error of {delta:g} deg leaves no friction cone at mu = {mu:g} (its "
-            f"half-angle is {half_angle:.1f} deg): give a larger friction or a smaller "
-            "normal_error_deg"
-        )
-    return math.tan(math.radians(half_angle - delta))
-
-
 def squeeze_force_needed(
     mass: float,
     n_fingers: int,

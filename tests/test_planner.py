@@ -248,12 +248,12 @@ def test_an_objects_normal_error_narrows_every_friction_cone(human):
     squeeze grows as 1/mu. The result keeps the physical mu: the verification simulates it."""
     import dataclasses
 
-    from drake_grasp.wrench import design_friction
+    from drake_grasp.quality import narrowed_friction
 
     ball = dg.load_object(sphere_mesh(0.04), name="ball", mass=0.3)
     exact = human.plan(ball, 3, num_grasps=2)
     doubtful = human.plan(dataclasses.replace(ball, normal_error_deg=10.0), 3, num_grasps=2)
-    narrowed = design_friction(0.5, 10.0)
+    narrowed = narrowed_friction(0.5, 10.0)
     assert narrowed == pytest.approx(0.2974, abs=1e-4)
     assert exact.grasps and doubtful.grasps
     assert max(_friction_use(g) for g in exact.grasps) == pytest.approx(0.5, abs=1e-3)

@@ -251,9 +251,12 @@ def test_single_view_contacts_lie_on_the_observed_side(mug_view):
     (``contacts="observed"``; the mirror completion, whose mesh has observed grasps on this
     view): a partial view with the table removed; every contact the pipeline returns faces the
     camera and is visible from it on the TRUE mesh, none is flagged assumed, and the report
-    names the assumed CoG."""
+    names the assumed CoG. With the full friction cone (``normal_error_deg=0``): narrowed by
+    the default 5 deg for the normals' error, this view's observed surface gives no grasp."""
     world, view = mug_view
-    params = CloudParameters(viewpoint=tuple(view.eye), contacts="observed", completion="mirror")
+    params = CloudParameters(
+        viewpoint=tuple(view.eye), contacts="observed", completion="mirror", normal_error_deg=0
+    )
     obj = dg.load_object(view.points, cloud=params)
     assert obj.view == "partial" and obj.mass_uncertain and obj.support_plane is not None
     assert obj.support_plane[:3] @ [0, 0, 1] > 0.999 and abs(obj.support_plane[3]) < 0.002
@@ -328,8 +331,9 @@ def _view_angle(points: np.ndarray) -> np.ndarray:
 
 def test_half_sphere_grasps_use_the_completed_side(sphere_cap):
     """Known answer: at mu = 0.5 a contact can push back towards the camera only if its
-    normal is more than 90 - atan(0.5) = 63.4 degrees from the view axis, and the reliable
-    observed normals are within 60: no observed-only grasp is in force closure. So every grasp
+    normal is more than 90 - atan(0.5) = 63.4 degrees from the view axis (68.4 with the cone
+    narrowed by the view's 5 deg normal error), and the reliable observed normals are within
+    60: no observed-only grasp is in force closure. So every grasp
     has a contact on the completion (the point reflection through the centre the normals point
     at, here the sphere's), flagged assumed exactly where it is on the far side (checked by
     the angle alone, independently of the flags), every contact within 1.5 mm of the TRUE
@@ -343,9 +347,13 @@ def test_half_sphere_grasps_use_the_completed_side(sphere_cap):
     assert len(plan.grasps) == 4, plan.report.message
     assert plan.report.observed_only_message.startswith("No 3-finger grasp")
     # The reliable cap's normals span at most 2 x 60 degrees (plus the noise), fewer than a
-    # pinch's 180 - 2 atan(0.5) = 126.9: the report says so.
+    # pinch's 180 - 2 atan(0.5) = 126.9, and than the 136.9 of the cone narrowed by the view's
+    # 5 deg normal error (mu = tan(atan(0.5) - 5 deg) = 0.395): the report says so.
     assert 110 < obj.observed_normal_spread() < 126.9
-    assert "two opposed contacts need 127 at mu = 0.5" in plan.report.observed_only_message
+    assert (
+        "two opposed contacts need 137 at mu = 0.395 (0.5 with its cone narrowed by 5 deg"
+        in plan.report.observed_only_message
+    )
     assert plan.report.assumed_grasps == 4
     for grasp in plan.grasps:
         angle = _view_angle(grasp.points)

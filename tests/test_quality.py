@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from drake_grasp.errors import InvalidParameterError
 from drake_grasp.quality import (
     curvature_index,
     distribution_index,
@@ -16,6 +17,7 @@ from drake_grasp.quality import (
     grasp_matrix,
     hull_volume,
     isotropy_index,
+    narrowed_friction,
     polygon_area,
     primitive_wrenches,
 )
@@ -171,3 +173,39 @@ def test_degenerate_wrench_sets_give_zero():
     flat = np.zeros((20, 6))
     flat[:, :5] = np.random.default_rng(0).normal(size=(20, 5))
     assert ferrari_canny_epsilon(flat) == 0.0
+
+
+def test_narrowed_friction_narrows_the_cone_by_the_normal_error():
+    """Known answer: mu = 0.5 (half-angle 26.57 deg) narrowed by 5 deg is tan(21.57 deg) =
+    0.3952; no error gives mu back. And the claim behind it: a force within the narrowed cone
+    about an estimated normal lies in the true cone of every normal within the error."""
+    assert narrowed_friction(0.5) == 0.5
+    assert narrowed_friction(0.5, 5.0) == pytest.approx(math.tan(math.atan(0.5) - math.radians(5)))
+    assert narrowed_friction(0.5, 5.0) == pytest.approx(0.3952, abs=1e-4)
+    assert narrowed_friction(1.0, 15.0) == pytest.approx(math.tan(math.radians(30.0)))
+    rng = np.random.default_rng(3)
+    mu, delta = 0.5, math.radians(8.0)
+    narrowed = narrowed_friction(mu, math.degrees(delta))
+    worst = 0.0
+    for _ in range(2000):
+        estimate = rng.normal(size=3)
+        estimate /= np.linalg.norm(estimate)
+        tangent = np.cross(estimate, rng.normal(size=3))
+        tangent /= np.linalg.norm(tangent)
+        # A force on the narrowed cone's boundary, and a true normal delta away, tilted the
+        # worst way (away from the force) or any other way.
+        force = -estimate + narrowed * tangent
+        axis = np.cross(estimate, rng.normal(size=3) if rng.random() < 0.5 else tangent)
+        axis /= np.linalg.norm(axis)
+        true = estimate * math.cos(delta) + np.cross(axis, estimate) * math.sin(delta)
+        normal_part = -force @ true
+        tangential = np.linalg.norm(force + normal_part * true)
+        worst = max(worst, tangential / normal_part)
+    assert worst <= mu + 1e-9
+    assert worst > mu - 0.01  # the worst tilt reaches the true cone's boundary
+
+
+@pytest.mark.parametrize(("mu", "delta"), [(0.5, 26.6), (0.5, -1.0), (0.5, math.nan), (0.0, 1.0)])
+def test_narrowed_friction_refuses_an_error_that_leaves_no_cone(mu, delta):
+    with pytest.raises(InvalidParameterError):
+        narrowed_friction(mu, delta)

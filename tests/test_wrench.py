@@ -16,7 +16,6 @@ from drake_grasp.wrench import (
     _prepare,
     _solve_clarabel,
     balanced_squeeze,
-    design_friction,
     disturbance_set,
     gravity_load_cases,
     held_load_set,
@@ -442,42 +441,6 @@ def test_balanced_squeeze_scales_to_the_mean_normal_force():
     points, normals = equator([0.0, 180.0])
     forces = balanced_squeeze(points, normals, ORIGIN, 4.0, 0.5)
     np.testing.assert_allclose(forces, [[-4.0, 0, 0], [4.0, 0, 0]], atol=1e-4)
-
-
-def test_design_friction_narrows_the_cone_by_the_normal_error():
-    """Known answer: mu = 0.5 (half-angle 26.57 deg) narrowed by 5 deg is tan(21.57 deg) =
-    0.3952; no error gives mu back. And the claim behind it: a force within the narrowed cone
-    about an estimated normal lies in the true cone of every normal within the error."""
-    assert design_friction(0.5) == 0.5
-    assert design_friction(0.5, 5.0) == pytest.approx(math.tan(math.atan(0.5) - math.radians(5)))
-    assert design_friction(0.5, 5.0) == pytest.approx(0.3952, abs=1e-4)
-    assert design_friction(1.0, 15.0) == pytest.approx(math.tan(math.radians(30.0)))
-    rng = np.random.default_rng(3)
-    mu, delta = 0.5, math.radians(8.0)
-    narrowed = design_friction(mu, math.degrees(delta))
-    worst = 0.0
-    for _ in range(2000):
-        estimate = rng.normal(size=3)
-        estimate /= np.linalg.norm(estimate)
-        tangent = np.cross(estimate, rng.normal(size=3))
-        tangent /= np.linalg.norm(tangent)
-        # A force on the narrowed cone's boundary, and a true normal delta away, tilted the
-        # worst way (away from the force) or any other way.
-        force = -estimate + narrowed * tangent
-        axis = np.cross(estimate, rng.normal(size=3) if rng.random() < 0.5 else tangent)
-        axis /= np.linalg.norm(axis)
-        true = estimate * math.cos(delta) + np.cross(axis, estimate) * math.sin(delta)
-        normal_part = -force @ true
-        tangential = np.linalg.norm(force + normal_part * true)
-        worst = max(worst, tangential / normal_part)
-    assert worst <= mu + 1e-9
-    assert worst > mu - 0.01  # the worst tilt reaches the true cone's boundary
-
-
-@pytest.mark.parametrize(("mu", "delta"), [(0.5, 26.6), (0.5, -1.0), (0.5, math.nan), (0.0, 1.0)])
-def test_design_friction_refuses_an_error_that_leaves_no_cone(mu, delta):
-    with pytest.raises(InvalidParameterError):
-        design_friction(mu, delta)
 
 
 def test_squeeze_force_needed_is_safety_times_weight_plus_push_over_mu_n():
