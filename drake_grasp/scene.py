@@ -163,9 +163,16 @@ class Scene:
         touching = vertices[vertices[:, 2] <= self.table_height + low + tolerance, :2]
         com = self.X_WO[:3, :3] @ np.asarray(obj.com, float) + self.X_WO[:3, 3]
         if not _over_patch(com[:2], touching):
+            estimated = not obj.com_is_override and obj.mass_method != "exact"
             raise InvalidParameterError(
                 "the object would tip over at the given pose: its centre of mass is not over "
                 "the part that touches the table"
+                + (
+                    f"; that centre of mass is an estimate ({obj.mass_method}): if the object "
+                    "does rest like this, give its centre of mass (com=..., CLI --com)"
+                    if estimated
+                    else ""
+                )
             )
 
     def to_dict(self) -> dict:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import trimesh
@@ -37,8 +39,14 @@ def test_a_pose_that_floats_sinks_or_tips_is_refused(box):
     tilt = trimesh.transformations.rotation_matrix(np.radians(30), [0, 1, 0])
     corner = box.mesh.vertices @ tilt[:3, :3].T
     tilt[2, 3] = -corner[:, 2].min()
-    with pytest.raises(dg.InvalidParameterError, match="tip over"):
+    with pytest.raises(dg.InvalidParameterError, match="tip over") as refused:
         Scene(X_WO=tilt).check_resting(box)
+    assert "an estimate" not in str(refused.value)  # the box's CoG is exact
+    # An estimated CoG (a non-watertight scan's, a cloud's reconstruction) is named, with
+    # what to do when the object does rest like that.
+    guessed = replace(box, mass_method="voxel_fill")
+    with pytest.raises(dg.InvalidParameterError, match=r"an estimate \(voxel_fill\).*--com"):
+        Scene(X_WO=tilt).check_resting(guessed)
 
 
 def test_signed_distance_in_the_object_frame(box):
