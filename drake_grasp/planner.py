@@ -1147,7 +1147,14 @@ class GraspPlanner:
             )
         report.accepted = len(grasps)
         report.torque_limited = sum(not g.torques_within_limits for g in grasps)
-        report.message = _explain(report, contact_report, num_grasps, n_fingers)
+        report.message = _explain(
+            report,
+            contact_report,
+            num_grasps,
+            n_fingers,
+            friction=self.config.pipeline.friction,
+            normal_error_deg=obj.normal_error_deg,
+        )
         return PlanResult(
             grasps=grasps,
             contact_report=contact_report,
@@ -1680,7 +1687,14 @@ def _with_closing_postures(
     return out
 
 
-def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int) -> str:
+def _explain(
+    report: RefinementReport,
+    contacts: PlanReport,
+    wanted: int,
+    n: int,
+    friction: float = 0.5,
+    normal_error_deg: float = 0.0,
+) -> str:
     if report.candidates == 0:
         return f"No refined {n}-finger grasp: the contact pipeline found none. {contacts.message}"
     text = (
@@ -1747,6 +1761,19 @@ def _explain(report: RefinementReport, contacts: PlanReport, wanted: int, n: int
             text += f" First torque rejection: {report.torque_failures[0]}"
         if report.approach_failures:
             text += f" First approach rejection: {report.approach_failures[0]}"
+        if report.torque_rejected and normal_error_deg > 0:
+            narrowed = narrowed_friction(friction, normal_error_deg)
+            text = (
+                text.rstrip(". ")
+                + "."
+                + (
+                    f" The object's normals may be {normal_error_deg:g} deg off (a single view's "
+                    f"estimate), so its friction cones were narrowed to mu = {narrowed:.3g}, "
+                    f"which asks for a squeeze {friction / narrowed:.2f} times the one at mu = "
+                    f"{friction:g}; normal_error_deg=0 (CLI --normal-error 0) plans with the "
+                    "full cone, at the risk of grasps the normals' error takes."
+                )
+            )
     return text
 
 

@@ -265,3 +265,19 @@ def test_an_objects_normal_error_narrows_every_friction_cone(human):
             rel=1e-6,
         )
     assert doubtful.config.pipeline.friction == exact.config.pipeline.friction == 0.5
+
+
+def test_a_no_from_narrowed_cones_says_so(human):
+    """A 1.5 kg ball whose normals may be 10 deg off needs more torque than the human hand
+    has with its cones narrowed to mu = 0.297: the no-grasp message names the narrowing, the
+    larger squeeze it asks for (0.5 / 0.297 = 1.68 times) and how to plan with the full cone;
+    an exact ball's message does not."""
+    import dataclasses
+
+    ball = dg.load_object(sphere_mesh(0.04), name="ball", mass=1.5)
+    doubtful = human.plan(dataclasses.replace(ball, normal_error_deg=10.0), 3, num_grasps=2)
+    assert not doubtful.grasps and doubtful.refinement.torque_rejected > 0
+    message = doubtful.refinement.message
+    assert "narrowed to mu = 0.297" in message and "1.68 times" in message
+    assert "--normal-error 0" in message
+    assert "narrowed" not in human.plan(ball, 3, num_grasps=2).refinement.message
