@@ -417,11 +417,11 @@ def _add_cloud_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--normal-error",
         type=float,
-        default=5.0,
+        default=None,
         metavar="DEG",
         help="a single view: its normals may be this far off, and the plan narrows its "
-        "friction cones by it (default 5, the measured 95th percentile over a fingertip's "
-        "disc; 0 plans with the full cone)",
+        "friction cones by it (default CloudParameters.normal_error_deg, 5: the measured "
+        "95th percentile over a fingertip's disc; 0 plans with the full cone)",
     )
 
 
@@ -435,7 +435,8 @@ def _cloud_parameters(args: argparse.Namespace) -> object:
         reconstruction=args.reconstruction,
         completion=args.completion,
         contacts=args.cloud_contacts,
-        normal_error_deg=args.normal_error,
+        # None: the parameters' own default, so the CLI does not keep a copy of it.
+        **({} if args.normal_error is None else {"normal_error_deg": args.normal_error}),
     )
 
 

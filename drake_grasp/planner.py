@@ -1692,8 +1692,9 @@ def _explain(
     contacts: PlanReport,
     wanted: int,
     n: int,
-    friction: float = 0.5,
-    normal_error_deg: float = 0.0,
+    *,
+    friction: float,
+    normal_error_deg: float,
 ) -> str:
     if report.candidates == 0:
         return f"No refined {n}-finger grasp: the contact pipeline found none. {contacts.message}"
