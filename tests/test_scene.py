@@ -555,7 +555,8 @@ def test_the_no_grasp_sentence_says_whether_the_scene_blocks_the_ik():
             candidates=5, refined=5, ik_failed=5, ik_failures=["candidate 0: no seed converged"]
         )
         report.scene_ik_checked, report.scene_ik_blocked = checked, blocked
-        return _explain(report, None, 3, 3)  # the contacts' report: only with no candidates
+        # The contacts' report is read only with no candidates; an object with exact normals.
+        return _explain(report, None, 3, 3, friction=0.5, normal_error_deg=0.0)
 
     assert "The table or an obstacle is what blocks the first 3 IK failures" in sentence(3, 3)
     assert "blocks 1 of the first 3 IK failures" in sentence(3, 1)
