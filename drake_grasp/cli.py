@@ -405,7 +405,9 @@ def _add_cloud_arguments(parser: argparse.ArgumentParser) -> None:
         default="symmetric",
         help="how a single view's unseen back is completed (default symmetric: a half turn "
         "about a vertical axis through pointclouds.completion_centre: a fitted ball's "
-        "centre, a flat top's centroid, or where the normals point)",
+        "centre, a flat top's centroid, or where the normals point; or the reflection about "
+        "the vertical plane through a lying axis of revolution when the view contradicts "
+        "that less)",
     )
     group.add_argument(
         "--cloud-contacts",

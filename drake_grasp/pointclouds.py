@@ -774,10 +774,13 @@ def load_point_cloud(
     symmetry_T = None
     method = params.reconstruction
     if view == "partial":
-        centre = None
+        centre = chosen = None
         if params.completion == "symmetric":
             centre = completion_centre(points_T, normals_T, reliable, floor)
-            notes.append(f"symmetric completion about the {_CENTRE_NOTES[centre.method]}")
+            chosen = completion_map(
+                points_T, normals_T, viewpoint_T, floor, reliable, pitch, centre
+            )
+            notes.append(_map_note(chosen, centre))
         shape_points, shape_normals, symmetry_T = complete_partial_view(
             points_T,
             normals_T,
@@ -788,6 +791,7 @@ def load_point_cloud(
             pitch,
             centre,
             params.assumed_inset,
+            chosen,
         )
         if params.completion == "convex_hull":
             method = "convex_hull"
@@ -1173,14 +1177,17 @@ def complete_partial_view(
     pitch: float | None = None,
     centre: CompletionCentre | None = None,
     inset: float = 0.0,
+    symmetry: CompletionMap | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """A partial view's completed shape as points and normals, and the completion's map X
     (4x4, an involution; None for "convex_hull") taking each observed point to its assumed
     copy (module docstring, step 6) [ours]:
 
-    * "symmetric": a half turn about the vertical axis through the estimated centre
-      (:func:`symmetry_centre`) on a table (z = 0, z up), else the point reflection through
-      the centre: exact for shapes with that symmetry (cans, bottles, balls, boxes);
+    * "symmetric": the map of :func:`completion_map` (``symmetry``, when already found): a
+      half turn about the vertical axis through the estimated centre on a table (z = 0, z
+      up), or the reflection about the vertical plane through a lying axis of revolution
+      when the view contradicts that less; without a table the point reflection through the
+      centre;
     * "mirror": the reflection about the plane through the farthest observed point (the 99.5th
       percentile of depth), perpendicular to the (horizontal, on a table) view direction;
     * "convex_hull": the observed points alone (the hull closes the back).
@@ -1206,10 +1213,10 @@ def complete_partial_view(
         X[:3, :3] -= 2.0 * np.outer(direction, direction)
         X[:3, 3] = 2.0 * far * direction
     else:
-        centre = (centre or completion_centre(points, normals, reliable, floor)).centre
-        turn = np.diag([-1.0, -1.0, 1.0]) if floor else -np.eye(3)
-        X[:3, :3] = turn
-        X[:3, 3] = centre - turn @ centre
+        chosen = symmetry or completion_map(
+            points, normals, viewpoint, floor, reliable, pitch, centre
+        )
+        X = chosen.X
     R, t = X[:3, :3], X[:3, 3]
     copies, copy_normals = points @ R.T + t, normals @ R.T
     if pitch is not None:
@@ -1219,6 +1226,159 @@ def complete_partial_view(
     # contacts go, so it comes after.
     copies = copies - inset * copy_normals
     return np.concatenate([points, copies]), np.concatenate([normals, copy_normals]), X
+
+
+@dataclass(frozen=True)
+class RevolutionAxis:
+    """The line that the normal lines of a surface of revolution meet (:func:`rotation_axis`).
+
+    Attributes:
+        direction: (3,) unit direction of the axis.
+        point: (3,) the axis's point nearest the origin.
+        rms: RMS distance (m) of the normal lines from the axis (0 for a surface of
+            revolution about it).
+    """
+
+    direction: np.ndarray
+    point: np.ndarray
+    rms: float
+
+    def tilt_deg(self) -> float:
+        """The axis's angle from the vertical (z), 0 to 90 degrees."""
+        return math.degrees(math.acos(min(1.0, abs(float(self.direction[2])))))
+
+
+def rotation_axis(points: np.ndarray, normals: np.ndarray) -> RevolutionAxis:
+    """The axis of the surface of revolution nearest the oriented points (Pottmann and
+    Randrup 1998, "Rotational and helical surface approximation for reverse engineering"):
+    every normal line of a surface of revolution meets its axis. In Plucker coordinates a
+    normal line is (u, p x u) and the axis (a, a_bar); they meet when u . a_bar + (p x u) . a
+    = 0, linear in (a, a_bar), so the axis minimises the sum of those squares with |a| = 1
+    (a_bar eliminated in closed form, then the smallest eigenvector). Exact for a can, a
+    bottle, a pear, a cup, at any tilt; a box's or a ball's normals give a poor or an
+    arbitrary axis (``rms`` says how poor)."""
+    u = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+    moments = np.cross(points, u)
+    Z = np.hstack([moments, u])  # the coefficients of (a, a_bar)
+    M = Z.T @ Z
+    Maa, Mab, Mbb = M[:3, :3], M[:3, 3:], M[3:, 3:]
+    Mbb_inv = np.linalg.pinv(Mbb)  # singular only when every normal is parallel
+    _, vectors = np.linalg.eigh(Maa - Mab @ Mbb_inv @ Mab.T)
+    a = vectors[:, 0]
+    a_bar = -Mbb_inv @ Mab.T @ a
+    a_bar -= (a_bar @ a) * a  # a line's moment is perpendicular to its direction
+    point = np.cross(a, a_bar)
+    across = np.cross(u, a)
+    norm = np.linalg.norm(across, axis=1)
+    offset = points - point
+    # A normal line parallel to the axis is as far from it as its point.
+    parallel = np.linalg.norm(offset - np.outer(offset @ a, a), axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        skew = np.abs(np.einsum("ij,ij->i", offset, across)) / norm
+    distance = np.where(norm > 1e-6, skew, parallel)
+    return RevolutionAxis(a, point, float(np.sqrt(np.mean(distance**2))))
+
+
+@dataclass(frozen=True)
+class CompletionMap:
+    """The symmetry a partial view is completed by (:func:`completion_map`).
+
+    Attributes:
+        X: (4, 4) the map, an involution taking each observed point to its assumed copy.
+        kind: "half_turn" (about the vertical axis through the centre, on a table),
+            "axis_plane" (the reflection about the vertical plane through a lying axis of
+            revolution, on a table) or "point" (the point reflection through the centre, no
+            table).
+        contradicted: per map tried (by kind), the fraction of its new copies that the view
+            contradicts (:func:`view_contradiction`).
+        axis: the fitted axis of revolution, when one was tried.
+    """
+
+    X: np.ndarray
+    kind: str
+    contradicted: dict[str, float]
+    axis: RevolutionAxis | None = None
+
+
+#: An axis of revolution more than this far from the vertical is lying (the vertical plane
+#: through it is defined); a standing one's vertical plane is not, and its half turn is exact.
+LYING_AXIS_DEG = 45.0
+
+
+def completion_map(
+    points: np.ndarray,
+    normals: np.ndarray,
+    viewpoint: np.ndarray,
+    floor: bool,
+    reliable: np.ndarray | None = None,
+    pitch: float | None = None,
+    centre: CompletionCentre | None = None,
+) -> CompletionMap:
+    """The symmetric completion's map (module docstring, step 6) [ours]:
+
+    * without a table, the point reflection through the centre (:func:`completion_centre`);
+    * on a table (z = 0, z up), the half turn about the vertical axis through the centre:
+      exact for a ball, a box (the centre is then a fitted sphere's or a prism top's, and
+      the half turn is kept) and for a standing can or bottle;
+    * when the centre is the normals' meeting point (neither a ball nor a prism), the
+      reflection about the vertical plane through the axis of revolution fitted to the
+      reliable normals (:func:`rotation_axis`) is tried too when that axis is lying (more
+      than :data:`LYING_AXIS_DEG` from vertical), and taken when the view contradicts its
+      copies less (:func:`view_contradiction`). Why: a lying solid of revolution (a pear, a
+      cup or a bottle on its side) is symmetric about every plane through its axis, but a
+      half turn about a vertical line swaps its two ends, which differ (a pear's big and
+      small end, a cup's rim and base), and needs the centre's position along the axis,
+      which one view fixes poorly. The choice reads only the view (what the camera saw and
+      saw through), as Bohg et al. 2011 ("Mind the gap") choose a symmetry plane."""
+    found = centre or completion_centre(points, normals, reliable, floor)
+    c = found.centre
+    if not floor:
+        X = np.eye(4)
+        X[:3, :3], X[:3, 3] = -np.eye(3), 2.0 * c
+        return CompletionMap(X, "point", {})
+    turn = np.eye(4)
+    turn[:3, :3] = np.diag([-1.0, -1.0, 1.0])
+    turn[:2, 3] = 2.0 * c[:2]
+    tolerance = 2.0 * (pitch if pitch is not None else 0.0015)
+    tried = {"half_turn": view_contradiction(turn, points, viewpoint, tolerance)}
+    if found.method != "normals":
+        return CompletionMap(turn, "half_turn", tried)
+    keep = np.ones(len(points), bool) if reliable is None else np.asarray(reliable, bool)
+    if keep.sum() < 10:
+        keep = np.ones(len(points), bool)
+    axis = rotation_axis(points[keep], normals[keep])
+    if axis.tilt_deg() <= LYING_AXIS_DEG:
+        return CompletionMap(turn, "half_turn", tried, axis)
+    across = np.array([-axis.direction[1], axis.direction[0], 0.0])
+    across /= np.linalg.norm(across)
+    plane = np.eye(4)
+    plane[:3, :3] -= 2.0 * np.outer(across, across)
+    plane[:3, 3] = 2.0 * (across @ axis.point) * across
+    tried["axis_plane"] = view_contradiction(plane, points, viewpoint, tolerance)
+    if tried["axis_plane"] < tried["half_turn"]:
+        return CompletionMap(plane, "axis_plane", tried, axis)
+    return CompletionMap(turn, "half_turn", tried, axis)
+
+
+def view_contradiction(
+    X: np.ndarray, points: np.ndarray, viewpoint: np.ndarray, tolerance: float
+) -> float:
+    """The fraction of a map's new copies of the observed points (those not within
+    ``tolerance`` of an observed point) that the view contradicts [ours]: outside what the
+    camera saw of the object (no observed point near its ray: the camera saw past the object
+    there, to the table or beyond), or in front of the observed surface along its ray. A true
+    symmetry's copies lie behind the observed surface, inside its outline; 1.0 when a map
+    makes no new copy (it completes nothing)."""
+    copies = points @ X[:3, :3].T + X[:3, 3]
+    near, _ = cKDTree(points).query(copies, k=1, distance_upper_bound=tolerance)
+    copies = copies[~np.isfinite(near)]
+    if not len(copies):
+        return 1.0
+    seen_depth = _depth_along_rays(copies, points, viewpoint)
+    depth = np.linalg.norm(copies - viewpoint, axis=1)
+    outside = ~np.isfinite(seen_depth)
+    in_front = ~outside & (depth < seen_depth - tolerance)
+    return float((outside | in_front).mean())
 
 
 def _not_contradicted(
@@ -1279,6 +1439,19 @@ class CompletionCentre:
     sphere_rms: float
     top_cover: float
     noise_floor: float
+
+
+def _map_note(chosen: CompletionMap, centre: CompletionCentre) -> str:
+    """The notes' sentence on a symmetric completion's map."""
+    if chosen.kind == "axis_plane":
+        tilt = chosen.axis.tilt_deg() if chosen.axis is not None else float("nan")
+        return (
+            "symmetric completion by the reflection about the vertical plane through the "
+            f"lying axis of revolution fitted to the normals ({tilt:.0f} deg from vertical): "
+            f"the view contradicts {100 * chosen.contradicted['axis_plane']:.0f} % of its "
+            f"copies against {100 * chosen.contradicted['half_turn']:.0f} % of the half turn's"
+        )
+    return f"symmetric completion about the {_CENTRE_NOTES[centre.method]}"
 
 
 _CENTRE_NOTES = {
@@ -1720,10 +1893,13 @@ __all__ = [
     "CloudObject",
     "CloudParameters",
     "CompletionCentre",
+    "CompletionMap",
     "PointCloudError",
+    "RevolutionAxis",
     "assumed_geometry",
     "complete_partial_view",
     "completion_centre",
+    "completion_map",
     "detect_support_plane",
     "estimate_normals",
     "fit_sphere",
@@ -1733,9 +1909,11 @@ __all__ = [
     "noise_floor",
     "read_point_cloud",
     "reconstruct_surface",
+    "rotation_axis",
     "surface_distances",
     "surface_nets",
     "symmetry_centre",
     "table_frame",
+    "view_contradiction",
     "write_point_cloud",
 ]

@@ -21,8 +21,10 @@ from drake_grasp.pointclouds import (
     CloudParameters,
     PointCloudError,
     assumed_geometry,
+    completion_centre,
     detect_support_plane,
     read_point_cloud,
+    rotation_axis,
     surface_distances,
     surface_nets,
     symmetry_centre,
@@ -507,6 +509,88 @@ def test_rendered_box_turns_about_its_top_face():
     assert found.sphere_rms > 3 * found.noise_floor
     assert found.method == "top" and found.top_cover > 0.85
     assert np.linalg.norm(0.5 * obj.symmetry[:2, 3] - centre[:2]) < 0.0015
+
+
+def _pear_mesh() -> trimesh.Trimesh:
+    """A pear-like solid of revolution about z, 10 cm long: a big end (up to 3 cm radius)
+    and a small one, so a half turn about a line across its axis does not map it onto
+    itself, while a reflection about any plane through its axis does."""
+    z = np.linspace(0.0, 0.10, 41)
+    r = 0.035 * np.sin(np.pi * z / 0.10) ** 0.5 * (1.0 - 0.45 * z / 0.10)
+    r[0] = r[-1] = 0.0
+    mesh = trimesh.creation.revolve(np.column_stack([r, z]), sections=64)
+    mesh.fix_normals()
+    return mesh
+
+
+def test_rotation_axis_of_a_tilted_solid_of_revolution():
+    """Every normal line of a solid of revolution meets its axis: sampled exactly, the pear
+    tilted by 40 degrees and moved gives its axis within 0.2 degrees and 0.5 mm, the lines
+    within 1.5 mm of it (RMS; the facets' normals), while a box's normals fit no axis (RMS
+    over 1 cm)."""
+    R = trimesh.transformations.rotation_matrix(0.7, [0.3, 1.0, 0.2])
+    origin = np.array([0.05, -0.02, 0.03])
+    pear = _pear_mesh().apply_transform(R).apply_translation(origin)
+    points, faces = trimesh.sample.sample_surface_even(pear, 4000, seed=0)
+    axis = rotation_axis(points, pear.face_normals[faces])
+    direction = R[:3, :3] @ [0.0, 0.0, 1.0]
+    assert math.degrees(math.acos(min(1.0, abs(axis.direction @ direction)))) < 0.2
+    offset = origin - axis.point
+    assert np.linalg.norm(offset - (offset @ axis.direction) * axis.direction) < 5e-4
+    assert axis.rms < 0.0015
+    box = box_mesh(tuple(BOX))
+    points, faces = trimesh.sample.sample_surface_even(box, 4000, seed=0)
+    assert rotation_axis(points, box.face_normals[faces]).rms > 0.01
+
+
+@pytest.mark.parametrize("elevation", [35.0, 55.0])
+def test_a_pear_lying_on_its_side_is_completed_about_its_axis_plane(elevation):
+    """The pear resting on its side, seen once across its axis (the benchmark's camera):
+    its normals fit a lying axis, and the view contradicts the half turn's copies (its big
+    end turned onto the small one sticks out of the outline), so the completion is the
+    reflection about the vertical plane through the axis: its copies of the observed points
+    lie within 4 mm of the true surface (95th percentile), the half turn's about the same
+    centre more than twice as far, and the completed CoG is within 5 mm."""
+    from scipy.spatial import cKDTree
+
+    from drake_grasp.camera import CameraParameters, render_views, resting_pose
+
+    pear = _pear_mesh()
+    X_WO = resting_pose(pear)
+    world = pear.copy().apply_transform(X_WO)
+    along = X_WO[:3, :3] @ [0.0, 0.0, 1.0]
+    side = np.array([-along[1], along[0], 0.0]) / np.linalg.norm(along[:2])
+    up = math.radians(elevation)
+    eye = world.bounds.mean(axis=0) + 0.6 * (
+        math.cos(up) * side + np.array([0.0, 0.0, math.sin(up)])
+    )
+    (view,) = render_views(pear, X_WO, [eye], CameraParameters(width=320, height=240))
+    obj = dg.load_object(view.points, cloud=CloudParameters(viewpoint=tuple(view.eye)))
+    assert any("lying axis of revolution" in note for note in obj.notes)
+    assert np.linalg.det(obj.symmetry[:3, :3]) < 0  # a reflection, not a half turn
+    truth = cKDTree(trimesh.sample.sample_surface(world, 30000, seed=0)[0])
+
+    def copy_error(X: np.ndarray) -> float:
+        copies = obj.points @ X[:3, :3].T + X[:3, 3]
+        return float(np.percentile(truth.query(copies)[0], 95))
+
+    centre = completion_centre(obj.points, obj.normals, obj.reliable, floor=True).centre
+    turn = np.eye(4)
+    turn[:3, :3] = np.diag([-1.0, -1.0, 1.0])
+    turn[:2, 3] = 2.0 * centre[:2]
+    assert copy_error(obj.symmetry) < 0.004
+    assert copy_error(turn) > 2.0 * copy_error(obj.symmetry)
+    assert np.linalg.norm(obj.com - dg.load_object(world).com) < 0.005
+
+
+def test_a_standing_can_keeps_the_half_turn():
+    """A can standing on the table: its axis is vertical, where the half turn is exact and
+    a vertical plane through the axis is not defined, so the map stays the half turn."""
+    can = trimesh.creation.cylinder(radius=0.035, height=0.10, sections=64)
+    _, view = _rendered_view(can, 35.0)
+    obj = dg.load_object(view.points, cloud=CloudParameters(viewpoint=tuple(view.eye)))
+    # (in the cloud's frame: the fitted table plane is tilted by a fraction of a degree)
+    np.testing.assert_allclose(obj.symmetry[:3, :3], np.diag([-1.0, -1.0, 1.0]), atol=0.01)
 
 
 def test_completion_parameters_are_checked():
