@@ -337,6 +337,12 @@ class HandIK:
         self._piece_hulls = [
             trimesh.convex.convex_hull(np.asarray(v, float)) for v in system.decomposition.pieces
         ]
+        # Each hull's face planes n . p = d: max(n . p - d) is a lower bound on the signed
+        # distance from p (exact inside), which spares the exact query of far pieces.
+        self._piece_planes = [
+            (h.face_normals, np.einsum("ij,ij->i", h.face_normals, h.triangles[:, 0]))
+            for h in self._piece_hulls
+        ]
         # Couplings (mimic joints, coupled finger joints) and loop closures are constraints of
         # the plant that inverse kinematics does not see: they become constraints of the
         # program (q_follower = m q_leader + b; the closure points coincide).
@@ -476,7 +482,7 @@ class HandIK:
             centres[short] = closest[short] + radii[short, None] * away[short]
             pushed = False
             for k, centre in enumerate(centres if not tips_on_surface else ()):
-                piece_distance, gradient = self._piece_distance(centre)
+                piece_distance, gradient = self._piece_distance(centre, within=radii[k])
                 if piece_distance < radii[k] - 1e-6:
                     centres[k] = centre + (radii[k] - piece_distance) * gradient
                     pushed = True
@@ -484,13 +490,24 @@ class HandIK:
                 break
         return centres
 
-    def _piece_distance(self, point: np.ndarray) -> tuple[float, np.ndarray]:
+    def _piece_distance(
+        self, point: np.ndarray, within: float = math.inf
+    ) -> tuple[float, np.ndarray]:
         """Signed distance from ``point`` to the nearest convex piece (negative inside) and the
         unit direction that increases it (inf and zero when there are no pieces). Computed on
         the pieces' hulls with trimesh: SceneGraph's point query refuses the whole scene when
-        the true mesh is not closed."""
+        the true mesh is not closed. Exact when below ``within``; otherwise some value at
+        least ``within`` (the caller only needs to know the pieces are that far), with a zero
+        direction when no piece was queried."""
+        bounds = np.array(
+            [float(np.max(n @ point - d)) for n, d in self._piece_planes] or [math.inf]
+        )
         best, gradient = math.inf, np.zeros(3)
-        for hull in self._piece_hulls:
+        for index in np.argsort(bounds):
+            # A piece's plane bound never exceeds its distance: none further on is nearer.
+            if bounds[index] >= min(best, within):
+                return min(best, float(bounds[index])), gradient
+            hull = self._piece_hulls[index]
             closest, distance, _ = hull.nearest.on_surface(point[None])
             inside = bool(
                 np.all(
@@ -955,7 +972,7 @@ class HandIK:
                 )
                 distance, point, normal = self._surface_distance(query, probe)
                 if not tips_on_surface:
-                    distance = min(distance, self._piece_distance(probe)[0])
+                    distance = min(distance, self._piece_distance(probe, within=distance)[0])
                 residuals.append(abs(distance))
                 penetration = max(penetration, -distance)
                 pad_normal = face.normal
@@ -965,7 +982,7 @@ class HandIK:
                 # of them and the true surface is nearer (with tips_on_surface the pieces are
                 # a cover the sphere may enter: only the true surface counts).
                 if not tips_on_surface:
-                    distance = min(distance, self._piece_distance(center)[0])
+                    distance = min(distance, self._piece_distance(center, within=distance)[0])
                 residuals.append(abs(distance - finger.radius))
                 penetration = max(penetration, finger.radius - distance)
                 pad_normal = finger.pad_normal

@@ -183,3 +183,30 @@ def test_ik_parameter_errors():
         IKParameters(solver="gurobi")
     with pytest.raises(dg.InvalidParameterError, match="influence_distance"):
         IKParameters(min_distance=0.02, influence_distance=0.01)
+
+
+def test_piece_distance_is_exact_below_its_bound(human_hand):
+    """The IK's distance to the nearest convex piece skips pieces by their face planes' lower
+    bound: against trimesh's signed distance to every piece's hull (brute force), it is exact
+    wherever the nearest piece is nearer than ``within``, and at least ``within`` elsewhere;
+    its direction points away from the nearest piece (the distance grows along it)."""
+    import trimesh
+
+    mug = dg.load_object(dg.bundled_object("mug"))
+    ik = HandIK(build_plant(human_hand, mug), mug, IKParameters())
+    hulls = [trimesh.convex.convex_hull(v) for v in ik.system.decomposition.pieces]
+    assert len(hulls) > 1
+    rng = np.random.default_rng(0)
+    low, high = mug.mesh.bounds
+    points = rng.uniform(low - 0.02, high + 0.02, size=(200, 3))
+    # trimesh: positive inside
+    truth = -np.max([trimesh.proximity.signed_distance(h, points) for h in hulls], axis=0)
+    for within in (np.inf, 0.01):
+        for point, expected in zip(points, truth, strict=True):
+            distance, direction = ik._piece_distance(point, within=within)
+            if expected < within:
+                assert abs(distance - expected) < 1e-6
+                step = ik._piece_distance(point + 1e-4 * direction)[0]
+                assert step > distance
+            else:
+                assert distance >= within - 1e-9
