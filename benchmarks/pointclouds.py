@@ -239,19 +239,24 @@ def grasp_diagnostics(
     """Per returned grasp, why it may fail against the true mesh: each contact's signed gap
     along its outward normal from the true surface (mm; + the planned contact lies outside
     the true object, the fingertip stops short of it; - inside, it penetrates), whether it
-    is assumed, the planned posture's initial penetration of the true mesh (mm), the CoG
-    error (mm), the squeeze (N per finger, what capped it) and the verdict."""
+    is assumed, how far its planned normal is from the true surface's (degrees,
+    :func:`true_normal_errors`), the planned contacts themselves (object frame), the planned
+    posture's initial penetration of the true mesh (mm), the CoG error (mm), the squeeze (N
+    per finger, what capped it) and the verdict."""
     out = []
     for grasp, verdict in zip(result.grasps, verdicts, strict=True):
         points = np.asarray(grasp.contact_points, float)
         normals = np.asarray(grasp.contact_normals, float)
-        closest, _, _ = trimesh.proximity.closest_point(world.mesh, points)
+        closest, _, faces = trimesh.proximity.closest_point(world.mesh, points)
         gaps = np.einsum("ij,ij->i", points - closest, normals)
         flags = grasp.contact.assumed or [False] * len(points)
         out.append(
             {
                 "gaps_mm": [1000 * float(g) for g in gaps],
                 "assumed": [bool(f) for f in flags],
+                "normal_error_deg": true_normal_errors(world.mesh, closest, faces, normals),
+                "points": points.tolist(),
+                "normals": normals.tolist(),
                 "initial_penetration_mm": 1000 * float(verdict.initial_penetration),
                 "com_error_mm": 1000 * float(np.linalg.norm(obj.com - world.com)),
                 "squeeze_N": float(verdict.squeeze_force),
@@ -260,6 +265,30 @@ def grasp_diagnostics(
                 "reason": verdict.reason,
             }
         )
+    return out
+
+
+def true_normal_errors(
+    mesh: trimesh.Trimesh,
+    closest: np.ndarray,
+    faces: np.ndarray,
+    normals: np.ndarray,
+    radius: float = 0.005,
+) -> list[float]:
+    """Per contact, the angle (degrees) between its planned normal and the true surface's
+    normal as a fingertip feels it: the area-weighted mean of the true faces within
+    ``radius`` (a 10 mm disc) of the contact's closest true point, those on the same side
+    as the closest face (within 90 degrees of it: a thin wall's other side is not felt)."""
+    centres = mesh.triangles_center
+    out = []
+    for point, face, normal in zip(closest, faces, normals, strict=True):
+        near = np.flatnonzero(np.linalg.norm(centres - point, axis=1) < radius)
+        near = near[mesh.face_normals[near] @ mesh.face_normals[face] > 0.0]
+        if not len(near):
+            near = np.array([face])
+        mean = (mesh.face_normals[near] * mesh.area_faces[near, None]).sum(axis=0)
+        mean /= np.linalg.norm(mean)
+        out.append(float(np.degrees(np.arccos(np.clip(mean @ normal, -1.0, 1.0)))))
     return out
 
 
