@@ -1274,7 +1274,9 @@ class GraspPlanner:
         in ``report``; ``approach_context``: the approach check's context of ``ik.system``, to
         reuse (:func:`~drake_grasp.approach.plan_approach`); ``tips_on_surface``:
         :meth:`HandIK.solve <drake_grasp.ik.HandIK.solve>`'s. The friction cones are narrowed
-        by the object's normal error (:func:`~drake_grasp.quality.narrowed_friction`)."""
+        by the object's normal error (:func:`~drake_grasp.quality.narrowed_friction`); on a
+        point cloud the achieved contacts' normals are its fingertip normals
+        (:meth:`~drake_grasp.pointclouds.CloudObject.fingertip_normals`)."""
         config = self.config
         friction = narrowed_friction(config.pipeline.friction, obj.normal_error_deg)
         start = time.perf_counter()
@@ -1288,6 +1290,12 @@ class GraspPlanner:
             report.ik_failures.append(f"candidate {candidate.rank}: {solution.reason}")
             report.seconds["ik_failed"] = report.seconds.get("ik_failed", 0.0) + ik_seconds
             return None
+        fingertip_normals = getattr(obj, "fingertip_normals", None)
+        if fingertip_normals is not None:
+            # A point cloud's surface is a reconstruction whose facets scatter around the
+            # surface's normal: the forces, epsilon and squeeze read the fingertip disc's
+            # mean normal instead (CloudObject.fingertip_normals).
+            solution = replace(solution, contact_normals=fingertip_normals(solution.contact_points))
         start = time.perf_counter()
         wrench = optimize_contact_forces(
             solution.contact_points,

@@ -129,6 +129,10 @@ from .objects import (
     load_object,
 )
 
+#: The radius (m) of the fingertip disc over which a cloud's normals are averaged: the disc
+#: of the measured normal error (``CloudParameters.normal_error_deg``) and of the contact
+#: normals the planner uses on a reconstructed surface (:meth:`CloudObject.fingertip_normals`).
+FINGERTIP_DISC_RADIUS = 0.005
 #: Fewer object points than this cannot be reconstructed into a graspable surface.
 MIN_POINTS = 200
 #: File suffixes that are always point clouds (a .ply is one when it has no faces).
@@ -361,6 +365,32 @@ class CloudObject(GraspObject):
         """(...) True for contacts that are not on observed surface with a reliable normal:
         they rely on the completion (or on the reconstruction's guess between points)."""
         return ~self.on_observed_surface(points, normals)
+
+    def fingertip_normals(self, points: np.ndarray, radius: float | None = None) -> np.ndarray:
+        """(n, 3) the reconstructed surface's outward normal at each point as a fingertip
+        feels it: the area-weighted mean normal of the mesh faces within ``radius`` (default
+        :data:`FINGERTIP_DISC_RADIUS`) of the point's nearest surface point, those on its side
+        (within 90 degrees of the nearest face's normal) [ours]. Why: the reconstruction's
+        facets are artifacts of contouring at the voxel pitch, and a single facet's normal
+        scatters around the surface's (README, "the single-view contacts' normals": the
+        planned contacts' facet normals 4.7 deg off the true surface's at the median, 18.7 at
+        the 95th percentile; the 10 mm disc's mean 3.3 and 11.0). The planner's force program
+        reads these at a cloud's contacts (:meth:`GraspPlanner._refine
+        <drake_grasp.planner.GraspPlanner._refine>`)."""
+        radius = FINGERTIP_DISC_RADIUS if radius is None else float(radius)
+        points = np.atleast_2d(np.asarray(points, float))
+        mesh = self.mesh
+        closest, _, faces = trimesh.proximity.closest_point(mesh, points)
+        tree = _tree(self, "face_centres", mesh.triangles_center)
+        out = np.empty_like(points)
+        for k, (point, face) in enumerate(zip(closest, faces, strict=True)):
+            near = np.asarray(tree.query_ball_point(point, radius), int)
+            near = near[mesh.face_normals[near] @ mesh.face_normals[face] > 0.0]
+            if not len(near):
+                near = np.array([face])
+            mean = (mesh.face_normals[near] * mesh.area_faces[near, None]).sum(axis=0)
+            out[k] = mean / np.linalg.norm(mean)
+        return out
 
     def observed_normal_spread(self) -> float:
         """The largest angle (degrees) between two reliable observed normals (over at most

@@ -593,6 +593,25 @@ def test_a_standing_can_keeps_the_half_turn():
     np.testing.assert_allclose(obj.symmetry[:3, :3], np.diag([-1.0, -1.0, 1.0]), atol=0.01)
 
 
+def test_fingertip_normals_of_a_reconstructed_sphere():
+    """A sphere's cloud reconstructed by surface nets: at points on the reconstruction, the
+    fingertip disc's mean normal is within 2 deg of the true radial direction at the 95th
+    percentile, and nearer it than the single facet's normal there (the contouring's facets
+    scatter)."""
+    points = sampled(sphere_mesh(RADIUS))[0]
+    obj = dg.load_object(points, cloud=CloudParameters(table="keep"))
+    on_surface, faces = trimesh.sample.sample_surface(obj.mesh, 300, seed=3)
+    radial = on_surface / np.linalg.norm(on_surface, axis=1, keepdims=True)
+
+    def degrees(n: np.ndarray) -> np.ndarray:
+        return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n, radial), -1.0, 1.0)))
+
+    disc = degrees(obj.fingertip_normals(on_surface))
+    facet = degrees(obj.mesh.face_normals[faces])
+    assert np.percentile(disc, 95) < 2.0
+    assert np.median(disc) < np.median(facet)
+
+
 def test_completion_parameters_are_checked():
     for bad in ({"completion": "hull"}, {"contacts": "any"}, {"unseen_margin": -0.01}):
         with pytest.raises(dg.InvalidParameterError):
@@ -717,7 +736,8 @@ def test_a_rendered_single_view_of_a_ycb_can_passes_the_pick_on_the_true_mesh():
     above, 0.6 m away (1.5 mm noise, grazing pixels dropped); the human hand plans 3-finger
     grasps on that cloud alone, its detected table the scene; every returned grasp is
     verified in the pick test against the TRUE mesh. Its contacts lie within 5 mm of the
-    true surface, the ones on observed surface face the camera, and the grasps pass."""
+    true surface, the ones on observed surface face the camera, their normals are the
+    fingertip discs' means, and the grasps pass."""
     from conftest import YCB_MASSES, ycb
 
     from drake_grasp import simulate
@@ -742,5 +762,7 @@ def test_a_rendered_single_view_of_a_ycb_can_passes_the_pick_on_the_true_mesh():
         observed = ~np.asarray(grasp.contact.assumed or [False] * len(points), bool)
         towards_camera = np.einsum("ij,ij->i", view.eye - points, grasp.contact_normals)
         assert np.all(towards_camera[observed] > 0)
+        # the forces were planned on the fingertip discs' normals, not single facets'
+        np.testing.assert_allclose(grasp.contact_normals, obj.fingertip_normals(points), atol=1e-9)
     verdicts = simulate.verify_result(result, planner.hand, obj=world)
     assert all(v.passed for v in verdicts), [v.reason for v in verdicts]
