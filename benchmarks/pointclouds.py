@@ -56,7 +56,12 @@ from scipy.spatial import cKDTree
 import drake_grasp as dg
 from drake_grasp import simulate
 from drake_grasp.camera import CameraParameters, orbit_eyes, render_views, resting_pose
-from drake_grasp.pointclouds import CloudParameters, assumed_geometry, surface_distances
+from drake_grasp.pointclouds import (
+    CloudParameters,
+    assumed_geometry,
+    disc_normals,
+    surface_distances,
+)
 from drake_grasp.scene import Scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -247,14 +252,14 @@ def grasp_diagnostics(
     for grasp, verdict in zip(result.grasps, verdicts, strict=True):
         points = np.asarray(grasp.contact_points, float)
         normals = np.asarray(grasp.contact_normals, float)
-        closest, _, faces = trimesh.proximity.closest_point(world.mesh, points)
+        closest, _, _ = trimesh.proximity.closest_point(world.mesh, points)
         gaps = np.einsum("ij,ij->i", points - closest, normals)
         flags = grasp.contact.assumed or [False] * len(points)
         out.append(
             {
                 "gaps_mm": [1000 * float(g) for g in gaps],
                 "assumed": [bool(f) for f in flags],
-                "normal_error_deg": true_normal_errors(world.mesh, closest, faces, normals),
+                "normal_error_deg": true_normal_errors(world.mesh, points, normals),
                 "points": points.tolist(),
                 "normals": normals.tolist(),
                 "initial_penetration_mm": 1000 * float(verdict.initial_penetration),
@@ -269,27 +274,16 @@ def grasp_diagnostics(
 
 
 def true_normal_errors(
-    mesh: trimesh.Trimesh,
-    closest: np.ndarray,
-    faces: np.ndarray,
-    normals: np.ndarray,
-    radius: float = 0.005,
+    mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray
 ) -> list[float]:
     """Per contact, the angle (degrees) between its planned normal and the true surface's
-    normal as a fingertip feels it: the area-weighted mean of the true faces within
-    ``radius`` (a 10 mm disc) of the contact's closest true point, those on the same side
-    as the closest face (within 90 degrees of it: a thin wall's other side is not felt)."""
-    centres = mesh.triangles_center
-    out = []
-    for point, face, normal in zip(closest, faces, normals, strict=True):
-        near = np.flatnonzero(np.linalg.norm(centres - point, axis=1) < radius)
-        near = near[mesh.face_normals[near] @ mesh.face_normals[face] > 0.0]
-        if not len(near):
-            near = np.array([face])
-        mean = (mesh.face_normals[near] * mesh.area_faces[near, None]).sum(axis=0)
-        mean /= np.linalg.norm(mean)
-        out.append(float(np.degrees(np.arccos(np.clip(mean @ normal, -1.0, 1.0)))))
-    return out
+    normal as a fingertip feels it (:func:`drake_grasp.pointclouds.disc_normals`: the 10 mm
+    disc's area-weighted mean at the contact's nearest true point)."""
+    true = disc_normals(mesh, points)
+    return [
+        float(a)
+        for a in np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", true, normals), -1, 1)))
+    ]
 
 
 def contact_errors(

@@ -377,20 +377,8 @@ class CloudObject(GraspObject):
         the 95th percentile; the 10 mm disc's mean 3.3 and 11.0). The planner's force program
         reads these at a cloud's contacts (:meth:`GraspPlanner._refine
         <drake_grasp.planner.GraspPlanner._refine>`)."""
-        radius = FINGERTIP_DISC_RADIUS if radius is None else float(radius)
-        points = np.atleast_2d(np.asarray(points, float))
-        mesh = self.mesh
-        closest, _, faces = trimesh.proximity.closest_point(mesh, points)
-        tree = _tree(self, "face_centres", mesh.triangles_center)
-        out = np.empty_like(points)
-        for k, (point, face) in enumerate(zip(closest, faces, strict=True)):
-            near = np.asarray(tree.query_ball_point(point, radius), int)
-            near = near[mesh.face_normals[near] @ mesh.face_normals[face] > 0.0]
-            if not len(near):
-                near = np.array([face])
-            mean = (mesh.face_normals[near] * mesh.area_faces[near, None]).sum(axis=0)
-            out[k] = mean / np.linalg.norm(mean)
-        return out
+        tree = _tree(self, "face_centres", self.mesh.triangles_center)
+        return disc_normals(self.mesh, points, radius, tree)
 
     def observed_normal_spread(self) -> float:
         """The largest angle (degrees) between two reliable observed normals (over at most
@@ -476,6 +464,32 @@ def _assumed_samples(obj: CloudObject) -> np.ndarray:
 
 # --------------------------------------------------------------------------------------------
 # Reading
+
+
+def disc_normals(
+    mesh: trimesh.Trimesh,
+    points: np.ndarray,
+    radius: float | None = None,
+    face_centres: cKDTree | None = None,
+) -> np.ndarray:
+    """(n, 3) a mesh's outward normal at each point as a fingertip feels it: the
+    area-weighted mean normal of the faces whose centroid lies within ``radius`` (default
+    :data:`FINGERTIP_DISC_RADIUS`) of the point's nearest surface point, those on its side
+    (within 90 degrees of the nearest face's normal: a thin wall's other side is not felt).
+    ``face_centres``: a KD-tree of ``mesh.triangles_center``, when already built."""
+    radius = FINGERTIP_DISC_RADIUS if radius is None else float(radius)
+    points = np.atleast_2d(np.asarray(points, float))
+    tree = face_centres if face_centres is not None else cKDTree(mesh.triangles_center)
+    closest, _, faces = trimesh.proximity.closest_point(mesh, points)
+    out = np.empty_like(points)
+    for k, (point, face) in enumerate(zip(closest, faces, strict=True)):
+        near = np.asarray(tree.query_ball_point(point, radius), int)
+        near = near[mesh.face_normals[near] @ mesh.face_normals[face] > 0.0]
+        if not len(near):
+            near = np.array([face])
+        mean = (mesh.face_normals[near] * mesh.area_faces[near, None]).sum(axis=0)
+        out[k] = mean / np.linalg.norm(mean)
+    return out
 
 
 def is_point_cloud(source: object) -> bool:
@@ -1258,6 +1272,12 @@ def complete_partial_view(
     return np.concatenate([points, copies]), np.concatenate([normals, copy_normals]), X
 
 
+def _reliable_or_all(reliable: np.ndarray | None, count: int) -> np.ndarray:
+    """(count,) the reliable points' mask, or every point when fewer than 10 are reliable."""
+    keep = np.ones(count, bool) if reliable is None else np.asarray(reliable, bool)
+    return keep if keep.sum() >= 10 else np.ones(count, bool)
+
+
 @dataclass(frozen=True)
 class RevolutionAxis:
     """The line that the normal lines of a surface of revolution meet (:func:`rotation_axis`).
@@ -1319,8 +1339,9 @@ class CompletionMap:
             "axis_plane" (the reflection about the vertical plane through a lying axis of
             revolution, on a table) or "point" (the point reflection through the centre, no
             table).
-        contradicted: per map tried (by kind), the fraction of its new copies that the view
-            contradicts (:func:`view_contradiction`).
+        contradicted: when the half turn and the axis plane were compared, per map (by
+            kind) the fraction of its new copies that the view contradicts
+            (:func:`view_contradiction`); empty otherwise.
         axis: the fitted axis of revolution, when one was tried.
     """
 
@@ -1369,16 +1390,14 @@ def completion_map(
     turn = np.eye(4)
     turn[:3, :3] = np.diag([-1.0, -1.0, 1.0])
     turn[:2, 3] = 2.0 * c[:2]
-    tolerance = 2.0 * (pitch if pitch is not None else 0.0015)
-    tried = {"half_turn": view_contradiction(turn, points, viewpoint, tolerance)}
     if found.method != "normals":
-        return CompletionMap(turn, "half_turn", tried)
-    keep = np.ones(len(points), bool) if reliable is None else np.asarray(reliable, bool)
-    if keep.sum() < 10:
-        keep = np.ones(len(points), bool)
+        return CompletionMap(turn, "half_turn", {})
+    keep = _reliable_or_all(reliable, len(points))
     axis = rotation_axis(points[keep], normals[keep])
     if axis.tilt_deg() <= LYING_AXIS_DEG:
-        return CompletionMap(turn, "half_turn", tried, axis)
+        return CompletionMap(turn, "half_turn", {}, axis)
+    tolerance = 2.0 * (pitch if pitch is not None else 0.0015)
+    tried = {"half_turn": view_contradiction(turn, points, viewpoint, tolerance)}
     across = np.array([-axis.direction[1], axis.direction[0], 0.0])
     across /= np.linalg.norm(across)
     plane = np.eye(4)
@@ -1399,16 +1418,26 @@ def view_contradiction(
     there, to the table or beyond), or in front of the observed surface along its ray. A true
     symmetry's copies lie behind the observed surface, inside its outline; 1.0 when a map
     makes no new copy (it completes nothing)."""
-    copies = points @ X[:3, :3].T + X[:3, 3]
-    near, _ = cKDTree(points).query(copies, k=1, distance_upper_bound=tolerance)
-    copies = copies[~np.isfinite(near)]
-    if not len(copies):
+    repeats, outside, in_front = _copy_status(
+        points @ X[:3, :3].T + X[:3, 3], points, viewpoint, tolerance
+    )
+    if repeats.all():
         return 1.0
+    return float((outside | in_front)[~repeats].mean())
+
+
+def _copy_status(
+    copies: np.ndarray, points: np.ndarray, viewpoint: np.ndarray, tolerance: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(M,) masks of the completion's copy points: ``repeats`` (an observed point lies within
+    ``tolerance``: the surface was seen there), ``outside`` (no observed point near its ray:
+    outside the object as the camera saw it) and ``in_front`` (more than ``tolerance`` in
+    front of the observed point nearest its ray: the camera saw through it)."""
+    near, _ = cKDTree(points).query(copies, k=1, distance_upper_bound=tolerance)
     seen_depth = _depth_along_rays(copies, points, viewpoint)
     depth = np.linalg.norm(copies - viewpoint, axis=1)
     outside = ~np.isfinite(seen_depth)
-    in_front = ~outside & (depth < seen_depth - tolerance)
-    return float((outside | in_front).mean())
+    return np.isfinite(near), outside, ~outside & (depth < seen_depth - tolerance)
 
 
 def _not_contradicted(
@@ -1418,11 +1447,8 @@ def _not_contradicted(
     observed point lies within ``tolerance`` (the surface was seen there), or the camera saw
     through where the copy would be (the copy lies more than ``tolerance`` in front of the
     observed point nearest its ray) [ours]: what was observed overrides what is assumed."""
-    near, _ = cKDTree(points).query(copies, k=1, distance_upper_bound=tolerance)
-    seen_depth = _depth_along_rays(copies, points, viewpoint)
-    depth = np.linalg.norm(copies - viewpoint, axis=1)
-    in_front = np.isfinite(seen_depth) & (depth < seen_depth - tolerance)
-    return ~np.isfinite(near) & ~in_front
+    repeats, _, in_front = _copy_status(copies, points, viewpoint, tolerance)
+    return ~repeats & ~in_front
 
 
 def _depth_along_rays(queries: np.ndarray, points: np.ndarray, viewpoint: np.ndarray) -> np.ndarray:
@@ -1525,9 +1551,7 @@ def completion_centre(
        by a few mm; the top's outline is seen to its edges.
     3. else the normals' meeting point (:func:`symmetry_centre`; a can with a rim, a
        bottle)."""
-    keep = np.ones(len(points), bool) if reliable is None else np.asarray(reliable, bool)
-    if keep.sum() < 10:
-        keep = np.ones(len(points), bool)
+    keep = _reliable_or_all(reliable, len(points))
     floor_noise = noise_floor(points)
     centre, radius, rms = fit_sphere(points[keep])
     facts = {"sphere_radius": radius, "sphere_rms": rms, "noise_floor": floor_noise}
@@ -1624,9 +1648,7 @@ def symmetry_centre(
     through its middle). Along a direction the lines do not constrain (their normal matrix's
     eigenvalue below ``degenerate`` times the largest: a cylinder's axis, one flat side seen),
     the centre is the middle of the points' extent along it."""
-    keep = np.ones(len(points), bool) if reliable is None else np.asarray(reliable, bool)
-    if keep.sum() < 10:
-        keep = np.ones(len(points), bool)
+    keep = _reliable_or_all(reliable, len(points))
     p = points[keep]
     u = normals[keep] / np.maximum(np.linalg.norm(normals[keep], axis=1, keepdims=True), 1e-12)
     projector = np.eye(3)[None] - u[:, :, None] * u[:, None, :]
@@ -1931,6 +1953,7 @@ __all__ = [
     "completion_centre",
     "completion_map",
     "detect_support_plane",
+    "disc_normals",
     "estimate_normals",
     "fit_sphere",
     "footprint_points",
